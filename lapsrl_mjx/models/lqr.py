@@ -1,0 +1,51 @@
+"""Linear-Gaussian (LQR) transition model for Cartpole: ``s' = A s + B a + e``, ``e ~ N(0, sigma^2 I)``.
+
+Parameters ``theta = {"A": [4, 4], "B": [4, 1]}``; the paper assumes a Gaussian error of standard
+deviation 0.5 ("Experimental details", Continuous MDPs). One datum is
+``x = {"s": [4], "a": [1], "s_next": [4]}``, a row of the experiment's transition buffer; the
+per-datum log-likelihood is what SARAH-LD's ``f_i`` needs. With a Gaussian prior on every entry the
+posterior is the Bayesian linear regression of ``posteriors/blr.py`` (used to test the sampler).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+NOISE_STD = 0.5
+STATE_DIM = 4
+ACTION_DIM = 1
+
+
+def init_theta(dtype=jnp.float32) -> dict[str, jax.Array]:
+    """Zeros shaped like theta (a template for priors and ``ravel_pytree``)."""
+    return {"A": jnp.zeros((STATE_DIM, STATE_DIM), dtype), "B": jnp.zeros((STATE_DIM, ACTION_DIM), dtype)}
+
+
+def predict(theta: dict[str, jax.Array], s: jax.Array, a: jax.Array) -> jax.Array:
+    """Model mean of the next state, ``A s + B a`` (``[4]``)."""
+    return theta["A"] @ s + theta["B"] @ a
+
+
+def log_likelihood(theta: dict[str, jax.Array], x: dict[str, Any], noise_std: float = NOISE_STD) -> jax.Array:
+    """Gaussian log density of ``x["s_next"]`` under ``N(A s + B a, noise_std^2 I)`` (scalar).
+
+    Args:
+        theta: ``{"A": [4, 4], "B": [4, 1]}``.
+        x: one datum ``{"s": [4], "a": [1], "s_next": [4]}``.
+        noise_std: the assumed noise standard deviation (0.5 in the paper).
+    """
+    r = (x["s_next"] - predict(theta, x["s"], x["a"])) / noise_std
+    dim = r.shape[-1]
+    return -0.5 * jnp.sum(r * r) - dim * (jnp.log(noise_std) + 0.5 * math.log(2.0 * math.pi))
+
+
+def to_regression(data: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
+    """Buffer rows ``{"s": [c, 4], "a": [c, 1], "s_next": [c, 4]}`` -> ``X = [s a]`` (``[c, 5]``), ``Y``.
+
+    ``Y = s_next`` (``[c, 4]``): the regression form used by ``posteriors.blr``.
+    """
+    return jnp.concatenate([data["s"], data["a"]], axis=-1), data["s_next"]
