@@ -1,0 +1,25 @@
+"""Registry of the paper's experiments. Each module exports ``EXPERIMENT`` (an ``Experiment``)."""
+
+from __future__ import annotations
+
+import importlib
+
+from lapsrl_mjx.experiments.base import Experiment
+
+# name -> module path; imported lazily so that e.g. the bandit does not import MuJoCo.
+_MODULES = {
+    "bandit": "lapsrl_mjx.experiments.bandit",
+    "cartpole": "lapsrl_mjx.experiments.cartpole",
+    "reacher_oracle": "lapsrl_mjx.experiments.reacher_oracle",
+}
+
+
+def names() -> list[str]:
+    return sorted(_MODULES)
+
+
+def get(name: str) -> Experiment:
+    """The experiment registered under ``name`` (``KeyError`` with the known names otherwise)."""
+    if name not in _MODULES:
+        raise KeyError(f"unknown experiment {name!r}; known: {', '.join(names())}")
+    return importlib.import_module(_MODULES[name]).EXPERIMENT

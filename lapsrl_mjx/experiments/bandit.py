@@ -1,0 +1,192 @@
+"""Experiment 1: the Gaussian two-armed batched bandit (paper Sec. "Experimental Analysis", Fig. 1a).
+
+Two arms with rewards N(0, 0.5^2) and N(0.1, 0.5^2) (the paper's N(0, 0.25), N(0.1, 0.25) give
+variances). Each episode the agent draws one posterior sample of both arm means, plays the arm with
+the larger sampled mean ``pulls_per_episode`` times (batched) and adds the rewards to its data.
+
+Agents (``agent``):
+    * ``psrl``: exact Thompson sampling from the conjugate Gaussian posterior (known noise).
+    * ``lapsrl``: LaPSRL (Algorithm 2): SARAH-LD (Algorithm 4) on the joint posterior of the two means,
+      with the Algorithm 3 schedule, chained (``init = "chained"``) or from the prior.
+
+Metric: expected (pseudo-)regret per episode, ``pulls * (max_a mu_a - mu_played)``; the report shows it
+cumulated over pulls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from lapsrl_mjx.data import buffer
+from lapsrl_mjx.experiments.base import Experiment, Panel
+from lapsrl_mjx.models import priors
+from lapsrl_mjx.posteriors import gaussian
+from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.samplers.schedule import Schedule
+
+NUM_ARMS = 2
+POS = {"range": (0.0, None)}
+STRICT = {"range": (1e-12, None)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """One variant of the bandit experiment. Standard deviations throughout (not variances)."""
+
+    episodes: int = field(default=100, metadata={"range": (1, None)})
+    agent: str = field(default="lapsrl", metadata={"choices": ("psrl", "lapsrl")})
+    # environment
+    arm0_mean: float = 0.0
+    arm1_mean: float = 0.1
+    reward_std: float = field(default=0.5, metadata=STRICT)
+    pulls_per_episode: int = field(default=20, metadata={"range": (1, None)})
+    # model: likelihood noise and prior
+    likelihood_std: float = field(default=0.5, metadata=STRICT)
+    prior: str = field(default="gaussian", metadata={"choices": ("gaussian", "mixture")})
+    prior_mean: float = 0.0
+    prior_std: float = field(default=1.0, metadata=STRICT)
+    mixture_weight: float = field(default=0.5, metadata={"range": (0.0, 1.0)})  # weight of component 1
+    mixture_mean1: float = 0.0
+    mixture_std1: float = field(default=0.5, metadata=STRICT)
+    mixture_mean2: float = 1.0
+    mixture_std2: float = field(default=1.0, metadata=STRICT)
+    # LaPSRL / SARAH-LD schedule (Algorithms 2 and 3)
+    init: str = field(default="chained", metadata={"choices": ("chained", "prior")})
+    alpha_per_n: float = field(default=1.0, metadata=STRICT)
+    L: float = field(default=0.0, metadata=POS)  # 0: the paper's L = alpha / n
+    log_term: float = field(default=0.0, metadata=POS)  # 0: the paper's bound, n
+    eps: float = field(default=0.0, metadata=POS)  # 0: Algorithm 2's g / (l Delta_max^2)
+    g: float = field(default=1.0, metadata=STRICT)
+    delta_max: float = field(default=1.0, metadata=STRICT)
+    fixed_steps: int = field(default=0, metadata={"range": (0, None)})  # 0: from the formula
+    max_steps: int = field(default=20_000, metadata={"range": (1, None)})
+
+    def validate(self) -> str | None:
+        if self.agent == "psrl" and self.prior != "gaussian":
+            return "exact PSRL needs the conjugate prior: prior must be 'gaussian'"
+        return None
+
+    @property
+    def capacity(self) -> int:
+        return self.episodes * self.pulls_per_episode
+
+    def prior_record(self) -> priors.Prior:
+        if self.prior == "gaussian":
+            return priors.Gaussian(self.prior_mean, self.prior_std)
+        w = self.mixture_weight
+        return priors.Mixture(
+            (w, 1.0 - w), (self.mixture_mean1, self.mixture_mean2), (self.mixture_std1, self.mixture_std2)
+        )
+
+    def schedule(self) -> Schedule:
+        return Schedule(
+            alpha_per_n=self.alpha_per_n,
+            L=self.L or None,
+            log_term=self.log_term or "n",
+            eps=self.eps or None,
+            g=self.g,
+            delta_max=self.delta_max,
+            fixed_steps=self.fixed_steps or None,
+        )
+
+
+class Carry(NamedTuple):
+    key: jax.Array
+    theta: jax.Array  # [NUM_ARMS], the last posterior sample (chained initialisation)
+    data: buffer.Buffer  # rows {"arm": int32, "reward": f32}
+    episode: jax.Array  # int32, episodes done
+
+
+def init(key: jax.Array, cfg: Config) -> Carry:
+    key, k_theta = jax.random.split(key)
+    theta = priors.sample_prior(k_theta, cfg.prior_record(), jnp.zeros((NUM_ARMS,), jnp.float32))
+    row = {"arm": jnp.zeros((), jnp.int32), "reward": jnp.zeros((), jnp.float32)}
+    return Carry(key, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
+
+
+def log_likelihood(cfg: Config):
+    def ll(theta, x):
+        z = (x["reward"] - theta[x["arm"]]) / cfg.likelihood_std
+        return -0.5 * z * z
+
+    return ll
+
+
+def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[jax.Array, dict]:
+    """PLAN: one sample of both arm means, exact (PSRL) or by SARAH-LD (LaPSRL)."""
+    data = carry.data
+    if cfg.agent == "psrl":
+        count, total = gaussian.grouped_stats(
+            data.data["reward"], data.data["arm"], buffer.valid_mask(data), NUM_ARMS
+        )
+        post = gaussian.posterior(cfg.prior_mean, cfg.prior_std, cfg.likelihood_std, count, total)
+        zero = jnp.zeros((), jnp.int32)
+        info = {"grad_evals": zero, "langevin_steps": zero, "capped": jnp.zeros((), bool),
+                "step_size": jnp.zeros((), jnp.float32)}
+        return gaussian.sample(key, post), info
+    k_init, k_chain = jax.random.split(key)
+    prior = cfg.prior_record()
+    if cfg.init == "chained":
+        rho0 = carry.theta
+    else:
+        rho0 = priors.sample_prior(k_init, prior, carry.theta)
+    eta, steps = cfg.schedule()(data.count, NUM_ARMS, carry.episode + 1)
+    theta, info = sarah_ld.sample(
+        k_chain,
+        log_likelihood(cfg),
+        lambda th: priors.log_prior(prior, th),
+        data.data,
+        data.count,
+        rho0,
+        step_size=eta,
+        num_steps=steps,
+        max_steps=cfg.max_steps,
+    )
+    return theta, {"grad_evals": info.grad_evals, "langevin_steps": info.num_steps, "capped": info.capped,
+                   "step_size": eta}
+
+
+def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
+    key, k_plan, k_pull = jax.random.split(carry.key, 3)
+    means = jnp.asarray([cfg.arm0_mean, cfg.arm1_mean], jnp.float32)
+    # PLAN
+    theta, info = posterior_sample(k_plan, carry, cfg)
+    arm = jnp.argmax(theta).astype(jnp.int32)
+    # ACT: the chosen arm, pulls_per_episode times
+    rewards = means[arm] + cfg.reward_std * jax.random.normal(k_pull, (cfg.pulls_per_episode,))
+    # UPDATE POSTERIOR DATA
+    rows = {"arm": jnp.full((cfg.pulls_per_episode,), arm), "reward": rewards}
+    data = buffer.add(carry.data, rows)
+    regret = cfg.pulls_per_episode * (jnp.max(means) - means[arm])
+    metrics = {"regret": regret, "arm": arm, "theta": theta, **info}
+    return Carry(key, theta, data, carry.episode + 1), metrics
+
+
+def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
+    pulls = (np.arange(metrics["regret"].shape[1]) + 1) * cfg.pulls_per_episode
+    return [
+        Panel("Expected regret", "cumulative expected regret", "pulls", np.cumsum(metrics["regret"], 1), pulls),
+        Panel("Sampler cost", "per-datum gradient evaluations", "pulls",
+              metrics["grad_evals"].astype(np.float64), pulls),
+    ]
+
+
+def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
+    cum = metrics["regret"].sum(1)
+    s = len(cum)
+    return {
+        "final cumulative regret": float(cum.mean()),
+        "s.e.": float(cum.std(ddof=1) / np.sqrt(s)) if s > 1 else float("nan"),
+        "optimal-arm share": float((metrics["regret"] == 0).mean()),
+        "grad evals / episode": float(metrics["grad_evals"].mean()),
+        "cap bound (share)": float(metrics["capped"].mean()),
+    }
+
+
+EXPERIMENT = Experiment("bandit", Config, init, episode, panels, summary)

@@ -1,0 +1,83 @@
+"""Priors over parameter pytrees: isotropic Gaussian and Gaussian mixtures, elementwise i.i.d.
+
+Every leaf entry of the parameter pytree gets the same univariate prior, as in the paper's
+experiments (N(0, 1) on each arm mean / each entry of A and B; the bimodal priors
+0.5 N(0, 1/4) + 0.5 N(1, 1) for the bandit and 0.5 N(0, 1) + 0.5 N(1, 0.25) for Cartpole).
+
+Convention: the paper writes N(mean, variance); these records store the *standard deviation*.
+The sweep files give standard deviations too (see docs/experiments.md).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
+
+
+class Gaussian(NamedTuple):
+    """Elementwise N(mean, std**2)."""
+
+    mean: float = 0.0
+    std: float = 1.0
+
+
+class Mixture(NamedTuple):
+    """Elementwise sum_k weights[k] N(means[k], stds[k]**2)."""
+
+    weights: tuple[float, ...]
+    means: tuple[float, ...]
+    stds: tuple[float, ...]
+
+
+Prior = Gaussian | Mixture
+
+
+def _log_normal(x: jax.Array, mean: Any, std: Any) -> jax.Array:
+    z = (x - mean) / std
+    return -0.5 * z * z - jnp.log(std) - 0.5 * math.log(2.0 * math.pi)
+
+
+def log_density_1d(prior: Prior, x: jax.Array) -> jax.Array:
+    """Log density of the univariate prior at every entry of ``x`` (same shape as ``x``)."""
+    if isinstance(prior, Gaussian):
+        return _log_normal(x, prior.mean, prior.std)
+    w = jnp.asarray(prior.weights, x.dtype)
+    m = jnp.asarray(prior.means, x.dtype)
+    s = jnp.asarray(prior.stds, x.dtype)
+    comp = _log_normal(x[..., None], m, s) + jnp.log(w)
+    return jax.nn.logsumexp(comp, axis=-1)
+
+
+def log_prior(prior: Prior, theta: Any) -> jax.Array:
+    """Log prior density of a parameter pytree (sum over all entries of all leaves)."""
+    flat, _ = ravel_pytree(theta)
+    return jnp.sum(log_density_1d(prior, flat))
+
+
+def sample_prior(key: jax.Array, prior: Prior, like: Any) -> Any:
+    """Draw one parameter pytree shaped like ``like`` from the elementwise prior."""
+    flat, unravel = ravel_pytree(like)
+    k_comp, k_noise = jax.random.split(key)
+    eps = jax.random.normal(k_noise, flat.shape, flat.dtype)
+    if isinstance(prior, Gaussian):
+        return unravel(prior.mean + prior.std * eps)
+    logits = jnp.log(jnp.asarray(prior.weights, flat.dtype))
+    comp = jax.random.categorical(k_comp, logits, shape=flat.shape)
+    m = jnp.asarray(prior.means, flat.dtype)[comp]
+    s = jnp.asarray(prior.stds, flat.dtype)[comp]
+    return unravel(m + s * eps)
+
+
+def make_prior(kind: str, *, mean: float = 0.0, std: float = 1.0, mixture: Mixture | None = None) -> Prior:
+    """Build a prior from sweep-file settings: ``kind`` is ``"gaussian"`` or ``"mixture"``."""
+    if kind == "gaussian":
+        return Gaussian(mean, std)
+    if kind == "mixture":
+        if mixture is None:
+            raise ValueError("a mixture prior needs its components")
+        return mixture
+    raise ValueError(f"unknown prior kind {kind!r}; expected 'gaussian' or 'mixture'")

@@ -1,0 +1,255 @@
+"""The runner: seeds as a vmap axis sharded over devices, episodes scanned in chunks, orbax checkpoints.
+
+For one variant of a sweep::
+
+    keys   = [fold_in(key(seed), i) for i in range(seeds)]      # seed i is the same run whatever --seeds
+    carry  = vmap(init)(keys)                                    # sharded over a mesh axis "seed"
+    repeat:  carry, metrics = jit(scan(vmap(episode), length=chunk))(carry)
+             save {carry, metrics so far, meta} with orbax under checkpoints/<sweep>/<variant>/
+
+Resuming restores the newest finalised checkpoint (orbax writes a step to a temporary folder and
+renames it when complete, so a ``kill -9`` mid-save leaves the previous step as the newest) and calls
+the same chunk function, so the result is bit-identical to an uninterrupted run. A checkpoint whose
+fingerprint (experiment, config, seeds, base seed, padded seed count) differs from the run's is refused.
+
+The seed axis is padded to a multiple of the device count; padded seeds run real but unused keys and
+are dropped from the results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from lapsrl_mjx.experiments.base import Experiment
+
+SEED_AXIS = "seed"
+
+
+class CheckpointMismatch(RuntimeError):
+    """A checkpoint exists for a different configuration (or none exists for ``--resume``)."""
+
+
+@dataclasses.dataclass
+class VariantResult:
+    metrics: dict[str, np.ndarray]  # [seeds, episodes, ...]
+    wall_time_s: float  # total, compile included
+    compile_time_s: float
+    chunk_times_s: list[float]
+    resumed_from: int  # episodes already done when the run started
+
+
+def maybe_initialize_distributed() -> bool:
+    """Call ``jax.distributed.initialize()`` when a multi-host launch is detected.
+
+    Detected from the environment: ``JAX_COORDINATOR_ADDRESS`` (with ``JAX_NUM_PROCESSES`` and
+    ``JAX_PROCESS_ID``), or a SLURM / Open MPI / Cloud TPU launch that jax auto-detects when
+    ``LAPSRL_DISTRIBUTED=1``. Returns whether it initialised. See docs/multihost.md.
+    """
+    import os
+
+    if os.environ.get("JAX_COORDINATOR_ADDRESS"):
+        jax.distributed.initialize(
+            coordinator_address=os.environ["JAX_COORDINATOR_ADDRESS"],
+            num_processes=int(os.environ["JAX_NUM_PROCESSES"]),
+            process_id=int(os.environ["JAX_PROCESS_ID"]),
+        )
+        return True
+    if os.environ.get("LAPSRL_DISTRIBUTED") == "1":
+        jax.distributed.initialize()
+        return True
+    return False
+
+
+def seed_mesh(devices=None) -> Mesh:
+    """A 1-d mesh over all devices (all hosts' devices in a multi-host run) named ``"seed"``."""
+    devices = jax.devices() if devices is None else devices
+    return Mesh(np.asarray(devices), (SEED_AXIS,))
+
+
+def padded_seed_count(seeds: int, num_devices: int) -> int:
+    return int(math.ceil(seeds / num_devices) * num_devices)
+
+
+def seed_keys(base_seed: int, count: int) -> jax.Array:
+    """Typed keys ``fold_in(key(base_seed), i)`` for ``i < count``: seed ``i`` never depends on ``count``."""
+    base = jax.random.key(base_seed)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(count, dtype=jnp.uint32))
+
+
+def fingerprint(exp: Experiment, cfg: Any, seeds: int, base_seed: int, padded: int) -> dict:
+    config = {k: v for k, v in dataclasses.asdict(cfg).items()}
+    body = {"experiment": exp.name, "config": config, "seeds": seeds, "seed": base_seed, "padded": padded}
+    body["hash"] = hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return body
+
+
+def _chunk_fn(exp: Experiment, cfg: Any, length: int):
+    def one_episode(carry, _):
+        carry, metrics = jax.vmap(lambda c: exp.episode(c, cfg))(carry)
+        return carry, metrics
+
+    def chunk(carry):
+        carry, metrics = jax.lax.scan(one_episode, carry, None, length=length)
+        return carry, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)  # [seeds, length, ...]
+
+    return chunk
+
+
+class _Checkpoints:
+    """Thin wrapper over ``orbax.checkpoint.CheckpointManager`` for one variant."""
+
+    def __init__(self, directory: Path, keep: int = 2):
+        import orbax.checkpoint as ocp
+
+        self.ocp = ocp
+        self.dir = directory.absolute()  # orbax needs absolute paths
+        self.mngr = ocp.CheckpointManager(
+            self.dir,
+            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True),
+            item_names=("carry", "metrics", "meta"),
+        )
+
+    def latest(self) -> int | None:
+        return self.mngr.latest_step()
+
+    def read_meta(self, step: int) -> dict:
+        out = self.mngr.restore(step, args=self.ocp.args.Composite(meta=self.ocp.args.JsonRestore()))
+        return out["meta"]
+
+    def restore(self, step: int, abstract_carry: Any) -> tuple[Any, dict, dict]:
+        a = self.ocp.args
+        out = self.mngr.restore(
+            step,
+            args=a.Composite(
+                carry=a.StandardRestore(abstract_carry), metrics=a.StandardRestore(), meta=a.JsonRestore()
+            ),
+        )
+        metrics = {k: np.asarray(v) for k, v in out["metrics"].items()}
+        return out["carry"], metrics, out["meta"]
+
+    def save(self, step: int, carry: Any, metrics: dict, meta: dict) -> None:
+        a = self.ocp.args
+        self.mngr.save(
+            step,
+            args=a.Composite(carry=a.StandardSave(carry), metrics=a.StandardSave(metrics), meta=a.JsonSave(meta)),
+        )
+
+    def close(self) -> None:
+        self.mngr.wait_until_finished()
+        self.mngr.close()
+
+
+def run_variant(
+    exp: Experiment,
+    cfg: Any,
+    *,
+    seeds: int,
+    base_seed: int,
+    episodes: int,
+    chunk: int,
+    ckpt_dir: Path | None,
+    resume: bool = False,
+    progress=None,
+    stop_after_chunks: int | None = None,
+    devices=None,
+) -> VariantResult:
+    """Run one variant for ``seeds`` seeds and ``episodes`` episodes; see the module docstring.
+
+    Args:
+        exp: the experiment.
+        cfg: the variant's config (its ``episodes`` field must equal ``episodes``).
+        seeds: number of seeds.
+        base_seed: the sweep's base seed.
+        episodes: episodes per seed.
+        chunk: episodes per compiled call and per checkpoint.
+        ckpt_dir: checkpoint folder for this variant, or ``None`` for no checkpoints.
+        resume: continue from the newest checkpoint (error if there is none or it does not match).
+        progress: callable ``progress(episodes_done, episodes_total)`` after each chunk, or ``None``.
+        stop_after_chunks: stop (as if interrupted) after this many chunks; for tests.
+        devices: devices for the seed mesh (default: all).
+
+    Returns:
+        A :class:`VariantResult`; metrics are ``[seeds, episodes, ...]`` numpy arrays.
+    """
+    t_start = time.perf_counter()
+    mesh = seed_mesh(devices)
+    ndev = mesh.devices.size
+    padded = padded_seed_count(seeds, ndev)
+    sharding = NamedSharding(mesh, PartitionSpec(SEED_AXIS))
+    fp = fingerprint(exp, cfg, seeds, base_seed, padded)
+
+    keys = jax.device_put(seed_keys(base_seed, padded), sharding)
+    init = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=sharding)
+    abstract = jax.eval_shape(init, keys)
+    abstract = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), abstract)
+
+    ckpt = _Checkpoints(ckpt_dir) if ckpt_dir is not None else None
+    done, metrics_parts, carry = 0, [], None
+    if ckpt is not None:
+        latest = ckpt.latest()
+        if latest is not None:
+            meta = ckpt.read_meta(latest)
+            if meta.get("fingerprint", {}).get("hash") != fp["hash"]:
+                ckpt.close()
+                raise CheckpointMismatch(
+                    f"{ckpt.dir} holds a checkpoint of a different configuration "
+                    f"(its hash {meta.get('fingerprint', {}).get('hash')}, this run {fp['hash']}); "
+                    "use another --checkpoints folder, or delete that one to start afresh"
+                )
+            if not resume:
+                ckpt.close()
+                raise CheckpointMismatch(
+                    f"{ckpt.dir} already holds a checkpoint at episode {latest}; pass --resume to continue "
+                    "it, or --fresh to delete it and start again"
+                )
+            carry, metrics, _ = ckpt.restore(latest, abstract)
+            metrics_parts, done = [metrics], latest
+        elif resume:
+            pass  # nothing to resume: start from the beginning
+    if carry is None:
+        carry = init(keys)
+    resumed_from = done
+
+    compiled: dict[int, Any] = {}
+    compile_time = 0.0
+    chunk_times: list[float] = []
+    chunks_run = 0
+    while done < episodes:
+        length = min(chunk, episodes - done)
+        if length not in compiled:
+            t0 = time.perf_counter()
+            fn = jax.jit(_chunk_fn(exp, cfg, length), out_shardings=sharding)
+            compiled[length] = fn.lower(carry).compile()
+            compile_time += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        carry, m = compiled[length](carry)
+        m = jax.tree.map(np.asarray, m)  # blocks until the chunk is done
+        chunk_times.append(time.perf_counter() - t0)
+        metrics_parts.append(m)
+        done += length
+        if ckpt is not None:
+            so_far = {k: np.concatenate([p[k] for p in metrics_parts], axis=1) for k in m}
+            metrics_parts = [so_far]
+            meta = {"fingerprint": fp, "episodes_done": done}
+            ckpt.save(done, carry, so_far, meta)
+        if progress is not None:
+            progress(done, episodes)
+        chunks_run += 1
+        if stop_after_chunks is not None and chunks_run >= stop_after_chunks and done < episodes:
+            break
+    if ckpt is not None:
+        ckpt.close()
+    keys_m = metrics_parts[0].keys() if metrics_parts else {}
+    metrics = {k: np.concatenate([p[k] for p in metrics_parts], axis=1)[:seeds] for k in keys_m}
+    return VariantResult(metrics, time.perf_counter() - t_start, compile_time, chunk_times, resumed_from)

@@ -1,0 +1,85 @@
+"""The Langevin-sample schedule (paper Algorithm 3) and the LaPSRL tolerance (Algorithm 2).
+
+Algorithm 3, with ``n = |D_l|`` data, LSI constant ``alpha``, smoothness ``L``, dimension ``d`` and
+tolerated KL error ``eps``:
+
+    eta = min(alpha / (16 sqrt(2) L^2 n^{3/2}),  3 alpha eps / (320 d L^2 n))
+    k   = n / (alpha eta) * log(2 KL(rho_0 || nu) / eps)
+
+Algorithm 2, line 3: ``eps_l = g(H, S, A) / (l Delta_max^2)`` in episode ``l`` (1-based).
+
+The paper's practical choices (appendix "Experimental details") are expressed by
+:class:`Schedule`: ``alpha = alpha_per_n * n``; ``L = alpha / n`` when ``L`` is not given; the log
+term replaced by ``n`` (``log_term="n"``) or a constant; a fixed number of steps instead of the
+formula (Reacher: 150000); and a cap (``max_steps``) applied by the sampler.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+
+
+def step_size(alpha, L, n, d, eps) -> jax.Array:
+    """Algorithm 3, line 2: the largest permissible SARAH-LD step size (Kinoshita & Suzuki Cor. 2.1)."""
+    n = jnp.maximum(jnp.asarray(n, jnp.float32), 1.0)
+    a = jnp.asarray(alpha, jnp.float32)
+    L2 = jnp.asarray(L, jnp.float32) ** 2
+    first = a / (16.0 * math.sqrt(2.0) * L2 * n**1.5)
+    second = 3.0 * a * jnp.asarray(eps, jnp.float32) / (320.0 * d * L2 * n)
+    return jnp.minimum(first, second)
+
+
+def num_steps(n, alpha, eta, log_term) -> jax.Array:
+    """Algorithm 3, line 3: ``k = n / (alpha eta) * log_term`` (float; the sampler floors and caps it)."""
+    n = jnp.maximum(jnp.asarray(n, jnp.float32), 1.0)
+    return n / (jnp.asarray(alpha, jnp.float32) * jnp.asarray(eta, jnp.float32)) * log_term
+
+
+def kl_log_term(kl, eps) -> jax.Array:
+    """The exact log term of Algorithm 3, ``log(2 KL(rho_0 || nu) / eps)``, floored at 0."""
+    return jnp.maximum(jnp.log(2.0 * jnp.asarray(kl, jnp.float32) / jnp.asarray(eps, jnp.float32)), 0.0)
+
+
+def lapsrl_tolerance(episode, g, delta_max) -> jax.Array:
+    """Algorithm 2, line 3: ``eps_l = g / (l Delta_max^2)`` for the 1-based episode index ``l``."""
+    l = jnp.maximum(jnp.asarray(episode, jnp.float32), 1.0)
+    return jnp.asarray(g, jnp.float32) / (l * jnp.asarray(delta_max, jnp.float32) ** 2)
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    """Static schedule settings (closed over; every field can be set from a sweep file).
+
+    Attributes:
+        alpha_per_n: ``alpha = alpha_per_n * n`` (the paper evaluates 100n, 1000n, 10000n, ...).
+        L: smoothness constant; ``None`` means the paper's ``L = alpha / n``.
+        log_term: ``"n"`` (the paper's bound) or a positive constant replacing the log term.
+        eps: tolerated KL error; ``None`` means Algorithm 2's ``g / (l Delta_max^2)``.
+        g: regret order ``g(H, S, A)`` for Algorithm 2.
+        delta_max: maximal regret of one episode for Algorithm 2.
+        fixed_steps: if set, the number of steps, ignoring the formula (step size still from it).
+    """
+
+    alpha_per_n: float = 1.0
+    L: float | None = None
+    log_term: str | float = "n"
+    eps: float | None = None
+    g: float = 1.0
+    delta_max: float = 1.0
+    fixed_steps: int | None = None
+
+    def __call__(self, n, d: int, episode) -> tuple[jax.Array, jax.Array]:
+        """Step size and (uncapped, float) number of steps for ``n`` data in ``episode`` (1-based)."""
+        nf = jnp.maximum(jnp.asarray(n, jnp.float32), 1.0)
+        alpha = self.alpha_per_n * nf
+        L = alpha / nf if self.L is None else jnp.asarray(self.L, jnp.float32)
+        eps = lapsrl_tolerance(episode, self.g, self.delta_max) if self.eps is None else self.eps
+        eta = step_size(alpha, L, nf, d, eps)
+        if self.fixed_steps is not None:
+            return eta, jnp.asarray(float(self.fixed_steps), jnp.float32)
+        log_term = nf if self.log_term == "n" else jnp.asarray(float(self.log_term), jnp.float32)
+        return eta, num_steps(nf, alpha, eta, log_term)
