@@ -107,7 +107,11 @@ def _chunk_fn(exp: Experiment, cfg: Any, length: int):
 
 
 class _Checkpoints:
-    """Thin wrapper over ``orbax.checkpoint.CheckpointManager`` for one variant."""
+    """Thin wrapper over ``orbax.checkpoint.CheckpointManager`` for one variant.
+
+    Items: ``carry`` (the runner carry, restored with its sharding), ``history`` (metrics so far; the
+    name ``metrics`` is reserved by orbax for its own best-checkpoint metrics) and ``meta`` (JSON).
+    """
 
     def __init__(self, directory: Path, keep: int = 2):
         import orbax.checkpoint as ocp
@@ -117,7 +121,11 @@ class _Checkpoints:
         self.mngr = ocp.CheckpointManager(
             self.dir,
             options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True),
-            item_names=("carry", "metrics", "meta"),
+            item_handlers={
+                "carry": ocp.StandardCheckpointHandler(),
+                "history": ocp.StandardCheckpointHandler(),
+                "meta": ocp.JsonCheckpointHandler(),
+            },
         )
 
     def latest(self) -> int | None:
@@ -132,17 +140,17 @@ class _Checkpoints:
         out = self.mngr.restore(
             step,
             args=a.Composite(
-                carry=a.StandardRestore(abstract_carry), metrics=a.StandardRestore(), meta=a.JsonRestore()
+                carry=a.StandardRestore(abstract_carry), history=a.StandardRestore(), meta=a.JsonRestore()
             ),
         )
-        metrics = {k: np.asarray(v) for k, v in out["metrics"].items()}
+        metrics = {k: np.asarray(v) for k, v in out["history"].items()}
         return out["carry"], metrics, out["meta"]
 
     def save(self, step: int, carry: Any, metrics: dict, meta: dict) -> None:
         a = self.ocp.args
         self.mngr.save(
             step,
-            args=a.Composite(carry=a.StandardSave(carry), metrics=a.StandardSave(metrics), meta=a.JsonSave(meta)),
+            args=a.Composite(carry=a.StandardSave(carry), history=a.StandardSave(metrics), meta=a.JsonSave(meta)),
         )
 
     def close(self) -> None:
@@ -205,7 +213,7 @@ def run_variant(
                 raise CheckpointMismatch(
                     f"{ckpt.dir} holds a checkpoint of a different configuration "
                     f"(its hash {meta.get('fingerprint', {}).get('hash')}, this run {fp['hash']}); "
-                    "use another --checkpoints folder, or delete that one to start afresh"
+                    "pass --fresh to delete it and start again, or use another --checkpoints folder"
                 )
             if not resume:
                 ckpt.close()

@@ -38,9 +38,12 @@ fourth RK stage of the last substep (``qpos_start + h * k3_qvel``), not to the f
 consistent (Gymnasium calls ``mj_forward`` in ``set_state``; here ``mjx.kinematics``).
 
 Solver: the joint1 limit is the model's only active constraint (the target slides are limited at
-+-0.27 as in Gymnasium but the goal stays inside radius 0.2 and never moves). The default settings
-use ``opt.iterations = 1`` and ``opt.ls_iterations = 1``; see ``docs/experiments.md``
-("Reacher env") for the measured equivalence with the limit active.
++-0.27 as in Gymnasium, but the goal stays inside radius 0.2 and never moves). Defaults:
+``opt.iterations = 1``, ``opt.ls_iterations = 1`` and the solver warm start disabled, so each solve
+starts from the unconstrained acceleration; with one active constraint a single Newton step from
+there reaches the converged solution (measured: per-step agreement with Gymnasium at the float32
+floor, 2e-6, also on steps that hit the limit; with the warm start on, iterations=1 is off by
+3e-3 rad/s there). See ``docs/experiments.md`` ("Reacher env").
 """
 
 from __future__ import annotations
@@ -102,6 +105,8 @@ class Reacher:
     Args:
         solver_iterations: ``opt.iterations`` of the constraint solver (Gymnasium: 100).
         ls_iterations: ``opt.ls_iterations`` of its line search (Gymnasium: 50).
+        warmstart: start the solver from the previous step's acceleration (MuJoCo's default)
+            instead of the unconstrained one.
         xml_path: the MJCF file.
     """
 
@@ -109,10 +114,18 @@ class Reacher:
     action_dim = 2
     frame_skip = FRAME_SKIP
 
-    def __init__(self, solver_iterations: int = 1, ls_iterations: int = 1, xml_path: str = XML_PATH):
+    def __init__(
+        self,
+        solver_iterations: int = 1,
+        ls_iterations: int = 1,
+        warmstart: bool = False,
+        xml_path: str = XML_PATH,
+    ):
         mj_model = mujoco.MjModel.from_xml_path(xml_path)
         mj_model.opt.iterations = solver_iterations
         mj_model.opt.ls_iterations = ls_iterations
+        if not warmstart:
+            mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART
         self.mj_model = mj_model
         self.model = mjx.put_model(mj_model, impl="jax")
         self._data0 = mjx.make_data(self.model, impl="jax")
@@ -161,7 +174,9 @@ class Reacher:
         """
         del params
         k_qpos, k_qvel, k_goal = jax.random.split(key, 3)
-        arm_qpos = self.init_qpos[:2] + jax.random.uniform(k_qpos, (2,), minval=-QPOS_NOISE, maxval=QPOS_NOISE)
+        arm_qpos = self.init_qpos[:2] + jax.random.uniform(
+            k_qpos, (2,), minval=-QPOS_NOISE, maxval=QPOS_NOISE
+        )
         arm_qvel = jax.random.uniform(k_qvel, (2,), minval=-QVEL_NOISE, maxval=QVEL_NOISE)
 
         def draw(k):

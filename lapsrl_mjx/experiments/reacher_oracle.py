@@ -83,53 +83,48 @@ def init(key: jax.Array, cfg: Config) -> Carry:
     return Carry(key, jnp.zeros((), jnp.int32))
 
 
-def oracle_rollout(key: jax.Array, state, cfg: Config):
-    """Plan-and-execute from ``state`` for ``cfg.episode_length`` steps in the true dynamics.
+def rollouts(key: jax.Array, state, cfg: Config):
+    """The oracle and the random policy from the same ``state``, ``cfg.episode_length`` steps each.
+
+    The two executed transitions are one ``env.step`` vmapped over two states, so the MJX step is
+    compiled twice (once in the planner's rollout, once here), not three times.
 
     Returns:
-        ``(rewards [T], planned_returns [T], final_state)``.
+        ``(oracle rewards [T], random rewards [T], planned returns [T], oracle's final state)``.
     """
     env = environment()
     params = env.default_params()
     planner_cfg = cfg.planner()
+    step_both = jax.vmap(env.step, in_axes=(0, 0, None))
 
     def reward(s, a, s_next):
         return env.reward(s, a, s_next, params)
 
     def step(carry, k):
-        s, planner = carry
-        # PLAN in the simulator itself
-        action, planner, info = icem.plan(k, planner, s, env.dynamics, reward, planner_cfg)
-        # ACT
-        out = env.step(s, action, params)
-        return (out.state, planner), (out.reward, info["planned_return"])
+        oracle, rand, planner = carry
+        k_plan, k_rand = jax.random.split(k)
+        # PLAN in the simulator itself, from the oracle's state
+        action, planner, info = icem.plan(k_plan, planner, oracle, env.dynamics, reward, planner_cfg)
+        random_action = jax.random.uniform(k_rand, (2,), minval=-1.0, maxval=1.0)
+        # ACT: both policies, one batched env step
+        states = jax.tree.map(lambda a, b: jnp.stack([a, b]), oracle, rand)
+        out = step_both(states, jnp.stack([action, random_action]), params)
+        oracle, rand = (jax.tree.map(lambda x, i=i: x[i], out.state) for i in (0, 1))
+        return (oracle, rand, planner), (out.reward, info["planned_return"])
 
     keys = jax.random.split(key, cfg.episode_length)
-    (final, _), (rewards, planned) = jax.lax.scan(step, (state, icem.init(planner_cfg)), keys)
-    return rewards, planned, final
-
-
-def random_rollout(key: jax.Array, state, cfg: Config) -> jax.Array:
-    """Rewards ``[T]`` of uniformly random actions in ``[-1, 1]^2`` from ``state``."""
-    env = environment()
-    params = env.default_params()
-    actions = jax.random.uniform(key, (cfg.episode_length, 2), minval=-1.0, maxval=1.0)
-
-    def step(s, a):
-        out = env.step(s, a, params)
-        return out.state, out.reward
-
-    return jax.lax.scan(step, state, actions)[1]
+    carry0 = (state, state, icem.init(planner_cfg))
+    (final, _, _), (rewards, planned) = jax.lax.scan(step, carry0, keys)
+    return rewards[:, 0], rewards[:, 1], planned, final
 
 
 def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
     env = environment()
-    key, k_reset, k_plan, k_random = jax.random.split(carry.key, 4)
+    key, k_reset, k_run = jax.random.split(carry.key, 3)
     # RESET from the carried key (recorded, so that agents can be scored on the same initial states)
     state0, _ = env.reset(k_reset, env.default_params())
     # ORACLE and RANDOM from the same initial state
-    rewards, planned, final = oracle_rollout(k_plan, state0, cfg)
-    random_rewards = random_rollout(k_random, state0, cfg)
+    rewards, random_rewards, planned, final = rollouts(k_run, state0, cfg)
     metrics = {
         "return": rewards.sum(),
         "rewards": rewards,
@@ -147,8 +142,12 @@ def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
     steps = np.arange(metrics["rewards"].shape[2]) + 1
     return [
         Panel("iCEM oracle (true dynamics)", "episode return", "episode", metrics["return"], x),
-        Panel("Random policy (same initial states)", "episode return", "episode", metrics["random_return"], x),
-        Panel("Oracle reward per step", "reward (mean over episodes)", "step", metrics["rewards"].mean(1), steps),
+        Panel(
+            "Random policy (same initial states)", "episode return", "episode", metrics["random_return"], x
+        ),
+        Panel(
+            "Oracle reward per step", "reward (mean over episodes)", "step", metrics["rewards"].mean(1), steps
+        ),
     ]
 
 

@@ -1,0 +1,5 @@
+import sys
+
+from lapsrl_mjx.cli import main
+
+sys.exit(main())

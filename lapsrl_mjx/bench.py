@@ -1,0 +1,81 @@
+"""``lapsrl-mjx bench SWEEP``: wall time of one chunk against the number of vmapped seeds.
+
+For each seed count S in ``--seeds`` (default 1, 10, 50, 200) it compiles the chunk function of one
+variant for S seeds, runs it once to warm up, then times ``--repeats`` calls from the same initial
+carry and keeps the median. It also times S_loop (default 50) seeds run as a Python loop of
+single-seed calls. Ratios are against one seed. Compile time is excluded and reported apart.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import jax
+import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
+
+from lapsrl_mjx import runner
+
+
+def _timed(fn, carry, repeats: int) -> float:
+    out = fn(carry)
+    jax.block_until_ready(out)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(carry))
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: int, base_seed: int = 0):
+    mesh = runner.seed_mesh()
+    sharding = NamedSharding(mesh, PartitionSpec(runner.SEED_AXIS))
+    ndev = mesh.devices.size
+    rows = []
+
+    def compiled_for(count):
+        keys = jax.device_put(runner.seed_keys(base_seed, count), sharding)
+        carry = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=sharding)(keys)
+        t0 = time.perf_counter()
+        fn = jax.jit(runner._chunk_fn(exp, cfg, chunk), out_shardings=sharding).lower(carry).compile()
+        return fn, carry, time.perf_counter() - t0
+
+    for s in seeds_list:
+        padded = runner.padded_seed_count(s, ndev)
+        fn, carry, ct = compiled_for(padded)
+        rows.append({"mode": "vmap", "seeds": s, "chunk_s": _timed(fn, carry, repeats), "compile_s": ct})
+    # Python loop of single seeds (one device)
+    single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    keys = runner.seed_keys(base_seed, loop_seeds)
+    init1 = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=single)
+    carries = [init1(keys[i : i + 1]) for i in range(loop_seeds)]
+    fn1 = jax.jit(runner._chunk_fn(exp, cfg, chunk)).lower(carries[0]).compile()
+    jax.block_until_ready(fn1(carries[0]))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        outs = [fn1(c) for c in carries]
+        jax.block_until_ready(outs)
+        times.append(time.perf_counter() - t0)
+    rows.append({"mode": "python loop", "seeds": loop_seeds, "chunk_s": statistics.median(times), "compile_s": 0.0})
+    one = next((r["chunk_s"] for r in rows if r["mode"] == "vmap" and r["seeds"] == 1), rows[0]["chunk_s"])
+    for r in rows:
+        r["ratio_to_1_seed"] = r["chunk_s"] / one
+        r["seed_episodes_per_s"] = r["seeds"] * chunk / r["chunk_s"]
+    return rows
+
+
+def format_table(rows, header: str) -> str:
+    lines = [header, "| mode | seeds | chunk wall time (s) | ratio to 1 seed | seed-episodes/s | compile (s) |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        lines.append(
+            f"| {r['mode']} | {r['seeds']} | {r['chunk_s']:.4f} | {r['ratio_to_1_seed']:.2f} | "
+            f"{r['seed_episodes_per_s']:.1f} | {r['compile_s']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+__all__ = ["bench_chunk", "format_table", "np"]

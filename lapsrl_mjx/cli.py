@@ -1,0 +1,235 @@
+"""The ``lapsrl-mjx`` command.
+
+    lapsrl-mjx run sweeps/bandit.toml                 # every variant, 50 seeds, results + figure + checkpoints
+    lapsrl-mjx run sweeps/bandit.toml --seeds 5 --set episodes=20 --set variants.psrl.prior_std=2.0
+    lapsrl-mjx run sweeps/bandit.toml --resume        # continue from the newest checkpoints
+    lapsrl-mjx report results/bandit                  # figure (PNG, PDF) and summary.md
+    lapsrl-mjx bench sweeps/bandit.toml               # chunk wall time vs number of seeds
+    lapsrl-mjx list                                   # experiments and sweep files
+
+Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 other errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+EPILOG = """examples:
+  lapsrl-mjx run sweeps/bandit.toml
+      run every variant of the bandit sweep (50 seeds); writes results/bandit/ and checkpoints/bandit/
+  lapsrl-mjx run sweeps/bandit.toml --seeds 4 --set episodes=10 --variants psrl,lapsrl_gaussian
+      a quick look: fewer seeds and episodes, two variants
+  lapsrl-mjx run sweeps/bandit.toml --resume
+      continue an interrupted run from its newest checkpoint (same config required)
+  lapsrl-mjx report results/bandit
+      redraw the figure and the summary table
+
+--set KEY=VALUE takes a top-level key (seeds, episodes, chunk, seed), a config field (applied to
+every variant), or VARIANT.FIELD for one variant. Values are TOML: 10, 1e-3, true, "gaussian".
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="lapsrl-mjx",
+        description="LaPSRL experiments of the paper, vmapped over seeds on CPU or GPU.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="run a sweep file: results, figure and checkpoints",
+                       description="Run every variant of a sweep file for all its seeds at once.")
+    r.add_argument("sweep", help="a sweep file, e.g. sweeps/bandit.toml (or a name in sweeps/)")
+    r.add_argument("--seeds", type=int, help="number of seeds (overrides the sweep file)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
+    r.add_argument("--variants", help="comma-separated subset of variants to run")
+    r.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    r.add_argument("--fresh", action="store_true", help="delete this sweep's checkpoints first")
+    r.add_argument("--out", default="results", help="results root (default: results/)")
+    r.add_argument("--checkpoints", default="checkpoints", help="checkpoint root (default: checkpoints/)")
+    r.add_argument("--no-checkpoints", action="store_true", help="do not write checkpoints")
+    r.add_argument("--no-report", action="store_true", help="skip the figure and summary table")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    rep = sub.add_parser("report", help="figure and summary table from a results folder")
+    rep.add_argument("results_dir", help="e.g. results/bandit")
+
+    b = sub.add_parser("bench", help="wall time of one chunk against the number of seeds")
+    b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
+    b.add_argument("--variant", help="variant to time (default: the first non-exact one)")
+    b.add_argument("--seeds", default="1,10,50,200", help="comma-separated seed counts")
+    b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline")
+    b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
+    b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
+    b.add_argument("--out", help="write the rows as JSON here")
+
+    sub.add_parser("list", help="registered experiments and sweep files")
+    return p
+
+
+def _sweep_path(text: str) -> Path:
+    p = Path(text)
+    if not p.exists() and not p.suffix and (Path("sweeps") / f"{text}.toml").exists():
+        return Path("sweeps") / f"{text}.toml"
+    return p
+
+
+def _fail(msg: str, code: int = 2) -> int:
+    print(f"lapsrl-mjx: error: {msg}", file=sys.stderr)
+    return code
+
+
+def cmd_run(args) -> int:
+    from lapsrl_mjx import sweeps
+
+    overrides = list(args.set) + ([f"seeds={args.seeds}"] if args.seeds is not None else [])
+    only = [v.strip() for v in args.variants.split(",")] if args.variants else None
+    try:
+        sweep = sweeps.load(_sweep_path(args.sweep), overrides, only)
+    except sweeps.SweepError as err:
+        return _fail(str(err))
+    from lapsrl_mjx import runner  # imports jax: after validation, so bad input fails fast
+
+    runner.maybe_initialize_distributed()
+    import jax
+
+    from lapsrl_mjx import experiments, results
+
+    exp = experiments.get(sweep.experiment)
+    out_dir = Path(args.out) / sweep.name
+    ckpt_root = None if args.no_checkpoints else Path(args.checkpoints) / sweep.name
+    if args.fresh and ckpt_root is not None:
+        for name in sweep.variants:
+            shutil.rmtree(ckpt_root / name, ignore_errors=True)
+    is_main = jax.process_index() == 0
+    print(f"{sweep.name}: experiment {sweep.experiment}, {len(sweep.variants)} variant(s), {sweep.seeds} seeds, "
+          f"{sweep.episodes} episodes in chunks of {sweep.chunk}, on {len(jax.devices())} x "
+          f"{jax.devices()[0].device_kind}", file=sys.stderr)
+    bar = None
+    if not args.quiet and is_main:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sweep.episodes * len(sweep.variants), unit="ep", file=sys.stderr, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    resolved = {}
+    for name, cfg in sweep.variants.items():
+        if bar is not None:
+            bar.set_description(name)
+        last = [0]
+
+        def progress(done, total, last=last):
+            if bar is not None:
+                bar.update(done - last[0])
+            last[0] = done
+
+        try:
+            res = runner.run_variant(
+                exp, cfg, seeds=sweep.seeds, base_seed=sweep.seed, episodes=sweep.episodes, chunk=sweep.chunk,
+                ckpt_dir=None if ckpt_root is None else ckpt_root / name, resume=args.resume, progress=progress,
+            )
+        except runner.CheckpointMismatch as err:
+            if bar is not None:
+                bar.close()
+            return _fail(str(err))
+        if bar is not None and res.resumed_from:
+            bar.write(f"{name}: resumed at episode {res.resumed_from}")
+        import dataclasses
+
+        resolved[name] = dataclasses.asdict(cfg)
+        if is_main:
+            ge = res.metrics.get("grad_evals")
+            summary = {
+                "sweep": sweep.name, "experiment": sweep.experiment, "variant": name,
+                "config": resolved[name], "seeds": sweep.seeds, "episodes": sweep.episodes,
+                "chunk": sweep.chunk, "seed": sweep.seed, "resumed_from": res.resumed_from,
+                "wall_time_s": res.wall_time_s, "compile_time_s": res.compile_time_s,
+                "chunk_times_s": res.chunk_times_s,
+                "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
+                "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
+                "summary": exp.summary(res.metrics, cfg),
+                "versions": results.versions(), "device": results.device_info(),
+            }
+            results.write_variant(out_dir / name, res.metrics, summary)
+    if bar is not None:
+        bar.close()
+    if not is_main:
+        return 0
+    results.write_json(out_dir / "sweep.json", {
+        "name": sweep.name, "path": sweep.path, "experiment": sweep.experiment, "description": sweep.description,
+        "seeds": sweep.seeds, "episodes": sweep.episodes, "chunk": sweep.chunk, "seed": sweep.seed,
+        "variants": resolved, "wall_time_s": time.perf_counter() - t0,
+    })
+    print(f"results: {out_dir}/", file=sys.stderr)
+    if not args.no_report:
+        from lapsrl_mjx import report
+
+        for path in report.make_report(out_dir):
+            print(f"wrote {path}", file=sys.stderr)
+        print((out_dir / "summary.md").read_text())
+    return 0
+
+
+def cmd_report(args) -> int:
+    from lapsrl_mjx import report
+
+    try:
+        paths = report.make_report(args.results_dir)
+    except FileNotFoundError as err:
+        return _fail(str(err))
+    for p in paths:
+        print(f"wrote {p}", file=sys.stderr)
+    print(Path(paths[-1]).read_text())
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from lapsrl_mjx import sweeps
+
+    try:
+        seeds_list = [int(s) for s in args.seeds.split(",") if s.strip()]
+        sweep = sweeps.load(_sweep_path(args.sweep), list(args.set), [args.variant] if args.variant else None)
+    except ValueError as err:
+        return _fail(str(err))
+    import jax
+
+    from lapsrl_mjx import bench, experiments, results
+
+    exp = experiments.get(sweep.experiment)
+    name = args.variant or next((n for n, c in sweep.variants.items() if getattr(c, "agent", "") != "psrl"),
+                                next(iter(sweep.variants)))
+    cfg = sweep.variants[name]
+    rows = bench.bench_chunk(exp, cfg, seeds_list=seeds_list, loop_seeds=args.loop_seeds,
+                             chunk=min(args.chunk, cfg.episodes), repeats=args.repeats)
+    dev = results.device_info()
+    header = (f"bench {sweep.name}/{name}: one chunk of {min(args.chunk, cfg.episodes)} episodes on "
+              f"{dev['device_count']} x {dev['device_kind']} ({dev['platform']}), jax {jax.__version__}")
+    print(bench.format_table(rows, header))
+    if args.out:
+        results.write_json(Path(args.out), {"header": header, "rows": rows, "device": dev,
+                                            "versions": results.versions()})
+    return 0
+
+
+def cmd_list(args) -> int:
+    from lapsrl_mjx import experiments
+
+    print("experiments: " + ", ".join(experiments.names()))
+    for p in sorted(Path("sweeps").glob("*.toml")):
+        print(f"  {p}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    return {"run": cmd_run, "report": cmd_report, "bench": cmd_bench, "list": cmd_list}[args.command](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

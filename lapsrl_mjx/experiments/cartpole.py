@@ -1,0 +1,258 @@
+"""Experiment 2: Cartpole with an LQR model (paper Sec. "Continuous MDPs", Fig. 1b; appendix details).
+
+Each episode the agent samples a linear model ``s' = A s + B a`` (``theta = {"A": [4, 4], "B": [4, 1]}``)
+from its posterior given every transition so far, solves the DARE for the sampled model and plays
+``a = clip(-K s, -1, 1)`` on the continuous-action Cartpole (``envs/cartpole.py``) for at most 200
+steps. Episodes end early on termination; shapes stay fixed (a ``lax.scan`` over 200 steps with an
+"alive" mask; only alive transitions enter the buffer of capacity ``episodes * 200``).
+
+Agents (``agent``):
+    * ``psrl``: exact PSRL, a draw from the conjugate Bayesian-linear-regression posterior
+      (``posteriors/blr.py``; known noise std 0.5, N(0, 1) prior on every entry).
+    * ``lapsrl``: LaPSRL (Algorithm 2) with SARAH-LD (Algorithm 4) on the LQR likelihood
+      (``models/lqr.py``) and the Algorithm 3 schedule: ``alpha = alpha_per_n * n``, ``L = alpha / n``,
+      the log term bounded by ``n``, a fresh N(0, 1) initial sample each episode (``init``), and the
+      static step cap ``max_steps`` (``capped`` records when it bound).
+
+If the Riccati solve fails for a sampled model (unstabilisable, divergent, non-finite), the policy
+falls back to the zero action for that episode (``fallback`` metric); see ``planners/riccati.py``.
+
+Metrics per episode: ``length`` (steps survived, <= 200), ``solved`` (200 steps without termination),
+``fallback``, ``grad_evals`` (per-datum gradient evaluations of the sampler), ``langevin_steps``,
+``requested_steps`` (before the cap), ``capped``, ``step_size`` and ``num_data`` (transitions the
+sample was conditioned on).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from lapsrl_mjx.data import buffer
+from lapsrl_mjx.envs.cartpole import Cartpole, CartpoleParams
+from lapsrl_mjx.experiments.base import Experiment, Panel
+from lapsrl_mjx.models import lqr, priors
+from lapsrl_mjx.planners import riccati
+from lapsrl_mjx.posteriors import blr
+from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.samplers.schedule import Schedule
+
+POS = {"range": (0.0, None)}
+STRICT = {"range": (1e-12, None)}
+PARAM_DIM = lqr.STATE_DIM * (lqr.STATE_DIM + lqr.ACTION_DIM)  # d = 20
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """One variant of the Cartpole experiment. Standard deviations throughout (not variances)."""
+
+    episodes: int = field(default=30, metadata={"range": (1, None)})
+    agent: str = field(default="lapsrl", metadata={"choices": ("psrl", "lapsrl")})
+    # environment
+    horizon: int = field(default=200, metadata={"range": (1, None)})
+    # model: likelihood noise and prior over every entry of A and B
+    likelihood_std: float = field(default=0.5, metadata=STRICT)
+    prior: str = field(default="gaussian", metadata={"choices": ("gaussian", "mixture")})
+    prior_mean: float = 0.0
+    prior_std: float = field(default=1.0, metadata=STRICT)
+    mixture_weight: float = field(default=0.5, metadata={"range": (0.0, 1.0)})  # weight of component 1
+    mixture_mean1: float = 0.0
+    mixture_std1: float = field(default=1.0, metadata=STRICT)
+    mixture_mean2: float = 1.0
+    mixture_std2: float = field(default=0.5, metadata=STRICT)  # N(1, 0.25): variance 0.25
+    # planner: LQR stage cost s'Qs + r a^2 (Q diagonal)
+    q_x: float = field(default=1.0, metadata=STRICT)
+    q_x_dot: float = field(default=1.0, metadata=STRICT)
+    q_theta: float = field(default=10.0, metadata=STRICT)
+    q_theta_dot: float = field(default=1.0, metadata=STRICT)
+    r: float = field(default=1.0, metadata=STRICT)
+    # LaPSRL / SARAH-LD schedule (Algorithms 2 and 3)
+    init: str = field(default="standard_normal", metadata={"choices": ("standard_normal", "prior", "chained")})
+    alpha_per_n: float = field(default=100.0, metadata=STRICT)
+    L: float = field(default=0.0, metadata=POS)  # 0: the paper's L = alpha / n
+    log_term: float = field(default=0.0, metadata=POS)  # 0: the paper's bound, n
+    eps: float = field(default=0.0, metadata=POS)  # 0: Algorithm 2's g / (l Delta_max^2)
+    g: float = field(default=1.0, metadata=STRICT)
+    delta_max: float = field(default=1.0, metadata=STRICT)
+    fixed_steps: int = field(default=0, metadata={"range": (0, None)})  # 0: from the formula
+    max_steps: int = field(default=20_000, metadata={"range": (1, None)})
+
+    def validate(self) -> str | None:
+        if self.agent == "psrl" and (self.prior != "gaussian" or self.prior_mean != 0.0):
+            return "exact PSRL (BLR) needs the conjugate zero-mean Gaussian prior"
+        return None
+
+    @property
+    def capacity(self) -> int:
+        return self.episodes * self.horizon
+
+    def prior_record(self) -> priors.Prior:
+        if self.prior == "gaussian":
+            return priors.Gaussian(self.prior_mean, self.prior_std)
+        w = self.mixture_weight
+        return priors.Mixture(
+            (w, 1.0 - w), (self.mixture_mean1, self.mixture_mean2), (self.mixture_std1, self.mixture_std2)
+        )
+
+    def schedule(self) -> Schedule:
+        return Schedule(
+            alpha_per_n=self.alpha_per_n,
+            L=self.L or None,
+            log_term=self.log_term or "n",
+            eps=self.eps or None,
+            g=self.g,
+            delta_max=self.delta_max,
+            fixed_steps=self.fixed_steps or None,
+        )
+
+    def cost(self) -> tuple[jax.Array, jax.Array]:
+        Q = jnp.diag(jnp.asarray([self.q_x, self.q_x_dot, self.q_theta, self.q_theta_dot], jnp.float32))
+        return Q, jnp.full((1, 1), self.r, jnp.float32)
+
+
+class Carry(NamedTuple):
+    key: jax.Array
+    theta: dict  # the last sample {"A": [4, 4], "B": [4, 1]} (for chained initialisation)
+    data: buffer.Buffer  # rows {"s": [4], "a": [1], "s_next": [4]}
+    episode: jax.Array  # int32, episodes done
+
+
+def init(key: jax.Array, cfg: Config) -> Carry:
+    key, k_theta = jax.random.split(key)
+    theta = priors.sample_prior(k_theta, cfg.prior_record(), lqr.init_theta())
+    row = {"s": jnp.zeros((4,), jnp.float32), "a": jnp.zeros((1,), jnp.float32), "s_next": jnp.zeros((4,))}
+    return Carry(key, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
+
+
+def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[dict, dict]:
+    """PLAN (1/2): one model sample, exact (PSRL, BLR) or by SARAH-LD (LaPSRL)."""
+    data = carry.data
+    if cfg.agent == "psrl":
+        X, Y = lqr.to_regression(data.data)
+        post = blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior_std)
+        zero = jnp.zeros((), jnp.int32)
+        info = {
+            "grad_evals": zero,
+            "langevin_steps": zero,
+            "requested_steps": jnp.zeros((), jnp.float32),
+            "capped": jnp.zeros((), bool),
+            "step_size": jnp.zeros((), jnp.float32),
+        }
+        return blr.split(blr.sample(key, post), lqr.STATE_DIM), info
+    k_init, k_chain = jax.random.split(key)
+    prior = cfg.prior_record()
+    if cfg.init == "chained":
+        rho0 = carry.theta
+    elif cfg.init == "prior":
+        rho0 = priors.sample_prior(k_init, prior, carry.theta)
+    else:  # the paper: "In each sampling step, we start with an initial sample from N(0, 1)"
+        rho0 = priors.sample_prior(k_init, priors.Gaussian(0.0, 1.0), carry.theta)
+    eta, steps = cfg.schedule()(data.count, PARAM_DIM, carry.episode + 1)
+    theta, info = sarah_ld.sample(
+        k_chain,
+        lambda th, x: lqr.log_likelihood(th, x, cfg.likelihood_std),
+        lambda th: priors.log_prior(prior, th),
+        data.data,
+        data.count,
+        rho0,
+        step_size=eta,
+        num_steps=steps,
+        max_steps=cfg.max_steps,
+    )
+    return theta, {
+        "grad_evals": info.grad_evals,
+        "langevin_steps": info.num_steps,
+        "requested_steps": info.requested_steps,
+        "capped": info.capped,
+        "step_size": eta,
+    }
+
+
+def rollout(key: jax.Array, K: jax.Array, cfg: Config):
+    """ACT: play ``a = clip(-K s, -1, 1)`` for ``horizon`` steps (fixed shape, alive mask).
+
+    Returns:
+        ``(rows, alive, terminated_any)``: transitions ``{"s", "a", "s_next"}`` with leading axis
+        ``horizon``, the bool ``[horizon]`` mask of steps taken before termination, and whether the
+        episode terminated (rather than reaching the time limit).
+    """
+    env = Cartpole(max_steps=cfg.horizon)
+    params = CartpoleParams()
+    state, _ = env.reset(key, params)
+
+    def body(c, _):
+        state, alive = c
+        s = state.vector
+        a = jnp.clip(riccati.lqr_action(K, s), -1.0, 1.0)
+        out = env.step(state, a, params)
+        # freeze the state once terminated, so nothing unbounded is computed after the end
+        next_state = jax.tree.map(lambda n, o: jnp.where(alive, n, o), out.state, state)
+        row = {"s": s, "a": a, "s_next": out.state.vector}
+        return (next_state, alive & ~out.terminated), (row, alive, alive & out.terminated)
+
+    _, (rows, alive, term) = jax.lax.scan(body, (state, jnp.ones((), bool)), None, length=cfg.horizon)
+    return rows, alive, jnp.any(term)
+
+
+def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
+    key, k_plan, k_env = jax.random.split(carry.key, 3)
+    # PLAN: sample a model, then the LQR gain for it (zero gain = zero action if the solve fails)
+    theta, info = posterior_sample(k_plan, carry, cfg)
+    Q, R = cfg.cost()
+    _, K, ok = riccati.solve_dare(theta["A"], theta["B"], Q, R)
+    # ACT
+    rows, alive, terminated = rollout(k_env, K, cfg)
+    # UPDATE POSTERIOR DATA: alive transitions only
+    data = buffer.add(carry.data, rows, mask=alive)
+    length = jnp.sum(alive.astype(jnp.int32))
+    metrics = {
+        "length": length,
+        "solved": (length == cfg.horizon) & ~terminated,
+        "fallback": ~ok,
+        "num_data": carry.data.count,
+        **info,
+    }
+    return Carry(key, theta, data, carry.episode + 1), metrics
+
+
+def _first_solve(solved: np.ndarray) -> np.ndarray:
+    """1-based episode of the first solve per seed; ``nan`` if never solved."""
+    hit = solved.any(1)
+    return np.where(hit, solved.argmax(1) + 1.0, np.nan)
+
+
+def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
+    ep = np.arange(metrics["solved"].shape[1]) + 1
+    return [
+        Panel("Cartpole", "fraction of runs solved", "episode", metrics["solved"].astype(np.float64), ep),
+        Panel("Episode length", "steps before failure", "episode", metrics["length"].astype(np.float64), ep),
+        Panel("Sampler cost", "per-datum gradient evaluations", "episode",
+              metrics["grad_evals"].astype(np.float64), ep),
+    ]
+
+
+def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
+    solved = metrics["solved"].astype(bool)
+    s = solved.shape[0]
+    last = solved[:, -1].astype(np.float64)
+    first = _first_solve(solved)
+    hit = first[~np.isnan(first)]
+    return {
+        "solved at last episode": float(last.mean()),
+        "s.e.": float(last.std(ddof=1) / np.sqrt(s)) if s > 1 else float("nan"),
+        "ever solved (share)": float((~np.isnan(first)).mean()),
+        "episodes to first solve (median)": float(np.median(hit)) if hit.size else float("nan"),
+        "episodes to first solve (q25)": float(np.percentile(hit, 25)) if hit.size else float("nan"),
+        "episodes to first solve (q75)": float(np.percentile(hit, 75)) if hit.size else float("nan"),
+        "fallback (share)": float(metrics["fallback"].mean()),
+        "grad evals / episode": float(metrics["grad_evals"].mean()),
+        "cap bound (share)": float(metrics["capped"].mean()),
+    }
+
+
+EXPERIMENT = Experiment("cartpole", Config, init, episode, panels, summary)

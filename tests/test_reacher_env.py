@@ -1,0 +1,247 @@
+"""MJX Reacher against Gymnasium's Reacher-v5 (C MuJoCo, float64), plus contract and Brax tests.
+
+Tolerances (float32 MJX vs float64 MuJoCo; measured on this CPU, see ``docs/experiments.md``,
+"Reacher env"):
+
+* Per step from the reference state, every step including those where joint1 hits its limit at
+  20-40 rad/s: ``|x - ref| <= 1e-6 + 1e-5 |ref|``. Rounding the reference state to float32 alone
+  moves C MuJoCo's next state by up to 2e-6 (|qvel| up to ~40 rad/s, 6e-8 relative); the measured
+  MJX error is at most 1.9e-6 absolute / 6e-8 relative, so the bound leaves a >10x margin while
+  staying far below physical differences: MJX with the solver warm start on (MuJoCo's default)
+  is off by 3.3e-3 rad/s = 1.3e-4 relative at the limit and fails it.
+* Whole episodes run freely from the same initial state: ``1e-4 (1 + |ref|)`` (measured 1.2e-5 on
+  qvel of ~40 rad/s after 50 steps with the limit engaged twice).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from lapsrl_mjx.envs.reacher import XML_PATH, Reacher, ReacherState
+
+gym = pytest.importorskip("gymnasium")
+
+T = 50  # Reacher-v5's episode length
+LIMIT = 3.0
+
+
+# ----------------------------------------------------------------------------- references
+def _actions(kind: str) -> np.ndarray:
+    if kind == "random":
+        return np.random.default_rng(0).uniform(-1, 1, (T, 2))
+    # drive joint1 into +3 rad, hold it there, then swing it into -3 rad (limit engaged twice)
+    a = np.zeros((T, 2))
+    a[:, 0] = 0.2
+    a[:, 1] = np.where(np.arange(T) < 25, 1.0, -1.0)
+    return a
+
+
+def _gym_episode(kind: str, seed: int) -> dict[str, np.ndarray]:
+    """Gymnasium's episode: the MuJoCo state before each step, obs and reward after it."""
+    env = gym.make("Reacher-v5").unwrapped
+    obs0, _ = env.reset(seed=seed)
+    actions = _actions(kind)
+    rec = {k: [] for k in ("qpos", "qvel", "warm", "tip", "obs", "reward", "qpos_next", "tip_fresh")}
+    for a in actions:
+        d = env.data
+        rec["qpos"].append(d.qpos.copy())
+        rec["qvel"].append(d.qvel.copy())
+        rec["warm"].append(d.qacc_warmstart.copy())
+        rec["tip"].append((env.get_body_com("fingertip") - env.get_body_com("target"))[:2].copy())
+        obs, reward, terminated, truncated, _ = env.step(a)
+        assert not terminated and not truncated
+        rec["obs"].append(obs)
+        rec["reward"].append(reward)
+        rec["qpos_next"].append(env.data.qpos.copy())
+        fresh = mujoco.MjData(env.model)  # kinematics at the final qpos, for the lag check
+        fresh.qpos[:] = env.data.qpos
+        mujoco.mj_kinematics(env.model, fresh)
+        rec["tip_fresh"].append((fresh.body("fingertip").xpos - fresh.body("target").xpos)[:2])
+    out = {k: np.asarray(v) for k, v in rec.items()}
+    out["obs0"], out["actions"] = obs0, actions
+    # a step engages the limit if joint1 is within 0.05 rad of it (or beyond) at either end
+    q1 = np.abs(np.stack([out["qpos"][:, 1], out["qpos_next"][:, 1]]))
+    out["limit"] = (q1 > LIMIT - 0.05).any(axis=0)
+    return out
+
+
+@pytest.fixture(scope="module")
+def env() -> Reacher:
+    return Reacher()
+
+
+@pytest.fixture(scope="module")
+def step_fn(env):
+    return jax.jit(lambda s, a: env.step(s, a, env.default_params()))
+
+
+@pytest.fixture(scope="module")
+def from_ref(env):
+    return jax.jit(env.state_from_qpos_qvel)
+
+
+@pytest.fixture(scope="module", params=["random", "limit"])
+def episode(request):
+    return request.param, _gym_episode(request.param, seed=3)
+
+
+def _close(x, ref, atol, rtol):
+    err = np.abs(np.asarray(x, np.float64) - ref)
+    return err <= atol + rtol * np.abs(ref), err
+
+
+# ----------------------------------------------------------------------------- the model file
+def test_model_file_has_gymnasium_physics():
+    import os
+
+    ref = mujoco.MjModel.from_xml_path(
+        os.path.join(os.path.dirname(gym.__file__), "envs", "mujoco", "assets", "reacher.xml")
+    )
+    ours = mujoco.MjModel.from_xml_path(XML_PATH)
+    fields = (
+        "body_mass body_inertia body_pos body_ipos body_quat jnt_type jnt_range jnt_limited jnt_axis"
+        " qpos0 dof_armature dof_damping jnt_stiffness actuator_gear actuator_ctrlrange actuator_ctrllimited"
+    )
+    for field in fields.split():
+        np.testing.assert_array_equal(getattr(ours, field), getattr(ref, field), err_msg=field)
+    assert ours.opt.integrator == ref.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert ours.opt.timestep == ref.opt.timestep == 0.01
+    assert not np.any(ours.geom_contype) and not np.any(ours.geom_conaffinity)
+    # identical C MuJoCo trajectories, joint1 limit engaged
+    d_ours, d_ref = mujoco.MjData(ours), mujoco.MjData(ref)
+    for a in np.concatenate([_actions("random"), _actions("limit")]):
+        d_ours.ctrl[:] = d_ref.ctrl[:] = a
+        mujoco.mj_step(ours, d_ours, nstep=2)
+        mujoco.mj_step(ref, d_ref, nstep=2)
+    np.testing.assert_array_equal(d_ours.qpos, d_ref.qpos)
+    np.testing.assert_array_equal(d_ours.qvel, d_ref.qvel)
+
+
+# ----------------------------------------------------------------------------- equivalence
+def test_reset_observation_matches_gymnasium(from_ref, env, episode):
+    _, ref = episode
+    state = from_ref(ref["qpos"][0], ref["qvel"][0])
+    ok, err = _close(env.observation(state), ref["obs0"], 1e-6, 1e-5)
+    assert ok.all(), err.max()
+
+
+def test_step_matches_gymnasium_from_reference_state(step_fn, from_ref, episode):
+    kind, ref = episode
+    obs, rew = [], []
+    for t in range(T):
+        state = from_ref(ref["qpos"][t], ref["qvel"][t], ref["warm"][t], t)
+        out = step_fn(state, jnp.asarray(ref["actions"][t], jnp.float32))
+        obs.append(np.asarray(out.obs))
+        rew.append(float(out.reward))
+        assert not out.terminated and bool(out.truncated) == (t == T - 1)
+    obs, rew = np.asarray(obs), np.asarray(rew)
+    assert kind == "random" or ref["limit"].sum() >= 10  # the limit episode sits in the limit
+    ok, err = _close(obs, ref["obs"], 1e-6, 1e-5)
+    assert ok.all(), (err.max(axis=0), np.argwhere(~ok))
+    ok, err = _close(rew, ref["reward"], 1e-6, 1e-5)
+    assert ok.all(), err.max()
+    # Gymnasium's fingertip lags the final qpos (RK4 stage-4 kinematics, issue 1690); so does ours
+    lag = np.abs(ref["obs"][:, 8:] - ref["tip_fresh"]).max(axis=1)
+    ours = np.abs(obs[:, 8:] - ref["obs"][:, 8:]).max()
+    print(f"\n{kind}: {ref['limit'].sum()} steps at the limit; fingertip lag median {np.median(lag):.1e} m, ")
+    print(f"max {lag.max():.1e} m; MJX vs Gymnasium fingertip {ours:.1e} m")
+    assert 1e-7 < lag.max() < 1e-2 and ours < lag.max() / 100
+
+
+def test_episode_matches_gymnasium_free_running(step_fn, from_ref, episode):
+    kind, ref = episode
+    state = from_ref(ref["qpos"][0], ref["qvel"][0])
+    obs, rew = [], []
+    for t in range(T):
+        out = step_fn(state, jnp.asarray(ref["actions"][t], jnp.float32))
+        state = out.state
+        obs.append(np.asarray(out.obs))
+        rew.append(float(out.reward))
+    obs, rew = np.asarray(obs), np.asarray(rew)
+    ok, err = _close(obs, ref["obs"], 1e-4, 1e-4)
+    assert ok.all(), err.max(axis=0)
+    ok, err = _close(rew, ref["reward"], 1e-4, 1e-4)
+    assert ok.all(), err.max()
+
+
+# ----------------------------------------------------------------------------- reset distribution
+def test_reset_distribution_moments(env):
+    n = 4096
+    keys = jax.random.split(jax.random.key(0), n)
+    states, obs = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, env.default_params())
+    qpos, qvel = np.asarray(states.qpos, np.float64), np.asarray(states.qvel, np.float64)
+
+    def check_uniform(x, half_width):  # mean and variance of U(-h, h), 5 standard errors
+        var = half_width**2 / 3
+        assert np.all(np.abs(x) <= half_width)
+        assert np.all(np.abs(x.mean(0)) < 5 * np.sqrt(var / n))
+        sd_var = np.sqrt((half_width**4 / 5 - var**2) / n)
+        assert np.all(np.abs(x.var(0) - var) < 5 * sd_var)
+
+    check_uniform(qpos[:, :2], 0.1)
+    check_uniform(qvel[:, :2], 0.005)
+    np.testing.assert_array_equal(qvel[:, 2:], 0.0)
+    goal = qpos[:, 2:]
+    r = np.linalg.norm(goal, axis=1)
+    assert r.max() < 0.2
+    # uniform on the disk of radius 0.2: (r / 0.2)^2 ~ U(0, 1); E r = 2/15; Var goal_x = 0.01
+    u = np.sort((r / 0.2) ** 2)
+    ks = np.max(np.abs(u - np.arange(1, n + 1) / n))
+    assert ks < 1.95 / np.sqrt(n)  # Kolmogorov-Smirnov at the 0.1% level
+    assert abs(r.mean() - 2 / 15) < 5 * np.sqrt((0.02 - (2 / 15) ** 2) / n)
+    assert np.all(np.abs(goal.mean(0)) < 5 * np.sqrt(0.01 / n))
+    angle = np.arctan2(goal[:, 1], goal[:, 0])
+    assert abs(np.cos(angle).mean()) < 5 / np.sqrt(2 * n) and abs(np.sin(angle).mean()) < 5 / np.sqrt(2 * n)
+    np.testing.assert_allclose(obs[:, 4:6], goal, atol=0)
+    assert np.all(np.isfinite(np.asarray(obs)))
+
+
+# ----------------------------------------------------------------------------- contract
+def test_contract_jit_vmap_two_seeds(env):
+    params = env.default_params()
+    reset = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None)))
+    states, obs = reset(jax.random.split(jax.random.key(1), 2), params)
+    assert obs.shape == (2, env.obs_dim) and obs.dtype == jnp.float32
+    keys = jax.random.split(jax.random.key(2), 3)
+    for k in keys:
+        action = jax.random.uniform(k, (2, env.action_dim), minval=-1, maxval=1)
+        out = step(states, action, params)
+        for x in (out.obs, out.reward, *jax.tree.leaves(out.state)):
+            assert np.all(np.isfinite(np.asarray(x)))
+        assert out.reward.shape == out.terminated.shape == out.truncated.shape == (2,)
+        assert not out.terminated.any() and not out.truncated.any()
+        # the planner pieces give the same transition
+        nxt = jax.vmap(env.dynamics)(states, action)
+        np.testing.assert_array_equal(nxt.qpos, out.state.qpos)
+        np.testing.assert_array_equal(jax.vmap(env.reward)(states, action, nxt), out.reward)
+        states = out.state
+    np.testing.assert_array_equal(states.t, [3, 3])
+    last = step(states._replace(t=jnp.full(2, T - 1, jnp.int32)), jnp.zeros((2, 2)), params)
+    assert last.truncated.all() and not last.terminated.any()
+
+
+def test_brax_wrapper_under_jit_and_training_wrappers(env):
+    from brax.envs import training
+
+    from lapsrl_mjx.envs.brax_reacher import BraxReacher
+
+    benv = BraxReacher(env)
+    assert benv.observation_size == 10 and benv.action_size == 2 and benv.backend == "mjx"
+    wrapped = training.wrap(benv, episode_length=T)  # Vmap + Episode + AutoReset, as Brax PPO does
+    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+    assert state.obs.shape == (2, 10)
+    step = jax.jit(wrapped.step)
+    for _ in range(3):
+        state = step(state, jnp.ones((2, 2)) * 0.5)
+    assert np.all(np.isfinite(np.asarray(state.obs))) and np.all(np.isfinite(np.asarray(state.reward)))
+    np.testing.assert_allclose(
+        state.reward, state.metrics["reward_dist"] + state.metrics["reward_ctrl"], rtol=1e-6
+    )
+    np.testing.assert_allclose(state.metrics["reward_ctrl"], -0.5, rtol=1e-6)
+    np.testing.assert_array_equal(state.info["steps"], [3, 3])
+    assert isinstance(state.pipeline_state, ReacherState) and not state.done.any()
