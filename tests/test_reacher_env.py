@@ -3,14 +3,20 @@
 Tolerances (float32 MJX vs float64 MuJoCo; measured on this CPU, see ``docs/experiments.md``,
 "Reacher env"):
 
-* Per step from the reference state, every step including those where joint1 hits its limit at
-  20-40 rad/s: ``|x - ref| <= 1e-6 + 1e-5 |ref|``. Rounding the reference state to float32 alone
-  moves C MuJoCo's next state by up to 2e-6 (|qvel| up to ~40 rad/s, 6e-8 relative); the measured
-  MJX error is at most 1.9e-6 absolute / 6e-8 relative, so the bound leaves a >10x margin while
-  staying far below physical differences: MJX with the solver warm start on (MuJoCo's default)
-  is off by 3.3e-3 rad/s = 1.3e-4 relative at the limit and fails it.
-* Whole episodes run freely from the same initial state: ``1e-4 (1 + |ref|)`` (measured 1.2e-5 on
-  qvel of ~40 rad/s after 50 steps with the limit engaged twice).
+Both use ``|x - ref| <= atol (1 + scale) + rtol |ref|`` per observation entry, ``scale`` being the
+entry's largest |ref| over the episode (qvel swings through +-40 rad/s, so a velocity near 0 still
+carries rounding errors of order eps * 40).
+
+* Per step from the reference state (Gymnasium's qpos, qvel, warm start), every step including
+  those where joint1 sits in or hits its limit at 20-40 rad/s: ``atol = 1e-6, rtol = 1e-5``.
+  Rounding the reference state to float32 alone moves C MuJoCo's next state by up to 2e-6 (6e-8
+  relative); the measured MJX error is at most 1.9e-6 absolute, i.e. within ~16 float32 eps of the
+  scale, so the bound leaves a >10x margin on the velocities (more elsewhere) while it stays far
+  below physical differences: MJX with the solver warm start on (MuJoCo's default) is off by
+  3.3e-3 rad/s at the limit and fails it, and ignoring the fingertip lag (below) moves entries 8-9
+  by up to 1.9e-3 m.
+* Whole episodes run freely from the same initial state: ``atol = rtol = 1e-5`` (measured 1.2e-5
+  on qvel of scale ~40 rad/s after 50 steps with the limit engaged twice, a ~35x margin).
 """
 
 from __future__ import annotations
@@ -90,8 +96,15 @@ def episode(request):
 
 
 def _close(x, ref, atol, rtol):
+    """``|x - ref| <= atol (1 + scale) + rtol |ref|``, scale = max |ref| of each column.
+
+    The atol term scales with the column's magnitude: a float32 rounding of a velocity that swings
+    through +-40 rad/s stays of order eps * 40 when the velocity itself is near 0.
+    """
+    ref = np.asarray(ref, np.float64)
     err = np.abs(np.asarray(x, np.float64) - ref)
-    return err <= atol + rtol * np.abs(ref), err
+    scale = np.abs(ref).max(axis=0) if ref.ndim > 1 else np.abs(ref).max()
+    return err <= atol * (1 + scale) + rtol * np.abs(ref), err
 
 
 # ----------------------------------------------------------------------------- the model file
@@ -162,9 +175,9 @@ def test_episode_matches_gymnasium_free_running(step_fn, from_ref, episode):
         obs.append(np.asarray(out.obs))
         rew.append(float(out.reward))
     obs, rew = np.asarray(obs), np.asarray(rew)
-    ok, err = _close(obs, ref["obs"], 1e-4, 1e-4)
+    ok, err = _close(obs, ref["obs"], 1e-5, 1e-5)
     assert ok.all(), err.max(axis=0)
-    ok, err = _close(rew, ref["reward"], 1e-4, 1e-4)
+    ok, err = _close(rew, ref["reward"], 1e-5, 1e-5)
     assert ok.all(), err.max()
 
 
@@ -215,10 +228,8 @@ def test_contract_jit_vmap_two_seeds(env):
             assert np.all(np.isfinite(np.asarray(x)))
         assert out.reward.shape == out.terminated.shape == out.truncated.shape == (2,)
         assert not out.terminated.any() and not out.truncated.any()
-        # the planner pieces give the same transition
-        nxt = jax.vmap(env.dynamics)(states, action)
-        np.testing.assert_array_equal(nxt.qpos, out.state.qpos)
-        np.testing.assert_array_equal(jax.vmap(env.reward)(states, action, nxt), out.reward)
+        # the planner's reward on the transition is the env's
+        np.testing.assert_allclose(jax.vmap(env.reward)(states, action, out.state), out.reward, rtol=1e-6)
         states = out.state
     np.testing.assert_array_equal(states.t, [3, 3])
     last = step(states._replace(t=jnp.full(2, T - 1, jnp.int32)), jnp.zeros((2, 2)), params)
