@@ -33,10 +33,11 @@ Body positions after a step (Gymnasium issue 1690): Gymnasium reads ``data.xpos`
 fourth RK stage of the last substep (``qpos_start + h * k3_qvel``), not to the final ``qpos``
 (the "start of the last substep" lag of issue 1690 is the Euler case). Per joint the gap is
 ``h**2 (a1 - 2 a2 + a3) / 6`` with ``a_i`` the stage accelerations: measured median 1.3e-6 m,
-up to 2e-3 m for the fingertip over a random and a limit-driving episode. This env reproduces Gymnasium exactly: it keeps the
-``xpos`` that ``mjx.step`` leaves (MJX's RK4 has the same stage structure), so observation entries
-8-9 and the distance reward use these lagged body positions. At reset the positions are
-consistent (Gymnasium calls ``mj_forward`` in ``set_state``; here ``mjx.kinematics``).
+up to 2e-3 m for the fingertip over a random and a limit-driving episode. This env reproduces
+Gymnasium exactly: it keeps the ``xpos`` that ``mjx.step`` leaves (MJX's RK4 has the same stage
+structure), so observation entries 8-9 and the distance reward use these lagged body positions. At reset
+the positions are consistent (Gymnasium calls ``mj_forward`` in ``set_state``; here
+``mjx.kinematics``).
 
 Solver: the joint1 limit is the model's only active constraint (the target slides are limited at
 +-0.27 as in Gymnasium, but the goal stays inside radius 0.2 and never moves). Defaults:
