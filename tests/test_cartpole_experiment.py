@@ -66,10 +66,25 @@ def test_cli_short_sweep_end_to_end(tmp_path):
     """``lapsrl-mjx run`` (2 seeds, 3 episodes, cap 50 steps) then ``lapsrl-mjx report``."""
     res = tmp_path / "results"
     _cli(
-        "run", str(ROOT / "sweeps" / "cartpole.toml"), "--seeds", "2",
-        "--set", "episodes=3", "--set", "chunk=3", "--set", "max_steps=50",
-        "--variants", "lapsrl_bimodal,psrl", "--out", str(res), "--checkpoints", str(tmp_path / "ckpt"),
-        "--no-report", "--quiet", cwd=tmp_path,
+        "run",
+        str(ROOT / "sweeps" / "cartpole.toml"),
+        "--seeds",
+        "2",
+        "--set",
+        "episodes=3",
+        "--set",
+        "chunk=3",
+        "--set",
+        "max_steps=50",
+        "--variants",
+        "lapsrl_bimodal,psrl",
+        "--out",
+        str(res),
+        "--checkpoints",
+        str(tmp_path / "ckpt"),
+        "--no-report",
+        "--quiet",
+        cwd=tmp_path,
     )
     out = _cli("report", str(res / "cartpole"), cwd=tmp_path)
     assert (res / "cartpole" / "cartpole.png").exists() and (res / "cartpole" / "summary.md").exists()
@@ -78,7 +93,7 @@ def test_cli_short_sweep_end_to_end(tmp_path):
     for key in ("length", "solved", "fallback", "grad_evals", "capped", "langevin_steps"):
         assert m[key].shape == (2, 3), key
     assert np.all(m["langevin_steps"] <= 50) and m["capped"][:, 1:].all()  # n >= 1 episode: the cap binds
-    assert np.all(m["grad_evals"] > 0)
+    assert np.all(m["grad_evals"][:, 1:] > 0)  # episode 1 has no data: the chain targets the prior
     assert np.all((1 <= m["length"]) & (m["length"] <= 200))
     p = dict(np.load(res / "cartpole" / "psrl" / "metrics.npz"))
     assert np.all(p["grad_evals"] == 0) and not p["capped"].any()

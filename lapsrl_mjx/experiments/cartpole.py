@@ -17,6 +17,10 @@ Agents (``agent``):
 If the Riccati solve fails for a sampled model (unstabilisable, divergent, non-finite), the policy
 falls back to the zero action for that episode (``fallback`` metric); see ``planners/riccati.py``.
 
+Report: the fraction of runs that have solved the task by each episode (Fig. 1b; a run counts from its
+first 200-step episode on), the per-episode success rate, episode lengths and the sampler's gradient
+evaluations; the summary adds episodes-to-first-solve (median and quartiles), fallback and cap shares.
+
 Metrics per episode: ``length`` (steps survived, <= 200), ``solved`` (200 steps without termination),
 ``fallback``, ``grad_evals`` (per-datum gradient evaluations of the sampler), ``langevin_steps``,
 ``requested_steps`` (before the cap), ``capped``, ``step_size`` and ``num_data`` (transitions the
@@ -72,7 +76,9 @@ class Config:
     q_theta_dot: float = field(default=1.0, metadata=STRICT)
     r: float = field(default=1.0, metadata=STRICT)
     # LaPSRL / SARAH-LD schedule (Algorithms 2 and 3)
-    init: str = field(default="standard_normal", metadata={"choices": ("standard_normal", "prior", "chained")})
+    init: str = field(
+        default="standard_normal", metadata={"choices": ("standard_normal", "prior", "chained")}
+    )
     alpha_per_n: float = field(default=100.0, metadata=STRICT)
     L: float = field(default=0.0, metadata=POS)  # 0: the paper's L = alpha / n
     log_term: float = field(default=0.0, metadata=POS)  # 0: the paper's bound, n
@@ -227,12 +233,27 @@ def _first_solve(solved: np.ndarray) -> np.ndarray:
 
 
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
+    """Fig. 1b is the first panel: the fraction of runs that *have* solved the task by each episode
+    (a run counts from its first 200-step episode on); the second is the per-episode success rate."""
     ep = np.arange(metrics["solved"].shape[1]) + 1
+    solved = metrics["solved"].astype(np.float64)
     return [
-        Panel("Cartpole", "fraction of runs solved", "episode", metrics["solved"].astype(np.float64), ep),
+        Panel(
+            "Cartpole (Fig. 1b)",
+            "fraction of runs that have solved",
+            "episode",
+            np.maximum.accumulate(solved, axis=1),
+            ep,
+        ),
+        Panel("Solved in this episode", "fraction of runs", "episode", solved, ep),
         Panel("Episode length", "steps before failure", "episode", metrics["length"].astype(np.float64), ep),
-        Panel("Sampler cost", "per-datum gradient evaluations", "episode",
-              metrics["grad_evals"].astype(np.float64), ep),
+        Panel(
+            "Sampler cost",
+            "per-datum gradient evaluations",
+            "episode",
+            metrics["grad_evals"].astype(np.float64),
+            ep,
+        ),
     ]
 
 
