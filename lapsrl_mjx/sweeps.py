@@ -130,7 +130,7 @@ def parse_value(text: str) -> Any:
 
 
 def apply_overrides(raw: dict, overrides: list[str], path) -> dict:
-    """Apply ``key=value`` overrides: top-level keys, config fields (all variants), ``VARIANT.field``."""
+    """Apply ``key=value`` overrides: top-level keys, config fields (all variants), ``[variants.]VARIANT.field``."""
     raw = {**raw, "config": dict(raw.get("config", {}))}
     raw["variants"] = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.get("variants", {}).items()}
     for item in overrides:
@@ -141,7 +141,7 @@ def apply_overrides(raw: dict, overrides: list[str], path) -> dict:
         if key in TOP_LEVEL and key not in ("config", "variants"):
             raw[key] = value
         elif "." in key:
-            variant, field = key.split(".", 1)
+            variant, field = key.removeprefix("variants.").split(".", 1)
             if variant not in raw["variants"]:
                 raise SweepError(path, key, f"no variant {variant!r} (have: {', '.join(raw['variants'])})")
             raw["variants"][variant][field] = value

@@ -49,8 +49,11 @@ def test_episode_buffer_alive_mask_and_fallback():
     np.testing.assert_allclose(np.asarray(pred), np.asarray(rows["s_next"]), rtol=1e-6, atol=1e-6)
     assert float(jnp.max(jnp.abs(rows["a"]))) <= 1.0
     np.testing.assert_array_equal(np.asarray(carry.data.data["s"][length:]), 0.0)  # untouched padding
-    # zero gain (the Riccati fallback) fails quickly; the rollout stays finite
-    rows, alive, terminated = cp.rollout(jax.random.key(1), jnp.zeros((1, 4)), cfg)
+    # an unstabilisable sampled model (B = 0, unstable A): fallback flag, zero gain, no NaN
+    K, ok = cp.plan({"A": 1.5 * jnp.eye(4), "B": jnp.zeros((4, 1))}, cfg)
+    assert not bool(ok) and bool(jnp.all(K == 0))
+    # the zero gain (the fallback) fails quickly; the rollout stays finite
+    rows, alive, terminated = cp.rollout(jax.random.key(1), K, cfg)
     assert bool(terminated) and int(alive.sum()) < 200
     assert bool(jnp.all(jnp.isfinite(rows["s_next"])))
 

@@ -179,6 +179,14 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[dict, d
     }
 
 
+def plan(theta: dict, cfg: Config) -> tuple[jax.Array, jax.Array]:
+    """PLAN (2/2): the LQR gain ``K`` ``[1, 4]`` of the sampled model and whether the DARE solve
+    succeeded; on failure ``K = 0`` (the zero-action fallback, counted as ``fallback``)."""
+    Q, R = cfg.cost()
+    _, K, ok = riccati.solve_dare(theta["A"], theta["B"], Q, R)
+    return K, ok
+
+
 def rollout(key: jax.Array, K: jax.Array, cfg: Config):
     """ACT: play ``a = clip(-K s, -1, 1)`` for ``horizon`` steps (fixed shape, alive mask).
 
@@ -209,8 +217,7 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     key, k_plan, k_env = jax.random.split(carry.key, 3)
     # PLAN: sample a model, then the LQR gain for it (zero gain = zero action if the solve fails)
     theta, info = posterior_sample(k_plan, carry, cfg)
-    Q, R = cfg.cost()
-    _, K, ok = riccati.solve_dare(theta["A"], theta["B"], Q, R)
+    K, ok = plan(theta, cfg)
     # ACT
     rows, alive, terminated = rollout(k_env, K, cfg)
     # UPDATE POSTERIOR DATA: alive transitions only

@@ -1,0 +1,41 @@
+"""The bandit experiment: exact PSRL regret is sublinear; LaPSRL runs and learns."""
+
+import dataclasses
+
+import numpy as np
+
+from lapsrl_mjx import runner, sweeps
+from lapsrl_mjx.experiments import bandit
+
+
+def _run(cfg, seeds, episodes):
+    exp = bandit.EXPERIMENT
+    return runner.run_variant(exp, cfg, seeds=seeds, base_seed=0, episodes=episodes, chunk=episodes, ckpt_dir=None)
+
+
+def test_psrl_regret_is_sublinear():
+    # 60 seeds, 40 episodes (800 pulls): regret per episode falls, so cumulative regret bends down.
+    cfg = bandit.Config(agent="psrl", episodes=40)
+    r = _run(cfg, 60, 40).metrics["regret"]
+    first, last = r[:, :10].mean(), r[:, -10:].mean()
+    assert last < 0.5 * first
+    # at the start both arms are played about equally: regret per episode ~ pulls * gap / 2 = 1
+    assert 0.5 < first < 1.5
+
+
+def test_lapsrl_learns_and_reports_costs():
+    sw = sweeps.load("sweeps/bandit.toml", ["episodes=12", "max_steps=3000"], only=["lapsrl_bimodal"])
+    cfg = sw.variants["lapsrl_bimodal"]
+    m = _run(cfg, 8, 12).metrics
+    assert m["regret"].shape == (8, 12)
+    assert np.isfinite(m["theta"]).all()
+    # gradient evaluations grow with the data (full gradients over n plus 2B per inner step)
+    assert (m["grad_evals"][:, -1] > m["grad_evals"][:, 1]).all()
+    assert m["langevin_steps"].max() <= 3000
+
+
+def test_chained_and_prior_init_differ():
+    base = bandit.Config(agent="lapsrl", episodes=3, max_steps=200)
+    a = _run(base, 2, 3).metrics["theta"]
+    b = _run(dataclasses.replace(base, init="prior"), 2, 3).metrics["theta"]
+    assert not np.array_equal(a, b)
