@@ -4,15 +4,13 @@ Kept small for a shared CPU: 2 seeds, 2-3 episodes, a SARAH-LD cap of 50 steps.
 """
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lapsrl_mjx import experiments, sweeps
+from lapsrl_mjx import cli, experiments, sweeps
 from lapsrl_mjx.experiments import cartpole as cp
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,15 +56,16 @@ def test_episode_buffer_alive_mask_and_fallback():
     assert bool(jnp.all(jnp.isfinite(rows["s_next"])))
 
 
-def _cli(*args, cwd):
-    cmd = [sys.executable, "-m", "lapsrl_mjx", *args]
-    out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=240)
-    assert out.returncode == 0, out.stderr[-3000:]
-    return out
+def _cli(*args):
+    """``lapsrl-mjx ARGS`` in this process (same parser and code path; saves a jax import per call)."""
+    assert cli.main(list(args)) == 0
 
 
-def test_cli_short_sweep_end_to_end(tmp_path):
-    """``lapsrl-mjx run`` (2 seeds, 3 episodes, cap 50 steps) then ``lapsrl-mjx report``."""
+def test_cli_short_sweep_end_to_end(tmp_path, capsys):
+    """``lapsrl-mjx run`` (2 seeds, 3 episodes, cap 50 steps) then ``lapsrl-mjx report``.
+
+    One variant (LaPSRL, bimodal prior) to keep compile time down; the PSRL episode is covered above.
+    """
     res = tmp_path / "results"
     _cli(
         "run",
@@ -80,25 +79,24 @@ def test_cli_short_sweep_end_to_end(tmp_path):
         "--set",
         "max_steps=50",
         "--variants",
-        "lapsrl_bimodal,psrl",
+        "lapsrl_bimodal",
         "--out",
         str(res),
         "--checkpoints",
         str(tmp_path / "ckpt"),
         "--no-report",
         "--quiet",
-        cwd=tmp_path,
     )
-    out = _cli("report", str(res / "cartpole"), cwd=tmp_path)
+    capsys.readouterr()
+    _cli("report", str(res / "cartpole"))
+    out = capsys.readouterr()
     assert (res / "cartpole" / "cartpole.png").exists() and (res / "cartpole" / "summary.md").exists()
-    assert "lapsrl_bimodal" in out.stdout and "psrl" in out.stdout
+    assert "lapsrl_bimodal" in out.out and "cap bound" in out.out
     m = dict(np.load(res / "cartpole" / "lapsrl_bimodal" / "metrics.npz"))
     for key in ("length", "solved", "fallback", "grad_evals", "capped", "langevin_steps"):
         assert m[key].shape == (2, 3), key
     assert np.all(m["langevin_steps"] <= 50) and m["capped"][:, 1:].all()  # n >= 1 episode: the cap binds
     assert np.all(m["grad_evals"][:, 1:] > 0)  # episode 1 has no data: the chain targets the prior
     assert np.all((1 <= m["length"]) & (m["length"] <= 200))
-    p = dict(np.load(res / "cartpole" / "psrl" / "metrics.npz"))
-    assert np.all(p["grad_evals"] == 0) and not p["capped"].any()
-    summary = json.loads((res / "cartpole" / "psrl" / "summary.json").read_text())["summary"]
-    assert 0.0 <= summary["fallback (share)"] <= 1.0
+    summary = json.loads((res / "cartpole" / "lapsrl_bimodal" / "summary.json").read_text())["summary"]
+    assert 0.0 <= summary["fallback (share)"] <= 1.0 and summary["cap bound (share)"] >= 2 / 3

@@ -29,28 +29,21 @@ def test_matches_scipy_on_random_stabilisable_systems():
             idx.append(i)
             refs.append(P_ref)
     assert len(idx) >= 30
-    A = jnp.asarray(As[idx], jnp.float32)
-    B = jnp.asarray(Bs[idx], jnp.float32)
-    P, K, ok = jax.jit(jax.vmap(lambda a, b: solve_dare(a, b, jnp.asarray(Q), jnp.asarray(R))))(A, B)
+    solve = jax.jit(jax.vmap(lambda a, b: solve_dare(a, b, jnp.asarray(Q), jnp.asarray(R))))
+    P, K, ok = solve(jnp.asarray(As, jnp.float32), jnp.asarray(Bs, jnp.float32))
+    # all 64 (ill-conditioned ones included) are certified and stabilise their model
     assert bool(jnp.all(ok))
+    rho = np.abs(np.linalg.eigvals(As - Bs @ np.asarray(K, np.float64))).max(axis=-1)
+    assert np.all(rho < 1.0)
     num_unstable = 0
     for j, i in enumerate(idx):
         P_ref = refs[j]
         K_ref = np.linalg.solve(R + Bs[i].T @ P_ref @ Bs[i], Bs[i].T @ P_ref @ As[i])
-        rel = np.linalg.norm(np.asarray(P[j]) - P_ref) / np.linalg.norm(P_ref)
+        rel = np.linalg.norm(np.asarray(P[i]) - P_ref) / np.linalg.norm(P_ref)
         assert rel < 1e-3, (i, rel)
-        np.testing.assert_allclose(np.asarray(K[j]), K_ref, rtol=2e-3, atol=2e-3 * np.abs(K_ref).max())
-        # the gain stabilises the model
-        assert np.max(np.abs(np.linalg.eigvals(As[i] - Bs[i] @ np.asarray(K[j])))) < 1.0
+        np.testing.assert_allclose(np.asarray(K[i]), K_ref, rtol=2e-3, atol=2e-3 * np.abs(K_ref).max())
         num_unstable += np.max(np.abs(np.linalg.eigvals(As[i]))) > 1.0
     assert num_unstable >= 5  # the check covers open-loop unstable systems
-    # all 64 (ill-conditioned ones included) are certified and stabilised
-    P, K, ok = jax.vmap(lambda a, b: solve_dare(a, b, jnp.asarray(Q), jnp.asarray(R)))(
-        jnp.asarray(As, jnp.float32), jnp.asarray(Bs, jnp.float32)
-    )
-    assert bool(jnp.all(ok))
-    rho = np.abs(np.linalg.eigvals(As - Bs @ np.asarray(K, np.float64))).max(axis=-1)
-    assert np.all(rho < 1.0)
 
 
 def test_lqr_action_and_residual():
