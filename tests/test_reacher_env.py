@@ -10,11 +10,11 @@ carries rounding errors of order eps * 40).
 * Per step from the reference state (Gymnasium's qpos, qvel, warm start), every step including
   those where joint1 sits in or hits its limit at 20-40 rad/s: ``atol = 1e-6, rtol = 1e-5``.
   Rounding the reference state to float32 alone moves C MuJoCo's next state by up to 2e-6 (6e-8
-  relative); the measured MJX error is at most 1.9e-6 absolute, i.e. within ~16 float32 eps of the
-  scale, so the bound leaves a >10x margin on the velocities (more elsewhere) while it stays far
-  below physical differences: MJX with the solver warm start on (MuJoCo's default) is off by
-  3.3e-3 rad/s at the limit and fails it, and ignoring the fingertip lag (below) moves entries 8-9
-  by up to 1.9e-3 m.
+  relative); the measured MJX error is at most 1.9e-6 absolute (0.4 float32 eps of the 40 rad/s
+  scale), so the bound (>= 4e-5 on the velocities) leaves a >20x margin while it stays far below
+  physical differences: MJX with the solver warm start on (MuJoCo's default) is off by 3.3e-3
+  rad/s at the limit with 1 iteration (1.7e-3 with 100) and fails it, and ignoring the fingertip
+  lag (below) moves entries 8-9 by up to 2e-3 m.
 * Whole episodes run freely from the same initial state: ``atol = rtol = 1e-5`` (measured 1.2e-5
   on qvel of scale ~40 rad/s after 50 steps with the limit engaged twice, a ~35x margin).
 """
