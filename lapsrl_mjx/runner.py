@@ -87,6 +87,21 @@ def seed_keys(base_seed: int, count: int) -> jax.Array:
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(count, dtype=jnp.uint32))
 
 
+def _seed_indices(count: int, sharding: NamedSharding) -> jax.Array:
+    """``arange(count)`` as a global array laid out by ``sharding`` (works across processes too)."""
+    host = np.arange(count, dtype=np.uint32)
+    return jax.make_array_from_callback((count,), sharding, lambda idx: host[idx])
+
+
+def _to_host(tree: Any) -> Any:
+    """Fetch a (possibly multi-process) sharded pytree to numpy on every process."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        return jax.tree.map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
+    return jax.tree.map(np.asarray, tree)
+
+
 def fingerprint(exp: Experiment, cfg: Any, seeds: int, base_seed: int, padded: int) -> dict:
     config = {k: v for k, v in dataclasses.asdict(cfg).items()}
     body = {"experiment": exp.name, "config": config, "seeds": seeds, "seed": base_seed, "padded": padded}
@@ -197,9 +212,13 @@ def run_variant(
     sharding = NamedSharding(mesh, PartitionSpec(SEED_AXIS))
     fp = fingerprint(exp, cfg, seeds, base_seed, padded)
 
-    keys = jax.device_put(seed_keys(base_seed, padded), sharding)
-    init = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=sharding)
-    abstract = jax.eval_shape(init, keys)
+    indices = _seed_indices(padded, sharding)
+
+    def init_one(i):
+        return exp.init(jax.random.fold_in(jax.random.key(base_seed), i), cfg)
+
+    init = jax.jit(jax.vmap(init_one), out_shardings=sharding)
+    abstract = jax.eval_shape(init, indices)
     abstract = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), abstract)
 
     ckpt = _Checkpoints(ckpt_dir) if ckpt_dir is not None else None
@@ -226,7 +245,7 @@ def run_variant(
         elif resume:
             pass  # nothing to resume: start from the beginning
     if carry is None:
-        carry = init(keys)
+        carry = init(indices)
     resumed_from = done
 
     compiled: dict[int, Any] = {}
@@ -242,7 +261,7 @@ def run_variant(
             compile_time += time.perf_counter() - t0
         t0 = time.perf_counter()
         carry, m = compiled[length](carry)
-        m = jax.tree.map(np.asarray, m)  # blocks until the chunk is done
+        m = _to_host(m)  # blocks until the chunk is done
         chunk_times.append(time.perf_counter() - t0)
         metrics_parts.append(m)
         done += length
