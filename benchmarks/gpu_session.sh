@@ -24,7 +24,7 @@ case "$1" in
   lap bench sweeps/bandit.toml --repeats 5 --out "$OUT/bench_bandit_gpu.json"
   lap run sweeps/bandit.toml --quiet --fresh && pack bandit
   lap run sweeps/bandit_alpha.toml --quiet --fresh --no-report && lap report results/bandit_alpha && pack bandit_alpha
-  lap bench sweeps/cartpole.toml --seeds 1,50 --loop-seeds 2 --chunk 2 --repeats 3 --out "$OUT/bench_cartpole_gpu.json"
+  lap bench sweeps/cartpole.toml --seeds 1,50 --loop-seeds 2 --chunk 2 --start 10 --repeats 3 --out "$OUT/bench_cartpole_gpu.json"
   timeout 300 python3 -m lapsrl_mjx run sweeps/cartpole.toml --quiet --fresh && pack cartpole \
     || { echo "cartpole incomplete: packing checkpoints"; tar czf "$OUT/ck_cartpole.tgz" checkpoints/cartpole; }
   ;;

@@ -1,8 +1,9 @@
 """``lapsrl-mjx bench SWEEP``: wall time of one chunk against the number of vmapped seeds.
 
 For each seed count S in ``--seeds`` (default 1, 10, 50, 200) it compiles the chunk function of one
-variant for S seeds, runs it once to warm up, then times ``--repeats`` calls from the same initial
-carry and keeps the median. It also times S_loop (default 50) seeds run as a Python loop of
+variant for S seeds, first plays ``--start`` episodes untimed (so the chunk sees a representative
+amount of data: the sampler's cost grows with it), runs the chunk once to warm up, then times
+``--repeats`` calls from the same carry and keeps the median. It also times S_loop (default 50) seeds run as a Python loop of
 single-seed calls. Ratios are against one seed. Compile time is excluded and reported apart.
 """
 
@@ -29,7 +30,16 @@ def _timed(fn, carry, repeats: int) -> float:
     return statistics.median(times)
 
 
-def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: int, base_seed: int = 0):
+def _advance(exp, cfg, carry, episodes: int, sharding):
+    """Run ``episodes`` episodes (untimed) so the timed chunk sees a representative amount of data."""
+    if episodes <= 0:
+        return carry
+    fn = jax.jit(runner._chunk_fn(exp, cfg, episodes), out_shardings=sharding)
+    return jax.block_until_ready(fn(carry)[0])
+
+
+def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: int, base_seed: int = 0,
+                start: int = 0):
     mesh = runner.seed_mesh()
     sharding = NamedSharding(mesh, PartitionSpec(runner.SEED_AXIS))
     ndev = mesh.devices.size
@@ -38,6 +48,7 @@ def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: i
     def compiled_for(count):
         keys = jax.device_put(runner.seed_keys(base_seed, count), sharding)
         carry = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=sharding)(keys)
+        carry = _advance(exp, cfg, carry, start, sharding)
         t0 = time.perf_counter()
         fn = jax.jit(runner._chunk_fn(exp, cfg, chunk), out_shardings=sharding).lower(carry).compile()
         return fn, carry, time.perf_counter() - t0
@@ -50,7 +61,7 @@ def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: i
     single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
     keys = runner.seed_keys(base_seed, loop_seeds)
     init1 = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=single)
-    carries = [init1(keys[i : i + 1]) for i in range(loop_seeds)]
+    carries = [_advance(exp, cfg, init1(keys[i : i + 1]), start, single) for i in range(loop_seeds)]
     fn1 = jax.jit(runner._chunk_fn(exp, cfg, chunk)).lower(carries[0]).compile()
     jax.block_until_ready(fn1(carries[0]))
     times = []

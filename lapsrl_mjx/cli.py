@@ -67,6 +67,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline")
     b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
     b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
+    b.add_argument("--start", type=int, default=-1,
+                   help="episodes played untimed before the timed chunk (default: half the sweep's episodes)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     b.add_argument("--out", help="write the rows as JSON here")
 
@@ -205,10 +207,13 @@ def cmd_bench(args) -> int:
     name = args.variant or next((n for n, c in sweep.variants.items() if getattr(c, "agent", "") != "psrl"),
                                 next(iter(sweep.variants)))
     cfg = sweep.variants[name]
+    chunk = min(args.chunk, cfg.episodes)
+    start = cfg.episodes // 2 if args.start < 0 else args.start
+    start = min(start, cfg.episodes - chunk)
     rows = bench.bench_chunk(exp, cfg, seeds_list=seeds_list, loop_seeds=args.loop_seeds,
-                             chunk=min(args.chunk, cfg.episodes), repeats=args.repeats)
+                             chunk=chunk, repeats=args.repeats, start=start)
     dev = results.device_info()
-    header = (f"bench {sweep.name}/{name}: one chunk of {min(args.chunk, cfg.episodes)} episodes on "
+    header = (f"bench {sweep.name}/{name}: one chunk of {chunk} episodes after {start} on "
               f"{dev['device_count']} x {dev['device_kind']} ({dev['platform']}), jax {jax.__version__}")
     print(bench.format_table(rows, header))
     if args.out:
