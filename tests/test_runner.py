@@ -95,7 +95,7 @@ SHARD_SCRIPT = textwrap.dedent("""
     from lapsrl_mjx.experiments import bandit
     ndev = int(sys.argv[1])
     assert len(jax.devices()) == ndev, jax.devices()
-    sw = sweeps.load("sweeps/bandit.toml", ["episodes=4", "max_steps=300"])
+    sw = sweeps.load("sweeps/bandit.toml", ["episodes=4", "max_steps=300"], only=["psrl", "lapsrl_bimodal"])
     def run(cfg, seeds, devices):
         return runner.run_variant(bandit.EXPERIMENT, cfg, seeds=seeds, base_seed=0, episodes=4, chunk=2,
                                   ckpt_dir=None, devices=devices).metrics
@@ -120,7 +120,7 @@ SHARD_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("ndev,seeds", [(2, "3,4")])
+@pytest.mark.parametrize("ndev,seeds", [(2, "3,4"), (4, "3,4,50")])
 def test_sharded_equals_one_device(ndev, seeds):
     env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={ndev}", "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(ndev), seeds], cwd=ROOT, env=env,
