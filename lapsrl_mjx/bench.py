@@ -3,7 +3,8 @@
 For each seed count S in ``--seeds`` (default 1, 10, 50, 200) it compiles the chunk function of one
 variant for S seeds, first plays ``--start`` episodes untimed (so the chunk sees a representative
 amount of data: the sampler's cost grows with it), runs the chunk once to warm up, then times
-``--repeats`` calls from the same carry and keeps the median. It also times S_loop (default 50) seeds run as a Python loop of
+``--repeats`` calls from the same carry and keeps the median. It also times S_loop (default 50)
+seeds run as a Python loop of
 single-seed calls. Ratios are against one seed. Compile time is excluded and reported apart.
 """
 
@@ -38,8 +39,9 @@ def _advance(exp, cfg, carry, episodes: int, sharding):
     return jax.block_until_ready(fn(carry)[0])
 
 
-def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: int, base_seed: int = 0,
-                start: int = 0):
+def bench_chunk(
+    exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: int, base_seed: int = 0, start: int = 0
+):
     mesh = runner.seed_mesh()
     sharding = NamedSharding(mesh, PartitionSpec(runner.SEED_AXIS))
     ndev = mesh.devices.size
@@ -70,7 +72,9 @@ def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: i
         outs = [fn1(c) for c in carries]
         jax.block_until_ready(outs)
         times.append(time.perf_counter() - t0)
-    rows.append({"mode": "python loop", "seeds": loop_seeds, "chunk_s": statistics.median(times), "compile_s": 0.0})
+    rows.append(
+        {"mode": "python loop", "seeds": loop_seeds, "chunk_s": statistics.median(times), "compile_s": 0.0}
+    )
     one = next((r["chunk_s"] for r in rows if r["mode"] == "vmap" and r["seeds"] == 1), rows[0]["chunk_s"])
     for r in rows:
         r["ratio_to_1_seed"] = r["chunk_s"] / one
@@ -79,8 +83,11 @@ def bench_chunk(exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: i
 
 
 def format_table(rows, header: str) -> str:
-    lines = [header, "| mode | seeds | chunk wall time (s) | ratio to 1 seed | seed-episodes/s | compile (s) |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        header,
+        "| mode | seeds | chunk wall time (s) | ratio to 1 seed | seed-episodes/s | compile (s) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for r in rows:
         lines.append(
             f"| {r['mode']} | {r['seeds']} | {r['chunk_s']:.4f} | {r['ratio_to_1_seed']:.2f} | "

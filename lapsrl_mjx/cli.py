@@ -1,6 +1,6 @@
 """The ``lapsrl-mjx`` command.
 
-    lapsrl-mjx run sweeps/bandit.toml                 # every variant, 50 seeds, results + figure + checkpoints
+    lapsrl-mjx run sweeps/bandit.toml                 # every variant, 50 seeds: results, figure, checkpoints
     lapsrl-mjx run sweeps/bandit.toml --seeds 5 --set episodes=20 --set variants.psrl.prior_std=2.0
     lapsrl-mjx run sweeps/bandit.toml --resume        # continue from the newest checkpoints
     lapsrl-mjx report results/bandit                  # figure (PNG, PDF) and summary.md
@@ -13,7 +13,6 @@ Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 o
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 import time
@@ -43,8 +42,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    r = sub.add_parser("run", help="run a sweep file: results, figure and checkpoints",
-                       description="Run every variant of a sweep file for all its seeds at once.")
+    r = sub.add_parser(
+        "run",
+        help="run a sweep file: results, figure and checkpoints",
+        description="Run every variant of a sweep file for all its seeds at once.",
+    )
     r.add_argument("sweep", help="a sweep file, e.g. sweeps/bandit.toml (or a name in sweeps/)")
     r.add_argument("--seeds", type=int, help="number of seeds (overrides the sweep file)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
@@ -67,8 +69,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline")
     b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
     b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
-    b.add_argument("--start", type=int, default=-1,
-                   help="episodes played untimed before the timed chunk (default: half the sweep's episodes)")
+    b.add_argument(
+        "--start",
+        type=int,
+        default=-1,
+        help="episodes played untimed before the timed chunk (default: half the sweep's episodes)",
+    )
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     b.add_argument("--out", help="write the rows as JSON here")
 
@@ -111,9 +117,13 @@ def cmd_run(args) -> int:
         for name in sweep.variants:
             shutil.rmtree(ckpt_root / name, ignore_errors=True)
     is_main = jax.process_index() == 0
-    print(f"{sweep.name}: experiment {sweep.experiment}, {len(sweep.variants)} variant(s), {sweep.seeds} seeds, "
-          f"{sweep.episodes} episodes in chunks of {sweep.chunk}, on {len(jax.devices())} x "
-          f"{jax.devices()[0].device_kind}", file=sys.stderr)
+    print(
+        f"{sweep.name}: experiment {sweep.experiment}, {len(sweep.variants)} variant(s), "
+        f"{sweep.seeds} seeds, "
+        f"{sweep.episodes} episodes in chunks of {sweep.chunk}, on {len(jax.devices())} x "
+        f"{jax.devices()[0].device_kind}",
+        file=sys.stderr,
+    )
     bar = None
     if not args.quiet and is_main:
         from tqdm import tqdm
@@ -133,8 +143,15 @@ def cmd_run(args) -> int:
 
         try:
             res = runner.run_variant(
-                exp, cfg, seeds=sweep.seeds, base_seed=sweep.seed, episodes=sweep.episodes, chunk=sweep.chunk,
-                ckpt_dir=None if ckpt_root is None else ckpt_root / name, resume=args.resume, progress=progress,
+                exp,
+                cfg,
+                seeds=sweep.seeds,
+                base_seed=sweep.seed,
+                episodes=sweep.episodes,
+                chunk=sweep.chunk,
+                ckpt_dir=None if ckpt_root is None else ckpt_root / name,
+                resume=args.resume,
+                progress=progress,
             )
         except runner.CheckpointMismatch as err:
             if bar is not None:
@@ -148,26 +165,44 @@ def cmd_run(args) -> int:
         if is_main:
             ge = res.metrics.get("grad_evals")
             summary = {
-                "sweep": sweep.name, "experiment": sweep.experiment, "variant": name,
-                "config": resolved[name], "seeds": sweep.seeds, "episodes": sweep.episodes,
-                "chunk": sweep.chunk, "seed": sweep.seed, "resumed_from": res.resumed_from,
-                "wall_time_s": res.wall_time_s, "compile_time_s": res.compile_time_s,
+                "sweep": sweep.name,
+                "experiment": sweep.experiment,
+                "variant": name,
+                "config": resolved[name],
+                "seeds": sweep.seeds,
+                "episodes": sweep.episodes,
+                "chunk": sweep.chunk,
+                "seed": sweep.seed,
+                "resumed_from": res.resumed_from,
+                "wall_time_s": res.wall_time_s,
+                "compile_time_s": res.compile_time_s,
                 "chunk_times_s": res.chunk_times_s,
                 "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
                 "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
                 "summary": exp.summary(res.metrics, cfg),
-                "versions": results.versions(), "device": results.device_info(),
+                "versions": results.versions(),
+                "device": results.device_info(),
             }
             results.write_variant(out_dir / name, res.metrics, summary)
     if bar is not None:
         bar.close()
     if not is_main:
         return 0
-    results.write_json(out_dir / "sweep.json", {
-        "name": sweep.name, "path": sweep.path, "experiment": sweep.experiment, "description": sweep.description,
-        "seeds": sweep.seeds, "episodes": sweep.episodes, "chunk": sweep.chunk, "seed": sweep.seed,
-        "variants": resolved, "wall_time_s": time.perf_counter() - t0,
-    })
+    results.write_json(
+        out_dir / "sweep.json",
+        {
+            "name": sweep.name,
+            "path": sweep.path,
+            "experiment": sweep.experiment,
+            "description": sweep.description,
+            "seeds": sweep.seeds,
+            "episodes": sweep.episodes,
+            "chunk": sweep.chunk,
+            "seed": sweep.seed,
+            "variants": resolved,
+            "wall_time_s": time.perf_counter() - t0,
+        },
+    )
     print(f"results: {out_dir}/", file=sys.stderr)
     if not args.no_report:
         from lapsrl_mjx import report
@@ -204,21 +239,33 @@ def cmd_bench(args) -> int:
     from lapsrl_mjx import bench, experiments, results
 
     exp = experiments.get(sweep.experiment)
-    name = args.variant or next((n for n, c in sweep.variants.items() if getattr(c, "agent", "") != "psrl"),
-                                next(iter(sweep.variants)))
+    name = args.variant or next(
+        (n for n, c in sweep.variants.items() if getattr(c, "agent", "") != "psrl"),
+        next(iter(sweep.variants)),
+    )
     cfg = sweep.variants[name]
     chunk = min(args.chunk, cfg.episodes)
     start = cfg.episodes // 2 if args.start < 0 else args.start
     start = min(start, cfg.episodes - chunk)
-    rows = bench.bench_chunk(exp, cfg, seeds_list=seeds_list, loop_seeds=args.loop_seeds,
-                             chunk=chunk, repeats=args.repeats, start=start)
+    rows = bench.bench_chunk(
+        exp,
+        cfg,
+        seeds_list=seeds_list,
+        loop_seeds=args.loop_seeds,
+        chunk=chunk,
+        repeats=args.repeats,
+        start=start,
+    )
     dev = results.device_info()
-    header = (f"bench {sweep.name}/{name}: one chunk of {chunk} episodes after {start} on "
-              f"{dev['device_count']} x {dev['device_kind']} ({dev['platform']}), jax {jax.__version__}")
+    header = (
+        f"bench {sweep.name}/{name}: one chunk of {chunk} episodes after {start} on "
+        f"{dev['device_count']} x {dev['device_kind']} ({dev['platform']}), jax {jax.__version__}"
+    )
     print(bench.format_table(rows, header))
     if args.out:
-        results.write_json(Path(args.out), {"header": header, "rows": rows, "device": dev,
-                                            "versions": results.versions()})
+        results.write_json(
+            Path(args.out), {"header": header, "rows": rows, "device": dev, "versions": results.versions()}
+        )
     return 0
 
 

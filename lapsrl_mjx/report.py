@@ -14,7 +14,9 @@ def _config(exp, values: dict):
     import dataclasses
 
     names = {f.name for f in dataclasses.fields(exp.config)}
-    return exp.config(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names})
+    return exp.config(
+        **{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names}
+    )
 
 
 def mean_se(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,17 @@ from typing import Any
 import jax
 import numpy as np
 
-PACKAGES = ("lapsrl_mjx", "jax", "jaxlib", "numpy", "mujoco", "mujoco-mjx", "brax", "optax", "orbax-checkpoint")
+PACKAGES = (
+    "lapsrl_mjx",
+    "jax",
+    "jaxlib",
+    "numpy",
+    "mujoco",
+    "mujoco-mjx",
+    "brax",
+    "optax",
+    "orbax-checkpoint",
+)
 
 
 def versions() -> dict[str, str]:
@@ -70,7 +80,9 @@ def read(results_dir: Path) -> tuple[dict, dict[str, dict[str, np.ndarray]], dic
     results_dir = Path(results_dir)
     sweep_file = results_dir / "sweep.json"
     if not sweep_file.exists():
-        raise FileNotFoundError(f"{results_dir} holds no sweep.json: is it a results folder of 'lapsrl-mjx run'?")
+        raise FileNotFoundError(
+            f"{results_dir} holds no sweep.json: is it a results folder of 'lapsrl-mjx run'?"
+        )
     sweep = json.loads(sweep_file.read_text())
     metrics, summaries = {}, {}
     for name in sweep["variants"]:

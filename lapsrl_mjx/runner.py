@@ -165,7 +165,9 @@ class _Checkpoints:
         a = self.ocp.args
         self.mngr.save(
             step,
-            args=a.Composite(carry=a.StandardSave(carry), history=a.StandardSave(metrics), meta=a.JsonSave(meta)),
+            args=a.Composite(
+                carry=a.StandardSave(carry), history=a.StandardSave(metrics), meta=a.JsonSave(meta)
+            ),
         )
 
     def close(self) -> None:

@@ -130,7 +130,10 @@ def parse_value(text: str) -> Any:
 
 
 def apply_overrides(raw: dict, overrides: list[str], path) -> dict:
-    """Apply ``key=value`` overrides: top-level keys, config fields (all variants), ``[variants.]VARIANT.field``."""
+    """Apply ``key=value`` overrides.
+
+    Keys: a top-level key, a config field (set for every variant), or ``[variants.]VARIANT.field``.
+    """
     raw = {**raw, "config": dict(raw.get("config", {}))}
     raw["variants"] = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.get("variants", {}).items()}
     for item in overrides:

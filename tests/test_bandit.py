@@ -10,7 +10,9 @@ from lapsrl_mjx.experiments import bandit
 
 def _run(cfg, seeds, episodes):
     exp = bandit.EXPERIMENT
-    return runner.run_variant(exp, cfg, seeds=seeds, base_seed=0, episodes=episodes, chunk=episodes, ckpt_dir=None)
+    return runner.run_variant(
+        exp, cfg, seeds=seeds, base_seed=0, episodes=episodes, chunk=episodes, ckpt_dir=None
+    )
 
 
 def test_psrl_regret_is_sublinear():

@@ -19,7 +19,9 @@ def test_conjugate_update_matches_closed_form():
     # sequential updates equal one batch update
     p1 = gaussian.posterior(0.2, 1.5, 0.5, 20, x[:20].sum())
     p2 = gaussian.posterior(p1.mean, p1.std, 0.5, 17, x[20:].sum())
-    np.testing.assert_allclose([float(p2.mean), float(p2.std)], [float(post.mean), float(post.std)], rtol=1e-5)
+    np.testing.assert_allclose(
+        [float(p2.mean), float(p2.std)], [float(post.mean), float(post.std)], rtol=1e-5
+    )
 
 
 def test_grouped_stats_masks_padding():
@@ -49,7 +51,9 @@ def test_priors_log_density_and_sampling():
     dens = 0.3 * np.exp(-0.5 * (np.asarray(x) / 0.5) ** 2) / (0.5 * np.sqrt(2 * np.pi))
     dens += 0.7 * np.exp(-0.5 * ((np.asarray(x) - 1) / 2.0) ** 2) / (2.0 * np.sqrt(2 * np.pi))
     np.testing.assert_allclose(np.asarray(priors.log_density_1d(mix, x)), np.log(dens), rtol=1e-5)
-    np.testing.assert_allclose(float(priors.log_prior(mix, {"a": x[:2], "b": x[2:]})), np.log(dens).sum(), rtol=1e-5)
+    np.testing.assert_allclose(
+        float(priors.log_prior(mix, {"a": x[:2], "b": x[2:]})), np.log(dens).sum(), rtol=1e-5
+    )
     draws = priors.sample_prior(jax.random.key(0), mix, jnp.zeros(200_000))
     np.testing.assert_allclose(float(draws.mean()), 0.7, atol=0.02)  # 0.3*0 + 0.7*1
     var = 0.3 * 0.25 + 0.7 * 4.0 + 0.3 * 0.7**2 + 0.7 * 0.3**2

@@ -13,7 +13,6 @@ import sys
 import textwrap
 
 import numpy as np
-
 from conftest import ROOT
 
 WORKER = textwrap.dedent("""
@@ -41,15 +40,34 @@ def _free_port() -> int:
 def test_two_processes_equal_one(tmp_path):
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     env.pop("XLA_FLAGS", None)
-    single = subprocess.run([sys.executable, "-c", WORKER, tmp_path / "single.npz"], cwd=ROOT, env=env,
-                            capture_output=True, text=True, timeout=300)
+    single = subprocess.run(
+        [sys.executable, "-c", WORKER, tmp_path / "single.npz"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert single.returncode == 0, single.stderr[-2000:]
     port = _free_port()
     procs = []
     for i in range(2):
-        e = {**env, "JAX_COORDINATOR_ADDRESS": f"127.0.0.1:{port}", "JAX_NUM_PROCESSES": "2", "JAX_PROCESS_ID": str(i)}
-        procs.append(subprocess.Popen([sys.executable, "-c", WORKER, tmp_path / f"p{i}.npz", "multi"], cwd=ROOT,
-                                      env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        e = {
+            **env,
+            "JAX_COORDINATOR_ADDRESS": f"127.0.0.1:{port}",
+            "JAX_NUM_PROCESSES": "2",
+            "JAX_PROCESS_ID": str(i),
+        }
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-c", WORKER, tmp_path / f"p{i}.npz", "multi"],
+                cwd=ROOT,
+                env=e,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
     for p in procs:
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err[-2000:]

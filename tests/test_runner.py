@@ -9,22 +9,24 @@ import time
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from lapsrl_mjx import runner, sweeps
 from lapsrl_mjx.experiments import bandit
-
-from conftest import ROOT
 
 SMALL = ["episodes=6", "chunk=1", "max_steps=300"]
 
 
 def _cfg():
-    return sweeps.load(ROOT / "sweeps/bandit.toml", SMALL, only=["lapsrl_gaussian"]).variants["lapsrl_gaussian"]
+    return sweeps.load(ROOT / "sweeps/bandit.toml", SMALL, only=["lapsrl_gaussian"]).variants[
+        "lapsrl_gaussian"
+    ]
 
 
 def _run(tmp_path, **kw):
-    return runner.run_variant(bandit.EXPERIMENT, _cfg(), seeds=3, base_seed=7, episodes=6, chunk=2,
-                              ckpt_dir=tmp_path, **kw)
+    return runner.run_variant(
+        bandit.EXPERIMENT, _cfg(), seeds=3, base_seed=7, episodes=6, chunk=2, ckpt_dir=tmp_path, **kw
+    )
 
 
 def test_resume_in_process_is_bit_identical(tmp_path):
@@ -43,12 +45,25 @@ def test_existing_checkpoint_needs_resume_and_matching_config(tmp_path):
         _run(tmp_path)
     other = runner.run_variant
     with pytest.raises(runner.CheckpointMismatch, match="different configuration"):
-        other(bandit.EXPERIMENT, _cfg(), seeds=4, base_seed=7, episodes=6, chunk=2, ckpt_dir=tmp_path, resume=True)
+        other(
+            bandit.EXPERIMENT,
+            _cfg(),
+            seeds=4,
+            base_seed=7,
+            episodes=6,
+            chunk=2,
+            ckpt_dir=tmp_path,
+            resume=True,
+        )
 
 
 def test_seed_results_do_not_depend_on_seed_count():
-    a = runner.run_variant(bandit.EXPERIMENT, _cfg(), seeds=2, base_seed=7, episodes=6, chunk=3, ckpt_dir=None)
-    b = runner.run_variant(bandit.EXPERIMENT, _cfg(), seeds=5, base_seed=7, episodes=6, chunk=6, ckpt_dir=None)
+    a = runner.run_variant(
+        bandit.EXPERIMENT, _cfg(), seeds=2, base_seed=7, episodes=6, chunk=3, ckpt_dir=None
+    )
+    b = runner.run_variant(
+        bandit.EXPERIMENT, _cfg(), seeds=5, base_seed=7, episodes=6, chunk=6, ckpt_dir=None
+    )
     np.testing.assert_array_equal(a.metrics["arm"], b.metrics["arm"][:2])
     np.testing.assert_allclose(a.metrics["theta"], b.metrics["theta"][:2], rtol=1e-6)
 
@@ -59,16 +74,52 @@ def _npz(path):
 
 
 def test_kill_9_then_resume_matches_uninterrupted(tmp_path):
-    args = ["run", "sweeps/bandit.toml", "--variants", "lapsrl_gaussian", "--seeds", "2", "--quiet", "--no-report",
-            *sum((["--set", s] for s in ["episodes=8", "chunk=1", "max_steps=400"]), [])]
+    args = [
+        "run",
+        "sweeps/bandit.toml",
+        "--variants",
+        "lapsrl_gaussian",
+        "--seeds",
+        "2",
+        "--quiet",
+        "--no-report",
+        *sum((["--set", s] for s in ["episodes=8", "chunk=1", "max_steps=400"]), []),
+    ]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    ref = subprocess.run([sys.executable, "-m", "lapsrl_mjx", *args, "--out", tmp_path / "ref",
-                          "--checkpoints", tmp_path / "ref_ck"], cwd=ROOT, env=env, capture_output=True, text=True)
+    ref = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lapsrl_mjx",
+            *args,
+            "--out",
+            tmp_path / "ref",
+            "--checkpoints",
+            tmp_path / "ref_ck",
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert ref.returncode == 0, ref.stderr
     ck = tmp_path / "ck" / "bandit" / "lapsrl_gaussian"
-    proc = subprocess.Popen([sys.executable, "-m", "lapsrl_mjx", *args, "--out", tmp_path / "out",
-                             "--checkpoints", tmp_path / "ck"], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "lapsrl_mjx",
+            *args,
+            "--out",
+            tmp_path / "out",
+            "--checkpoints",
+            tmp_path / "ck",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 300
     while time.time() < deadline:  # kill once a few steps are saved, mid-run
         steps = [p.name for p in ck.glob("*") if p.name.isdigit()] if ck.exists() else []
@@ -79,8 +130,23 @@ def test_kill_9_then_resume_matches_uninterrupted(tmp_path):
     proc.wait()
     saved = max(int(p.name) for p in ck.glob("*") if p.name.isdigit())
     assert saved < 8, "the run finished before it could be killed"
-    res = subprocess.run([sys.executable, "-m", "lapsrl_mjx", *args, "--resume", "--out", tmp_path / "out",
-                          "--checkpoints", tmp_path / "ck"], cwd=ROOT, env=env, capture_output=True, text=True)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lapsrl_mjx",
+            *args,
+            "--resume",
+            "--out",
+            tmp_path / "out",
+            "--checkpoints",
+            tmp_path / "ck",
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr
     a = _npz(tmp_path / "ref" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
     b = _npz(tmp_path / "out" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
@@ -115,15 +181,26 @@ SHARD_SCRIPT = textwrap.dedent("""
                 if one[k].dtype.kind in "biu":
                     np.testing.assert_array_equal(one[k], many[k], err_msg=f"{name} {seeds} {k}")
                 else:
-                    np.testing.assert_allclose(one[k], many[k], rtol=1e-5, atol=1e-6, err_msg=f"{name} {seeds} {k}")
+                    np.testing.assert_allclose(one[k], many[k], rtol=1e-5, atol=1e-6,
+                                               err_msg=f"{name} {seeds} {k}")
     print("SHARDING-EQUAL", ndev)
 """)
 
 
 @pytest.mark.parametrize("ndev,seeds", [(2, "3,4"), (4, "3,4,50")])
 def test_sharded_equals_one_device(ndev, seeds):
-    env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={ndev}", "JAX_PLATFORMS": "cpu"}
-    proc = subprocess.run([sys.executable, "-c", SHARD_SCRIPT, str(ndev), seeds], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=600)
+    env = {
+        **os.environ,
+        "XLA_FLAGS": f"--xla_force_host_platform_device_count={ndev}",
+        "JAX_PLATFORMS": "cpu",
+    }
+    proc = subprocess.run(
+        [sys.executable, "-c", SHARD_SCRIPT, str(ndev), seeds],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert f"SHARDING-EQUAL {ndev}" in proc.stdout

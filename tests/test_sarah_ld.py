@@ -36,8 +36,17 @@ def _run(prior, x, n, eta, steps, chains, init=0.0, max_steps=None, seed=1):
     lp = lambda th: priors.log_prior(prior, th)
 
     def one(key):
-        th, info = sarah_ld.sample(key, gaussian_ll, lp, jnp.asarray(x), n, {"mu": jnp.asarray(init, jnp.float32)},
-                                   step_size=eta, num_steps=steps, max_steps=max_steps or steps)
+        th, info = sarah_ld.sample(
+            key,
+            gaussian_ll,
+            lp,
+            jnp.asarray(x),
+            n,
+            {"mu": jnp.asarray(init, jnp.float32)},
+            step_size=eta,
+            num_steps=steps,
+            max_steps=max_steps or steps,
+        )
         return th["mu"], info
 
     keys = jax.random.split(jax.random.key(seed), chains)
@@ -110,8 +119,17 @@ def test_cap_and_traced_steps_do_not_retrace():
 
     def f(key, n, eta, steps):
         traces.append(1)
-        return sarah_ld.sample(key, gaussian_ll, lambda th: priors.log_prior(priors.Gaussian(), th), jnp.asarray(x),
-                               n, {"mu": jnp.zeros(())}, step_size=eta, num_steps=steps, max_steps=50)
+        return sarah_ld.sample(
+            key,
+            gaussian_ll,
+            lambda th: priors.log_prior(priors.Gaussian(), th),
+            jnp.asarray(x),
+            n,
+            {"mu": jnp.zeros(())},
+            step_size=eta,
+            num_steps=steps,
+            max_steps=50,
+        )
 
     g = jax.jit(f)
     _, i1 = g(jax.random.key(0), 20, 1e-3, 30.0)
@@ -131,9 +149,17 @@ def test_pytree_parameters_and_padding_ignored():
         return -0.5 * ((xi - theta["a"] - theta["b"][0]) / NOISE) ** 2
 
     def run(x):
-        return sarah_ld.sample(jax.random.key(0), ll, lambda th: priors.log_prior(priors.Gaussian(), th),
-                               jnp.asarray(x), 10, {"a": jnp.zeros(()), "b": jnp.zeros((1,))},
-                               step_size=1e-3, num_steps=200, max_steps=200)[0]
+        return sarah_ld.sample(
+            jax.random.key(0),
+            ll,
+            lambda th: priors.log_prior(priors.Gaussian(), th),
+            jnp.asarray(x),
+            10,
+            {"a": jnp.zeros(()), "b": jnp.zeros((1,))},
+            step_size=1e-3,
+            num_steps=200,
+            max_steps=200,
+        )[0]
 
     a, b = run(x_clean), run(x_dirty)
     assert jax.tree.structure(a) == jax.tree.structure({"a": 0, "b": 0})

@@ -4,10 +4,9 @@ import json
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from lapsrl_mjx import sweeps
-
-from conftest import ROOT
 
 GOOD = (ROOT / "sweeps/bandit.toml").read_text()
 
@@ -18,14 +17,30 @@ GOOD = (ROOT / "sweeps/bandit.toml").read_text()
         (lambda s: "bogus = 1\n" + s, "bogus", "unknown top-level key"),
         (lambda s: s.replace("seeds = 50", 'seeds = "fifty"'), "seeds", "expected int"),
         (lambda s: s.replace("seeds = 50", "seeds = 0"), "seeds", "must be in"),
-        (lambda s: s.replace("pulls_per_episode = 20", "pulls_per_episode = 2.5"), "pulls_per_episode", "expected int"),
+        (
+            lambda s: s.replace("pulls_per_episode = 20", "pulls_per_episode = 2.5"),
+            "pulls_per_episode",
+            "expected int",
+        ),
         (lambda s: s.replace('agent = "psrl"', 'agent = "ucb"'), "agent", "must be one of"),
         (lambda s: s.replace("alpha_per_n = 0.25", "alpha_per_n = -1.0"), "alpha_per_n", "must be in"),
-        (lambda s: s.replace('prior = "mixture"', 'prior = "mixture"\nmixture_wieght = 0.3'), "mixture_wieght",
-         "unknown key"),
-        (lambda s: s.replace('experiment = "bandit"', 'experiment = "pong"'), "experiment", "unknown experiment"),
-        (lambda s: s.replace("[variants.psrl]\nagent = \"psrl\"", "[variants.psrl]\nagent = \"psrl\"\nprior = \"mixture\""),
-         "variants.psrl", "conjugate prior"),
+        (
+            lambda s: s.replace('prior = "mixture"', 'prior = "mixture"\nmixture_wieght = 0.3'),
+            "mixture_wieght",
+            "unknown key",
+        ),
+        (
+            lambda s: s.replace('experiment = "bandit"', 'experiment = "pong"'),
+            "experiment",
+            "unknown experiment",
+        ),
+        (
+            lambda s: s.replace(
+                '[variants.psrl]\nagent = "psrl"', '[variants.psrl]\nagent = "psrl"\nprior = "mixture"'
+            ),
+            "variants.psrl",
+            "conjugate prior",
+        ),
     ],
 )
 def test_bad_sweep_rejected_with_one_line_and_nothing_written(tmp_path, cli, edit, key, words):
@@ -62,8 +77,21 @@ def test_help_names_the_commands(cli):
 
 def test_run_and_report_end_to_end(tmp_path, cli):
     out, ck = tmp_path / "res", tmp_path / "ck"
-    proc = cli("run", "sweeps/bandit.toml", "--seeds", "2", "--set", "episodes=3", "--set", "max_steps=200",
-               "--out", out, "--checkpoints", ck, check=True)
+    proc = cli(
+        "run",
+        "sweeps/bandit.toml",
+        "--seeds",
+        "2",
+        "--set",
+        "episodes=3",
+        "--set",
+        "max_steps=200",
+        "--out",
+        out,
+        "--checkpoints",
+        ck,
+        check=True,
+    )
     assert "| psrl |" in proc.stdout and "| lapsrl_bimodal |" in proc.stdout
     for name in ("psrl", "lapsrl_gaussian", "lapsrl_bimodal"):
         with np.load(out / "bandit" / name / "metrics.npz") as z:

@@ -127,8 +127,12 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[jax.Arr
         )
         post = gaussian.posterior(cfg.prior_mean, cfg.prior_std, cfg.likelihood_std, count, total)
         zero = jnp.zeros((), jnp.int32)
-        info = {"grad_evals": zero, "langevin_steps": zero, "capped": jnp.zeros((), bool),
-                "step_size": jnp.zeros((), jnp.float32)}
+        info = {
+            "grad_evals": zero,
+            "langevin_steps": zero,
+            "capped": jnp.zeros((), bool),
+            "step_size": jnp.zeros((), jnp.float32),
+        }
         return gaussian.sample(key, post), info
     k_init, k_chain = jax.random.split(key)
     prior = cfg.prior_record()
@@ -148,8 +152,12 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[jax.Arr
         num_steps=steps,
         max_steps=cfg.max_steps,
     )
-    return theta, {"grad_evals": info.grad_evals, "langevin_steps": info.num_steps, "capped": info.capped,
-                   "step_size": eta}
+    return theta, {
+        "grad_evals": info.grad_evals,
+        "langevin_steps": info.num_steps,
+        "capped": info.capped,
+        "step_size": eta,
+    }
 
 
 def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
@@ -171,9 +179,16 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
     pulls = (np.arange(metrics["regret"].shape[1]) + 1) * cfg.pulls_per_episode
     return [
-        Panel("Expected regret", "cumulative expected regret", "pulls", np.cumsum(metrics["regret"], 1), pulls),
-        Panel("Sampler cost", "per-datum gradient evaluations", "pulls",
-              metrics["grad_evals"].astype(np.float64), pulls),
+        Panel(
+            "Expected regret", "cumulative expected regret", "pulls", np.cumsum(metrics["regret"], 1), pulls
+        ),
+        Panel(
+            "Sampler cost",
+            "per-datum gradient evaluations",
+            "pulls",
+            metrics["grad_evals"].astype(np.float64),
+            pulls,
+        ),
     ]
 
 

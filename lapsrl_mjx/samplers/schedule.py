@@ -46,8 +46,8 @@ def kl_log_term(kl, eps) -> jax.Array:
 
 def lapsrl_tolerance(episode, g, delta_max) -> jax.Array:
     """Algorithm 2, line 3: ``eps_l = g / (l Delta_max^2)`` for the 1-based episode index ``l``."""
-    l = jnp.maximum(jnp.asarray(episode, jnp.float32), 1.0)
-    return jnp.asarray(g, jnp.float32) / (l * jnp.asarray(delta_max, jnp.float32) ** 2)
+    ep = jnp.maximum(jnp.asarray(episode, jnp.float32), 1.0)
+    return jnp.asarray(g, jnp.float32) / (ep * jnp.asarray(delta_max, jnp.float32) ** 2)
 
 
 @dataclasses.dataclass(frozen=True)
