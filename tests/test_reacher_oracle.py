@@ -30,6 +30,13 @@ def test_oracle_beats_random_policy_on_a_short_run():
     assert experiments.get("reacher_oracle") is ro.EXPERIMENT
     res = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=0, episodes=1, chunk=1, ckpt_dir=None)
     m = res.metrics
+    print(
+        "oracle",
+        m["return"].ravel(),
+        "random",
+        m["random_return"].ravel(),
+        f"run {res.chunk_times_s[0]:.1f} s",
+    )
     assert m["return"].shape == (2, 1) and m["rewards"].shape == (2, 1, 15)
     assert m["init_qpos"].shape == (2, 1, 4) and m["init_qvel"].shape == (2, 1, 4)
     for v in m.values():

@@ -34,11 +34,16 @@ POSITIVE = {"range": (1, None)}
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    """One variant of the oracle run: episode length and every iCEM setting."""
+    """One variant of the oracle run: episode length and every iCEM setting.
+
+    The paper fixes iterations, population and elites; horizon 20, beta 2 and init_std 0.1 (the
+    reference iCEM's 0.5 makes the executed first actions noisy: gear 200 needs only small controls)
+    are ours, chosen on CPU runs recorded in docs/experiments.md ("iCEM and the oracle").
+    """
 
     episodes: int = field(default=3, metadata=POSITIVE)
     episode_length: int = field(default=50, metadata=POSITIVE)  # Reacher-v5's time limit
-    horizon: int = field(default=30, metadata={"range": (2, None)})
+    horizon: int = field(default=20, metadata={"range": (2, None)})
     iterations: int = field(default=8, metadata=POSITIVE)
     population: int = field(default=48, metadata={"range": (4, None)})
     elites: int = field(default=5, metadata={"range": (2, None)})
@@ -46,7 +51,7 @@ class Config:
     beta: float = field(default=2.0, metadata={"range": (0.0, None)})
     keep_fraction: float = field(default=0.3, metadata={"range": (0.0, 1.0)})
     alpha: float = field(default=0.1, metadata={"range": (0.0, 0.999)})
-    init_std: float = field(default=0.5, metadata={"range": (1e-6, None)})
+    init_std: float = field(default=0.1, metadata={"range": (1e-6, None)})
 
     def planner(self) -> icem.ICEMConfig:
         return icem.ICEMConfig(
