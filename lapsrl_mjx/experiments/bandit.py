@@ -23,49 +23,31 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lapsrl_mjx.agents import lapsrl
+from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.models import priors
 from lapsrl_mjx.posteriors import gaussian
-from lapsrl_mjx.samplers import sarah_ld
-from lapsrl_mjx.samplers.schedule import Schedule
 
 NUM_ARMS = 2
-POS = {"range": (0.0, None)}
-STRICT = {"range": (1e-12, None)}
 
 
 @dataclasses.dataclass(frozen=True)
-class Config:
-    """One variant of the bandit experiment. Standard deviations throughout (not variances)."""
+class Config(LaPSRLConfig):
+    """One variant of the bandit experiment (agent, prior and schedule fields: ``LaPSRLConfig``).
+
+    Standard deviations throughout (not variances).
+    """
 
     episodes: int = field(default=100, metadata={"range": (1, None)})
-    agent: str = field(default="lapsrl", metadata={"choices": ("psrl", "lapsrl")})
-    # environment
     arm0_mean: float = 0.0
     arm1_mean: float = 0.1
     reward_std: float = field(default=0.5, metadata=STRICT)
     pulls_per_episode: int = field(default=20, metadata={"range": (1, None)})
-    # model: likelihood noise and prior
-    likelihood_std: float = field(default=0.5, metadata=STRICT)
-    prior: str = field(default="gaussian", metadata={"choices": ("gaussian", "mixture")})
-    prior_mean: float = 0.0
-    prior_std: float = field(default=1.0, metadata=STRICT)
-    mixture_weight: float = field(default=0.5, metadata={"range": (0.0, 1.0)})  # weight of component 1
-    mixture_mean1: float = 0.0
-    mixture_std1: float = field(default=0.5, metadata=STRICT)
-    mixture_mean2: float = 1.0
+    mixture_std1: float = field(default=0.5, metadata=STRICT)  # the paper's 1/2 N(0, 1/4) + 1/2 N(1, 1)
     mixture_std2: float = field(default=1.0, metadata=STRICT)
-    # LaPSRL / SARAH-LD schedule (Algorithms 2 and 3)
     init: str = field(default="chained", metadata={"choices": ("chained", "prior")})
-    alpha_per_n: float = field(default=1.0, metadata=STRICT)
-    L: float = field(default=0.0, metadata=POS)  # 0: the paper's L = alpha / n
-    log_term: float = field(default=0.0, metadata=POS)  # 0: the paper's bound, n
-    eps: float = field(default=0.0, metadata=POS)  # 0: Algorithm 2's g / (l Delta_max^2)
-    g: float = field(default=1.0, metadata=STRICT)
-    delta_max: float = field(default=1.0, metadata=STRICT)
-    fixed_steps: int = field(default=0, metadata={"range": (0, None)})  # 0: from the formula
-    max_steps: int = field(default=20_000, metadata={"range": (1, None)})
 
     def validate(self) -> str | None:
         if self.agent == "psrl" and self.prior != "gaussian":
@@ -75,25 +57,6 @@ class Config:
     @property
     def capacity(self) -> int:
         return self.episodes * self.pulls_per_episode
-
-    def prior_record(self) -> priors.Prior:
-        if self.prior == "gaussian":
-            return priors.Gaussian(self.prior_mean, self.prior_std)
-        w = self.mixture_weight
-        return priors.Mixture(
-            (w, 1.0 - w), (self.mixture_mean1, self.mixture_mean2), (self.mixture_std1, self.mixture_std2)
-        )
-
-    def schedule(self) -> Schedule:
-        return Schedule(
-            alpha_per_n=self.alpha_per_n,
-            L=self.L or None,
-            log_term=self.log_term or "n",
-            eps=self.eps or None,
-            g=self.g,
-            delta_max=self.delta_max,
-            fixed_steps=self.fixed_steps or None,
-        )
 
 
 class Carry(NamedTuple):
@@ -126,38 +89,8 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[jax.Arr
             data.data["reward"], data.data["arm"], buffer.valid_mask(data), NUM_ARMS
         )
         post = gaussian.posterior(cfg.prior_mean, cfg.prior_std, cfg.likelihood_std, count, total)
-        zero = jnp.zeros((), jnp.int32)
-        info = {
-            "grad_evals": zero,
-            "langevin_steps": zero,
-            "capped": jnp.zeros((), bool),
-            "step_size": jnp.zeros((), jnp.float32),
-        }
-        return gaussian.sample(key, post), info
-    k_init, k_chain = jax.random.split(key)
-    prior = cfg.prior_record()
-    if cfg.init == "chained":
-        rho0 = carry.theta
-    else:
-        rho0 = priors.sample_prior(k_init, prior, carry.theta)
-    eta, steps = cfg.schedule()(data.count, NUM_ARMS, carry.episode + 1)
-    theta, info = sarah_ld.sample(
-        k_chain,
-        log_likelihood(cfg),
-        lambda th: priors.log_prior(prior, th),
-        data.data,
-        data.count,
-        rho0,
-        step_size=eta,
-        num_steps=steps,
-        max_steps=cfg.max_steps,
-    )
-    return theta, {
-        "grad_evals": info.grad_evals,
-        "langevin_steps": info.num_steps,
-        "capped": info.capped,
-        "step_size": eta,
-    }
+        return gaussian.sample(key, post), lapsrl.exact_info()
+    return lapsrl.langevin_sample(key, carry.theta, data, carry.episode + 1, cfg, log_likelihood(cfg))
 
 
 def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:

@@ -37,56 +37,36 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lapsrl_mjx.agents import lapsrl
+from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.envs.cartpole import Cartpole, CartpoleParams
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.models import lqr, priors
 from lapsrl_mjx.planners import riccati
 from lapsrl_mjx.posteriors import blr
-from lapsrl_mjx.samplers import sarah_ld
-from lapsrl_mjx.samplers.schedule import Schedule
 
-POS = {"range": (0.0, None)}
-STRICT = {"range": (1e-12, None)}
-PARAM_DIM = lqr.STATE_DIM * (lqr.STATE_DIM + lqr.ACTION_DIM)  # d = 20
 
 
 @dataclasses.dataclass(frozen=True)
-class Config:
-    """One variant of the Cartpole experiment. Standard deviations throughout (not variances)."""
+class Config(LaPSRLConfig):
+    """One variant of the Cartpole experiment (agent, prior and schedule fields: ``LaPSRLConfig``).
+
+    Standard deviations throughout (not variances).
+    """
 
     episodes: int = field(default=30, metadata={"range": (1, None)})
-    agent: str = field(default="lapsrl", metadata={"choices": ("psrl", "lapsrl")})
     # environment
     horizon: int = field(default=200, metadata={"range": (1, None)})
-    # model: likelihood noise and prior over every entry of A and B
-    likelihood_std: float = field(default=0.5, metadata=STRICT)
-    prior: str = field(default="gaussian", metadata={"choices": ("gaussian", "mixture")})
-    prior_mean: float = 0.0
-    prior_std: float = field(default=1.0, metadata=STRICT)
-    mixture_weight: float = field(default=0.5, metadata={"range": (0.0, 1.0)})  # weight of component 1
-    mixture_mean1: float = 0.0
-    mixture_std1: float = field(default=1.0, metadata=STRICT)
-    mixture_mean2: float = 1.0
-    mixture_std2: float = field(default=0.5, metadata=STRICT)  # N(1, 0.25): variance 0.25
+    # the paper's 0.5 N(0, 1) + 0.5 N(1, 0.25) has stds 1 and 0.5 (LaPSRLConfig's defaults)
     # planner: LQR stage cost s'Qs + r a^2 (Q diagonal)
     q_x: float = field(default=1.0, metadata=STRICT)
     q_x_dot: float = field(default=1.0, metadata=STRICT)
     q_theta: float = field(default=10.0, metadata=STRICT)
     q_theta_dot: float = field(default=1.0, metadata=STRICT)
     r: float = field(default=1.0, metadata=STRICT)
-    # LaPSRL / SARAH-LD schedule (Algorithms 2 and 3)
-    init: str = field(
-        default="standard_normal", metadata={"choices": ("standard_normal", "prior", "chained")}
-    )
+    init: str = field(default="standard_normal", metadata={"choices": lapsrl.INITS})
     alpha_per_n: float = field(default=100.0, metadata=STRICT)
-    L: float = field(default=0.0, metadata=POS)  # 0: the paper's L = alpha / n
-    log_term: float = field(default=0.0, metadata=POS)  # 0: the paper's bound, n
-    eps: float = field(default=0.0, metadata=POS)  # 0: Algorithm 2's g / (l Delta_max^2)
-    g: float = field(default=1.0, metadata=STRICT)
-    delta_max: float = field(default=1.0, metadata=STRICT)
-    fixed_steps: int = field(default=0, metadata={"range": (0, None)})  # 0: from the formula
-    max_steps: int = field(default=20_000, metadata={"range": (1, None)})
 
     def validate(self) -> str | None:
         if self.agent == "psrl" and (self.prior != "gaussian" or self.prior_mean != 0.0):
@@ -96,25 +76,6 @@ class Config:
     @property
     def capacity(self) -> int:
         return self.episodes * self.horizon
-
-    def prior_record(self) -> priors.Prior:
-        if self.prior == "gaussian":
-            return priors.Gaussian(self.prior_mean, self.prior_std)
-        w = self.mixture_weight
-        return priors.Mixture(
-            (w, 1.0 - w), (self.mixture_mean1, self.mixture_mean2), (self.mixture_std1, self.mixture_std2)
-        )
-
-    def schedule(self) -> Schedule:
-        return Schedule(
-            alpha_per_n=self.alpha_per_n,
-            L=self.L or None,
-            log_term=self.log_term or "n",
-            eps=self.eps or None,
-            g=self.g,
-            delta_max=self.delta_max,
-            fixed_steps=self.fixed_steps or None,
-        )
 
     def cost(self) -> tuple[jax.Array, jax.Array]:
         Q = jnp.diag(jnp.asarray([self.q_x, self.q_x_dot, self.q_theta, self.q_theta_dot], jnp.float32))
@@ -141,42 +102,15 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[dict, d
     if cfg.agent == "psrl":
         X, Y = lqr.to_regression(data.data)
         post = blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior_std)
-        zero = jnp.zeros((), jnp.int32)
-        info = {
-            "grad_evals": zero,
-            "langevin_steps": zero,
-            "requested_steps": jnp.zeros((), jnp.float32),
-            "capped": jnp.zeros((), bool),
-            "step_size": jnp.zeros((), jnp.float32),
-        }
-        return blr.split(blr.sample(key, post), lqr.STATE_DIM), info
-    k_init, k_chain = jax.random.split(key)
-    prior = cfg.prior_record()
-    if cfg.init == "chained":
-        rho0 = carry.theta
-    elif cfg.init == "prior":
-        rho0 = priors.sample_prior(k_init, prior, carry.theta)
-    else:  # the paper: "In each sampling step, we start with an initial sample from N(0, 1)"
-        rho0 = priors.sample_prior(k_init, priors.Gaussian(0.0, 1.0), carry.theta)
-    eta, steps = cfg.schedule()(data.count, PARAM_DIM, carry.episode + 1)
-    theta, info = sarah_ld.sample(
-        k_chain,
+        return blr.split(blr.sample(key, post), lqr.STATE_DIM), lapsrl.exact_info()
+    return lapsrl.langevin_sample(
+        key,
+        carry.theta,
+        data,
+        carry.episode + 1,
+        cfg,
         lambda th, x: lqr.log_likelihood(th, x, cfg.likelihood_std),
-        lambda th: priors.log_prior(prior, th),
-        data.data,
-        data.count,
-        rho0,
-        step_size=eta,
-        num_steps=steps,
-        max_steps=cfg.max_steps,
     )
-    return theta, {
-        "grad_evals": info.grad_evals,
-        "langevin_steps": info.num_steps,
-        "requested_steps": info.requested_steps,
-        "capped": info.capped,
-        "step_size": eta,
-    }
 
 
 def plan(theta: dict, cfg: Config) -> tuple[jax.Array, jax.Array]:
