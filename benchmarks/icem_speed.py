@@ -11,7 +11,7 @@ included).
 Examples:
     # CPU, small (a few minutes, mostly compile)
     python benchmarks/icem_speed.py --seeds 1 2 --steps 2 --horizon 10 --iterations 3 --population 16
-    # GPU, the paper's settings (8 iterations, 48 sequences, 5 elites), horizon 30
+    # GPU, the oracle sweep's settings (8 iterations, 48 sequences, 5 elites, horizon 20)
     python benchmarks/icem_speed.py --seeds 1 50 --steps 10 --out results/icem_speed_gpu.json
 """
 
@@ -77,7 +77,7 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 50], help="seed counts to time")
     p.add_argument("--steps", type=int, default=10, help="MPC steps per timed call")
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--horizon", type=int, default=30)
+    p.add_argument("--horizon", type=int, default=20, help="the oracle sweep's horizon")
     p.add_argument("--iterations", type=int, default=8)
     p.add_argument("--population", type=int, default=48)
     p.add_argument("--elites", type=int, default=5)
