@@ -59,11 +59,13 @@ def bench_chunk(
         padded = runner.padded_seed_count(s, ndev)
         fn, carry, ct = compiled_for(padded)
         rows.append({"mode": "vmap", "seeds": s, "chunk_s": _timed(fn, carry, repeats), "compile_s": ct})
-    # Python loop of single seeds (one device)
+    # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
+    # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
     single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
     keys = runner.seed_keys(base_seed, loop_seeds)
-    init1 = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=single)
-    carries = [_advance(exp, cfg, init1(keys[i : i + 1]), start, single) for i in range(loop_seeds)]
+    batch = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=single)(keys)
+    batch = _advance(exp, cfg, batch, start, single)
+    carries = [jax.tree.map(lambda x, i=i: x[i : i + 1], batch) for i in range(loop_seeds)]
     fn1 = jax.jit(runner._chunk_fn(exp, cfg, chunk)).lower(carries[0]).compile()
     jax.block_until_ready(fn1(carries[0]))
     times = []
