@@ -13,6 +13,7 @@ Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 o
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 import time
@@ -188,21 +189,20 @@ def cmd_run(args) -> int:
         bar.close()
     if not is_main:
         return 0
-    results.write_json(
-        out_dir / "sweep.json",
-        {
-            "name": sweep.name,
-            "path": sweep.path,
-            "experiment": sweep.experiment,
-            "description": sweep.description,
-            "seeds": sweep.seeds,
-            "episodes": sweep.episodes,
-            "chunk": sweep.chunk,
-            "seed": sweep.seed,
-            "variants": resolved,
-            "wall_time_s": time.perf_counter() - t0,
-        },
-    )
+    record = {
+        "name": sweep.name,
+        "path": sweep.path,
+        "experiment": sweep.experiment,
+        "description": sweep.description,
+        "seeds": sweep.seeds,
+        "episodes": sweep.episodes,
+        "chunk": sweep.chunk,
+        "seed": sweep.seed,
+        "variants": resolved,
+        "wall_time_s": time.perf_counter() - t0,
+    }
+    record["variants"] = _merge_variants(out_dir / "sweep.json", record)
+    results.write_json(out_dir / "sweep.json", record)
     print(f"results: {out_dir}/", file=sys.stderr)
     if not args.no_report:
         from lapsrl_mjx import report
@@ -211,6 +211,19 @@ def cmd_run(args) -> int:
             print(f"wrote {path}", file=sys.stderr)
         print((out_dir / "summary.md").read_text())
     return 0
+
+
+def _merge_variants(path: Path, record: dict) -> dict:
+    """Variants already in ``path`` from an earlier run of the same sweep (same experiment, seeds,
+    episodes and base seed, e.g. one started with ``--variants``) stay listed beside the new ones."""
+    if not path.exists():
+        return record["variants"]
+    old = json.loads(path.read_text())
+    same = all(old.get(k) == record[k] for k in ("experiment", "seeds", "episodes", "seed"))
+    if not same:
+        return record["variants"]
+    kept = {k: v for k, v in old.get("variants", {}).items() if (path.parent / k / "metrics.npz").exists()}
+    return {**kept, **record["variants"]}
 
 
 def cmd_report(args) -> int:

@@ -105,3 +105,16 @@ def test_run_and_report_end_to_end(tmp_path, cli):
     assert (out / "bandit" / "bandit.pdf").exists() and "final cumulative regret" in rep.stdout
     missing = cli("report", tmp_path / "nothing")
     assert missing.returncode == 2 and "sweep.json" in missing.stderr
+
+
+def test_variants_run_separately_share_one_report(tmp_path, cli):
+    common = ["--seeds", "2", "--set", "episodes=2", "--set", "max_steps=100", "--out", tmp_path / "r"]
+    cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
+    proc = cli(
+        "run", "sweeps/bandit.toml", "--variants", "lapsrl_gaussian", *common, "--no-checkpoints", check=True
+    )
+    assert "| psrl |" in proc.stdout and "| lapsrl_gaussian |" in proc.stdout
+    # another seed count starts a new record: the old variant is no longer listed
+    common[1] = "3"
+    proc = cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
+    assert "| psrl |" in proc.stdout and "| lapsrl_gaussian |" not in proc.stdout
