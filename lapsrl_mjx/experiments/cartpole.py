@@ -47,7 +47,6 @@ from lapsrl_mjx.planners import riccati
 from lapsrl_mjx.posteriors import blr
 
 
-
 @dataclasses.dataclass(frozen=True)
 class Config(LaPSRLConfig):
     """One variant of the Cartpole experiment (agent, prior and schedule fields: ``LaPSRLConfig``).
