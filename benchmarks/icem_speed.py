@@ -26,6 +26,7 @@ import jax
 import numpy as np
 
 from lapsrl_mjx.envs.reacher import Reacher
+from lapsrl_mjx.experiments import reacher_oracle
 from lapsrl_mjx.planners import icem
 
 
@@ -93,14 +94,14 @@ def main(argv=None) -> list[dict]:
     if args.ls_iterations is not None:
         env_kwargs["ls_iterations"] = args.ls_iterations
     env = Reacher(**env_kwargs)
-    cfg = icem.ICEMConfig(
-        action_dim=env.action_dim,
+    # the oracle sweep's planner settings (init_std, gamma, keep_fraction, alpha), with the sizes above
+    cfg = reacher_oracle.Config(
         horizon=args.horizon,
         iterations=args.iterations,
         population=args.population,
         elites=args.elites,
         beta=args.beta,
-    )
+    ).planner()
     device = jax.devices()[0]
     machine = {
         "backend": jax.default_backend(),

@@ -24,7 +24,8 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     sw = sweeps.load(args.sweep, args.set)
     exp = experiments.get(sw.experiment)
-    print(f"{len(jax.devices())} x {jax.devices()[0].device_kind}, jax {jax.__version__}, {sw.name}, {args.set}")
+    dev = f"{len(jax.devices())} x {jax.devices()[0].device_kind}"
+    print(f"{dev}, jax {jax.__version__}, {sw.name}, {args.set}")
     print("| variant | seeds | metric | bit-identical | max abs diff |")
     print("| --- | --- | --- | --- | --- |")
     for seeds in args.seeds:

@@ -14,7 +14,6 @@ import statistics
 import time
 
 import jax
-import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 from lapsrl_mjx import runner
@@ -96,6 +95,3 @@ def format_table(rows, header: str) -> str:
             f"{r['seed_episodes_per_s']:.1f} | {r['compile_s']:.1f} |"
         )
     return "\n".join(lines)
-
-
-__all__ = ["bench_chunk", "format_table", "np"]

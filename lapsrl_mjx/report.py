@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lapsrl_mjx import experiments, results, sweeps
+from lapsrl_mjx import experiments, results
 
 
 def _config(exp, values: dict):
@@ -96,6 +96,3 @@ def _fmt(v: float) -> str:
 def _device(summaries: dict) -> str:
     d = next(iter(summaries.values()))["device"]
     return f"{d['device_count']} x {d['device_kind']} ({d['platform']})"
-
-
-__all__ = ["make_report", "mean_se", "sweeps"]

@@ -244,8 +244,6 @@ def run_variant(
                 )
             carry, metrics, _ = ckpt.restore(latest, abstract)
             metrics_parts, done = [metrics], latest
-        elif resume:
-            pass  # nothing to resume: start from the beginning
     if carry is None:
         carry = init(indices)
     resumed_from = done
