@@ -37,7 +37,7 @@ SEED_AXIS = "seed"
 
 
 class CheckpointMismatch(RuntimeError):
-    """A checkpoint exists for a different configuration (or none exists for ``--resume``)."""
+    """A checkpoint exists for a different configuration, or one exists and neither resume nor fresh was asked."""
 
 
 @dataclasses.dataclass
@@ -199,7 +199,8 @@ def run_variant(
         episodes: episodes per seed.
         chunk: episodes per compiled call and per checkpoint.
         ckpt_dir: checkpoint folder for this variant, or ``None`` for no checkpoints.
-        resume: continue from the newest checkpoint (error if there is none or it does not match).
+        resume: continue from the newest checkpoint (start from episode 0 if there is none; error if it does
+            not match this configuration).
         progress: callable ``progress(episodes_done, episodes_total)`` after each chunk, or ``None``.
         stop_after_chunks: stop (as if interrupted) after this many chunks; for tests.
         devices: devices for the seed mesh (default: all).
