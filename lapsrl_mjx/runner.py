@@ -37,7 +37,7 @@ SEED_AXIS = "seed"
 
 
 class CheckpointMismatch(RuntimeError):
-    """A checkpoint exists for a different configuration, or one exists and neither resume nor fresh was asked."""
+    """A checkpoint exists for another configuration, or exists and neither resume nor fresh was asked."""
 
 
 @dataclasses.dataclass
