@@ -27,18 +27,30 @@ A)
     --repeats 3 --out "$OUT/bench_cartpole_gpu.json"
   ;;
 B)
-  # The Cartpole sweep, one variant at a time, under a deadline of DEADLINE_S seconds (default 540) so that
-  # the call ends inside the device tool's 600 s. Variants whose results are already there (results/cartpole
-  # carried from an earlier call) are skipped; a variant cut at the deadline resumes from its checkpoint
-  # when the next call finds the machine warm, else starts again. Run B again until it says "complete".
-  start=$SECONDS; budget=${DEADLINE_S:-540}
+  # The Cartpole sweep, variant by variant, in STREAMS parallel processes on the one GPU (default 2: its
+  # SARAH-LD loop is bound by per-step launch and loop-condition latency, which other processes' kernels
+  # fill), under a deadline of DEADLINE_S seconds (default 540) so that the call ends inside the device
+  # tool's 600 s. Variants whose results are already there (results/cartpole carried from an earlier call)
+  # are skipped; a variant cut at the deadline resumes from its checkpoint when the next call finds the
+  # machine warm, else starts again. Run B again until all five are listed.
+  start=$SECONDS; budget=${DEADLINE_S:-540}; streams=${STREAMS:-2}
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.8 / $streams, 2))")
+  todo=()
   for v in $(python3 -c "import tomllib; print(*tomllib.load(open('sweeps/cartpole.toml', 'rb'))['variants'])"); do
-    if [ -f "results/cartpole/$v/summary.json" ]; then echo "$v: results present"; continue; fi
-    left=$((budget - (SECONDS - start)))
-    if [ "$left" -lt 60 ]; then echo "$v: not started (deadline)"; continue; fi
-    timeout "$left" python3 -m lapsrl_mjx run sweeps/cartpole.toml --variants "$v" --quiet --resume --no-report \
-      || echo "$v: cut at the deadline"
+    if [ -f "results/cartpole/$v/summary.json" ]; then echo "$v: results present"; else todo+=("$v"); fi
   done
+  stream() {  # variants i, i + streams, i + 2 streams, ... one after another
+    local i=$1 k
+    for ((k = i; k < ${#todo[@]}; k += streams)); do
+      local v=${todo[k]} left=$((budget - (SECONDS - start)))
+      if [ "$left" -lt 60 ]; then echo "$v: not started (deadline)"; continue; fi
+      timeout "$left" python3 -m lapsrl_mjx run sweeps/cartpole.toml --variants "$v" --quiet --resume --no-report \
+        > "/tmp/cartpole_$v.log" 2>&1 && echo "$v: done at $((SECONDS - start)) s" || echo "$v: cut at the deadline"
+      tail -n 3 "/tmp/cartpole_$v.log"
+    done
+  }
+  for ((i = 0; i < streams; i++)); do stream "$i" & done
+  wait
   python3 -m lapsrl_mjx report results/cartpole
   python3 -c "import json; v = json.load(open('results/cartpole/sweep.json'))['variants']; print(len(v), 'variants with results:', *v)"
   pack cartpole

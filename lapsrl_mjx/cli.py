@@ -13,6 +13,7 @@ Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import sys
@@ -201,8 +202,12 @@ def cmd_run(args) -> int:
         "variants": resolved,
         "wall_time_s": time.perf_counter() - t0,
     }
-    record["variants"] = _merge_variants(out_dir / "sweep.json", record)
-    results.write_json(out_dir / "sweep.json", record)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with _locked(out_dir / ".sweep.lock"):  # runs of other --variants may finish at the same time
+        merged = _merge_variants(out_dir / "sweep.json", record)
+        rank = {name: i for i, name in enumerate(sweep.declared)}  # the sweep file's order
+        record["variants"] = dict(sorted(merged.items(), key=lambda kv: rank.get(kv[0], len(rank))))
+        results.write_json(out_dir / "sweep.json", record)
     print(f"results: {out_dir}/", file=sys.stderr)
     if not args.no_report:
         from lapsrl_mjx import report
@@ -211,6 +216,19 @@ def cmd_run(args) -> int:
             print(f"wrote {path}", file=sys.stderr)
         print((out_dir / "summary.md").read_text())
     return 0
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive advisory lock on ``path`` (POSIX; elsewhere no lock: run variants one at a time)."""
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    with open(path, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        yield
 
 
 def _merge_variants(path: Path, record: dict) -> dict:

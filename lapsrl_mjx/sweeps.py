@@ -61,8 +61,9 @@ class Sweep:
     episodes: int
     chunk: int
     seed: int
-    variants: dict[str, Any]  # variant name -> Config instance
+    variants: dict[str, Any]  # variant name -> Config instance (those selected to run)
     description: str = ""
+    declared: tuple[str, ...] = ()  # every variant of the file, in its order (also those not selected)
 
 
 def _type_name(t: Any) -> str:
@@ -181,6 +182,7 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
     except KeyError as err:
         raise SweepError(path, "experiment", err.args[0]) from None
     variants_raw = raw.get("variants") or {"default": {}}
+    declared = tuple(variants_raw)
     if only:
         missing = [v for v in only if v not in variants_raw]
         if missing:
@@ -206,4 +208,5 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         seed=raw.get("seed", 0),
         variants=variants,
         description=raw.get("description", ""),
+        declared=declared,
     )

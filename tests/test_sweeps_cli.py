@@ -1,10 +1,14 @@
 """Sweep validation (one-line errors naming file and key, exit 2, nothing written) and the CLI end to end."""
 
+import fcntl
 import json
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 from lapsrl_mjx import sweeps
 
@@ -114,7 +118,38 @@ def test_variants_run_separately_share_one_report(tmp_path, cli):
         "run", "sweeps/bandit.toml", "--variants", "lapsrl_gaussian", *common, "--no-checkpoints", check=True
     )
     assert "| psrl |" in proc.stdout and "| lapsrl_gaussian |" in proc.stdout
+    cli("run", "sweeps/bandit.toml", "--variants", "lapsrl_bimodal", *common, "--no-checkpoints", check=True)
+    cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
+    listed = json.loads((tmp_path / "r" / "bandit" / "sweep.json").read_text())["variants"]
+    assert list(listed) == ["psrl", "lapsrl_gaussian", "lapsrl_bimodal"]  # the file's order
     # another seed count starts a new record: the old variant is no longer listed
     common[1] = "3"
     proc = cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
     assert "| psrl |" in proc.stdout and "| lapsrl_gaussian |" not in proc.stdout
+
+
+def test_sweep_record_update_waits_for_the_lock(tmp_path):
+    """Runs of different --variants into one results folder may end together: the read-merge-write of
+    sweep.json holds an exclusive lock, so a run finishing while another holds it waits, then merges."""
+    out = tmp_path / "r" / "bandit"
+    common = ["--seeds", "2", "--set", "episodes=2", "--set", "max_steps=100", "--out", tmp_path / "r"]
+    run_cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
+    with open(out / ".sweep.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        args = ["run", "sweeps/bandit.toml", "--variants", "lapsrl_gaussian", *common, "--no-checkpoints"]
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "lapsrl_mjx", *map(str, args)],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        deadline = time.monotonic() + 300
+        while not (out / "lapsrl_gaussian" / "summary.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(2.0)  # the run is now at the lock (or, without one, has long rewritten sweep.json)
+        assert proc.poll() is None, proc.communicate()
+        assert list(json.loads((out / "sweep.json").read_text())["variants"]) == ["psrl"]
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert list(json.loads((out / "sweep.json").read_text())["variants"]) == ["psrl", "lapsrl_gaussian"]
