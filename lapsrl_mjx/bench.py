@@ -39,7 +39,16 @@ def _advance(exp, cfg, carry, episodes: int, sharding):
 
 
 def bench_chunk(
-    exp, cfg, *, seeds_list, loop_seeds: int, chunk: int, repeats: int, base_seed: int = 0, start: int = 0
+    exp,
+    cfg,
+    *,
+    seeds_list,
+    loop_seeds: int,
+    chunk: int,
+    repeats: int,
+    base_seed: int = 0,
+    start: int = 0,
+    loop_repeats: int | None = None,
 ):
     mesh = runner.seed_mesh()
     sharding = NamedSharding(mesh, PartitionSpec(runner.SEED_AXIS))
@@ -68,7 +77,7 @@ def bench_chunk(
     fn1 = jax.jit(runner._chunk_fn(exp, cfg, chunk)).lower(carries[0]).compile()
     jax.block_until_ready(fn1(carries[0]))
     times = []
-    for _ in range(repeats):
+    for _ in range(repeats if loop_repeats is None else loop_repeats):
         t0 = time.perf_counter()
         outs = [fn1(c) for c in carries]
         jax.block_until_ready(outs)

@@ -59,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--checkpoints", default="checkpoints", help="checkpoint root (default: checkpoints/)")
     r.add_argument("--no-checkpoints", action="store_true", help="do not write checkpoints")
     r.add_argument("--no-report", action="store_true", help="skip the figure and summary table")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true", help="no progress bar: one line per chunk (for logs)")
 
     rep = sub.add_parser("report", help="figure and summary table from a results folder")
     rep.add_argument("results_dir", help="e.g. results/bandit")
@@ -71,6 +71,11 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline")
     b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
     b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
+    b.add_argument(
+        "--loop-repeats",
+        type=int,
+        help="timed repeats of the Python loop (default: --repeats; each costs S_loop chunks)",
+    )
     b.add_argument(
         "--start",
         type=int,
@@ -138,9 +143,11 @@ def cmd_run(args) -> int:
             bar.set_description(name)
         last = [0]
 
-        def progress(done, total, last=last):
+        def progress(done, total, last=last, name=name):
             if bar is not None:
                 bar.update(done - last[0])
+            elif is_main:  # --quiet: one line per chunk, for logs
+                print(f"{name}: {done}/{total} episodes, {time.perf_counter() - t0:.1f} s", file=sys.stderr)
             last[0] = done
 
         try:
@@ -285,6 +292,7 @@ def cmd_bench(args) -> int:
         loop_seeds=args.loop_seeds,
         chunk=chunk,
         repeats=args.repeats,
+        loop_repeats=args.loop_repeats,
         start=start,
     )
     dev = results.device_info()

@@ -103,6 +103,10 @@ def test_kill_9_then_resume_matches_uninterrupted(tmp_path):
         text=True,
     )
     assert ref.returncode == 0, ref.stderr
+    chunk_lines = [ln for ln in ref.stderr.splitlines() if ln.startswith("lapsrl_gaussian: ")]
+    assert [ln.split()[1] for ln in chunk_lines] == [
+        f"{i}/8" for i in range(1, 9)
+    ]  # --quiet: a line per chunk
     ck = tmp_path / "ck" / "bandit" / "lapsrl_gaussian"
     proc = subprocess.Popen(
         [
