@@ -43,9 +43,9 @@ class CheckpointMismatch(RuntimeError):
 @dataclasses.dataclass
 class VariantResult:
     metrics: dict[str, np.ndarray]  # [seeds, episodes, ...]
-    wall_time_s: float  # total, compile included
+    wall_time_s: float  # of this run (after a resume: the resumed part only), compile included
     compile_time_s: float
-    chunk_times_s: list[float]
+    chunk_times_s: list[float]  # every chunk's, those before a resume read from the checkpoint
     resumed_from: int  # episodes already done when the run started
 
 
@@ -225,7 +225,7 @@ def run_variant(
     abstract = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), abstract)
 
     ckpt = _Checkpoints(ckpt_dir) if ckpt_dir is not None else None
-    done, metrics_parts, carry = 0, [], None
+    done, metrics_parts, carry, earlier_chunk_times = 0, [], None, []
     if ckpt is not None:
         latest = ckpt.latest()
         if latest is not None:
@@ -243,15 +243,16 @@ def run_variant(
                     f"{ckpt.dir} already holds a checkpoint at episode {latest}; pass --resume to continue "
                     "it, or --fresh to delete it and start again"
                 )
-            carry, metrics, _ = ckpt.restore(latest, abstract)
+            carry, metrics, saved_meta = ckpt.restore(latest, abstract)
             metrics_parts, done = [metrics], latest
+            earlier_chunk_times = [float(t) for t in saved_meta.get("chunk_times_s", [])]
     if carry is None:
         carry = init(indices)
     resumed_from = done
 
     compiled: dict[int, Any] = {}
     compile_time = 0.0
-    chunk_times: list[float] = []
+    chunk_times: list[float] = list(earlier_chunk_times)  # of the chunks restored from, then this run's
     chunks_run = 0
     while done < episodes:
         length = min(chunk, episodes - done)
@@ -269,7 +270,7 @@ def run_variant(
         if ckpt is not None:
             so_far = {k: np.concatenate([p[k] for p in metrics_parts], axis=1) for k in m}
             metrics_parts = [so_far]
-            meta = {"fingerprint": fp, "episodes_done": done}
+            meta = {"fingerprint": fp, "episodes_done": done, "chunk_times_s": chunk_times}
             ckpt.save(done, carry, so_far, meta)
         if progress is not None:
             progress(done, episodes)

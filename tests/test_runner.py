@@ -1,5 +1,6 @@
 """Runner: interrupted-and-resumed runs are bit-identical; sharded runs equal one-device runs."""
 
+import json
 import os
 import signal
 import subprocess
@@ -152,6 +153,9 @@ def test_kill_9_then_resume_matches_uninterrupted(tmp_path):
         text=True,
     )
     assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "out" / "bandit" / "lapsrl_gaussian" / "summary.json").read_text())
+    assert 0 < summary["resumed_from"] < 8
+    assert len(summary["chunk_times_s"]) == 8  # the chunks before the kill come from the checkpoint
     a = _npz(tmp_path / "ref" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
     b = _npz(tmp_path / "out" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
     assert a.keys() == b.keys()
