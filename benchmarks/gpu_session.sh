@@ -33,7 +33,9 @@ B)
   # that the call ends inside the device tool's 600 s. VARIANTS (space-separated) picks and orders them.
   # Variants whose results are already there (results/cartpole carried from an earlier call)
   # are skipped; a variant cut at the deadline resumes from its checkpoint when the next call finds the
-  # machine warm, else starts again. Run B again until all five are listed.
+  # machine warm, else starts again (its checkpoints, ~36 MB a variant, are too big to carry). Between
+  # cold machines: untar the returned cartpole.tgz into results/ here and carry results/cartpole (and
+  # .whl). Run B again until all five are listed.
   end_at=${END_AT:-$((T0 + 540))}; streams=${STREAMS:-1}
   export XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.8 / $streams, 2))")
   todo=()
