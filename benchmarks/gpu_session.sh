@@ -57,8 +57,9 @@ B)
       cat "/tmp/cartpole_$v.log"
     done
   }
-  for ((i = 0; i < streams; i++)); do stream "$i" & done
-  wait
+  pids=()
+  for ((i = 0; i < streams; i++)); do stream "$i" & pids+=($!); done
+  wait "${pids[@]}"  # not a bare wait: that also waits for the log's tee, which never ends
   python3 -m lapsrl_mjx report results/cartpole
   python3 -c "import json; v = json.load(open('results/cartpole/sweep.json'))['variants']; print(len(v), 'variants with results:', *v)"
   unfinished=()
