@@ -80,11 +80,18 @@ def make_report(results_dir: str | Path) -> list[Path]:
     ]
     for name, (_, row) in per_variant.items():
         cells = [_fmt(row[c]) for c in cols]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {summaries[name]['wall_time_s']:.1f} |")
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {_wall(summaries[name])} |")
     md = results_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
     written.append(md)
     return written
+
+
+def _wall(summary: dict) -> str:
+    """The variant's wall time; after a resume, that of the resumed part, and says so."""
+    wall = f"{summary['wall_time_s']:.1f}"
+    start = summary.get("resumed_from") or 0
+    return wall if start == 0 else f"{wall} (resumed at episode {start})"
 
 
 def _fmt(v: float) -> str:

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 from lapsrl_mjx import runner, sweeps
 from lapsrl_mjx.experiments import bandit
@@ -156,6 +156,8 @@ def test_kill_9_then_resume_matches_uninterrupted(tmp_path):
     summary = json.loads((tmp_path / "out" / "bandit" / "lapsrl_gaussian" / "summary.json").read_text())
     assert 0 < summary["resumed_from"] < 8
     assert len(summary["chunk_times_s"]) == 8  # the chunks before the kill come from the checkpoint
+    rep = run_cli("report", tmp_path / "out" / "bandit", check=True)
+    assert f"(resumed at episode {summary['resumed_from']}) |" in rep.stdout
     a = _npz(tmp_path / "ref" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
     b = _npz(tmp_path / "out" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
     assert a.keys() == b.keys()
