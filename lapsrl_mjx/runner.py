@@ -225,7 +225,8 @@ def run_variant(
     abstract = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), abstract)
 
     ckpt = _Checkpoints(ckpt_dir) if ckpt_dir is not None else None
-    done, metrics_parts, carry, earlier_chunk_times = 0, [], None, []
+    done, metrics_parts, carry = 0, [], None
+    chunk_times: list[float] = []  # every chunk's: those restored from the checkpoint, then this run's
     if ckpt is not None:
         latest = ckpt.latest()
         if latest is not None:
@@ -245,14 +246,13 @@ def run_variant(
                 )
             carry, metrics, saved_meta = ckpt.restore(latest, abstract)
             metrics_parts, done = [metrics], latest
-            earlier_chunk_times = [float(t) for t in saved_meta.get("chunk_times_s", [])]
+            chunk_times = [float(t) for t in saved_meta.get("chunk_times_s", [])]
     if carry is None:
         carry = init(indices)
     resumed_from = done
 
     compiled: dict[int, Any] = {}
     compile_time = 0.0
-    chunk_times: list[float] = list(earlier_chunk_times)  # of the chunks restored from, then this run's
     chunks_run = 0
     while done < episodes:
         length = min(chunk, episodes - done)
@@ -270,7 +270,8 @@ def run_variant(
         if ckpt is not None:
             so_far = {k: np.concatenate([p[k] for p in metrics_parts], axis=1) for k in m}
             metrics_parts = [so_far]
-            meta = {"fingerprint": fp, "episodes_done": done, "chunk_times_s": chunk_times}
+            # a copy of the list: orbax may write the JSON after this loop has appended to it
+            meta = {"fingerprint": fp, "episodes_done": done, "chunk_times_s": list(chunk_times)}
             ckpt.save(done, carry, so_far, meta)
         if progress is not None:
             progress(done, episodes)
