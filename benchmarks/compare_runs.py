@@ -1,0 +1,50 @@
+"""Compare two runs of one sweep, seed-episode by seed-episode: the share of equal metric entries.
+
+Two runs of the same config on different machines (CPU and GPU) or with a different chunk length
+are not bit-identical (XLA's float rounding differs); this says how far apart they drifted.
+
+    python benchmarks/compare_runs.py results_cpu/full100/cartpole /tmp/gpu/results/cartpole
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def compare(a: Path, b: Path) -> dict[str, dict[str, float]]:
+    """{variant: {metric: share of equal entries}} over the variants both runs hold."""
+    out = {}
+    for va in sorted(p for p in a.iterdir() if (p / "metrics.npz").exists()):
+        vb = b / va.name / "metrics.npz"
+        if not vb.exists():
+            continue
+        with np.load(va / "metrics.npz") as za, np.load(vb) as zb:
+            out[va.name] = {
+                k: float(np.mean(za[k] == zb[k]))
+                for k in za.files
+                if k in zb.files and za[k].shape == zb[k].shape
+            }
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("a", type=Path, help="a results folder of one experiment (variant folders inside)")
+    ap.add_argument("b", type=Path)
+    args = ap.parse_args(argv)
+    table = compare(args.a, args.b)
+    if not table:
+        raise SystemExit(f"no variant with metrics.npz in both {args.a} and {args.b}")
+    metrics = sorted({k for row in table.values() for k in row})
+    print("share of equal entries per metric")
+    print("| variant | " + " | ".join(metrics) + " |")
+    print("| --- " * (len(metrics) + 1) + "|")
+    for v, row in table.items():
+        print(f"| {v} | " + " | ".join(f"{row[k]:.3f}" if k in row else "-" for k in metrics) + " |")
+
+
+if __name__ == "__main__":
+    main()
