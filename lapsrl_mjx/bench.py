@@ -6,6 +6,8 @@ amount of data: the sampler's cost grows with it), runs the chunk once to warm u
 ``--repeats`` calls from the same carry and keeps the median. It also times S_loop (default 50)
 seeds run as a Python loop of
 single-seed calls. Ratios are against one seed. Compile time is excluded and reported apart.
+"Langevin steps" is the most SARAH-LD steps one seed took in the chunk (the loop: the sum over its
+seeds, run one after another), so "us / step" is the wall time of one step of the (vmapped) chain.
 """
 
 from __future__ import annotations
@@ -14,20 +16,29 @@ import statistics
 import time
 
 import jax
+import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 from lapsrl_mjx import runner
 
 
-def _timed(fn, carry, repeats: int) -> float:
+def _max_steps(metrics) -> int | None:
+    """The most Langevin steps one seed took in a chunk (metrics [seeds, chunk]); None for exact agents."""
+    if "langevin_steps" not in metrics:
+        return None
+    return int(np.asarray(metrics["langevin_steps"]).sum(axis=1).max())
+
+
+def _timed(fn, carry, repeats: int) -> tuple[float, int | None]:
     out = fn(carry)
     jax.block_until_ready(out)
+    steps = _max_steps(out[1])
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         jax.block_until_ready(fn(carry))
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return statistics.median(times), steps
 
 
 def _advance(exp, cfg, carry, episodes: int, sharding):
@@ -66,7 +77,8 @@ def bench_chunk(
     for s in seeds_list:
         padded = runner.padded_seed_count(s, ndev)
         fn, carry, ct = compiled_for(padded)
-        rows.append({"mode": "vmap", "seeds": s, "chunk_s": _timed(fn, carry, repeats), "compile_s": ct})
+        chunk_s, steps = _timed(fn, carry, repeats)
+        rows.append({"mode": "vmap", "seeds": s, "chunk_s": chunk_s, "compile_s": ct, "max_steps": steps})
     # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
     # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
     single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
@@ -76,6 +88,7 @@ def bench_chunk(
     carries = [jax.tree.map(lambda x, i=i: x[i : i + 1], batch) for i in range(loop_seeds)]
     fn1 = jax.jit(runner._chunk_fn(exp, cfg, chunk)).lower(carries[0]).compile()
     jax.block_until_ready(fn1(carries[0]))
+    steps = [_max_steps(fn1(c)[1]) for c in carries]
     times = []
     for _ in range(repeats if loop_repeats is None else loop_repeats):
         t0 = time.perf_counter()
@@ -83,24 +96,34 @@ def bench_chunk(
         jax.block_until_ready(outs)
         times.append(time.perf_counter() - t0)
     rows.append(
-        {"mode": "python loop", "seeds": loop_seeds, "chunk_s": statistics.median(times), "compile_s": 0.0}
+        {
+            "mode": "python loop",
+            "seeds": loop_seeds,
+            "chunk_s": statistics.median(times),
+            "compile_s": 0.0,
+            "max_steps": None if None in steps else sum(steps),  # the loop runs them one after another
+        }
     )
     one = next((r["chunk_s"] for r in rows if r["mode"] == "vmap" and r["seeds"] == 1), rows[0]["chunk_s"])
     for r in rows:
         r["ratio_to_1_seed"] = r["chunk_s"] / one
         r["seed_episodes_per_s"] = r["seeds"] * chunk / r["chunk_s"]
+        r["us_per_step"] = 1e6 * r["chunk_s"] / r["max_steps"] if r["max_steps"] else None
     return rows
 
 
 def format_table(rows, header: str) -> str:
     lines = [
         header,
-        "| mode | seeds | chunk wall time (s) | ratio to 1 seed | seed-episodes/s | compile (s) |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| mode | seeds | chunk wall time (s) | ratio to 1 seed | seed-episodes/s | compile (s) "
+        "| Langevin steps | us / step |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
+        steps = "-" if r.get("max_steps") is None else str(r["max_steps"])
+        us = "-" if r.get("us_per_step") is None else f"{r['us_per_step']:.1f}"
         lines.append(
             f"| {r['mode']} | {r['seeds']} | {r['chunk_s']:.4f} | {r['ratio_to_1_seed']:.2f} | "
-            f"{r['seed_episodes_per_s']:.1f} | {r['compile_s']:.1f} |"
+            f"{r['seed_episodes_per_s']:.1f} | {r['compile_s']:.1f} | {steps} | {us} |"
         )
     return "\n".join(lines)

@@ -19,3 +19,10 @@ def test_bench_rows_and_ratios():
     for r in rows:
         assert r["chunk_s"] > 0 and r["seed_episodes_per_s"] == r["seeds"] * 2 / r["chunk_s"]
         assert r["ratio_to_1_seed"] == r["chunk_s"] / rows[0]["chunk_s"]
+    # Langevin steps: at most max_steps per episode; every bandit seed has the same n, so the same
+    # schedule, and the loop of two seeds runs twice one seed's steps
+    one_seed, loop = rows[0]["max_steps"], rows[2]["max_steps"]
+    assert 0 < one_seed <= 2 * 50 and rows[1]["max_steps"] == one_seed and loop == 2 * one_seed
+    for r in rows:
+        assert r["us_per_step"] == 1e6 * r["chunk_s"] / r["max_steps"]
+    assert "| Langevin steps | us / step |" in bench.format_table(rows, "h")
