@@ -75,7 +75,10 @@ def init(key: jax.Array, cfg: Config) -> Carry:
 
 def log_likelihood(cfg: Config):
     def ll(theta, x):
-        z = (x["reward"] - theta[x["arm"]]) / cfg.likelihood_std
+        # theta . one_hot(arm) is theta[arm] exactly, with a dense gradient where indexing would give
+        # a scatter-add: the scatter made vmapped SARAH-LD steps slow on the GPU (docs/performance.md)
+        mean = theta @ jax.nn.one_hot(x["arm"], NUM_ARMS, dtype=theta.dtype)
+        z = (x["reward"] - mean) / cfg.likelihood_std
         return -0.5 * z * z
 
     return ll
