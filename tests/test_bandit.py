@@ -41,3 +41,22 @@ def test_chained_and_prior_init_differ():
     a = _run(base, 2, 3).metrics["theta"]
     b = _run(dataclasses.replace(base, init="prior"), 2, 3).metrics["theta"]
     assert not np.array_equal(a, b)
+
+
+def test_likelihood_is_the_indexed_gaussian_and_its_gradient():
+    # The likelihood uses theta . one_hot(arm) (a dense gradient, fast under vmap on the GPU); it must
+    # equal the plain N(reward; theta[arm], sigma^2) log-density up to a constant, gradient included.
+    import jax
+    import jax.numpy as jnp
+
+    cfg = bandit.Config(agent="lapsrl", likelihood_std=0.5)
+    ll = bandit.log_likelihood(cfg)
+    theta = jnp.asarray([0.3, -1.2])
+    for arm, reward in [(0, 0.7), (1, 0.1), (1, -2.0)]:
+        x = {"arm": jnp.asarray(arm, jnp.int32), "reward": jnp.asarray(reward, jnp.float32)}
+        want = -0.5 * ((reward - float(theta[arm])) / 0.5) ** 2
+        np.testing.assert_allclose(float(ll(theta, x)), want, rtol=1e-6)
+        grad = np.asarray(jax.grad(ll)(theta, x))
+        expect = np.zeros(2)
+        expect[arm] = (reward - float(theta[arm])) / 0.25
+        np.testing.assert_allclose(grad, expect, rtol=1e-5, atol=1e-7)

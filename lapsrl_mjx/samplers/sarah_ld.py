@@ -77,6 +77,9 @@ def sample(
     Args:
         key: PRNG key (typed or raw); used once, never stored.
         log_likelihood: ``log_likelihood(theta, x) -> scalar`` for ONE datum ``x`` (a row of ``data``).
+            Prefer dense forms to indexing ``theta`` by a datum field (``theta @ one_hot(i)``, not
+            ``theta[i]``): the index's gradient is a scatter-add, which made vmapped chains 4x
+            slower on a GPU (docs/performance.md, "Bandit on the GPU").
         log_prior: ``log_prior(theta) -> scalar`` log prior density.
         data: pytree whose leaves have leading axis ``capacity``; rows ``>= num_data`` are padding.
         num_data: int scalar (traced), ``n``, the number of valid rows.
