@@ -87,9 +87,10 @@ def main(argv=None) -> None:
     print("| form | seeds | seconds | ratio to 1 seed | us / step |")
     print("| --- | --- | --- | --- | --- |")
     rows = []
+    seeds = sorted(set(args.seeds) | {1})  # one chain first: the ratios' base
     for form in args.forms:
         base = None
-        for s in args.seeds:
+        for s in seeds:
             r = time_form(form, s, args.n, args.capacity, args.steps, args.repeats)
             base = base or r["seconds"]
             r["ratio"] = r["seconds"] / base

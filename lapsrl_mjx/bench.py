@@ -88,13 +88,13 @@ def bench_chunk(
     carries = [jax.tree.map(lambda x, i=i: x[i : i + 1], batch) for i in range(loop_seeds)]
     fn1 = jax.jit(runner._chunk_fn(exp, cfg, chunk)).lower(carries[0]).compile()
     jax.block_until_ready(fn1(carries[0]))
-    steps = [_max_steps(fn1(c)[1]) for c in carries]
     times = []
     for _ in range(repeats if loop_repeats is None else loop_repeats):
         t0 = time.perf_counter()
         outs = [fn1(c) for c in carries]
         jax.block_until_ready(outs)
         times.append(time.perf_counter() - t0)
+    steps = [_max_steps(out[1]) for out in outs]  # read from the last timed pass, not a pass of its own
     rows.append(
         {
             "mode": "python loop",
