@@ -1,0 +1,99 @@
+"""Multilayer perceptrons as plain pytrees: one definition for the Reacher dynamics model, TD3 and PPO.
+
+A network is a tuple of :class:`Dense` layers; :func:`apply` runs it on one input vector (callers
+vmap over batches). Initialisers are chosen per use:
+
+* ``"torch"``: PyTorch's ``nn.Linear`` default, weights and biases ``U(-1/sqrt(fan_in), 1/sqrt(fan_in))``
+  (what CleanRL's TD3 networks start from);
+* ``"orthogonal"``: orthogonal weights with a gain per layer, zero biases (CleanRL's PPO ``layer_init``);
+* ``"normal"``: every weight and bias ``N(0, std^2)`` (a Gaussian prior draw, the Reacher model's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
+    "tanh": jnp.tanh,
+    "relu": jax.nn.relu,
+    "silu": jax.nn.silu,
+    "elu": jax.nn.elu,
+}
+
+
+class Dense(NamedTuple):
+    w: jax.Array  # [fan_in, fan_out]
+    b: jax.Array  # [fan_out]
+
+
+Params = tuple[Dense, ...]
+
+
+def init(
+    key: jax.Array,
+    sizes: Sequence[int],
+    scheme: str = "torch",
+    *,
+    gains: Sequence[float] | None = None,
+    std: float = 1.0,
+    dtype=jnp.float32,
+) -> Params:
+    """A network with layer widths ``sizes`` (input first, output last).
+
+    Args:
+        key: PRNG key.
+        sizes: ``(in, hidden..., out)``, at least two entries.
+        scheme: ``"torch"``, ``"orthogonal"`` or ``"normal"`` (see the module docstring).
+        gains: per-layer gains for ``"orthogonal"`` (default ``sqrt(2)`` for every layer).
+        std: standard deviation for ``"normal"``.
+        dtype: parameter dtype.
+
+    Returns:
+        A tuple of ``len(sizes) - 1`` :class:`Dense` layers.
+    """
+    sizes = tuple(int(s) for s in sizes)
+    if len(sizes) < 2 or min(sizes) < 1:
+        raise ValueError(f"an MLP needs at least two positive layer sizes, got {sizes}")
+    if scheme not in ("torch", "orthogonal", "normal"):
+        raise ValueError(f"unknown MLP init scheme {scheme!r}")
+    nlayers = len(sizes) - 1
+    if gains is None:
+        gains = (2.0**0.5,) * nlayers
+    if len(gains) != nlayers:
+        raise ValueError(f"{len(gains)} gains for {nlayers} layers")
+    layers = []
+    for i, (k, fan_in, fan_out) in enumerate(zip(jax.random.split(key, nlayers), sizes[:-1], sizes[1:])):
+        kw, kb = jax.random.split(k)
+        if scheme == "torch":
+            bound = 1.0 / fan_in**0.5
+            w = jax.random.uniform(kw, (fan_in, fan_out), dtype, -bound, bound)
+            b = jax.random.uniform(kb, (fan_out,), dtype, -bound, bound)
+        elif scheme == "orthogonal":
+            w = jax.nn.initializers.orthogonal(gains[i])(kw, (fan_in, fan_out), dtype)
+            b = jnp.zeros((fan_out,), dtype)
+        else:
+            w = std * jax.random.normal(kw, (fan_in, fan_out), dtype)
+            b = std * jax.random.normal(kb, (fan_out,), dtype)
+        layers.append(Dense(w, b))
+    return tuple(layers)
+
+
+def apply(params: Params, x: jax.Array, activation: str = "tanh", final: str | None = None) -> jax.Array:
+    """The network on ``x`` (``[in]`` or ``[..., in]``): ``activation`` between layers, ``final`` after the last."""
+    act = ACTIVATIONS[activation]
+    for layer in params[:-1]:
+        x = act(x @ layer.w + layer.b)
+    x = x @ params[-1].w + params[-1].b
+    return x if final is None else ACTIVATIONS[final](x)
+
+
+def num_params(params: Params) -> int:
+    return sum(int(leaf.size) for leaf in jax.tree.leaves(params))
+
+
+def sizes(params: Params) -> tuple[int, ...]:
+    return (params[0].w.shape[0], *(layer.w.shape[1] for layer in params))
