@@ -9,7 +9,7 @@ from lapsrl_mjx.models import mlp
 
 def test_torch_init_bounds_and_spread():
     params = mlp.init(jax.random.key(0), (64, 256, 3), "torch")
-    for layer, fan_in in zip(params, (64, 256)):
+    for layer, fan_in in zip(params, (64, 256), strict=True):
         bound = 1.0 / np.sqrt(fan_in)
         w, b = np.asarray(layer.w), np.asarray(layer.b)
         assert np.abs(w).max() <= bound and np.abs(b).max() <= bound

@@ -66,7 +66,9 @@ def init(
     if len(gains) != nlayers:
         raise ValueError(f"{len(gains)} gains for {nlayers} layers")
     layers = []
-    for i, (k, fan_in, fan_out) in enumerate(zip(jax.random.split(key, nlayers), sizes[:-1], sizes[1:])):
+    for i, (k, fan_in, fan_out) in enumerate(
+        zip(jax.random.split(key, nlayers), sizes[:-1], sizes[1:], strict=True)
+    ):
         kw, kb = jax.random.split(k)
         if scheme == "torch":
             bound = 1.0 / fan_in**0.5
@@ -83,7 +85,7 @@ def init(
 
 
 def apply(params: Params, x: jax.Array, activation: str = "tanh", final: str | None = None) -> jax.Array:
-    """The network on ``x`` (``[in]`` or ``[..., in]``): ``activation`` between layers, ``final`` after the last."""
+    """The network on ``x`` (``[in]`` or ``[..., in]``); ``activation`` between layers, ``final`` last."""
     act = ACTIVATIONS[activation]
     for layer in params[:-1]:
         x = act(x @ layer.w + layer.b)
