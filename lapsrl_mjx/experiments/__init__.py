@@ -10,6 +10,7 @@ from lapsrl_mjx.experiments.base import Experiment
 _MODULES = {
     "bandit": "lapsrl_mjx.experiments.bandit",
     "cartpole": "lapsrl_mjx.experiments.cartpole",
+    "reacher": "lapsrl_mjx.experiments.reacher",
     "reacher_oracle": "lapsrl_mjx.experiments.reacher_oracle",
 }
 

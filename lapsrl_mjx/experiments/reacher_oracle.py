@@ -1,9 +1,11 @@
 """The Reacher oracle: iCEM planning in the true MJX dynamics (paper section "Continuous MDPs").
 
-Each episode resets MJX Reacher-v5 from the carried key and runs ``episode_length`` steps; every
-step iCEM (``planners/icem.py``, the paper's 8 iterations, 48 trajectories, 5 elites, deterministic
-rollouts) plans from the simulator's own state with the simulator's own dynamics and reward and the
-first action is executed. Its return is the reference return of that initial state: later,
+Each episode resets MJX Reacher-v5 from ``reacher_common.reset_key(seed_key, episode)`` (the key
+every Reacher agent of the same base seed uses, so they meet the same initial states) and runs
+``episode_length`` steps; every step iCEM (``planners/icem.py``, the paper's 8 iterations, 48
+trajectories, 5 elites, deterministic rollouts; settings ``reacher_common.ICEMSettings``) plans from
+the simulator's own state with the simulator's own dynamics and reward and the first action is
+executed. Its return is the reference return of that initial state: later,
 per-episode regret = oracle return - agent return on the same initial states, so the initial
 ``qpos``/``qvel`` (target = ``qpos[2:]``) are recorded; ``Reacher.state_from_qpos_qvel`` rebuilds the
 state. A uniformly random policy is run from the same initial state for comparison.
@@ -16,7 +18,6 @@ the last step), ``init_qpos [4]``, ``init_qvel [4]``.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import field
 from typing import NamedTuple
 
@@ -24,7 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lapsrl_mjx.experiments import reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
+from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.planners import icem
 
 # Gymnasium's registered reward threshold for Reacher-v5 ("solved" when the mean return exceeds it).
@@ -33,59 +36,30 @@ POSITIVE = {"range": (1, None)}
 
 
 @dataclasses.dataclass(frozen=True)
-class Config:
-    """One variant of the oracle run: episode length and every iCEM setting.
-
-    The paper fixes iterations, population and elites; horizon 20, beta 2 and init_std 0.1 (the
-    reference iCEM's 0.5 makes the executed first actions noisy: gear 200 needs only small controls)
-    are ours, chosen on CPU runs recorded in docs/experiments.md ("iCEM and the oracle").
-    """
+class Config(ICEMSettings):
+    """One variant of the oracle run: the episode length and the iCEM settings (``ICEMSettings``, shared
+    with the LaPSRL Reacher experiment), and the number of episodes."""
 
     episodes: int = field(default=3, metadata=POSITIVE)
-    episode_length: int = field(default=50, metadata=POSITIVE)  # Reacher-v5's time limit
-    horizon: int = field(default=20, metadata={"range": (2, None)})
-    iterations: int = field(default=8, metadata=POSITIVE)
-    population: int = field(default=48, metadata={"range": (4, None)})
-    elites: int = field(default=5, metadata={"range": (2, None)})
-    gamma: float = field(default=1.25, metadata={"range": (1.0, None)})
-    beta: float = field(default=2.0, metadata={"range": (0.0, None)})
-    keep_fraction: float = field(default=0.3, metadata={"range": (0.0, 1.0)})
-    alpha: float = field(default=0.1, metadata={"range": (0.0, 0.999)})
-    init_std: float = field(default=0.1, metadata={"range": (1e-6, None)})
 
-    def planner(self) -> icem.ICEMConfig:
-        return icem.ICEMConfig(
-            action_dim=2,
-            horizon=self.horizon,
-            iterations=self.iterations,
-            population=self.population,
-            elites=self.elites,
-            gamma=self.gamma,
-            beta=self.beta,
-            keep_fraction=self.keep_fraction,
-            alpha=self.alpha,
-            init_std=self.init_std,
-            action_low=-1.0,
-            action_high=1.0,
-        )
+    def validate(self) -> str | None:
+        return self.planner_problem()
 
 
-@functools.lru_cache(maxsize=1)
 def environment():
-    """The MJX Reacher (its model is compiled once per process) with the env's default solver."""
-    from lapsrl_mjx.envs.reacher import Reacher
-
-    return Reacher()
+    """The MJX Reacher shared by the Reacher experiments (``reacher_common.environment``)."""
+    return reacher_common.environment()
 
 
 class Carry(NamedTuple):
-    key: jax.Array
+    seed_key: jax.Array  # the runner's key of this seed (the reset stream is derived from it)
+    key: jax.Array  # the planner's and random policy's stream
     episode: jax.Array  # int32, episodes done
 
 
 def init(key: jax.Array, cfg: Config) -> Carry:
     del cfg
-    return Carry(key, jnp.zeros((), jnp.int32))
+    return Carry(key, reacher_common.carried_key(key), jnp.zeros((), jnp.int32))
 
 
 def rollouts(key: jax.Array, state, cfg: Config):
@@ -125,9 +99,9 @@ def rollouts(key: jax.Array, state, cfg: Config):
 
 def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
     env = environment()
-    key, k_reset, k_run = jax.random.split(carry.key, 3)
-    # RESET from the carried key (recorded, so that agents can be scored on the same initial states)
-    state0, _ = env.reset(k_reset, env.default_params())
+    key, k_run = jax.random.split(carry.key)
+    # RESET from the shared per-episode key: every Reacher agent of this seed meets this state
+    state0, _ = env.reset(reacher_common.reset_key(carry.seed_key, carry.episode), env.default_params())
     # ORACLE and RANDOM from the same initial state
     rewards, random_rewards, planned, final = rollouts(k_run, state0, cfg)
     metrics = {
@@ -139,7 +113,7 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
         "init_qpos": state0.qpos,
         "init_qvel": state0.qvel,
     }
-    return Carry(key, carry.episode + 1), metrics
+    return Carry(carry.seed_key, key, carry.episode + 1), metrics
 
 
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:

@@ -1,0 +1,251 @@
+"""The Reacher LaPSRL step size: does the paper's Algorithm 3 schedule let SARAH-LD learn the MLP?
+
+Part (a), arithmetic only: for ``alpha = a n`` with ``a`` in {1e4, 1e5} (the paper's), ``L = alpha / n``,
+Algorithm 3's step size (``samplers/schedule.py``), the Langevin time ``steps x eta`` of 150,000 steps,
+and per step the drift ``eta |grad F|`` against the noise ``sqrt(2 eta / n)`` (per coordinate, RMS over
+coordinates), with ``|grad F|`` measured at a prior draw on random-policy data of ``n`` transitions;
+``ulp/2`` is half a float32 ulp of the RMS weight (a drift below it is rounded away).
+
+Part (b), fits on random-policy MJX Reacher transitions (``--train-episodes`` for training,
+``--test-episodes`` held out, 50 steps each): (1) a plain optax Adam fit (the floor) for the model's
+parametrisation choices (delta / absolute targets, normalised / raw units, activation); (2) the chain's
+sample after ``--steps`` SARAH-LD steps from a prior draw for the paper-literal schedules and the
+variants proposed in ``sweeps/reacher.toml``. Metrics: training NLL per datum (the sampler's ``F``
+without the prior), held-out one-step fingertip error (m, model vs MJX after one step from the true
+state) and 50-step open-loop fingertip error (m, mean over the episode's 50 steps, replaying the
+held-out actions from the true initial state).
+
+Examples (CPU)::
+
+    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part a
+    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part adam
+    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part sampler --steps 150000
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from lapsrl_mjx.models import dynamics, mlp, priors
+from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.samplers.schedule import Schedule
+
+STD = 0.5  # the paper's likelihood std
+PRIOR = priors.Gaussian(0.0, math.sqrt(0.1))  # N(0, 0.1), 0.1 read as a variance
+HIDDEN = (128, 128)
+
+
+def random_episodes(key, episodes: int, length: int = 50):
+    """Random-policy MJX Reacher episodes: q, qvel ``[E, T+1, 2]``, actions ``[E, T, 2]``."""
+    from lapsrl_mjx.envs.reacher import Reacher
+
+    env = Reacher()
+    params = env.default_params()
+
+    def one(k):
+        k_reset, k_act = jax.random.split(k)
+        state, _ = env.reset(k_reset, params)
+        actions = jax.random.uniform(k_act, (length, 2), minval=-1.0, maxval=1.0)
+
+        def body(s, a):
+            s = env.step(s, a, params).state
+            return s, (s.qpos[:2], s.qvel[:2])
+
+        _, (q, qv) = jax.lax.scan(body, state, actions)
+        q = jnp.concatenate([state.qpos[None, :2], q])
+        qv = jnp.concatenate([state.qvel[None, :2], qv])
+        return q, qv, actions
+
+    return jax.jit(jax.vmap(one))(jax.random.split(key, episodes))
+
+
+def to_rows(ep, param, sc):
+    q, qv, a = ep
+    rows = dynamics.rows_from_transitions(q[:, :-1], qv[:, :-1], a, q[:, 1:], qv[:, 1:], param, sc)
+    return jax.tree.map(lambda x: x.reshape(-1, x.shape[-1]), rows)
+
+
+def evaluate(theta, train_rows, test_ep, param, act, sc):
+    """(training NLL per datum, one-step fingertip error, 50-step open-loop fingertip error), metres."""
+    n = train_rows["x"].shape[0]
+    nll = float(dynamics.mean_nll(theta, train_rows, n, STD, param, act))
+    q, qv, a = test_ep
+    q1, _ = dynamics.predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
+    one = float(jnp.mean(jnp.linalg.norm(dynamics.fingertip(q1) - dynamics.fingertip(q[:, 1:]), axis=-1)))
+    roll = jax.vmap(lambda q0, v0, aa, qt: dynamics.rollout_error(theta, q0, v0, aa, qt, param, act, sc))
+    multi = roll(q[:, 0], qv[:, 0], a, q[:, 1:])
+    return nll, one, float(jnp.mean(multi))
+
+
+def adam_fit(key, rows, param, act, steps=3000, lr=1e-3):
+    theta = mlp.init(key, (dynamics.IN_DIM, *HIDDEN, dynamics.out_dim(param)), "torch")
+    opt = optax.adam(lr)
+    n = rows["x"].shape[0]
+
+    def loss(th):
+        return dynamics.mean_nll(th, rows, n, STD, param, act)
+
+    @jax.jit
+    def run(theta):
+        def body(c, _):
+            th, s = c
+            g = jax.grad(loss)(th)
+            u, s = opt.update(g, s, th)
+            return (optax.apply_updates(th, u), s), None
+
+        (theta, _), _ = jax.lax.scan(body, (theta, opt.init(theta)), None, length=steps)
+        return theta
+
+    return run(theta)
+
+
+def part_a(rows_by_n):
+    d = dynamics.num_params("delta", HIDDEN)
+    print(f"d = {d} (2x128 MLP, 8 inputs, 4 outputs); 150,000 steps; eps = Algorithm 2's 1/l (l = n/50 + 1)")
+    print(
+        "| alpha | n | eta | binding branch | steps x eta | RMS drift/step | noise/step | drift/noise "
+        "| RMS weight | ulp/2 | drift < ulp/2 |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like("delta", HIDDEN))
+    flat0, _ = jax.flatten_util.ravel_pytree(theta0)
+    rms_w = float(jnp.sqrt(jnp.mean(flat0**2)))
+    half_ulp = float(np.spacing(np.float32(rms_w))) / 2
+    for a in (1e4, 1e5):
+        for n, rows in rows_by_n.items():
+            ep = n // 50 + 1
+            sched = Schedule(alpha_per_n=a, fixed_steps=150_000)
+            eta, _ = sched(n, d, ep)
+            eta = float(eta)
+            first = 1.0 / (16 * math.sqrt(2) * a * math.sqrt(n))
+            branch = "sqrt(n)" if abs(eta - first) < 1e-3 * first else "eps/d"
+
+            def F(th, rows=rows, n=n):
+                return dynamics.mean_nll(th, rows, n, STD, "delta", "tanh") - priors.log_prior(PRIOR, th) / n
+
+            g, _ = jax.flatten_util.ravel_pytree(jax.grad(F)(theta0))
+            drift = eta * float(jnp.sqrt(jnp.mean(g**2)))
+            noise = math.sqrt(2 * eta / n)
+            print(
+                f"| {a:.0e} n | {n} | {eta:.3g} | {branch} | {150_000 * eta:.3g} | {drift:.3g} | {noise:.3g} "
+                f"| {drift / noise:.3g} | {rms_w:.3g} | {half_ulp:.3g} | {drift < half_ulp} |"
+            )
+
+
+def part_adam(train_ep, test_ep):
+    print("Adam (lr 1e-3, 3000 full-batch steps, torch init), the floor; errors in m on held-out episodes")
+    print("| targets | units | activation | train NLL/datum | one-step tip error | 50-step tip error |")
+    print("|---|---|---|---|---|---|")
+    combos = [
+        ("delta", "normalised", "tanh"),
+        ("delta", "normalised", "silu"),
+        ("delta", "normalised", "relu"),
+        ("delta", "raw", "tanh"),
+        ("absolute", "normalised", "tanh"),
+        ("absolute", "raw", "tanh"),
+    ]
+    for param, units, act in combos:
+        sc = dynamics.SCALES if units == "normalised" else dynamics.UNIT
+        rows = to_rows(train_ep, param, sc)
+        theta = adam_fit(jax.random.key(0), rows, param, act)
+        nll, one, multi = evaluate(theta, rows, test_ep, param, act, sc)
+        print(f"| {param} | {units} | {act} | {nll:.4f} | {one:.5f} | {multi:.4f} |")
+
+
+SAMPLER_VARIANTS = {
+    # name: (alpha_per_n, eps); eps None = Algorithm 2's 1/l
+    "paper_alpha_10000n": (1e4, None),
+    "paper_alpha_100000n": (1e5, None),
+    "sqrt_branch_alpha_1n": (1.0, 1e6),  # eps large: the sqrt(n) branch binds
+    "sqrt_branch_alpha_4n": (4.0, 1e6),
+}
+
+
+def part_sampler(train_ep, test_ep, steps, names):
+    param, act, sc = "delta", "tanh", dynamics.SCALES
+    rows = to_rows(train_ep, param, sc)
+    n = rows["x"].shape[0]
+    d = dynamics.num_params(param, HIDDEN)
+    ep = n // 50 + 1
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(param, HIDDEN))
+    nll0, one0, multi0 = evaluate(theta0, rows, test_ep, param, act, sc)
+    print(f"n = {n} training transitions, d = {d}, {steps} SARAH-LD steps from a prior draw, tanh, delta")
+    print(
+        "| variant | eta | steps x eta | train NLL/datum | one-step tip error | 50-step tip error "
+        "| finite | s |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| prior draw (start) | - | - | {nll0:.4g} | {one0:.4f} | {multi0:.4f} | True | - |")
+    theta_adam = adam_fit(jax.random.key(0), rows, param, act)
+    nll, one, multi = evaluate(theta_adam, rows, test_ep, param, act, sc)
+    print(f"| Adam floor | - | - | {nll:.4f} | {one:.5f} | {multi:.4f} | True | - |")
+
+    def ll(th, x):
+        return dynamics.log_likelihood(th, x, STD, param, act)
+
+    def lp(th):
+        return priors.log_prior(PRIOR, th)
+
+    @jax.jit
+    def chain(key, eta):
+        return sarah_ld.sample(key, ll, lp, rows, n, theta0, step_size=eta, num_steps=steps, max_steps=steps)[
+            0
+        ]
+
+    for name in names:
+        a, eps = SAMPLER_VARIANTS[name]
+        eta, _ = Schedule(alpha_per_n=a, eps=eps, fixed_steps=steps)(n, d, ep)
+        t0 = time.perf_counter()
+        theta = jax.block_until_ready(chain(jax.random.key(2), eta))
+        dt = time.perf_counter() - t0
+        finite = bool(jnp.all(jnp.isfinite(jax.flatten_util.ravel_pytree(theta)[0])))
+        nll, one, multi = evaluate(theta, rows, test_ep, param, act, sc)
+        print(
+            f"| {name} | {float(eta):.3g} | {steps * float(eta):.3g} | {nll:.4g} | {one:.4f} | {multi:.4f} "
+            f"| {finite} | {dt:.0f} |",
+            flush=True,
+        )
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--part", choices=("a", "adam", "sampler"), required=True)
+    p.add_argument("--train-episodes", type=int, default=10)
+    p.add_argument("--test-episodes", type=int, default=20)
+    p.add_argument("--steps", type=int, default=150_000)
+    p.add_argument("--variants", nargs="*", default=list(SAMPLER_VARIANTS))
+    p.add_argument("--cache", default="", help="npz file for the episodes (written once, then read)")
+    args = p.parse_args()
+    print(f"jax {jax.__version__} on {jax.default_backend()}")
+    # one batch of episodes, so MJX compiles once: [0, 100) for part a, then test, then train
+    total = 100 + args.test_episodes + args.train_episodes
+    if args.cache and os.path.exists(args.cache):
+        with np.load(args.cache) as z:
+            eps = tuple(jnp.asarray(z[k]) for k in ("q", "qvel", "action"))
+    else:
+        eps = random_episodes(jax.random.key(100), total)
+        if args.cache:
+            np.savez(args.cache, q=eps[0], qvel=eps[1], action=eps[2])
+    if eps[0].shape[0] < total:
+        raise SystemExit(f"{args.cache} holds {eps[0].shape[0]} episodes, {total} needed")
+    test_ep = tuple(x[100 : 100 + args.test_episodes] for x in eps)
+    train_ep = tuple(x[100 + args.test_episodes : total] for x in eps)
+    if args.part == "a":
+        rows = to_rows(tuple(x[:100] for x in eps), "delta", dynamics.SCALES)
+        part_a({n: jax.tree.map(lambda x, n=n: x[:n], rows) for n in (50, 500, 5000)})
+    elif args.part == "adam":
+        part_adam(train_ep, test_ep)
+    else:
+        part_sampler(train_ep, test_ep, args.steps, args.variants)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,337 @@
+"""Experiment 3: LaPSRL on Reacher-v5 with an MLP dynamics model (paper Fig. 1c; appendix, Reacher).
+
+Per seed and episode:
+
+1. RESET MJX Reacher-v5 from ``reacher_common.reset_key(seed_key, episode)``: the same initial state
+   the oracle sweep (``reacher_oracle``) meets in that seed and episode.
+2. SAMPLE a model: chained SARAH-LD (``samplers/sarah_ld.py``) on the Gaussian transition likelihood
+   of every transition so far (``models/dynamics.py``: a ``layers x hidden`` MLP from
+   ``[cos q, sin q, qvel/10, action]`` to the normalised change of ``(q, qvel)``; likelihood std 0.5;
+   elementwise Gaussian prior), started from the previous episode's sample, ``fixed_steps`` steps with
+   Algorithm 3's step size (``alpha = alpha_per_n * n``, ``L = alpha / n``; or ``step_size`` if set).
+   In the first episode (``n = 0``) the sample is the prior draw made in :func:`init` (no Langevin
+   steps). A sample with a non-finite entry is not used: the planner acts on, and the next chain
+   starts from, the previous sample, and ``nonfinite`` flags the episode.
+3. PLAN AND ACT: every step, iCEM (``planners/icem.py``, the settings of ``reacher_common.
+   ICEMSettings``, shared with the oracle) plans in the sampled model with Reacher-v5's own reward
+   computed from the modelled joint angles (forward kinematics); the first action is executed in MJX.
+4. UPDATE: the episode's transitions join the buffer (capacity ``episodes * episode_length``: it holds
+   them all).
+
+Regret against the oracle on the same initial state: the oracle's return is the ``return`` of the
+``reacher_oracle`` sweep with the same base seed and seed count (the reset key is shared, and
+``init_qpos``/``init_qvel`` are recorded here and there to check it); :func:`regret_vs_oracle` pairs
+the two result files. With ``oracle_in_episode = true`` the oracle is also run inside each episode
+(in the true dynamics, from the same state: costly, for small runs) and ``regret`` is recorded
+directly. The oracle's mean return over the initial-state distribution, ``oracle_mean_return``, is the
+reference every agent of the figure shares.
+
+Metrics per episode: ``return``, ``rewards [T]``, ``final_distance``, ``planned_return``,
+``init_qpos [4]``, ``init_qvel [4]``, ``num_data`` (transitions the sample was conditioned on),
+``train_nll`` (mean NLL of the sample on those), ``model_error`` (one-step fingertip error of the sample
+on this episode's transitions, m), ``nonfinite``, ``grad_evals``, ``langevin_steps``, ``step_size``,
+and ``oracle_return`` / ``regret`` (NaN unless ``oracle_in_episode``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import field
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
+from lapsrl_mjx.data import buffer
+from lapsrl_mjx.experiments import reacher_common
+from lapsrl_mjx.experiments.base import Experiment, Panel
+from lapsrl_mjx.experiments.reacher_common import ICEMSettings
+from lapsrl_mjx.models import dynamics, mlp, priors
+from lapsrl_mjx.planners import icem
+from lapsrl_mjx.samplers import sarah_ld
+
+# The oracle sweep's mean return (sweeps/reacher_oracle.toml, 50 seeds x 4 episodes; docs/experiments.md).
+ORACLE_MEAN_RETURN = -3.443
+
+
+@dataclasses.dataclass(frozen=True)
+class Config(LaPSRLConfig, ICEMSettings):
+    """One LaPSRL Reacher variant: model, prior, schedule (``LaPSRLConfig``), iCEM (``ICEMSettings``).
+
+    Standard deviations throughout: the paper's prior N(0, 0.1) is read as N(mean, variance), as for
+    the bandit and Cartpole, so ``prior_std = sqrt(0.1)``.
+    """
+
+    episodes: int = field(default=100, metadata={"range": (1, None)})
+    agent: str = field(default="lapsrl", metadata={"choices": ("lapsrl",)})
+    init: str = field(default="chained", metadata={"choices": ("chained",)})
+    prior_std: float = field(default=math.sqrt(0.1), metadata=STRICT)
+    likelihood_std: float = field(default=0.5, metadata=STRICT)
+    alpha_per_n: float = field(default=1e4, metadata=STRICT)
+    fixed_steps: int = field(default=150_000, metadata={"range": (0, None)})
+    max_steps: int = field(default=150_000, metadata={"range": (1, None)})
+    step_size: float = field(default=0.0, metadata={"range": (0.0, 1.0)})  # 0: Algorithm 3's
+    # model
+    hidden: int = field(default=128, metadata={"range": (1, 1024)})
+    layers: int = field(default=2, metadata={"range": (1, 4)})
+    activation: str = field(default="tanh", metadata={"choices": tuple(mlp.ACTIVATIONS)})
+    parametrisation: str = field(default="delta", metadata={"choices": dynamics.PARAMETRISATIONS})
+    # references
+    oracle_in_episode: bool = False
+    oracle_mean_return: float = ORACLE_MEAN_RETURN
+
+    def validate(self) -> str | None:
+        return self.planner_problem()
+
+    @property
+    def capacity(self) -> int:
+        return self.episodes * self.episode_length
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        return (self.hidden,) * self.layers
+
+
+class Carry(NamedTuple):
+    seed_key: jax.Array  # the runner's key of this seed (the reset stream is derived from it)
+    key: jax.Array  # sampler and planner stream
+    theta: mlp.Params  # the last finite sample (the chain's start)
+    data: buffer.Buffer  # rows {"x": [8], "y": [4 or 6]}
+    episode: jax.Array  # int32, episodes done
+
+
+def init(key: jax.Array, cfg: Config) -> Carry:
+    k_carry = reacher_common.carried_key(key)
+    k_carry, k_theta = jax.random.split(k_carry)
+    template = dynamics.init_like(cfg.parametrisation, cfg.sizes)
+    theta = priors.sample_prior(k_theta, cfg.prior_record(), template)
+    k = dynamics.out_dim(cfg.parametrisation)
+    row = {"x": jnp.zeros((dynamics.IN_DIM,), jnp.float32), "y": jnp.zeros((k,), jnp.float32)}
+    return Carry(key, k_carry, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
+
+
+def log_likelihood(cfg: Config):
+    def ll(theta, row):
+        return dynamics.log_likelihood(theta, row, cfg.likelihood_std, cfg.parametrisation, cfg.activation)
+
+    return ll
+
+
+def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Params, dict]:
+    """Chained SARAH-LD from ``carry.theta`` (no steps while the buffer is empty)."""
+    n = carry.data.count
+    d = sum(x.size for x in jax.tree.leaves(carry.theta))
+    eta, steps = cfg.schedule()(n, d, carry.episode + 1)
+    if cfg.step_size > 0:
+        eta = jnp.asarray(cfg.step_size, jnp.float32)
+    steps = jnp.where(n > 0, steps, 0.0)  # episode 1: the prior draw of init() is the sample
+    prior = cfg.prior_record()
+    theta, info = sarah_ld.sample(
+        key,
+        log_likelihood(cfg),
+        lambda th: priors.log_prior(prior, th),
+        carry.data.data,
+        n,
+        carry.theta,
+        step_size=eta,
+        num_steps=steps,
+        max_steps=cfg.max_steps,
+    )
+    return theta, {
+        "grad_evals": info.grad_evals,
+        "langevin_steps": info.num_steps,
+        "capped": info.capped,
+        "step_size": eta,
+    }
+
+
+def keep_finite(new: mlp.Params, old: mlp.Params) -> tuple[mlp.Params, jax.Array]:
+    """``(new, True)`` if every entry of ``new`` is finite, else ``(old, False)``."""
+    finite = jnp.all(jnp.isfinite(ravel_pytree(new)[0]))
+    return jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old), finite
+
+
+def _arm(state) -> dynamics.ArmState:
+    return dynamics.ArmState(state.qpos[:2], state.qvel[:2], state.qpos[2:])
+
+
+def act(key: jax.Array, theta: mlp.Params, state0, cfg: Config):
+    """iCEM in the sampled model, ``episode_length`` steps executed in MJX.
+
+    Returns:
+        ``(rows, rewards [T], planned returns [T], final env state)``; ``rows`` has leading axis T.
+    """
+    env = reacher_common.environment()
+    params = env.default_params()
+    planner_cfg = cfg.planner()
+
+    def model(s, a):
+        return dynamics.step(theta, s, a, cfg.parametrisation, cfg.activation)
+
+    def body(carry, k):
+        state, planner = carry
+        action, planner, info = icem.plan(k, planner, _arm(state), model, dynamics.reward, planner_cfg)
+        out = env.step(state, action, params)
+        row = dynamics.rows_from_transitions(
+            state.qpos[:2],
+            state.qvel[:2],
+            action,
+            out.state.qpos[:2],
+            out.state.qvel[:2],
+            cfg.parametrisation,
+        )
+        return (out.state, planner), (row, out.reward, info["planned_return"])
+
+    keys = jax.random.split(key, cfg.episode_length)
+    (final, _), (rows, rewards, planned) = jax.lax.scan(body, (state0, icem.init(planner_cfg)), keys)
+    return rows, rewards, planned, final
+
+
+def one_step_error(theta: mlp.Params, rows: dict, cfg: Config) -> jax.Array:
+    """Mean one-step fingertip error (m) of the model on transitions ``rows`` (leading axis T)."""
+    sc = dynamics.SCALES
+    x = rows["x"]
+    qvel = x[:, 4:6] * sc.vel
+    q = jnp.arctan2(x[:, 2:4], x[:, 0:2])
+    q_model, _ = dynamics.predict(theta, q, qvel, x[:, 6:8], cfg.parametrisation, cfg.activation)
+    if cfg.parametrisation == "delta":
+        q_true = q + sc.dq * rows["y"][:, :2]
+    else:
+        q_true = jnp.arctan2(rows["y"][:, 2:4], rows["y"][:, 0:2])
+    err = dynamics.fingertip(q_model) - dynamics.fingertip(q_true)
+    return jnp.mean(jnp.linalg.norm(err, axis=-1))
+
+
+def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
+    env = reacher_common.environment()
+    key, k_sample, k_act, k_oracle = jax.random.split(carry.key, 4)
+    state0, _ = env.reset(reacher_common.reset_key(carry.seed_key, carry.episode), env.default_params())
+    # SAMPLE (chained); a non-finite sample is replaced by the previous one
+    theta, info = posterior_sample(k_sample, carry, cfg)
+    theta, finite = keep_finite(theta, carry.theta)
+    train_nll = dynamics.mean_nll(
+        theta, carry.data.data, carry.data.count, cfg.likelihood_std, cfg.parametrisation, cfg.activation
+    )
+    # PLAN in the sampled model with the true reward, ACT in MJX
+    rows, rewards, planned, final = act(k_act, theta, state0, cfg)
+    if cfg.oracle_in_episode:
+        from lapsrl_mjx.experiments import reacher_oracle
+
+        oracle_rewards, _, _, _ = reacher_oracle.rollouts(k_oracle, state0, cfg)
+        oracle_return = oracle_rewards.sum()
+    else:
+        oracle_return = jnp.asarray(jnp.nan, jnp.float32)
+    # UPDATE the data
+    data = buffer.add(carry.data, rows)
+    metrics = {
+        "return": rewards.sum(),
+        "rewards": rewards,
+        "final_distance": jnp.linalg.norm(final.tip_minus_target),
+        "planned_return": planned.mean(),
+        "init_qpos": state0.qpos,
+        "init_qvel": state0.qvel,
+        "num_data": carry.data.count,
+        "train_nll": train_nll,
+        "model_error": one_step_error(theta, rows, cfg),
+        "nonfinite": ~finite,
+        "oracle_return": oracle_return,
+        "regret": oracle_return - rewards.sum(),
+        **info,
+    }
+    return Carry(carry.seed_key, key, theta, data, carry.episode + 1), metrics
+
+
+def regret_vs_oracle(metrics: dict[str, np.ndarray], oracle: dict[str, np.ndarray]) -> np.ndarray:
+    """Per-episode regret ``[seeds, episodes]`` = oracle return - agent return on the same initial states.
+
+    ``oracle`` is a ``reacher_oracle`` result (``metrics.npz``) of the same base seed with at least as
+    many seeds and episodes. Raises ``ValueError`` if the initial states differ.
+    """
+    s, e = metrics["return"].shape
+    if oracle["return"].shape[0] < s or oracle["return"].shape[1] < e:
+        raise ValueError(f"oracle has {oracle['return'].shape} seeds x episodes, agent needs {(s, e)}")
+    for k in ("init_qpos", "init_qvel"):
+        if not np.allclose(oracle[k][:s, :e], metrics[k], atol=1e-6):
+            raise ValueError(f"{k} differ: the oracle ran other initial states (base seed?)")
+    return oracle["return"][:s, :e] - metrics["return"]
+
+
+def load_regret(agent_npz: str | Path, oracle_npz: str | Path) -> np.ndarray:
+    """:func:`regret_vs_oracle` of two ``metrics.npz`` files."""
+    with np.load(agent_npz) as a, np.load(oracle_npz) as o:
+        return regret_vs_oracle(dict(a), dict(o))
+
+
+def _se(a: np.ndarray) -> float:
+    return float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
+
+
+def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
+    ret = metrics["return"].astype(np.float64)
+    x = np.arange(ret.shape[1]) + 1
+    out = []
+    if np.all(np.isfinite(metrics["regret"])):
+        out.append(
+            Panel(
+                "Reacher (Fig. 1c): regret per episode",
+                "oracle - agent return",
+                "episode",
+                metrics["regret"].astype(np.float64),
+                x,
+            )
+        )
+    out += [
+        Panel("Reacher: episode return", "return", "episode", ret, x),
+        Panel(
+            "Regret vs the oracle's mean return",
+            f"{cfg.oracle_mean_return:.3f} - return",
+            "episode",
+            cfg.oracle_mean_return - ret,
+            x,
+        ),
+        Panel(
+            "Model one-step error (this episode)",
+            "fingertip error (m)",
+            "episode",
+            metrics["model_error"].astype(np.float64),
+            x,
+        ),
+        Panel(
+            "Sample's training NLL",
+            "mean NLL per transition",
+            "episode",
+            metrics["train_nll"].astype(np.float64),
+            x,
+        ),
+    ]
+    return out
+
+
+def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
+    ret = metrics["return"].astype(np.float64)
+    last = ret[:, -min(10, ret.shape[1]) :].mean(1)  # per seed
+    out = {
+        "return (all episodes)": float(ret.mean()),
+        "s.e.": _se(ret.mean(1)),
+        "return (last 10 episodes)": float(last.mean()),
+        "last-10 s.e.": _se(last),
+        "oracle mean return": cfg.oracle_mean_return,
+        "regret vs oracle mean (last 10)": float(cfg.oracle_mean_return - last.mean()),
+        "model error, last episode (m)": float(metrics["model_error"][:, -1].mean()),
+        "non-finite samples (count)": float(metrics["nonfinite"].sum()),
+        "step size (last episode)": float(metrics["step_size"][:, -1].mean()),
+        "grad evals / episode": float(metrics["grad_evals"].mean()),
+    }
+    if np.all(np.isfinite(metrics["regret"])):
+        reg = metrics["regret"].astype(np.float64)
+        out["regret vs same-state oracle (all)"] = float(reg.mean())
+        out["regret s.e."] = _se(reg.mean(1))
+    return out
+
+
+EXPERIMENT = Experiment("reacher", Config, init, episode, panels, summary)
