@@ -107,22 +107,32 @@ def adam_fit(key, rows, param, act, steps=3000, lr=1e-3):
     return run(theta)
 
 
+SAMPLER_VARIANTS = {
+    # name: (alpha_per_n, eps); eps None = Algorithm 2's 1/l
+    "paper_alpha_10000n": (1e4, None),
+    "paper_alpha_100000n": (1e5, None),
+    "sqrt_branch_alpha_1n": (1.0, 1e6),  # eps large: the sqrt(n) branch binds
+    "sqrt_branch_alpha_4n": (4.0, 1e6),
+}
+
+
 def part_a(rows_by_n):
     d = dynamics.num_params("delta", HIDDEN)
     print(f"d = {d} (2x128 MLP, 8 inputs, 4 outputs); 150,000 steps; eps = Algorithm 2's 1/l (l = n/50 + 1)")
     print(
-        "| alpha | n | eta | binding branch | steps x eta | RMS drift/step | noise/step | drift/noise "
-        "| RMS weight | ulp/2 | drift < ulp/2 |"
+        "| variant (alpha) | n | eta | binding branch | steps x eta | RMS drift/step | noise/step "
+        "| drift/noise | RMS weight | ulp/2 | drift < ulp/2 |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like("delta", HIDDEN))
     flat0, _ = jax.flatten_util.ravel_pytree(theta0)
     rms_w = float(jnp.sqrt(jnp.mean(flat0**2)))
     half_ulp = float(np.spacing(np.float32(rms_w))) / 2
-    for a in (1e4, 1e5):
+    for name in ("paper_alpha_10000n", "paper_alpha_100000n", "sqrt_branch_alpha_1n"):
+        a, eps = SAMPLER_VARIANTS[name]
         for n, rows in rows_by_n.items():
             ep = n // 50 + 1
-            sched = Schedule(alpha_per_n=a, fixed_steps=150_000)
+            sched = Schedule(alpha_per_n=a, eps=eps, fixed_steps=150_000)
             eta, _ = sched(n, d, ep)
             eta = float(eta)
             first = 1.0 / (16 * math.sqrt(2) * a * math.sqrt(n))
@@ -135,8 +145,8 @@ def part_a(rows_by_n):
             drift = eta * float(jnp.sqrt(jnp.mean(g**2)))
             noise = math.sqrt(2 * eta / n)
             print(
-                f"| {a:.0e} n | {n} | {eta:.3g} | {branch} | {150_000 * eta:.3g} | {drift:.3g} | {noise:.3g} "
-                f"| {drift / noise:.3g} | {rms_w:.3g} | {half_ulp:.3g} | {drift < half_ulp} |"
+                f"| {name} ({a:g} n) | {n} | {eta:.3g} | {branch} | {150_000 * eta:.3g} | {drift:.3g} "
+                f"| {noise:.3g} | {drift / noise:.3g} | {rms_w:.3g} | {half_ulp:.3g} | {drift < half_ulp} |"
             )
 
 
@@ -158,15 +168,6 @@ def part_adam(train_ep, test_ep):
         theta = adam_fit(jax.random.key(0), rows, param, act)
         nll, one, multi = evaluate(theta, rows, test_ep, param, act, sc)
         print(f"| {param} | {units} | {act} | {nll:.4f} | {one:.5f} | {multi:.4f} |")
-
-
-SAMPLER_VARIANTS = {
-    # name: (alpha_per_n, eps); eps None = Algorithm 2's 1/l
-    "paper_alpha_10000n": (1e4, None),
-    "paper_alpha_100000n": (1e5, None),
-    "sqrt_branch_alpha_1n": (1.0, 1e6),  # eps large: the sqrt(n) branch binds
-    "sqrt_branch_alpha_4n": (4.0, 1e6),
-}
 
 
 def part_sampler(train_ep, test_ep, steps, names):

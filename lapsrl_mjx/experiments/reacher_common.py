@@ -67,10 +67,17 @@ class ICEMSettings:
 
 @functools.lru_cache(maxsize=1)
 def environment():
-    """The MJX Reacher (its model is compiled once per process) with the env's default solver."""
+    """The MJX Reacher (its model is compiled once per process) with the env's default solver.
+
+    Built eagerly even when first called inside a trace (``ensure_compile_time_eval``): arrays that
+    ``Reacher()`` makes with jnp ops inside the first jit trace made a second ``lower().compile()``
+    of the same chunk (the runner's next variant or run in one process) fail with "Computation
+    compiled for 475 inputs but called with 13" on jax 0.10.2.
+    """
     from lapsrl_mjx.envs.reacher import Reacher
 
-    return Reacher()
+    with jax.ensure_compile_time_eval():
+        return Reacher()
 
 
 def reset_key(seed_key: jax.Array, episode: jax.Array | int) -> jax.Array:
