@@ -112,7 +112,7 @@ SAMPLER_VARIANTS = {
     "paper_alpha_10000n": (1e4, None),
     "paper_alpha_100000n": (1e5, None),
     "sqrt_branch_alpha_1n": (1.0, 1e6),  # eps large: the sqrt(n) branch binds
-    "sqrt_branch_alpha_4n": (4.0, 1e6),
+    "sqrt_branch_alpha_4n": (4.0, 1e6),  # sweeps/reacher.toml's learns_sqrt_branch_4n
 }
 
 
@@ -128,7 +128,7 @@ def part_a(rows_by_n):
     flat0, _ = jax.flatten_util.ravel_pytree(theta0)
     rms_w = float(jnp.sqrt(jnp.mean(flat0**2)))
     half_ulp = float(np.spacing(np.float32(rms_w))) / 2
-    for name in ("paper_alpha_10000n", "paper_alpha_100000n", "sqrt_branch_alpha_1n"):
+    for name in SAMPLER_VARIANTS:
         a, eps = SAMPLER_VARIANTS[name]
         for n, rows in rows_by_n.items():
             ep = n // 50 + 1
