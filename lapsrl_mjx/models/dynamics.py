@@ -3,16 +3,17 @@
 The agent models the arm only (paper appendix, Reacher): the target is constant in an episode and the
 fingertip-minus-target vector is a function of the joint angles, so the model maps the features
 
-    x = [cos q (2), sin q (2), qvel / VEL_SCALE (2), action (2)]                      shape [8]
+    x = [cos q (2), sin q (2), qvel / 10 (2), action (2)]                             shape [8]
 
 to a normalised change of the arm state (``parametrisation="delta"``, the default)
 
-    y = [(q' - q) / DQ_SCALE (2), (qvel' - qvel) / DV_SCALE (2)]                     shape [4]
+    y = [(q' - q) / 0.1 (2), (qvel' - qvel) / 2 (2)]                                  shape [4]
 
 or, for the comparison in ``benchmarks/reacher_stepsize.py``, to the normalised next state
-(``"absolute"``: ``[cos q', sin q', qvel' / VEL_SCALE]``, shape [6]). The scales are fixed constants
-(not fitted to data, so a sample's meaning never changes between episodes), chosen from the spread of
-random-policy transitions: per-step ``|q' - q|`` is a few 0.1 rad and ``|qvel' - qvel|`` a few rad/s.
+(``"absolute"``: ``[cos q', sin q', qvel' / 10]``, shape [6]). The scales (:data:`SCALES`) are fixed constants
+(not fitted to data, so a sample's meaning never changes between episodes), of the order of the spread
+of random-policy transitions (220 episodes of ``benchmarks/reacher_stepsize.py``: std of ``q' - q``
+0.16 and 0.13 rad, of ``qvel' - qvel`` 2.3 and 2.6 rad/s, of ``qvel`` 8.0 and 6.5 rad/s).
 The likelihood is Gaussian with the paper's standard deviation (0.5) on every entry of ``y``, i.e.
 in these normalised units. The prior is elementwise Gaussian over every weight and bias
 (``models/priors.py``).
