@@ -1,8 +1,16 @@
-"""Fixed-capacity data buffer with a count of valid rows (fixed shapes; masked sums downstream).
+"""Fixed-capacity data buffers (fixed shapes; masked sums or uniform draws downstream).
 
-The buffer holds a pytree whose leaves have a leading axis of length ``capacity``. Rows at index
-``>= count`` are padding: every consumer masks them (``valid_mask``). Appending never changes
-shapes; rows that do not fit are dropped and ``overflow`` counts them.
+Two kinds over the same storage (a pytree whose leaves have a leading axis of length ``capacity``):
+
+* :class:`Buffer`, append-only (``init`` / ``add`` / ``valid_mask``): rows at index ``>= count`` are
+  padding that every consumer masks; rows that do not fit are dropped and ``overflow`` counts them
+  (the LaPSRL agents' "all data so far").
+* :class:`Ring`, a replay buffer (``ring_init`` / ``ring_add`` / ``sample``): a write ``position``
+  that wraps, so once full the oldest row is overwritten; ``count = min(rows added, capacity)``.
+  ``sample`` draws rows uniformly with replacement among the ``count`` valid ones (TD3's replay, as
+  Stable-Baselines3's ``ReplayBuffer.sample`` that CleanRL uses: ``randint(0, count)``).
+
+:func:`uniform_indices` is the one uniform minibatch draw shared by replay sampling and SARAH-LD.
 """
 
 from __future__ import annotations
@@ -52,3 +60,46 @@ def add(buf: Buffer, rows: Any, mask: jax.Array | None = None) -> Buffer:
 def valid_mask(buf: Buffer) -> jax.Array:
     """Bool ``[capacity]``: which rows hold data."""
     return jnp.arange(capacity(buf)) < buf.count
+
+
+def uniform_indices(key: jax.Array, count: jax.Array | int, size: int) -> jax.Array:
+    """``size`` indices uniform with replacement in ``[0, max(count, 1))``: int32 ``[size]``.
+
+    Exactly ``jax.random.randint(key, (size,), 0, jnp.maximum(count, 1))``; with ``count == 0`` every
+    index is 0 (a padding row that a caller must mask or ignore).
+    """
+    return jax.random.randint(key, (size,), 0, jnp.maximum(count, 1))
+
+
+class Ring(NamedTuple):
+    data: Any  # pytree, leaves [capacity, ...]
+    count: jax.Array  # int32 scalar, valid rows: min(rows added, capacity)
+    position: jax.Array  # int32 scalar, index of the next write (wraps to 0)
+
+
+def ring_init(example_row: Any, capacity: int) -> Ring:
+    """An empty ring buffer of ``capacity`` rows shaped like ``example_row`` (zeros)."""
+    if int(capacity) < 1:
+        raise ValueError(f"a ring buffer needs a positive capacity, got {capacity}")
+    empty = init(example_row, int(capacity))
+    return Ring(empty.data, empty.count, jnp.zeros((), jnp.int32))
+
+
+def ring_add(buf: Ring, row: Any) -> Ring:
+    """Write one row (leaves shaped like the example row) at ``position``, overwriting the oldest."""
+    cap = capacity(buf)
+    data = jax.tree.map(
+        lambda d, r: jax.lax.dynamic_update_index_in_dim(d, jnp.asarray(r, d.dtype), buf.position, 0),
+        buf.data,
+        row,
+    )
+    return Ring(data, jnp.minimum(buf.count + 1, cap), (buf.position + 1) % cap)
+
+
+def sample(key: jax.Array, buf: Ring, batch_size: int) -> Any:
+    """``batch_size`` rows uniform with replacement among the valid ones (leaves ``[batch_size, ...]``).
+
+    Uses :func:`uniform_indices` over ``count``; the rows of an empty buffer are its zeros.
+    """
+    idx = uniform_indices(key, buf.count, batch_size)
+    return jax.tree.map(lambda d: jnp.take(d, idx, axis=0), buf.data)

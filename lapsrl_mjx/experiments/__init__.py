@@ -11,6 +11,8 @@ _MODULES = {
     "bandit": "lapsrl_mjx.experiments.bandit",
     "cartpole": "lapsrl_mjx.experiments.cartpole",
     "reacher_oracle": "lapsrl_mjx.experiments.reacher_oracle",
+    "reacher_ppo": "lapsrl_mjx.experiments.reacher_ppo",
+    "reacher_td3": "lapsrl_mjx.experiments.reacher_td3",
 }
 
 

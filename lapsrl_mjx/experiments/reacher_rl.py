@@ -1,0 +1,93 @@
+"""Pieces shared by the Reacher TD3 and PPO baselines: envs, the oracle reference, per-episode curves.
+
+Runner contract (docs/architecture.md, "Iterations and per-episode metrics"): the runner's unit
+``episode(carry, cfg)`` is one training *iteration* (TD3: one Reacher episode of 50 env steps and
+their updates; PPO: one rollout of ``num_steps`` env steps and its update). Every iteration emits
+``episode_return [K]`` and ``episode_done [K]``: the returns of the episodes that ended inside it,
+in order, in the first slots, and a mask of those slots (TD3: ``K = 1``, always ended).
+:func:`per_episode` turns ``[seeds, iterations, K]`` into ``[seeds, episodes]`` curves.
+
+Regret is against the oracle's mean return over the initial-state distribution, the setting
+``oracle_return``: its default is the ``"oracle return"`` of
+``docs/results/reacher_oracle/icem_summary.json`` (iCEM in the true MJX dynamics, 50 seeds x 4
+episodes on an H100), copied here so that a run never reads a results file.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from lapsrl_mjx.experiments.base import Panel
+
+ENVS = ("reacher", "point_mass")
+EPISODE_LENGTH = 50  # Reacher-v5's time limit (and the point mass's)
+ORACLE_RETURN = -3.442638635635376  # docs/results/reacher_oracle/icem_summary.json, "oracle return"
+ORACLE_FILE = Path(__file__).resolve().parents[2] / "docs/results/reacher_oracle/icem_summary.json"
+SUMMARY_WINDOW = 100  # episodes averaged for the summary's final figures
+
+
+def oracle_return_from_file(path: Path = ORACLE_FILE) -> float:
+    """The ``"oracle return"`` of the oracle run's summary file."""
+    return float(json.loads(Path(path).read_text())["summary"]["oracle return"])
+
+
+@functools.lru_cache(maxsize=2)
+def environment(name: str):
+    """The env named ``name`` (the MJX Reacher is compiled once per process and shared)."""
+    if name == "reacher":
+        from lapsrl_mjx.experiments import reacher_oracle
+
+        return reacher_oracle.environment()
+    if name == "point_mass":
+        from lapsrl_mjx.envs.point_mass import PointMass
+
+        return PointMass()
+    raise ValueError(f"unknown env {name!r}; known: {', '.join(ENVS)}")
+
+
+def episode_length(env) -> int:
+    length = int(env.default_params().max_steps)
+    if length != EPISODE_LENGTH:
+        raise ValueError(f"an env with episodes of {length} steps, not {EPISODE_LENGTH}")
+    return length
+
+
+def per_episode(metrics: dict[str, np.ndarray]) -> np.ndarray:
+    """``[seeds, episodes]`` returns of the episodes that ended, in order (cut to the shortest seed)."""
+    ret, done = np.asarray(metrics["episode_return"]), np.asarray(metrics["episode_done"], bool)
+    rows = [r[d] for r, d in zip(ret.reshape(ret.shape[0], -1), done.reshape(done.shape[0], -1), strict=True)]
+    n = min(len(r) for r in rows)
+    return np.stack([r[:n] for r in rows])
+
+
+def panels(metrics: dict[str, np.ndarray], cfg) -> list[Panel]:
+    returns = per_episode(metrics)
+    regret = cfg.oracle_return - returns
+    x = np.arange(returns.shape[1]) + 1
+    return [
+        Panel("Episode return", "return", "episode", returns, x),
+        Panel("Regret per episode (vs the iCEM oracle's mean)", "regret", "episode", regret, x),
+        Panel("Cumulative regret", "cumulative regret", "episode", np.cumsum(regret, 1), x),
+    ]
+
+
+def summary(metrics: dict[str, np.ndarray], cfg, steps_per_iteration: int) -> dict[str, float]:
+    returns = per_episode(metrics)
+    last = returns[:, -SUMMARY_WINDOW:].mean(1)  # per seed
+
+    def se(a):
+        return float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
+
+    return {
+        "episodes": float(returns.shape[1]),
+        "env steps per seed": float(metrics["episode_return"].shape[1] * steps_per_iteration),
+        f"return (last {SUMMARY_WINDOW} episodes)": float(last.mean()),
+        "s.e.": se(last),
+        f"regret (last {SUMMARY_WINDOW} episodes)": float(cfg.oracle_return - last.mean()),
+        "first-episode return": float(returns[:, 0].mean()),
+        "oracle return": float(cfg.oracle_return),
+    }
