@@ -8,8 +8,10 @@ observation updates the observation statistics; the discounted return ``G`` (res
 termination, never on Reacher, as in Gymnasium 0.29's NormalizeReward) updates the return
 statistics and scales the reward; at the time limit the env resets at once and the reset
 observation updates the observation statistics too (the final observation is dropped: PPO treats
-the truncation as done and does not bootstrap through it). The step size is annealed over the
-run's ``episodes`` iterations, as a CleanRL run of ``--total-timesteps episodes x num_steps``.
+the truncation as done and does not bootstrap through it). The resets of the episodes that can end
+in a rollout are drawn once before it (one batched reset instead of one per step). The step size
+is annealed over the run's ``episodes`` iterations, as a CleanRL run of ``--total-timesteps
+episodes x num_steps``.
 
 Carry: key, agent, both running statistics, ``G``, env state, the normalised observation and done
 flag for the next step, the running raw return of the episode in progress, iterations done.
@@ -106,9 +108,14 @@ def rollout(key: jax.Array, carry: Carry, cfg: Config):
     agent_params = carry.agent.params
     k_slots = cfg.slots
 
-    def step(c, k):
+    # the resets of the (at most K) episodes that end in this rollout, drawn once up front
+    key, k_resets = jax.random.split(key)
+    reset_states, reset_raws = jax.vmap(env.reset, in_axes=(0, None))(
+        jax.random.split(k_resets, k_slots), params
+    )
+
+    def step(c, k_act):
         (env_state, obs, done, obs_rms, ret_rms, g, ep_ret, count, ep_returns) = c
-        k_act, k_reset = jax.random.split(k)
         # ACT (the unclipped sample is what PPO learns from; the env gets it clipped)
         action, logp, v = ppo.act(k_act, agent_params, obs)
         out = env.step(env_state, jnp.clip(action, ACTION_LOW, ACTION_HIGH), params)
@@ -120,7 +127,9 @@ def rollout(key: jax.Array, carry: Carry, cfg: Config):
         # EPISODE END: termination or truncation; reset at once (its obs updates the statistics)
         new_done = out.terminated | out.truncated
         ep_ret = ep_ret + out.reward
-        reset_state, reset_raw = env.reset(k_reset, params)
+        slot = jnp.minimum(count, k_slots - 1)
+        reset_state = jax.tree.map(lambda x: x[slot], reset_states)
+        reset_raw = reset_raws[slot]
         obs_rms = _where(new_done, ppo.rms_update(obs_rms, reset_raw[None]), obs_rms)
         env_state = _where(new_done, reset_state, out.state)
         next_obs = ppo.normalize_obs(obs_rms, jnp.where(new_done, reset_raw, out.obs), cfg)
