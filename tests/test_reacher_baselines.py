@@ -202,7 +202,7 @@ def test_sweeps_hold_cleanrls_settings():
 
 def test_one_iteration_of_each_on_mjx_reacher():
     small_td3 = reacher_td3.Config(
-        env="reacher", episodes=1, hidden=8, batch_size=8, buffer_size=64, learning_starts=20
+        env="reacher", episodes=1, hidden=8, batch_size=8, buffer_size=64, learning_starts=20, policy_delay=1
     )
     small_ppo = reacher_ppo.Config(
         env="reacher", episodes=1, hidden=8, num_steps=64, num_minibatches=2, update_epochs=1

@@ -19,6 +19,7 @@ import functools
 import json
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from lapsrl_mjx.experiments.base import Panel
@@ -37,11 +38,16 @@ def oracle_return_from_file(path: Path = ORACLE_FILE) -> float:
 
 @functools.lru_cache(maxsize=2)
 def environment(name: str):
-    """The env named ``name`` (the MJX Reacher is compiled once per process and shared)."""
+    """The env named ``name`` (the MJX Reacher is compiled once per process and shared).
+
+    Built under ``jax.ensure_compile_time_eval``: the first call may come while the runner traces
+    ``init`` (``eval_shape``), and the model's arrays must be concrete, not values of that trace.
+    """
     if name == "reacher":
         from lapsrl_mjx.experiments import reacher_oracle
 
-        return reacher_oracle.environment()
+        with jax.ensure_compile_time_eval():
+            return reacher_oracle.environment()
     if name == "point_mass":
         from lapsrl_mjx.envs.point_mass import PointMass
 
