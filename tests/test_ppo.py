@@ -85,7 +85,7 @@ def test_learning_rate_anneals_to_zero_over_the_run():
 
 def test_update_moves_towards_advantageous_actions():
     state = ppo.init(jax.random.key(0), 3, 1, CFG)
-    obs = jax.random.normal(jax.random.key(1), (8, 3))
+    obs = jnp.tile(jax.random.normal(jax.random.key(1), (1, 3)), (8, 1))  # one state, two actions
     actions = jnp.tile(jnp.asarray([[0.5], [-0.5]]), (4, 1))
     logp = ppo.log_prob(state.params, obs, actions)
     v = ppo.value(state.params, obs)
@@ -93,7 +93,7 @@ def test_update_moves_towards_advantageous_actions():
     batch = ppo.Batch(obs, actions, logp, v, adv, v + adv)
     new, info = ppo.update(jax.random.key(2), state, batch, jnp.asarray(1e-2), CFG)
     gain = ppo.log_prob(new.params, obs, actions) - logp
-    assert float(jnp.min(gain[::2])) > float(jnp.max(gain[1::2]))  # the good action gained more
+    assert float(gain[0]) > float(gain[1])  # the good action gained more log-probability
     assert 0.0 <= float(info["clipfrac"]) <= 1.0
 
 
