@@ -120,7 +120,9 @@ def test_ppo_records_every_episode_that_ends_in_a_rollout():
     assert set(np.unique(ended)) <= {5, 6}
     np.testing.assert_array_equal(ended.sum(1), [(12 * 256) // 50] * 2)
     assert np.all(m["episode_done"].sum(-1) == ended)
-    np.testing.assert_allclose(m["learning_rate"][0], 3e-4 * (1 - np.arange(12) / 12), rtol=1e-6)
+    np.testing.assert_allclose(
+        m["learning_rate"][0], PPO_CFG.learning_rate * (1 - np.arange(12) / 12), rtol=1e-6
+    )
 
 
 def test_oracle_return_default_is_the_oracle_runs_figure():
