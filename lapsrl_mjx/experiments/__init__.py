@@ -12,6 +12,8 @@ _MODULES = {
     "cartpole": "lapsrl_mjx.experiments.cartpole",
     "reacher": "lapsrl_mjx.experiments.reacher",
     "reacher_oracle": "lapsrl_mjx.experiments.reacher_oracle",
+    "reacher_ppo": "lapsrl_mjx.experiments.reacher_ppo",
+    "reacher_td3": "lapsrl_mjx.experiments.reacher_td3",
 }
 
 
