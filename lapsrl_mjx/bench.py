@@ -45,7 +45,7 @@ def _advance(exp, cfg, carry, episodes: int, sharding):
     """Run ``episodes`` episodes (untimed) so the timed chunk sees a representative amount of data."""
     if episodes <= 0:
         return carry
-    fn = jax.jit(runner._chunk_fn(exp, cfg, episodes), out_shardings=sharding)
+    fn = jax.jit(runner.chunk_function(exp, cfg, episodes), out_shardings=sharding)
     return jax.block_until_ready(fn(carry)[0])
 
 
@@ -68,10 +68,10 @@ def bench_chunk(
 
     def compiled_for(count):
         keys = jax.device_put(runner.seed_keys(base_seed, count), sharding)
-        carry = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=sharding)(keys)
+        carry = jax.jit(runner.init_function(exp, cfg), out_shardings=sharding)(keys)
         carry = _advance(exp, cfg, carry, start, sharding)
         t0 = time.perf_counter()
-        fn = jax.jit(runner._chunk_fn(exp, cfg, chunk), out_shardings=sharding).lower(carry).compile()
+        fn = jax.jit(runner.chunk_function(exp, cfg, chunk), out_shardings=sharding).lower(carry).compile()
         return fn, carry, time.perf_counter() - t0
 
     for s in seeds_list:
@@ -83,10 +83,10 @@ def bench_chunk(
     # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
     single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
     keys = runner.seed_keys(base_seed, loop_seeds)
-    batch = jax.jit(jax.vmap(lambda k: exp.init(k, cfg)), out_shardings=single)(keys)
+    batch = jax.jit(runner.init_function(exp, cfg), out_shardings=single)(keys)
     batch = _advance(exp, cfg, batch, start, single)
     carries = [jax.tree.map(lambda x, i=i: x[i : i + 1], batch) for i in range(loop_seeds)]
-    fn1 = jax.jit(runner._chunk_fn(exp, cfg, chunk)).lower(carries[0]).compile()
+    fn1 = jax.jit(runner.chunk_function(exp, cfg, chunk)).lower(carries[0]).compile()
     jax.block_until_ready(fn1(carries[0]))
     times = []
     for _ in range(repeats if loop_repeats is None else loop_repeats):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import shutil
 import sys
@@ -115,9 +116,8 @@ def cmd_run(args) -> int:
     runner.maybe_initialize_distributed()
     import jax
 
-    from lapsrl_mjx import experiments, results
+    from lapsrl_mjx import results
 
-    exp = experiments.get(sweep.experiment)
     out_dir = Path(args.out) / sweep.name
     ckpt_root = None if args.no_checkpoints else Path(args.checkpoints) / sweep.name
     if args.fresh and ckpt_root is not None:
@@ -137,64 +137,31 @@ def cmd_run(args) -> int:
 
         bar = tqdm(total=sweep.episodes * len(sweep.variants), unit="ep", file=sys.stderr, dynamic_ncols=True)
     t0 = time.perf_counter()
-    resolved = {}
-    for name, cfg in sweep.variants.items():
+    last: dict[str, int] = {}
+
+    def progress(name, done, total):
         if bar is not None:
             bar.set_description(name)
-        last = [0]
+            bar.update(done - last.get(name, 0))
+        elif is_main:  # --quiet: one line per chunk, for logs
+            print(f"{name}: {done}/{total} episodes, {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        last[name] = done
 
-        def progress(done, total, last=last, name=name):
-            if bar is not None:
-                bar.update(done - last[0])
-            elif is_main:  # --quiet: one line per chunk, for logs
-                print(f"{name}: {done}/{total} episodes, {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-            last[0] = done
-
-        try:
-            res = runner.run_variant(
-                exp,
-                cfg,
-                seeds=sweep.seeds,
-                base_seed=sweep.seed,
-                episodes=sweep.episodes,
-                chunk=sweep.chunk,
-                ckpt_dir=None if ckpt_root is None else ckpt_root / name,
-                resume=args.resume,
-                progress=progress,
-            )
-        except runner.CheckpointMismatch as err:
-            if bar is not None:
-                bar.close()
-            return _fail(str(err))
+    def finished(name, cfg, res):
         if bar is not None and res.resumed_from:
             bar.write(f"{name}: resumed at episode {res.resumed_from}")
-        import dataclasses
-
-        resolved[name] = dataclasses.asdict(cfg)
         if is_main:
-            ge = res.metrics.get("grad_evals")
-            summary = {
-                "sweep": sweep.name,
-                "experiment": sweep.experiment,
-                "variant": name,
-                "config": resolved[name],
-                "seeds": sweep.seeds,
-                "episodes": sweep.episodes,
-                "chunk": sweep.chunk,
-                "seed": sweep.seed,
-                "resumed_from": res.resumed_from,
-                "wall_time_s": res.wall_time_s,
-                "compile_time_s": res.compile_time_s,
-                "chunk_times_s": res.chunk_times_s,
-                "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
-                "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
-                "summary": exp.summary(res.metrics, cfg),
-                "versions": results.versions(),
-                "device": results.device_info(),
-            }
-            results.write_variant(out_dir / name, res.metrics, summary)
-    if bar is not None:
-        bar.close()
+            results.write_variant(out_dir / name, res.metrics, runner.variant_record(sweep, name, res))
+
+    try:
+        runner.run_sweep(
+            sweep, ckpt_root=ckpt_root, resume=args.resume, progress=progress, on_variant=finished
+        )
+    except runner.CheckpointMismatch as err:
+        return _fail(str(err))
+    finally:
+        if bar is not None:
+            bar.close()
     if not is_main:
         return 0
     record = {
@@ -206,7 +173,7 @@ def cmd_run(args) -> int:
         "episodes": sweep.episodes,
         "chunk": sweep.chunk,
         "seed": sweep.seed,
-        "variants": resolved,
+        "variants": {name: dataclasses.asdict(cfg) for name, cfg in sweep.variants.items()},
         "wall_time_s": time.perf_counter() - t0,
     }
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -109,7 +109,18 @@ def fingerprint(exp: Experiment, cfg: Any, seeds: int, base_seed: int, padded: i
     return body
 
 
-def _chunk_fn(exp: Experiment, cfg: Any, length: int):
+def init_function(exp: Experiment, cfg: Any):
+    """``init(keys) -> carry``: every seed's initial carry, ``keys`` ``[seeds]`` (not jitted)."""
+    return jax.vmap(lambda k: exp.init(k, cfg))
+
+
+def chunk_function(exp: Experiment, cfg: Any, length: int):
+    """``chunk(carry) -> (carry, metrics)``: ``length`` episodes of every seed (not jitted).
+
+    The carry has a leading seed axis; metrics come back as ``[seeds, length, ...]``. The runner
+    jits this per chunk length; ``lapsrl-mjx bench`` times it.
+    """
+
     def one_episode(carry, _):
         carry, metrics = jax.vmap(lambda c: exp.episode(c, cfg))(carry)
         return carry, metrics
@@ -119,6 +130,9 @@ def _chunk_fn(exp: Experiment, cfg: Any, length: int):
         return carry, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)  # [seeds, length, ...]
 
     return chunk
+
+
+_chunk_fn = chunk_function  # the former name, for callers not yet moved to the public one
 
 
 class _Checkpoints:
@@ -258,7 +272,7 @@ def run_variant(
         length = min(chunk, episodes - done)
         if length not in compiled:
             t0 = time.perf_counter()
-            fn = jax.jit(_chunk_fn(exp, cfg, length), out_shardings=sharding)
+            fn = jax.jit(chunk_function(exp, cfg, length), out_shardings=sharding)
             compiled[length] = fn.lower(carry).compile()
             compile_time += time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -283,3 +297,74 @@ def run_variant(
     keys_m = metrics_parts[0].keys() if metrics_parts else {}
     metrics = {k: np.concatenate([p[k] for p in metrics_parts], axis=1)[:seeds] for k in keys_m}
     return VariantResult(metrics, time.perf_counter() - t_start, compile_time, chunk_times, resumed_from)
+
+
+def run_sweep(
+    sweep: Any,
+    *,
+    ckpt_root: Path | None = None,
+    resume: bool = False,
+    progress=None,
+    on_variant=None,
+) -> dict[str, VariantResult]:
+    """Run every selected variant of a loaded sweep (``sweeps.load``), one after another.
+
+    Args:
+        sweep: a ``sweeps.Sweep``.
+        ckpt_root: checkpoints go to ``ckpt_root / variant``; ``None`` for none.
+        resume: continue each variant from its newest checkpoint.
+        progress: ``progress(variant, episodes_done, episodes_total)`` after each chunk, or ``None``.
+        on_variant: ``on_variant(variant, cfg, result)`` as each variant finishes (e.g. to write it).
+
+    Returns:
+        ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as ``run_variant`` does.
+    """
+    from lapsrl_mjx import experiments
+
+    exp = experiments.get(sweep.experiment)
+    out = {}
+    for name, cfg in sweep.variants.items():
+        res = run_variant(
+            exp,
+            cfg,
+            seeds=sweep.seeds,
+            base_seed=sweep.seed,
+            episodes=sweep.episodes,
+            chunk=sweep.chunk,
+            ckpt_dir=None if ckpt_root is None else Path(ckpt_root) / name,
+            resume=resume,
+            progress=None if progress is None else (lambda d, t, name=name: progress(name, d, t)),
+        )
+        if on_variant is not None:
+            on_variant(name, cfg, res)
+        out[name] = res
+    return out
+
+
+def variant_record(sweep: Any, name: str, res: VariantResult) -> dict:
+    """The ``summary.json`` record of one finished variant (its config, timings, the experiment's
+    summary row, versions and device)."""
+    from lapsrl_mjx import experiments, results
+
+    exp = experiments.get(sweep.experiment)
+    cfg = sweep.variants[name]
+    ge = res.metrics.get("grad_evals")
+    return {
+        "sweep": sweep.name,
+        "experiment": sweep.experiment,
+        "variant": name,
+        "config": dataclasses.asdict(cfg),
+        "seeds": sweep.seeds,
+        "episodes": sweep.episodes,
+        "chunk": sweep.chunk,
+        "seed": sweep.seed,
+        "resumed_from": res.resumed_from,
+        "wall_time_s": res.wall_time_s,
+        "compile_time_s": res.compile_time_s,
+        "chunk_times_s": res.chunk_times_s,
+        "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
+        "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
+        "summary": exp.summary(res.metrics, cfg),
+        "versions": results.versions(),
+        "device": results.device_info(),
+    }

@@ -89,6 +89,9 @@ def _check_value(path, key: str, value: Any, typ: Any, meta: dict) -> Any:
     if ok is None:
         want = " or ".join(_type_name(o) for o in options)
         raise SweepError(path, key, f"expected {want}, got {type(value).__name__} {value!r}")
+    words = meta.get("words")
+    if words is not None and isinstance(ok, str) and ok not in words:
+        raise SweepError(path, key, f"must be a number or one of {', '.join(map(repr, words))}, got {ok!r}")
     choices = meta.get("choices")
     if choices is not None and ok not in choices:
         raise SweepError(path, key, f"must be one of {', '.join(map(repr, choices))}, got {ok!r}")
@@ -96,7 +99,8 @@ def _check_value(path, key: str, value: Any, typ: Any, meta: dict) -> Any:
     if isinstance(ok, int | float) and not isinstance(ok, bool) and not isinstance(ok, str):
         if (lo is not None and ok < lo) or (hi is not None and ok > hi):
             span = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
-            raise SweepError(path, key, f"must be in {span}, got {ok!r}")
+            alt = f" or one of {', '.join(map(repr, words))}" if words else ""
+            raise SweepError(path, key, f"must be in {span}{alt}, got {ok!r}")
     return ok
 
 

@@ -25,7 +25,7 @@ def test_sweep_file_holds_the_paper_settings():
     assert [v[f"lapsrl_{a}n"].alpha_per_n for a in (100, 1000, 10000)] == [100.0, 1000.0, 10000.0]
     for cfg in v.values():
         assert cfg.likelihood_std == 0.5 and cfg.horizon == 200 and cfg.capacity == sweep.episodes * 200
-        assert cfg.init == "standard_normal" and cfg.L == 0.0 and cfg.log_term == 0.0  # alpha/n, log term n
+        assert cfg.init == "standard_normal" and cfg.L == "alpha/n" and cfg.log_term == "n"
     mix = v["lapsrl_bimodal"].prior_record()
     assert mix.weights == (0.5, 0.5) and mix.means == (0.0, 1.0) and mix.stds == (1.0, 0.5)  # N(1, 0.25)
     assert v["psrl"].agent == "psrl" and v["psrl"].prior_record() == (0.0, 1.0)

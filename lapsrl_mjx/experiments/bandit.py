@@ -10,7 +10,8 @@ Agents (``agent``):
       with the Algorithm 3 schedule, chained (``init = "chained"``) or from the prior.
 
 Metric: expected (pseudo-)regret per episode, ``pulls * (max_a mu_a - mu_played)``; the report shows it
-cumulated over pulls.
+cumulated over pulls. ``nonfinite`` flags an episode whose SARAH-LD sample was non-finite (the previous
+sample was played instead); the summary counts them.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lapsrl_mjx.agents import lapsrl
+from lapsrl_mjx.agents import posterior_sampling
 from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments.base import Experiment, Panel
@@ -49,11 +50,6 @@ class Config(LaPSRLConfig):
     mixture_std2: float = field(default=1.0, metadata=STRICT)
     init: str = field(default="chained", metadata={"choices": ("chained", "prior")})
 
-    def validate(self) -> str | None:
-        if self.agent == "psrl" and self.prior != "gaussian":
-            return "exact PSRL needs the conjugate prior: prior must be 'gaussian'"
-        return None
-
     @property
     def capacity(self) -> int:
         return self.episodes * self.pulls_per_episode
@@ -78,22 +74,24 @@ def log_likelihood(cfg: Config):
         # theta . one_hot(arm) is theta[arm] exactly, with a dense gradient where indexing would give
         # a scatter-add: the scatter made vmapped SARAH-LD steps slow on the GPU (docs/performance.md)
         mean = theta @ jax.nn.one_hot(x["arm"], NUM_ARMS, dtype=theta.dtype)
-        z = (x["reward"] - mean) / cfg.likelihood_std
-        return -0.5 * z * z
+        return priors.normal_log_density(x["reward"], mean, cfg.likelihood_std)
 
     return ll
 
 
 def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[jax.Array, dict]:
     """PLAN: one sample of both arm means, exact (PSRL) or by SARAH-LD (LaPSRL)."""
-    data = carry.data
-    if cfg.agent == "psrl":
+
+    def exact(key, data):
         count, total = gaussian.grouped_stats(
             data.data["reward"], data.data["arm"], buffer.valid_mask(data), NUM_ARMS
         )
         post = gaussian.posterior(cfg.prior_mean, cfg.prior_std, cfg.likelihood_std, count, total)
-        return gaussian.sample(key, post), lapsrl.exact_info()
-    return lapsrl.langevin_sample(key, carry.theta, data, carry.episode + 1, cfg, log_likelihood(cfg))
+        return gaussian.sample(key, post)
+
+    return posterior_sampling.sample(
+        key, cfg, carry.theta, carry.data, carry.episode + 1, log_likelihood=log_likelihood(cfg), exact=exact
+    )
 
 
 def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
@@ -137,6 +135,7 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
         "optimal-arm share": float((metrics["regret"] == 0).mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
         "cap bound (share)": float(metrics["capped"].mean()),
+        "non-finite samples": float(metrics["nonfinite"].sum()) if "nonfinite" in metrics else float("nan"),
     }
 
 

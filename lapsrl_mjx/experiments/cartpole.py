@@ -23,21 +23,22 @@ evaluations; the summary adds episodes-to-first-solve (median and quartiles), fa
 
 Metrics per episode: ``length`` (steps survived, <= 200), ``solved`` (200 steps without termination),
 ``fallback``, ``grad_evals`` (per-datum gradient evaluations of the sampler), ``langevin_steps``,
-``requested_steps`` (before the cap), ``capped``, ``step_size`` and ``num_data`` (transitions the
-sample was conditioned on).
+``requested_steps`` (before the cap), ``capped``, ``step_size``, ``nonfinite`` (the chain's sample
+was non-finite and the previous sample was played; counted in the summary) and ``num_data``
+(transitions the sample was conditioned on).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import field
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lapsrl_mjx.agents import lapsrl
+from lapsrl_mjx.agents import lapsrl, posterior_sampling
 from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.envs.cartpole import Cartpole, CartpoleParams
@@ -54,6 +55,8 @@ class Config(LaPSRLConfig):
     Standard deviations throughout (not variances).
     """
 
+    PSRL_ZERO_MEAN: ClassVar[bool] = True  # the BLR posterior has a zero prior mean
+
     episodes: int = field(default=30, metadata={"range": (1, None)})
     # environment
     horizon: int = field(default=200, metadata={"range": (1, None)})
@@ -66,11 +69,6 @@ class Config(LaPSRLConfig):
     r: float = field(default=1.0, metadata=STRICT)
     init: str = field(default="standard_normal", metadata={"choices": lapsrl.INITS})
     alpha_per_n: float = field(default=100.0, metadata=STRICT)
-
-    def validate(self) -> str | None:
-        if self.agent == "psrl" and (self.prior != "gaussian" or self.prior_mean != 0.0):
-            return "exact PSRL (BLR) needs the conjugate zero-mean Gaussian prior"
-        return None
 
     @property
     def capacity(self) -> int:
@@ -97,18 +95,20 @@ def init(key: jax.Array, cfg: Config) -> Carry:
 
 def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[dict, dict]:
     """PLAN (1/2): one model sample, exact (PSRL, BLR) or by SARAH-LD (LaPSRL)."""
-    data = carry.data
-    if cfg.agent == "psrl":
+
+    def exact(key, data):
         X, Y = lqr.to_regression(data.data)
         post = blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior_std)
-        return blr.split(blr.sample(key, post), lqr.STATE_DIM), lapsrl.exact_info()
-    return lapsrl.langevin_sample(
+        return blr.split(blr.sample(key, post), lqr.STATE_DIM)
+
+    return posterior_sampling.sample(
         key,
-        carry.theta,
-        data,
-        carry.episode + 1,
         cfg,
-        lambda th, x: lqr.log_likelihood(th, x, cfg.likelihood_std),
+        carry.theta,
+        carry.data,
+        carry.episode + 1,
+        log_likelihood=lambda th, x: lqr.log_likelihood(th, x, cfg.likelihood_std),
+        exact=exact,
     )
 
 
@@ -213,6 +213,7 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
         "fallback (share)": float(metrics["fallback"].mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
         "cap bound (share)": float(metrics["capped"].mean()),
+        "non-finite samples": float(metrics["nonfinite"].sum()) if "nonfinite" in metrics else float("nan"),
     }
 
 

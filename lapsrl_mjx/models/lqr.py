@@ -9,11 +9,12 @@ posterior is the Bayesian linear regression of ``posteriors/blr.py`` (used to te
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+
+from lapsrl_mjx.models import priors
 
 NOISE_STD = 0.5
 STATE_DIM = 4
@@ -38,9 +39,7 @@ def log_likelihood(theta: dict[str, jax.Array], x: dict[str, Any], noise_std: fl
         x: one datum ``{"s": [4], "a": [1], "s_next": [4]}``.
         noise_std: the assumed noise standard deviation (0.5 in the paper).
     """
-    r = (x["s_next"] - predict(theta, x["s"], x["a"])) / noise_std
-    dim = r.shape[-1]
-    return -0.5 * jnp.sum(r * r) - dim * (jnp.log(noise_std) + 0.5 * math.log(2.0 * math.pi))
+    return jnp.sum(priors.normal_log_density(x["s_next"], predict(theta, x["s"], x["a"]), noise_std))
 
 
 def to_regression(data: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:

@@ -36,7 +36,9 @@ class Mixture(NamedTuple):
 Prior = Gaussian | Mixture
 
 
-def _log_normal(x: jax.Array, mean: Any, std: Any) -> jax.Array:
+def normal_log_density(x: jax.Array, mean: Any, std: Any) -> jax.Array:
+    """Elementwise log density of ``N(mean, std**2)`` at ``x`` (broadcast): the one Gaussian
+    log-density of the package (priors here, the bandit's and the LQR model's likelihoods)."""
     z = (x - mean) / std
     return -0.5 * z * z - jnp.log(std) - 0.5 * math.log(2.0 * math.pi)
 
@@ -44,11 +46,11 @@ def _log_normal(x: jax.Array, mean: Any, std: Any) -> jax.Array:
 def log_density_1d(prior: Prior, x: jax.Array) -> jax.Array:
     """Log density of the univariate prior at every entry of ``x`` (same shape as ``x``)."""
     if isinstance(prior, Gaussian):
-        return _log_normal(x, prior.mean, prior.std)
+        return normal_log_density(x, prior.mean, prior.std)
     w = jnp.asarray(prior.weights, x.dtype)
     m = jnp.asarray(prior.means, x.dtype)
     s = jnp.asarray(prior.stds, x.dtype)
-    comp = _log_normal(x[..., None], m, s) + jnp.log(w)
+    comp = normal_log_density(x[..., None], m, s) + jnp.log(w)
     return jax.nn.logsumexp(comp, axis=-1)
 
 
@@ -70,14 +72,3 @@ def sample_prior(key: jax.Array, prior: Prior, like: Any) -> Any:
     m = jnp.asarray(prior.means, flat.dtype)[comp]
     s = jnp.asarray(prior.stds, flat.dtype)[comp]
     return unravel(m + s * eps)
-
-
-def make_prior(kind: str, *, mean: float = 0.0, std: float = 1.0, mixture: Mixture | None = None) -> Prior:
-    """Build a prior from sweep-file settings: ``kind`` is ``"gaussian"`` or ``"mixture"``."""
-    if kind == "gaussian":
-        return Gaussian(mean, std)
-    if kind == "mixture":
-        if mixture is None:
-            raise ValueError("a mixture prior needs its components")
-        return mixture
-    raise ValueError(f"unknown prior kind {kind!r}; expected 'gaussian' or 'mixture'")

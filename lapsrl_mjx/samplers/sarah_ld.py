@@ -10,16 +10,29 @@ Kinoshita & Suzuki (2022), in the paper's Bayesian notation. The target is the p
         v      <- (1/B) sum_{i in I} [grad f_i(theta_k) - grad f_i(theta_{k-1})] + v   (2B grads)
         theta  <- theta - eta v + sqrt(2 eta / n) eps
 
+The module exposes the kernel as BlackJAX does: :func:`init` makes a :class:`State` from a position,
+:func:`build_kernel` closes over the model and returns a :class:`Kernel` whose ``step(key, state,
+ctx)`` takes one step (a full-gradient step when ``state.step % m == 0``, else a minibatch step), and
+:func:`sample` runs a whole chain with the same pieces. ``key`` is the chain's key: step ``k`` draws
+its noise from ``fold_in(key, 2k)`` and its minibatch from ``fold_in(key, 2k + 1)``, so stepping a
+state ``K`` times with one key gives what ``sample`` gives.
+
 Shapes are fixed: the data live in a buffer of static capacity with ``num_data`` valid rows, full
-gradients are masked sums over the buffer, and the minibatch has a static cap (``ceil(sqrt(capacity))``
-unless ``batch_size`` is given) with the first ``B`` entries weighted. Minibatch indices are drawn
-uniformly *with* replacement from the ``n`` valid rows: an unbiased estimate like the paper's
-without-replacement subset, and O(B) instead of O(capacity) per step under a traced ``n``.
+gradients are masked sums over the buffer (or, with ``grad_block``, over the blocks that hold data),
+and the minibatch has a static cap (``ceil(sqrt(capacity))`` unless ``batch_size`` is given) with the
+first ``B`` entries weighted. Minibatch indices are drawn uniformly *with* replacement from the ``n``
+valid rows: an unbiased estimate like the paper's without-replacement subset, and O(B) instead of
+O(capacity) per step under a traced ``n``.
 
 The number of steps is traced (it comes from the Algorithm 3 schedule) and bounded by the static
 ``max_steps``. The prior's share ``log pi / n`` is the same for every datum, so its minibatch average
 is exact; it is computed once per step rather than B times. With ``n = 0`` the chain targets the
 prior (``gamma = max(n, 1)``).
+
+Two loop layouts give the same chain bit for bit: ``"nested"`` (an epoch loop around a minibatch
+loop) and ``"flat"`` (one loop over steps; the full gradient runs in a guarded sub-loop only at steps
+where some chain starts an epoch). Under ``jax.vmap`` chains of different ``m`` run the nested loops
+in lock-step (each epoch as long as the longest one), the flat loop in ``max_steps`` iterations.
 """
 
 from __future__ import annotations
@@ -31,6 +44,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
+
+LOOPS = ("nested", "flat")
 
 
 class Info(NamedTuple):
@@ -50,12 +65,213 @@ class Info(NamedTuple):
     capped: jax.Array
 
 
+class State(NamedTuple):
+    """The chain's state (flat parameter vectors ``[d]``).
+
+    Attributes:
+        position: ``theta_k``.
+        previous: ``theta_{k-1}`` (the minibatch difference's second point).
+        v: SARAH's gradient estimate of the last step.
+        step: int32 ``k``, steps taken.
+    """
+
+    position: jax.Array
+    previous: jax.Array
+    v: jax.Array
+    step: jax.Array
+
+
+class Context(NamedTuple):
+    """Per-call traced quantities shared by every step of a chain (see :meth:`Kernel.context`)."""
+
+    data: Any  # pytree, leaves [capacity, ...]
+    n: jax.Array  # int32, valid rows
+    gamma: jax.Array  # max(n, 1), the temperature
+    eta: jax.Array  # step size
+    noise_scale: jax.Array  # sqrt(2 eta / gamma)
+    b: jax.Array  # int32, minibatch size
+    m: jax.Array  # int32, epoch length
+    batch_w: jax.Array  # [b_cap], 1/B on the first B entries (0 without data)
+
+
+class Kernel(NamedTuple):
+    """SARAH-LD for one model (from :func:`build_kernel`). All functions are pure and jittable.
+
+    Attributes:
+        context: ``context(data, num_data, step_size, epoch_length=None) -> Context``.
+        full_gradient: ``full_gradient(state, ctx) -> [d]``, ``grad F`` at ``state.position``.
+        minibatch_gradient: ``minibatch_gradient(key, state, ctx) -> [d]``, SARAH's recursive estimate.
+        move: ``move(key, state, v, ctx) -> State``, the Langevin update with gradient estimate ``v``.
+        step: ``step(key, state, ctx) -> State``, one step (full gradient at an epoch start).
+        position: ``position(state)``, the iterate as a parameter pytree.
+    """
+
+    context: Callable
+    full_gradient: Callable
+    minibatch_gradient: Callable
+    move: Callable
+    step: Callable
+    position: Callable
+
+
 def _ceil_sqrt(n: jax.Array) -> jax.Array:
     r = jnp.ceil(jnp.sqrt(n.astype(jnp.float32))).astype(jnp.int32)
     # guard against float rounding: smallest r with r*r >= n
     r = jnp.where((r - 1) * (r - 1) >= n, r - 1, r)
     r = jnp.where(r * r < n, r + 1, r)
     return jnp.maximum(r, 1)
+
+
+def init(position: Any) -> State:
+    """A fresh chain at ``position`` (a parameter pytree): its first step is a full-gradient step."""
+    flat, _ = ravel_pytree(position)
+    return State(flat, flat, jnp.zeros_like(flat), jnp.zeros((), jnp.int32))
+
+
+_new_state = init  # ``sample``'s argument ``init`` shadows the name
+
+
+def build_kernel(
+    log_likelihood: Callable[[Any, Any], jax.Array],
+    log_prior: Callable[[Any], jax.Array],
+    like: Any,
+    *,
+    batch_size: int | None = None,
+    grad_block: int | None = None,
+) -> Kernel:
+    """SARAH-LD's kernel for a model.
+
+    Args:
+        log_likelihood: ``log_likelihood(theta, x) -> scalar`` for ONE datum ``x`` (a row of the data).
+        log_prior: ``log_prior(theta) -> scalar``.
+        like: a parameter pytree of the right structure (its values are not used).
+        batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` capped at
+            ``ceil(sqrt(capacity))``.
+        grad_block: static block length for full gradients: sum over ``ceil(n / grad_block)`` blocks
+            (a ``fori_loop``) instead of one masked sum over the whole capacity. Same value up to the
+            summation order (float32 rounding); ``None``: one masked sum (the reference).
+
+    Returns:
+        A :class:`Kernel`.
+    """
+    flat_like, unravel = ravel_pytree(like)
+    dtype = flat_like.dtype
+
+    def loglik_sum(flat, rows, weights):
+        theta = unravel(flat)
+        ll = jax.vmap(lambda x: log_likelihood(theta, x))(rows)
+        return jnp.sum(weights * ll)
+
+    grad_loglik_sum = jax.grad(loglik_sum)
+    grad_log_prior = jax.grad(lambda flat: log_prior(unravel(flat)))
+
+    def context(data, num_data, step_size, epoch_length=None) -> Context:
+        capacity = jax.tree.leaves(data)[0].shape[0]
+        n = jnp.asarray(num_data, jnp.int32)
+        gamma = jnp.maximum(n, 1).astype(dtype)
+        eta = jnp.asarray(step_size, dtype)
+        if batch_size is None:
+            b_cap = max(1, math.isqrt(max(capacity - 1, 0)) + 1)
+            b = jnp.minimum(_ceil_sqrt(n), b_cap)
+        else:
+            b_cap = int(batch_size)
+            b = jnp.asarray(b_cap, jnp.int32)
+        if epoch_length is None:
+            m = _ceil_sqrt(n)
+        else:
+            m = jnp.maximum(jnp.asarray(epoch_length, jnp.int32), 1)
+        has_data = (n > 0).astype(dtype)
+        batch_w = (jnp.arange(b_cap) < b).astype(dtype) / b.astype(dtype) * has_data
+        return Context(data, n, gamma, eta, jnp.sqrt(2.0 * eta / gamma), b, m, batch_w)
+
+    def masked_loglik_grad(flat, ctx):  # sum_{i < n} grad log p(x_i | theta)
+        capacity = jax.tree.leaves(ctx.data)[0].shape[0]
+        if grad_block is None or grad_block >= capacity:
+            valid = (jnp.arange(capacity) < ctx.n).astype(flat.dtype)
+            return grad_loglik_sum(flat, ctx.data, valid)
+        size = int(grad_block)
+        blocks = -(-capacity // size)
+
+        def pad(d):  # [capacity, ...] -> [blocks, size, ...] (padding rows are masked)
+            d = jnp.pad(d, [(0, blocks * size - capacity)] + [(0, 0)] * (d.ndim - 1))
+            return d.reshape(blocks, size, *d.shape[1:])
+
+        blocked = jax.tree.map(pad, ctx.data)
+
+        def body(j, g):
+            rows = jax.tree.map(lambda d: jax.lax.dynamic_index_in_dim(d, j, keepdims=False), blocked)
+            w = (j * size + jnp.arange(size) < ctx.n).astype(flat.dtype)
+            return g + grad_loglik_sum(flat, rows, w)
+
+        used = (ctx.n + size - 1) // size
+        return jax.lax.fori_loop(0, used, body, jnp.zeros_like(flat))
+
+    def full_gradient(state: State, ctx: Context) -> jax.Array:
+        # grad F = -(sum_i grad log p(x_i) + grad log pi) / n
+        flat = state.position
+        return -(masked_loglik_grad(flat, ctx) + grad_log_prior(flat)) / ctx.gamma
+
+    def minibatch_gradient(key, state: State, ctx: Context) -> jax.Array:
+        # (1/B) sum_I [grad f_i(new) - grad f_i(old)] + v
+        b_cap = ctx.batch_w.shape[0]
+        k_batch = jax.random.fold_in(key, 2 * state.step + 1)
+        idx = jax.random.randint(k_batch, (b_cap,), 0, jnp.maximum(ctx.n, 1))
+        rows = jax.tree.map(lambda d: d[idx], ctx.data)
+        new, old = state.position, state.previous
+        g_new = grad_loglik_sum(new, rows, ctx.batch_w) + grad_log_prior(new) / ctx.gamma
+        g_old = grad_loglik_sum(old, rows, ctx.batch_w) + grad_log_prior(old) / ctx.gamma
+        return -(g_new - g_old) + state.v
+
+    def move(key, state: State, v: jax.Array, ctx: Context) -> State:
+        flat = state.position
+        eps = jax.random.normal(jax.random.fold_in(key, 2 * state.step), flat.shape, flat.dtype)
+        new = flat - ctx.eta * v + ctx.noise_scale * eps
+        return State(new, flat, v, state.step + 1)
+
+    def step(key, state: State, ctx: Context) -> State:
+        start = state.step % ctx.m == 0
+        v = jax.lax.cond(
+            start,
+            lambda: full_gradient(state, ctx),
+            lambda: minibatch_gradient(key, state, ctx),
+        )
+        return move(key, state, v, ctx)
+
+    return Kernel(context, full_gradient, minibatch_gradient, move, step, lambda s: unravel(s.position))
+
+
+def _run_nested(kernel: Kernel, key, state: State, ctx: Context, total) -> State:
+    """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``."""
+
+    def inner(carry):
+        end, s = carry
+        return end, kernel.move(key, s, kernel.minibatch_gradient(key, s, ctx), ctx)
+
+    def epoch(s):
+        s = kernel.move(key, s, kernel.full_gradient(s, ctx), ctx)
+        end = jnp.minimum(s.step - 1 + ctx.m, total)
+        _, s = jax.lax.while_loop(lambda c: c[1].step < c[0], inner, (end, s))
+        return s
+
+    return jax.lax.while_loop(lambda s: s.step < total, epoch, state)
+
+
+def _run_flat(kernel: Kernel, key, state: State, ctx: Context, total) -> State:
+    """One loop over steps; the full gradient in a sub-loop of 0 or 1 iterations at epoch starts.
+
+    Under ``jax.vmap`` the sub-loop runs when any chain starts an epoch, and the outer loop runs
+    ``max(total)`` iterations, whatever each chain's ``m``.
+    """
+
+    def body(s):
+        start = s.step % ctx.m == 0
+        _, v_full = jax.lax.while_loop(
+            lambda c: c[0], lambda c: (jnp.zeros((), bool), kernel.full_gradient(s, ctx)), (start, s.v)
+        )
+        v = jnp.where(start, v_full, kernel.minibatch_gradient(key, s, ctx))
+        return kernel.move(key, s, v, ctx)
+
+    return jax.lax.while_loop(lambda s: s.step < total, body, state)
 
 
 def sample(
@@ -71,6 +287,8 @@ def sample(
     max_steps: int = 100_000,
     batch_size: int | None = None,
     epoch_length: jax.Array | int | None = None,
+    loop: str = "nested",
+    grad_block: int | None = None,
 ) -> tuple[Any, Info]:
     """Run SARAH-LD from ``init`` and return the last iterate as the posterior sample.
 
@@ -90,72 +308,27 @@ def sample(
         batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` (traced, capped at
             ``ceil(sqrt(capacity))``), as in the paper's Theorem.
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
+        loop: ``"nested"`` or ``"flat"`` (same chain; see the module docstring).
+        grad_block: block length of full gradients (see :func:`build_kernel`).
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
     """
-    flat0, unravel = ravel_pytree(init)
-    dtype = flat0.dtype
-    capacity = jax.tree.leaves(data)[0].shape[0]
-    n = jnp.asarray(num_data, jnp.int32)
-    gamma = jnp.maximum(n, 1).astype(dtype)
-    eta = jnp.asarray(step_size, dtype)
-    noise_scale = jnp.sqrt(2.0 * eta / gamma)
-
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+    kernel = build_kernel(log_likelihood, log_prior, init, batch_size=batch_size, grad_block=grad_block)
+    state = _new_state(init)
+    ctx = kernel.context(data, num_data, step_size, epoch_length)
     requested = jnp.floor(jnp.maximum(jnp.asarray(num_steps, jnp.float32), 0.0))
     capped = requested > max_steps
     total = jnp.minimum(requested, float(max_steps)).astype(jnp.int32)
 
-    if batch_size is None:
-        b_cap = max(1, math.isqrt(max(capacity - 1, 0)) + 1)
-        b = jnp.minimum(_ceil_sqrt(n), b_cap)
-    else:
-        b_cap = int(batch_size)
-        b = jnp.asarray(b_cap, jnp.int32)
-    m = _ceil_sqrt(n) if epoch_length is None else jnp.maximum(jnp.asarray(epoch_length, jnp.int32), 1)
-    valid = (jnp.arange(capacity) < n).astype(dtype)
-    has_data = (n > 0).astype(dtype)
-    batch_w = (jnp.arange(b_cap) < b).astype(dtype) / b.astype(dtype) * has_data
+    run = _run_nested if loop == "nested" else _run_flat
+    state = run(kernel, key, state, ctx, total)
 
-    def loglik_sum(flat, rows, weights):
-        theta = unravel(flat)
-        ll = jax.vmap(lambda x: log_likelihood(theta, x))(rows)
-        return jnp.sum(weights * ll)
-
-    grad_loglik_sum = jax.grad(loglik_sum)
-    grad_log_prior = jax.grad(lambda flat: log_prior(unravel(flat)))
-
-    def full_grad(flat):  # grad F = -(sum_i grad log p(x_i) + grad log pi) / n
-        return -(grad_loglik_sum(flat, data, valid) + grad_log_prior(flat)) / gamma
-
-    def batch_diff(flat_new, flat_old, k):  # (1/B) sum_I [grad f_i(new) - grad f_i(old)]
-        idx = jax.random.randint(jax.random.fold_in(key, 2 * k + 1), (b_cap,), 0, jnp.maximum(n, 1))
-        rows = jax.tree.map(lambda d: d[idx], data)
-        g_new = grad_loglik_sum(flat_new, rows, batch_w) + grad_log_prior(flat_new) / gamma
-        g_old = grad_loglik_sum(flat_old, rows, batch_w) + grad_log_prior(flat_old) / gamma
-        return -(g_new - g_old)
-
-    def langevin(flat, v, k):
-        eps = jax.random.normal(jax.random.fold_in(key, 2 * k), flat.shape, dtype)
-        return flat - eta * v + noise_scale * eps
-
-    def inner(carry):
-        k, end, flat, flat_prev, v = carry
-        v = batch_diff(flat, flat_prev, k) + v
-        return k + 1, end, langevin(flat, v, k), flat, v
-
-    def epoch(carry):
-        k, flat = carry
-        v = full_grad(flat)
-        new = langevin(flat, v, k)
-        end = jnp.minimum(k + m, total)
-        k, _, new, _, _ = jax.lax.while_loop(lambda c: c[0] < c[1], inner, (k + 1, end, new, flat, v))
-        return k, new
-
-    _, flat = jax.lax.while_loop(lambda c: c[0] < total, epoch, (jnp.zeros((), jnp.int32), flat0))
-
+    n, m, b = ctx.n, ctx.m, ctx.b
     epochs = (total + m - 1) // m
     inner_steps = total - epochs
     grad_evals = epochs * n + 2 * inner_steps * b * (n > 0)
     info = Info(grad_evals, total, requested.astype(jnp.float32), capped)
-    return unravel(flat), info
+    return kernel.position(state), info

@@ -1,0 +1,110 @@
+"""SARAH-LD's kernel (init / step / build_kernel), its loop layouts and block-prefix full gradients.
+
+The model has a data-dependent Hessian (a Poisson-like rate ``exp(theta . x)``), so the minibatch
+difference does not cancel and a wrong minibatch draw or recursion changes the chain.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from lapsrl_mjx.models import priors
+from lapsrl_mjx.samplers import sarah_ld
+
+CAP = 40
+
+
+def ll(theta, x):
+    eta = theta["w"] @ x["x"] + theta["b"]
+    return x["y"] * eta - jnp.exp(eta)
+
+
+def log_prior(theta):
+    return priors.log_prior(priors.Gaussian(0.0, 1.0), theta)
+
+
+def _data(seed=0, garbage=0.0):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0, 0.5, (CAP, 3)).astype(np.float32)
+    y = rng.poisson(1.0, CAP).astype(np.float32)
+    return {"x": jnp.asarray(x), "y": jnp.asarray(y)}
+
+
+THETA0 = {"w": jnp.asarray([0.1, -0.2, 0.3], jnp.float32), "b": jnp.asarray(0.05, jnp.float32)}
+
+
+def _sample_eager(key, n, steps, **kw):
+    return sarah_ld.sample(
+        key, ll, log_prior, _data(), n, THETA0, step_size=0.05, num_steps=steps, max_steps=64, **kw
+    )
+
+
+_sample = jax.jit(_sample_eager, static_argnames=("loop", "grad_block", "epoch_length"))
+
+
+def test_stepping_the_kernel_equals_sample():
+    key, n, steps = jax.random.key(3), 23, 37  # m = 5: 8 epochs, the last one cut short
+    kernel = sarah_ld.build_kernel(ll, log_prior, THETA0)
+    ctx = kernel.context(_data(), n, 0.05)
+    state = jax.jit(lambda s: jax.lax.fori_loop(0, steps, lambda _, s: kernel.step(key, s, ctx), s))(
+        sarah_ld.init(THETA0)
+    )
+    ref, info = _sample(key, n, steps)
+    assert int(state.step) == steps == int(info.num_steps)
+    got = kernel.position(state)
+    for leaf in ("w", "b"):
+        np.testing.assert_allclose(np.asarray(got[leaf]), np.asarray(ref[leaf]), rtol=2e-6, atol=1e-7)
+    # another key gives another chain: the key is used
+    other, _ = _sample(jax.random.key(4), n, steps)
+    assert not np.allclose(np.asarray(other["w"]), np.asarray(ref["w"]))
+
+
+def test_flat_loop_equals_nested_loop_bit_for_bit_under_vmap():
+    # chains with different n (hence different m) and different step counts, vmapped together
+    ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
+    steps = jnp.asarray([64, 50, 17, 64], jnp.float32)
+    keys = jax.random.split(jax.random.key(0), 4)
+
+    def run(loop):
+        return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, loop=loop)))(keys, ns, steps)
+
+    (a, ia), (b, ib) = run("nested"), run("flat")
+    for leaf in ("w", "b"):
+        np.testing.assert_array_equal(np.asarray(a[leaf]), np.asarray(b[leaf]))
+    np.testing.assert_array_equal(np.asarray(ia.grad_evals), np.asarray(ib.grad_evals))
+    with pytest.raises(ValueError, match="loop"):
+        _sample_eager(keys[0], 3, 4, loop="diagonal")
+
+
+def test_block_prefix_gradient_equals_the_masked_full_gradient():
+    data = _data()
+    # padding beyond n = 25 holds values that would change the gradient if summed
+    dirty = {"x": data["x"].at[25:].set(2.0), "y": data["y"].at[25:].set(9.0)}
+    state = sarah_ld.init(THETA0)
+
+    def grad_fn(block):
+        kern = sarah_ld.build_kernel(ll, log_prior, THETA0, grad_block=block)
+        return jax.jit(lambda d, n: kern.full_gradient(state, kern.context(d, n, 0.1)))
+
+    ref = grad_fn(None)
+    for block in (7, 64):  # 7 does not divide the capacity; 64 exceeds it
+        got_fn = grad_fn(block)
+        for n in (0, 1, 7, 25, CAP):
+            want = ref(data, n)
+            np.testing.assert_allclose(np.asarray(got_fn(data, n)), np.asarray(want), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(
+            np.asarray(got_fn(dirty, 25)), np.asarray(ref(data, 25)), rtol=1e-5, atol=1e-6
+        )
+    assert not np.allclose(np.asarray(ref(dirty, 26)), np.asarray(ref(data, 26)))  # the padding matters
+
+    # a whole chain with blocks stays within float32 rounding of the reference chain
+    a, _ = _sample(jax.random.key(1), 30, 64)
+    b, _ = _sample(jax.random.key(1), 30, 64, grad_block=8)
+    np.testing.assert_allclose(np.asarray(a["w"]), np.asarray(b["w"]), rtol=1e-4, atol=1e-5)
+
+
+def test_shared_epoch_length_sets_m():
+    key = jax.random.key(2)
+    _, info = _sample(key, 23, 60, epoch_length=10)  # 6 epochs of n = 23 grads, 54 inner steps of 2B
+    assert int(info.grad_evals) == 6 * 23 + 2 * 54 * 5
