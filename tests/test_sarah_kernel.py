@@ -60,7 +60,7 @@ def test_stepping_the_kernel_equals_sample():
     assert not np.allclose(np.asarray(other["w"]), np.asarray(ref["w"]))
 
 
-def test_flat_loop_equals_nested_loop_bit_for_bit_under_vmap():
+def test_flat_loops_equal_the_nested_loops_bit_for_bit_under_vmap():
     # chains with different n (hence different m) and different step counts, vmapped together
     ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
     steps = jnp.asarray([64, 50, 17, 64], jnp.float32)
@@ -69,10 +69,12 @@ def test_flat_loop_equals_nested_loop_bit_for_bit_under_vmap():
     def run(loop):
         return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, loop=loop)))(keys, ns, steps)
 
-    (a, ia), (b, ib) = run("nested"), run("flat")
-    for leaf in ("w", "b"):
-        np.testing.assert_array_equal(np.asarray(a[leaf]), np.asarray(b[leaf]))
-    np.testing.assert_array_equal(np.asarray(ia.grad_evals), np.asarray(ib.grad_evals))
+    a, ia = run("nested")
+    for loop in ("flat", "flat_select"):
+        b, ib = run(loop)
+        for leaf in ("w", "b"):
+            np.testing.assert_array_equal(np.asarray(a[leaf]), np.asarray(b[leaf]))
+        np.testing.assert_array_equal(np.asarray(ia.grad_evals), np.asarray(ib.grad_evals))
     with pytest.raises(ValueError, match="loop"):
         _sample_eager(keys[0], 3, 4, loop="diagonal")
 

@@ -25,7 +25,6 @@ from lapsrl_mjx.models import priors
 from lapsrl_mjx.samplers import sarah_ld
 from lapsrl_mjx.samplers.schedule import Schedule
 
-POS = {"range": (0.0, None)}
 STRICT = {"range": (1e-12, None)}
 INITS = ("chained", "prior", "standard_normal")
 

@@ -29,10 +29,11 @@ The number of steps is traced (it comes from the Algorithm 3 schedule) and bound
 is exact; it is computed once per step rather than B times. With ``n = 0`` the chain targets the
 prior (``gamma = max(n, 1)``).
 
-Two loop layouts give the same chain bit for bit: ``"nested"`` (an epoch loop around a minibatch
-loop) and ``"flat"`` (one loop over steps; the full gradient runs in a guarded sub-loop only at steps
-where some chain starts an epoch). Under ``jax.vmap`` chains of different ``m`` run the nested loops
-in lock-step (each epoch as long as the longest one), the flat loop in ``max_steps`` iterations.
+Three loop layouts give the same chain bit for bit: ``"nested"`` (an epoch loop around a minibatch
+loop), ``"flat"`` (one loop over steps; the full gradient runs in a guarded sub-loop only at steps
+where some chain starts an epoch) and ``"flat_select"`` (one loop; the full gradient computed at every
+step and selected at epoch starts). Under ``jax.vmap`` chains of different ``m`` run the nested loops
+in lock-step (each epoch as long as the longest one), the flat loops in ``max(steps)`` iterations.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
-LOOPS = ("nested", "flat")
+LOOPS = ("nested", "flat", "flat_select")
 
 
 class Info(NamedTuple):
@@ -256,18 +257,23 @@ def _run_nested(kernel: Kernel, key, state: State, ctx: Context, total) -> State
     return jax.lax.while_loop(lambda s: s.step < total, epoch, state)
 
 
-def _run_flat(kernel: Kernel, key, state: State, ctx: Context, total) -> State:
-    """One loop over steps; the full gradient in a sub-loop of 0 or 1 iterations at epoch starts.
+def _run_flat(kernel: Kernel, key, state: State, ctx: Context, total, guard: bool = True) -> State:
+    """One loop over steps; at an epoch start (``k % m == 0``) the full gradient replaces SARAH's.
 
-    Under ``jax.vmap`` the sub-loop runs when any chain starts an epoch, and the outer loop runs
-    ``max(total)`` iterations, whatever each chain's ``m``.
+    ``guard``: compute the full gradient in a sub-loop of 0 or 1 iterations (under ``jax.vmap`` it runs
+    when any chain starts an epoch); otherwise at every step, selected (no sub-loop: cheaper where a
+    full gradient costs less than a loop iteration, e.g. small models on a GPU). The outer loop runs
+    ``max(total)`` iterations under ``jax.vmap``, whatever each chain's ``m``.
     """
 
     def body(s):
         start = s.step % ctx.m == 0
-        _, v_full = jax.lax.while_loop(
-            lambda c: c[0], lambda c: (jnp.zeros((), bool), kernel.full_gradient(s, ctx)), (start, s.v)
-        )
+        if guard:
+            _, v_full = jax.lax.while_loop(
+                lambda c: c[0], lambda c: (jnp.zeros((), bool), kernel.full_gradient(s, ctx)), (start, s.v)
+            )
+        else:
+            v_full = kernel.full_gradient(s, ctx)
         v = jnp.where(start, v_full, kernel.minibatch_gradient(key, s, ctx))
         return kernel.move(key, s, v, ctx)
 
@@ -308,7 +314,7 @@ def sample(
         batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` (traced, capped at
             ``ceil(sqrt(capacity))``), as in the paper's Theorem.
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
-        loop: ``"nested"`` or ``"flat"`` (same chain; see the module docstring).
+        loop: ``"nested"``, ``"flat"`` or ``"flat_select"`` (the same chain; see the module docstring).
         grad_block: block length of full gradients (see :func:`build_kernel`).
 
     Returns:
@@ -323,8 +329,10 @@ def sample(
     capped = requested > max_steps
     total = jnp.minimum(requested, float(max_steps)).astype(jnp.int32)
 
-    run = _run_nested if loop == "nested" else _run_flat
-    state = run(kernel, key, state, ctx, total)
+    if loop == "nested":
+        state = _run_nested(kernel, key, state, ctx, total)
+    else:
+        state = _run_flat(kernel, key, state, ctx, total, guard=loop == "flat")
 
     n, m, b = ctx.n, ctx.m, ctx.b
     epochs = (total + m - 1) // m

@@ -1,0 +1,101 @@
+"""Microseconds per SARAH-LD step on the Reacher model's size: a 2x128 tanh MLP (8 inputs, 6 outputs,
+about 18,000 parameters), a buffer of 7,500 rows with n in use, 1 and 50 vmapped chains.
+
+Every chain has the same n, so the vmapped loops run in step. Compared: full gradients over the
+whole capacity (``--grad-block 0``, one masked sum, the reference) against blocks of ``--grad-block``
+rows over the ``ceil(n / block)`` blocks that hold data; and the loop layouts of ``sarah_ld.sample``.
+A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
+median of ``--repeats``. The data are random (the cost does not depend on their values).
+
+    python benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 2000 --grad-block 0 500
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from lapsrl_mjx.models import mlp, priors
+from lapsrl_mjx.samplers import sarah_ld
+
+IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
+
+
+def make_chains(steps: int, grad_block: int | None, loop: str):
+    like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
+
+    def log_likelihood(theta, x):
+        return jnp.sum(priors.normal_log_density(x["y"], mlp.apply(theta, x["x"]), 0.5))
+
+    def log_prior(theta):
+        return priors.log_prior(priors.Gaussian(0.0, 0.1), theta)
+
+    def one(key, data, n):
+        theta, info = sarah_ld.sample(
+            key,
+            log_likelihood,
+            log_prior,
+            data,
+            n,
+            like,
+            step_size=1e-6,
+            num_steps=steps,
+            max_steps=steps,
+            loop=loop,
+            grad_block=grad_block,
+        )
+        return jax.tree.leaves(theta)[0].sum(), info.num_steps
+
+    return jax.jit(jax.vmap(one, in_axes=(0, None, None)))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--chains", type=int, nargs="+", default=[1, 50])
+    ap.add_argument("--n", type=int, nargs="+", default=[500, 5000])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--grad-block", type=int, nargs="+", default=[0, 500], help="0: the whole capacity")
+    ap.add_argument("--loop", nargs="+", default=["nested"], choices=sarah_ld.LOOPS)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", help="write the rows as JSON here")
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(0)
+    data = {
+        "x": jnp.asarray(rng.normal(size=(CAPACITY, IN)), jnp.float32),
+        "y": jnp.asarray(rng.normal(size=(CAPACITY, OUT)), jnp.float32),
+    }
+    dev = jax.devices()[0]
+    print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
+    print("| loop | grad block | chains | n | us / step |")
+    print("| --- | --- | --- | --- | --- |")
+    rows = []
+    for loop in args.loop:
+        for block in args.grad_block:
+            fn = make_chains(args.steps, block or None, loop)
+            for chains in args.chains:
+                keys = jax.random.split(jax.random.key(1), chains)
+                for n in args.n:
+                    jax.block_until_ready(fn(keys, data, n))  # compile (once per chain count) and warm up
+                    times = []
+                    for _ in range(args.repeats):
+                        t0 = time.perf_counter()
+                        jax.block_until_ready(fn(keys, data, n))
+                        times.append(time.perf_counter() - t0)
+                    us = 1e6 * statistics.median(times) / args.steps
+                    row = {"loop": loop, "grad_block": block, "chains": chains, "n": n, "us_per_step": us}
+                    rows.append(row)
+                    print(f"| {loop} | {block or 'capacity'} | {chains} | {n} | {us:.1f} |", flush=True)
+    if args.out:
+        with open(args.out, "w") as f:
+            meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}
+            json.dump({**meta, "rows": rows}, f)
+
+
+if __name__ == "__main__":
+    main()
