@@ -3,7 +3,8 @@ about 18,000 parameters), a buffer of 7,500 rows with n in use, 1 and 50 vmapped
 
 Every chain has the same n, so the vmapped loops run in step. Compared: full gradients over the
 whole capacity (``--grad-block 0``, one masked sum, the reference) against blocks of ``--grad-block``
-rows over the ``ceil(n / block)`` blocks that hold data; and the loop layouts of ``sarah_ld.sample``.
+rows over the ``ceil(n / block)`` blocks that hold data; the minibatch difference's two gradients one
+after the other (``--fused 0``) or as one batch of two (``--fused 1``); and the loop layouts.
 A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
 median of ``--repeats``. The data are random (the cost does not depend on their values).
 
@@ -27,7 +28,7 @@ from lapsrl_mjx.samplers import sarah_ld
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
 
 
-def make_chains(steps: int, grad_block: int | None, loop: str):
+def make_chains(steps: int, grad_block: int | None, loop: str, fused: bool):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
 
     def log_likelihood(theta, x):
@@ -49,6 +50,7 @@ def make_chains(steps: int, grad_block: int | None, loop: str):
             max_steps=steps,
             loop=loop,
             grad_block=grad_block,
+            fused_difference=fused,
         )
         return jax.tree.leaves(theta)[0].sum(), info.num_steps
 
@@ -62,6 +64,7 @@ def main(argv=None) -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--grad-block", type=int, nargs="+", default=[0, 500], help="0: the whole capacity")
     ap.add_argument("--loop", nargs="+", default=["nested"], choices=sarah_ld.LOOPS)
+    ap.add_argument("--fused", type=int, nargs="+", default=[0, 1], help="fused_difference off (0) / on (1)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
@@ -72,25 +75,27 @@ def main(argv=None) -> None:
     }
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
-    print("| loop | grad block | chains | n | us / step |")
-    print("| --- | --- | --- | --- | --- |")
+    print("| loop | grad block | fused difference | chains | n | us / step |")
+    print("| --- | --- | --- | --- | --- | --- |")
     rows = []
-    for loop in args.loop:
-        for block in args.grad_block:
-            fn = make_chains(args.steps, block or None, loop)
-            for chains in args.chains:
-                keys = jax.random.split(jax.random.key(1), chains)
-                for n in args.n:
-                    jax.block_until_ready(fn(keys, data, n))  # compile (once per chain count) and warm up
-                    times = []
-                    for _ in range(args.repeats):
-                        t0 = time.perf_counter()
-                        jax.block_until_ready(fn(keys, data, n))
-                        times.append(time.perf_counter() - t0)
-                    us = 1e6 * statistics.median(times) / args.steps
-                    row = {"loop": loop, "grad_block": block, "chains": chains, "n": n, "us_per_step": us}
-                    rows.append(row)
-                    print(f"| {loop} | {block or 'capacity'} | {chains} | {n} | {us:.1f} |", flush=True)
+    configs = [(lp, b, f) for lp in args.loop for b in args.grad_block for f in args.fused]
+    for loop, block, fused in configs:
+        fn = make_chains(args.steps, block or None, loop, bool(fused))
+        for chains in args.chains:
+            keys = jax.random.split(jax.random.key(1), chains)
+            for n in args.n:
+                jax.block_until_ready(fn(keys, data, n))  # compile (once per chain count) and warm up
+                times = []
+                for _ in range(args.repeats):
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(fn(keys, data, n))
+                    times.append(time.perf_counter() - t0)
+                us = 1e6 * statistics.median(times) / args.steps
+                row = {"loop": loop, "grad_block": block, "fused": fused, "chains": chains, "n": n}
+                row["us_per_step"] = us
+                rows.append(row)
+                blk = block or "capacity"
+                print(f"| {loop} | {blk} | {bool(fused)} | {chains} | {n} | {us:.1f} |", flush=True)
     if args.out:
         with open(args.out, "w") as f:
             meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}

@@ -28,11 +28,12 @@ def test_explicit_settings_parse_into_the_schedule():
     # the paper's formula L = alpha / n against a number: the step size differs
     assert float(s(100, 2, 1)[0]) != float(cfg.schedule()(100, 2, 1)[0])
     opts = bandit.Config(epoch_length="sqrt_capacity", episodes=5, grad_block=64).sampler_options(100)
-    assert opts == {"epoch_length": 10, "loop": "nested", "grad_block": 64}
+    assert opts == {"epoch_length": 10, "loop": "nested", "grad_block": 64, "fused_difference": False}
     assert bandit.Config(episodes=5).sampler_options(100) == {
         "epoch_length": None,
         "loop": "nested",
         "grad_block": None,
+        "fused_difference": False,
     }
 
 

@@ -40,7 +40,7 @@ def _sample_eager(key, n, steps, **kw):
     )
 
 
-_sample = jax.jit(_sample_eager, static_argnames=("loop", "grad_block", "epoch_length"))
+_sample = jax.jit(_sample_eager, static_argnames=("loop", "grad_block", "epoch_length", "fused_difference"))
 
 
 def test_stepping_the_kernel_equals_sample():
@@ -100,10 +100,12 @@ def test_block_prefix_gradient_equals_the_masked_full_gradient():
         )
     assert not np.allclose(np.asarray(ref(dirty, 26)), np.asarray(ref(data, 26)))  # the padding matters
 
-    # a whole chain with blocks stays within float32 rounding of the reference chain
+    # whole chains with blocks, or the fused minibatch difference, stay within float32 rounding
     a, _ = _sample(jax.random.key(1), 30, 64)
     b, _ = _sample(jax.random.key(1), 30, 64, grad_block=8)
+    c, _ = _sample(jax.random.key(1), 30, 64, fused_difference=True)
     np.testing.assert_allclose(np.asarray(a["w"]), np.asarray(b["w"]), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(a["w"]), np.asarray(c["w"]), rtol=1e-4, atol=1e-5)
 
 
 def test_shared_epoch_length_sets_m():

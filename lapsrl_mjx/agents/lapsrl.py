@@ -60,6 +60,9 @@ class LaPSRLConfig:
     * ``grad_block``: full gradients over ``"capacity"`` (one masked sum) or over blocks of this many
       rows, only those holding data (same value up to float32 summation order).
 
+    ``fused_difference`` evaluates SARAH's two minibatch gradients as one batch (equal up to float32
+    rounding; fewer kernel launches on a GPU).
+
     ``sampler_loop`` is SARAH-LD's loop layout, ``"nested"`` or ``"flat"`` (the same chain; the flat
     loop avoids the lock-step of vmapped chains whose ``m`` differ, see ``samplers/sarah_ld.py``).
     """
@@ -90,6 +93,7 @@ class LaPSRLConfig:
     epoch_length: int | str = field(default="sqrt_n", metadata=_explicit(*EXPLICIT["epoch_length"]))
     sampler_loop: str = field(default="nested", metadata={"choices": sarah_ld.LOOPS})
     grad_block: int | str = field(default="capacity", metadata=_explicit(*EXPLICIT["grad_block"]))
+    fused_difference: bool = False
 
     def __post_init__(self):
         problem = explicit_setting_error(self)
@@ -133,7 +137,12 @@ class LaPSRLConfig:
         else:
             m = self.epoch_length
         block = None if self.grad_block == "capacity" else self.grad_block
-        return {"epoch_length": m, "loop": self.sampler_loop, "grad_block": block}
+        return {
+            "epoch_length": m,
+            "loop": self.sampler_loop,
+            "grad_block": block,
+            "fused_difference": self.fused_difference,
+        }
 
 
 def explicit_setting_error(cfg: Any) -> str | None:

@@ -139,6 +139,7 @@ def build_kernel(
     *,
     batch_size: int | None = None,
     grad_block: int | None = None,
+    fused_difference: bool = False,
 ) -> Kernel:
     """SARAH-LD's kernel for a model.
 
@@ -151,6 +152,9 @@ def build_kernel(
         grad_block: static block length for full gradients: sum over ``ceil(n / grad_block)`` blocks
             (a ``fori_loop``) instead of one masked sum over the whole capacity. Same value up to the
             summation order (float32 rounding); ``None``: one masked sum (the reference).
+        fused_difference: evaluate the minibatch gradients at ``theta_k`` and ``theta_{k-1}`` as one
+            batch of two (half the kernel launches on a GPU; equal up to float32 rounding) rather
+            than one after the other.
 
     Returns:
         A :class:`Kernel`.
@@ -219,6 +223,11 @@ def build_kernel(
         idx = jax.random.randint(k_batch, (b_cap,), 0, jnp.maximum(ctx.n, 1))
         rows = jax.tree.map(lambda d: d[idx], ctx.data)
         new, old = state.position, state.previous
+        if fused_difference:
+            g = jax.vmap(lambda f: grad_loglik_sum(f, rows, ctx.batch_w) + grad_log_prior(f) / ctx.gamma)(
+                jnp.stack([new, old])
+            )
+            return -(g[0] - g[1]) + state.v
         g_new = grad_loglik_sum(new, rows, ctx.batch_w) + grad_log_prior(new) / ctx.gamma
         g_old = grad_loglik_sum(old, rows, ctx.batch_w) + grad_log_prior(old) / ctx.gamma
         return -(g_new - g_old) + state.v
@@ -295,6 +304,7 @@ def sample(
     epoch_length: jax.Array | int | None = None,
     loop: str = "nested",
     grad_block: int | None = None,
+    fused_difference: bool = False,
 ) -> tuple[Any, Info]:
     """Run SARAH-LD from ``init`` and return the last iterate as the posterior sample.
 
@@ -316,13 +326,21 @@ def sample(
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
         loop: ``"nested"``, ``"flat"`` or ``"flat_select"`` (the same chain; see the module docstring).
         grad_block: block length of full gradients (see :func:`build_kernel`).
+        fused_difference: see :func:`build_kernel`.
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
     """
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
-    kernel = build_kernel(log_likelihood, log_prior, init, batch_size=batch_size, grad_block=grad_block)
+    kernel = build_kernel(
+        log_likelihood,
+        log_prior,
+        init,
+        batch_size=batch_size,
+        grad_block=grad_block,
+        fused_difference=fused_difference,
+    )
     state = _new_state(init)
     ctx = kernel.context(data, num_data, step_size, epoch_length)
     requested = jnp.floor(jnp.maximum(jnp.asarray(num_steps, jnp.float32), 0.0))
