@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import json
 import shutil
 import sys
@@ -164,18 +163,7 @@ def cmd_run(args) -> int:
             bar.close()
     if not is_main:
         return 0
-    record = {
-        "name": sweep.name,
-        "path": sweep.path,
-        "experiment": sweep.experiment,
-        "description": sweep.description,
-        "seeds": sweep.seeds,
-        "episodes": sweep.episodes,
-        "chunk": sweep.chunk,
-        "seed": sweep.seed,
-        "variants": {name: dataclasses.asdict(cfg) for name, cfg in sweep.variants.items()},
-        "wall_time_s": time.perf_counter() - t0,
-    }
+    record = runner.sweep_record(sweep, time.perf_counter() - t0)
     out_dir.mkdir(parents=True, exist_ok=True)
     with _locked(out_dir / ".sweep.lock"):  # runs of other --variants may finish at the same time
         merged = _merge_variants(out_dir / "sweep.json", record)

@@ -368,3 +368,19 @@ def variant_record(sweep: Any, name: str, res: VariantResult) -> dict:
         "versions": results.versions(),
         "device": results.device_info(),
     }
+
+
+def sweep_record(sweep: Any, wall_time_s: float) -> dict:
+    """The ``sweep.json`` record of a run: the sweep's settings and every selected variant's config."""
+    return {
+        "name": sweep.name,
+        "path": sweep.path,
+        "experiment": sweep.experiment,
+        "description": sweep.description,
+        "seeds": sweep.seeds,
+        "episodes": sweep.episodes,
+        "chunk": sweep.chunk,
+        "seed": sweep.seed,
+        "variants": {name: dataclasses.asdict(cfg) for name, cfg in sweep.variants.items()},
+        "wall_time_s": wall_time_s,
+    }
