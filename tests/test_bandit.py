@@ -45,7 +45,7 @@ def test_chained_and_prior_init_differ():
 
 def test_likelihood_is_the_indexed_gaussian_and_its_gradient():
     # The likelihood uses theta . one_hot(arm) (a dense gradient, fast under vmap on the GPU); it must
-    # equal the plain N(reward; theta[arm], sigma^2) log-density up to a constant, gradient included.
+    # equal the plain N(reward; theta[arm], sigma^2) log-density, gradient included.
     import jax
     import jax.numpy as jnp
 
@@ -54,7 +54,7 @@ def test_likelihood_is_the_indexed_gaussian_and_its_gradient():
     theta = jnp.asarray([0.3, -1.2])
     for arm, reward in [(0, 0.7), (1, 0.1), (1, -2.0)]:
         x = {"arm": jnp.asarray(arm, jnp.int32), "reward": jnp.asarray(reward, jnp.float32)}
-        want = -0.5 * ((reward - float(theta[arm])) / 0.5) ** 2
+        want = -0.5 * ((reward - float(theta[arm])) / 0.5) ** 2 - np.log(0.5) - 0.5 * np.log(2 * np.pi)
         np.testing.assert_allclose(float(ll(theta, x)), want, rtol=1e-6)
         grad = np.asarray(jax.grad(ll)(theta, x))
         expect = np.zeros(2)
