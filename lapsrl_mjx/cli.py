@@ -60,6 +60,13 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-checkpoints", action="store_true", help="do not write checkpoints")
     r.add_argument("--no-report", action="store_true", help="skip the figure and summary table")
     r.add_argument("--quiet", action="store_true", help="no progress bar: one line per chunk (for logs)")
+    r.add_argument(
+        "--time-limit",
+        type=float,
+        metavar="SECONDS",
+        help="stop after the chunk that ends past SECONDS (checkpoint kept; --resume continues) and write "
+        "the episodes done as a partial result; variants not started by then are skipped",
+    )
 
     rep = sub.add_parser("report", help="figure and summary table from a results folder")
     rep.add_argument("results_dir", help="e.g. results/bandit")
@@ -149,12 +156,24 @@ def cmd_run(args) -> int:
     def finished(name, cfg, res):
         if bar is not None and res.resumed_from:
             bar.write(f"{name}: resumed at episode {res.resumed_from}")
+        done = next(iter(res.metrics.values())).shape[1] if res.metrics else 0
+        if done < sweep.episodes and is_main:
+            print(
+                f"{name}: stopped at {done}/{sweep.episodes} episodes (time limit); --resume continues",
+                file=sys.stderr,
+            )
         if is_main:
             results.write_variant(out_dir / name, res.metrics, runner.variant_record(sweep, name, res))
 
     try:
+        deadline = None if args.time_limit is None else t0 + args.time_limit
         runner.run_sweep(
-            sweep, ckpt_root=ckpt_root, resume=args.resume, progress=progress, on_variant=finished
+            sweep,
+            ckpt_root=ckpt_root,
+            resume=args.resume,
+            progress=progress,
+            on_variant=finished,
+            deadline=deadline,
         )
     except runner.CheckpointMismatch as err:
         return _fail(str(err))

@@ -201,6 +201,7 @@ def run_variant(
     resume: bool = False,
     progress=None,
     stop_after_chunks: int | None = None,
+    deadline: float | None = None,
     devices=None,
 ) -> VariantResult:
     """Run one variant for ``seeds`` seeds and ``episodes`` episodes; see the module docstring.
@@ -217,6 +218,8 @@ def run_variant(
             not match this configuration).
         progress: callable ``progress(episodes_done, episodes_total)`` after each chunk, or ``None``.
         stop_after_chunks: stop (as if interrupted) after this many chunks; for tests.
+        deadline: a ``time.perf_counter()`` value: stop after the first chunk that ends past it (its
+            checkpoint saved, so ``resume`` continues); the result then holds the episodes done.
         devices: devices for the seed mesh (default: all).
 
     Returns:
@@ -292,6 +295,8 @@ def run_variant(
         chunks_run += 1
         if stop_after_chunks is not None and chunks_run >= stop_after_chunks and done < episodes:
             break
+        if deadline is not None and time.perf_counter() >= deadline and done < episodes:
+            break
     if ckpt is not None:
         ckpt.close()
     keys_m = metrics_parts[0].keys() if metrics_parts else {}
@@ -306,6 +311,7 @@ def run_sweep(
     resume: bool = False,
     progress=None,
     on_variant=None,
+    deadline: float | None = None,
 ) -> dict[str, VariantResult]:
     """Run every selected variant of a loaded sweep (``sweeps.load``), one after another.
 
@@ -315,6 +321,8 @@ def run_sweep(
         resume: continue each variant from its newest checkpoint.
         progress: ``progress(variant, episodes_done, episodes_total)`` after each chunk, or ``None``.
         on_variant: ``on_variant(variant, cfg, result)`` as each variant finishes (e.g. to write it).
+        deadline: a ``time.perf_counter()`` value (see :func:`run_variant`); variants not started by
+            then are skipped (absent from the result).
 
     Returns:
         ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as ``run_variant`` does.
@@ -324,6 +332,8 @@ def run_sweep(
     exp = experiments.get(sweep.experiment)
     out = {}
     for name, cfg in sweep.variants.items():
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
         res = run_variant(
             exp,
             cfg,
@@ -334,6 +344,7 @@ def run_sweep(
             ckpt_dir=None if ckpt_root is None else Path(ckpt_root) / name,
             resume=resume,
             progress=None if progress is None else (lambda d, t, name=name: progress(name, d, t)),
+            deadline=deadline,
         )
         if on_variant is not None:
             on_variant(name, cfg, res)
@@ -356,6 +367,7 @@ def variant_record(sweep: Any, name: str, res: VariantResult) -> dict:
         "config": dataclasses.asdict(cfg),
         "seeds": sweep.seeds,
         "episodes": sweep.episodes,
+        "episodes_done": int(next(iter(res.metrics.values())).shape[1]) if res.metrics else 0,
         "chunk": sweep.chunk,
         "seed": sweep.seed,
         "resumed_from": res.resumed_from,

@@ -183,6 +183,7 @@ def langevin_sample(
     log_likelihood: Callable[[Any, Any], jax.Array],
     *,
     prior_when_empty: bool = False,
+    step_size: float | None = None,
 ) -> tuple[Any, dict[str, jax.Array]]:
     """Algorithm 2, lines 3-10: one LaPSRL posterior sample by SARAH-LD.
 
@@ -198,6 +199,8 @@ def langevin_sample(
         log_likelihood: ``log_likelihood(theta, x)`` of one datum.
         prior_when_empty: with no data (``data.count == 0``) return a draw from the prior and take no
             Langevin step (the chain's target is then the prior itself); otherwise the chain runs.
+        step_size: a fixed step size in place of Algorithm 3's (the number of steps still comes from
+            the schedule); ``None`` for the schedule's.
 
     Returns:
         ``(theta, info)`` with ``info`` as in :func:`exact_info`.
@@ -212,6 +215,8 @@ def langevin_sample(
         rho0 = priors.sample_prior(k_init, priors.Gaussian(0.0, 1.0), previous)
     dim = sum(x.size for x in jax.tree.leaves(previous))
     eta, steps = cfg.schedule()(data.count, dim, episode)
+    if step_size is not None:
+        eta = jnp.asarray(step_size, jnp.float32)
     empty = data.count == 0
     if prior_when_empty:
         steps = jnp.where(empty, 0.0, steps)

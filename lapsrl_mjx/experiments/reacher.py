@@ -46,14 +46,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
+from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig, langevin_sample
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.models import dynamics, mlp, priors
 from lapsrl_mjx.planners import icem
-from lapsrl_mjx.samplers import sarah_ld
 
 # The oracle sweep's mean return (sweeps/reacher_oracle.toml, 50 seeds x 4 episodes; docs/experiments.md).
 ORACLE_MEAN_RETURN = -3.443
@@ -123,36 +122,31 @@ def log_likelihood(cfg: Config):
 
 
 def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Params, dict]:
-    """Chained SARAH-LD from ``carry.theta`` (no steps while the buffer is empty)."""
-    n = carry.data.count
-    d = sum(x.size for x in jax.tree.leaves(carry.theta))
-    eta, steps = cfg.schedule()(n, d, carry.episode + 1)
-    if cfg.step_size > 0:
-        eta = jnp.asarray(cfg.step_size, jnp.float32)
-    steps = jnp.where(n > 0, steps, 0.0)  # episode 1: the prior draw of init() is the sample
-    prior = cfg.prior_record()
-    theta, info = sarah_ld.sample(
+    """Chained SARAH-LD from ``carry.theta`` through the shared LaPSRL step (``agents.lapsrl``).
+
+    With an empty buffer (episode 1) the sample is a prior draw and no Langevin step is taken. A
+    non-finite sample is replaced by ``carry.theta`` and flagged (``nonfinite``).
+    """
+    return langevin_sample(
         key,
-        log_likelihood(cfg),
-        lambda th: priors.log_prior(prior, th),
-        carry.data.data,
-        n,
         carry.theta,
-        step_size=eta,
-        num_steps=steps,
-        max_steps=cfg.max_steps,
+        carry.data,
+        carry.episode + 1,
+        cfg,
+        log_likelihood(cfg),
+        prior_when_empty=True,
+        step_size=cfg.step_size if cfg.step_size > 0 else None,
     )
-    return theta, {
-        "grad_evals": info.grad_evals,
-        "langevin_steps": info.num_steps,
-        "capped": info.capped,
-        "step_size": eta,
-    }
 
 
-def keep_finite(new: mlp.Params, old: mlp.Params) -> tuple[mlp.Params, jax.Array]:
-    """``(new, True)`` if every entry of ``new`` is finite, else ``(old, False)``."""
+def keep_finite(
+    new: mlp.Params, old: mlp.Params, score: jax.Array | None = None
+) -> tuple[mlp.Params, jax.Array]:
+    """``(new, True)`` if every entry of ``new`` (and ``score``, e.g. its training NLL) is finite, else
+    ``(old, False)``: huge but finite weights overflow the NLL and are caught by ``score``."""
     finite = jnp.all(jnp.isfinite(ravel_pytree(new)[0]))
+    if score is not None:
+        finite = finite & jnp.isfinite(score)
     return jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old), finite
 
 
@@ -213,10 +207,13 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     state0, _ = env.reset(reacher_common.reset_key(carry.seed_key, carry.episode), env.default_params())
     # SAMPLE (chained); a non-finite sample is replaced by the previous one
     theta, info = posterior_sample(k_sample, carry, cfg)
-    theta, finite = keep_finite(theta, carry.theta)
-    train_nll = dynamics.mean_nll(
-        theta, carry.data.data, carry.data.count, cfg.likelihood_std, cfg.parametrisation, cfg.activation
-    )
+
+    def nll(th):
+        d = carry.data
+        return dynamics.mean_nll(th, d.data, d.count, cfg.likelihood_std, cfg.parametrisation, cfg.activation)
+
+    theta, finite = keep_finite(theta, carry.theta, nll(theta))
+    train_nll = jnp.where(carry.data.count > 0, nll(theta), jnp.nan)
     # PLAN in the sampled model with the true reward, ACT in MJX
     rows, rewards, planned, final = act(k_act, theta, state0, cfg)
     if cfg.oracle_in_episode:
@@ -238,10 +235,10 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         "num_data": carry.data.count,
         "train_nll": train_nll,
         "model_error": one_step_error(theta, rows, cfg),
-        "nonfinite": ~finite,
         "oracle_return": oracle_return,
         "regret": oracle_return - rewards.sum(),
         **info,
+        "nonfinite": info["nonfinite"] | ~finite,
     }
     return Carry(carry.seed_key, key, theta, data, carry.episode + 1), metrics
 
