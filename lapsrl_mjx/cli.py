@@ -4,6 +4,8 @@
     lapsrl-mjx run sweeps/bandit.toml --seeds 5 --set episodes=20 --set variants.psrl.prior_std=2.0
     lapsrl-mjx run sweeps/bandit.toml --resume        # continue from the newest checkpoints
     lapsrl-mjx report results/bandit                  # figure (PNG, PDF) and summary.md
+    lapsrl-mjx reproduce --quick                      # every sweep of the paper's Fig. 1, then REPORT.md
+    lapsrl-mjx report results/paper                   # Fig. 1 (three panels) and REPORT.md, several sweeps
     lapsrl-mjx bench sweeps/bandit.toml               # chunk wall time vs number of seeds
     lapsrl-mjx list                                   # experiments and sweep files
 
@@ -29,6 +31,12 @@ EPILOG = """examples:
       continue an interrupted run from its newest checkpoint (same config required)
   lapsrl-mjx report results/bandit
       redraw the figure and the summary table
+  lapsrl-mjx reproduce --quick --out results/paper_quick
+      the paper's Fig. 1 end to end with few seeds and episodes (the CPU check of the pipeline)
+  lapsrl-mjx reproduce --resume
+      every sweep of sweeps/paper.toml, 50 seeds, continuing from the checkpoints in results/paper/
+  lapsrl-mjx report results/paper      (or: lapsrl-mjx report results/bandit results/cartpole --out DIR)
+      the three-panel Fig. 1 and REPORT.md from a reproduce folder or several sweep folders
 
 --set KEY=VALUE takes a top-level key (seeds, episodes, chunk, seed), a config field (applied to
 every variant), or VARIANT.FIELD for one variant. Values are TOML: 10, 1e-3, true, "gaussian".
@@ -61,8 +69,42 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-report", action="store_true", help="skip the figure and summary table")
     r.add_argument("--quiet", action="store_true", help="no progress bar: one line per chunk (for logs)")
 
-    rep = sub.add_parser("report", help="figure and summary table from a results folder")
-    rep.add_argument("results_dir", help="e.g. results/bandit")
+    rep = sub.add_parser(
+        "report",
+        help="figure and summary table from a results folder; Fig. 1 and REPORT.md from several",
+        description="One sweep folder: its figure and summary.md. Several sweep folders, or the folder of "
+        "'lapsrl-mjx reproduce': the paper's three-panel Fig. 1 and REPORT.md (sweeps: sweeps/paper.toml).",
+    )
+    rep.add_argument("results_dir", nargs="+", help="e.g. results/bandit, or results/paper")
+    rep.add_argument(
+        "--out", help="folder of Fig. 1 and REPORT.md (default: the folder given, else results/paper)"
+    )
+    rep.add_argument("--plan", help="the paper's sweep list (default: sweeps/paper.toml)")
+
+    rp = sub.add_parser(
+        "reproduce",
+        help="every sweep of the paper's Fig. 1 in order (resumable), then Fig. 1 and REPORT.md",
+        description="Run the sweeps listed in sweeps/paper.toml one after the other into OUT/<sweep>/ "
+        "(checkpoints in OUT/checkpoints/), skipping missing sweep files, then draw Fig. 1 and REPORT.md.",
+    )
+    rp.add_argument("--quick", action="store_true", help="few seeds and episodes, short sampler budgets")
+    rp.add_argument(
+        "--out", help="output folder (default: results/paper, or results/paper_quick with --quick)"
+    )
+    rp.add_argument(
+        "--resume", action="store_true", help="continue from the checkpoints; skip finished sweeps"
+    )
+    rp.add_argument("--fresh", action="store_true", help="delete the checkpoints of the sweeps first")
+    rp.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="[SWEEP:]KEY=VALUE",
+        help="override for every sweep, or for one with SWEEP: (after the quick overrides)",
+    )
+    rp.add_argument("--only", help="comma-separated sweep names of sweeps/paper.toml to run")
+    rp.add_argument("--plan", help="the paper's sweep list (default: sweeps/paper.toml)")
+    rp.add_argument("--no-report", action="store_true", help="skip Fig. 1 and REPORT.md")
 
     b = sub.add_parser("bench", help="wall time of one chunk against the number of seeds")
     b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
@@ -254,14 +296,39 @@ def _merge_variants(path: Path, record: dict) -> dict:
 def cmd_report(args) -> int:
     from lapsrl_mjx import report
 
+    dirs = [Path(d) for d in args.results_dir]
+    single = len(dirs) == 1 and (dirs[0] / "sweep.json").exists() and args.out is None
     try:
-        paths = report.make_report(args.results_dir)
-    except FileNotFoundError as err:
-        return _fail(str(err))
+        if single:
+            paths = report.make_report(dirs[0])
+        else:
+            from lapsrl_mjx import paper_report
+
+            out = Path(args.out) if args.out else (dirs[0] if len(dirs) == 1 else Path("results/paper"))
+            paths = paper_report.make(dirs, out, plan_path=args.plan)
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        return _fail(str(err).strip("'\""))
     for p in paths:
         print(f"wrote {p}", file=sys.stderr)
     print(Path(paths[-1]).read_text())
     return 0
+
+
+def cmd_reproduce(args) -> int:
+    from lapsrl_mjx import reproduce
+
+    out = Path(args.out or ("results/paper_quick" if args.quick else "results/paper"))
+    only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
+    return reproduce.run(
+        out,
+        quick=args.quick,
+        resume=args.resume,
+        fresh=args.fresh,
+        overrides=list(args.set),
+        only=only,
+        plan_path=args.plan,
+        report=not args.no_report,
+    )
 
 
 def cmd_bench(args) -> int:
@@ -319,7 +386,14 @@ def cmd_list(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    return {"run": cmd_run, "report": cmd_report, "bench": cmd_bench, "list": cmd_list}[args.command](args)
+    commands = {
+        "run": cmd_run,
+        "report": cmd_report,
+        "reproduce": cmd_reproduce,
+        "bench": cmd_bench,
+        "list": cmd_list,
+    }
+    return commands[args.command](args)
 
 
 if __name__ == "__main__":

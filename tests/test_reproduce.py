@@ -1,0 +1,165 @@
+"""``lapsrl-mjx reproduce`` end to end (smallest settings), the multi-sweep report of a folder with missing
+sweeps, the Reacher agents' ``return`` contract, and the regret-exponent fit."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from conftest import ROOT, run_cli
+
+from lapsrl_mjx import paper_report, results
+
+
+@pytest.mark.parametrize("exponent", [0.35, 0.6])
+def test_regret_exponent_fit_recovers_a_known_exponent(exponent):
+    rng = np.random.default_rng(1)
+    T = np.arange(1, 101) * 20.0
+    scale = rng.lognormal(0.0, 0.3, size=(40, 1))  # per-seed constant
+    noise = np.exp(np.cumsum(rng.normal(0.0, 0.01, size=(40, T.size)), 1))  # slowly wandering factor
+    curves = 2.0 * scale * T**exponent * noise
+    fit = paper_report.fit_exponent(T, curves, boot=300)
+    assert abs(fit["b"] - exponent) < 0.03, fit
+    assert fit["lo"] < exponent < fit["hi"], fit
+    assert fit["hi"] - fit["lo"] < 0.1, fit
+    # a different exponent is outside the interval
+    assert not (fit["lo"] < exponent + 0.15 < fit["hi"])
+
+
+def test_episode_returns_flattens_fixed_size_iterations_by_count():
+    r = np.arange(2 * 3 * 4, dtype=float).reshape(2, 3, 4)
+    count = np.array([[2, 0, 1], [1, 3, 4]])
+    out = paper_report.episode_returns({"return": r, "return_count": count})
+    # seed 0 has 3 finished episodes, seed 1 has 8: both cut to 3, in order
+    np.testing.assert_array_equal(out, [[0, 1, 8], [12, 16, 17]])
+    with pytest.raises(ValueError, match="return_count"):
+        paper_report.episode_returns({"return": r})
+
+
+def _summary(name, wall):
+    return {
+        "wall_time_s": wall,
+        "resumed_from": 0,
+        "device": {"device_count": 1, "device_kind": "cpu", "platform": "cpu", "host": "test"},
+        "versions": results.versions(),
+        "variant": name,
+    }
+
+
+def _write_sweep(root, name, experiment, variants: dict, metrics: dict, episodes: int, seeds: int):
+    d = root / name
+    for v, m in metrics.items():
+        results.write_variant(d / v, m, _summary(v, 1.5))
+    record = {
+        "name": name,
+        "path": f"sweeps/{name}.toml",
+        "experiment": experiment,
+        "seeds": seeds,
+        "episodes": episodes,
+        "chunk": episodes,
+        "seed": 0,
+        "variants": variants,
+        "wall_time_s": 3.0,
+    }
+    results.write_json(d / "sweep.json", record)
+
+
+def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
+    from lapsrl_mjx.experiments import bandit
+
+    rng = np.random.default_rng(0)
+    S, E = 5, 30
+    cfgs = {
+        "psrl": dataclasses.asdict(bandit.Config(agent="psrl", episodes=E)),
+        "lapsrl_gaussian": dataclasses.asdict(bandit.Config(agent="lapsrl", episodes=E, eps=1.0)),
+    }
+    bm = {
+        v: {
+            "regret": (rng.random((S, E)) < 0.2) * 2.0,
+            "grad_evals": np.full((S, E), 0 if v == "psrl" else 1000, np.int32),
+            "capped": np.zeros((S, E), bool),
+        }
+        for v in cfgs
+    }
+    _write_sweep(tmp_path, "bandit", "bandit", cfgs, bm, E, S)
+    oracle = {"icem": {"return": rng.normal(-3.5, 0.2, (S, 2)), "random_return": rng.normal(-42, 1, (S, 2))}}
+    _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, 2, S)
+    # TD3 in the fixed-size layout: 6 iterations x 2 slots, one finished episode per iteration
+    td3 = {"td3": {"return": rng.normal(-10, 1, (S, 6, 2)), "return_count": np.ones((S, 6), int)}}
+    _write_sweep(tmp_path, "reacher_td3", "reacher_td3", {"td3": {"agent": "td3"}}, td3, 6, S)
+
+    proc = run_cli("report", tmp_path, check=True)
+    md = (tmp_path / "REPORT.md").read_text()
+    for missing in ("cartpole", "reacher", "reacher_ppo"):
+        assert f"missing: **{missing}**" in md, md
+    assert "missing: **bandit**" not in md and "missing: **reacher_td3**" not in md
+    assert (tmp_path / "paper_fig1.png").stat().st_size > 0 and (tmp_path / "paper_fig1.pdf").exists()
+    assert "| lapsrl_gaussian |" in md and "regret exponent b" in md
+    td3_row = next(line for line in md.splitlines() if line.startswith("| TD3 |"))
+    assert "| 5 | 6 |" in td3_row  # seeds, episodes after flattening
+    assert "iCEM oracle in the true dynamics: return -3.5" in md
+    assert "REPORT.md" in proc.stderr
+
+
+def _plan(tmp_path):
+    plan = tmp_path / "paper.toml"
+    plan.write_text(
+        f"""
+[[sweeps]]
+name = "bandit"
+file = "{ROOT}/sweeps/bandit.toml"
+panel = "bandit"
+variants = ["psrl", "lapsrl_gaussian"]
+quick = ["seeds=2", "episodes=4", "chunk=2", "max_steps=50"]
+
+[[sweeps]]
+name = "cartpole"
+file = "{ROOT}/sweeps/cartpole.toml"
+panel = "cartpole"
+variants = ["psrl", "lapsrl_n"]
+quick = ["seeds=2", "episodes=2", "chunk=2", "max_steps=20", "horizon=30"]
+
+[[sweeps]]
+name = "reacher"
+file = "reacher_not_written_yet.toml"
+panel = "reacher"
+role = "agents"
+label = "LaPSRL"
+"""
+    )
+    return plan
+
+
+def test_quick_reproduction_end_to_end_resumes_and_reports(tmp_path):
+    plan, out = _plan(tmp_path), tmp_path / "out"
+    proc = run_cli("reproduce", "--quick", "--plan", plan, "--out", out, check=True)
+    err = proc.stderr
+    for name in ("bandit", "cartpole"):
+        assert f"{name}: start:" in err and f"{name}: end:" in err, err
+    assert "reacher: MISSING sweep file" in err, err
+    assert (out / "paper_fig1.png").exists() and (out / "paper_fig1.pdf").exists()
+    md = (out / "REPORT.md").read_text()
+    assert "### (a) Gaussian bandit" in md and "### (b) Cartpole" in md and "missing: **reacher**" in md
+    assert "| lapsrl_n | 1.0 |" in md  # the alpha = n variant, alpha / n column
+    ledger = json.loads((out / "reproduce.json").read_text())
+    assert ledger["quick"] and ledger["sweeps"]["bandit"]["status"] == "done"
+    assert ledger["sweeps"]["reacher"]["status"] == "missing"
+    with np.load(out / "cartpole" / "lapsrl_n" / "metrics.npz") as z:
+        assert z["solved"].shape == (2, 2)
+
+    # again without --resume: the checkpoints are there, so each sweep stops with a clear line
+    proc = run_cli("reproduce", "--quick", "--plan", plan, "--out", out, "--no-report")
+    assert proc.returncode == 1 and "pass --resume to continue" in proc.stderr, proc.stderr
+    # with --resume: finished sweeps are skipped, the wall time ledger keeps the first calls
+    proc = run_cli("reproduce", "--quick", "--plan", plan, "--out", out, "--resume", check=True)
+    assert "bandit: already complete" in proc.stderr and "cartpole: already complete" in proc.stderr
+    ledger = json.loads((out / "reproduce.json").read_text())
+    assert len(ledger["sweeps"]["bandit"]["calls"]) == 1
+
+
+def test_reproduce_bad_override_is_one_line(tmp_path):
+    proc = run_cli(
+        "reproduce", "--quick", "--plan", _plan(tmp_path), "--out", tmp_path / "o", "--set", "pong:x=1"
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "no sweep 'pong'" in proc.stderr, proc.stderr
