@@ -440,7 +440,8 @@ def _cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
     psrl = next((n for n in med if s.sweep["variants"][n].get("agent") == "psrl"), None)
     if psrl is not None and lap:
         pm = med[psrl][0]
-        faster = [n for n, (m, _) in lap.items() if np.isfinite(m) and m < pm]
+        # a variant that solved is faster than a PSRL that never did
+        faster = [n for n, (m, _) in lap.items() if np.isfinite(m) and (not np.isfinite(pm) or m < pm)]
         claims.append(
             f"LaPSRL faster than PSRL: median first solve PSRL {_fmt(pm)} episodes, LaPSRL "
             + ", ".join(f"{n} {_fmt(m)}" for n, (m, _) in lap.items())
@@ -454,11 +455,16 @@ def _cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
     )
     if len(gauss) >= 2:
         ms = [med[n][0] for _, n in gauss]
-        slower = all(b >= a for a, b in zip(ms, ms[1:], strict=False))
+        if len(set(ms)) == 1:
+            verdict = " (no difference: differs)"
+        elif all(b >= a for a, b in zip(ms, ms[1:], strict=False)):
+            verdict = " (agrees)"
+        else:
+            verdict = " (not monotone: differs)"
         claims.append(
             "larger alpha converges more slowly: median first solve by alpha/n "
             + ", ".join(f"{a:g}: {_fmt(med[n][0])}" for a, n in gauss)
-            + (" (agrees)" if slower else " (not monotone: differs)")
+            + verdict
         )
     return lines, claims
 

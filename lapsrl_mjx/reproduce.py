@@ -184,20 +184,48 @@ def _heartbeat(ledger: Ledger, call: dict):
         call["wall_time_s"] = round(time.perf_counter() - t0, 1)
 
 
+def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:
+    """Whether ``results_dir/name`` holds the finished results of this variant's config (its summary.json:
+    same config, seeds, episodes and base seed)."""
+    d = results_dir / name
+    if not (d / "metrics.npz").exists() or not (d / "summary.json").exists():
+        return False
+    done = json.loads((d / "summary.json").read_text())
+    same = all(done.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
+    return same and done.get("config") == json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
 def sweep_complete(results_dir: Path, sweep) -> bool:
-    """Whether ``results_dir`` holds every variant of ``sweep`` (a loaded Sweep) with its settings."""
+    """Whether ``results_dir`` holds every selected variant of ``sweep`` (a loaded Sweep), sweep.json too."""
     f = results_dir / "sweep.json"
     if not f.exists():
         return False
-    done = json.loads(f.read_text())
-    if any(done.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
+    record = json.loads(f.read_text())
+    if any(record.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
         return False
-    for name, cfg in sweep.variants.items():
-        if not (results_dir / name / "metrics.npz").exists():
-            return False
-        if done.get("variants", {}).get(name) != json.loads(json.dumps(dataclasses.asdict(cfg))):
-            return False
-    return True
+    return all(n in record.get("variants", {}) for n in sweep.variants) and all(
+        variant_done(results_dir, n, c, sweep) for n, c in sweep.variants.items()
+    )
+
+
+def add_finished(results_dir: Path, sweep) -> None:
+    """List in sweep.json the variants finished in earlier calls that it lacks (a call cut off before the
+    sweep's end writes no sweep.json, and the next call runs only the unfinished variants)."""
+    f = results_dir / "sweep.json"
+    if not f.exists():
+        return
+    record = json.loads(f.read_text())
+    if any(record.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
+        return
+    have = dict(record.get("variants", {}))
+    for n, c in sweep.variants.items():
+        if n not in have and variant_done(results_dir, n, c, sweep):
+            have[n] = json.loads((results_dir / n / "summary.json").read_text())["config"]
+    rank = {n: i for i, n in enumerate(sweep.declared)}
+    record["variants"] = dict(sorted(have.items(), key=lambda kv: rank.get(kv[0], len(rank))))
+    tmp = f.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record, indent=2) + "\n")
+    tmp.replace(f)
 
 
 def run(
@@ -268,12 +296,17 @@ def run(
         argv = ["run", str(entry.file), "--out", str(out), "--checkpoints", str(ckpt_root), "--no-report"]
         argv += ["--resume"] if resume else []
         argv += ["--quiet"] if quiet else []
-        argv += ["--variants", ",".join(entry.variants)] if entry.variants else []
+        todo = list(sweep.variants)
+        if resume:  # variants finished in an earlier call are kept (run merges them into sweep.json)
+            todo = [n for n, c in sweep.variants.items() if not variant_done(res_dir, n, c, sweep)] or todo
+        if todo != list(sweep.declared):
+            argv += ["--variants", ",".join(todo)]
         for s in sets:
             argv += ["--set", s]
+        kept = [n for n in sweep.variants if n not in todo]
         _log(
-            f"{tag}: start: {sweep.experiment}, {len(sweep.variants)} variant(s), {sweep.seeds} seeds, "
-            f"{sweep.episodes} episodes"
+            f"{tag}: start: {sweep.experiment}, {len(todo)} variant(s), {sweep.seeds} seeds, "
+            f"{sweep.episodes} episodes" + (f" (finished before: {', '.join(kept)})" if kept else "")
         )
         call = ledger.start(entry.name, argv)
         ledger.set_status(entry.name, "running")
@@ -285,6 +318,8 @@ def run(
             except Exception as err:  # noqa: BLE001 - report it and go on with the next sweep
                 _log(f"{tag}: error: {type(err).__name__}: {err}")
                 rc = 1
+        if rc == 0:
+            add_finished(res_dir, sweep)
         call["status"] = "done" if rc == 0 else f"failed (exit {rc})"
         ledger.set_status(entry.name, "done" if rc == 0 else "failed")
         _log(f"{tag}: {'end' if rc == 0 else f'FAILED (exit {rc})'}: {call['wall_time_s']:.1f} s")

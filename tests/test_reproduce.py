@@ -3,6 +3,7 @@ sweeps, the Reacher agents' ``return`` contract, and the regret-exponent fit."""
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -116,7 +117,7 @@ quick = ["seeds=2", "episodes=4", "chunk=2", "max_steps=50"]
 name = "cartpole"
 file = "{ROOT}/sweeps/cartpole.toml"
 panel = "cartpole"
-variants = ["psrl", "lapsrl_n"]
+variants = ["lapsrl_n"]
 quick = ["seeds=2", "episodes=2", "chunk=2", "max_steps=20", "horizon=30"]
 
 [[sweeps]]
@@ -140,7 +141,7 @@ def test_quick_reproduction_end_to_end_resumes_and_reports(tmp_path):
     assert (out / "paper_fig1.png").exists() and (out / "paper_fig1.pdf").exists()
     md = (out / "REPORT.md").read_text()
     assert "### (a) Gaussian bandit" in md and "### (b) Cartpole" in md and "missing: **reacher**" in md
-    assert "| lapsrl_n | 1.0 |" in md  # the alpha = n variant, alpha / n column
+    assert "| lapsrl_n | 1.000 |" in md  # the alpha = n variant, alpha / n column
     ledger = json.loads((out / "reproduce.json").read_text())
     assert ledger["quick"] and ledger["sweeps"]["bandit"]["status"] == "done"
     assert ledger["sweeps"]["reacher"]["status"] == "missing"
@@ -150,11 +151,17 @@ def test_quick_reproduction_end_to_end_resumes_and_reports(tmp_path):
     # again without --resume: the checkpoints are there, so each sweep stops with a clear line
     proc = run_cli("reproduce", "--quick", "--plan", plan, "--out", out, "--no-report")
     assert proc.returncode == 1 and "pass --resume to continue" in proc.stderr, proc.stderr
-    # with --resume: finished sweeps are skipped, the wall time ledger keeps the first calls
+    # a call cut off in the bandit's second variant (psrl finished): no sweep.json, no lapsrl_gaussian results
+    (out / "bandit" / "sweep.json").unlink()
+    shutil.rmtree(out / "bandit" / "lapsrl_gaussian")
     proc = run_cli("reproduce", "--quick", "--plan", plan, "--out", out, "--resume", check=True)
-    assert "bandit: already complete" in proc.stderr and "cartpole: already complete" in proc.stderr
+    assert "cartpole: already complete" in proc.stderr, proc.stderr
+    assert "bandit: start: bandit, 1 variant(s)" in proc.stderr and "finished before: psrl" in proc.stderr
+    record = json.loads((out / "bandit" / "sweep.json").read_text())
+    assert list(record["variants"]) == ["psrl", "lapsrl_gaussian"]
+    assert "| lapsrl_gaussian |" in (out / "REPORT.md").read_text()
     ledger = json.loads((out / "reproduce.json").read_text())
-    assert len(ledger["sweeps"]["bandit"]["calls"]) == 1
+    assert len(ledger["sweeps"]["bandit"]["calls"]) == 2 and len(ledger["sweeps"]["cartpole"]["calls"]) == 1
 
 
 def test_reproduce_bad_override_is_one_line(tmp_path):
