@@ -297,7 +297,11 @@ def cmd_report(args) -> int:
     from lapsrl_mjx import report
 
     dirs = [Path(d) for d in args.results_dir]
-    single = len(dirs) == 1 and (dirs[0] / "sweep.json").exists() and args.out is None
+    # one folder that is not a folder of sweep folders (e.g. results/bandit): that sweep's own report
+    holds_sweeps = len(dirs) == 1 and (
+        (dirs[0] / "reproduce.json").exists() or any(dirs[0].glob("*/sweep.json"))
+    )
+    single = len(dirs) == 1 and args.out is None and not holds_sweeps
     try:
         if single:
             paths = report.make_report(dirs[0])
