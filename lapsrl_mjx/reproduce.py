@@ -209,12 +209,13 @@ def sweep_complete(results_dir: Path, sweep) -> bool:
 
 
 def add_finished(results_dir: Path, sweep) -> None:
-    """List in sweep.json the variants finished in earlier calls that it lacks (a call cut off before the
-    sweep's end writes no sweep.json, and the next call runs only the unfinished variants)."""
+    """List in sweep.json the variants finished in earlier calls that it lacks, writing it if there is none
+    (a call cut off before the sweep's end writes no sweep.json, and the next call runs only the
+    unfinished variants, or none)."""
     f = results_dir / "sweep.json"
-    if not f.exists():
-        return
-    record = json.loads(f.read_text())
+    keys = ("name", "path", "experiment", "description", "seeds", "episodes", "chunk", "seed")
+    fresh = {k: getattr(sweep, k) for k in keys} | {"variants": {}, "wall_time_s": None}
+    record = json.loads(f.read_text()) if f.exists() else fresh
     if any(record.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
         return
     have = dict(record.get("variants", {}))
@@ -298,7 +299,12 @@ def run(
         argv += ["--quiet"] if quiet else []
         todo = list(sweep.variants)
         if resume:  # variants finished in an earlier call are kept (run merges them into sweep.json)
-            todo = [n for n, c in sweep.variants.items() if not variant_done(res_dir, n, c, sweep)] or todo
+            todo = [n for n, c in sweep.variants.items() if not variant_done(res_dir, n, c, sweep)]
+            if not todo:  # every variant finished, but the call was cut off before sweep.json
+                add_finished(res_dir, sweep)
+                _log(f"{tag}: already complete in {res_dir}/ (sweep.json written): skipped")
+                ledger.set_status(entry.name, "done")
+                continue
         if todo != list(sweep.declared):
             argv += ["--variants", ",".join(todo)]
         for s in sets:

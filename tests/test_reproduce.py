@@ -154,11 +154,15 @@ def test_quick_reproduction_end_to_end_resumes_and_reports(tmp_path):
     # a call cut off in the bandit's second variant (psrl finished): no sweep.json, no lapsrl_gaussian results
     (out / "bandit" / "sweep.json").unlink()
     shutil.rmtree(out / "bandit" / "lapsrl_gaussian")
+    # and one cut off after cartpole's last variant, before its sweep.json, with the checkpoints deleted
+    (out / "cartpole" / "sweep.json").unlink()
+    shutil.rmtree(out / "checkpoints" / "cartpole")
     proc = run_cli("reproduce", "--quick", "--plan", plan, "--out", out, "--resume", check=True)
     assert "cartpole: already complete" in proc.stderr, proc.stderr
     assert "bandit: start: bandit, 1 variant(s)" in proc.stderr and "finished before: psrl" in proc.stderr
     record = json.loads((out / "bandit" / "sweep.json").read_text())
     assert list(record["variants"]) == ["psrl", "lapsrl_gaussian"]
+    assert list(json.loads((out / "cartpole" / "sweep.json").read_text())["variants"]) == ["lapsrl_n"]
     assert "| lapsrl_gaussian |" in (out / "REPORT.md").read_text()
     ledger = json.loads((out / "reproduce.json").read_text())
     assert len(ledger["sweeps"]["bandit"]["calls"]) == 2 and len(ledger["sweeps"]["cartpole"]["calls"]) == 1
