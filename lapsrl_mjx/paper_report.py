@@ -647,7 +647,7 @@ def _wall_times(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
         )
         c = calls.get(s.entry.name, [])
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
-        rows.append([s.entry.name, total, float(s.sweep.get("wall_time_s", float("nan"))), var])
+        rows.append([s.entry.name, total, float(s.sweep.get("wall_time_s") or float("nan")), var])
     return _table(["sweep", "reproduce: wall time (s)", "last `run` (s)", "variants (s)"], rows)
 
 

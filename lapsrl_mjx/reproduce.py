@@ -224,6 +224,9 @@ def add_finished(results_dir: Path, sweep) -> None:
             have[n] = json.loads((results_dir / n / "summary.json").read_text())["config"]
     rank = {n: i for i, n in enumerate(sweep.declared)}
     record["variants"] = dict(sorted(have.items(), key=lambda kv: rank.get(kv[0], len(rank))))
+    if record.get("wall_time_s") is None:  # written here: the variants' own wall times, added up
+        walls = [json.loads((results_dir / n / "summary.json").read_text())["wall_time_s"] for n in have]
+        record["wall_time_s"] = float(sum(walls))
     tmp = f.with_suffix(".tmp")
     tmp.write_text(json.dumps(record, indent=2) + "\n")
     tmp.replace(f)
