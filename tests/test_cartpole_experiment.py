@@ -21,7 +21,10 @@ def test_sweep_file_holds_the_paper_settings():
     assert sweep.experiment == "cartpole" and sweep.seeds == 50
     assert experiments.get("cartpole") is cp.EXPERIMENT
     v = sweep.variants
-    assert set(v) == {"lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n", "lapsrl_bimodal", "psrl"}
+    paper = {"lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n", "lapsrl_bimodal", "psrl"}
+    assert set(v) == paper | {"lapsrl_n"}  # lapsrl_n: beyond the paper (alpha = n, docs/reproduce.md)
+    assert v["lapsrl_n"].alpha_per_n == 1.0 and v["lapsrl_n"].max_steps == 100_000
+    assert all(v[n].max_steps == 20_000 for n in paper)
     assert [v[f"lapsrl_{a}n"].alpha_per_n for a in (100, 1000, 10000)] == [100.0, 1000.0, 10000.0]
     for cfg in v.values():
         assert cfg.likelihood_std == 0.5 and cfg.horizon == 200 and cfg.capacity == sweep.episodes * 200
