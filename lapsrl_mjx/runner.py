@@ -322,7 +322,7 @@ def run_sweep(
         progress: ``progress(variant, episodes_done, episodes_total)`` after each chunk, or ``None``.
         on_variant: ``on_variant(variant, cfg, result)`` as each variant finishes (e.g. to write it).
         deadline: a ``time.perf_counter()`` value (see :func:`run_variant`); variants not started by
-            then are skipped (absent from the result).
+            then are skipped (absent from the result); the first runs at least one chunk.
 
     Returns:
         ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as ``run_variant`` does.
@@ -332,8 +332,8 @@ def run_sweep(
     exp = experiments.get(sweep.experiment)
     out = {}
     for name, cfg in sweep.variants.items():
-        if deadline is not None and time.perf_counter() >= deadline:
-            break
+        if deadline is not None and out and time.perf_counter() >= deadline:
+            break  # the first variant always runs at least one chunk
         res = run_variant(
             exp,
             cfg,
