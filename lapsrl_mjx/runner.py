@@ -161,6 +161,44 @@ class _Checkpoints:
         metrics = {k: np.asarray(v) for k, v in out["history"].items()}
         return out["carry"], metrics, out["meta"]
 
+    def restore_newest_good(self, abstract_carry: Any, want_hash: str) -> tuple[int, Any, dict, dict] | None:
+        """Restore the newest step that reads back whole, newest first; ``None`` if none does.
+
+        A step that fails to restore (a truncated or missing file: a disk filled mid-save, a copy cut
+        short) is deleted, so that the run writes that step again, and one warning line on stderr
+        names the unreadable step(s) and the step resumed from. A readable step of another
+        configuration (fingerprint hash other than ``want_hash``) raises :class:`CheckpointMismatch`.
+        """
+        import shutil
+        import sys
+
+        bad: list[str] = []
+        found = None
+        for step in sorted(self.mngr.all_steps(), reverse=True):
+            try:
+                meta = self.read_meta(step)
+            except Exception as err:  # noqa: BLE001 -- orbax/tensorstore raise many types for bad files
+                meta, error = None, err
+            if meta is not None and meta.get("fingerprint", {}).get("hash") != want_hash:
+                raise CheckpointMismatch(
+                    f"{self.dir / str(step)} holds a checkpoint of a different configuration"
+                )
+            try:
+                if meta is None:
+                    raise error
+                found = (step, *self.restore(step, abstract_carry))
+                break
+            except Exception as err:  # noqa: BLE001
+                reason = (str(err).strip().splitlines() or [""])[0][:120]
+                bad.append(f"{self.dir / str(step)} ({type(err).__name__}: {reason})")
+        if bad:
+            for entry in bad:
+                shutil.rmtree(entry.split(" (", 1)[0], ignore_errors=True)
+            self.mngr.reload()
+            then = f"resuming from {self.dir / str(found[0])}" if found else "starting from episode 0"
+            print(f"lapsrl-mjx: warning: unreadable checkpoint {'; '.join(bad)}; {then}", file=sys.stderr)
+        return found
+
     def save(self, step: int, carry: Any, metrics: dict, meta: dict) -> None:
         a = self.ocp.args
         self.mngr.save(
@@ -230,7 +268,10 @@ def run_variant(
     if ckpt is not None:
         latest = ckpt.latest()
         if latest is not None:
-            meta = ckpt.read_meta(latest)
+            try:
+                meta = ckpt.read_meta(latest)
+            except Exception:  # noqa: BLE001 -- unreadable newest step: judged by the next good one
+                meta = {"fingerprint": fp}
             if meta.get("fingerprint", {}).get("hash") != fp["hash"]:
                 ckpt.close()
                 raise CheckpointMismatch(
@@ -244,9 +285,12 @@ def run_variant(
                     f"{ckpt.dir} already holds a checkpoint at episode {latest}; pass --resume to continue "
                     "it, or --fresh to delete it and start again"
                 )
-            carry, metrics, saved_meta = ckpt.restore(latest, abstract)
-            metrics_parts, done = [metrics], latest
-            chunk_times = [float(t) for t in saved_meta.get("chunk_times_s", [])]
+            # the newest step that reads back whole (unreadable newer ones: one warning line)
+            good = ckpt.restore_newest_good(abstract, fp["hash"])
+            if good is not None:
+                step, carry, metrics, saved_meta = good
+                metrics_parts, done = [metrics], step
+                chunk_times = [float(t) for t in saved_meta.get("chunk_times_s", [])]
     if carry is None:
         carry = init(indices)
     resumed_from = done
