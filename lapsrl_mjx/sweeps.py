@@ -135,6 +135,9 @@ def apply_overrides(raw: dict, overrides: list[str], path) -> dict:
 
     Keys: a top-level key, a config field (set for every variant), or ``[variants.]VARIANT.field``.
     """
+    for table in ("config", "variants"):
+        if not isinstance(raw.get(table, {}), dict):
+            raise SweepError(path, table, f"expected a table, got {raw[table]!r}")
     raw = {**raw, "config": dict(raw.get("config", {}))}
     raw["variants"] = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.get("variants", {}).items()}
     for item in overrides:
@@ -161,11 +164,18 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
     """Load, override and validate a sweep file. Raises :class:`SweepError`."""
     path = Path(path)
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SweepError(path, "file", "no such file") from None
+    except UnicodeDecodeError as err:
+        raise SweepError(path, "file", f"not UTF-8 text (byte {err.start})") from None
     except tomllib.TOMLDecodeError as err:
         raise SweepError(path, "toml", str(err)) from None
+    file_chunk_too_long = (
+        isinstance(raw.get("chunk"), int)
+        and isinstance(raw.get("episodes", 10), int)
+        and raw["chunk"] > raw.get("episodes", 10)
+    )
     raw = apply_overrides(raw, list(overrides), path)
     for key, value in raw.items():
         if key not in TOP_LEVEL:
@@ -181,6 +191,8 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         exp = experiments.get(raw["experiment"])
     except KeyError as err:
         raise SweepError(path, "experiment", err.args[0]) from None
+    if "variants" in raw and not raw["variants"]:
+        raise SweepError(path, "variants", "empty table: no variant to run (omit it to run [config] alone)")
     variants_raw = raw.get("variants") or {"default": {}}
     declared = tuple(variants_raw)
     if only:
@@ -189,6 +201,11 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
             raise SweepError(path, "variants", f"no variant {missing[0]!r} (have: {', '.join(variants_raw)})")
         variants_raw = {k: variants_raw[k] for k in only}
     episodes = raw.get("episodes", 10)
+    # a chunk longer than the episodes is an error where it was written (the file, or --set chunk=);
+    # a smaller --set episodes= for a quick look shortens the file's chunk to the episodes
+    chunk_set = any(o.split("=", 1)[0].strip() == "chunk" for o in overrides)
+    if "chunk" in raw and raw["chunk"] > episodes and (chunk_set or file_chunk_too_long):
+        raise SweepError(path, "chunk", f"{raw['chunk']} exceeds episodes ({episodes})")
     variants = {}
     for name, table in variants_raw.items():
         if not isinstance(table, dict):
