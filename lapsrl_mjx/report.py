@@ -20,12 +20,36 @@ def _config(exp, values: dict):
 
 
 def mean_se(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean over seeds (axis 0) and its standard error (zero for a single seed)."""
+    """Mean over seeds (axis 0) and its standard error (zero for a single seed).
+
+    Non-finite entries (a chain that diverged) are left out of both, never averaged in: the mean and
+    standard error at each point are over the seeds with a finite value there (NaN where none has one).
+    :func:`count_masked` says how many entries were left out.
+    """
     values = np.asarray(values, np.float64)
-    mean = values.mean(0)
-    if values.shape[0] < 2:
-        return mean, np.zeros_like(mean)
-    return mean, values.std(0, ddof=1) / np.sqrt(values.shape[0])
+    masked = np.where(np.isfinite(values), values, np.nan)
+    count = np.isfinite(values).sum(0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.nansum(masked, 0) / count
+        dev = np.where(np.isfinite(masked), masked - mean, 0.0)
+        var = (dev**2).sum(0) / (count - 1)
+        se = np.where(count >= 2, np.sqrt(var / count), 0.0)
+    mean = np.where(count > 0, mean, np.nan)
+    return mean, se
+
+
+def count_masked(values: np.ndarray) -> int:
+    """Entries of ``values`` that :func:`mean_se` leaves out (non-finite)."""
+    return int((~np.isfinite(np.asarray(values, np.float64))).sum())
+
+
+def nonfinite_samples(metrics: dict[str, np.ndarray]) -> int | None:
+    """Seed-episodes whose posterior sample was non-finite (the ``nonfinite`` metric, ``[seeds,
+    episodes]`` bool), summed over seeds and episodes; ``None`` where the experiment has no such metric."""
+    flag = metrics.get("nonfinite")
+    if flag is None:
+        return None
+    return int(np.asarray(flag).astype(bool).sum())
 
 
 def make_report(results_dir: str | Path) -> list[Path]:
@@ -45,6 +69,7 @@ def make_report(results_dir: str | Path) -> list[Path]:
         cfg = _config(exp, sweep["variants"][name])
         per_variant[name] = (exp.panels(m, cfg), exp.summary(m, cfg))
 
+    masked_notes: list[str] = []
     n_panels = len(next(iter(per_variant.values()))[0])
     fig, axes = plt.subplots(1, n_panels, figsize=(5.2 * n_panels, 3.9), squeeze=False)
     for i in range(n_panels):
@@ -52,6 +77,8 @@ def make_report(results_dir: str | Path) -> list[Path]:
         for name, (panels, _) in per_variant.items():
             p = panels[i]
             mean, se = mean_se(p.values)
+            if count_masked(p.values):
+                masked_notes.append(f"{name}, panel '{p.title}': {count_masked(p.values)} non-finite values")
             line = ax.plot(p.x, mean, label=name)[0]
             ax.fill_between(p.x, mean - se, mean + se, color=line.get_color(), alpha=0.25, linewidth=0)
         ax.set_title(p.title)
@@ -70,17 +97,25 @@ def make_report(results_dir: str | Path) -> list[Path]:
     plt.close(fig)
 
     cols = list(next(iter(per_variant.values()))[1])
+    nonfinite = {name: nonfinite_samples(m) for name, m in metrics.items()}
+    extra = ["non-finite samples"] if any(v is not None for v in nonfinite.values()) else []
     lines = [
         f"# {sweep['name']} ({sweep['experiment']})",
         "",
         f"{seeds} seeds, {sweep['episodes']} episodes. Device: {_device(summaries)}.",
         "",
-        "| variant | " + " | ".join(cols) + " | wall time (s) |",
-        "| --- | " + " | ".join("---" for _ in cols) + " | --- |",
+        "| variant | " + " | ".join(cols + extra) + " | wall time (s) |",
+        "| --- | " + " | ".join("---" for _ in cols + extra) + " | --- |",
     ]
     for name, (_, row) in per_variant.items():
         cells = [_fmt(row[c]) for c in cols]
+        if extra:
+            cells.append("n/a" if nonfinite[name] is None else str(nonfinite[name]))
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {_wall(summaries[name])} |")
+    if extra:
+        lines += ["", "non-finite samples: seed-episodes whose posterior sample was NaN or inf."]
+    if masked_notes:
+        lines += ["", "Left out of the curves' means (non-finite): " + "; ".join(masked_notes) + "."]
     md = results_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
     written.append(md)
