@@ -26,11 +26,21 @@ def test_psrl_regret_is_sublinear():
 
 
 def test_lapsrl_learns_and_reports_costs():
-    sw = sweeps.load("sweeps/bandit.toml", ["episodes=12", "max_steps=3000"], only=["lapsrl_bimodal"])
+    # a gap of 0.5 (five reward sds over 20 pulls) so that 12 episodes suffice: the first episode's
+    # sample is the prior's (a fair coin between the arms), after a few episodes the better arm wins
+    sw = sweeps.load(
+        "sweeps/bandit.toml", ["episodes=12", "max_steps=3000", "arm1_mean=0.5"], only=["lapsrl_bimodal"]
+    )
     cfg = sw.variants["lapsrl_bimodal"]
-    m = _run(cfg, 8, 12).metrics
-    assert m["regret"].shape == (8, 12)
+    m = _run(cfg, 16, 12).metrics
+    assert m["regret"].shape == (16, 12)
     assert np.isfinite(m["theta"]).all()
+    better = m["arm"] == 1
+    first, last = better[:, :2].mean(), better[:, -4:].mean()
+    # 16 seeds: a share's s.e. is at most 0.5 / sqrt(32) = 0.09 (first) and 0.5 / 8 (last)
+    assert last > 0.85 and last > first + 0.25, (first, last)
+    regret = m["regret"]
+    assert regret[:, -4:].mean() < 0.5 * regret[:, :2].mean()
     # gradient evaluations grow with the data (full gradients over n plus 2B per inner step)
     assert (m["grad_evals"][:, -1] > m["grad_evals"][:, 1]).all()
     assert m["langevin_steps"].max() <= 3000

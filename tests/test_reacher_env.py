@@ -21,6 +21,7 @@ carries rounding errors of order eps * 40).
 
 from __future__ import annotations
 
+import gymnasium as gym  # a test dependency: a missing one must fail, not skip
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -28,8 +29,6 @@ import numpy as np
 import pytest
 
 from lapsrl_mjx.envs.reacher import XML_PATH, Reacher, ReacherState
-
-gym = pytest.importorskip("gymnasium")
 
 T = 50  # Reacher-v5's episode length
 LIMIT = 3.0
