@@ -128,26 +128,43 @@ def test_variants_run_separately_share_one_report(tmp_path, cli):
     assert "| psrl |" in proc.stdout and "| lapsrl_gaussian |" not in proc.stdout
 
 
+# The child announces that it is about to take the lock: fcntl.flock is wrapped to write a file first.
+AT_LOCK = """
+import fcntl, sys
+from pathlib import Path
+signal, real = Path(sys.argv[1]), fcntl.flock
+def flock(fd, op):
+    if op & fcntl.LOCK_EX:
+        signal.write_text("at the lock")
+    return real(fd, op)
+fcntl.flock = flock
+from lapsrl_mjx import cli
+sys.exit(cli.main(sys.argv[2:]))
+"""
+
+
 def test_sweep_record_update_waits_for_the_lock(tmp_path):
     """Runs of different --variants into one results folder may end together: the read-merge-write of
     sweep.json holds an exclusive lock, so a run finishing while another holds it waits, then merges."""
     out = tmp_path / "r" / "bandit"
     common = ["--seeds", "2", "--set", "episodes=2", "--set", "max_steps=100", "--out", tmp_path / "r"]
     run_cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
+    at_lock = tmp_path / "at_lock"
     with open(out / ".sweep.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         args = ["run", "sweeps/bandit.toml", "--variants", "lapsrl_gaussian", *common, "--no-checkpoints"]
         proc = subprocess.Popen(
-            [sys.executable, "-m", "lapsrl_mjx", *map(str, args)],
+            [sys.executable, "-c", AT_LOCK, str(at_lock), *map(str, args)],
             cwd=ROOT,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
         )
         deadline = time.monotonic() + 300
-        while not (out / "lapsrl_gaussian" / "summary.json").exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        time.sleep(2.0)  # the run is now at the lock (or, without one, has long rewritten sweep.json)
+        while not at_lock.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)  # polls for the child's signal; the order comes from the file, not the wait
+        assert at_lock.exists(), "the run never reached the lock"
+        assert (out / "lapsrl_gaussian" / "summary.json").exists()  # its results are written, then the lock
         assert proc.poll() is None, proc.communicate()
         assert list(json.loads((out / "sweep.json").read_text())["variants"]) == ["psrl"]
     stdout, stderr = proc.communicate(timeout=300)
