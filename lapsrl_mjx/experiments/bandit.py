@@ -141,3 +141,6 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 
 EXPERIMENT = Experiment("bandit", Config, init, episode, panels, summary)
+
+# A tiny configuration (Config overrides) for tests/test_contract.py: seconds on a CPU.
+TINY = {"episodes": 2, "agent": "lapsrl", "prior": "mixture", "pulls_per_episode": 4, "max_steps": 50}

@@ -217,3 +217,6 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 
 EXPERIMENT = Experiment("cartpole", Config, init, episode, panels, summary)
+
+# A tiny configuration (Config overrides) for tests/test_contract.py: seconds on a CPU.
+TINY = {"episodes": 2, "agent": "lapsrl", "prior": "mixture", "horizon": 8, "max_steps": 50}

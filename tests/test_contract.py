@@ -1,0 +1,52 @@
+"""The experiment contract, for every registered experiment (later ones join automatically).
+
+Each experiment module defines ``TINY``, a dict of ``Config`` overrides (``episodes`` included) that
+runs in seconds on a CPU. For each: init and one chunk jit-compile under a vmap over 2 seeds, every
+metric is finite with shape ``[seeds, episodes, ...]``, and a run checkpointed after its first chunk
+and resumed through orbax equals an uninterrupted run bit for bit (the carry of every experiment
+round-trips: the Cartpole buffers, the MJX Reacher state).
+"""
+
+import sys
+
+import numpy as np
+import pytest
+
+from lapsrl_mjx import experiments, runner
+
+
+def _tiny(name):
+    exp = experiments.get(name)
+    module = sys.modules[exp.init.__module__]
+    tiny = getattr(module, "TINY", None)
+    if not isinstance(tiny, dict) or "episodes" not in tiny:
+        pytest.fail(
+            f"experiment {name!r}: {module.__name__} needs a module-level TINY dict of Config overrides "
+            "(episodes included, at least 2) that runs in seconds on a CPU, for this contract test"
+        )
+    return exp, exp.config(**tiny)
+
+
+@pytest.mark.parametrize("name", experiments.names())
+def test_contract(name, tmp_path):
+    exp, cfg = _tiny(name)
+    episodes = cfg.episodes
+    assert episodes >= 2, "TINY needs 2 episodes or more: one chunk before the checkpoint, one after"
+
+    def run(**kw):
+        return runner.run_variant(exp, cfg, seeds=2, base_seed=5, episodes=episodes, chunk=1, **kw)
+
+    ref = run(ckpt_dir=None).metrics
+    assert ref, "no metrics"
+    for k, v in ref.items():
+        assert v.shape[:2] == (2, episodes), (k, v.shape)
+        if v.dtype.kind in "fc":
+            assert np.isfinite(v).all(), f"{name}: metric {k} is not finite"
+    assert exp.summary(ref, cfg) and exp.panels(ref, cfg)
+    part = run(ckpt_dir=tmp_path / "ck", stop_after_chunks=1)
+    assert part.metrics[next(iter(ref))].shape[1] == 1
+    resumed = run(ckpt_dir=tmp_path / "ck", resume=True)
+    assert resumed.resumed_from == 1
+    assert resumed.metrics.keys() == ref.keys()
+    for k in ref:
+        np.testing.assert_array_equal(resumed.metrics[k], ref[k], err_msg=f"{name}: {k}")
