@@ -30,7 +30,7 @@ Metrics per episode: ``return``, ``rewards [T]``, ``final_distance``, ``planned_
 ``init_qpos [4]``, ``init_qvel [4]``, ``num_data`` (transitions the sample was conditioned on),
 ``train_nll`` (mean NLL of the sample on those), ``model_error`` (one-step fingertip error of the sample
 on this episode's transitions, m), ``nonfinite``, ``grad_evals``, ``langevin_steps``, ``step_size``,
-and ``oracle_return`` / ``regret`` (NaN unless ``oracle_in_episode``).
+and ``oracle_return`` / ``regret`` (only with ``oracle_in_episode``).
 """
 
 from __future__ import annotations
@@ -213,7 +213,7 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         return dynamics.mean_nll(th, d.data, d.count, cfg.likelihood_std, cfg.parametrisation, cfg.activation)
 
     theta, finite = keep_finite(theta, carry.theta, nll(theta))
-    train_nll = jnp.where(carry.data.count > 0, nll(theta), jnp.nan)
+    train_nll = nll(theta)  # 0 on the empty buffer of episode 1
     # PLAN in the sampled model with the true reward, ACT in MJX
     rows, rewards, planned, final = act(k_act, theta, state0, cfg)
     if cfg.oracle_in_episode:
@@ -235,11 +235,12 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         "num_data": carry.data.count,
         "train_nll": train_nll,
         "model_error": one_step_error(theta, rows, cfg),
-        "oracle_return": oracle_return,
-        "regret": oracle_return - rewards.sum(),
         **info,
         "nonfinite": info["nonfinite"] | ~finite,
     }
+    if cfg.oracle_in_episode:  # otherwise regret comes from the oracle sweep (regret_vs_oracle)
+        metrics["oracle_return"] = oracle_return
+        metrics["regret"] = oracle_return - rewards.sum()
     return Carry(carry.seed_key, key, theta, data, carry.episode + 1), metrics
 
 
@@ -272,7 +273,7 @@ def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
     ret = metrics["return"].astype(np.float64)
     x = np.arange(ret.shape[1]) + 1
     out = []
-    if np.all(np.isfinite(metrics["regret"])):
+    if "regret" in metrics and np.all(np.isfinite(metrics["regret"])):
         out.append(
             Panel(
                 "Reacher (Fig. 1c): regret per episode",
@@ -324,7 +325,7 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
         "step size (last episode)": float(metrics["step_size"][:, -1].mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
     }
-    if np.all(np.isfinite(metrics["regret"])):
+    if "regret" in metrics and np.all(np.isfinite(metrics["regret"])):
         reg = metrics["regret"].astype(np.float64)
         out["regret vs same-state oracle (all)"] = float(reg.mean())
         out["regret s.e."] = _se(reg.mean(1))
@@ -332,3 +333,16 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 
 EXPERIMENT = Experiment("reacher", Config, init, episode, panels, summary)
+
+# The contract test's smallest run (tests/test_contract.py): 3-step episodes, a tiny network and planner.
+TINY = {
+    "episodes": 2,
+    "episode_length": 3,
+    "hidden": 8,
+    "fixed_steps": 5,
+    "max_steps": 5,
+    "horizon": 2,
+    "iterations": 1,
+    "population": 4,
+    "elites": 2,
+}

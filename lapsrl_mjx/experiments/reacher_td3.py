@@ -147,3 +147,13 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 
 EXPERIMENT = Experiment("reacher_td3", Config, init, episode, panels, summary)
+
+# The contract test's smallest run (tests/test_contract.py): learning starts inside the first episode.
+TINY = {
+    "episodes": 2,
+    "env": "point_mass",
+    "hidden": 8,
+    "buffer_size": 200,
+    "batch_size": 8,
+    "learning_starts": 20,
+}
