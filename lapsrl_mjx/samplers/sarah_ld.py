@@ -46,6 +46,8 @@ import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
+from lapsrl_mjx.data import buffer
+
 LOOPS = ("nested", "flat", "flat_select")
 
 
@@ -220,7 +222,7 @@ def build_kernel(
         # (1/B) sum_I [grad f_i(new) - grad f_i(old)] + v
         b_cap = ctx.batch_w.shape[0]
         k_batch = jax.random.fold_in(key, 2 * state.step + 1)
-        idx = jax.random.randint(k_batch, (b_cap,), 0, jnp.maximum(ctx.n, 1))
+        idx = buffer.uniform_indices(k_batch, ctx.n, b_cap)
         rows = jax.tree.map(lambda d: d[idx], ctx.data)
         new, old = state.position, state.previous
         if fused_difference:
