@@ -149,15 +149,15 @@ def gradient_bound(n: np.ndarray, cfg: dict, d: int, episode: np.ndarray) -> np.
 
         G(n) = (n + d sqrt(n) / eps) * gamma^2 L^2 / alpha^2,   gamma = n, alpha = alpha_per_n * n
 
-    with the sweep's ``L`` (``alpha / n`` when 0, so that the last factor is 1) and ``eps`` (Algorithm 2's
-    ``g / (l Delta_max^2)`` when 0).
+    with the sweep's ``L`` (``alpha / n`` for ``"alpha/n"``, so that the last factor is 1) and ``eps``
+    (Algorithm 2's ``g / (l Delta_max^2)`` for ``"algorithm2"``).
     """
     n = np.asarray(n, np.float64)
     alpha = cfg.get("alpha_per_n", 1.0) * n
-    L = cfg.get("L", 0.0) or 0.0
-    L = np.where(L > 0, L, alpha / np.maximum(n, 1.0))
-    eps = cfg.get("eps", 0.0) or 0.0
-    if eps <= 0:
+    L = cfg.get("L", "alpha/n")
+    L = alpha / np.maximum(n, 1.0) if isinstance(L, str) else np.full_like(n, float(L))
+    eps = cfg.get("eps", "algorithm2")
+    if isinstance(eps, str):
         eps = cfg.get("g", 1.0) / (np.asarray(episode, np.float64) * cfg.get("delta_max", 1.0) ** 2)
     with np.errstate(divide="ignore", invalid="ignore"):
         return (n + d * np.sqrt(n) / eps) * (n * L / alpha) ** 2

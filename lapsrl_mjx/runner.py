@@ -420,6 +420,7 @@ def variant_record(sweep: Any, name: str, res: VariantResult) -> dict:
         "chunk_times_s": res.chunk_times_s,
         "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
         "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
+        "nonfinite_samples": int(res.metrics["nonfinite"].sum()) if "nonfinite" in res.metrics else None,
         "summary": exp.summary(res.metrics, cfg),
         "versions": results.versions(),
         "device": results.device_info(),

@@ -61,7 +61,10 @@ def test_runs_vmapped_and_resumes_bit_identically(runs):
     for k in m:
         np.testing.assert_array_equal(resumed.metrics[k], m[k], err_msg=k)
     summary = reacher.summary(m, reacher.Config(episodes=EPISODES, **TINY))
-    assert summary["non-finite samples (count)"] == 0.0
+    np.testing.assert_allclose(summary["return (all episodes)"], m["return"].mean(), rtol=1e-6)
+    assert summary["regret vs oracle mean (last 10)"] == pytest.approx(
+        summary["oracle mean return"] - summary["return (last 10 episodes)"]
+    )
     assert len(reacher.panels(m, reacher.Config(episodes=EPISODES, **TINY))) == 4
 
 

@@ -135,7 +135,6 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
         "optimal-arm share": float((metrics["regret"] == 0).mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
         "cap bound (share)": float(metrics["capped"].mean()),
-        "non-finite samples": float(metrics["nonfinite"].sum()) if "nonfinite" in metrics else float("nan"),
     }
 
 

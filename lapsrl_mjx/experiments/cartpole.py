@@ -213,7 +213,6 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
         "fallback (share)": float(metrics["fallback"].mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
         "cap bound (share)": float(metrics["capped"].mean()),
-        "non-finite samples": float(metrics["nonfinite"].sum()) if "nonfinite" in metrics else float("nan"),
     }
 
 

@@ -321,7 +321,6 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
         "oracle mean return": cfg.oracle_mean_return,
         "regret vs oracle mean (last 10)": float(cfg.oracle_mean_return - last.mean()),
         "model error, last episode (m)": float(metrics["model_error"][:, -1].mean()),
-        "non-finite samples (count)": float(metrics["nonfinite"].sum()),
         "step size (last episode)": float(metrics["step_size"][:, -1].mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
     }
