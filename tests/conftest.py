@@ -1,11 +1,19 @@
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# One XLA compilation cache for this test session (a fresh folder each session, shared with the CLI
+# subprocesses): the runner compiles the same chunk program again for each run of a test (reference,
+# interrupted, resumed), and the MJX programs dominate the suite's time on a CPU. Results do not change:
+# a cached executable is the one XLA compiled for the same program.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="lapsrl_jax_cache_"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 
 
 def run_cli(*args, env=None, cwd=ROOT, check=False, timeout=600):
