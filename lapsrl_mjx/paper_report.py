@@ -73,7 +73,12 @@ def _config(exp, values: dict):
 
 
 def episode_returns(metrics: dict[str, np.ndarray]) -> np.ndarray:
-    """Per-episode returns ``[seeds, episodes]`` (see the module docstring for the two layouts)."""
+    """Per-episode returns ``[seeds, episodes]`` (see the module docstring for the layouts); the TD3/PPO
+    iterations' ``episode_return`` / ``episode_done`` go through ``reacher_rl.per_episode``."""
+    if "return" not in metrics and "episode_return" in metrics and "episode_done" in metrics:
+        from lapsrl_mjx.experiments import reacher_rl
+
+        return reacher_rl.per_episode(metrics).astype(np.float64)
     if "return" not in metrics:
         raise KeyError("a Reacher agent's metrics.npz must hold 'return' ([seeds, episodes])")
     r = np.asarray(metrics["return"], np.float64)

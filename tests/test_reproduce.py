@@ -35,6 +35,11 @@ def test_episode_returns_flattens_fixed_size_iterations_by_count():
     np.testing.assert_array_equal(out, [[0, 1, 8], [12, 16, 17]])
     with pytest.raises(ValueError, match="return_count"):
         paper_report.episode_returns({"return": r})
+    # the TD3/PPO layout: episode_return with its episode_done mask, the same episodes
+    done = np.arange(4)[None, None, :] < count[..., None]
+    np.testing.assert_array_equal(
+        paper_report.episode_returns({"episode_return": r, "episode_done": done}), [[0, 1, 8], [12, 16, 17]]
+    )
 
 
 def _summary(name, wall):
