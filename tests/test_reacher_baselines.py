@@ -206,11 +206,10 @@ def test_one_iteration_of_each_on_mjx_reacher():
     small_td3 = reacher_td3.Config(
         env="reacher", episodes=1, hidden=8, batch_size=8, buffer_size=64, learning_starts=20, policy_delay=1
     )
-    small_ppo = reacher_ppo.Config(
-        env="reacher", episodes=1, hidden=8, num_steps=64, num_minibatches=2, update_epochs=1
-    )
+    small_ppo = reacher_ppo.Config(**reacher_ppo.TINY)  # the contract test's: one compile serves both
     for exp, cfg in ((reacher_td3.EXPERIMENT, small_td3), (reacher_ppo.EXPERIMENT, small_ppo)):
-        m = runner.run_variant(exp, cfg, seeds=2, base_seed=0, episodes=1, chunk=1, ckpt_dir=None).metrics
+        m = runner.run_variant(exp, cfg, seeds=2, base_seed=0, episodes=cfg.episodes, chunk=1, ckpt_dir=None)
+        m = m.metrics
         ret = m["episode_return"][m["episode_done"]]
         assert ret.size >= 2 and np.all(np.isfinite(ret)) and np.all(ret < 0), exp.name
         assert np.all(ret > -200), exp.name  # 50 steps, reward >= -(0.4 + 2) per step

@@ -14,18 +14,8 @@ from lapsrl_mjx import experiments, runner, sweeps
 from lapsrl_mjx.experiments import reacher, reacher_common
 from lapsrl_mjx.experiments import reacher_oracle as ro
 
-TINY = dict(
-    episode_length=5,
-    horizon=3,
-    iterations=2,
-    population=8,
-    elites=2,
-    hidden=8,
-    fixed_steps=40,
-    max_steps=40,
-    step_size=1e-3,
-)
-EPISODES, SEEDS = 3, 2
+TINY = {k: v for k, v in reacher.TINY.items() if k != "episodes"}  # the contract test's settings
+EPISODES, SEEDS = reacher.TINY["episodes"], 2
 
 
 def _run(ckpt, **kw):

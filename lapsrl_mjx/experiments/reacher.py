@@ -333,15 +333,18 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 EXPERIMENT = Experiment("reacher", Config, init, episode, panels, summary)
 
-# The contract test's smallest run (tests/test_contract.py): 3-step episodes, a tiny network and planner.
+# The contract test's smallest run (tests/test_contract.py), also tests/test_reacher_experiment.py's (the
+# same programs, so the session's compilation cache serves both): 5-step episodes, a 2x8 network, a
+# tiny planner, 40 SARAH-LD steps of a fixed size.
 TINY = {
-    "episodes": 2,
-    "episode_length": 3,
-    "hidden": 8,
-    "fixed_steps": 5,
-    "max_steps": 5,
-    "horizon": 2,
-    "iterations": 1,
-    "population": 4,
+    "episodes": 3,
+    "episode_length": 5,
+    "horizon": 3,
+    "iterations": 2,
+    "population": 8,
     "elites": 2,
+    "hidden": 8,
+    "fixed_steps": 40,
+    "max_steps": 40,
+    "step_size": 1e-3,
 }

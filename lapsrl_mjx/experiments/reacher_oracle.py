@@ -150,5 +150,6 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 EXPERIMENT = Experiment("reacher_oracle", Config, init, episode, panels, summary)
 
-# A tiny configuration (Config overrides) for tests/test_contract.py (MJX compiles dominate).
-TINY = {"episodes": 2, "episode_length": 3, "horizon": 2, "iterations": 1, "population": 4, "elites": 2}
+# A tiny configuration (Config overrides) for tests/test_contract.py: the planner of
+# tests/test_reacher_oracle.py, so that one compile (the session cache) serves both.
+TINY = {"episodes": 2, "episode_length": 15, "horizon": 10, "iterations": 3, "population": 16, "elites": 4}

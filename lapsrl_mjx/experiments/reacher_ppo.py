@@ -206,12 +206,13 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 EXPERIMENT = Experiment("reacher_ppo", Config, init, episode, panels, summary)
 
 # The contract test's smallest run (tests/test_contract.py): MJX Reacher, whose state carries over
-# between iterations (so it round-trips through the checkpoint), 60-step rollouts.
+# between iterations (so it round-trips through the checkpoint), 64-step rollouts (the settings of
+# tests/test_reacher_baselines.py's MJX smoke test: the same program, compiled once a session).
 TINY = {
     "episodes": 2,
     "env": "reacher",
     "hidden": 8,
-    "num_steps": 60,
+    "num_steps": 64,
     "num_minibatches": 2,
     "update_epochs": 1,
 }
