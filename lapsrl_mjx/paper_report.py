@@ -309,13 +309,9 @@ def _draw(sweeps: list[Sweep], folder: Path) -> list[Path]:
         fontsize=10,
     )
     fig.tight_layout()
-    written = []
-    for ext in ("png", "pdf"):
-        p = folder / f"{FIGURE}.{ext}"
-        fig.savefig(p, dpi=150)
-        written.append(p)
-    plt.close(fig)
-    return written
+    from lapsrl_mjx import report
+
+    return report.save_figure(fig, folder / FIGURE)
 
 
 def _fmt(v) -> str:
@@ -525,7 +521,7 @@ def _gradient_section(sweeps: list[Sweep]) -> list[str]:
         "`corr:sample_complexity`, the second corollary of the main text, from Theorem 'Corollary 2.1 of",
         "Kinoshita and Suzuki' with gamma = n), constants and log factors left out:",
         "G(n) = (n + d sqrt(n) / eps) * n^2 L^2 / alpha^2, with the sweep's alpha = alpha_per_n * n,",
-        "L (alpha / n when 0: then the last factor is 1) and eps; d = 2 (bandit), 20 (Cartpole);",
+        'L (alpha / n for "alpha/n": then the last factor is 1) and eps; d = 2 (bandit), 20 (Cartpole);',
         "n = data the sample conditioned on. Slopes: least squares of log cost on log n over the episodes",
         "with n > 0.",
         "",

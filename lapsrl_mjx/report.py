@@ -89,12 +89,7 @@ def make_report(results_dir: str | Path) -> list[Path]:
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"{sweep['name']}: mean over {seeds} seeds, bands = ±1 standard error", fontsize=10)
     fig.tight_layout()
-    written = []
-    for ext in ("png", "pdf"):
-        path = results_dir / f"{sweep['name']}.{ext}"
-        fig.savefig(path, dpi=150)
-        written.append(path)
-    plt.close(fig)
+    written = save_figure(fig, results_dir / sweep["name"])
 
     cols = list(next(iter(per_variant.values()))[1])
     nonfinite = {name: nonfinite_samples(m) for name, m in metrics.items()}
@@ -138,3 +133,16 @@ def _fmt(v: float) -> str:
 def _device(summaries: dict) -> str:
     d = next(iter(summaries.values()))["device"]
     return f"{d['device_count']} x {d['device_kind']} ({d['platform']})"
+
+
+def save_figure(fig, stem: Path) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` and ``stem.pdf`` (150 dpi), close it, return the two paths."""
+    import matplotlib.pyplot as plt
+
+    written = []
+    for ext in ("png", "pdf"):
+        path = stem.with_name(f"{stem.name}.{ext}")
+        fig.savefig(path, dpi=150)
+        written.append(path)
+    plt.close(fig)
+    return written
