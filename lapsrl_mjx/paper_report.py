@@ -587,22 +587,18 @@ def _accuracy_section(sweeps: list[Sweep]) -> list[str]:
                 continue
             z = np.asarray(m["posterior_z2"], np.float64) / d
             e = z.shape[1]
-            pick = sorted({0, e // 4, e // 2, e - 1})
-            rows.append([f"{s.entry.name}/{name}"] + [float(z[:, i].mean()) for i in pick])
+            pick = (0, e // 4, e // 2, e - 1)
+            rows.append([f"{s.entry.name}/{name}", d, e] + [float(z[:, i].mean()) for i in pick])
     if rows:
         return (
             lines
-            + ["Mean over seeds of (theta - m)' Lambda (theta - m) / d (1 for exact draws).", ""]
-            + _table(["variant"] + [f"episode {i + 1}" for i in pick], rows)
+            + ["Mean over seeds of (theta - m)' Lambda (theta - m) / d (1 for exact draws), at episodes", ""]
+            + _table(["variant", "d", "episodes E", "1", "E/4 + 1", "E/2 + 1", "E"], rows)
         )
     return lines + [
-        "Not measured: the experiments do not record it yet. It needs, per seed and episode, a metric",
-        "`posterior_z2` = (theta - m)' Lambda (theta - m), the squared Mahalanobis distance of the episode's",
-        "sample theta to the exact conjugate posterior N(m, Lambda^-1) given the same data (bandit:",
-        "`gaussian.posterior` of both arms; Cartpole: `blr.posterior` of the buffer), computed in the",
-        "episode for every Gaussian-prior variant (PSRL too, as the control: exact draws give chi^2_d,",
-        "mean d).",
-        "This report then prints its mean / d per episode (1 = the chain reached the posterior).",
+        "No variant of these sweeps recorded `posterior_z2` (only Gaussian-prior bandit and Cartpole",
+        "variants do: the squared Mahalanobis distance of the played sample from the exact conjugate",
+        "posterior given the same data; mean d for exact draws).",
         "",
     ]
 

@@ -11,7 +11,9 @@ Agents (``agent``):
 
 Metric: expected (pseudo-)regret per episode, ``pulls * (max_a mu_a - mu_played)``; the report shows it
 cumulated over pulls. ``nonfinite`` flags an episode whose SARAH-LD sample was non-finite (the previous
-sample was played instead); the summary counts them.
+sample was played instead); the summary counts them. With the Gaussian prior, ``posterior_z2`` is the
+squared Mahalanobis distance of the played sample from the exact conjugate posterior given the same data
+(chi^2_2, mean 2, for exact draws): the sampler-accuracy diagnostic of the report.
 """
 
 from __future__ import annotations
@@ -79,15 +81,19 @@ def log_likelihood(cfg: Config):
     return ll
 
 
+def exact_posterior(data: buffer.Buffer, cfg: Config) -> gaussian.Normal:
+    """The conjugate posterior of both arm means given ``data`` (Gaussian prior)."""
+    count, total = gaussian.grouped_stats(
+        data.data["reward"], data.data["arm"], buffer.valid_mask(data), NUM_ARMS
+    )
+    return gaussian.posterior(cfg.prior_mean, cfg.prior_std, cfg.likelihood_std, count, total)
+
+
 def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[jax.Array, dict]:
     """PLAN: one sample of both arm means, exact (PSRL) or by SARAH-LD (LaPSRL)."""
 
     def exact(key, data):
-        count, total = gaussian.grouped_stats(
-            data.data["reward"], data.data["arm"], buffer.valid_mask(data), NUM_ARMS
-        )
-        post = gaussian.posterior(cfg.prior_mean, cfg.prior_std, cfg.likelihood_std, count, total)
-        return gaussian.sample(key, post)
+        return gaussian.sample(key, exact_posterior(data, cfg))
 
     return posterior_sampling.sample(
         key, cfg, carry.theta, carry.data, carry.episode + 1, log_likelihood=log_likelihood(cfg), exact=exact
@@ -107,6 +113,8 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     data = buffer.add(carry.data, rows)
     regret = cfg.pulls_per_episode * (jnp.max(means) - means[arm])
     metrics = {"regret": regret, "arm": arm, "theta": theta, **info}
+    if cfg.prior == "gaussian":  # sampler accuracy: distance of the played sample from the exact posterior
+        metrics["posterior_z2"] = gaussian.mahalanobis2(theta, exact_posterior(carry.data, cfg))
     return Carry(key, theta, data, carry.episode + 1), metrics
 
 

@@ -25,7 +25,9 @@ Metrics per episode: ``length`` (steps survived, <= 200), ``solved`` (200 steps 
 ``fallback``, ``grad_evals`` (per-datum gradient evaluations of the sampler), ``langevin_steps``,
 ``requested_steps`` (before the cap), ``capped``, ``step_size``, ``nonfinite`` (the chain's sample
 was non-finite and the previous sample was played; counted in the summary) and ``num_data``
-(transitions the sample was conditioned on).
+(transitions the sample was conditioned on); with the zero-mean Gaussian prior also ``posterior_z2``,
+the squared Mahalanobis distance of the played sample from the exact BLR posterior given the same data
+(chi^2_20, mean 20, for exact draws).
 """
 
 from __future__ import annotations
@@ -93,13 +95,18 @@ def init(key: jax.Array, cfg: Config) -> Carry:
     return Carry(key, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
 
 
+def exact_posterior(data: buffer.Buffer, cfg: Config) -> blr.BLRPosterior:
+    """The conjugate Bayesian-linear-regression posterior of ``W = [A B]`` given ``data`` (zero-mean
+    Gaussian prior)."""
+    X, Y = lqr.to_regression(data.data)
+    return blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior_std)
+
+
 def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[dict, dict]:
     """PLAN (1/2): one model sample, exact (PSRL, BLR) or by SARAH-LD (LaPSRL)."""
 
     def exact(key, data):
-        X, Y = lqr.to_regression(data.data)
-        post = blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior_std)
-        return blr.split(blr.sample(key, post), lqr.STATE_DIM)
+        return blr.split(blr.sample(key, exact_posterior(data, cfg)), lqr.STATE_DIM)
 
     return posterior_sampling.sample(
         key,
@@ -163,6 +170,9 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         "num_data": carry.data.count,
         **info,
     }
+    if cfg.prior == "gaussian" and cfg.prior_mean == 0.0:  # sampler accuracy against the exact posterior
+        W = jnp.concatenate([theta["A"], theta["B"]], axis=1)
+        metrics["posterior_z2"] = blr.mahalanobis2(W, exact_posterior(carry.data, cfg))
     return Carry(key, theta, data, carry.episode + 1), metrics
 
 

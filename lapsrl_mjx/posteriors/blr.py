@@ -78,3 +78,12 @@ def sample(key: jax.Array, post: BLRPosterior) -> jax.Array:
 def split(W: jax.Array, state_dim: int) -> dict[str, jax.Array]:
     """``W = [A B]`` -> ``{"A": [q, state_dim], "B": [q, p - state_dim]}`` (the LQR model's theta)."""
     return {"A": W[:, :state_dim], "B": W[:, state_dim:]}
+
+
+def mahalanobis2(W: jax.Array, post: BLRPosterior) -> jax.Array:
+    """``sum_j (w_j - m_j)' Lambda (w_j - m_j)`` over the rows of ``W`` (``[q, p]``): ``|(W - M) L|^2``.
+
+    For an exact draw it is chi^2 with ``q p`` degrees of freedom: the sampler-accuracy metric
+    ``posterior_z2`` of the Cartpole experiment.
+    """
+    return jnp.sum(jnp.square((W - post.mean) @ post.precision_chol))

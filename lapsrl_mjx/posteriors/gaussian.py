@@ -46,3 +46,12 @@ def grouped_stats(values: jax.Array, groups: jax.Array, mask: jax.Array, num_gro
 def sample(key: jax.Array, post: Normal) -> jax.Array:
     """One draw from the (factorised) Gaussian posterior."""
     return post.mean + post.std * jax.random.normal(key, jnp.shape(post.mean), jnp.result_type(post.mean))
+
+
+def mahalanobis2(theta: jax.Array, post: Normal) -> jax.Array:
+    """``(theta - m)' Lambda (theta - m)`` for the factorised posterior: ``sum ((theta - m) / s)^2``.
+
+    For an exact draw it is chi^2 with ``theta.size`` degrees of freedom (mean ``theta.size``): the
+    sampler-accuracy metric ``posterior_z2`` of the experiments.
+    """
+    return jnp.sum(jnp.square((theta - post.mean) / post.std))
