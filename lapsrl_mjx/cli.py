@@ -58,7 +58,8 @@ def _parser() -> argparse.ArgumentParser:
         description="Run every variant of a sweep file for all its seeds at once.",
     )
     r.add_argument("sweep", help="a sweep file, e.g. sweeps/bandit.toml (or a name in sweeps/)")
-    r.add_argument("--seeds", type=int, help="number of seeds (overrides the sweep file)")
+    # a string, validated with the sweep (one-line error naming the file and the key, exit 2)
+    r.add_argument("--seeds", help="number of seeds (overrides the sweep file)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     r.add_argument("--variants", help="comma-separated subset of variants to run")
     r.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
@@ -314,6 +315,11 @@ def cmd_bench(args) -> int:
 
     try:
         seeds_list = [int(s) for s in args.seeds.split(",") if s.strip()]
+    except ValueError:
+        return _fail(f"--seeds: expected comma-separated seed counts, got {args.seeds!r}")
+    if not seeds_list or min(seeds_list) < 1:
+        return _fail(f"--seeds: expected seed counts of at least 1, got {args.seeds!r}")
+    try:
         sweep = sweeps.load(_sweep_path(args.sweep), list(args.set), [args.variant] if args.variant else None)
     except ValueError as err:
         return _fail(str(err))
@@ -357,8 +363,23 @@ def cmd_list(args) -> int:
     from lapsrl_mjx import experiments
 
     print("experiments: " + ", ".join(experiments.names()))
+    import tomllib
+
+    print("sweeps (lapsrl-mjx run FILE):")
+    plans = []
     for p in sorted(Path("sweeps").glob("*.toml")):
-        print(f"  {p}")
+        try:
+            doc = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+            print(f"  {p}  (unreadable: {err})")
+            continue
+        if "sweeps" in doc and "experiment" not in doc:
+            plans.append(p)
+            continue
+        n = len(doc.get("variants", {}))
+        print(f"  {p}  [{doc.get('experiment', '?')}, {n} variant{'' if n == 1 else 's'}]")
+    for p in plans:
+        print(f"plan (lapsrl-mjx reproduce --plan FILE): {p}")
     return 0
 
 

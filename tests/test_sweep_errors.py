@@ -3,6 +3,8 @@
 Run in-process through ``lapsrl_mjx.cli.main`` (validation happens before jax is imported by the CLI).
 """
 
+from pathlib import Path
+
 import pytest
 from conftest import ROOT
 
@@ -159,9 +161,26 @@ def test_missing_file(tmp_path, capsys):
     assert code == 2 and len(err.splitlines()) == 1 and "nope.toml" in err and "no such file" in err, err
 
 
-def test_seeds_not_a_number(capsys):
-    # argparse rejects it before the sweep is read: exit 2, its message names the option
-    with pytest.raises(SystemExit) as exc:
-        cli.main(["run", "sweeps/bandit.toml", "--seeds", "many"])
-    assert exc.value.code == 2
-    assert "--seeds" in capsys.readouterr().err
+def test_seeds_not_a_number(tmp_path, capsys):
+    # validated with the sweep, like --set seeds=...: one line naming the file and the key, exit 2
+    code = cli.main(["run", "sweeps/bandit.toml", "--seeds", "many", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "bandit.toml" in err and "seeds" in err, err
+    assert "expected int" in err and not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("seeds", ["1,x", "0", ","])
+def test_bench_seeds_bad(seeds, capsys):
+    code = cli.main(["bench", "sweeps/bandit.toml", "--seeds", seeds])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "--seeds" in err, err
+
+
+def test_list_names_every_sweep_and_the_plan(capsys):
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    for p in sorted(Path("sweeps").glob("*.toml")):
+        assert str(p) in out
+    plan = [line for line in out.splitlines() if "paper.toml" in line]
+    assert len(plan) == 1 and plan[0].startswith("plan"), plan
+    assert "sweeps/cartpole.toml  [cartpole, 6 variants]" in out
