@@ -114,7 +114,10 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     regret = cfg.pulls_per_episode * (jnp.max(means) - means[arm])
     metrics = {"regret": regret, "arm": arm, "theta": theta, **info}
     if cfg.prior == "gaussian":  # sampler accuracy: distance of the played sample from the exact posterior
-        metrics["posterior_z2"] = gaussian.mahalanobis2(theta, exact_posterior(carry.data, cfg))
+        # the barrier keeps XLA from fusing the posterior into this diagnostic differently in one- and
+        # many-device programs (tests/test_runner.py: a sharded run equals a one-device run bit for bit)
+        post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))
+        metrics["posterior_z2"] = gaussian.mahalanobis2(theta, post)
     return Carry(key, theta, data, carry.episode + 1), metrics
 
 

@@ -172,7 +172,8 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     }
     if cfg.prior == "gaussian" and cfg.prior_mean == 0.0:  # sampler accuracy against the exact posterior
         W = jnp.concatenate([theta["A"], theta["B"]], axis=1)
-        metrics["posterior_z2"] = blr.mahalanobis2(W, exact_posterior(carry.data, cfg))
+        post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))  # as in the bandit
+        metrics["posterior_z2"] = blr.mahalanobis2(W, post)
     return Carry(key, theta, data, carry.episode + 1), metrics
 
 
