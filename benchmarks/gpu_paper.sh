@@ -29,7 +29,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
-for phase in ${PHASES:-cartpole_flat reacher_bench reacher_learns ppo td3_speed cleanrl reacher_paper td3_run}; do
+for phase in ${PHASES:-cartpole_flat mlp_chain reacher_bench reacher_learns ppo td3_speed cleanrl reacher_paper td3_run}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
@@ -40,6 +40,9 @@ for phase in ${PHASES:-cartpole_flat reacher_bench reacher_learns ppo td3_speed 
         --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set sampler_loop=$loop \
         --out "results/gpu/bench_cartpole_$loop.json"
     done && done_ $phase ;;
+  mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
+    timeout 200 python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
+      --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;
   reacher_bench)  # one episode at n = 50: 1 vs 50 seeds
     timeout 240 python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \
