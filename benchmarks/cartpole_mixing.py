@@ -20,7 +20,6 @@ import json
 import sys
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx import sweeps
@@ -63,7 +62,7 @@ def main(argv=None) -> int:
     keys = jax.random.split(jax.random.key(args.seed + 1), args.chains)
 
     def z2(theta):
-        return blr.mahalanobis2(jnp.concatenate([theta["A"], theta["B"]], axis=1), post)
+        return cp.posterior_z2(theta, post)
 
     exact = jax.vmap(lambda k: z2(blr.split(blr.sample(k, post), lqr.STATE_DIM)))(keys)
     rows = [

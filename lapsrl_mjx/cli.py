@@ -360,11 +360,11 @@ def cmd_bench(args) -> int:
 
 
 def cmd_list(args) -> int:
+    import tomllib
+
     from lapsrl_mjx import experiments
 
     print("experiments: " + ", ".join(experiments.names()))
-    import tomllib
-
     print("sweeps (lapsrl-mjx run FILE):")
     plans = []
     for p in sorted(Path("sweeps").glob("*.toml")):

@@ -102,6 +102,12 @@ def exact_posterior(data: buffer.Buffer, cfg: Config) -> blr.BLRPosterior:
     return blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior_std)
 
 
+def posterior_z2(theta: dict, post: blr.BLRPosterior) -> jax.Array:
+    """Squared Mahalanobis distance of the model ``theta = {"A", "B"}`` from ``post`` (chi^2_20 for an
+    exact draw)."""
+    return blr.mahalanobis2(jnp.concatenate([theta["A"], theta["B"]], axis=1), post)
+
+
 def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[dict, dict]:
     """PLAN (1/2): one model sample, exact (PSRL, BLR) or by SARAH-LD (LaPSRL)."""
 
@@ -171,9 +177,8 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         **info,
     }
     if cfg.prior == "gaussian" and cfg.prior_mean == 0.0:  # sampler accuracy against the exact posterior
-        W = jnp.concatenate([theta["A"], theta["B"]], axis=1)
         post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))  # as in the bandit
-        metrics["posterior_z2"] = blr.mahalanobis2(W, post)
+        metrics["posterior_z2"] = posterior_z2(theta, post)
     return Carry(key, theta, data, carry.episode + 1), metrics
 
 
