@@ -29,6 +29,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
+cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
 for phase in ${PHASES:-cartpole_flat mlp_chain reacher_bench reacher_learns ppo td3_speed cleanrl reacher_paper td3_run}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
@@ -36,15 +37,15 @@ for phase in ${PHASES:-cartpole_flat mlp_chain reacher_bench reacher_learns ppo 
   case $phase in
   cartpole_flat)  # the Cartpole lock-step: 1 vs 50 seeds, flat and nested SARAH-LD loops on the same card
     for loop in flat nested; do
-      timeout 150 python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
+      timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
         --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set sampler_loop=$loop \
         --out "results/gpu/bench_cartpole_$loop.json"
     done && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
-    timeout 200 python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
+    timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;
   reacher_bench)  # one episode at n = 50: 1 vs 50 seeds
-    timeout 240 python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
+    timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \
       && done_ $phase ;;
   reacher_learns|reacher_paper)
@@ -64,11 +65,11 @@ EOF
 import json, sys; s = json.load(open('results/reacher_ppo/ppo/summary.json')); sys.exit(0 if s.get('episodes_done', 171) >= 171 else 1)" \
       && done_ $phase ;;
   td3_speed)
-    timeout 200 python3 benchmarks/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \
+    timeout $(cap 200) python3 benchmarks/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \
       --set learning_starts=0 --set buffer_size=100000 --out results/gpu/td3_speed.json && done_ $phase ;;
   cleanrl)
     python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/peersite .peerwhl/*.whl || continue
-    (cd peers/cleanrl && PYTHONPATH=/tmp/peersite:/tmp/site timeout 110 python3 td3_continuous_action.py \
+    (cd peers/cleanrl && PYTHONPATH=/tmp/peersite:/tmp/site timeout $(cap 110) python3 td3_continuous_action.py \
       --env-id Reacher-v4 --seed 1 --total-timesteps 32000 > "$OLDPWD/results/gpu/cleanrl_td3.txt" 2>&1)
     tail -5 results/gpu/cleanrl_td3.txt; grep -q SPS results/gpu/cleanrl_td3.txt && done_ $phase ;;
   td3_run)
