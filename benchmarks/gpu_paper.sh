@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# GPU: the Reacher experiment, its baselines and the remaining benchmarks, as a list of phases run in
+# GPU: the remaining benchmarks, then the Reacher experiment and its baselines, as a list of phases run in
 # order under one deadline, each call continuing where the last stopped. Run in the repo root with the
 # project's wheels in .whl/ (CleanRL's in .peerwhl/ and peers/cleanrl for the `cleanrl` phase).
 #   PHASES   space-separated, in order (default: all below). A phase whose marker results/gpu/done_<phase>
@@ -30,7 +30,7 @@ left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
 cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
-for phase in ${PHASES:-cartpole_flat mlp_chain reacher_bench reacher_learns ppo td3_speed cleanrl reacher_paper td3_run}; do
+for phase in ${PHASES:-cartpole_flat reacher_bench td3_speed cleanrl mlp_chain reacher_learns reacher_paper td3_run ppo}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
