@@ -1,0 +1,93 @@
+"""Per-episode table of a run: the mean and standard error over seeds of chosen metrics, at chosen episodes.
+
+Reads one variant's ``metrics.npz`` (arrays of shape (seeds, episodes, ...)); episodes are numbered
+from 1 and only those the run completed are shown. With ``--oracle-mean`` a regret row is added:
+the oracle's mean return minus the episode's return.
+
+    python benchmarks/episode_table.py results/reacher/learns_sqrt_branch_4n/metrics.npz \
+        --metrics return train_nll model_error --episodes 1 2 5 10 20 --oracle-mean -3.443
+
+``--block 5`` averages each seed over the five episodes ending at each listed episode first.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def episodes_done(metrics: dict[str, np.ndarray]) -> int:
+    """Episodes in the file: a run stopped by ``--time-limit`` saves only the episodes it completed."""
+    return int(next(iter(metrics.values())).shape[1])
+
+
+def episode_table(
+    metrics: dict[str, np.ndarray],
+    names: list[str],
+    episodes: list[int],
+    oracle_mean: float | None = None,
+    block: int = 1,
+) -> list[tuple[str, list[tuple[float, float]]]]:
+    """[(row name, [(mean, s.e.) per column])] over seeds. Column e (1-based) is episode e, or with
+    ``block`` > 1 each seed's mean over episodes e - block + 1 .. e."""
+    rows = []
+    cols = [slice(max(e - block, 0), e) for e in episodes]
+    values = {}
+    for name in names:
+        if name not in metrics:
+            raise SystemExit(f"no metric {name!r}; the file holds {sorted(metrics)}")
+        values[name] = np.asarray(metrics[name], dtype=np.float64)
+        if values[name].ndim != 2:
+            raise SystemExit(f"metric {name!r} has shape {values[name].shape}, not (seeds, episodes)")
+    if oracle_mean is not None:
+        values["regret vs oracle mean"] = oracle_mean - np.asarray(metrics["return"], dtype=np.float64)
+    for name, v in values.items():
+        rows.append((name, [_mean_se(v[:, c].mean(axis=1)) for c in cols]))
+    return rows
+
+
+def _mean_se(x: np.ndarray) -> tuple[float, float]:
+    se = float(x.std(ddof=1) / np.sqrt(x.size)) if x.size > 1 else float("nan")
+    return float(x.mean()), se
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("metrics", type=Path, help="a variant's metrics.npz")
+    ap.add_argument(
+        "--metrics", dest="names", nargs="+", default=["return"], help="metrics of shape (seeds, episodes)"
+    )
+    ap.add_argument(
+        "--episodes", nargs="+", type=int, help="1-based episodes (default: every 10th and the last)"
+    )
+    ap.add_argument("--oracle-mean", type=float, help="add regret = this minus the episode return")
+    ap.add_argument(
+        "--block", type=int, default=1, help="average each seed over the BLOCK episodes ending at each column"
+    )
+    args = ap.parse_args(argv)
+    with np.load(args.metrics) as z:
+        metrics = {k: z[k] for k in z.files}
+    done = episodes_done(metrics)
+    if done == 0:
+        raise SystemExit(f"{args.metrics}: no completed episode")
+    episodes = args.episodes or sorted({1, *range(10, done + 1, 10), done})
+    bad = [e for e in episodes if not 1 <= e <= done]
+    if bad:
+        raise SystemExit(f"episodes {bad} outside 1-{done}, the episodes every seed completed")
+    if args.block < 1:
+        raise SystemExit(f"--block must be at least 1, not {args.block}")
+    seeds = next(iter(metrics.values())).shape[0]
+    print(f"{args.metrics}: {seeds} seeds, {done} episodes completed; mean (s.e.) over seeds\n")
+    head = [
+        f"episode {e}" if args.block == 1 else f"episodes {max(e - args.block, 0) + 1}-{e}" for e in episodes
+    ]
+    print("| metric | " + " | ".join(head) + " |")
+    print("| --- |" + " --- |" * len(episodes))
+    for name, cells in episode_table(metrics, args.names, episodes, args.oracle_mean, args.block):
+        print(f"| {name} | " + " | ".join(f"{m:.4g} ({s:.2g})" for m, s in cells) + " |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,42 @@
+"""benchmarks/episode_table.py: per-episode and block means over seeds against hand-computed values."""
+
+import importlib.util
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+_spec = importlib.util.spec_from_file_location("episode_table", ROOT / "benchmarks" / "episode_table.py")
+episode_table = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(episode_table)
+
+# 3 seeds x 4 episodes
+RET = np.array([[-10.0, -8.0, -6.0, -4.0], [-12.0, -9.0, -7.0, -5.0], [-11.0, -7.0, -5.0, -3.0]])
+
+
+def test_per_episode_mean_se_and_regret():
+    rows = dict(episode_table.episode_table({"return": RET}, ["return"], [1, 4], oracle_mean=-3.0))
+    (m1, s1), (m4, s4) = rows["return"]
+    assert m1 == pytest.approx(-11.0) and s1 == pytest.approx(1.0 / np.sqrt(3))
+    assert m4 == pytest.approx(-4.0)
+    assert rows["regret vs oracle mean"][0][0] == pytest.approx(8.0)
+    assert rows["regret vs oracle mean"][1][0] == pytest.approx(1.0)
+
+
+def test_block_means_each_seed_first():
+    rows = dict(episode_table.episode_table({"return": RET}, ["return"], [2, 4], block=2))
+    (m12, s12), (m34, _) = rows["return"]
+    # seed means over episodes 1-2: -9, -10.5, -9 -> mean -9.5, s.e. std([-9, -10.5, -9]) / sqrt(3)
+    assert m12 == pytest.approx(-9.5)
+    assert s12 == pytest.approx(np.std([-9.0, -10.5, -9.0], ddof=1) / np.sqrt(3))
+    assert m34 == pytest.approx(-5.0)
+
+
+def test_cli_refuses_episodes_beyond_the_run(tmp_path, capsys):
+    path = tmp_path / "metrics.npz"
+    np.savez(path, **{"return": RET})
+    with pytest.raises(SystemExit, match="outside 1-4"):
+        episode_table.main([str(path), "--episodes", "5"])
+    episode_table.main([str(path), "--episodes", "1", "4", "--oracle-mean", "-3"])
+    out = capsys.readouterr().out
+    assert "3 seeds, 4 episodes" in out and "| regret vs oracle mean | 8 (" in out
