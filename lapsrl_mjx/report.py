@@ -97,7 +97,8 @@ def make_report(results_dir: str | Path) -> list[Path]:
     lines = [
         f"# {sweep['name']} ({sweep['experiment']})",
         "",
-        f"{seeds} seeds, {sweep['episodes']} episodes. Device: {_device(summaries)}.",
+        f"{seeds} seeds, {sweep['episodes']} episodes{_stopped(summaries, sweep['episodes'])}. "
+        f"Device: {_device(summaries)}.",
         "",
         "| variant | " + " | ".join(cols + extra) + " | wall time (s) |",
         "| --- | " + " | ".join("---" for _ in cols + extra) + " | --- |",
@@ -115,6 +116,15 @@ def make_report(results_dir: str | Path) -> list[Path]:
     md.write_text("\n".join(lines) + "\n")
     written.append(md)
     return written
+
+
+def _stopped(summaries: dict, episodes: int) -> str:
+    """``" (stopped early: V after N of E)"`` for the variants a time limit stopped, else ``""``."""
+    done = {n: s.get("episodes_done", episodes) for n, s in summaries.items()}
+    short = {n: d for n, d in done.items() if d < episodes}
+    if not short:
+        return ""
+    return " (stopped early: " + ", ".join(f"{n} after {d} of {episodes}" for n, d in short.items()) + ")"
 
 
 def _wall(summary: dict) -> str:

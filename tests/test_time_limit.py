@@ -30,6 +30,10 @@ def test_time_limit_stops_writes_partial_and_resume_completes(tmp_path):
     assert summary["episodes_done"] == 2 and summary["episodes"] == 6
     assert _metrics(tmp_path / "r/bandit/lapsrl_gaussian/metrics.npz")["regret"].shape == (3, 2)
     assert not (tmp_path / "r/bandit/psrl").exists()
+    rep = run_cli("report", str(tmp_path / "r/bandit"))
+    assert rep.returncode == 0, rep.stderr
+    head = (tmp_path / "r/bandit/summary.md").read_text().splitlines()[2]
+    assert "6 episodes (stopped early: lapsrl_gaussian after 2 of 6)" in head, head
     done = run_cli(*common, "--out", str(tmp_path / "r"), "--checkpoints", str(tmp_path / "ck"), "--resume")
     assert done.returncode == 0, done.stderr
     for variant in ("lapsrl_gaussian", "psrl"):
