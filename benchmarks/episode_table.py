@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lapsrl_mjx.report import mean_se
+
 
 def episodes_done(metrics: dict[str, np.ndarray]) -> int:
     """Episodes in the file: a run stopped by ``--time-limit`` saves only the episodes it completed."""
@@ -31,7 +33,8 @@ def episode_table(
     block: int = 1,
 ) -> list[tuple[str, list[tuple[float, float]]]]:
     """[(row name, [(mean, s.e.) per column])] over seeds. Column e (1-based) is episode e, or with
-    ``block`` > 1 each seed's mean over episodes e - block + 1 .. e."""
+    ``block`` > 1 each seed's mean over episodes e - block + 1 .. e. Means and standard errors are
+    the report's (:func:`lapsrl_mjx.report.mean_se`: non-finite entries left out, never averaged in)."""
     rows = []
     cols = [slice(max(e - block, 0), e) for e in episodes]
     values = {}
@@ -44,13 +47,9 @@ def episode_table(
     if oracle_mean is not None:
         values["regret vs oracle mean"] = oracle_mean - np.asarray(metrics["return"], dtype=np.float64)
     for name, v in values.items():
-        rows.append((name, [_mean_se(v[:, c].mean(axis=1)) for c in cols]))
+        mean, se = mean_se(np.stack([v[:, c].mean(axis=1) for c in cols], axis=1))
+        rows.append((name, [(float(m), float(e)) for m, e in zip(mean, se, strict=True)]))
     return rows
-
-
-def _mean_se(x: np.ndarray) -> tuple[float, float]:
-    se = float(x.std(ddof=1) / np.sqrt(x.size)) if x.size > 1 else float("nan")
-    return float(x.mean()), se
 
 
 def main(argv=None) -> None:
@@ -75,7 +74,7 @@ def main(argv=None) -> None:
     episodes = args.episodes or sorted({1, *range(10, done + 1, 10), done})
     bad = [e for e in episodes if not 1 <= e <= done]
     if bad:
-        raise SystemExit(f"episodes {bad} outside 1-{done}, the episodes every seed completed")
+        raise SystemExit(f"episodes {bad} outside 1-{done}, the episodes in the file")
     if args.block < 1:
         raise SystemExit(f"--block must be at least 1, not {args.block}")
     seeds = next(iter(metrics.values())).shape[0]
