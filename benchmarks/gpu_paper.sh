@@ -5,7 +5,8 @@
 #   PHASES   space-separated, in order (default: all below). A phase whose marker results/gpu/done_<phase>
 #            exists is skipped; the long runs (reacher_*, ppo, td3_run) resume from their checkpoints.
 #   BUDGET   seconds from the script's start (default 550); a run phase gets what is left minus RESERVE.
-#   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES: episodes of those runs.
+#   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES, ORACLE_EPISODES: episodes of those runs (default 100,
+#            100, 6000, 100). TD3's checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 set -uo pipefail
@@ -30,7 +31,7 @@ left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
 cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
-for phase in ${PHASES:-cartpole_flat cartpole_shared_m reacher_bench td3_speed cleanrl mlp_chain reacher_learns reacher_paper td3_run ppo}; do
+for phase in ${PHASES:-cartpole_flat cartpole_shared_m reacher_bench td3_speed cleanrl mlp_chain td3_run ppo reacher_learns reacher_paper reacher_oracle}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
@@ -57,7 +58,7 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m reacher_bench td3_speed c
       && done_ $phase ;;
   reacher_learns|reacher_paper)
     if [ $phase = reacher_learns ]; then v=learns_sqrt_branch_4n; e=${REACHER_EPISODES:-100}
-    else v=paper_alpha_10000n; e=${PAPER_EPISODES:-20}; fi
+    else v=paper_alpha_10000n; e=${PAPER_EPISODES:-100}; fi
     lap run sweeps/reacher.toml --variants $v --set episodes=$e --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
     python3 - "$v" "$e" <<'EOF' && done_ $phase
@@ -82,7 +83,15 @@ import json, sys; s = json.load(open('results/reacher_ppo/ppo/summary.json')); s
   td3_run)
     lap run sweeps/reacher_td3.toml --quiet --resume --time-limit "$l" --set episodes="${TD3_EPISODES:-6000}" \
       --set buffer_size="${TD3_BUFFER:-300000}" --out results --checkpoints checkpoints
-    ;;
+    [ -f results/reacher_td3/td3/summary.json ] && python3 -c "
+import json, sys; s = json.load(open('results/reacher_td3/td3/summary.json')); sys.exit(0 if s.get('episodes_done', 0) >= s['episodes'] else 1)" \
+      && done_ $phase ;;
+  reacher_oracle)  # iCEM in the true dynamics on the agents' initial states: the same-state regret reference
+    lap run sweeps/reacher_oracle.toml --set episodes="${ORACLE_EPISODES:-100}" --quiet --resume --time-limit "$l" \
+      --out results --checkpoints checkpoints
+    [ -f results/reacher_oracle/icem/summary.json ] && python3 -c "
+import json, sys; s = json.load(open('results/reacher_oracle/icem/summary.json')); sys.exit(0 if s.get('episodes_done', 0) >= s['episodes'] else 1)" \
+      && done_ $phase ;;
   esac
 done
 # keep the newest checkpoint of each variant only, then pack results/ and checkpoints/ for a cold machine
