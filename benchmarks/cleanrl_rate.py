@@ -37,7 +37,9 @@ def training_rate(points: list[tuple[int, int]], skip: int = 0) -> tuple[float, 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("log", type=Path, help="CleanRL TD3's stdout")
-    ap.add_argument("--learning-starts", type=int, default=25_000, help="its --learning-starts (default 25000)")
+    ap.add_argument(
+        "--learning-starts", type=int, default=25_000, help="its --learning-starts (default 25000)"
+    )
     ap.add_argument("--skip", type=int, default=10, help="SPS prints to leave out at the start (warm-up)")
     ap.add_argument("--ours", type=Path, help="a benchmarks/rl_speed.py JSON from the same card")
     args = ap.parse_args(argv)
@@ -45,16 +47,20 @@ def main(argv=None) -> None:
     try:
         rate, s1, s2 = training_rate(points, args.skip)
     except ValueError as e:
-        raise SystemExit(f"{args.log}: {e}")
-    print(f"CleanRL TD3 ({args.log}): {rate:,.1f} training env steps/s between global steps {s1} and {s2} "
-          f"({len(points)} SPS prints, the first {args.skip} left out)")
+        raise SystemExit(f"{args.log}: {e}") from None
+    print(
+        f"CleanRL TD3 ({args.log}): {rate:,.1f} training env steps/s between global steps {s1} and {s2} "
+        f"({len(points)} SPS prints, the first {args.skip} left out)"
+    )
     if args.ours:
         bench = json.loads(args.ours.read_text())
         print(f"ours ({args.ours}, {bench.get('device_kind', '?')}):")
         print("| seeds | env steps/s (all seeds) | ratio to CleanRL |")
         print("| --- | --- | --- |")
         for row in bench["rows"]:
-            print(f"| {row['seeds']} | {row['env_steps_per_s']:,.0f} | {row['env_steps_per_s'] / rate:.1f}x |")
+            print(
+                f"| {row['seeds']} | {row['env_steps_per_s']:,.0f} | {row['env_steps_per_s'] / rate:.1f}x |"
+            )
 
 
 if __name__ == "__main__":

@@ -4,7 +4,8 @@ about 18,000 parameters), a buffer of 7,500 rows with n in use, 1 and 50 vmapped
 Every chain has the same n, so the vmapped loops run in step. Compared: full gradients over the
 whole capacity (``--grad-block 0``, one masked sum, the reference) against blocks of ``--grad-block``
 rows over the ``ceil(n / block)`` blocks that hold data; the minibatch difference's two gradients one
-after the other (``--fused 0``) or as one batch of two (``--fused 1``); and the loop layouts.
+after the other (``--fused 0``) or as one batch of two (``--fused 1``); the loop layouts; and the
+nested loop's ``--unroll`` (minibatch steps per loop iteration).
 A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
 median of ``--repeats``. The data are random (the cost does not depend on their values).
 
@@ -28,7 +29,7 @@ from lapsrl_mjx.samplers import sarah_ld
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
 
 
-def make_chains(steps: int, grad_block: int | None, loop: str, fused: bool):
+def make_chains(steps: int, grad_block: int | None, loop: str, fused: bool, unroll: int = 1):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
 
     def log_likelihood(theta, x):
@@ -51,6 +52,7 @@ def make_chains(steps: int, grad_block: int | None, loop: str, fused: bool):
             loop=loop,
             grad_block=grad_block,
             fused_difference=fused,
+            unroll=unroll,
         )
         return jax.tree.leaves(theta)[0].sum(), info.num_steps
 
@@ -65,6 +67,7 @@ def main(argv=None) -> None:
     ap.add_argument("--grad-block", type=int, nargs="+", default=[0, 500], help="0: the whole capacity")
     ap.add_argument("--loop", nargs="+", default=["nested"], choices=sarah_ld.LOOPS)
     ap.add_argument("--fused", type=int, nargs="+", default=[0, 1], help="fused_difference off (0) / on (1)")
+    ap.add_argument("--unroll", type=int, nargs="+", default=[1], help="the nested loop's unroll (1: none)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
@@ -75,12 +78,19 @@ def main(argv=None) -> None:
     }
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
-    print("| loop | grad block | fused difference | chains | n | us / step |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| loop | unroll | grad block | fused difference | chains | n | us / step |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     rows = []
-    configs = [(lp, b, f) for lp in args.loop for b in args.grad_block for f in args.fused]
-    for loop, block, fused in configs:
-        fn = make_chains(args.steps, block or None, loop, bool(fused))
+    configs = [
+        (lp, u, b, f)
+        for lp in args.loop
+        for u in args.unroll
+        for b in args.grad_block
+        for f in args.fused
+        if u == 1 or lp == "nested"
+    ]
+    for loop, unroll, block, fused in configs:
+        fn = make_chains(args.steps, block or None, loop, bool(fused), unroll)
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
             for n in args.n:
@@ -91,11 +101,20 @@ def main(argv=None) -> None:
                     jax.block_until_ready(fn(keys, data, n))
                     times.append(time.perf_counter() - t0)
                 us = 1e6 * statistics.median(times) / args.steps
-                row = {"loop": loop, "grad_block": block, "fused": fused, "chains": chains, "n": n}
+                row = {
+                    "loop": loop,
+                    "unroll": unroll,
+                    "grad_block": block,
+                    "fused": fused,
+                    "chains": chains,
+                    "n": n,
+                }
                 row["us_per_step"] = us
                 rows.append(row)
                 blk = block or "capacity"
-                print(f"| {loop} | {blk} | {bool(fused)} | {chains} | {n} | {us:.1f} |", flush=True)
+                print(
+                    f"| {loop} | {unroll} | {blk} | {bool(fused)} | {chains} | {n} | {us:.1f} |", flush=True
+                )
     if args.out:
         with open(args.out, "w") as f:
             meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}

@@ -102,8 +102,19 @@ def _to_host(tree: Any) -> Any:
     return jax.tree.map(np.asarray, tree)
 
 
+def _fingerprinted(cfg: Any) -> dict:
+    """The config as the fingerprint sees it. A field whose metadata says ``fingerprint="unless_default"``
+    (a setting added after runs were checkpointed, whose default gives the chain those runs had) is left
+    out at its default, so their checkpoints still resume; set to anything else, it changes the hash."""
+    config = dataclasses.asdict(cfg)
+    for f in dataclasses.fields(cfg):
+        if f.metadata.get("fingerprint") == "unless_default" and config[f.name] == f.default:
+            del config[f.name]
+    return config
+
+
 def fingerprint(exp: Experiment, cfg: Any, seeds: int, base_seed: int, padded: int) -> dict:
-    config = {k: v for k, v in dataclasses.asdict(cfg).items()}
+    config = _fingerprinted(cfg)
     body = {"experiment": exp.name, "config": config, "seeds": seeds, "seed": base_seed, "padded": padded}
     body["hash"] = hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return body

@@ -1,5 +1,6 @@
 """Runner: interrupted-and-resumed runs are bit-identical; sharded runs equal one-device runs."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -50,6 +51,31 @@ def test_existing_checkpoint_needs_resume_and_matching_config(tmp_path):
             bandit.EXPERIMENT,
             _cfg(),
             seeds=4,
+            base_seed=7,
+            episodes=6,
+            chunk=2,
+            ckpt_dir=tmp_path,
+            resume=True,
+        )
+
+
+def test_a_later_setting_at_its_default_keeps_older_fingerprints(tmp_path):
+    # sampler_unroll came after checkpointed runs: at its default the hash is the one those runs
+    # have (their checkpoints resume); set, it changes the hash; other fields always count
+    # the hash the code before sampler_unroll (commit ef534e9) gave the sweep file's variant at 50 seeds
+    paper = sweeps.load(ROOT / "sweeps/bandit.toml", [], only=["lapsrl_gaussian"]).variants["lapsrl_gaussian"]
+    assert runner.fingerprint(bandit.EXPERIMENT, paper, 50, 0, 50)["hash"] == "5e58881f0b6d825d"
+    cfg = _cfg()
+    fp = runner.fingerprint(bandit.EXPERIMENT, cfg, 3, 7, 3)
+    assert "sampler_unroll" not in fp["config"] and "fused_difference" in fp["config"]
+    unrolled = runner.fingerprint(bandit.EXPERIMENT, dataclasses.replace(cfg, sampler_unroll=4), 3, 7, 3)
+    assert unrolled["config"]["sampler_unroll"] == 4 and unrolled["hash"] != fp["hash"]
+    _run(tmp_path, stop_after_chunks=1)
+    with pytest.raises(runner.CheckpointMismatch, match="different configuration"):
+        runner.run_variant(
+            bandit.EXPERIMENT,
+            dataclasses.replace(_cfg(), sampler_unroll=4),
+            seeds=3,
             base_seed=7,
             episodes=6,
             chunk=2,

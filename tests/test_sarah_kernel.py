@@ -40,7 +40,9 @@ def _sample_eager(key, n, steps, **kw):
     )
 
 
-_sample = jax.jit(_sample_eager, static_argnames=("loop", "grad_block", "epoch_length", "fused_difference"))
+_sample = jax.jit(
+    _sample_eager, static_argnames=("loop", "grad_block", "epoch_length", "fused_difference", "unroll")
+)
 
 
 def test_stepping_the_kernel_equals_sample():
@@ -77,6 +79,32 @@ def test_flat_loops_equal_the_nested_loops_bit_for_bit_under_vmap():
         np.testing.assert_array_equal(np.asarray(ia.grad_evals), np.asarray(ib.grad_evals))
     with pytest.raises(ValueError, match="loop"):
         _sample_eager(keys[0], 3, 4, loop="diagonal")
+
+
+def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
+    # m = 2, 4, 5, 7 (n = 3, 10, 23, 40): epochs shorter and longer than the unroll, totals that cut
+    # an epoch short; with the unroll 3 every epoch has a remainder run one step per iteration
+    ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
+    steps = jnp.asarray([64, 50, 17, 61], jnp.float32)
+    keys = jax.random.split(jax.random.key(1), 4)
+
+    def run(unroll):
+        return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, unroll=unroll)))(keys, ns, steps)
+
+    a, ia = run(1)
+    for unroll in (3, 8):
+        b, ib = run(unroll)
+        for leaf in ("w", "b"):
+            np.testing.assert_array_equal(np.asarray(b[leaf]), np.asarray(a[leaf]))
+        np.testing.assert_array_equal(np.asarray(ib.num_steps), np.asarray(ia.num_steps))
+    # an unroll that skipped or repeated a step would move the chain: a chain one step longer differs
+    c, _ = jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s + 1, unroll=3)))(keys, ns, steps)
+    assert not np.allclose(np.asarray(c["w"]), np.asarray(a["w"]), rtol=1e-4)
+    for bad, match in ((0, "unroll must be"), (2.0, "unroll must be")):
+        with pytest.raises(ValueError, match=match):
+            _sample_eager(keys[0], 3, 4, unroll=bad)
+    with pytest.raises(ValueError, match="needs loop='nested'"):
+        _sample_eager(keys[0], 3, 4, unroll=2, loop="flat")
 
 
 def test_block_prefix_gradient_equals_the_masked_full_gradient():

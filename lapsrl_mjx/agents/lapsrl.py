@@ -65,6 +65,8 @@ class LaPSRLConfig:
 
     ``sampler_loop`` is SARAH-LD's loop layout, ``"nested"`` or ``"flat"`` (the same chain; the flat
     loop avoids the lock-step of vmapped chains whose ``m`` differ, see ``samplers/sarah_ld.py``).
+    ``sampler_unroll`` runs that many minibatch steps per iteration of the nested loop (the same chain,
+    fewer loop iterations).
     """
 
     # PSRL needs the conjugate prior; experiments whose exact posterior also needs a zero prior mean
@@ -94,6 +96,7 @@ class LaPSRLConfig:
     sampler_loop: str = field(default="nested", metadata={"choices": sarah_ld.LOOPS})
     grad_block: int | str = field(default="capacity", metadata=_explicit(*EXPLICIT["grad_block"]))
     fused_difference: bool = False
+    sampler_unroll: int = field(default=1, metadata={"range": (1, 64), "fingerprint": "unless_default"})
 
     def __post_init__(self):
         problem = explicit_setting_error(self)
@@ -102,6 +105,8 @@ class LaPSRLConfig:
 
     def validate(self) -> str | None:
         """The PSRL/LaPSRL combination check (the sweep loader calls it): ``None`` or a message."""
+        if self.sampler_unroll > 1 and self.sampler_loop != "nested":
+            return f"sampler_unroll > 1 needs sampler_loop = 'nested', got {self.sampler_loop!r}"
         if self.agent == "psrl":
             if self.prior != "gaussian":
                 return "exact PSRL needs the conjugate prior: prior must be 'gaussian'"
@@ -142,6 +147,7 @@ class LaPSRLConfig:
             "loop": self.sampler_loop,
             "grad_block": block,
             "fused_difference": self.fused_difference,
+            "unroll": self.sampler_unroll,
         }
 
 

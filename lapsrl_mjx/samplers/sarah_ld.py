@@ -252,17 +252,32 @@ def build_kernel(
     return Kernel(context, full_gradient, minibatch_gradient, move, step, lambda s: unravel(s.position))
 
 
-def _run_nested(kernel: Kernel, key, state: State, ctx: Context, total) -> State:
-    """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``."""
+def _run_nested(kernel: Kernel, key, state: State, ctx: Context, total, unroll: int = 1) -> State:
+    """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``.
+
+    ``unroll`` minibatch steps run per iteration of the epoch's loop while at least that many remain,
+    then the rest one per iteration: the same steps in the same order, fewer loop iterations (on a GPU
+    each iteration copies its predicate to the host).
+    """
+
+    def one(s):
+        return kernel.move(key, s, kernel.minibatch_gradient(key, s, ctx), ctx)
 
     def inner(carry):
         end, s = carry
-        return end, kernel.move(key, s, kernel.minibatch_gradient(key, s, ctx), ctx)
+        return end, one(s)
+
+    def inner_unrolled(carry):
+        end, s = carry
+        return end, jax.lax.fori_loop(0, unroll, lambda _, t: one(t), s, unroll=True)
 
     def epoch(s):
         s = kernel.move(key, s, kernel.full_gradient(s, ctx), ctx)
         end = jnp.minimum(s.step - 1 + ctx.m, total)
-        _, s = jax.lax.while_loop(lambda c: c[1].step < c[0], inner, (end, s))
+        carry = (end, s)
+        if unroll > 1:
+            carry = jax.lax.while_loop(lambda c: c[0] - c[1].step >= unroll, inner_unrolled, carry)
+        _, s = jax.lax.while_loop(lambda c: c[1].step < c[0], inner, carry)
         return s
 
     return jax.lax.while_loop(lambda s: s.step < total, epoch, state)
@@ -307,6 +322,7 @@ def sample(
     loop: str = "nested",
     grad_block: int | None = None,
     fused_difference: bool = False,
+    unroll: int = 1,
 ) -> tuple[Any, Info]:
     """Run SARAH-LD from ``init`` and return the last iterate as the posterior sample.
 
@@ -329,12 +345,18 @@ def sample(
         loop: ``"nested"``, ``"flat"`` or ``"flat_select"`` (the same chain; see the module docstring).
         grad_block: block length of full gradients (see :func:`build_kernel`).
         fused_difference: see :func:`build_kernel`.
+        unroll: static count of minibatch steps per loop iteration of the nested loop (the same chain;
+            ``1``: one step per iteration). Only for ``loop="nested"``.
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
     """
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+    if not isinstance(unroll, int) or isinstance(unroll, bool) or unroll < 1:
+        raise ValueError(f"unroll must be an integer >= 1, got {unroll!r}")
+    if unroll > 1 and loop != "nested":
+        raise ValueError(f"unroll > 1 needs loop='nested', got loop={loop!r}")
     kernel = build_kernel(
         log_likelihood,
         log_prior,
@@ -350,7 +372,7 @@ def sample(
     total = jnp.minimum(requested, float(max_steps)).astype(jnp.int32)
 
     if loop == "nested":
-        state = _run_nested(kernel, key, state, ctx, total)
+        state = _run_nested(kernel, key, state, ctx, total, unroll)
     else:
         state = _run_flat(kernel, key, state, ctx, total, guard=loop == "flat")
 
