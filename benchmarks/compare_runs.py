@@ -4,6 +4,8 @@ Two runs of the same config on different machines (CPU and GPU) or with a differ
 are not bit-identical (XLA's float rounding differs); this says how far apart they drifted.
 
     python benchmarks/compare_runs.py results_cpu/full100/cartpole /tmp/gpu/results/cartpole
+
+With ``--episodes E`` only the first E episodes of each run are compared (runs of different lengths).
 """
 
 from __future__ import annotations
@@ -14,19 +16,20 @@ from pathlib import Path
 import numpy as np
 
 
-def compare(a: Path, b: Path) -> dict[str, dict[str, float]]:
-    """{variant: {metric: share of equal entries}} over the variants both runs hold."""
+def compare(a: Path, b: Path, episodes: int | None = None) -> dict[str, dict[str, float]]:
+    """{variant: {metric: share of equal entries}} over the variants both runs hold.
+
+    Metrics are ``[seeds, episodes, ...]``; ``episodes`` keeps the first that many of each.
+    """
     out = {}
     for va in sorted(p for p in a.iterdir() if (p / "metrics.npz").exists()):
         vb = b / va.name / "metrics.npz"
         if not vb.exists():
             continue
         with np.load(va / "metrics.npz") as za, np.load(vb) as zb:
-            out[va.name] = {
-                k: float(np.mean(za[k] == zb[k]))
-                for k in za.files
-                if k in zb.files and za[k].shape == zb[k].shape
-            }
+            cut = slice(None) if episodes is None else slice(0, episodes)
+            pairs = {k: (za[k][:, cut], zb[k][:, cut]) for k in za.files if k in zb.files}
+            out[va.name] = {k: float(np.mean(x == y)) for k, (x, y) in pairs.items() if x.shape == y.shape}
     return out
 
 
@@ -34,8 +37,9 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("a", type=Path, help="a results folder of one experiment (variant folders inside)")
     ap.add_argument("b", type=Path)
+    ap.add_argument("--episodes", type=int, help="compare only the first EPISODES episodes of each run")
     args = ap.parse_args(argv)
-    table = compare(args.a, args.b)
+    table = compare(args.a, args.b, args.episodes)
     if not table:
         raise SystemExit(f"no variant with metrics.npz in both {args.a} and {args.b}")
     metrics = sorted({k for row in table.values() for k in row})
