@@ -25,9 +25,10 @@ def _cfg():
     ]
 
 
-def _run(tmp_path, **kw):
+def _run(tmp_path, cfg=None, **kw):
+    cfg = _cfg() if cfg is None else cfg
     return runner.run_variant(
-        bandit.EXPERIMENT, _cfg(), seeds=3, base_seed=7, episodes=6, chunk=2, ckpt_dir=tmp_path, **kw
+        bandit.EXPERIMENT, cfg, seeds=3, base_seed=7, episodes=6, chunk=2, ckpt_dir=tmp_path, **kw
     )
 
 
@@ -72,16 +73,7 @@ def test_a_later_setting_at_its_default_keeps_older_fingerprints(tmp_path):
     assert unrolled["config"]["sampler_unroll"] == 4 and unrolled["hash"] != fp["hash"]
     _run(tmp_path, stop_after_chunks=1)
     with pytest.raises(runner.CheckpointMismatch, match="different configuration"):
-        runner.run_variant(
-            bandit.EXPERIMENT,
-            dataclasses.replace(_cfg(), sampler_unroll=4),
-            seeds=3,
-            base_seed=7,
-            episodes=6,
-            chunk=2,
-            ckpt_dir=tmp_path,
-            resume=True,
-        )
+        _run(tmp_path, dataclasses.replace(_cfg(), sampler_unroll=4), resume=True)
 
 
 def test_seed_results_do_not_depend_on_seed_count():

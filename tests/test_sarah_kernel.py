@@ -62,18 +62,20 @@ def test_stepping_the_kernel_equals_sample():
     assert not np.allclose(np.asarray(other["w"]), np.asarray(ref["w"]))
 
 
+def _vmapped(keys, ns, steps, **kw):
+    """Chains with their own key, n and step count, vmapped together and jitted."""
+    return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, **kw)))(keys, ns, steps)
+
+
 def test_flat_loops_equal_the_nested_loops_bit_for_bit_under_vmap():
     # chains with different n (hence different m) and different step counts, vmapped together
     ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
     steps = jnp.asarray([64, 50, 17, 64], jnp.float32)
     keys = jax.random.split(jax.random.key(0), 4)
 
-    def run(loop):
-        return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, loop=loop)))(keys, ns, steps)
-
-    a, ia = run("nested")
+    a, ia = _vmapped(keys, ns, steps, loop="nested")
     for loop in ("flat", "flat_select"):
-        b, ib = run(loop)
+        b, ib = _vmapped(keys, ns, steps, loop=loop)
         for leaf in ("w", "b"):
             np.testing.assert_array_equal(np.asarray(a[leaf]), np.asarray(b[leaf]))
         np.testing.assert_array_equal(np.asarray(ia.grad_evals), np.asarray(ib.grad_evals))
@@ -88,17 +90,14 @@ def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
     steps = jnp.asarray([64, 50, 17, 61], jnp.float32)
     keys = jax.random.split(jax.random.key(1), 4)
 
-    def run(unroll):
-        return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, unroll=unroll)))(keys, ns, steps)
-
-    a, ia = run(1)
+    a, ia = _vmapped(keys, ns, steps, unroll=1)
     for unroll in (3, 8):
-        b, ib = run(unroll)
+        b, ib = _vmapped(keys, ns, steps, unroll=unroll)
         for leaf in ("w", "b"):
             np.testing.assert_array_equal(np.asarray(b[leaf]), np.asarray(a[leaf]))
         np.testing.assert_array_equal(np.asarray(ib.num_steps), np.asarray(ia.num_steps))
     # an unroll that skipped or repeated a step would move the chain: a chain one step longer differs
-    c, _ = jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s + 1, unroll=3)))(keys, ns, steps)
+    c, _ = _vmapped(keys, ns, steps + 1, unroll=3)
     assert not np.allclose(np.asarray(c["w"]), np.asarray(a["w"]), rtol=1e-4)
     for bad, match in ((0, "unroll must be"), (2.0, "unroll must be")):
         with pytest.raises(ValueError, match=match):
