@@ -8,6 +8,9 @@ the oracle's mean return minus the episode's return.
         --metrics return train_nll model_error --episodes 1 2 5 10 20 --oracle-mean -3.443
 
 ``--block 5`` averages each seed over the five episodes ending at each listed episode first.
+
+A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/architecture.md,
+"Iterations and per-episode metrics") is read as its per-episode ``return`` curve, the report's.
 """
 
 from __future__ import annotations
@@ -17,7 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
+from lapsrl_mjx.experiments.reacher_rl import per_episode
 from lapsrl_mjx.report import mean_se
+
+
+def by_episode(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The metrics per episode: an iteration-layout file (TD3, PPO) becomes its ``return`` curve
+    ``[seeds, episodes]`` of the episodes that ended, in order; any other file is returned as it is."""
+    if "return" not in metrics and {"episode_return", "episode_done"} <= metrics.keys():
+        return {"return": per_episode(metrics)}
+    return metrics
 
 
 def episodes_done(metrics: dict[str, np.ndarray]) -> int:
@@ -67,7 +79,7 @@ def main(argv=None) -> None:
     )
     args = ap.parse_args(argv)
     with np.load(args.metrics) as z:
-        metrics = {k: z[k] for k in z.files}
+        metrics = by_episode({k: z[k] for k in z.files})
     done = episodes_done(metrics)
     if done == 0:
         raise SystemExit(f"{args.metrics}: no completed episode")

@@ -40,3 +40,17 @@ def test_cli_refuses_episodes_beyond_the_run(tmp_path, capsys):
     episode_table.main([str(path), "--episodes", "1", "4", "--oracle-mean", "-3"])
     out = capsys.readouterr().out
     assert "3 seeds, 4 episodes" in out and "| regret vs oracle mean | 8 (" in out
+
+
+def test_iteration_layout_reads_as_the_episodes_that_ended(tmp_path, capsys):
+    # 2 seeds x 2 iterations x 3 slots (a PPO-like file): seed 0 ends episodes -10, -8 | -6;
+    # seed 1 ends -12 | -9, -7 and a fourth (-5) that seed 0 lacks, so both are cut to 3 episodes
+    ret = np.array([[[-10.0, -8.0, 0.0], [-6.0, 0.0, 0.0]], [[-12.0, 0.0, 0.0], [-9.0, -7.0, -5.0]]])
+    done = np.array([[[1, 1, 0], [1, 0, 0]], [[1, 0, 0], [1, 1, 1]]], bool)
+    per = episode_table.by_episode({"episode_return": ret, "episode_done": done})
+    np.testing.assert_array_equal(per["return"], [[-10.0, -8.0, -6.0], [-12.0, -9.0, -7.0]])
+    path = tmp_path / "metrics.npz"
+    np.savez(path, episode_return=ret, episode_done=done)
+    episode_table.main([str(path), "--episodes", "3", "--oracle-mean", "-3"])
+    out = capsys.readouterr().out
+    assert "2 seeds, 3 episodes" in out and "| return | -6.5 (" in out and "| regret vs oracle mean | 3.5 (" in out

@@ -1,0 +1,65 @@
+"""Wall times of finished runs from their ``summary.json``: chunks, compile and the aggregate rate.
+
+Reads the runner's ``summary.json`` of one variant or more (``chunk_times_s`` lists every chunk of the
+run, over all the calls that resumed it; ``wall_time_s`` and ``compile_time_s`` are the last call's).
+The aggregate rate is seeds x work / the sum of the chunk times, compile left out: env steps per second
+where the summary gives ``env steps per seed`` (TD3, PPO), seed-episodes per second otherwise.
+
+    python benchmarks/run_times.py docs/results/reacher_td3/td3_summary.json docs/results/reacher_ppo/ppo_summary.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def run_times(summary: dict) -> dict:
+    """The row of one run: its chunks, their time range and sum, and the aggregate rate over that sum."""
+    chunks = [float(t) for t in summary.get("chunk_times_s") or []]
+    if not chunks:
+        raise ValueError("the summary lists no chunk times (a run that completed no chunk)")
+    seeds, total = int(summary["seeds"]), sum(chunks)
+    steps = (summary.get("summary") or {}).get("env steps per seed")
+    done = int(summary.get("episodes_done", summary["episodes"]))
+    work, unit = (float(steps), "env steps/s") if steps is not None else (float(done), "seed-episodes/s")
+    return {
+        "run": f"{summary['sweep']}/{summary['variant']}",
+        "seeds": seeds,
+        "iterations": done,
+        "chunks": len(chunks),
+        "chunk_s": (min(chunks), max(chunks)),
+        "chunks_total_s": total,
+        "compile_s_last_call": float(summary.get("compile_time_s") or 0.0),
+        "wall_s_last_call": float(summary.get("wall_time_s") or 0.0),
+        "rate": seeds * work / total,
+        "unit": unit,
+        "device": (summary.get("device") or {}).get("device_kind", "?"),
+    }
+
+
+def _rate(x: float) -> str:
+    return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("summaries", nargs="+", type=Path, help="summary.json files of finished runs")
+    args = ap.parse_args(argv)
+    print("| run | device | seeds | iterations | chunks | chunk time (s) | sum of chunks (s) "
+          "| compile, last call (s) | wall, last call (s) | aggregate rate |")
+    print("| --- |" + " --- |" * 9)
+    for path in args.summaries:
+        try:
+            r = run_times(json.loads(path.read_text()))
+        except (OSError, ValueError, KeyError) as e:
+            raise SystemExit(f"{path}: {e}") from None
+        lo, hi = r["chunk_s"]
+        print(f"| {r['run']} | {r['device']} | {r['seeds']} | {r['iterations']} | {r['chunks']} | {lo:.1f}-{hi:.1f} "
+              f"| {r['chunks_total_s']:.1f} | {r['compile_s_last_call']:.1f} | {r['wall_s_last_call']:.1f} "
+              f"| {_rate(r['rate'])} {r['unit']} |")
+
+
+if __name__ == "__main__":
+    main()
