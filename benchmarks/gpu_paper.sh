@@ -31,7 +31,7 @@ left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
 cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
-for phase in ${PHASES:-cartpole_flat cartpole_shared_m unroll reacher_bench td3_speed cleanrl mlp_chain td3_run ppo reacher_learns reacher_paper reacher_oracle}; do
+for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf unroll reacher_bench td3_speed cleanrl mlp_chain td3_run ppo reacher_learns reacher_paper reacher_oracle}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
@@ -58,6 +58,20 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m unroll reacher_bench td3_
     && timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 \
       --out results/gpu/bench_reacher_unroll8.json && done_ $phase ;;
+  cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
+           # MLP with and without, the checksum column says whether the chains are the same; then the Cartpole bench
+    cb="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
+    timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
+      --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_off.json \
+    && XLA_FLAGS="$cb" timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
+      --grad-block 500 --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_on.json \
+    && XLA_FLAGS="$cb" timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n \
+      --seeds 1,50 --chunk 2 --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
+      --out results/gpu/bench_cartpole_cmdbuf.json && done_ $phase ;;
+  cmdbuf_reacher)  # the Reacher bench with those command buffers (phase reacher_bench is the same without)
+    XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout $(cap 240) python3 -m lapsrl_mjx bench \
+      sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 \
+      --loop-repeats 1 --out results/gpu/bench_reacher_cmdbuf.json && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
     timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;

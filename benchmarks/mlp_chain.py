@@ -7,7 +7,9 @@ rows over the ``ceil(n / block)`` blocks that hold data; the minibatch differenc
 after the other (``--fused 0``) or as one batch of two (``--fused 1``); the loop layouts; and the
 nested loop's ``--unroll`` (minibatch steps per loop iteration).
 A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
-median of ``--repeats``. The data are random (the cost does not depend on their values).
+median of ``--repeats``. The data are random (the cost does not depend on their values). The
+"checksum" column (the sum over chains of the first parameter array's sum) tells whether two settings
+(an unroll, a command-buffer flag in ``XLA_FLAGS``) ran the same chains.
 
     python benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 2000 --grad-block 0 500
 """
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 
@@ -78,8 +81,9 @@ def main(argv=None) -> None:
     }
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
-    print("| loop | unroll | grad block | fused difference | chains | n | us / step |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+    print("| loop | unroll | grad block | fused difference | chains | n | us / step | checksum |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     configs = [
         (lp, u, b, f)
@@ -94,7 +98,8 @@ def main(argv=None) -> None:
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
             for n in args.n:
-                jax.block_until_ready(fn(keys, data, n))  # compile (once per chain count) and warm up
+                first, _ = jax.block_until_ready(fn(keys, data, n))  # compile (once per chain count), warm up
+                checksum = float(np.asarray(first, np.float64).sum())
                 times = []
                 for _ in range(args.repeats):
                     t0 = time.perf_counter()
@@ -110,14 +115,21 @@ def main(argv=None) -> None:
                     "n": n,
                 }
                 row["us_per_step"] = us
+                row["checksum"] = checksum
                 rows.append(row)
                 blk = block or "capacity"
                 print(
-                    f"| {loop} | {unroll} | {blk} | {bool(fused)} | {chains} | {n} | {us:.1f} |", flush=True
+                    f"| {loop} | {unroll} | {blk} | {bool(fused)} | {chains} | {n} | {us:.1f} | {checksum:.9g} |",
+                    flush=True,
                 )
     if args.out:
         with open(args.out, "w") as f:
-            meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}
+            meta = {
+                "device": dev.device_kind,
+                "jax": jax.__version__,
+                "steps": args.steps,
+                "xla_flags": os.environ.get("XLA_FLAGS", ""),
+            }
             json.dump({**meta, "rows": rows}, f)
 
 

@@ -113,6 +113,18 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--only", help="comma-separated sweep names of sweeps/paper.toml to run")
     rp.add_argument("--plan", help="the paper's sweep list (default: sweeps/paper.toml)")
     rp.add_argument("--no-report", action="store_true", help="skip Fig. 1 and REPORT.md")
+    rp.add_argument(
+        "--time-limit",
+        type=float,
+        metavar="SECONDS",
+        help="a deadline for the whole reproduction: each sweep gets what is left as its --time-limit, "
+        "sweeps after it are not started (exit code 3; --resume continues)",
+    )
+    rp.add_argument(
+        "--prune",
+        action="store_true",
+        help="delete the checkpoints of the variants whose results are complete (to carry a small folder)",
+    )
 
     b = sub.add_parser("bench", help="wall time of one chunk against the number of seeds")
     b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
@@ -154,6 +166,8 @@ def _fail(msg: str, code: int = 2) -> int:
 def cmd_run(args) -> int:
     from lapsrl_mjx import sweeps
 
+    if args.time_limit is not None and not args.time_limit > 0:
+        return _fail(f"--time-limit: expected a positive number of seconds, got {args.time_limit}")
     overrides = list(args.set) + ([f"seeds={args.seeds}"] if args.seeds is not None else [])
     only = [v.strip() for v in args.variants.split(",")] if args.variants else None
     try:
@@ -296,6 +310,8 @@ def cmd_report(args) -> int:
 def cmd_reproduce(args) -> int:
     from lapsrl_mjx import reproduce
 
+    if args.time_limit is not None and not args.time_limit > 0:
+        return _fail(f"--time-limit: expected a positive number of seconds, got {args.time_limit}")
     out = Path(args.out or ("results/paper_quick" if args.quick else "results/paper"))
     only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
     return reproduce.run(
@@ -307,6 +323,8 @@ def cmd_reproduce(args) -> int:
         only=only,
         plan_path=args.plan,
         report=not args.no_report,
+        time_limit=args.time_limit,
+        prune=args.prune,
     )
 
 

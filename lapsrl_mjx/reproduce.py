@@ -44,6 +44,8 @@ class Entry:
         panel: ``"bandit"``, ``"cartpole"`` or ``"reacher"``.
         role: Reacher only: ``"oracle"`` or ``"agents"`` (empty otherwise).
         label: legend prefix (Reacher agents).
+        full: ``--set`` overrides of the full reproduction only (a setting that changes the cost, not the
+            run, e.g. TD3's buffer capacity at least its env steps).
         quick: ``--set`` overrides of quick mode.
         variants: run only these variants of the sweep (default: all).
     """
@@ -53,6 +55,7 @@ class Entry:
     panel: str
     role: str = ""
     label: str = ""
+    full: tuple[str, ...] = ()
     quick: tuple[str, ...] = ()
     variants: tuple[str, ...] = ()
 
@@ -87,9 +90,10 @@ def load_plan(path: str | Path | None = None) -> list[Entry]:
         role = item.get("role", "")
         if item["panel"] == "reacher" and role not in ROLES:
             raise PlanError(f"{where}: role: a Reacher sweep needs role 'oracle' or 'agents'")
-        quick = item.get("quick", [])
-        if not isinstance(quick, list) or not all(isinstance(q, str) and "=" in q for q in quick):
-            raise PlanError(f"{where}: quick: expected a list of KEY=VALUE strings")
+        for key in ("full", "quick"):
+            sets = item.get(key, [])
+            if not isinstance(sets, list) or not all(isinstance(q, str) and "=" in q for q in sets):
+                raise PlanError(f"{where}: {key}: expected a list of KEY=VALUE strings")
         variants = item.get("variants", [])
         if not isinstance(variants, list) or not all(isinstance(v, str) for v in variants):
             raise PlanError(f"{where}: variants: expected a list of variant names")
@@ -100,7 +104,8 @@ def load_plan(path: str | Path | None = None) -> list[Entry]:
                 panel=item["panel"],
                 role=role,
                 label=item.get("label", ""),
-                quick=tuple(quick),
+                full=tuple(item.get("full", [])),
+                quick=tuple(item.get("quick", [])),
                 variants=tuple(variants),
             )
         )
@@ -186,13 +191,15 @@ def _heartbeat(ledger: Ledger, call: dict):
 
 def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:
     """Whether ``results_dir/name`` holds the finished results of this variant's config (its summary.json:
-    same config, seeds, episodes and base seed)."""
+    same config, seeds, episodes and base seed, and every episode done: a run stopped by its time limit
+    writes a partial result, which is not finished)."""
     d = results_dir / name
     if not (d / "metrics.npz").exists() or not (d / "summary.json").exists():
         return False
     done = json.loads((d / "summary.json").read_text())
     same = all(done.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
-    return same and done.get("config") == json.loads(json.dumps(dataclasses.asdict(cfg)))
+    whole = done.get("episodes_done", done.get("episodes")) == done.get("episodes")  # not a partial result
+    return same and whole and done.get("config") == json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
 def sweep_complete(results_dir: Path, sweep) -> bool:
@@ -243,11 +250,21 @@ def run(
     plan_path: str | Path | None = None,
     report: bool = True,
     quiet: bool = True,
+    time_limit: float | None = None,
+    prune: bool = False,
+    clock=time.perf_counter,
 ) -> int:
     """Run the paper's sweeps into ``out`` and draw the report; returns an exit code.
 
+    With ``time_limit`` (seconds from the start) each sweep runs with what is left as its own
+    ``--time-limit`` (it stops after the chunk that ends past it, checkpoint kept), and the sweeps after
+    the deadline are not started; ``--resume`` continues all of them. ``clock`` (seconds) measures the
+    deadline and the total. With ``prune`` the checkpoints of every variant whose results are complete
+    are deleted (``--resume`` skips those variants), so that a folder to carry holds only what resumes.
+
     Returns:
-        0 if every existing sweep finished; 2 for bad input; 1 if a sweep failed (the others still ran).
+        0 if every existing sweep finished; 2 for bad input; 1 if a sweep failed (the others still ran);
+        3 if none failed but the time limit left some unfinished.
     """
     from lapsrl_mjx import cli, sweeps
 
@@ -266,8 +283,8 @@ def run(
     ckpt_root = out / "checkpoints"
     out.mkdir(parents=True, exist_ok=True)
     ledger = Ledger(out, quick)
-    failed = []
-    t_all = time.perf_counter()
+    failed, unfinished = [], []
+    t_all = clock()
     selected = [e for e in plan if not only or e.name in only]
     _log(f"{len(selected)} sweep(s) into {out}/ ({'quick' if quick else 'full'} settings)")
     for i, entry in enumerate(selected, 1):
@@ -276,7 +293,7 @@ def run(
             _log(f"{tag}: MISSING sweep file {entry.file}: skipped")
             ledger.set_status(entry.name, "missing")
             continue
-        sets = (list(entry.quick) if quick else []) + per_sweep[entry.name]
+        sets = list(entry.quick if quick else entry.full) + per_sweep[entry.name]
         try:
             sweep = sweeps.load(entry.file, sets, list(entry.variants) or None)
         except sweeps.SweepError as err:
@@ -285,6 +302,12 @@ def run(
             failed.append(entry.name)
             continue
         res_dir = out / sweep.name
+        left = None if time_limit is None else time_limit - (clock() - t_all)
+        if left is not None and left <= 0 and not (resume and sweep_complete(res_dir, sweep)):
+            _log(f"{tag}: not started (time limit); --resume continues")
+            ledger.set_status(entry.name, "not started (time limit)")
+            unfinished.append(entry.name)
+            continue
         if resume and sweep_complete(res_dir, sweep):
             _log(f"{tag}: already complete in {res_dir}/: skipped")
             ledger.set_status(entry.name, "done")
@@ -312,6 +335,8 @@ def run(
             argv += ["--variants", ",".join(todo)]
         for s in sets:
             argv += ["--set", s]
+        if left is not None:
+            argv += ["--time-limit", f"{max(left, 1e-3):.3f}"]  # left > 0 here
         kept = [n for n in sweep.variants if n not in todo]
         _log(
             f"{tag}: start: {sweep.experiment}, {len(todo)} variant(s), {sweep.seeds} seeds, "
@@ -327,14 +352,24 @@ def run(
             except Exception as err:  # noqa: BLE001 - report it and go on with the next sweep
                 _log(f"{tag}: error: {type(err).__name__}: {err}")
                 rc = 1
+        stopped = False
         if rc == 0:
             add_finished(res_dir, sweep)
-        call["status"] = "done" if rc == 0 else f"failed (exit {rc})"
-        ledger.set_status(entry.name, "done" if rc == 0 else "failed")
-        _log(f"{tag}: {'end' if rc == 0 else f'FAILED (exit {rc})'}: {call['wall_time_s']:.1f} s")
+            stopped = not sweep_complete(res_dir, sweep)  # its time limit came first
+        if prune:
+            for n, c in sweep.variants.items():
+                if variant_done(res_dir, n, c, sweep):
+                    shutil.rmtree(ck / n, ignore_errors=True)
+        status = "stopped (time limit)" if stopped else "done" if rc == 0 else f"failed (exit {rc})"
+        call["status"] = status
+        ledger.set_status(entry.name, "failed" if rc else status)
+        word = "stopped at the time limit (--resume continues)" if stopped else "end" if rc == 0 else status.upper()
+        _log(f"{tag}: {word}: {call['wall_time_s']:.1f} s")
         if rc != 0:
             failed.append(entry.name)
-    _log(f"all sweeps: {time.perf_counter() - t_all:.1f} s")
+        elif stopped:
+            unfinished.append(entry.name)
+    _log(f"all sweeps: {clock() - t_all:.1f} s")
     if report:
         from lapsrl_mjx import paper_report
 
@@ -343,4 +378,7 @@ def run(
     if failed:
         _log(f"failed: {', '.join(failed)}")
         return 1
+    if unfinished:
+        _log(f"unfinished at the time limit: {', '.join(unfinished)}; --resume continues")
+        return 3
     return 0

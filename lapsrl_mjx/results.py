@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import json
+import os
 import platform
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,8 @@ def device_info() -> dict[str, Any]:
         "process_count": jax.process_count(),
         "host": platform.node(),
         "cpu": platform.processor() or platform.machine(),
+        # compiler flags change speed (command buffers) and may change rounding: a run records them
+        **({"xla_flags": os.environ["XLA_FLAGS"]} if os.environ.get("XLA_FLAGS") else {}),
     }
 
 

@@ -179,3 +179,53 @@ def test_reproduce_bad_override_is_one_line(tmp_path):
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "no sweep 'pong'" in proc.stderr, proc.stderr
+
+
+def test_time_limit_stops_a_sweep_skips_the_rest_and_resume_finishes(tmp_path, capsys):
+    from lapsrl_mjx import reproduce
+
+    plan = tmp_path / "paper.toml"
+    plan.write_text(
+        f"""
+[[sweeps]]
+name = "bandit"
+file = "{ROOT}/sweeps/bandit.toml"
+panel = "bandit"
+variants = ["psrl"]
+quick = ["seeds=2", "episodes=4", "chunk=2"]
+
+[[sweeps]]
+name = "cartpole"
+file = "{ROOT}/sweeps/cartpole.toml"
+panel = "cartpole"
+variants = ["psrl"]
+quick = ["seeds=2", "episodes=2", "chunk=2", "horizon=30"]
+"""
+    )
+    out = tmp_path / "out"
+    kw = {"quick": True, "plan_path": plan, "report": False}
+    # a clock at which the bandit starts with 1 ms left (so its run stops after its first chunk) and the
+    # cartpole after the deadline
+    ticks = iter([0.0, 9.999])
+    clock = lambda: next(ticks, 11.0)  # noqa: E731
+    assert reproduce.run(out, time_limit=10.0, clock=clock, **kw) == 3
+    err = capsys.readouterr().err
+    assert "bandit: stopped at the time limit" in err and "cartpole: not started (time limit)" in err, err
+    ledger = json.loads((out / "reproduce.json").read_text())
+    assert ledger["sweeps"]["bandit"]["status"] == "stopped (time limit)"
+    assert ledger["sweeps"]["cartpole"]["status"] == "not started (time limit)"
+    assert ledger["sweeps"]["bandit"]["calls"][0]["argv"][-2:] == ["--time-limit", "0.001"]
+    partial = json.loads((out / "bandit" / "psrl" / "summary.json").read_text())
+    assert partial["episodes_done"] == 2 and partial["episodes"] == 4
+    # a partial result is not a finished one: --resume runs the bandit's last chunk, then the cartpole;
+    # --prune then deletes the checkpoints of the finished variants
+    assert any((out / "checkpoints" / "bandit" / "psrl").iterdir())
+    assert reproduce.run(out, resume=True, prune=True, **kw) == 0
+    err = capsys.readouterr().err
+    assert "bandit: start:" in err and "bandit: end:" in err and "cartpole: end:" in err, err
+    with np.load(out / "bandit" / "psrl" / "metrics.npz") as z:
+        assert next(iter(z.values())).shape[:2] == (2, 4)
+    ledger = json.loads((out / "reproduce.json").read_text())
+    assert [c["status"] for c in ledger["sweeps"]["bandit"]["calls"]] == ["stopped (time limit)", "done"]
+    assert not (out / "checkpoints" / "bandit" / "psrl").exists()
+    assert not (out / "checkpoints" / "cartpole" / "psrl").exists()

@@ -48,3 +48,19 @@ def test_uniform_indices_is_the_shared_randint_draw():
 def test_ring_refuses_empty_capacity():
     with pytest.raises(ValueError, match="positive capacity"):
         buffer.ring_init(_row(0), 0)
+
+
+def test_capacity_at_least_the_rows_added_gives_the_same_draws():
+    # TD3 touches its buffer only through ring_add and sample: until a run has added `capacity` rows the
+    # draws do not depend on the capacity, so a buffer of the run's env steps (300,000 for the Reacher run)
+    # gives CleanRL's 1e6 buffer's run; a smaller one overwrites and draws other rows
+    def draws(capacity, rows=12):
+        buf = buffer.ring_init(_row(0), capacity)
+        out = []
+        for i in range(1, rows + 1):
+            buf = buffer.ring_add(buf, _row(i))
+            out.append(np.asarray(buffer.sample(jax.random.key(i), buf, 5)["t"]))
+        return np.stack(out)
+
+    np.testing.assert_array_equal(draws(12), draws(40))
+    assert not np.array_equal(draws(8), draws(12))

@@ -232,3 +232,12 @@ def test_sharded_equals_one_device(ndev, seeds):
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert f"SHARDING-EQUAL {ndev}" in proc.stdout
+
+
+def test_device_info_records_xla_flags_only_when_set(monkeypatch):
+    from lapsrl_mjx import results
+
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    assert "xla_flags" not in results.device_info()
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_enable_command_buffer=+WHILE")
+    assert results.device_info()["xla_flags"] == "--xla_gpu_enable_command_buffer=+WHILE"

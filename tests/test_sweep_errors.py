@@ -184,3 +184,13 @@ def test_list_names_every_sweep_and_the_plan(capsys):
     plan = [line for line in out.splitlines() if "paper.toml" in line]
     assert len(plan) == 1 and plan[0].startswith("plan"), plan
     assert "sweeps/cartpole.toml  [cartpole, 6 variants]" in out
+
+
+@pytest.mark.parametrize("command", ["run", "reproduce"])
+@pytest.mark.parametrize("limit", ["0", "-5", "nan"])
+def test_time_limit_not_positive(tmp_path, capsys, command, limit):
+    target = ["sweeps/bandit.toml"] if command == "run" else ["--quick"]
+    code = cli.main([command, *target, "--time-limit", limit, "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "--time-limit" in err, err
+    assert not (tmp_path / "r").exists()
