@@ -7,6 +7,8 @@
 #   BUDGET   seconds from the script's start (default 550); a run phase gets what is left minus RESERVE.
 #   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES, ORACLE_EPISODES: episodes of those runs (default 100,
 #            100, 6000, 100). TD3's checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine.
+#   PAPER_ONLY  phase `paper`: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml).
+#            Phase `paper` is not in the default list: name it (then `paper_report`).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 set -uo pipefail
@@ -109,6 +111,21 @@ import json, sys; s = json.load(open('results/reacher_ppo/ppo/summary.json')); s
     [ -f results/reacher_td3/td3/summary.json ] && python3 -c "
 import json, sys; s = json.load(open('results/reacher_td3/td3/summary.json')); sys.exit(0 if s.get('episodes_done', 0) >= s['episodes'] else 1)" \
       && done_ $phase ;;
+  paper)  # the whole reproduction by its own command (docs/reproduce.md), resumed call after call. The 50-seed
+          # runs made above with the sweep files' settings (Reacher, TD3, PPO) move into it once: their
+          # checkpoints resume there (same fingerprint) and their chunk times count in REPORT.md
+    mkdir -p results/paper/checkpoints
+    for s in reacher reacher_td3 reacher_ppo; do
+      if [ -d "results/$s" ] && [ ! -e "results/paper/$s" ]; then
+        mv "results/$s" "results/paper/$s"; [ -d "checkpoints/$s" ] && mv "checkpoints/$s" "results/paper/checkpoints/$s"
+        echo "moved results/$s (and its checkpoints) into results/paper/"
+      fi
+    done
+    lap reproduce --resume --prune --time-limit "$l" --out results/paper --set cartpole:chunk=10 --no-report \
+      ${PAPER_ONLY:+--only "$PAPER_ONLY"}
+    [ $? -eq 0 ] && done_ $phase ;;
+  paper_report)
+    lap report results/paper && cp results/paper/REPORT.md results/paper/paper_fig1.png "$OUT/" && done_ $phase ;;
   reacher_oracle)  # iCEM in the true dynamics on the agents' initial states: the same-state regret reference
     lap run sweeps/reacher_oracle.toml --set episodes="${ORACLE_EPISODES:-100}" --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
@@ -118,10 +135,10 @@ import json, sys; s = json.load(open('results/reacher_oracle/icem/summary.json')
   esac
 done
 # keep the newest checkpoint of each variant only, then pack results/ and checkpoints/ for a cold machine
-for d in checkpoints/*/*/; do
-  ls -d "$d"[0-9]* 2>/dev/null | sort -t/ -k4 -n | head -n -1 | xargs -r rm -rf
+for d in checkpoints/*/*/ results/paper/checkpoints/*/*/; do
+  ls -d "$d"[0-9]* 2>/dev/null | sort -V | head -n -1 | xargs -r rm -rf
 done
 echo $(( seq_here > seq_carried ? seq_here + 1 : seq_carried + 1 )) > results/gpu/seq
-tar cz --exclude=checkpoints/reacher_td3 results checkpoints | split -b 15M - "$OUT/state.tgz.part"
+tar cz --exclude=checkpoints/reacher_td3 --exclude=results/paper/checkpoints/reacher_td3 results checkpoints | split -b 15M - "$OUT/state.tgz.part"
 cp results/gpu/seq "$OUT/seq"
 ls -la "$OUT"; du -sh results checkpoints; echo "total: $(( $(date +%s) - T0 )) s"

@@ -644,8 +644,12 @@ def _wall_times(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
         )
         c = calls.get(s.entry.name, [])
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
-        rows.append([s.entry.name, total, float(s.sweep.get("wall_time_s") or float("nan")), var])
-    return _table(["sweep", "reproduce: wall time (s)", "last `run` (s)", "variants (s)"], rows)
+        # the chunk times every variant's checkpoints carried through all the calls that ran it (compile
+        # and start-up left out), also those of calls made outside this folder's ledger
+        chunks = sum(sum(v.get("chunk_times_s") or []) for v in s.summaries.values())
+        rows.append([s.entry.name, total, chunks, float(s.sweep.get("wall_time_s") or float("nan")), var])
+    head = ["sweep", "reproduce: wall time (s)", "chunks, all calls (s)", "last `run` (s)", "variants (s)"]
+    return _table(head, rows)
 
 
 def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Path]:

@@ -46,6 +46,7 @@ def _summary(name, wall):
     return {
         "wall_time_s": wall,
         "resumed_from": 0,
+        "chunk_times_s": [0.25, 0.5],
         "device": {"device_count": 1, "device_kind": "cpu", "platform": "cpu", "host": "test"},
         "versions": results.versions(),
         "variant": name,
@@ -104,6 +105,11 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     td3_row = next(line for line in md.splitlines() if line.startswith("| TD3 |"))
     assert "| 5 | 6 |" in td3_row  # seeds, episodes after flattening
     assert "iCEM oracle in the true dynamics: return -3.5" in md
+    # wall times: no ledger in this folder; the chunks of the bandit's two variants, 2 x (0.25 + 0.5) s
+    assert "chunks, all calls (s)" in md
+    assert next(line for line in md.splitlines() if line.startswith("| bandit | n/a |")).startswith(
+        "| bandit | n/a | 1.5"
+    ), md
     assert "REPORT.md" in proc.stderr
 
 
