@@ -41,12 +41,17 @@ def main(argv=None) -> int:
         default=["100:20000", "100:120000", "1:100000"],
         help="ALPHA_PER_N:MAX_STEPS per setting",
     )
+    ap.add_argument(
+        "--epoch-length",
+        default="sqrt_n",
+        choices=["sqrt_n", "sqrt_capacity"],
+        help="SARAH's m: the paper's ceil(sqrt(n)) (default; every chain here has the same n) or the sweep's",
+    )
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
 
-    sw = sweeps.load(
-        args.sweep, [f"episodes={args.episodes}", f"chunk={args.episodes}"], only=["psrl", "lapsrl_100n"]
-    )
+    sets = [f"episodes={args.episodes}", f"chunk={args.episodes}", f"epoch_length={args.epoch_length}"]
+    sw = sweeps.load(args.sweep, sets, only=["psrl", "lapsrl_100n"])
     psrl, base = sw.variants["psrl"], sw.variants["lapsrl_100n"]
     carry = cp.init(jax.random.key(args.seed), psrl)
     step = jax.jit(lambda c: cp.episode(c, psrl))

@@ -41,7 +41,7 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf unroll reacher_ben
   cartpole_flat)  # the Cartpole lock-step: 1 vs 50 seeds, flat and nested SARAH-LD loops on the same card
     for loop in flat nested; do
       timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
-        --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set sampler_loop=$loop \
+        --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_n --set sampler_loop=$loop \
         --out "results/gpu/bench_cartpole_$loop.json"
     done && done_ $phase ;;
   cartpole_shared_m)  # one epoch length for every seed (m = sqrt(capacity)), then also full gradients by blocks
@@ -55,7 +55,7 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf unroll reacher_ben
     timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 1 4 8 16 --repeats 2 --out results/gpu/mlp_chain_unroll.json \
     && timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
-      --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 \
+      --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 --set epoch_length=sqrt_n \
       --out results/gpu/bench_cartpole_unroll8.json \
     && timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 \

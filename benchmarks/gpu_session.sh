@@ -27,7 +27,7 @@ A)
   timeout 120 python3 benchmarks/icem_speed.py --seeds 1 50 --steps 10 --repeats 3 --out "$OUT/icem_speed_gpu.json"
   timeout 120 python3 -m lapsrl_mjx run sweeps/reacher_oracle.toml --quiet --no-checkpoints && pack reacher_oracle
   timeout 90 python3 -m lapsrl_mjx bench sweeps/cartpole.toml --seeds 1,50 --loop-seeds 2 --chunk 2 --start 10 \
-    --repeats 3 --out "$OUT/bench_cartpole_gpu.json"
+    --set epoch_length=sqrt_n --repeats 3 --out "$OUT/bench_cartpole_gpu.json"
   ;;
 B)
   # The Cartpole sweep, variant by variant, in STREAMS parallel processes on the one GPU (default 1; two
@@ -52,7 +52,7 @@ B)
     for ((k = i; k < ${#todo[@]}; k += streams)); do
       local v=${todo[k]} left=$((end_at - $(date +%s)))
       if [ "$left" -lt 60 ]; then echo "$v: not started (deadline)"; continue; fi
-      timeout "$left" python3 -m lapsrl_mjx run sweeps/cartpole.toml --variants "$v" --quiet --resume --no-report ${EXTRA:-} \
+      timeout "$left" python3 -m lapsrl_mjx run sweeps/cartpole.toml --variants "$v" --quiet --resume --no-report --set epoch_length=sqrt_n ${EXTRA:-} \
         > "/tmp/cartpole_$v.log" 2>&1 && echo "$v: done at $(($(date +%s) - T0)) s" || echo "$v: cut at the deadline"
       cat "/tmp/cartpole_$v.log"
     done

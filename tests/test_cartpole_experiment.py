@@ -29,6 +29,7 @@ def test_sweep_file_holds_the_paper_settings():
     for cfg in v.values():
         assert cfg.likelihood_std == 0.5 and cfg.horizon == 200 and cfg.capacity == sweep.episodes * 200
         assert cfg.init == "standard_normal" and cfg.L == "alpha/n" and cfg.log_term == "n"
+        assert cfg.epoch_length == "sqrt_capacity"  # one m for every seed (docs/experiments.md)
     mix = v["lapsrl_bimodal"].prior_record()
     assert mix.weights == (0.5, 0.5) and mix.means == (0.0, 1.0) and mix.stds == (1.0, 0.5)  # N(1, 0.25)
     assert v["psrl"].agent == "psrl" and v["psrl"].prior_record() == (0.0, 1.0)
