@@ -113,24 +113,24 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     assert "REPORT.md" in proc.stderr
 
 
+def _entry(name, variants, quick):
+    """One ``[[sweeps]]`` entry of a plan: the sweep file ``sweeps/<name>.toml``, its panel ``name``."""
+    return f"""
+[[sweeps]]
+name = "{name}"
+file = "{ROOT}/sweeps/{name}.toml"
+panel = "{name}"
+variants = {json.dumps(variants)}
+quick = {json.dumps(quick)}
+"""
+
+
 def _plan(tmp_path):
     plan = tmp_path / "paper.toml"
     plan.write_text(
-        f"""
-[[sweeps]]
-name = "bandit"
-file = "{ROOT}/sweeps/bandit.toml"
-panel = "bandit"
-variants = ["psrl", "lapsrl_gaussian"]
-quick = ["seeds=2", "episodes=4", "chunk=2", "max_steps=50"]
-
-[[sweeps]]
-name = "cartpole"
-file = "{ROOT}/sweeps/cartpole.toml"
-panel = "cartpole"
-variants = ["lapsrl_n"]
-quick = ["seeds=2", "episodes=2", "chunk=2", "max_steps=20", "horizon=30"]
-
+        _entry("bandit", ["psrl", "lapsrl_gaussian"], ["seeds=2", "episodes=4", "chunk=2", "max_steps=50"])
+        + _entry("cartpole", ["lapsrl_n"], ["seeds=2", "episodes=2", "chunk=2", "max_steps=20", "horizon=30"])
+        + """
 [[sweeps]]
 name = "reacher"
 file = "reacher_not_written_yet.toml"
@@ -192,21 +192,8 @@ def test_time_limit_stops_a_sweep_skips_the_rest_and_resume_finishes(tmp_path, c
 
     plan = tmp_path / "paper.toml"
     plan.write_text(
-        f"""
-[[sweeps]]
-name = "bandit"
-file = "{ROOT}/sweeps/bandit.toml"
-panel = "bandit"
-variants = ["psrl"]
-quick = ["seeds=2", "episodes=4", "chunk=2"]
-
-[[sweeps]]
-name = "cartpole"
-file = "{ROOT}/sweeps/cartpole.toml"
-panel = "cartpole"
-variants = ["psrl"]
-quick = ["seeds=2", "episodes=2", "chunk=2", "horizon=30"]
-"""
+        _entry("bandit", ["psrl"], ["seeds=2", "episodes=4", "chunk=2"])
+        + _entry("cartpole", ["psrl"], ["seeds=2", "episodes=2", "chunk=2", "horizon=30"])
     )
     out = tmp_path / "out"
     kw = {"quick": True, "plan_path": plan, "report": False}
