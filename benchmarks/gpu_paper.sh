@@ -8,7 +8,8 @@
 #   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES, ORACLE_EPISODES: episodes of those runs (default 100,
 #            100, 6000, 100). TD3's checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine.
 #   PAPER_ONLY  phase `paper`: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml).
-#            Phase `paper` is not in the default list: name it (then `paper_report`).
+#            The single runs td3_run, ppo, reacher_learns, reacher_paper and reacher_oracle are not in the
+#            default list (name them); once phase `paper` has run they are refused: their sweeps run there.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 set -uo pipefail
@@ -33,9 +34,12 @@ left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
 cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
-for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf unroll reacher_bench td3_speed cleanrl mlp_chain td3_run ppo reacher_learns reacher_paper reacher_oracle}; do
+for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
+  case $phase in reacher_learns|reacher_paper|td3_run|ppo)  # runs that phase `paper` took over
+    [ -d results/paper/checkpoints ] && { echo "phase $phase: its sweep runs in phase paper now"; continue; } ;;
+  esac
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
   case $phase in
   cartpole_flat)  # the Cartpole lock-step: 1 vs 50 seeds, flat and nested SARAH-LD loops on the same card
