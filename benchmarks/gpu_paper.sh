@@ -127,7 +127,7 @@ import json, sys; s = json.load(open('results/reacher_td3/td3/summary.json')); s
     done
     lap reproduce --resume --prune --time-limit "$l" --out results/paper --set cartpole:chunk=10 --no-report \
       ${PAPER_ONLY:+--only "$PAPER_ONLY"}
-    [ $? -eq 0 ] && done_ $phase ;;
+    [ $? -eq 0 ] && [ -z "${PAPER_ONLY:-}" ] && done_ $phase ;;  # a subset done is not the phase done
   paper_report)
     lap report results/paper && cp results/paper/REPORT.md results/paper/paper_fig1.png "$OUT/" && done_ $phase ;;
   reacher_oracle)  # iCEM in the true dynamics on the agents' initial states: the same-state regret reference
