@@ -9,6 +9,10 @@ the oracle's mean return minus the episode's return.
 
 ``--block 5`` averages each seed over the five episodes ending at each listed episode first.
 
+With ``--oracle-run`` (the oracle sweep's ``metrics.npz`` on the same seeds, base seed and episodes, so the
+same initial states) a row of the same-state regret is added: the oracle's return on each seed-episode's
+initial state minus the agent's.
+
 A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/architecture.md,
 "Iterations and per-episode metrics") is read as its per-episode ``return`` curve, the report's.
 """
@@ -43,6 +47,7 @@ def episode_table(
     episodes: list[int],
     oracle_mean: float | None = None,
     block: int = 1,
+    oracle_run: np.ndarray | None = None,
 ) -> list[tuple[str, list[tuple[float, float]]]]:
     """[(row name, [(mean, s.e.) per column])] over seeds. Column e (1-based) is episode e, or with
     ``block`` > 1 each seed's mean over episodes e - block + 1 .. e. Means and standard errors are
@@ -58,6 +63,15 @@ def episode_table(
             raise SystemExit(f"metric {name!r} has shape {values[name].shape}, not (seeds, episodes)")
     if oracle_mean is not None:
         values["regret vs oracle mean"] = oracle_mean - np.asarray(metrics["return"], dtype=np.float64)
+    if oracle_run is not None:
+        ret = np.asarray(metrics["return"], dtype=np.float64)
+        ref = np.asarray(oracle_run, dtype=np.float64)
+        if ref.shape[0] != ret.shape[0] or ref.shape[1] < max(episodes):
+            raise SystemExit(
+                f"the oracle run has {ref.shape[0]} seeds x {ref.shape[1]} episodes; the table needs "
+                f"{ret.shape[0]} seeds x {max(episodes)} episodes"
+            )
+        values["regret vs oracle, same state"] = ref[:, : ret.shape[1]] - ret
     for name, v in values.items():
         mean, se = mean_se(np.stack([v[:, c].mean(axis=1) for c in cols], axis=1))
         rows.append((name, [(float(m), float(e)) for m, e in zip(mean, se, strict=True)]))
@@ -74,6 +88,9 @@ def main(argv=None) -> None:
         "--episodes", nargs="+", type=int, help="1-based episodes (default: every 10th and the last)"
     )
     ap.add_argument("--oracle-mean", type=float, help="add regret = this minus the episode return")
+    ap.add_argument(
+        "--oracle-run", type=Path, help="the oracle's metrics.npz on the same initial states: add its regret"
+    )
     ap.add_argument(
         "--block", type=int, default=1, help="average each seed over the BLOCK episodes ending at each column"
     )
@@ -96,7 +113,11 @@ def main(argv=None) -> None:
     ]
     print("| metric | " + " | ".join(head) + " |")
     print("| --- |" + " --- |" * len(episodes))
-    for name, cells in episode_table(metrics, args.names, episodes, args.oracle_mean, args.block):
+    oracle_run = None
+    if args.oracle_run is not None:
+        with np.load(args.oracle_run) as z:
+            oracle_run = z["return"]
+    for name, cells in episode_table(metrics, args.names, episodes, args.oracle_mean, args.block, oracle_run):
         print(f"| {name} | " + " | ".join(f"{m:.4g} ({s:.2g})" for m, s in cells) + " |")
 
 

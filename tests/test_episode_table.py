@@ -54,3 +54,18 @@ def test_iteration_layout_reads_as_the_episodes_that_ended(tmp_path, capsys):
     episode_table.main([str(path), "--episodes", "3", "--oracle-mean", "-3"])
     out = capsys.readouterr().out
     assert "2 seeds, 3 episodes" in out and "| return | -6.5 (" in out and "| regret vs oracle mean | 3.5 (" in out
+
+
+def test_same_state_regret_against_an_oracle_run(tmp_path, capsys):
+    # the oracle's return on each seed-episode's state minus the agent's: 3 seeds x 4 episodes
+    oracle = RET + np.array([[2.0], [4.0], [6.0]])  # seed s beaten by 2, 4, 6 in every episode
+    rows = dict(episode_table.episode_table({"return": RET}, ["return"], [1, 4], oracle_run=oracle))
+    (m1, s1), (m4, _) = rows["regret vs oracle, same state"]
+    assert m1 == pytest.approx(4.0) and m4 == pytest.approx(4.0) and s1 == pytest.approx(2.0 / np.sqrt(3))
+    with pytest.raises(SystemExit, match="the oracle run has 3 seeds x 2 episodes"):
+        episode_table.episode_table({"return": RET}, ["return"], [4], oracle_run=oracle[:, :2])
+    a, o = tmp_path / "agent.npz", tmp_path / "oracle.npz"
+    np.savez(a, **{"return": RET})
+    np.savez(o, **{"return": oracle, "random_return": oracle})
+    episode_table.main([str(a), "--episodes", "2", "--oracle-run", str(o)])
+    assert "| regret vs oracle, same state | 4 (" in capsys.readouterr().out
