@@ -166,8 +166,8 @@ def _fail(msg: str, code: int = 2) -> int:
 def cmd_run(args) -> int:
     from lapsrl_mjx import sweeps
 
-    if args.time_limit is not None and not args.time_limit > 0:
-        return _fail(f"--time-limit: expected a positive number of seconds, got {args.time_limit}")
+    if args.time_limit is not None and not args.time_limit >= 0:  # 0: stop after the first chunk
+        return _fail(f"--time-limit: expected a number of seconds >= 0, got {args.time_limit}")
     overrides = list(args.set) + ([f"seeds={args.seeds}"] if args.seeds is not None else [])
     only = [v.strip() for v in args.variants.split(",")] if args.variants else None
     try:

@@ -186,9 +186,11 @@ def test_list_names_every_sweep_and_the_plan(capsys):
     assert "sweeps/cartpole.toml  [cartpole, 6 variants]" in out
 
 
-@pytest.mark.parametrize("command", ["run", "reproduce"])
-@pytest.mark.parametrize("limit", ["0", "-5", "nan"])
-def test_time_limit_not_positive(tmp_path, capsys, command, limit):
+@pytest.mark.parametrize(
+    "command,limit",  # run --time-limit 0 stops after the first chunk; a reproduction of 0 s would run nothing
+    [("run", "-5"), ("run", "nan"), ("reproduce", "0"), ("reproduce", "-5"), ("reproduce", "nan")],
+)
+def test_time_limit_out_of_range(tmp_path, capsys, command, limit):
     target = ["sweeps/bandit.toml"] if command == "run" else ["--quick"]
     code = cli.main([command, *target, "--time-limit", limit, "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err.strip()
