@@ -118,10 +118,8 @@ def main(argv=None) -> None:
                 row["checksum"] = checksum
                 rows.append(row)
                 blk = block or "capacity"
-                print(
-                    f"| {loop} | {unroll} | {blk} | {bool(fused)} | {chains} | {n} | {us:.1f} | {checksum:.9g} |",
-                    flush=True,
-                )
+                cells = [loop, unroll, blk, bool(fused), chains, n, f"{us:.1f}", f"{checksum:.9g}"]
+                print("| " + " | ".join(map(str, cells)) + " |", flush=True)
     if args.out:
         with open(args.out, "w") as f:
             meta = {

@@ -5,7 +5,8 @@ run, over all the calls that resumed it; ``wall_time_s`` and ``compile_time_s`` 
 The aggregate rate is seeds x work / the sum of the chunk times, compile left out: env steps per second
 where the summary gives ``env steps per seed`` (TD3, PPO), seed-episodes per second otherwise.
 
-    python benchmarks/run_times.py docs/results/reacher_td3/td3_summary.json docs/results/reacher_ppo/ppo_summary.json
+    python benchmarks/run_times.py docs/results/reacher_td3/td3_summary.json \
+        docs/results/reacher_ppo/ppo_summary.json
 """
 
 from __future__ import annotations
@@ -47,8 +48,10 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("summaries", nargs="+", type=Path, help="summary.json files of finished runs")
     args = ap.parse_args(argv)
-    print("| run | device | seeds | iterations | chunks | chunk time (s) | sum of chunks (s) "
-          "| compile, last call (s) | wall, last call (s) | aggregate rate |")
+    print(
+        "| run | device | seeds | iterations | chunks | chunk time (s) | sum of chunks (s) "
+        "| compile, last call (s) | wall, last call (s) | aggregate rate |"
+    )
     print("| --- |" + " --- |" * 9)
     for path in args.summaries:
         try:
@@ -56,9 +59,9 @@ def main(argv=None) -> None:
         except (OSError, ValueError, KeyError) as e:
             raise SystemExit(f"{path}: {e}") from None
         lo, hi = r["chunk_s"]
-        print(f"| {r['run']} | {r['device']} | {r['seeds']} | {r['iterations']} | {r['chunks']} | {lo:.1f}-{hi:.1f} "
-              f"| {r['chunks_total_s']:.1f} | {r['compile_s_last_call']:.1f} | {r['wall_s_last_call']:.1f} "
-              f"| {_rate(r['rate'])} {r['unit']} |")
+        cells = [r["run"], r["device"], r["seeds"], r["iterations"], r["chunks"], f"{lo:.1f}-{hi:.1f}"]
+        cells += [f"{r[k]:.1f}" for k in ("chunks_total_s", "compile_s_last_call", "wall_s_last_call")]
+        print("| " + " | ".join(map(str, cells)) + f" | {_rate(r['rate'])} {r['unit']} |")
 
 
 if __name__ == "__main__":

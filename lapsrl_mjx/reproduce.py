@@ -302,15 +302,15 @@ def run(
             failed.append(entry.name)
             continue
         res_dir = out / sweep.name
-        left = None if time_limit is None else time_limit - (clock() - t_all)
-        if left is not None and left <= 0 and not (resume and sweep_complete(res_dir, sweep)):
-            _log(f"{tag}: not started (time limit); --resume continues")
-            ledger.set_status(entry.name, "not started (time limit)")
-            unfinished.append(entry.name)
-            continue
         if resume and sweep_complete(res_dir, sweep):
             _log(f"{tag}: already complete in {res_dir}/: skipped")
             ledger.set_status(entry.name, "done")
+            continue
+        left = None if time_limit is None else time_limit - (clock() - t_all)
+        if left is not None and left <= 0:
+            _log(f"{tag}: not started (time limit); --resume continues")
+            ledger.set_status(entry.name, "not started (time limit)")
+            unfinished.append(entry.name)
             continue
         ck = ckpt_root / sweep.name
         if fresh:
@@ -360,15 +360,18 @@ def run(
             for n, c in sweep.variants.items():
                 if variant_done(res_dir, n, c, sweep):
                     shutil.rmtree(ck / n, ignore_errors=True)
-        status = "stopped (time limit)" if stopped else "done" if rc == 0 else f"failed (exit {rc})"
-        call["status"] = status
-        ledger.set_status(entry.name, "failed" if rc else status)
-        word = "stopped at the time limit (--resume continues)" if stopped else "end" if rc == 0 else status.upper()
-        _log(f"{tag}: {word}: {call['wall_time_s']:.1f} s")
         if rc != 0:
+            call["status"], word = f"failed (exit {rc})", f"FAILED (exit {rc})"
+            ledger.set_status(entry.name, "failed")
             failed.append(entry.name)
         elif stopped:
+            call["status"], word = "stopped (time limit)", "stopped at the time limit (--resume continues)"
+            ledger.set_status(entry.name, call["status"])
             unfinished.append(entry.name)
+        else:
+            call["status"], word = "done", "end"
+            ledger.set_status(entry.name, "done")
+        _log(f"{tag}: {word}: {call['wall_time_s']:.1f} s")
     _log(f"all sweeps: {clock() - t_all:.1f} s")
     if report:
         from lapsrl_mjx import paper_report

@@ -53,7 +53,8 @@ def test_iteration_layout_reads_as_the_episodes_that_ended(tmp_path, capsys):
     np.savez(path, episode_return=ret, episode_done=done)
     episode_table.main([str(path), "--episodes", "3", "--oracle-mean", "-3"])
     out = capsys.readouterr().out
-    assert "2 seeds, 3 episodes" in out and "| return | -6.5 (" in out and "| regret vs oracle mean | 3.5 (" in out
+    assert "2 seeds, 3 episodes" in out and "| return | -6.5 (" in out
+    assert "| regret vs oracle mean | 3.5 (" in out
 
 
 def test_same_state_regret_against_an_oracle_run(tmp_path, capsys):

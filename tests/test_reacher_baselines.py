@@ -213,4 +213,3 @@ def test_one_iteration_of_each_on_mjx_reacher():
         ret = m["episode_return"][m["episode_done"]]
         assert ret.size >= 2 and np.all(np.isfinite(ret)) and np.all(ret < 0), exp.name
         assert np.all(ret > -200), exp.name  # 50 steps, reward >= -(0.4 + 2) per step
-

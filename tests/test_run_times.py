@@ -1,4 +1,5 @@
-"""benchmarks/run_times.py: chunk sums and aggregate rates of summary.json files against hand-computed values."""
+"""benchmarks/run_times.py: chunk sums and aggregate rates of summary.json files, against hand-computed
+values."""
 
 import importlib.util
 import json
@@ -12,8 +13,17 @@ _spec.loader.exec_module(run_times)
 
 
 def _summary(**kw):
-    base = {"sweep": "s", "variant": "v", "seeds": 4, "episodes": 10, "episodes_done": 6,
-            "chunk_times_s": [2.0, 3.0, 1.0], "compile_time_s": 5.0, "wall_time_s": 11.0, "summary": {}}
+    base = {
+        "sweep": "s",
+        "variant": "v",
+        "seeds": 4,
+        "episodes": 10,
+        "episodes_done": 6,
+        "chunk_times_s": [2.0, 3.0, 1.0],
+        "compile_time_s": 5.0,
+        "wall_time_s": 11.0,
+        "summary": {},
+    }
     return base | kw
 
 
@@ -36,4 +46,6 @@ def test_a_run_without_chunks_is_refused(tmp_path, capsys):
         run_times.main([str(path)])
     path.write_text(json.dumps(_summary()))
     run_times.main([str(path)])
-    assert "| s/v | ? | 4 | 6 | 3 | 1.0-3.0 | 6.0 | 5.0 | 11.0 | 4 seed-episodes/s |" in capsys.readouterr().out
+    assert (
+        "| s/v | ? | 4 | 6 | 3 | 1.0-3.0 | 6.0 | 5.0 | 11.0 | 4 seed-episodes/s |" in capsys.readouterr().out
+    )

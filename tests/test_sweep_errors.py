@@ -186,8 +186,9 @@ def test_list_names_every_sweep_and_the_plan(capsys):
     assert "sweeps/cartpole.toml  [cartpole, 6 variants]" in out
 
 
+# run --time-limit 0 stops after the first chunk; a reproduction of 0 s would run nothing
 @pytest.mark.parametrize(
-    "command,limit",  # run --time-limit 0 stops after the first chunk; a reproduction of 0 s would run nothing
+    "command,limit",
     [("run", "-5"), ("run", "nan"), ("reproduce", "0"), ("reproduce", "-5"), ("reproduce", "nan")],
 )
 def test_time_limit_out_of_range(tmp_path, capsys, command, limit):
