@@ -7,6 +7,8 @@
 #   BUDGET   seconds from the script's start (default 550); a run phase gets what is left minus RESERVE.
 #   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES, ORACLE_EPISODES: episodes of those runs (default 100,
 #            100, 6000, 100). TD3's checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine.
+#   CMDBUF=auto  after phase cmdbuf, the later phases run with XLA command buffers (+WHILE,+CONDITIONAL) when
+#            those made 50 SARAH-LD chains at least 10% faster with the same checksum (the log says which)
 #   PAPER_ONLY  phase `paper`: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml).
 #            The single runs td3_run, ppo, reacher_learns, reacher_paper and reacher_oracle are not in the
 #            default list (name them); once phase `paper` has run they are refused: their sweeps run there.
@@ -34,7 +36,7 @@ left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
 cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
-for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
+for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf cmdbuf_cartpole unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
   case $phase in reacher_learns|reacher_paper|td3_run|ppo)  # runs that phase `paper` took over
@@ -71,9 +73,11 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf unroll reacher_ben
       --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_off.json \
     && XLA_FLAGS="$cb" timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
       --grad-block 500 --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_on.json \
-    && XLA_FLAGS="$cb" timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n \
-      --seeds 1,50 --chunk 2 --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
-      --out results/gpu/bench_cartpole_cmdbuf.json && done_ $phase ;;
+      && done_ $phase ;;
+  cmdbuf_cartpole)  # the Cartpole bench with those command buffers (phase cartpole_shared_m is the same without)
+    XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout $(cap 150) python3 -m lapsrl_mjx bench \
+      sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 --start 10 --repeats 2 --loop-seeds 1 \
+      --loop-repeats 1 --set epoch_length=sqrt_capacity --out results/gpu/bench_cartpole_cmdbuf.json && done_ $phase ;;
   cmdbuf_reacher)  # the Reacher bench with those command buffers (phase reacher_bench is the same without)
     XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout $(cap 240) python3 -m lapsrl_mjx bench \
       sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 \
@@ -137,6 +141,20 @@ import json, sys; s = json.load(open('results/reacher_td3/td3/summary.json')); s
 import json, sys; s = json.load(open('results/reacher_oracle/icem/summary.json')); sys.exit(0 if s.get('episodes_done', 0) >= s['episodes'] else 1)" \
       && done_ $phase ;;
   esac
+  if [ "${CMDBUF:-}" = auto ] && [ -z "${XLA_FLAGS:-}" ] && [ -f results/gpu/done_cmdbuf ]; then
+    # the later phases run with command buffers when they made 50 chains faster and left the chains the same
+    python3 - <<'EOF' && export XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
+import json, sys
+rows = [json.load(open(f"results/gpu/mlp_chain_cmdbuf_{s}.json"))["rows"] for s in ("off", "on")]
+pick = lambda rs: next(r for r in rs if r["chains"] == 50 and r["unroll"] == 1)
+off, on = pick(rows[0]), pick(rows[1])
+ok = on["us_per_step"] < 0.9 * off["us_per_step"] and on["checksum"] == off["checksum"]
+print(f"command buffers: {off['us_per_step']:.1f} -> {on['us_per_step']:.1f} us/step at 50 chains, "
+      f"checksums {'equal' if on['checksum'] == off['checksum'] else 'differ'}: {'on' if ok else 'off'} from here")
+sys.exit(0 if ok else 1)
+EOF
+    CMDBUF=checked
+  fi
 done
 # keep the newest checkpoint of each variant only, then pack results/ and checkpoints/ for a cold machine
 for d in checkpoints/*/*/ results/paper/checkpoints/*/*/; do
