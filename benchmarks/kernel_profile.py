@@ -1,0 +1,188 @@
+"""Where a SARAH-LD step on the Reacher model spends its time: the kernels of one profiled call.
+
+Runs the chains of ``benchmarks/mlp_chain.py`` (the 2x128 tanh MLP, a 7,500-row buffer with n in use)
+once to compile, then once under ``jax.profiler.trace``, and reads the trace it writes
+(``*.trace.json.gz``, Chrome's trace format). On a GPU the kernels are the events of the device's
+stream threads; on the CPU (no device process) the XLA ops of the host's XLA threads. Printed per
+setting: wall time per step, the share of the call the traced kernels span (a trace whose event
+buffer filled ends early), device-busy time per step (the union of the kernels' intervals: what is
+left of the wall time is the loop's launch and host-sync latency), kernels per step, and the
+``--top`` kernels by time with their launches and time per step.
+
+    python benchmarks/kernel_profile.py --chains 1 50 --n 5000 --steps 1000
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import gzip
+import json
+import os
+import sys
+import time
+from collections import defaultdict
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import mlp_chain  # noqa: E402
+
+# CPU: executor spans, Python frames and control flow (its body's ops are events of their own)
+_HOST_WRAPPERS = ("ThunkExecutor", "Thunk::", "$", "while", "conditional", "call")
+
+
+def _kernel_threads(events: list[dict]) -> tuple[set, str]:
+    """The (pid, tid) pairs whose complete events are kernels, and which kind they are."""
+    procs = {
+        e["pid"]: e["args"]["name"] for e in events if e.get("ph") == "M" and e["name"] == "process_name"
+    }
+    threads = {
+        (e["pid"], e["tid"]): e["args"]["name"]
+        for e in events
+        if e.get("ph") == "M" and e["name"] == "thread_name"
+    }
+    device = {
+        k for k, name in threads.items() if procs.get(k[0], "").startswith("/device:") and "Stream" in name
+    }
+    if device:
+        return device, "device"
+    host = {k for k, name in threads.items() if name.startswith("tf_XLA") and "Client" not in name}
+    return host, "host"
+
+
+def _union_length(spans: list[tuple[float, float]]) -> float:
+    total, end = 0.0, -float("inf")
+    for a, b in sorted(spans):
+        if b <= end:
+            continue
+        total += b - max(a, end)
+        end = b
+    return total
+
+
+def summarise(trace: dict, steps: int, top: int = 10) -> dict:
+    """Kernel time per step from a Chrome trace (``{"traceEvents": [...]}``, durations in us).
+
+    Returns ``{"source", "kernels_per_step", "busy_us_per_step", "top": [{"name", "launches_per_step",
+    "us_per_step", "share"}]}``; ``share`` is of the summed kernel time.
+    """
+    events = trace["traceEvents"]
+    keep, source = _kernel_threads(events)
+    count: dict[str, int] = defaultdict(int)
+    dur: dict[str, float] = defaultdict(float)
+    spans = []
+    for e in events:
+        if e.get("ph") != "X" or (e["pid"], e["tid"]) not in keep:
+            continue
+        if source == "host" and e["name"].startswith(_HOST_WRAPPERS):
+            continue
+        count[e["name"]] += 1
+        dur[e["name"]] += float(e.get("dur", 0.0))
+        spans.append((float(e["ts"]), float(e["ts"]) + float(e.get("dur", 0.0))))
+    summed = sum(dur.values()) or 1.0
+    order = sorted(dur, key=lambda k: -dur[k])[:top]
+    rows = [
+        {
+            "name": k,
+            "launches_per_step": count[k] / steps,
+            "us_per_step": dur[k] / steps,
+            "share": dur[k] / summed,
+        }
+        for k in order
+    ]
+    first = min((a for a, _ in spans), default=0.0)
+    last = max((b for _, b in spans), default=0.0)
+    return {
+        "source": source,
+        "span_us": last - first,
+        "kernels_per_step": sum(count.values()) / steps,
+        "busy_us_per_step": _union_length(spans) / steps,
+        "top": rows,
+    }
+
+
+def profile(chains: int, n: int, steps: int, unroll: int, grad_block: int, trace_dir: str, top: int) -> dict:
+    fn = mlp_chain.make_chains(steps, grad_block or None, "nested", False, unroll)
+    rng = np.random.default_rng(0)
+    data = {
+        "x": jnp.asarray(rng.normal(size=(mlp_chain.CAPACITY, mlp_chain.IN)), jnp.float32),
+        "y": jnp.asarray(rng.normal(size=(mlp_chain.CAPACITY, mlp_chain.OUT)), jnp.float32),
+    }
+    keys = jax.random.split(jax.random.key(1), chains)
+    jax.block_until_ready(fn(keys, data, n))  # compile and warm up
+    os.makedirs(trace_dir, exist_ok=True)
+    before = set(glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True))
+    with jax.profiler.trace(trace_dir, create_perfetto_trace=True):  # the perfetto file: a fallback
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(keys, data, n))
+        wall = time.perf_counter() - t0
+    new = sorted(set(glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True)) - before)
+    if not new:
+        new = sorted(glob.glob(os.path.join(trace_dir, "**", "perfetto_trace.json.gz"), recursive=True))
+    if not new:
+        raise RuntimeError(f"jax.profiler.trace wrote no *.trace.json.gz under {trace_dir}")
+    with gzip.open(new[-1]) as f:
+        trace = json.load(f)
+    r = summarise(trace, steps, top)
+    # the profiler's event buffer is finite: a trace that ends early undercounts every kernel
+    return {"wall_us_per_step": 1e6 * wall / steps, "covered": r["span_us"] / (1e6 * wall), **r}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--chains", type=int, nargs="+", default=[1, 50])
+    ap.add_argument("--n", type=int, nargs="+", default=[5000])
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--unroll", type=int, default=1)
+    ap.add_argument("--grad-block", type=int, default=500, help="0: the whole capacity")
+    ap.add_argument("--top", type=int, default=10)
+    ap.add_argument("--trace-dir", default="/tmp/lapsrl_kernel_profile")
+    ap.add_argument("--out", help="write the results as JSON here")
+    args = ap.parse_args(argv)
+    if args.steps < 1 or args.top < 1 or args.unroll < 1:
+        ap.error("--steps, --top and --unroll must be at least 1")
+    dev = jax.devices()[0]
+    print(f"SARAH-LD on a 2x{mlp_chain.HIDDEN} tanh MLP, {args.steps} steps profiled, {dev.device_kind}")
+    print(
+        f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}, unroll {args.unroll}, grad block {args.grad_block}"
+    )
+    out = []
+    for chains in args.chains:
+        for n in args.n:
+            r = profile(chains, n, args.steps, args.unroll, args.grad_block, args.trace_dir, args.top)
+            r.update(chains=chains, n=n)
+            out.append(r)
+            print(
+                f"\n{chains} chain(s), n = {n}: {r['wall_us_per_step']:.1f} us/step wall, "
+                f"{r['busy_us_per_step']:.1f} us/step {r['source']} busy, "
+                f"{r['kernels_per_step']:.1f} kernels/step; the kernels span {r['covered']:.0%} of the call"
+            )
+            if r["covered"] < 0.9:
+                print(
+                    "  (the trace ends early, as its event buffer filled: fewer --steps count every kernel)"
+                )
+            print("| kernel | launches / step | us / step | share of kernel time |")
+            print("| --- | --- | --- | --- |")
+            for k in r["top"]:
+                name = k["name"] if len(k["name"]) <= 70 else k["name"][:67] + "..."
+                cells = [
+                    name,
+                    f"{k['launches_per_step']:.2f}",
+                    f"{k['us_per_step']:.2f}",
+                    f"{k['share']:.1%}",
+                ]
+                print("| " + " | ".join(cells) + " |")
+    if args.out:
+        with open(args.out, "w") as f:
+            meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}
+            meta.update(
+                xla_flags=os.environ.get("XLA_FLAGS", ""), unroll=args.unroll, grad_block=args.grad_block
+            )
+            json.dump({**meta, "rows": out}, f)
+
+
+if __name__ == "__main__":
+    main()
