@@ -9,6 +9,8 @@
 #            100, 6000, 100). TD3's checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine.
 #   CMDBUF=auto  after phase cmdbuf, the later phases run with XLA command buffers (+WHILE,+CONDITIONAL) when
 #            those made 50 SARAH-LD chains at least 10% faster with the same checksum (the log says which)
+#   SITE     the folder the wheels of .whl/ are installed into (default /tmp/site; one holding .installed is
+#            used as it is: an empty one with that marker runs on this machine's own packages)
 #   PAPER_ONLY  phase `paper`: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml).
 #            The single runs td3_run, ppo, reacher_learns, reacher_paper and reacher_oracle are not in the
 #            default list (name them); once phase `paper` has run they are refused: their sweeps run there.
@@ -19,6 +21,7 @@ T0=$(date +%s)
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" results/gpu
 exec > >(tee -a "$OUT/log.txt") 2>&1
 budget=${BUDGET:-550}; reserve=${RESERVE:-40}
+CB_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"  # command buffers that hold loops too
 SITE=${SITE:-/tmp/site}  # where the wheels are installed (a folder holding .installed is used as it is)
 if [ ! -f "$SITE/.installed" ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$SITE" .whl/*.whl \
@@ -69,18 +72,17 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
       --out results/gpu/bench_reacher_unroll8.json && done_ $phase ;;
   cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
            # MLP with and without, the checksum column says whether the chains are the same; then the Cartpole bench
-    cb="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
     timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_off.json \
-    && XLA_FLAGS="$cb" timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
+    && XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
       --grad-block 500 --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_on.json \
       && done_ $phase ;;
   cmdbuf_cartpole)  # the Cartpole bench with those command buffers (phase cartpole_shared_m is the same without)
-    XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout $(cap 150) python3 -m lapsrl_mjx bench \
+    XLA_FLAGS="$CB_FLAGS" timeout $(cap 150) python3 -m lapsrl_mjx bench \
       sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 --start 10 --repeats 2 --loop-seeds 1 \
       --loop-repeats 1 --set epoch_length=sqrt_capacity --out results/gpu/bench_cartpole_cmdbuf.json && done_ $phase ;;
   cmdbuf_reacher)  # the Reacher bench with those command buffers (phase reacher_bench is the same without)
-    XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" timeout $(cap 240) python3 -m lapsrl_mjx bench \
+    XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 -m lapsrl_mjx bench \
       sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 \
       --loop-repeats 1 --out results/gpu/bench_reacher_cmdbuf.json && done_ $phase ;;
   profile)  # the kernels of a SARAH-LD step on the MLP: device-busy against wall time per step, the top kernels
@@ -148,7 +150,7 @@ import json, sys; s = json.load(open('results/reacher_oracle/icem/summary.json')
   esac
   if [ "${CMDBUF:-}" = auto ] && [ -z "${XLA_FLAGS:-}" ] && [ -f results/gpu/done_cmdbuf ]; then
     # the later phases run with command buffers when they made 50 chains faster and left the chains the same
-    python3 - <<'EOF' && export XLA_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
+    python3 - <<'EOF' && export XLA_FLAGS="$CB_FLAGS"
 import json, sys
 rows = [json.load(open(f"results/gpu/mlp_chain_cmdbuf_{s}.json"))["rows"] for s in ("off", "on")]
 pick = lambda rs: next(r for r in rs if r["chains"] == 50 and r["unroll"] == 1)

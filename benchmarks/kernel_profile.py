@@ -24,14 +24,17 @@ import time
 from collections import defaultdict
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import mlp_chain  # noqa: E402
 
+# GPU: lines the profiler derives from the kernels (they would count each kernel twice)
+_DERIVED = ("XLA Ops", "XLA Modules", "Steps", "Framework", "Source", "TensorFlow")
 # CPU: executor spans, Python frames and control flow (its body's ops are events of their own)
 _HOST_WRAPPERS = ("ThunkExecutor", "Thunk::", "$", "while", "conditional", "call")
+
+
+_TRACE_FILES = ("*.trace.json.gz", "perfetto_trace.json.gz")
 
 
 def _kernel_threads(events: list[dict]) -> tuple[set, str]:
@@ -44,9 +47,9 @@ def _kernel_threads(events: list[dict]) -> tuple[set, str]:
         for e in events
         if e.get("ph") == "M" and e["name"] == "thread_name"
     }
-    device = {
-        k for k, name in threads.items() if procs.get(k[0], "").startswith("/device:") and "Stream" in name
-    }
+    on_device = {k for k in threads if procs.get(k[0], "").startswith("/device:")}
+    device = {k for k in on_device if "Stream" in threads[k]}  # the kernels, one thread per stream
+    device = device or {k for k in on_device if not threads[k].startswith(_DERIVED)}
     if device:
         return device, "device"
     host = {k for k, name in threads.items() if name.startswith("tf_XLA") and "Client" not in name}
@@ -106,22 +109,22 @@ def summarise(trace: dict, steps: int, top: int = 10) -> dict:
 
 def profile(chains: int, n: int, steps: int, unroll: int, grad_block: int, trace_dir: str, top: int) -> dict:
     fn = mlp_chain.make_chains(steps, grad_block or None, "nested", False, unroll)
-    rng = np.random.default_rng(0)
-    data = {
-        "x": jnp.asarray(rng.normal(size=(mlp_chain.CAPACITY, mlp_chain.IN)), jnp.float32),
-        "y": jnp.asarray(rng.normal(size=(mlp_chain.CAPACITY, mlp_chain.OUT)), jnp.float32),
-    }
+    data = mlp_chain.random_data()
     keys = jax.random.split(jax.random.key(1), chains)
     jax.block_until_ready(fn(keys, data, n))  # compile and warm up
     os.makedirs(trace_dir, exist_ok=True)
-    before = set(glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True))
-    with jax.profiler.trace(trace_dir, create_perfetto_trace=True):  # the perfetto file: a fallback
+
+    def traces():  # the Chrome-format file, else the perfetto one (also Chrome's format)
+        found = [glob.glob(os.path.join(trace_dir, "**", p), recursive=True) for p in _TRACE_FILES]
+        return [set(f) for f in found]
+
+    before = traces()
+    with jax.profiler.trace(trace_dir, create_perfetto_trace=True):
         t0 = time.perf_counter()
         jax.block_until_ready(fn(keys, data, n))
         wall = time.perf_counter() - t0
-    new = sorted(set(glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True)) - before)
-    if not new:
-        new = sorted(glob.glob(os.path.join(trace_dir, "**", "perfetto_trace.json.gz"), recursive=True))
+    new = [sorted(now - old) for now, old in zip(traces(), before, strict=True)]
+    new = new[0] or new[1]
     if not new:
         raise RuntimeError(f"jax.profiler.trace wrote no *.trace.json.gz under {trace_dir}")
     with gzip.open(new[-1]) as f:

@@ -62,6 +62,15 @@ def make_chains(steps: int, grad_block: int | None, loop: str, fused: bool, unro
     return jax.jit(jax.vmap(one, in_axes=(0, None, None)))
 
 
+def random_data(seed: int = 0) -> dict:
+    """A full buffer of random rows (a step's cost does not depend on the values)."""
+    rng = np.random.default_rng(seed)
+    return {
+        "x": jnp.asarray(rng.normal(size=(CAPACITY, IN)), jnp.float32),
+        "y": jnp.asarray(rng.normal(size=(CAPACITY, OUT)), jnp.float32),
+    }
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--chains", type=int, nargs="+", default=[1, 50])
@@ -74,11 +83,7 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
-    rng = np.random.default_rng(0)
-    data = {
-        "x": jnp.asarray(rng.normal(size=(CAPACITY, IN)), jnp.float32),
-        "y": jnp.asarray(rng.normal(size=(CAPACITY, OUT)), jnp.float32),
-    }
+    data = random_data()
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")

@@ -88,3 +88,15 @@ def test_profiles_one_call_on_the_cpu(tmp_path, capsys):
     assert rows[0]["source"] == "host" and len(rows[0]["top"]) == 3
     assert 0 < rows[0]["busy_us_per_step"] and rows[0]["kernels_per_step"] > 1
     assert "kernels/step" in capsys.readouterr().out
+
+
+def test_device_without_stream_threads_skips_derived_lines():
+    events = [
+        _meta("process_name", 1, 0, "/device:GPU:0"),
+        _meta("thread_name", 1, 4, "compute 0"),
+        _meta("thread_name", 1, 5, "XLA Ops"),
+        _x(1, 4, "gemm", 0, 8),
+        _x(1, 5, "dot.1", 0, 8),
+    ]
+    r = kernel_profile.summarise({"traceEvents": events}, steps=1)
+    assert r["source"] == "device" and [k["name"] for k in r["top"]] == ["gemm"]
