@@ -71,7 +71,8 @@ def episode_table(
                 f"the oracle run has {ref.shape[0]} seeds x {ref.shape[1]} episodes; the table needs "
                 f"{ret.shape[0]} seeds x {max(episodes)} episodes"
             )
-        values["regret vs oracle, same state"] = ref[:, : ret.shape[1]] - ret
+        common = min(ref.shape[1], ret.shape[1])  # columns past max(episodes) are never read
+        values["regret vs oracle, same state"] = ref[:, :common] - ret[:, :common]
     for name, v in values.items():
         mean, se = mean_se(np.stack([v[:, c].mean(axis=1) for c in cols], axis=1))
         rows.append((name, [(float(m), float(e)) for m, e in zip(mean, se, strict=True)]))

@@ -71,7 +71,7 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 \
       --out results/gpu/bench_reacher_unroll8.json && done_ $phase ;;
   cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
-           # MLP with and without, the checksum column says whether the chains are the same; then the Cartpole bench
+           # MLP with and without (each with unroll 1 and 8); the checksum column says whether the chains are the same
     timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_off.json \
     && XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
