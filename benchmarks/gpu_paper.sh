@@ -2,6 +2,9 @@
 # GPU: the remaining benchmarks, then the Reacher experiment and its baselines, as a list of phases run in
 # order under one deadline, each call continuing where the last stopped. Run in the repo root with the
 # project's wheels in .whl/ (CleanRL's in .peerwhl/ and peers/cleanrl for the `cleanrl` phase).
+# The wheels the package imports: mujoco, mujoco-mjx, brax, jaxopt, trimesh, glfw (`reproduce --quick` ran
+# whole with flask, flask-cors, blinker, itsdangerous, websockets, pyopengl, tensorboardx and ml-collections
+# made unimportable): the others may stay behind when the carry is near its size limit.
 #   PHASES   space-separated, in order (default: all below). A phase whose marker results/gpu/done_<phase>
 #            exists is skipped; the long runs (reacher_*, ppo, td3_run) resume from their checkpoints.
 #   BUDGET   seconds from the script's start (default 550); a run phase gets what is left minus RESERVE.

@@ -559,7 +559,11 @@ def _gradient_section(sweeps: list[Sweep]) -> list[str]:
                 ]
             )
     if not rows:
-        return lines + ["No LaPSRL variant with `grad_evals` present.", ""]
+        return lines + [
+            "No bandit or Cartpole LaPSRL variant with `grad_evals` present (the Reacher's sampler runs",
+            "the paper's fixed number of steps every sampling, `fixed_steps`, not the schedule's count).",
+            "",
+        ]
     return lines + _table(
         [
             "variant",

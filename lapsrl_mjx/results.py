@@ -40,6 +40,10 @@ def versions() -> dict[str, str]:
             out[p] = importlib.metadata.version(p)
         except importlib.metadata.PackageNotFoundError:
             out[p] = "not installed"
+    if out["lapsrl_mjx"] == "not installed":  # run from a source tree on the path (no pip install)
+        from lapsrl_mjx import __version__
+
+        out["lapsrl_mjx"] = f"{__version__} (source tree)"
     return out
 
 
