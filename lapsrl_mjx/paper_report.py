@@ -277,16 +277,19 @@ def _draw(sweeps: list[Sweep], folder: Path) -> list[Path]:
     level = oracle[0] if oracle else None
     lengths = [r.shape[1] for r in agents.values()]
     short = min(lengths) if lengths else 0
-    for label, r in agents.items():
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]  # one colour per agent, curve or level
+    for i, (label, r) in enumerate(agents.items()):
+        color = cycle[i % len(cycle)]
         y = (level - r) if level is not None else r
         if short and r.shape[1] >= PPO_LEVEL_FACTOR * short and r.shape[1] > short:
             tail = y[:, -max(1, r.shape[1] // 10) :].mean(1)
-            ax.axhline(tail.mean(), ls="-.", lw=1.2, label=f"{label} after {r.shape[1]} episodes")
+            tag = f"{label} after {r.shape[1]} episodes"
+            ax.axhline(tail.mean(), color=color, ls="-.", lw=1.2, label=tag)
             continue
         mean, se = mean_se(y)
         x = np.arange(1, y.shape[1] + 1)
-        line = ax.plot(x, mean, label=label)[0]
-        ax.fill_between(x, mean - se, mean + se, color=line.get_color(), alpha=0.25, linewidth=0)
+        ax.plot(x, mean, color=color, label=label)
+        ax.fill_between(x, mean - se, mean + se, color=color, alpha=0.25, linewidth=0)
     if oracle is not None:
         ax.axhspan(-oracle[1], oracle[1], color="k", alpha=0.15, linewidth=0)
         ax.axhline(0.0, color="k", lw=1, label=f"iCEM oracle (return {oracle[0]:.2f})")

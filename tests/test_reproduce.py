@@ -222,3 +222,24 @@ def test_time_limit_stops_a_sweep_skips_the_rest_and_resume_finishes(tmp_path, c
     assert [c["status"] for c in ledger["sweeps"]["bandit"]["calls"]] == ["stopped (time limit)", "done"]
     assert not (out / "checkpoints" / "bandit" / "psrl").exists()
     assert not (out / "checkpoints" / "cartpole" / "psrl").exists()
+
+
+def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
+    # LaPSRL as a curve over 10 episodes; TD3 and PPO, with 30x the episodes, as final levels: three colours
+    from lapsrl_mjx import paper_report, report
+
+    rng = np.random.default_rng(1)
+    S = 3
+    lap = {"learns": {"return": rng.normal(-5, 1, (S, 10))}}
+    _write_sweep(tmp_path, "reacher", "reacher", {"learns": {"agent": "lapsrl"}}, lap, 10, S)
+    for name in ("reacher_td3", "reacher_ppo"):
+        m = {"a": {"return": rng.normal(-8, 1, (S, 300, 1)), "return_count": np.ones((S, 300), int)}}
+        _write_sweep(tmp_path, name, name, {"a": {"agent": name[8:]}}, m, 300, S)
+    figs = []
+    monkeypatch.setattr(report, "save_figure", lambda fig, stem: figs.append(fig) or [])
+    paper_report.make(tmp_path, tmp_path)
+    ax = figs[0].axes[2]
+    lines = {line.get_label(): line.get_color() for line in ax.get_lines()}
+    agents = [k for k in lines if k.startswith(("LaPSRL", "TD3", "PPO"))]
+    assert len(agents) == 3 and any("TD3 after 300" in k for k in agents), lines
+    assert len({lines[k] for k in agents}) == 3, lines
