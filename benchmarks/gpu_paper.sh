@@ -8,14 +8,15 @@
 #   PHASES   space-separated, in order (default: all below). A phase whose marker results/gpu/done_<phase>
 #            exists is skipped; the long runs (reacher_*, ppo, td3_run) resume from their checkpoints.
 #   BUDGET   seconds from the script's start (default 550); a run phase gets what is left minus RESERVE.
-#   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES, ORACLE_EPISODES: episodes of those runs (default 100,
-#            100, 6000, 100). TD3's checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine.
+#   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES: episodes of those runs (default 100, 100, 6000). TD3's
+#            checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine. The oracle on
+#            the agents' 100 episodes runs in phase `paper` (sweeps/paper.toml, reacher_oracle's `full`).
 #   CMDBUF=auto  after phase cmdbuf, the later phases run with XLA command buffers (+WHILE,+CONDITIONAL) when
 #            those made 50 SARAH-LD chains at least 10% faster with the same checksum (the log says which)
 #   SITE     the folder the wheels of .whl/ are installed into (default /tmp/site; one holding .installed is
 #            used as it is: an empty one with that marker runs on this machine's own packages)
 #   PAPER_ONLY  phase `paper`: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml).
-#            The single runs td3_run, ppo, reacher_learns, reacher_paper and reacher_oracle are not in the
+#            The single runs td3_run, ppo, reacher_learns and reacher_paper are not in the
 #            default list (name them); once phase `paper` has run they are refused: their sweeps run there.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
@@ -144,12 +145,6 @@ import json, sys; s = json.load(open('results/reacher_td3/td3/summary.json')); s
     [ $? -eq 0 ] && [ -z "${PAPER_ONLY:-}" ] && done_ $phase ;;  # a subset done is not the phase done
   paper_report)
     lap report results/paper && cp results/paper/REPORT.md results/paper/paper_fig1.png "$OUT/" && done_ $phase ;;
-  reacher_oracle)  # iCEM in the true dynamics on the agents' initial states: the same-state regret reference
-    lap run sweeps/reacher_oracle.toml --set episodes="${ORACLE_EPISODES:-100}" --quiet --resume --time-limit "$l" \
-      --out results --checkpoints checkpoints
-    [ -f results/reacher_oracle/icem/summary.json ] && python3 -c "
-import json, sys; s = json.load(open('results/reacher_oracle/icem/summary.json')); sys.exit(0 if s.get('episodes_done', 0) >= s['episodes'] else 1)" \
-      && done_ $phase ;;
   esac
   if [ "${CMDBUF:-}" = auto ] && [ -z "${XLA_FLAGS:-}" ] && [ -f results/gpu/done_cmdbuf ]; then
     # the later phases run with command buffers when they made 50 chains faster and left the chains the same

@@ -226,18 +226,49 @@ def _oracle_level(sweeps: list[Sweep]):
     return None
 
 
+def _agent_label(s: Sweep, name: str) -> str:
+    """The legend and table label of one Reacher agent variant."""
+    return f"{s.entry.label or s.entry.name}: {name}" if len(s.metrics) > 1 else (s.entry.label or name)
+
+
 def _agents(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     """``{label: returns [seeds, episodes]}`` of every Reacher agent variant present."""
     out = {}
     for s in sweeps:
         if s.entry.panel == "reacher" and s.entry.role == "agents" and s.metrics:
             for name, m in s.metrics.items():
-                label = (
-                    f"{s.entry.label or s.entry.name}: {name}"
-                    if len(s.metrics) > 1
-                    else (s.entry.label or name)
-                )
-                out[label] = episode_returns(m)
+                out[_agent_label(s, name)] = episode_returns(m)
+    return out
+
+
+def _same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
+    """``{label: regret [seeds, episodes]}`` against the oracle on each seed-episode's own initial state,
+    for the Reacher agents that record their initial states (LaPSRL) when the oracle sweep ran the same
+    seeds and at least as many episodes (``experiments.reacher.regret_vs_oracle``; other initial states
+    than the agent's, e.g. another base seed, leave the agent out)."""
+    from lapsrl_mjx.experiments.reacher import regret_vs_oracle
+
+    oracle = next(
+        (
+            next(iter(s.metrics.values()))
+            for s in sweeps
+            if s.entry.panel == "reacher" and s.entry.role == "oracle" and s.metrics
+        ),
+        None,
+    )
+    out: dict[str, np.ndarray] = {}
+    if oracle is None or "init_qpos" not in oracle:
+        return out
+    for s in sweeps:
+        if s.entry.panel != "reacher" or s.entry.role != "agents" or not s.metrics:
+            continue
+        for name, m in s.metrics.items():
+            if "init_qpos" not in m or m["return"].ndim != 2:
+                continue
+            try:
+                out[_agent_label(s, name)] = regret_vs_oracle(m, oracle)
+            except ValueError:  # too few oracle seeds or episodes, or other initial states
+                continue
     return out
 
 
@@ -483,12 +514,15 @@ def _reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
             "Regret = oracle level - return.",
             "",
         ]
+    same = _same_state_regret(sweeps)
     rows = []
     for label, r in agents.items():
         k = max(1, r.shape[1] // 10)
         first, last = mean_se(r[:, :k].mean(1)), mean_se(r[:, -k:].mean(1))
         reg = (oracle[0] - last[0]) if oracle else float("nan")
-        rows.append([label, r.shape[0], r.shape[1], float(first[0]), float(last[0]), float(last[1]), reg])
+        own = mean_se(same[label][:, -k:].mean(1)) if label in same else (float("nan"), float("nan"))
+        row = [label, r.shape[0], r.shape[1], float(first[0]), float(last[0]), float(last[1]), reg]
+        rows.append(row + [float(own[0]), float(own[1])])
     if rows:
         lines += _table(
             [
@@ -499,9 +533,17 @@ def _reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
                 "return, last 10%",
                 "s.e.",
                 "regret, last 10%",
+                "same-state regret, last 10%",
+                "s.e.",
             ],
             rows,
         )
+        lines += [
+            "Same-state regret: the oracle's return on each seed-episode's own initial state minus the",
+            "agent's (n/a where the oracle sweep has fewer seeds or episodes than the agent, and for TD3 and",
+            "PPO, whose thousands of episodes the oracle does not run).",
+            "",
+        ]
     else:
         lines += ["No Reacher agent results (LaPSRL, TD3, PPO) yet.", ""]
     claims = []

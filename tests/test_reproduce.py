@@ -243,3 +243,33 @@ def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
     agents = [k for k in lines if k.startswith(("LaPSRL", "TD3", "PPO"))]
     assert len(agents) == 3 and any("TD3 after 300" in k for k in agents), lines
     assert len({lines[k] for k in agents}) == 3, lines
+
+
+def test_report_gives_lapsrl_the_same_state_regret(tmp_path):
+    # the oracle ran the agent's initial states for more episodes: regret on each state, last 10% (episode 10)
+    S, E = 4, 10
+    qpos = np.arange(S * 12 * 4, dtype=float).reshape(S, 12, 4)
+    qvel = -qpos
+    agent_ret = np.full((S, E), -5.0)
+    agent_ret[:, -1] = [-4.0, -6.0, -5.0, -5.0]
+    oracle_ret = np.full((S, 12), -3.0)
+    oracle_ret[:, E - 1] = [-3.0, -3.5, -2.5, -3.0]  # same-state regrets in episode 10: 1, 2.5, 2.5, 2
+    lap = {"learns": {"return": agent_ret, "init_qpos": qpos[:, :E], "init_qvel": qvel[:, :E]}}
+    _write_sweep(tmp_path, "reacher", "reacher", {"learns": {"agent": "lapsrl"}}, lap, E, S)
+    oracle = {"icem": {"return": oracle_ret, "init_qpos": qpos, "init_qvel": qvel}}
+    _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, 12, S)
+    run_cli("report", tmp_path, check=True)
+    row = next(
+        line for line in (tmp_path / "REPORT.md").read_text().splitlines() if line.startswith("| LaPSRL |")
+    )
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[7]) == pytest.approx(2.0)  # mean of 1, 2.5, 2.5, 2
+    assert float(cells[8]) == pytest.approx(np.std([1, 2.5, 2.5, 2], ddof=1) / 2, rel=1e-2)  # 3 digits
+    # an oracle of other initial states (another base seed): no same-state regret, the rest of the row stays
+    oracle["icem"]["init_qpos"] = qpos + 1.0
+    _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, 12, S)
+    run_cli("report", tmp_path, check=True)
+    row = next(
+        line for line in (tmp_path / "REPORT.md").read_text().splitlines() if line.startswith("| LaPSRL |")
+    )
+    assert [c.strip() for c in row.strip("|").split("|")][7] == "n/a"
