@@ -231,6 +231,16 @@ def _agent_label(s: Sweep, name: str) -> str:
     return f"{s.entry.label or s.entry.name}: {name}" if len(s.metrics) > 1 else (s.entry.label or name)
 
 
+def _agent_experiments(sweeps: list[Sweep]) -> dict[str, str]:
+    """``{label: experiment}`` of every Reacher agent variant present (``reacher`` is LaPSRL)."""
+    return {
+        _agent_label(s, name): s.sweep["experiment"]
+        for s in sweeps
+        if s.entry.panel == "reacher" and s.entry.role == "agents" and s.metrics
+        for name in s.metrics
+    }
+
+
 def _agents(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     """``{label: returns [seeds, episodes]}`` of every Reacher agent variant present."""
     out = {}
@@ -515,14 +525,17 @@ def _reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
             "",
         ]
     same = _same_state_regret(sweeps)
-    rows = []
+    short = min((r.shape[1] for r in agents.values()), default=0)  # the least data of any agent
+    ks = max(1, short // 10)
+    rows, equal = [], {}
     for label, r in agents.items():
         k = max(1, r.shape[1] // 10)
         first, last = mean_se(r[:, :k].mean(1)), mean_se(r[:, -k:].mean(1))
+        equal[label] = mean_se(r[:, short - ks : short].mean(1))  # the same episodes for every agent
         reg = (oracle[0] - last[0]) if oracle else float("nan")
         own = mean_se(same[label][:, -k:].mean(1)) if label in same else (float("nan"), float("nan"))
         row = [label, r.shape[0], r.shape[1], float(first[0]), float(last[0]), float(last[1]), reg]
-        rows.append(row + [float(own[0]), float(own[1])])
+        rows.append(row + [float(own[0]), float(own[1]), float(equal[label][0]), float(equal[label][1])])
     if rows:
         lines += _table(
             [
@@ -535,6 +548,8 @@ def _reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
                 "regret, last 10%",
                 "same-state regret, last 10%",
                 "s.e.",
+                f"return, episodes {short - ks + 1}-{short}",
+                "s.e.",
             ],
             rows,
         )
@@ -542,19 +557,44 @@ def _reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
             "Same-state regret: the oracle's return on each seed-episode's own initial state minus the",
             "agent's (n/a where the oracle sweep has fewer seeds or episodes than the agent, and for TD3 and",
             "PPO, whose thousands of episodes the oracle does not run).",
+            f"Episodes {short - ks + 1}-{short}: the last tenth of the shortest agent's run, the same data",
+            "(env steps) for every agent.",
             "",
         ]
     else:
         lines += ["No Reacher agent results (LaPSRL, TD3, PPO) yet.", ""]
     claims = []
     if rows:
-        best = min(rows, key=lambda r: r[6] if np.isfinite(r[6]) else -r[4])
+        if oracle is not None:
+            best = min(rows, key=lambda r: r[6] if np.isfinite(r[6]) else -r[4])
+            head, col = "ours, lowest final regret: ", 6
+        else:  # no oracle level: the final returns
+            best, head, col = max(rows, key=lambda r: r[4]), "ours, highest final return: ", 4
         claims.append(
-            "ours, lowest final regret: "
-            + f"{best[0]}; "
-            + "; ".join(f"{r[0]} {_fmt(r[6])} after {r[2]} episodes" for r in rows)
+            head + f"{best[0]}; " + "; ".join(f"{r[0]} {_fmt(r[col])} after {r[2]} episodes" for r in rows)
         )
+        claims += _reacher_verdict(equal, _agent_experiments(sweeps), short, ks)
     return lines, claims
+
+
+def _reacher_verdict(equal: dict, kinds: dict[str, str], short: int, ks: int) -> list[str]:
+    """The paper's claim that TD3 and PPO learn less in the same time, judged at the same data: the best
+    LaPSRL variant's return over the shortest run's last tenth against each baseline's over the same
+    episodes, "agrees" if it is higher by more than 2 combined standard errors."""
+    lap = [k for k, e in kinds.items() if e == "reacher"]
+    others = [k for k, e in kinds.items() if e != "reacher"]
+    if not lap or not others:
+        return []
+    best = max(lap, key=lambda k: equal[k][0])
+    parts = []
+    for o in others:
+        z = _z(equal[best][0], equal[best][1], equal[o][0], equal[o][1])
+        word = "agrees" if z > 2 else "differs"
+        parts.append(f"{o} {_fmt(equal[o][0])} ({z:+.1f} s.e.: {word})")
+    return [
+        f"at the same data (episodes {short - ks + 1}-{short}): {best} returns {_fmt(equal[best][0])}; "
+        + "; ".join(parts)
+    ]
 
 
 def _gradient_section(sweeps: list[Sweep]) -> list[str]:

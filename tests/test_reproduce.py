@@ -273,3 +273,27 @@ def test_report_gives_lapsrl_the_same_state_regret(tmp_path):
         line for line in (tmp_path / "REPORT.md").read_text().splitlines() if line.startswith("| LaPSRL |")
     )
     assert [c.strip() for c in row.strip("|").split("|")][7] == "n/a"
+
+
+def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
+    # LaPSRL's 10 episodes against TD3 and PPO over the same episodes (the last tenth: episode 10)
+    S = 3
+    lap = np.full((S, 10), -6.0)
+    lap[:, -1] = [-4.0, -4.2, -3.8]
+    td3 = np.full((S, 300, 1), -2.0)  # better late, but not at the same data
+    td3[:, 9, 0] = [-20.0, -21.0, -19.0]
+    ppo = np.full((S, 300, 1), -30.0)
+    ppo[:, 9, 0] = [-4.1, -3.9, -4.0]  # as good as LaPSRL at episode 10
+    _write_sweep(
+        tmp_path, "reacher", "reacher", {"learns": {"agent": "lapsrl"}}, {"learns": {"return": lap}}, 10, S
+    )
+    for name, r in (("reacher_td3", td3), ("reacher_ppo", ppo)):
+        m = {"a": {"return": r, "return_count": np.ones((S, 300), int)}}
+        _write_sweep(tmp_path, name, name, {"a": {"agent": name[8:]}}, m, 300, S)
+    run_cli("report", tmp_path, check=True)
+    md = (tmp_path / "REPORT.md").read_text()
+    claim = next(line for line in md.splitlines() if line.startswith("| reacher |"))
+    assert "at the same data (episodes 10-10): LaPSRL returns -4" in claim, claim
+    assert "TD3 -20.000 (+27.2 s.e.: agrees)" in claim  # 16 / hypot(0.115, 0.577)
+    assert "PPO -4.000 (+0.0 s.e.: differs)" in claim
+    assert "ours, highest final return: TD3" in claim  # no oracle: returns, not regrets
