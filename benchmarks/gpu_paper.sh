@@ -168,4 +168,7 @@ done
 echo $(( seq_here > seq_carried ? seq_here + 1 : seq_carried + 1 )) > results/gpu/seq
 tar cz --exclude=checkpoints/reacher_td3 --exclude=results/paper/checkpoints/reacher_td3 results checkpoints | split -b 15M - "$OUT/state.tgz.part"
 cp results/gpu/seq "$OUT/seq"
+# the next call carries this with the wheels (about 34 MiB) under a 64 MiB limit
+packed=$(cat "$OUT"/state.tgz.part* | wc -c)
+[ "$packed" -gt $(( 28 * 1024 * 1024 )) ] && echo "WARNING: state packed to $(( packed >> 20 )) MiB: with the wheels it may not fit the next call's carry"
 ls -la "$OUT"; du -sh results checkpoints; echo "total: $(( $(date +%s) - T0 )) s"
