@@ -214,41 +214,41 @@ def _curves(s: Sweep):
     return out
 
 
-def _oracle_level(sweeps: list[Sweep]):
-    """``(level, s.e., random level)`` of the oracle sweep's first variant (mean over seeds of the
-    per-seed mean return), or ``None``."""
+def _oracle_metrics(sweeps: list[Sweep]) -> dict | None:
+    """The metrics of the Reacher oracle sweep's first variant, or ``None``."""
     for s in sweeps:
         if s.entry.panel == "reacher" and s.entry.role == "oracle" and s.metrics:
-            m = next(iter(s.metrics.values()))
-            mean, se = mean_se(np.asarray(m["return"], np.float64).mean(1))
-            rnd = float(np.mean(m["random_return"])) if "random_return" in m else float("nan")
-            return float(mean), float(se), rnd
+            return next(iter(s.metrics.values()))
     return None
 
 
-def _agent_label(s: Sweep, name: str) -> str:
-    """The legend and table label of one Reacher agent variant."""
-    return f"{s.entry.label or s.entry.name}: {name}" if len(s.metrics) > 1 else (s.entry.label or name)
+def _oracle_level(sweeps: list[Sweep]):
+    """``(level, s.e., random level)`` of the oracle sweep's first variant (mean over seeds of the
+    per-seed mean return), or ``None``."""
+    m = _oracle_metrics(sweeps)
+    if m is None:
+        return None
+    mean, se = mean_se(np.asarray(m["return"], np.float64).mean(1))
+    rnd = float(np.mean(m["random_return"])) if "random_return" in m else float("nan")
+    return float(mean), float(se), rnd
 
 
-def _agent_experiments(sweeps: list[Sweep]) -> dict[str, str]:
-    """``{label: experiment}`` of every Reacher agent variant present (``reacher`` is LaPSRL)."""
-    return {
-        _agent_label(s, name): s.sweep["experiment"]
-        for s in sweeps
-        if s.entry.panel == "reacher" and s.entry.role == "agents" and s.metrics
-        for name in s.metrics
-    }
+def _agent_variants(sweeps: list[Sweep]):
+    """``(label, experiment, metrics)`` of every Reacher agent variant present, in plan order."""
+    for s in sweeps:
+        if s.entry.panel == "reacher" and s.entry.role == "agents" and s.metrics:
+            for name, m in s.metrics.items():
+                label = (
+                    f"{s.entry.label or s.entry.name}: {name}"
+                    if len(s.metrics) > 1
+                    else (s.entry.label or name)
+                )
+                yield label, s.sweep["experiment"], m
 
 
 def _agents(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     """``{label: returns [seeds, episodes]}`` of every Reacher agent variant present."""
-    out = {}
-    for s in sweeps:
-        if s.entry.panel == "reacher" and s.entry.role == "agents" and s.metrics:
-            for name, m in s.metrics.items():
-                out[_agent_label(s, name)] = episode_returns(m)
-    return out
+    return {label: episode_returns(m) for label, _, m in _agent_variants(sweeps)}
 
 
 def _same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
@@ -258,27 +258,17 @@ def _same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     than the agent's, e.g. another base seed, leave the agent out)."""
     from lapsrl_mjx.experiments.reacher import regret_vs_oracle
 
-    oracle = next(
-        (
-            next(iter(s.metrics.values()))
-            for s in sweeps
-            if s.entry.panel == "reacher" and s.entry.role == "oracle" and s.metrics
-        ),
-        None,
-    )
+    oracle = _oracle_metrics(sweeps)
     out: dict[str, np.ndarray] = {}
     if oracle is None or "init_qpos" not in oracle:
         return out
-    for s in sweeps:
-        if s.entry.panel != "reacher" or s.entry.role != "agents" or not s.metrics:
+    for label, _, m in _agent_variants(sweeps):
+        if "init_qpos" not in m or m["return"].ndim != 2:
             continue
-        for name, m in s.metrics.items():
-            if "init_qpos" not in m or m["return"].ndim != 2:
-                continue
-            try:
-                out[_agent_label(s, name)] = regret_vs_oracle(m, oracle)
-            except ValueError:  # too few oracle seeds or episodes, or other initial states
-                continue
+        try:
+            out[label] = regret_vs_oracle(m, oracle)
+        except ValueError:  # too few oracle seeds or episodes, or other initial states
+            continue
     return out
 
 
@@ -573,7 +563,7 @@ def _reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
         claims.append(
             head + f"{best[0]}; " + "; ".join(f"{r[0]} {_fmt(r[col])} after {r[2]} episodes" for r in rows)
         )
-        claims += _reacher_verdict(equal, _agent_experiments(sweeps), short, ks)
+        claims += _reacher_verdict(equal, {label: e for label, e, _ in _agent_variants(sweeps)}, short, ks)
     return lines, claims
 
 
