@@ -15,11 +15,20 @@ without the prior), held-out one-step fingertip error (m, model vs MJX after one
 state) and 50-step open-loop fingertip error (m, mean over the episode's 50 steps, replaying the
 held-out actions from the true initial state).
 
+Part (c), ``--part noise``: is the likelihood's std 0.5 (on the normalised targets) the size of the
+model's error? An Adam fit (the floor) on ``--train-episodes`` random-policy episodes; per target
+coordinate the RMS residual on the training and the held-out transitions, the std that maximises the
+held-out likelihood (the RMS over coordinates), and the information ratio ``(0.5 / std)^2`` (how many
+times the data's weight in the posterior the likelihood leaves out). Also the RMS residual a training
+NLL per datum implies at std 0.5 (``--nll``: e.g. the NLL a run's metrics give), ``std sqrt(2 (NLL -
+c) / k)`` with ``c = k (log std + log(2 pi) / 2)``.
+
 Examples (CPU)::
 
     PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part a
     PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part adam
     PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part sampler --steps 150000
+    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part noise --train-episodes 100 --nll 0.9468
 """
 
 from __future__ import annotations
@@ -170,6 +179,46 @@ def part_adam(train_ep, test_ep):
         print(f"| {param} | {units} | {act} | {nll:.4f} | {one:.5f} | {multi:.4f} |")
 
 
+TARGETS = ("dq0 / 0.1", "dq1 / 0.1", "dqvel0 / 2", "dqvel1 / 2")  # the delta targets (dynamics.SCALES)
+
+
+def nll_residual(nll: float, k: int = 4, std: float = STD) -> float:
+    """The RMS residual per target coordinate that a mean NLL per datum at likelihood std ``std`` implies."""
+    c = k * (math.log(std) + 0.5 * math.log(2.0 * math.pi))
+    return std * math.sqrt(max(2.0 * (nll - c) / k, 0.0))
+
+
+def part_noise(train_ep, test_ep, nlls):
+    param, act, sc = "delta", "tanh", dynamics.SCALES
+    rows, test = to_rows(train_ep, param, sc), to_rows(test_ep, param, sc)
+    theta = adam_fit(jax.random.key(0), rows, param, act)
+
+    def rms(r):
+        res = r["y"] - jax.vmap(lambda x: mlp.apply(theta, x, act))(r["x"])
+        return np.sqrt(np.mean(np.square(np.asarray(res)), axis=0))
+
+    tr, te = rms(rows), rms(test)
+    n, nt = rows["x"].shape[0], test["x"].shape[0]
+    print(f"Adam floor (lr 1e-3, 3000 full-batch steps) on {n} random-policy transitions, {nt} held out;")
+    print("residuals on the normalised delta targets (the likelihood's units), likelihood std 0.5")
+    print("\n| target | RMS residual, training | RMS residual, held out | 0.5 / held-out RMS |")
+    print("|---|---|---|---|")
+    fit = float(np.sqrt(np.mean(te**2)))
+    for name, a, b in [*zip(TARGETS, tr, te, strict=True), ("all (RMS)", np.sqrt(np.mean(tr**2)), fit)]:
+        print(f"| {name} | {a:.4f} | {b:.4f} | {STD / b:.1f} |")
+    print()
+    nll_fit = -float(jnp.mean(jax.vmap(lambda r: dynamics.log_likelihood(theta, r, fit, param, act))(test)))
+    nll_half = -float(jnp.mean(jax.vmap(lambda r: dynamics.log_likelihood(theta, r, STD, param, act))(test)))
+    print(
+        f"held-out maximum-likelihood std (one for all targets): {fit:.4f}; held-out NLL/datum "
+        f"{nll_fit:.3f} at it, {nll_half:.3f} at 0.5; information ratio (0.5 / std)^2 = "
+        f"{(STD / fit) ** 2:.0f}"
+    )
+    for x in nlls:
+        r = nll_residual(x)
+        print(f"train NLL/datum {x:g} at std 0.5 (4 targets) implies an RMS residual of {r:.4f}")
+
+
 def part_sampler(train_ep, test_ep, steps, names):
     param, act, sc = "delta", "tanh", dynamics.SCALES
     rows = to_rows(train_ep, param, sc)
@@ -218,11 +267,12 @@ def part_sampler(train_ep, test_ep, steps, names):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("a", "adam", "sampler"), required=True)
+    p.add_argument("--part", choices=("a", "adam", "sampler", "noise"), required=True)
     p.add_argument("--train-episodes", type=int, default=10)
     p.add_argument("--test-episodes", type=int, default=20)
     p.add_argument("--steps", type=int, default=150_000)
     p.add_argument("--variants", nargs="*", default=list(SAMPLER_VARIANTS))
+    p.add_argument("--nll", type=float, nargs="*", default=[], help="part noise: NLLs per datum to convert")
     p.add_argument("--cache", default="", help="npz file for the episodes (written once, then read)")
     args = p.parse_args()
     print(f"jax {jax.__version__} on {jax.default_backend()}")
@@ -244,6 +294,8 @@ def main():
         part_a({n: jax.tree.map(lambda x, n=n: x[:n], rows) for n in (50, 500, 5000)})
     elif args.part == "adam":
         part_adam(train_ep, test_ep)
+    elif args.part == "noise":
+        part_noise(train_ep, test_ep, args.nll)
     else:
         part_sampler(train_ep, test_ep, args.steps, args.variants)
 
