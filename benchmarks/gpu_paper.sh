@@ -93,6 +93,10 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
     timeout $(cap 150) python3 benchmarks/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
       --out results/gpu/kernel_profile.json > results/gpu/kernel_profile.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile.txt | tail -45; [ -s results/gpu/kernel_profile.json ] && done_ $phase ;;
+  chains_scaling)  # 50 against 100 chains (the unrolled loop of the paper alphas): would one program of both
+                  # paper-alpha variants (100 chains) cost less than two of 50? Not in the default list
+    timeout $(cap 150) python3 benchmarks/mlp_chain.py --chains 50 100 --n 5000 --steps 3000 --grad-block 500 \
+      --fused 0 --unroll 8 --repeats 2 --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
     timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;
