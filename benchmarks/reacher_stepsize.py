@@ -207,8 +207,7 @@ def part_noise(train_ep, test_ep, nlls):
     for name, a, b in [*zip(TARGETS, tr, te, strict=True), ("all (RMS)", np.sqrt(np.mean(tr**2)), fit)]:
         print(f"| {name} | {a:.4f} | {b:.4f} | {STD / b:.1f} |")
     print()
-    nll_fit = -float(jnp.mean(jax.vmap(lambda r: dynamics.log_likelihood(theta, r, fit, param, act))(test)))
-    nll_half = -float(jnp.mean(jax.vmap(lambda r: dynamics.log_likelihood(theta, r, STD, param, act))(test)))
+    nll_fit, nll_half = (float(dynamics.mean_nll(theta, test, nt, std, param, act)) for std in (fit, STD))
     print(
         f"held-out maximum-likelihood std (one for all targets): {fit:.4f}; held-out NLL/datum "
         f"{nll_fit:.3f} at it, {nll_half:.3f} at 0.5; information ratio (0.5 / std)^2 = "

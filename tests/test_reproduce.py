@@ -245,6 +245,14 @@ def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
     assert len({lines[k] for k in agents}) == 3, lines
 
 
+def _lapsrl_row(folder):
+    """The cells of REPORT.md's LaPSRL row in the Reacher table, after `lapsrl-mjx report folder`."""
+    run_cli("report", folder, check=True)
+    lines = (folder / "REPORT.md").read_text().splitlines()
+    row = next(line for line in lines if line.startswith("| LaPSRL |"))
+    return [c.strip() for c in row.strip("|").split("|")]
+
+
 def test_report_gives_lapsrl_the_same_state_regret(tmp_path):
     # the oracle ran the agent's initial states for more episodes: regret on each state, last 10% (episode 10)
     S, E = 4, 10
@@ -258,21 +266,13 @@ def test_report_gives_lapsrl_the_same_state_regret(tmp_path):
     _write_sweep(tmp_path, "reacher", "reacher", {"learns": {"agent": "lapsrl"}}, lap, E, S)
     oracle = {"icem": {"return": oracle_ret, "init_qpos": qpos, "init_qvel": qvel}}
     _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, 12, S)
-    run_cli("report", tmp_path, check=True)
-    row = next(
-        line for line in (tmp_path / "REPORT.md").read_text().splitlines() if line.startswith("| LaPSRL |")
-    )
-    cells = [c.strip() for c in row.strip("|").split("|")]
+    cells = _lapsrl_row(tmp_path)
     assert float(cells[7]) == pytest.approx(2.0)  # mean of 1, 2.5, 2.5, 2
     assert float(cells[8]) == pytest.approx(np.std([1, 2.5, 2.5, 2], ddof=1) / 2, rel=1e-2)  # 3 digits
     # an oracle of other initial states (another base seed): no same-state regret, the rest of the row stays
     oracle["icem"]["init_qpos"] = qpos + 1.0
     _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, 12, S)
-    run_cli("report", tmp_path, check=True)
-    row = next(
-        line for line in (tmp_path / "REPORT.md").read_text().splitlines() if line.startswith("| LaPSRL |")
-    )
-    assert [c.strip() for c in row.strip("|").split("|")][7] == "n/a"
+    assert _lapsrl_row(tmp_path)[7] == "n/a"
 
 
 def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
