@@ -16,8 +16,9 @@
 #   SITE     the folder the wheels of .whl/ are installed into (default /tmp/site; one holding .installed is
 #            used as it is: an empty one with that marker runs on this machine's own packages)
 #   PAPER_ONLY  phase `paper`: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml).
-#            The single runs td3_run, ppo, reacher_learns and reacher_paper are not in the
-#            default list (name them); once phase `paper` has run they are refused: their sweeps run there.
+#            The single runs bandit_run, cartpole_n (Cartpole's alpha = n variant), td3_run, ppo,
+#            reacher_learns and reacher_paper are not in the default list (name them); once phase `paper`
+#            has run they are refused: their sweeps run there (it takes their results and checkpoints over).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 set -uo pipefail
@@ -47,7 +48,7 @@ cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixe
 for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
-  case $phase in reacher_learns|reacher_paper|td3_run|ppo)  # runs that phase `paper` took over
+  case $phase in bandit_run|cartpole_n|reacher_learns|reacher_paper|td3_run|ppo)  # runs that phase `paper` took over
     [ -d results/paper/checkpoints ] && { echo "phase $phase: its sweep runs in phase paper now"; continue; } ;;
   esac
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
@@ -104,6 +105,15 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
     timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \
       && done_ $phase ;;
+  bandit_run)  # the bandit sweep, 50 seeds x 100 episodes, every variant (Fig. 1a on the GPU)
+    lap run sweeps/bandit.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints \
+      && [ -f results/bandit/summary.md ] && done_ $phase ;;
+  cartpole_n)  # Cartpole's variant beyond the paper, alpha = n (a chain that mixes), 50 seeds x 100 episodes
+    lap run sweeps/cartpole.toml --variants lapsrl_n --set chunk=10 --quiet --resume --time-limit "$l" \
+      --out results --checkpoints checkpoints
+    python3 -c "
+import json, sys; s = json.load(open('results/cartpole/lapsrl_n/summary.json')); sys.exit(0 if s.get('episodes_done', 100) >= 100 else 1)" \
+      && done_ $phase ;;
   reacher_learns|reacher_paper)
     if [ $phase = reacher_learns ]; then v=learns_sqrt_branch_4n; e=${REACHER_EPISODES:-100}
     else v=paper_alpha_10000n; e=${PAPER_EPISODES:-100}; fi
@@ -138,7 +148,7 @@ import json, sys; s = json.load(open('results/reacher_td3/td3/summary.json')); s
           # runs made above with the sweep files' settings (Reacher, TD3, PPO) move into it once: their
           # checkpoints resume there (same fingerprint) and their chunk times count in REPORT.md
     mkdir -p results/paper/checkpoints
-    for s in reacher reacher_td3 reacher_ppo; do
+    for s in bandit cartpole reacher reacher_td3 reacher_ppo; do
       if [ -d "results/$s" ] && [ ! -e "results/paper/$s" ]; then
         mv "results/$s" "results/paper/$s"; [ -d "checkpoints/$s" ] && mv "checkpoints/$s" "results/paper/checkpoints/$s"
         echo "moved results/$s (and its checkpoints) into results/paper/"
