@@ -13,6 +13,11 @@ With ``--oracle-run`` (the oracle sweep's ``metrics.npz`` on the same seeds, bas
 same initial states) a row of the same-state regret is added: the oracle's return on each seed-episode's
 initial state minus the agent's.
 
+With ``--minus OTHER.npz`` (a run of the same seeds: the same base seed, so the same initial states and,
+for LaPSRL, the same first prior draw) each row is the paired difference, this run minus OTHER, per seed
+before the mean and standard error: the s.e. of a difference between two settings without the spread
+the seeds share. ``--seeds N`` keeps the first N seeds (seed i is the same run whatever the seed count).
+
 A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/architecture.md,
 "Iterations and per-episode metrics") is read as its per-episode ``return`` curve, the report's.
 """
@@ -79,6 +84,23 @@ def episode_table(
     return rows
 
 
+def paired_difference(
+    metrics: dict[str, np.ndarray], other: dict[str, np.ndarray], names: list[str]
+) -> dict[str, np.ndarray]:
+    """``metrics[name] - other[name]`` per seed and episode for every name (the first episodes both hold).
+    The seed counts must agree: seed i of one run is paired with seed i of the other."""
+    out = {}
+    for name in names:
+        if name not in metrics or name not in other:
+            raise SystemExit(f"no metric {name!r} in both files")
+        a, b = np.asarray(metrics[name], np.float64), np.asarray(other[name], np.float64)
+        if a.ndim != 2 or b.ndim != 2 or a.shape[0] != b.shape[0]:
+            raise SystemExit(f"metric {name!r}: shapes {a.shape} and {b.shape} do not pair seed by seed")
+        e = min(a.shape[1], b.shape[1])
+        out[name] = a[:, :e] - b[:, :e]
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("metrics", type=Path, help="a variant's metrics.npz")
@@ -95,9 +117,25 @@ def main(argv=None) -> None:
     ap.add_argument(
         "--block", type=int, default=1, help="average each seed over the BLOCK episodes ending at each column"
     )
+    ap.add_argument("--minus", type=Path, help="another run's metrics.npz: rows are paired differences")
+    ap.add_argument("--seeds", type=int, help="keep the first SEEDS seeds")
     args = ap.parse_args(argv)
-    with np.load(args.metrics) as z:
-        metrics = by_episode({k: z[k] for k in z.files})
+    if args.minus is not None and (args.oracle_mean is not None or args.oracle_run is not None):
+        raise SystemExit("--minus gives differences of two runs: it takes no oracle reference")
+
+    def load(path):
+        with np.load(path) as z:
+            m = by_episode({k: z[k] for k in z.files})
+        if args.seeds is not None:
+            have = next(iter(m.values())).shape[0]
+            if not 1 <= args.seeds <= have:
+                raise SystemExit(f"--seeds {args.seeds}: {path} holds {have} seeds")
+            m = {k: v[: args.seeds] for k, v in m.items()}
+        return m
+
+    metrics = load(args.metrics)
+    if args.minus is not None:
+        metrics = paired_difference(metrics, load(args.minus), args.names)
     done = episodes_done(metrics)
     if done == 0:
         raise SystemExit(f"{args.metrics}: no completed episode")
@@ -108,7 +146,8 @@ def main(argv=None) -> None:
     if args.block < 1:
         raise SystemExit(f"--block must be at least 1, not {args.block}")
     seeds = next(iter(metrics.values())).shape[0]
-    print(f"{args.metrics}: {seeds} seeds, {done} episodes completed; mean (s.e.) over seeds\n")
+    what = f"{args.metrics} minus {args.minus}" if args.minus is not None else str(args.metrics)
+    print(f"{what}: {seeds} seeds, {done} episodes completed; mean (s.e.) over seeds\n")
     head = [
         f"episode {e}" if args.block == 1 else f"episodes {max(e - args.block, 0) + 1}-{e}" for e in episodes
     ]

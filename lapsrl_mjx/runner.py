@@ -2,7 +2,7 @@
 
 For one variant of a sweep::
 
-    keys   = [fold_in(key(seed), i) for i in range(seeds)]      # seed i is the same run whatever --seeds
+    keys   = [fold_in(key(seed), i) for i in range(seeds)]      # seed i has the same key whatever --seeds
     carry  = vmap(init)(keys)                                    # sharded over a mesh axis "seed"
     repeat:  carry, metrics = jit(scan(vmap(episode), length=chunk))(carry)
              save {carry, metrics so far, meta} with orbax under checkpoints/<sweep>/<variant>/
@@ -13,7 +13,11 @@ the same chunk function, so the result is bit-identical to an uninterrupted run.
 fingerprint (experiment, config, seeds, base seed, padded seed count) differs from the run's is refused.
 
 The seed axis is padded to a multiple of the device count; padded seeds run real but unused keys and
-are dropped from the results.
+are dropped from the results. Seed i's key, initial state and first prior draw do not depend on the
+seed count, but its floats may: XLA compiles each batch size on its own and may round differently,
+and a chaotic run (Reacher: sampler, planner and arm in a loop) grows a last-bit difference into
+another trajectory within a few episodes. A run resumed or repeated with the same seed count is
+bit-identical.
 """
 
 from __future__ import annotations

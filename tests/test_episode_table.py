@@ -70,3 +70,24 @@ def test_same_state_regret_against_an_oracle_run(tmp_path, capsys):
     np.savez(o, **{"return": oracle, "random_return": oracle})
     episode_table.main([str(a), "--episodes", "2", "--oracle-run", str(o)])
     assert "| regret vs oracle, same state | 4 (" in capsys.readouterr().out
+
+
+def test_paired_difference_takes_the_spread_out_of_the_seeds(tmp_path, capsys):
+    # a run 2 better on every seed: the paired difference is 2 (0), though each run alone has the
+    # seeds' spread; then a per-seed offset 1, 2, 3 with the first SEEDS = 2 seeds kept: 1.5 (0.5)
+    a, b, c = tmp_path / "a.npz", tmp_path / "b.npz", tmp_path / "c.npz"
+    np.savez(c, **{"return": RET + 2.0})
+    np.savez(b, **{"return": RET})
+    episode_table.main([str(c), "--minus", str(b), "--episodes", "4", "--block", "4"])
+    out = capsys.readouterr().out
+    assert "c.npz minus" in out and "| return | 2 (0) |" in out
+    np.savez(a, **{"return": RET + np.array([[1.0], [2.0], [3.0]])})
+    episode_table.main([str(a), "--minus", str(b), "--seeds", "2", "--episodes", "4"])
+    assert "2 seeds" in (out := capsys.readouterr().out) and "| return | 1.5 (0.5) |" in out
+    with pytest.raises(SystemExit, match="no oracle"):
+        episode_table.main([str(a), "--minus", str(b), "--oracle-mean", "-3"])
+    with pytest.raises(SystemExit, match="holds 3 seeds"):
+        episode_table.main([str(a), "--seeds", "4"])
+    np.savez(b, **{"return": RET[:2]})
+    with pytest.raises(SystemExit, match="do not pair"):
+        episode_table.main([str(a), "--minus", str(b)])
