@@ -128,10 +128,15 @@ def _stopped(summaries: dict, episodes: int) -> str:
 
 
 def _wall(summary: dict) -> str:
-    """The variant's wall time; after a resume, that of the resumed part, and says so."""
+    """The variant's wall time; after a resume, that of the resumed part, and says so, with the sum of
+    every chunk's time over all the calls (compiling left out) when the summary lists them."""
     wall = f"{summary['wall_time_s']:.1f}"
     start = summary.get("resumed_from") or 0
-    return wall if start == 0 else f"{wall} (resumed at episode {start})"
+    if start == 0:
+        return wall
+    chunks = summary.get("chunk_times_s")
+    total = f"; chunks {sum(chunks):.1f} s in all" if chunks else ""
+    return f"{wall} (resumed at episode {start}{total})"
 
 
 def _fmt(v: float) -> str:

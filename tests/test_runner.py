@@ -175,7 +175,8 @@ def test_kill_9_then_resume_matches_uninterrupted(tmp_path):
     assert 0 < summary["resumed_from"] < 8
     assert len(summary["chunk_times_s"]) == 8  # the chunks before the kill come from the checkpoint
     rep = run_cli("report", tmp_path / "out" / "bandit", check=True)
-    assert f"(resumed at episode {summary['resumed_from']}) |" in rep.stdout
+    total = sum(summary["chunk_times_s"])
+    assert f"(resumed at episode {summary['resumed_from']}; chunks {total:.1f} s in all) |" in rep.stdout
     a = _npz(tmp_path / "ref" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
     b = _npz(tmp_path / "out" / "bandit" / "lapsrl_gaussian" / "metrics.npz")
     assert a.keys() == b.keys()
