@@ -16,7 +16,8 @@ initial state minus the agent's.
 With ``--minus OTHER.npz`` (a run of the same seeds: the same base seed, so the same initial states and,
 for LaPSRL, the same first prior draw) each row is the paired difference, this run minus OTHER, per seed
 before the mean and standard error: the s.e. of a difference between two settings without the spread
-the seeds share. ``--seeds N`` keeps the first N seeds (seed i is the same run whatever the seed count).
+the seeds share. ``--seeds N`` keeps the first N seeds (seed i has the same key and initial states
+whatever the seed count; its floats may differ, lapsrl_mjx/runner.py).
 
 A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/architecture.md,
 "Iterations and per-episode metrics") is read as its per-episode ``return`` curve, the report's.

@@ -106,8 +106,10 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \
       && done_ $phase ;;
   bandit_run)  # the bandit sweep, 50 seeds x 100 episodes, every variant (Fig. 1a on the GPU)
-    lap run sweeps/bandit.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints \
-      && [ -f results/bandit/summary.md ] && done_ $phase ;;
+    lap run sweeps/bandit.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
+    python3 -c "
+import glob, json, sys; s = [json.load(open(f)) for f in glob.glob('results/bandit/*/summary.json')]
+sys.exit(0 if len(s) == 3 and all(x.get('episodes_done', 0) >= x['episodes'] for x in s) else 1)" && done_ $phase ;;
   cartpole_n)  # Cartpole's variant beyond the paper, alpha = n (a chain that mixes), 50 seeds x 100 episodes
     lap run sweeps/cartpole.toml --variants lapsrl_n --set chunk=10 --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
