@@ -44,6 +44,11 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
 done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
 lap() { python3 -m lapsrl_mjx "$@"; }
+complete() {  # every summary.json named exists and holds all its episodes (a run its deadline stopped does not)
+  python3 -c "
+import json, sys
+sys.exit(0 if all(json.load(open(f)).get('episodes_done', 0) >= json.load(open(f))['episodes'] for f in sys.argv[1:]) else 1)" "$@" 2>/dev/null
+}
 cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
 for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
@@ -107,15 +112,11 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
       && done_ $phase ;;
   bandit_run)  # the bandit sweep, 50 seeds x 100 episodes, every variant (Fig. 1a on the GPU)
     lap run sweeps/bandit.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
-    python3 -c "
-import glob, json, sys; s = [json.load(open(f)) for f in glob.glob('results/bandit/*/summary.json')]
-sys.exit(0 if len(s) == 3 and all(x.get('episodes_done', 0) >= x['episodes'] for x in s) else 1)" && done_ $phase ;;
+    complete results/bandit/{psrl,lapsrl_gaussian,lapsrl_bimodal}/summary.json && done_ $phase ;;
   cartpole_n)  # Cartpole's variant beyond the paper, alpha = n (a chain that mixes), 50 seeds x 100 episodes
     lap run sweeps/cartpole.toml --variants lapsrl_n --set chunk=10 --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
-    python3 -c "
-import json, sys; s = json.load(open('results/cartpole/lapsrl_n/summary.json')); sys.exit(0 if s.get('episodes_done', 100) >= 100 else 1)" \
-      && done_ $phase ;;
+    complete results/cartpole/lapsrl_n/summary.json && done_ $phase ;;
   reacher_learns|reacher_paper)
     if [ $phase = reacher_learns ]; then v=learns_sqrt_branch_4n; e=${REACHER_EPISODES:-100}
     else v=paper_alpha_10000n; e=${PAPER_EPISODES:-100}; fi
