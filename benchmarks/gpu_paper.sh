@@ -21,6 +21,10 @@
 #            has run they are refused: their sweeps run there (it takes their results and checkpoints over).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
+# JAX's persistent compilation cache (/tmp/jaxcache) travels the same way, as $OUT/jaxcache.tgz (copy it
+# into .gpustate/ too): a cold machine of the same card and image then loads the programs of the last
+# call instead of compiling them. It is packed whole when that takes at most JAXCACHE_MIB (default 8) MiB,
+# else only the programs this call compiled; neither when it would not fit beside the state.
 set -uo pipefail
 T0=$(date +%s)
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" results/gpu
@@ -33,6 +37,10 @@ if [ ! -f "$SITE/.installed" ]; then
     && touch "$SITE/.installed" || exit 1
 fi
 export PYTHONPATH=$SITE:$PWD MPLBACKEND=Agg PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
+touch /tmp/.call_start  # the cache's entries newer than this were compiled in this call
+if [ ! -d /tmp/jaxcache ] && [ -f .gpustate/jaxcache.tgz ]; then
+  tar xzf .gpustate/jaxcache.tgz -C /tmp && echo "compilation cache unpacked: $(du -sh /tmp/jaxcache | cut -f1)"
+fi
 seq_here=$(cat results/gpu/seq 2>/dev/null || echo 0)
 seq_carried=$(cat .gpustate/seq 2>/dev/null || echo 0)
 if [ "$seq_carried" -gt "$seq_here" ]; then
@@ -188,4 +196,14 @@ cp results/gpu/seq "$OUT/seq"
 # the next call carries this with the wheels (about 34 MiB) under a 64 MiB limit
 packed=$(cat "$OUT"/state.tgz.part* | wc -c)
 [ "$packed" -gt $(( 28 * 1024 * 1024 )) ] && echo "WARNING: state packed to $(( packed >> 20 )) MiB: with the wheels it may not fit the next call's carry"
+if [ -d /tmp/jaxcache ]; then  # the compilation cache, only where state and cache stay within those 28 MiB
+  tar czf /tmp/jaxcache.tgz -C /tmp jaxcache; cached=$(wc -c < /tmp/jaxcache.tgz); what=whole
+  if [ "$cached" -gt $(( ${JAXCACHE_MIB:-8} << 20 )) ]; then
+    (cd /tmp && find jaxcache -type f -newer /tmp/.call_start | tar czf /tmp/jaxcache.tgz -T -)
+    cached=$(wc -c < /tmp/jaxcache.tgz); what="this call's programs"
+  fi
+  if [ $(( packed + cached )) -le $(( 28 * 1024 * 1024 )) ]; then cp /tmp/jaxcache.tgz "$OUT/"
+    echo "compilation cache packed ($what): $(( cached >> 10 )) KiB of $(du -sk /tmp/jaxcache | cut -f1) KiB"
+  else echo "compilation cache not packed: $(( cached >> 10 )) KiB beside $(( packed >> 20 )) MiB of state"; fi
+fi
 ls -la "$OUT"; du -sh results checkpoints; echo "total: $(( $(date +%s) - T0 )) s"
