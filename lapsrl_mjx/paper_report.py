@@ -202,6 +202,25 @@ def _load(plan, found: dict[str, Path]) -> list[Sweep]:
     return out
 
 
+def unfinished(s: Sweep) -> list[str]:
+    """The variants of a present sweep that are not complete: ``"V: N of E episodes"`` for one a time limit
+    stopped, ``"V: not run"`` for one without results (only those the plan entry asks for)."""
+    if not s.sweep:
+        return []
+    wanted = list(s.entry.variants or s.sweep["variants"])
+    out = []
+    for name in wanted:
+        summary = (s.summaries or {}).get(name)
+        if summary is None:
+            out.append(f"{name}: not run")
+            continue
+        total = summary.get("episodes")
+        done = summary.get("episodes_done", total)
+        if total is not None and done < total:
+            out.append(f"{name}: {done} of {total} episodes")
+    return out
+
+
 def _curves(s: Sweep):
     """``{variant: (x, values [seeds, points], xlabel, ylabel)}`` of panel (a) or (b)."""
     from lapsrl_mjx import experiments
@@ -757,8 +776,10 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
             "**Quick settings** (`reproduce --quick`): a check of the pipeline, not the paper's figure.",
             "",
         ]
+    short = {s.entry.name: unfinished(s) for s in sweeps if s.metrics}
+    state = {n: "present, unfinished" if v else "present" for n, v in short.items()}
     lines += [
-        "Sweeps: " + ", ".join(f"{s.entry.name} ({'present' if s.metrics else 'MISSING'})" for s in sweeps),
+        "Sweeps: " + ", ".join(f"{s.entry.name} ({state.get(s.entry.name, 'MISSING')})" for s in sweeps),
         "",
     ]
     for e in missing:
@@ -766,6 +787,12 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
             "its sweep file does not exist yet" if not e.file.exists() else "no results in the given folders"
         )
         lines.append(f"- missing: **{e.name}** (`{e.file}`): {why}")
+    for name, notes in short.items():
+        if notes:
+            lines.append(
+                f"- unfinished: **{name}**: " + "; ".join(notes) + " (its tables and curves cover the "
+                "episodes run; `lapsrl-mjx reproduce --resume` continues)"
+            )
     lines += ["", "## Panels", ""]
     claims: dict[str, list[str]] = {}
     for s in sweeps:

@@ -93,13 +93,21 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, 2, S)
     # TD3 in the fixed-size layout: 6 iterations x 2 slots, one finished episode per iteration
     td3 = {"td3": {"return": rng.normal(-10, 1, (S, 6, 2)), "return_count": np.ones((S, 6), int)}}
-    _write_sweep(tmp_path, "reacher_td3", "reacher_td3", {"td3": {"agent": "td3"}}, td3, 6, S)
+    # the TD3 sweep also lists a variant that has not run yet
+    _write_sweep(tmp_path, "reacher_td3", "reacher_td3", {"td3": {"agent": "td3"}, "td3_b": {}}, td3, 6, S)
+    # the oracle stopped by a time limit after 1 of its 2 episodes
+    f = tmp_path / "reacher_oracle" / "icem" / "summary.json"
+    results.write_json(f, json.loads(f.read_text()) | {"episodes": 2, "episodes_done": 1})
 
     proc = run_cli("report", tmp_path, check=True)
     md = (tmp_path / "REPORT.md").read_text()
     for missing in ("cartpole", "reacher", "reacher_ppo"):
         assert f"missing: **{missing}**" in md, md
     assert "missing: **bandit**" not in md and "missing: **reacher_td3**" not in md
+    assert "bandit (present)" in md and "reacher_oracle (present, unfinished)" in md, md
+    assert "unfinished: **reacher_oracle**: icem: 1 of 2 episodes" in md, md
+    assert "unfinished: **reacher_td3**: td3_b: not run" in md, md
+    assert "unfinished: **bandit**" not in md
     assert (tmp_path / "paper_fig1.png").stat().st_size > 0 and (tmp_path / "paper_fig1.pdf").exists()
     assert "| lapsrl_gaussian |" in md and "regret exponent b" in md
     td3_row = next(line for line in md.splitlines() if line.startswith("| TD3 |"))
