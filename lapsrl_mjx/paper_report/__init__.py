@@ -1,0 +1,148 @@
+"""The paper's Fig. 1 from several sweeps' results: one figure of three panels and one ``REPORT.md``.
+
+``lapsrl-mjx report DIR...`` (several sweep folders, or the folder of ``lapsrl-mjx reproduce``) calls
+:func:`make`. The sweeps and their panels come from ``sweeps/paper.toml`` (``reproduce.load_plan``):
+
+* (a) bandit: cumulative expected regret against pulls, every variant of the ``bandit`` sweep;
+* (b) Cartpole: the fraction of runs that have solved the task by each episode;
+* (c) Reacher: average regret per episode, ``oracle level - return``, for every variant of the
+  ``agents`` sweeps (LaPSRL, TD3, PPO), with the iCEM oracle's level (``role = "oracle"``) at 0 and the
+  random policy's level; without an oracle the panel shows returns.
+
+Curves are the mean over seeds with a band of one standard error. A sweep of the plan that has no results
+is listed as missing in the report and in its panel; nothing fails.
+
+Contract for the Reacher agents' results (LaPSRL, TD3, PPO): ``metrics.npz`` holds ``return``, the
+undiscounted return of every finished episode, as ``[seeds, episodes]``. An agent that logs a fixed-size
+array per iteration may instead write ``return`` as ``[seeds, iterations, K]`` with ``return_count``
+``[seeds, iterations]`` (how many of the K slots of each iteration hold a finished episode):
+:func:`episode_returns` then flattens it in order and cuts every seed to the shortest seed's count.
+
+Beyond the paper: a fitted regret exponent for the bandit (:func:`fit_exponent`), the sampler's gradient
+evaluations per episode against the paper's gradient-complexity bound (:func:`gradient_bound`) and, where
+the experiment records it, a sampler-accuracy diagnostic against the exact posterior (``posterior_z2``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from lapsrl_mjx.paper_report.data import (
+    FIGURE,
+    Sweep,
+    episode_returns,
+    find_sweeps,
+    load_sweeps,
+    mean_se,
+    unfinished,
+)
+from lapsrl_mjx.paper_report.extras import (
+    accuracy_section,
+    gradient_section,
+    settings_section,
+    wall_times_section,
+)
+from lapsrl_mjx.paper_report.figure import draw_figure
+from lapsrl_mjx.paper_report.panels import bandit_section, cartpole_section, reacher_section
+from lapsrl_mjx.paper_report.stats import fit_exponent, gradient_bound
+
+__all__ = [
+    "Sweep",
+    "episode_returns",
+    "find_sweeps",
+    "fit_exponent",
+    "gradient_bound",
+    "make",
+    "mean_se",
+    "unfinished",
+]
+
+
+def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Path]:
+    """Draw the three-panel figure and write ``REPORT.md`` in ``out`` from the sweeps found in ``dirs``.
+
+    Returns:
+        The written paths (PNG, PDF, REPORT.md).
+    """
+    from lapsrl_mjx import reproduce
+
+    dirs = [Path(d) for d in (dirs if isinstance(dirs, list | tuple) else [dirs])]
+    plan = reproduce.load_plan(plan_path)
+    found = find_sweeps(dirs)
+    sweeps = load_sweeps(plan, found)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = draw_figure(sweeps, out)
+    ledgers = [
+        json.loads((d / reproduce.LEDGER).read_text()) for d in dirs if (d / reproduce.LEDGER).exists()
+    ]
+    missing = [s.entry for s in sweeps if not s.metrics]
+    lines = ["# Fig. 1 of the paper, reproduced", ""]
+    lines += [f"![Fig. 1]({FIGURE}.png) ([PDF]({FIGURE}.pdf))", ""]
+    if any(led.get("quick") for led in ledgers):
+        lines += [
+            "**Quick settings** (`reproduce --quick`): a check of the pipeline, not the paper's figure.",
+            "",
+        ]
+    short = {s.entry.name: unfinished(s) for s in sweeps if s.metrics}
+    state = {n: "present, unfinished" if v else "present" for n, v in short.items()}
+    lines += [
+        "Sweeps: " + ", ".join(f"{s.entry.name} ({state.get(s.entry.name, 'MISSING')})" for s in sweeps),
+        "",
+    ]
+    for e in missing:
+        why = (
+            "its sweep file does not exist yet" if not e.file.exists() else "no results in the given folders"
+        )
+        lines.append(f"- missing: **{e.name}** (`{e.file}`): {why}")
+    for name, notes in short.items():
+        if notes:
+            lines.append(
+                f"- unfinished: **{name}**: " + "; ".join(notes) + " (its tables and curves cover the "
+                "episodes run; `lapsrl-mjx reproduce --resume` continues)"
+            )
+    lines += ["", "## Panels", ""]
+    claims: dict[str, list[str]] = {}
+    for s in sweeps:
+        if s.metrics and s.entry.panel == "bandit":
+            sec, claims["bandit"] = bandit_section(s)
+            lines += sec
+        elif s.metrics and s.entry.panel == "cartpole":
+            sec, claims["cartpole"] = cartpole_section(s)
+            lines += sec
+    sec, claims["reacher"] = reacher_section(sweeps)
+    lines += sec
+    paper = {
+        "bandit": "Both LaPSRL variants (Gaussian and bimodal priors) perform similarly to exact PSRL and "
+        "follow the approximate shape of the theoretical O~(sqrt(T)) regret.",
+        "cartpole": "All LaPSRL versions solve the task, even faster than the PSRL baseline; larger alpha "
+        "converges more slowly.",
+        "reacher": "LaPSRL learns very quickly; TD3 does not learn an equally good policy in a similar time; "
+        "PPO is much less data efficient (shown after 7000 episodes).",
+    }
+    lines += ["## The paper's claims and ours", "", "| panel | the paper | ours |", "| --- | --- | --- |"]
+    for p in ("bandit", "cartpole", "reacher"):
+        ours = "<br>".join(claims.get(p) or ["not run (sweeps missing)"])
+        lines.append(f"| {p} | {paper[p]} | {ours} |")
+    lines += ["", "## Beyond the paper", ""]
+    lines += gradient_section(sweeps) + accuracy_section(sweeps)
+    lines += ["## Settings of every variant", ""]
+    for s in sweeps:
+        if s.sweep:
+            lines += settings_section(s)
+    lines += ["## Machine, versions and wall time", ""]
+    first = next((next(iter(s.summaries.values())) for s in sweeps if s.summaries), None)
+    for s in sweeps:
+        if s.summaries:
+            d = next(iter(s.summaries.values()))["device"]
+            lines.append(
+                f"- {s.entry.name}: {d['device_count']} x {d['device_kind']} ({d['platform']}), "
+                f"host {d['host']}"
+            )
+    if first:
+        lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in first["versions"].items()), ""]
+    lines += wall_times_section(sweeps, ledgers)
+    md = out / "REPORT.md"
+    md.write_text("\n".join(lines) + "\n")
+    return written + [md]

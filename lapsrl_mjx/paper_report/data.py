@@ -1,0 +1,190 @@
+"""Reading the sweeps of the paper's figure: their folders, results, curves and Reacher agents' returns."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+# Parameter dimension d of the posterior per experiment (bandit: the two arm means; Cartpole: A 4x4, B 4x1).
+DIMENSIONS = {"bandit": 2, "cartpole": 20}
+FIGURE = "paper_fig1"
+PAPER_ALPHAS = (100.0, 1000.0, 10000.0)  # Cartpole: the paper's alpha / n
+PPO_LEVEL_FACTOR = (
+    3  # an agent with 3x the episodes of the others is drawn as its final level (the paper's PPO)
+)
+
+
+def find_sweeps(dirs: list[Path]) -> dict[str, Path]:
+    """``{sweep name: folder}`` of every folder in ``dirs`` holding ``sweep.json``, or of its subfolders."""
+    found = {}
+    for d in map(Path, dirs):
+        if not d.is_dir():
+            raise FileNotFoundError(f"{d}: no such folder")
+        cands = (
+            [d]
+            if (d / "sweep.json").exists()
+            else sorted(p for p in d.iterdir() if (p / "sweep.json").exists())
+        )
+        for c in cands:
+            found.setdefault(json.loads((c / "sweep.json").read_text())["name"], c)
+    return found
+
+
+def _read(folder: Path) -> tuple[dict, dict, dict]:
+    from lapsrl_mjx import results
+
+    return results.read(folder)
+
+
+def variant_config(exp, values: dict):
+    names = {f.name for f in dataclasses.fields(exp.config)}
+    return exp.config(
+        **{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names}
+    )
+
+
+def episode_returns(metrics: dict[str, np.ndarray]) -> np.ndarray:
+    """Per-episode returns ``[seeds, episodes]`` (see the module docstring for the layouts); the TD3/PPO
+    iterations' ``episode_return`` / ``episode_done`` go through ``reacher_rl.per_episode``."""
+    if "return" not in metrics and "episode_return" in metrics and "episode_done" in metrics:
+        from lapsrl_mjx.experiments import reacher_rl
+
+        return reacher_rl.per_episode(metrics).astype(np.float64)
+    if "return" not in metrics:
+        raise KeyError("a Reacher agent's metrics.npz must hold 'return' ([seeds, episodes])")
+    r = np.asarray(metrics["return"], np.float64)
+    if r.ndim == 2:
+        return r
+    if r.ndim == 3 and "return_count" in metrics:
+        count = np.asarray(metrics["return_count"]).astype(int)
+        rows = [
+            np.concatenate([r[s, i, : count[s, i]] for i in range(r.shape[1])]) for s in range(r.shape[0])
+        ]
+        n = min(len(x) for x in rows)
+        return np.stack([x[:n] for x in rows])
+    raise ValueError(
+        f"'return' has shape {r.shape}: expected [seeds, episodes], "
+        "or [seeds, iterations, K] with 'return_count'"
+    )
+
+
+def mean_se(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over ``axis`` and its standard error (zero for one seed)."""
+    v = np.asarray(values, np.float64)
+    m = v.mean(axis)
+    if v.shape[axis] < 2:
+        return m, np.zeros_like(m)
+    return m, v.std(axis, ddof=1) / np.sqrt(v.shape[axis])
+
+
+@dataclasses.dataclass
+class Sweep:
+    entry: object  # reproduce.Entry
+    folder: Path | None
+    sweep: dict | None = None
+    metrics: dict | None = None
+    summaries: dict | None = None
+
+
+def load_sweeps(plan, found: dict[str, Path]) -> list[Sweep]:
+    out = []
+    for e in plan:
+        folder = found.get(e.name)
+        if folder is None:
+            out.append(Sweep(e, None))
+            continue
+        sweep, metrics, summaries = _read(folder)
+        out.append(Sweep(e, folder, sweep, metrics, summaries) if metrics else Sweep(e, None))
+    return out
+
+
+def unfinished(s: Sweep) -> list[str]:
+    """The variants of a present sweep that are not complete: ``"V: N of E episodes"`` for one a time limit
+    stopped, ``"V: not run"`` for one without results (only those the plan entry asks for)."""
+    if not s.sweep:
+        return []
+    wanted = list(s.entry.variants or s.sweep["variants"])
+    out = []
+    for name in wanted:
+        summary = (s.summaries or {}).get(name)
+        if summary is None:
+            out.append(f"{name}: not run")
+            continue
+        total = summary.get("episodes")
+        done = summary.get("episodes_done", total)
+        if total is not None and done < total:
+            out.append(f"{name}: {done} of {total} episodes")
+    return out
+
+
+def panel_curves(s: Sweep):
+    """``{variant: (x, values [seeds, points], xlabel, ylabel)}`` of panel (a) or (b)."""
+    from lapsrl_mjx import experiments
+
+    exp = experiments.get(s.sweep["experiment"])
+    out = {}
+    for name, m in s.metrics.items():
+        p = exp.panels(m, variant_config(exp, s.sweep["variants"][name]))[0]
+        out[name] = (p.x, p.values, p.xlabel, p.ylabel)
+    return out
+
+
+def _oracle_metrics(sweeps: list[Sweep]) -> dict | None:
+    """The metrics of the Reacher oracle sweep's first variant, or ``None``."""
+    for s in sweeps:
+        if s.entry.panel == "reacher" and s.entry.role == "oracle" and s.metrics:
+            return next(iter(s.metrics.values()))
+    return None
+
+
+def oracle_level(sweeps: list[Sweep]):
+    """``(level, s.e., random level)`` of the oracle sweep's first variant (mean over seeds of the
+    per-seed mean return), or ``None``."""
+    m = _oracle_metrics(sweeps)
+    if m is None:
+        return None
+    mean, se = mean_se(np.asarray(m["return"], np.float64).mean(1))
+    rnd = float(np.mean(m["random_return"])) if "random_return" in m else float("nan")
+    return float(mean), float(se), rnd
+
+
+def agent_variants(sweeps: list[Sweep]):
+    """``(label, experiment, metrics)`` of every Reacher agent variant present, in plan order."""
+    for s in sweeps:
+        if s.entry.panel == "reacher" and s.entry.role == "agents" and s.metrics:
+            for name, m in s.metrics.items():
+                label = (
+                    f"{s.entry.label or s.entry.name}: {name}"
+                    if len(s.metrics) > 1
+                    else (s.entry.label or name)
+                )
+                yield label, s.sweep["experiment"], m
+
+
+def agent_returns(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
+    """``{label: returns [seeds, episodes]}`` of every Reacher agent variant present."""
+    return {label: episode_returns(m) for label, _, m in agent_variants(sweeps)}
+
+
+def same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
+    """``{label: regret [seeds, episodes]}`` against the oracle on each seed-episode's own initial state,
+    for the Reacher agents that record their initial states (LaPSRL) when the oracle sweep ran the same
+    seeds and at least as many episodes (``experiments.reacher.regret_vs_oracle``; other initial states
+    than the agent's, e.g. another base seed, leave the agent out)."""
+    from lapsrl_mjx.experiments.reacher import regret_vs_oracle
+
+    oracle = _oracle_metrics(sweeps)
+    out: dict[str, np.ndarray] = {}
+    if oracle is None or "init_qpos" not in oracle:
+        return out
+    for label, _, m in agent_variants(sweeps):
+        if "init_qpos" not in m or m["return"].ndim != 2:
+            continue
+        try:
+            out[label] = regret_vs_oracle(m, oracle)
+        except ValueError:  # too few oracle seeds or episodes, or other initial states
+            continue
+    return out

@@ -1,0 +1,155 @@
+"""REPORT.md's sections beyond the paper (sampler cost, sampler accuracy), settings and wall times."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from lapsrl_mjx.paper_report.data import DIMENSIONS, Sweep
+from lapsrl_mjx.paper_report.panels import md_table
+from lapsrl_mjx.paper_report.stats import data_counts, gradient_bound
+
+
+def gradient_section(sweeps: list[Sweep]) -> list[str]:
+    lines = [
+        "### Sampler cost against the gradient-complexity bound",
+        "",
+        "Measured: per-datum gradient evaluations of SARAH-LD per episode (`grad_evals`, mean over seeds;",
+        "capped by `max_steps`). Bound: the paper's gradient complexity of one sample (its Corollary",
+        "`corr:sample_complexity`, the second corollary of the main text, from Theorem 'Corollary 2.1 of",
+        "Kinoshita and Suzuki' with gamma = n), constants and log factors left out:",
+        "G(n) = (n + d sqrt(n) / eps) * n^2 L^2 / alpha^2, with the sweep's alpha = alpha_per_n * n,",
+        'L (alpha / n for "alpha/n": then the last factor is 1) and eps; d = 2 (bandit), 20 (Cartpole);',
+        "n = data the sample conditioned on. Slopes: least squares of log cost on log n over the episodes",
+        "with n > 0.",
+        "",
+    ]
+    rows = []
+    for s in sweeps:
+        if not s.metrics or s.sweep["experiment"] not in DIMENSIONS:
+            continue
+        d = DIMENSIONS[s.sweep["experiment"]]
+        for name, m in s.metrics.items():
+            cfg = s.sweep["variants"][name]
+            if cfg.get("agent") != "lapsrl" or "grad_evals" not in m:
+                continue
+            n = data_counts(s.sweep["experiment"], m, cfg)
+            ep = np.arange(1, n.shape[1] + 1)
+            meas = np.asarray(m["grad_evals"], np.float64).mean(0)
+            nm = n.mean(0)
+            bound = gradient_bound(nm, cfg, d, ep)
+            ok = (nm > 0) & (meas > 0) & np.isfinite(bound) & (bound > 0)
+            if ok.sum() < 2:
+                continue
+            last = np.flatnonzero(ok)[-1]
+            sm = np.polyfit(np.log(nm[ok]), np.log(meas[ok]), 1)[0]
+            sb = np.polyfit(np.log(nm[ok]), np.log(bound[ok]), 1)[0]
+            rows.append(
+                [
+                    f"{s.entry.name}/{name}",
+                    float(nm[last]),
+                    float(meas[last]),
+                    float(bound[last]),
+                    float(meas[last] / bound[last]),
+                    float(sm),
+                    float(sb),
+                    float(np.mean(m["capped"])) if "capped" in m else float("nan"),
+                ]
+            )
+    if not rows:
+        return lines + [
+            "No bandit or Cartpole LaPSRL variant with `grad_evals` present (the Reacher's sampler runs",
+            "the paper's fixed number of steps every sampling, `fixed_steps`, not the schedule's count).",
+            "",
+        ]
+    return lines + md_table(
+        [
+            "variant",
+            "n (last episode)",
+            "measured",
+            "bound G(n)",
+            "measured / bound",
+            "slope measured",
+            "slope bound",
+            "cap bound (share)",
+        ],
+        rows,
+    )
+
+
+def accuracy_section(sweeps: list[Sweep]) -> list[str]:
+    lines = ["### Sampler accuracy against the exact posterior", ""]
+    rows = []
+    for s in sweeps:
+        if not s.metrics or s.sweep["experiment"] not in DIMENSIONS:
+            continue
+        d = DIMENSIONS[s.sweep["experiment"]]
+        for name, m in s.metrics.items():
+            if "posterior_z2" not in m:
+                continue
+            z = np.asarray(m["posterior_z2"], np.float64) / d
+            e = z.shape[1]
+            pick = (0, e // 4, e // 2, e - 1)
+            rows.append([f"{s.entry.name}/{name}", d, e] + [float(z[:, i].mean()) for i in pick])
+    if rows:
+        return (
+            lines
+            + ["Mean over seeds of (theta - m)' Lambda (theta - m) / d (1 for exact draws), at episodes", ""]
+            + md_table(["variant", "d", "episodes E", "1", "E/4 + 1", "E/2 + 1", "E"], rows)
+        )
+    return lines + [
+        "No variant of these sweeps recorded `posterior_z2` (only Gaussian-prior bandit and Cartpole",
+        "variants do: the squared Mahalanobis distance of the played sample from the exact conjugate",
+        "posterior given the same data; mean d for exact draws).",
+        "",
+    ]
+
+
+def settings_section(s: Sweep) -> list[str]:
+    variants = s.sweep["variants"]
+    keys = sorted({k for v in variants.values() for k in v})
+    shared = {
+        k: variants[next(iter(variants))].get(k)
+        for k in keys
+        if len({json.dumps(v.get(k)) for v in variants.values()}) == 1
+    }
+    lines = [
+        f"**{s.entry.name}** (`{s.sweep.get('path')}`, experiment `{s.sweep['experiment']}`): "
+        f"{s.sweep['seeds']} seeds, {s.sweep['episodes']} episodes, chunk {s.sweep['chunk']}, "
+        f"base seed {s.sweep['seed']}.",
+        "",
+        "Shared: " + ", ".join(f"`{k} = {json.dumps(v)}`" for k, v in shared.items()),
+        "",
+    ]
+    for name, v in variants.items():
+        diff = {k: v.get(k) for k in keys if k not in shared}
+        lines.append(
+            f"- `{name}`: "
+            + (", ".join(f"`{k} = {json.dumps(x)}`" for k, x in diff.items()) or "(shared only)")
+        )
+    return lines + [""]
+
+
+def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
+    calls = {}
+    for led in ledgers:
+        for name, rec in led.get("sweeps", {}).items():
+            calls.setdefault(name, []).extend(rec.get("calls", []))
+    rows = []
+    for s in sweeps:
+        if not s.summaries:
+            continue
+        var = "; ".join(
+            f"{n} {v['wall_time_s']:.1f}"
+            + (f" (from ep. {v['resumed_from']})" if v.get("resumed_from") else "")
+            for n, v in s.summaries.items()
+        )
+        c = calls.get(s.entry.name, [])
+        total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
+        # the chunk times every variant's checkpoints carried through all the calls that ran it (compile
+        # and start-up left out), also those of calls made outside this folder's ledger
+        chunks = sum(sum(v.get("chunk_times_s") or []) for v in s.summaries.values())
+        rows.append([s.entry.name, total, chunks, float(s.sweep.get("wall_time_s") or float("nan")), var])
+    head = ["sweep", "reproduce: wall time (s)", "chunks, all calls (s)", "last `run` (s)", "variants (s)"]
+    return md_table(head, rows)

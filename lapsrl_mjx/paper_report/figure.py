@@ -1,0 +1,93 @@
+"""The three-panel figure (``paper_fig1.png`` / ``.pdf``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from lapsrl_mjx.paper_report.data import (
+    FIGURE,
+    PPO_LEVEL_FACTOR,
+    Sweep,
+    agent_returns,
+    mean_se,
+    oracle_level,
+    panel_curves,
+)
+
+
+def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15.5, 4.2))
+    titles = {"bandit": "(a) Gaussian bandit", "cartpole": "(b) Cartpole", "reacher": "(c) Reacher"}
+    for ax, panel in zip(axes[:2], ("bandit", "cartpole"), strict=True):
+        present = [s for s in sweeps if s.entry.panel == panel and s.metrics]
+        ax.set_title(titles[panel])
+        if not present:
+            ax.text(
+                0.5,
+                0.5,
+                f"no results ({panel} sweep missing)",
+                ha="center",
+                va="center",
+                transform=ax.transAxes,
+            )
+            continue
+        for s in present:
+            curves = panel_curves(s)
+            for name, (x, v, _, _) in curves.items():
+                mean, se = mean_se(v)
+                line = ax.plot(x, mean, label=name)[0]
+                ax.fill_between(x, mean - se, mean + se, color=line.get_color(), alpha=0.25, linewidth=0)
+        ax.set_xlabel(next(iter(curves.values()))[2])
+        ax.set_ylabel(next(iter(curves.values()))[3])
+        ax.legend(fontsize=7)
+    ax = axes[2]
+    ax.set_title(titles["reacher"])
+    oracle, agents = oracle_level(sweeps), agent_returns(sweeps)
+    level = oracle[0] if oracle else None
+    lengths = [r.shape[1] for r in agents.values()]
+    short = min(lengths) if lengths else 0
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]  # one colour per agent, curve or level
+    for i, (label, r) in enumerate(agents.items()):
+        color = cycle[i % len(cycle)]
+        y = (level - r) if level is not None else r
+        if short and r.shape[1] >= PPO_LEVEL_FACTOR * short and r.shape[1] > short:
+            tail = y[:, -max(1, r.shape[1] // 10) :].mean(1)
+            tag = f"{label} after {r.shape[1]} episodes"
+            ax.axhline(tail.mean(), color=color, ls="-.", lw=1.2, label=tag)
+            continue
+        mean, se = mean_se(y)
+        x = np.arange(1, y.shape[1] + 1)
+        ax.plot(x, mean, color=color, label=label)
+        ax.fill_between(x, mean - se, mean + se, color=color, alpha=0.25, linewidth=0)
+    if oracle is not None:
+        ax.axhspan(-oracle[1], oracle[1], color="k", alpha=0.15, linewidth=0)
+        ax.axhline(0.0, color="k", lw=1, label=f"iCEM oracle (return {oracle[0]:.2f})")
+        if np.isfinite(oracle[2]):
+            ax.axhline(oracle[0] - oracle[2], color="gray", ls="--", lw=1, label="random policy")
+        ax.set_ylabel("average regret per episode (oracle - return)")
+    else:
+        ax.set_ylabel("episode return")
+    missing = [s.entry.name for s in sweeps if s.entry.panel == "reacher" and not s.metrics]
+    if missing:
+        ax.text(0.02, 0.5, "missing: " + ", ".join(missing), transform=ax.transAxes, fontsize=8, color="gray")
+    ax.set_xlabel("episode")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    for a in axes:
+        a.grid(alpha=0.3)
+    seeds = sorted({s.sweep["seeds"] for s in sweeps if s.sweep})
+    fig.suptitle(
+        f"Fig. 1 reproduced: mean over {'/'.join(map(str, seeds)) or '?'} seeds, bands = ±1 standard error",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    from lapsrl_mjx import report
+
+    return report.save_figure(fig, folder / FIGURE)
