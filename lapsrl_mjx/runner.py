@@ -35,13 +35,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from lapsrl_mjx.checkpointing import CheckpointMismatch, Checkpoints
 from lapsrl_mjx.experiments.base import Experiment
 
 SEED_AXIS = "seed"
-
-
-class CheckpointMismatch(RuntimeError):
-    """A checkpoint exists for another configuration, or exists and neither resume nor fresh was asked."""
 
 
 @dataclasses.dataclass
@@ -147,101 +144,6 @@ def chunk_function(exp: Experiment, cfg: Any, length: int):
     return chunk
 
 
-_chunk_fn = chunk_function  # the former name, for callers not yet moved to the public one
-
-
-class _Checkpoints:
-    """Thin wrapper over ``orbax.checkpoint.CheckpointManager`` for one variant.
-
-    Items: ``carry`` (the runner carry, restored with its sharding), ``history`` (metrics so far; the
-    name ``metrics`` is reserved by orbax for its own best-checkpoint metrics) and ``meta`` (JSON).
-    """
-
-    def __init__(self, directory: Path, keep: int = 2):
-        import orbax.checkpoint as ocp
-
-        self.ocp = ocp
-        self.dir = directory.absolute()  # orbax needs absolute paths
-        self.mngr = ocp.CheckpointManager(
-            self.dir,
-            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True),
-            item_handlers={
-                "carry": ocp.StandardCheckpointHandler(),
-                "history": ocp.StandardCheckpointHandler(),
-                "meta": ocp.JsonCheckpointHandler(),
-            },
-        )
-
-    def latest(self) -> int | None:
-        return self.mngr.latest_step()
-
-    def read_meta(self, step: int) -> dict:
-        out = self.mngr.restore(step, args=self.ocp.args.Composite(meta=self.ocp.args.JsonRestore()))
-        return out["meta"]
-
-    def restore(self, step: int, abstract_carry: Any) -> tuple[Any, dict, dict]:
-        a = self.ocp.args
-        out = self.mngr.restore(
-            step,
-            args=a.Composite(
-                carry=a.StandardRestore(abstract_carry), history=a.StandardRestore(), meta=a.JsonRestore()
-            ),
-        )
-        metrics = {k: np.asarray(v) for k, v in out["history"].items()}
-        return out["carry"], metrics, out["meta"]
-
-    def restore_newest_good(self, abstract_carry: Any, want_hash: str) -> tuple[int, Any, dict, dict] | None:
-        """Restore the newest step that reads back whole, newest first; ``None`` if none does.
-
-        A step that fails to restore (a truncated or missing file: a disk filled mid-save, a copy cut
-        short) is deleted, so that the run writes that step again, and one warning line on stderr
-        names the unreadable step(s) and the step resumed from. A readable step of another
-        configuration (fingerprint hash other than ``want_hash``) raises :class:`CheckpointMismatch`.
-        """
-        import shutil
-        import sys
-
-        bad: list[str] = []
-        found = None
-        for step in sorted(self.mngr.all_steps(), reverse=True):
-            try:
-                meta = self.read_meta(step)
-            except Exception as err:  # noqa: BLE001 -- orbax/tensorstore raise many types for bad files
-                meta, error = None, err
-            if meta is not None and meta.get("fingerprint", {}).get("hash") != want_hash:
-                raise CheckpointMismatch(
-                    f"{self.dir / str(step)} holds a checkpoint of a different configuration"
-                )
-            try:
-                if meta is None:
-                    raise error
-                found = (step, *self.restore(step, abstract_carry))
-                break
-            except Exception as err:  # noqa: BLE001
-                reason = (str(err).strip().splitlines() or [""])[0][:120]
-                bad.append(f"{self.dir / str(step)} ({type(err).__name__}: {reason})")
-        if bad:
-            for entry in bad:
-                shutil.rmtree(entry.split(" (", 1)[0], ignore_errors=True)
-            self.mngr.reload()
-            then = f"resuming from {self.dir / str(found[0])}" if found else "starting from episode 0"
-            print(f"lapsrl-mjx: warning: unreadable checkpoint {'; '.join(bad)}; {then}", file=sys.stderr)
-        return found
-
-    def save(self, step: int, carry: Any, metrics: dict, meta: dict) -> None:
-        a = self.ocp.args
-        self.mngr.save(
-            step,
-            args=a.Composite(
-                carry=a.StandardSave(carry), history=a.StandardSave(metrics), meta=a.JsonSave(meta)
-            ),
-        )
-
-    def close(self) -> None:
-        self.mngr.wait_until_finished()
-        self.mngr.close()
-
-
 def run_variant(
     exp: Experiment,
     cfg: Any,
@@ -294,7 +196,7 @@ def run_variant(
     abstract = jax.eval_shape(init, indices)
     abstract = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), abstract)
 
-    ckpt = _Checkpoints(ckpt_dir) if ckpt_dir is not None else None
+    ckpt = Checkpoints(ckpt_dir) if ckpt_dir is not None else None
     done, metrics_parts, carry = 0, [], None
     chunk_times: list[float] = []  # every chunk's: those restored from the checkpoint, then this run's
     if ckpt is not None:
