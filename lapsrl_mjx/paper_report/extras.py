@@ -11,6 +11,15 @@ from lapsrl_mjx.paper_report.panels import md_table
 from lapsrl_mjx.paper_report.stats import data_counts, gradient_bound
 
 
+def _with_dimension(sweeps: list[Sweep]):
+    """``(sweep, d, variant, metrics)`` of every variant of the sweeps whose posterior dimension d is known
+    (bandit, Cartpole)."""
+    for s in sweeps:
+        if s.metrics and s.sweep["experiment"] in DIMENSIONS:
+            for name, m in s.metrics.items():
+                yield s, DIMENSIONS[s.sweep["experiment"]], name, m
+
+
 def gradient_section(sweeps: list[Sweep]) -> list[str]:
     lines = [
         "### Sampler cost against the gradient-complexity bound",
@@ -26,37 +35,33 @@ def gradient_section(sweeps: list[Sweep]) -> list[str]:
         "",
     ]
     rows = []
-    for s in sweeps:
-        if not s.metrics or s.sweep["experiment"] not in DIMENSIONS:
+    for s, d, name, m in _with_dimension(sweeps):
+        cfg = s.sweep["variants"][name]
+        if cfg.get("agent") != "lapsrl" or "grad_evals" not in m:
             continue
-        d = DIMENSIONS[s.sweep["experiment"]]
-        for name, m in s.metrics.items():
-            cfg = s.sweep["variants"][name]
-            if cfg.get("agent") != "lapsrl" or "grad_evals" not in m:
-                continue
-            n = data_counts(s.sweep["experiment"], m, cfg)
-            ep = np.arange(1, n.shape[1] + 1)
-            meas = np.asarray(m["grad_evals"], np.float64).mean(0)
-            nm = n.mean(0)
-            bound = gradient_bound(nm, cfg, d, ep)
-            ok = (nm > 0) & (meas > 0) & np.isfinite(bound) & (bound > 0)
-            if ok.sum() < 2:
-                continue
-            last = np.flatnonzero(ok)[-1]
-            sm = np.polyfit(np.log(nm[ok]), np.log(meas[ok]), 1)[0]
-            sb = np.polyfit(np.log(nm[ok]), np.log(bound[ok]), 1)[0]
-            rows.append(
-                [
-                    f"{s.entry.name}/{name}",
-                    float(nm[last]),
-                    float(meas[last]),
-                    float(bound[last]),
-                    float(meas[last] / bound[last]),
-                    float(sm),
-                    float(sb),
-                    float(np.mean(m["capped"])) if "capped" in m else float("nan"),
-                ]
-            )
+        n = data_counts(s.sweep["experiment"], m, cfg)
+        ep = np.arange(1, n.shape[1] + 1)
+        meas = np.asarray(m["grad_evals"], np.float64).mean(0)
+        nm = n.mean(0)
+        bound = gradient_bound(nm, cfg, d, ep)
+        ok = (nm > 0) & (meas > 0) & np.isfinite(bound) & (bound > 0)
+        if ok.sum() < 2:
+            continue
+        last = np.flatnonzero(ok)[-1]
+        sm = np.polyfit(np.log(nm[ok]), np.log(meas[ok]), 1)[0]
+        sb = np.polyfit(np.log(nm[ok]), np.log(bound[ok]), 1)[0]
+        rows.append(
+            [
+                f"{s.entry.name}/{name}",
+                float(nm[last]),
+                float(meas[last]),
+                float(bound[last]),
+                float(meas[last] / bound[last]),
+                float(sm),
+                float(sb),
+                float(np.mean(m["capped"])) if "capped" in m else float("nan"),
+            ]
+        )
     if not rows:
         return lines + [
             "No bandit or Cartpole LaPSRL variant with `grad_evals` present (the Reacher's sampler runs",
@@ -81,17 +86,13 @@ def gradient_section(sweeps: list[Sweep]) -> list[str]:
 def accuracy_section(sweeps: list[Sweep]) -> list[str]:
     lines = ["### Sampler accuracy against the exact posterior", ""]
     rows = []
-    for s in sweeps:
-        if not s.metrics or s.sweep["experiment"] not in DIMENSIONS:
+    for s, d, name, m in _with_dimension(sweeps):
+        if "posterior_z2" not in m:
             continue
-        d = DIMENSIONS[s.sweep["experiment"]]
-        for name, m in s.metrics.items():
-            if "posterior_z2" not in m:
-                continue
-            z = np.asarray(m["posterior_z2"], np.float64) / d
-            e = z.shape[1]
-            pick = (0, e // 4, e // 2, e - 1)
-            rows.append([f"{s.entry.name}/{name}", d, e] + [float(z[:, i].mean()) for i in pick])
+        z = np.asarray(m["posterior_z2"], np.float64) / d
+        e = z.shape[1]
+        pick = (0, e // 4, e // 2, e - 1)
+        rows.append([f"{s.entry.name}/{name}", d, e] + [float(z[:, i].mean()) for i in pick])
     if rows:
         return (
             lines
