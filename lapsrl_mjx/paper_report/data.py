@@ -40,6 +40,7 @@ def _read(folder: Path) -> tuple[dict, dict, dict]:
 
 
 def variant_config(exp, values: dict):
+    """The experiment's ``Config`` from a variant's settings in ``sweep.json``, unknown keys left out."""
     names = {f.name for f in dataclasses.fields(exp.config)}
     return exp.config(
         **{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names}
@@ -90,6 +91,7 @@ class Sweep:
 
 
 def load_sweeps(plan, found: dict[str, Path]) -> list[Sweep]:
+    """One :class:`Sweep` per plan entry, in order: its results where ``found`` has its folder, else empty."""
     out = []
     for e in plan:
         folder = found.get(e.name)

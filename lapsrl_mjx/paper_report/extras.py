@@ -21,6 +21,7 @@ def _with_dimension(sweeps: list[Sweep]):
 
 
 def gradient_section(sweeps: list[Sweep]) -> list[str]:
+    """REPORT.md lines: each LaPSRL variant's gradient evaluations per episode against the bound G(n)."""
     lines = [
         "### Sampler cost against the gradient-complexity bound",
         "",
@@ -84,6 +85,7 @@ def gradient_section(sweeps: list[Sweep]) -> list[str]:
 
 
 def accuracy_section(sweeps: list[Sweep]) -> list[str]:
+    """REPORT.md lines: the samples' whitened distance from the exact posterior (``posterior_z2 / d``)."""
     lines = ["### Sampler accuracy against the exact posterior", ""]
     rows = []
     for s, d, name, m in _with_dimension(sweeps):
@@ -108,6 +110,7 @@ def accuracy_section(sweeps: list[Sweep]) -> list[str]:
 
 
 def settings_section(s: Sweep) -> list[str]:
+    """REPORT.md lines: a sweep's settings shared by every variant, then each variant's own."""
     variants = s.sweep["variants"]
     keys = sorted({k for v in variants.values() for k in v})
     shared = {
@@ -133,6 +136,7 @@ def settings_section(s: Sweep) -> list[str]:
 
 
 def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
+    """REPORT.md lines: each sweep's wall time over the reproduce calls (``ledgers``) and its chunk times."""
     calls = {}
     for led in ledgers:
         for name, rec in led.get("sweeps", {}).items():

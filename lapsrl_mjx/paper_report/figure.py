@@ -18,6 +18,7 @@ from lapsrl_mjx.paper_report.data import (
 
 
 def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
+    """Draw the three panels into ``folder/paper_fig1.png`` and ``.pdf``; returns the written paths."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -27,6 +27,7 @@ def _fmt(v) -> str:
 
 
 def md_table(header: list[str], rows: list[list]) -> list[str]:
+    """A Markdown table (numbers formatted by ``_fmt``) and a blank line."""
     out = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
     out += ["| " + " | ".join(_fmt(c) for c in r) + " |" for r in rows]
     return out + [""]
@@ -37,7 +38,8 @@ def _z(a: float, sa: float, b: float, sb: float) -> float:
     return float((a - b) / den) if den > 0 else float("nan")
 
 
-def bandit_section(s: Sweep) -> list[str]:
+def bandit_section(s: Sweep) -> tuple[list[str], list[str]]:
+    """Panel (a): ``(REPORT.md lines, our claims)``: final regret, regret exponent, LaPSRL against PSRL."""
     curves = panel_curves(s)
     rows, fits = [], {}
     for name, (x, v, _, _) in curves.items():
@@ -88,6 +90,7 @@ def bandit_section(s: Sweep) -> list[str]:
 
 
 def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
+    """Panel (b): ``(REPORT.md lines, our claims)``: shares solved, first solves, the order over alphas."""
     from lapsrl_mjx import experiments
 
     exp = experiments.get("cartpole")
@@ -175,6 +178,7 @@ def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
 
 
 def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
+    """Panel (c): ``(REPORT.md lines, our claims)``: every agent's return and regret at the same data."""
     oracle, agents = oracle_level(sweeps), agent_returns(sweeps)
     lines = ["### (c) Reacher", ""]
     if oracle is not None:
