@@ -130,17 +130,10 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
     else v=paper_alpha_10000n; e=${PAPER_EPISODES:-100}; fi
     lap run sweeps/reacher.toml --variants $v --set episodes=$e --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
-    python3 - "$v" "$e" <<'EOF' && done_ $phase
-import json, sys
-s = json.load(open(f"results/reacher/{sys.argv[1]}/summary.json"))
-sys.exit(0 if s.get("episodes_done", int(sys.argv[2])) >= int(sys.argv[2]) else 1)
-EOF
-    ;;
+    complete "results/reacher/$v/summary.json" && done_ $phase ;;
   ppo)
     lap run sweeps/reacher_ppo.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
-    [ -f results/reacher_ppo/ppo/summary.json ] && python3 -c "
-import json, sys; s = json.load(open('results/reacher_ppo/ppo/summary.json')); sys.exit(0 if s.get('episodes_done', 171) >= 171 else 1)" \
-      && done_ $phase ;;
+    complete results/reacher_ppo/ppo/summary.json && done_ $phase ;;
   td3_speed)
     timeout $(cap 200) python3 benchmarks/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \
       --set learning_starts=0 --set buffer_size=100000 --out results/gpu/td3_speed.json && done_ $phase ;;
@@ -152,9 +145,7 @@ import json, sys; s = json.load(open('results/reacher_ppo/ppo/summary.json')); s
   td3_run)
     lap run sweeps/reacher_td3.toml --quiet --resume --time-limit "$l" --set episodes="${TD3_EPISODES:-6000}" \
       --set buffer_size="${TD3_BUFFER:-300000}" --out results --checkpoints checkpoints
-    [ -f results/reacher_td3/td3/summary.json ] && python3 -c "
-import json, sys; s = json.load(open('results/reacher_td3/td3/summary.json')); sys.exit(0 if s.get('episodes_done', 0) >= s['episodes'] else 1)" \
-      && done_ $phase ;;
+    complete results/reacher_td3/td3/summary.json && done_ $phase ;;
   paper)  # the whole reproduction by its own command (docs/reproduce.md), resumed call after call. The 50-seed
           # runs made above with the sweep files' settings (Reacher, TD3, PPO) move into it once: their
           # checkpoints resume there (same fingerprint) and their chunk times count in REPORT.md
