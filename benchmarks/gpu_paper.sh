@@ -107,9 +107,10 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
     timeout $(cap 150) python3 benchmarks/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
       --out results/gpu/kernel_profile.json > results/gpu/kernel_profile.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile.txt | tail -45; [ -s results/gpu/kernel_profile.json ] && done_ $phase ;;
-  chains_scaling)  # 50 against 100 chains (the unrolled loop of the paper alphas): would one program of both
-                  # paper-alpha variants (100 chains) cost less than two of 50? Not in the default list
-    timeout $(cap 150) python3 benchmarks/mlp_chain.py --chains 50 100 --n 5000 --steps 3000 --grad-block 500 \
+  chains_scaling)  # 10, 25, 50 and 100 chains (the unrolled loop of the paper alphas): what a run of part of
+                  # the seeds costs, and would one program of both paper-alpha variants (100 chains) cost
+                  # less than two of 50? Not in the default list
+    timeout $(cap 150) python3 benchmarks/mlp_chain.py --chains 10 25 50 100 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 8 --repeats 2 --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
     timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
@@ -156,8 +157,9 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
         echo "moved results/$s (and its checkpoints) into results/paper/"
       fi
     done
+    # the sweeps finished on earlier machines come from the committed record (`lapsrl-mjx record`)
     lap reproduce --resume --prune --time-limit "$l" --out results/paper --set cartpole:chunk=10 --no-report \
-      ${PAPER_ONLY:+--only "$PAPER_ONLY"}
+      ${PAPER_ONLY:+--only "$PAPER_ONLY"} $([ -f docs/results/paper/reproduce.json ] && echo --from docs/results/paper)
     [ $? -eq 0 ] && [ -z "${PAPER_ONLY:-}" ] && done_ $phase ;;  # a subset done is not the phase done
   paper_report)
     lap report results/paper && cp results/paper/REPORT.md results/paper/paper_fig1.png "$OUT/" && done_ $phase ;;

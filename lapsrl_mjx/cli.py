@@ -6,6 +6,7 @@
     lapsrl-mjx report results/bandit                  # figure (PNG, PDF) and summary.md
     lapsrl-mjx reproduce --quick                      # every sweep of the paper's Fig. 1, then REPORT.md
     lapsrl-mjx report results/paper                   # Fig. 1 (three panels) and REPORT.md, several sweeps
+    lapsrl-mjx record results/paper docs/results/paper  # keep the finished sweeps (no checkpoints)
     lapsrl-mjx bench sweeps/bandit.toml               # chunk wall time vs number of seeds
     lapsrl-mjx list                                   # experiments and sweep files
 
@@ -37,6 +38,9 @@ EPILOG = """examples:
       every sweep of sweeps/paper.toml, 50 seeds, continuing from the checkpoints in results/paper/
   lapsrl-mjx report results/paper      (or: lapsrl-mjx report results/bandit results/cartpole --out DIR)
       the three-panel Fig. 1 and REPORT.md from a reproduce folder or several sweep folders
+  lapsrl-mjx record results/paper docs/results/paper
+      copy the finished sweeps (results, no checkpoints) into a record; reproduce --resume --from it
+      later runs only the others
 
 --set KEY=VALUE takes a top-level key (seeds, episodes, chunk, seed), a config field (applied to
 every variant), or VARIANT.FIELD for one variant. Values are TOML: 10, 1e-3, true, "gaussian".
@@ -125,6 +129,30 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="delete the checkpoints of the variants whose results are complete (to carry a small folder)",
     )
+    rp.add_argument(
+        "--from",
+        dest="from_dir",
+        metavar="RECORD",
+        help="first copy into OUT the sweeps that RECORD (a reproduce folder, e.g. one written by "
+        "`lapsrl-mjx record`) holds complete and OUT does not",
+    )
+
+    rc = sub.add_parser(
+        "record",
+        help="copy the finished sweeps of a reproduce folder into a record folder",
+        description="Copy into DST every sweep of the paper's plan that SRC holds complete for the plan's "
+        "settings (sweep.json, each variant's summary.json and metrics.npz; no checkpoints) and the calls "
+        "that ran it (reproduce.json). DST is a reproduce folder: report draws Fig. 1 from it, and "
+        "reproduce --resume --from DST starts from its sweeps.",
+    )
+    rc.add_argument("src", help="a reproduce folder, e.g. results/paper")
+    rc.add_argument("dst", help="the record, e.g. docs/results/paper")
+    rc.add_argument("--quick", action="store_true", help="the sweeps of reproduce --quick")
+    rc.add_argument(
+        "--set", action="append", default=[], metavar="[SWEEP:]KEY=VALUE", help="as for reproduce"
+    )
+    rc.add_argument("--only", help="comma-separated sweep names of sweeps/paper.toml")
+    rc.add_argument("--plan", help="the paper's sweep list (default: sweeps/paper.toml)")
 
     b = sub.add_parser("bench", help="wall time of one chunk against the number of seeds")
     b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
@@ -325,7 +353,25 @@ def cmd_reproduce(args) -> int:
         report=not args.no_report,
         time_limit=args.time_limit,
         prune=args.prune,
+        from_dir=args.from_dir,
     )
+
+
+def cmd_record(args) -> int:
+    from lapsrl_mjx import record, reproduce
+
+    only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
+    try:
+        copied = record.transfer(
+            args.src, args.dst, quick=args.quick, overrides=list(args.set), only=only, plan_path=args.plan
+        )
+    except (FileNotFoundError, reproduce.PlanError) as err:
+        return _fail(str(err))
+    if copied:
+        print(f"record: {', '.join(copied)} copied into {args.dst}/", file=sys.stderr)
+    else:
+        print(f"record: no finished sweep of {args.src}/ that {args.dst}/ lacks", file=sys.stderr)
+    return 0
 
 
 def cmd_bench(args) -> int:
@@ -407,6 +453,7 @@ def main(argv: list[str] | None = None) -> int:
         "run": cmd_run,
         "report": cmd_report,
         "reproduce": cmd_reproduce,
+        "record": cmd_record,
         "bench": cmd_bench,
         "list": cmd_list,
     }

@@ -252,6 +252,7 @@ def run(
     quiet: bool = True,
     time_limit: float | None = None,
     prune: bool = False,
+    from_dir: str | Path | None = None,
     clock=time.perf_counter,
 ) -> int:
     """Run the paper's sweeps into ``out`` and draw the report; returns an exit code.
@@ -261,6 +262,8 @@ def run(
     the deadline are not started; ``--resume`` continues all of them. ``clock`` (seconds) measures the
     deadline and the total. With ``prune`` the checkpoints of every variant whose results are complete
     are deleted (``--resume`` skips those variants), so that a folder to carry holds only what resumes.
+    With ``from_dir`` (a record, :mod:`lapsrl_mjx.record`) the sweeps it holds complete and ``out`` does
+    not are first copied into ``out``; ``--resume`` then skips them.
 
     Returns:
         0 if every existing sweep finished; 2 for bad input; 1 if a sweep failed (the others still ran);
@@ -282,6 +285,17 @@ def run(
     out = Path(out)
     ckpt_root = out / "checkpoints"
     out.mkdir(parents=True, exist_ok=True)
+    if from_dir is not None:
+        from lapsrl_mjx import record
+
+        try:
+            copied = record.transfer(
+                from_dir, out, quick=quick, overrides=overrides, only=only, plan_path=plan_path
+            )
+        except (FileNotFoundError, PlanError) as err:
+            print(f"lapsrl-mjx: error: --from: {err}", file=sys.stderr)
+            return 2
+        _log(f"from {from_dir}/: {', '.join(copied) if copied else 'no sweep that ' + str(out) + '/ lacks'}")
     ledger = Ledger(out, quick)
     failed, unfinished = [], []
     t_all = clock()

@@ -305,3 +305,56 @@ def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
     assert "TD3 -20.000 (+27.2 s.e.: agrees)" in claim  # 16 / hypot(0.115, 0.577)
     assert "PPO -4.000 (+0.0 s.e.: differs)" in claim
     assert "ours, highest final return: TD3" in claim  # no oracle: returns, not regrets
+
+
+def test_record_keeps_finished_sweeps_and_reproduce_from_it_runs_only_the_rest(tmp_path, capsys):
+    from lapsrl_mjx import record, reproduce
+
+    plan = tmp_path / "paper.toml"
+    plan.write_text(
+        _entry("bandit", ["psrl"], ["seeds=2", "episodes=4", "chunk=2"])
+        + _entry("cartpole", ["psrl"], ["seeds=2", "episodes=4", "chunk=2", "horizon=30"])
+    )
+    kw = {"quick": True, "plan_path": plan, "report": False}
+    first, rec, second = tmp_path / "first", tmp_path / "record", tmp_path / "second"
+    assert reproduce.run(first, only=["bandit"], **kw) == 0
+    # a partial cartpole (its call cut off after a chunk) is not finished: the record leaves it out
+    ticks = iter([0.0, 9.999])  # the cartpole starts with 1 ms left: it stops after its first chunk
+    assert (
+        reproduce.run(first, only=["cartpole"], time_limit=10.0, clock=lambda: next(ticks, 11.0), **kw) == 3
+    )
+    assert json.loads((first / "cartpole" / "psrl" / "summary.json").read_text())["episodes_done"] == 2
+    assert record.transfer(first, rec, quick=True, plan_path=plan) == ["bandit"]
+    assert sorted(p.name for p in (rec / "bandit").rglob("*") if p.is_file()) == [
+        "metrics.npz",
+        "summary.json",
+        "sweep.json",
+    ]
+    assert not (rec / "cartpole").exists() and not (rec / "checkpoints").exists()
+    calls = json.loads((rec / "reproduce.json").read_text())["sweeps"]["bandit"]["calls"]
+    assert [c["status"] for c in calls] == ["done"]
+    # a second record of the same folder copies nothing; other settings do not count as finished
+    assert record.transfer(first, rec, quick=True, plan_path=plan) == []
+    assert record.transfer(first, tmp_path / "r2", quick=True, plan_path=plan, overrides=["seeds=3"]) == []
+    # a new reproduce folder starts from the record: the bandit is not run again, the cartpole is
+    capsys.readouterr()
+    assert reproduce.run(second, resume=True, from_dir=rec, **kw) == 0
+    err = capsys.readouterr().err
+    assert "bandit: already complete" in err and "cartpole: end:" in err, err
+    assert "bandit: start:" not in err
+    a, b = (np.load(d / "bandit" / "psrl" / "metrics.npz") for d in (first, second))
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    ledger = json.loads((second / "reproduce.json").read_text())
+    assert len(ledger["sweeps"]["bandit"]["calls"]) == 1 and ledger["sweeps"]["cartpole"]["status"] == "done"
+    # and the record of the second folder adds the cartpole, with the calls that ran it
+    assert record.transfer(second, rec, quick=True, plan_path=plan) == ["cartpole"]
+    assert set(json.loads((rec / "reproduce.json").read_text())["sweeps"]) == {"bandit", "cartpole"}
+    with pytest.raises(FileNotFoundError):
+        record.transfer(tmp_path / "nowhere", rec, plan_path=plan)
+
+
+def test_record_command_bad_input_is_one_line(tmp_path):
+    proc = run_cli("record", tmp_path / "nowhere", tmp_path / "rec")
+    assert proc.returncode == 2 and "no such folder" in proc.stderr, proc.stderr
+    proc = run_cli("record", tmp_path, tmp_path / "rec", "--only", "pong")
+    assert proc.returncode == 2 and "no sweep 'pong'" in proc.stderr, proc.stderr
