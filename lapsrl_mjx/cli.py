@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import shutil
 import sys
@@ -66,6 +67,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", help="number of seeds (overrides the sweep file)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
     r.add_argument("--variants", help="comma-separated subset of variants to run")
+    r.add_argument(
+        "--seed-range",
+        metavar="START:STOP",
+        help="run only seeds START..STOP-1 of the sweep's seeds, into VARIANT.seeds_START_STOP/; once the "
+        "finished slices cover every seed they are merged into VARIANT/ (lapsrl_mjx/slices.py)",
+    )
     r.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     r.add_argument("--fresh", action="store_true", help="delete this sweep's checkpoints first")
     r.add_argument("--out", default="results", help="results root (default: results/)")
@@ -200,25 +207,33 @@ def cmd_run(args) -> int:
     only = [v.strip() for v in args.variants.split(",")] if args.variants else None
     try:
         sweep = sweeps.load(_sweep_path(args.sweep), overrides, only)
-    except sweeps.SweepError as err:
+        if args.seed_range is not None:
+            from lapsrl_mjx import slices
+
+            sweep = dataclasses.replace(sweep, seed_range=slices.parse_range(args.seed_range, sweep.seeds))
+    except ValueError as err:  # SweepError, SliceError
         return _fail(str(err))
     from lapsrl_mjx import runner  # imports jax: after validation, so bad input fails fast
 
     runner.maybe_initialize_distributed()
     import jax
 
-    from lapsrl_mjx import results
+    from lapsrl_mjx import results, slices
 
     out_dir = Path(args.out) / sweep.name
     ckpt_root = None if args.no_checkpoints else Path(args.checkpoints) / sweep.name
+    folders = {  # the variant's results and checkpoints, or its slice's
+        n: (slices.folder_name(n, sweep.seed_range) if sweep.seed_range else n) for n in sweep.variants
+    }
     if args.fresh and ckpt_root is not None:
         for name in sweep.variants:
-            shutil.rmtree(ckpt_root / name, ignore_errors=True)
+            shutil.rmtree(ckpt_root / folders[name], ignore_errors=True)
     is_main = jax.process_index() == 0
     print(
         f"{sweep.name}: experiment {sweep.experiment}, {len(sweep.variants)} variant(s), "
-        f"{sweep.seeds} seeds, "
-        f"{sweep.episodes} episodes in chunks of {sweep.chunk}, on {len(jax.devices())} x "
+        f"{sweep.seeds} seeds"
+        + (f" (this run: {sweep.seed_range[0]}..{sweep.seed_range[1] - 1})" if sweep.seed_range else "")
+        + f", {sweep.episodes} episodes in chunks of {sweep.chunk}, on {len(jax.devices())} x "
         f"{jax.devices()[0].device_kind}",
         file=sys.stderr,
     )
@@ -248,7 +263,8 @@ def cmd_run(args) -> int:
                 file=sys.stderr,
             )
         if is_main:
-            results.write_variant(out_dir / name, res.metrics, runner.variant_record(sweep, name, res))
+            record = runner.variant_record(sweep, name, res)
+            results.write_variant(out_dir / folders[name], res.metrics, record)
 
     try:
         deadline = None if args.time_limit is None else t0 + args.time_limit
@@ -268,6 +284,14 @@ def cmd_run(args) -> int:
     if not is_main:
         return 0
     record = runner.sweep_record(sweep, time.perf_counter() - t0)
+    if sweep.seed_range:  # only the variants whose slices now cover every seed enter sweep.json
+        whole = [n for n, c in sweep.variants.items() if slices.merge(out_dir, n, c, sweep)]
+        for n in whole:
+            print(f"{n}: slices cover all {sweep.seeds} seeds, merged into {out_dir / n}/", file=sys.stderr)
+        record["variants"] = {n: v for n, v in record["variants"].items() if n in whole}
+        if not whole:
+            print(f"results: {out_dir}/ (slice {sweep.seed_range[0]}:{sweep.seed_range[1]})", file=sys.stderr)
+            return 0
     out_dir.mkdir(parents=True, exist_ok=True)
     with _locked(out_dir / ".sweep.lock"):  # runs of other --variants may finish at the same time
         merged = _merge_variants(out_dir / "sweep.json", record)

@@ -1,15 +1,17 @@
-"""The record of a reproduction: its finished sweeps, copied from one reproduce folder to another.
+"""The record of a reproduction: what it finished, copied from one reproduce folder to another.
 
 A reproduction longer than one machine's life runs over several machines; each keeps what it finished
-only if it leaves the machine. ``lapsrl-mjx record SRC DST`` copies into ``DST`` every sweep of the plan
-(``sweeps/paper.toml``) that ``SRC`` holds complete for the plan's settings: its ``sweep.json`` and, per
-variant, ``summary.json`` and ``metrics.npz`` (no checkpoints: a complete sweep needs none), and adds
-the calls that ran it in ``SRC/reproduce.json`` to ``DST/reproduce.json``. ``DST`` is then a reproduce
-folder of its own: ``lapsrl-mjx report DST`` draws Fig. 1 from it, and ``lapsrl-mjx reproduce --resume
---from DST`` starts from its sweeps (the same copy, the other way) and runs only the others.
+only if it leaves the machine. ``lapsrl-mjx record SRC DST`` copies into ``DST`` what ``SRC`` finished
+of every sweep of the plan (``sweeps/paper.toml``), for the plan's settings: a complete sweep whole (its
+``sweep.json`` and, per variant, ``summary.json`` and ``metrics.npz``), else each variant that ran all
+its episodes and each finished seed slice (:mod:`lapsrl_mjx.slices`; merged into its variant once the
+slices cover every seed); no checkpoints. It adds the calls of those sweeps in ``SRC/reproduce.json``
+to ``DST/reproduce.json``. ``DST`` is then a reproduce folder of its own: ``lapsrl-mjx report DST``
+draws Fig. 1 from it, and ``lapsrl-mjx reproduce --resume --from DST`` starts from it (the same copy,
+the other way) and runs only what it lacks.
 
-A sweep that ``DST`` already holds complete for the same settings is left as it is; one it holds
-incomplete, or for other settings, is replaced.
+What ``DST`` already holds finished for the same settings is left as it is; a sweep it holds for other
+settings (seeds, episodes, base seed) is replaced.
 """
 
 from __future__ import annotations
@@ -48,18 +50,51 @@ def _merge_calls(src: Path, dst: Path, names: list[str], quick: bool) -> None:
     tmp.replace(f)
 
 
-def _copy_sweep(src: Path, dst: Path, variants: list[str]) -> None:
-    """Replace ``dst`` by ``src``'s sweep.json and its variants' result files (written aside, then moved)."""
+def _copy_folder(src: Path, dst: Path, files) -> None:
+    """Replace ``dst`` by ``src``'s ``files`` (written aside, then moved into place)."""
     tmp = dst.with_name(dst.name + ".partial")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    shutil.copy2(src / "sweep.json", tmp / "sweep.json")
-    for v in variants:
-        (tmp / v).mkdir()
-        for f in FILES:
-            shutil.copy2(src / v / f, tmp / v / f)
+    for f in files:
+        (tmp / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src / f, tmp / f)
     shutil.rmtree(dst, ignore_errors=True)
     tmp.rename(dst)
+
+
+def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
+    """Copy what ``src`` finished of ``sweep`` and ``dst`` lacks: the whole sweep when it is complete in
+    ``src``, else each finished variant and each finished seed slice (merged in ``dst`` once its slices
+    cover every seed); returns the folders copied."""
+    from lapsrl_mjx import reproduce, slices
+
+    if reproduce.sweep_complete(dst, sweep):
+        return []
+    if (dst / "sweep.json").exists():  # a sweep of other settings (seeds, episodes, ...) is replaced
+        old = json.loads((dst / "sweep.json").read_text())
+        if any(old.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
+            shutil.rmtree(dst)
+    if reproduce.sweep_complete(src, sweep):
+        files = ["sweep.json"] + [f"{v}/{f}" for v in sweep.variants for f in FILES]
+        _copy_folder(src, dst, files)
+        return list(sweep.variants)
+    copied = []
+    for name, cfg in sweep.variants.items():
+        if reproduce.variant_done(dst, name, cfg, sweep):
+            continue
+        if reproduce.variant_done(src, name, cfg, sweep):
+            _copy_folder(src / name, dst / name, FILES)
+            copied.append(name)
+            continue
+        have = slices.finished_slices(dst, name, cfg, sweep)
+        for rng, folder in slices.finished_slices(src, name, cfg, sweep).items():
+            if rng not in have:
+                _copy_folder(folder, dst / folder.name, FILES)
+                copied.append(folder.name)
+        slices.merge(dst, name, cfg, sweep)
+    if any(reproduce.variant_done(dst, n, c, sweep) for n, c in sweep.variants.items()):
+        reproduce.add_finished(dst, sweep)
+    return copied
 
 
 def transfer(
@@ -71,9 +106,10 @@ def transfer(
     only: list[str] | None = None,
     plan_path: str | Path | None = None,
 ) -> list[str]:
-    """Copy from reproduce folder ``src`` into ``dst`` every plan sweep complete in ``src`` and not in
-    ``dst`` (for the full settings, or the quick ones with ``quick``; ``overrides`` as reproduce's
-    ``--set``); returns the names copied. Raises ``FileNotFoundError`` when ``src`` is not a folder and
+    """Copy from reproduce folder ``src`` into ``dst`` what ``src`` finished of every plan sweep and
+    ``dst`` lacks (for the full settings, or the quick ones with ``quick``; ``overrides`` as reproduce's
+    ``--set``): whole sweeps, finished variants and finished seed slices. Returns the sweeps from which
+    something was copied. Raises ``FileNotFoundError`` when ``src`` is not a folder and
     ``reproduce.PlanError`` for a bad plan, override or ``only`` name."""
     from lapsrl_mjx import reproduce, sweeps
 
@@ -95,13 +131,8 @@ def transfer(
             sweep = sweeps.load(entry.file, sets, list(entry.variants) or None)
         except sweeps.SweepError:
             continue  # reproduce reports a bad sweep file; here it has nothing to copy
-        if not reproduce.sweep_complete(src / sweep.name, sweep):
-            continue
-        if reproduce.sweep_complete(dst / sweep.name, sweep):
-            continue
-        dst.mkdir(parents=True, exist_ok=True)
-        _copy_sweep(src / sweep.name, dst / sweep.name, list(sweep.variants))
-        copied.append(entry.name)
+        if (src / sweep.name).is_dir() and _transfer_sweep(src / sweep.name, dst / sweep.name, sweep):
+            copied.append(entry.name)
     if copied:
         _merge_calls(src, dst, copied, quick)
     return copied

@@ -88,9 +88,9 @@ def seed_keys(base_seed: int, count: int) -> jax.Array:
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(count, dtype=jnp.uint32))
 
 
-def _seed_indices(count: int, sharding: NamedSharding) -> jax.Array:
-    """``arange(count)`` as a global array laid out by ``sharding`` (works across processes too)."""
-    host = np.arange(count, dtype=np.uint32)
+def _seed_indices(count: int, sharding: NamedSharding, start: int = 0) -> jax.Array:
+    """``arange(start, start + count)`` as a global array laid out by ``sharding`` (across processes too)."""
+    host = np.arange(start, start + count, dtype=np.uint32)
     return jax.make_array_from_callback((count,), sharding, lambda idx: host[idx])
 
 
@@ -114,9 +114,13 @@ def _fingerprinted(cfg: Any) -> dict:
     return config
 
 
-def fingerprint(exp: Experiment, cfg: Any, seeds: int, base_seed: int, padded: int) -> dict:
+def fingerprint(
+    exp: Experiment, cfg: Any, seeds: int, base_seed: int, padded: int, seed_start: int = 0
+) -> dict:
     config = _fingerprinted(cfg)
     body = {"experiment": exp.name, "config": config, "seeds": seeds, "seed": base_seed, "padded": padded}
+    if seed_start:  # a slice of the seeds (lapsrl_mjx.slices); left out at 0, so old checkpoints resume
+        body["seed_start"] = seed_start
     body["hash"] = hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return body
 
@@ -158,6 +162,7 @@ def run_variant(
     stop_after_chunks: int | None = None,
     deadline: float | None = None,
     devices=None,
+    seed_start: int = 0,
 ) -> VariantResult:
     """Run one variant for ``seeds`` seeds and ``episodes`` episodes; see the module docstring.
 
@@ -176,6 +181,7 @@ def run_variant(
         deadline: a ``time.perf_counter()`` value: stop after the first chunk that ends past it (its
             checkpoint saved, so ``resume`` continues); the result then holds the episodes done.
         devices: devices for the seed mesh (default: all).
+        seed_start: run seeds ``seed_start .. seed_start + seeds - 1`` (a slice, :mod:`lapsrl_mjx.slices`).
 
     Returns:
         A :class:`VariantResult`; metrics are ``[seeds, episodes, ...]`` numpy arrays.
@@ -185,9 +191,9 @@ def run_variant(
     ndev = mesh.devices.size
     padded = padded_seed_count(seeds, ndev)
     sharding = NamedSharding(mesh, PartitionSpec(SEED_AXIS))
-    fp = fingerprint(exp, cfg, seeds, base_seed, padded)
+    fp = fingerprint(exp, cfg, seeds, base_seed, padded, seed_start)
 
-    indices = _seed_indices(padded, sharding)
+    indices = _seed_indices(padded, sharding, seed_start)
 
     def init_one(i):
         return exp.init(jax.random.fold_in(jax.random.key(base_seed), i), cfg)
@@ -288,21 +294,24 @@ def run_sweep(
     Returns:
         ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as ``run_variant`` does.
     """
-    from lapsrl_mjx import experiments
+    from lapsrl_mjx import experiments, slices
 
     exp = experiments.get(sweep.experiment)
+    start, stop = sweep.seed_range or (0, sweep.seeds)
     out = {}
     for name, cfg in sweep.variants.items():
         if deadline is not None and out and time.perf_counter() >= deadline:
             break  # the first variant always runs at least one chunk
+        folder = slices.folder_name(name, sweep.seed_range) if sweep.seed_range else name
         res = run_variant(
             exp,
             cfg,
-            seeds=sweep.seeds,
+            seeds=stop - start,
+            seed_start=start,
             base_seed=sweep.seed,
             episodes=sweep.episodes,
             chunk=sweep.chunk,
-            ckpt_dir=None if ckpt_root is None else Path(ckpt_root) / name,
+            ckpt_dir=None if ckpt_root is None else Path(ckpt_root) / folder,
             resume=resume,
             progress=None if progress is None else (lambda d, t, name=name: progress(name, d, t)),
             deadline=deadline,
@@ -331,6 +340,7 @@ def variant_record(sweep: Any, name: str, res: VariantResult) -> dict:
         "episodes_done": int(next(iter(res.metrics.values())).shape[1]) if res.metrics else 0,
         "chunk": sweep.chunk,
         "seed": sweep.seed,
+        **({"seed_range": list(sweep.seed_range)} if sweep.seed_range else {}),
         "resumed_from": res.resumed_from,
         "wall_time_s": res.wall_time_s,
         "compile_time_s": res.compile_time_s,

@@ -64,6 +64,7 @@ class Sweep:
     variants: dict[str, Any]  # variant name -> Config instance (those selected to run)
     description: str = ""
     declared: tuple[str, ...] = ()  # every variant of the file, in its order (also those not selected)
+    seed_range: tuple[int, int] | None = None  # run only seeds A .. B-1 (`run --seed-range`, slices.py)
 
 
 def _type_name(t: Any) -> str:

@@ -1,0 +1,134 @@
+"""Seed slices: a variant run for part of its seeds at a time, then merged into one result.
+
+A variant whose run is longer than one machine's life runs as slices of its seeds,
+``lapsrl-mjx run SWEEP --variants V --seed-range A:B``: seeds ``A .. B-1`` of the sweep's ``seeds``,
+each with the key it has in the whole run (``fold_in(key(seed), i)``), so the slices together are the
+same seeds, initial states and prior draws as one run of them all (their floats may differ by the
+rounding of another batch size, as for any seed count: see :mod:`lapsrl_mjx.runner`). A slice writes
+``OUT/<sweep>/<variant>.seeds_A_B/`` (and checkpoints in ``<variant>.seeds_A_B`` beside the variant's).
+When the finished slices of a variant cover ``0 .. seeds-1`` exactly, :func:`merge` writes the
+variant's own ``OUT/<sweep>/<variant>/``: the metrics concatenated over seeds in order, and a summary
+whose times add the slices' up and which lists them under ``slices``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+_NAME = re.compile(r"^(?P<variant>.+)\.seeds_(?P<a>\d+)_(?P<b>\d+)$")
+
+
+class SliceError(ValueError):
+    """A bad ``--seed-range``; ``str(err)`` is one line."""
+
+
+def parse_range(text: str, seeds: int) -> tuple[int, int]:
+    """``"A:B"`` as ``(A, B)`` with ``0 <= A < B <= seeds``; raises :class:`SliceError`."""
+    m = re.fullmatch(r"\s*(\d+)\s*:\s*(\d+)\s*", text or "")
+    if not m:
+        raise SliceError(f"--seed-range: expected START:STOP (e.g. 0:25), got {text!r}")
+    a, b = int(m[1]), int(m[2])
+    if not 0 <= a < b <= seeds:
+        raise SliceError(f"--seed-range: {a}:{b} is not within the sweep's {seeds} seeds (0 <= START < STOP)")
+    return a, b
+
+
+def folder_name(variant: str, seed_range: tuple[int, int]) -> str:
+    return f"{variant}.seeds_{seed_range[0]}_{seed_range[1]}"
+
+
+def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], Path]:
+    """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` that ran every episode of this
+    config, seed count and base seed."""
+    import dataclasses
+
+    want = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    found = {}
+    for d in sorted(Path(sweep_dir).glob(f"{variant}.seeds_*_*")):
+        m = _NAME.match(d.name)
+        if not m or m["variant"] != variant:
+            continue
+        f = d / "summary.json"
+        if not f.exists() or not (d / "metrics.npz").exists():
+            continue
+        s = json.loads(f.read_text())
+        same = all(s.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
+        if same and s.get("episodes_done") == s.get("episodes") and s.get("config") == want:
+            found[(int(m["a"]), int(m["b"]))] = d
+    return found
+
+
+def cover(ranges, seeds: int) -> list[tuple[int, int]] | None:
+    """Ranges among ``ranges`` that tile ``0 .. seeds`` end to end, in order (the first such tiling,
+    by the smallest starts first), or ``None``."""
+    by_start: dict[int, list[int]] = {}
+    for a, b in ranges:
+        by_start.setdefault(a, []).append(b)
+
+    def walk(at: int) -> list[tuple[int, int]] | None:
+        if at == seeds:
+            return []
+        for b in sorted(by_start.get(at, []), reverse=True):
+            rest = walk(b)
+            if rest is not None:
+                return [(at, b), *rest]
+        return None
+
+    return walk(0)
+
+
+def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
+    """Write ``sweep_dir/variant/`` from the finished slices when they cover every seed; returns whether
+    it did (``False``: slices missing, or the variant's result is already there)."""
+    from lapsrl_mjx import experiments, results
+
+    sweep_dir = Path(sweep_dir)
+    if (sweep_dir / variant / "metrics.npz").exists():
+        return False
+    have = finished_slices(sweep_dir, variant, cfg, sweep)
+    tiles = cover(have, sweep.seeds)
+    if tiles is None:
+        return False
+    parts, records = [], []
+    for r in tiles:
+        with np.load(have[r] / "metrics.npz") as z:
+            parts.append({k: z[k] for k in z.files})
+        records.append(json.loads((have[r] / "summary.json").read_text()))
+    keys = parts[0].keys()
+    if any(p.keys() != keys for p in parts):
+        raise ValueError(f"{sweep_dir}: the slices of {variant} hold different metrics")
+    metrics = {k: np.concatenate([p[k] for p in parts], axis=0) for k in keys}
+    exp = experiments.get(sweep.experiment)
+    last = records[-1]
+    ge = metrics.get("grad_evals")
+    summary = {
+        **{k: last.get(k) for k in ("sweep", "experiment", "variant", "config", "episodes", "chunk", "seed")},
+        "seeds": sweep.seeds,
+        "episodes_done": sweep.episodes,
+        "resumed_from": 0,
+        "wall_time_s": float(sum(r["wall_time_s"] for r in records)),
+        "compile_time_s": float(sum(r.get("compile_time_s") or 0.0 for r in records)),
+        # every chunk of every slice: their sum is the GPU time of the whole variant
+        "chunk_times_s": [t for r in records for t in r.get("chunk_times_s") or []],
+        "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
+        "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
+        "nonfinite_samples": int(metrics["nonfinite"].sum()) if "nonfinite" in metrics else None,
+        "summary": exp.summary(metrics, cfg),
+        "slices": [
+            {
+                "seed_range": list(r),
+                "wall_time_s": rec["wall_time_s"],
+                "chunk_time_s": float(sum(rec.get("chunk_times_s") or [])),
+                "device": rec.get("device"),
+            }
+            for r, rec in zip(tiles, records, strict=True)
+        ],
+        "versions": last.get("versions"),
+        "device": last.get("device"),
+    }
+    results.write_variant(sweep_dir / variant, metrics, summary)
+    return True

@@ -1,0 +1,99 @@
+"""Seed slices (``run --seed-range``): the slices of a variant are its seeds, merged into one result."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import ROOT, run_cli
+
+from lapsrl_mjx import slices
+
+QUICK = ["--set", "episodes=4", "--set", "chunk=2", "--set", "max_steps=50", "--no-report", "--quiet"]
+
+
+def test_parse_range_and_cover():
+    assert slices.parse_range("0:25", 50) == (0, 25) and slices.parse_range(" 25 : 50 ", 50) == (25, 50)
+    for bad in ("25", "3:3", "5:2", "0:51", "a:b", "-1:4"):
+        with pytest.raises(slices.SliceError):
+            slices.parse_range(bad, 50)
+    assert slices.cover([(25, 50), (0, 25)], 50) == [(0, 25), (25, 50)]
+    assert slices.cover([(0, 10), (0, 25), (10, 50)], 50) == [(0, 10), (10, 50)]
+    assert slices.cover([(0, 25), (26, 50)], 50) is None and slices.cover([(0, 25)], 50) is None
+
+
+def _run(tmp_path, out, *extra):
+    return run_cli(
+        "run",
+        ROOT / "sweeps" / "bandit.toml",
+        "--variants",
+        "lapsrl_gaussian",
+        "--seeds",
+        "3",
+        "--out",
+        out,
+        "--checkpoints",
+        tmp_path / "ck",
+        *QUICK,
+        *extra,
+    )
+
+
+def test_slices_merge_into_the_run_of_all_seeds(tmp_path):
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    _run(tmp_path, whole, "--no-checkpoints").check_returncode()
+    first = _run(tmp_path, parts, "--seed-range", "1:3")
+    assert first.returncode == 0, first.stderr
+    sweep = parts / "bandit"
+    # one slice: its own folder and checkpoints, no variant result and no sweep.json yet
+    assert (sweep / "lapsrl_gaussian.seeds_1_3" / "metrics.npz").exists()
+    assert (tmp_path / "ck" / "bandit" / "lapsrl_gaussian.seeds_1_3").is_dir()
+    assert not (sweep / "lapsrl_gaussian").exists() and not (sweep / "sweep.json").exists()
+    part = json.loads((sweep / "lapsrl_gaussian.seeds_1_3" / "summary.json").read_text())
+    assert part["seeds"] == 3 and part["seed_range"] == [1, 3]
+    second = _run(tmp_path, parts, "--seed-range", "0:1")
+    assert second.returncode == 0 and "merged into" in second.stderr, second.stderr
+    merged = json.loads((sweep / "lapsrl_gaussian" / "summary.json").read_text())
+    assert merged["seeds"] == 3 and [s["seed_range"] for s in merged["slices"]] == [[0, 1], [1, 3]]
+    assert len(merged["chunk_times_s"]) == 4  # two chunks per slice
+    assert list(json.loads((sweep / "sweep.json").read_text())["variants"]) == ["lapsrl_gaussian"]
+    # the slices are the same seeds as the whole run: seed i's key does not depend on the slice
+    a = np.load(whole / "bandit" / "lapsrl_gaussian" / "metrics.npz")
+    b = np.load(sweep / "lapsrl_gaussian" / "metrics.npz")
+    assert a.files == b.files
+    for k in a.files:
+        assert a[k].shape == b[k].shape and np.allclose(a[k], b[k], rtol=1e-5, atol=1e-6), k
+
+
+def test_record_takes_finished_slices_and_merges_them(tmp_path):
+    from lapsrl_mjx import record
+
+    plan = tmp_path / "paper.toml"
+    plan.write_text(
+        f"""
+[[sweeps]]
+name = "bandit"
+file = "{ROOT}/sweeps/bandit.toml"
+panel = "bandit"
+variants = ["lapsrl_gaussian"]
+quick = ["seeds=3", "episodes=4", "chunk=2", "max_steps=50"]
+"""
+    )
+    a, b, rec = tmp_path / "a", tmp_path / "b", tmp_path / "rec"
+    _run(tmp_path, a, "--seed-range", "0:2").check_returncode()
+    assert record.transfer(a, rec, quick=True, plan_path=plan) == ["bandit"]
+    assert (rec / "bandit" / "lapsrl_gaussian.seeds_0_2").is_dir() and not (
+        rec / "bandit" / "sweep.json"
+    ).exists()
+    _run(tmp_path, b, "--seed-range", "2:3").check_returncode()  # on another machine, without slice 0:2
+    assert not (b / "bandit" / "lapsrl_gaussian").exists()
+    assert record.transfer(b, rec, quick=True, plan_path=plan) == ["bandit"]
+    summary = json.loads((rec / "bandit" / "lapsrl_gaussian" / "summary.json").read_text())
+    assert summary["seeds"] == 3 and len(summary["slices"]) == 2
+    assert list(json.loads((rec / "bandit" / "sweep.json").read_text())["variants"]) == ["lapsrl_gaussian"]
+    assert record.transfer(b, rec, quick=True, plan_path=plan) == []
+
+
+def test_bad_seed_range_is_one_line(tmp_path):
+    proc = _run(tmp_path, tmp_path / "o", "--seed-range", "2:9")
+    assert proc.returncode == 2 and "not within the sweep's 3 seeds" in proc.stderr, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0
