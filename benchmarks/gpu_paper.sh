@@ -132,6 +132,12 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
     lap run sweeps/reacher.toml --variants $v --set episodes=$e --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
     complete "results/reacher/$v/summary.json" && done_ $phase ;;
+  reacher_slice)  # SLICE="VARIANT:A:B": seeds A..B-1 of a Reacher LaPSRL variant, into results/paper (a run
+                  # of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the finished slices, and
+                  # merges them once they cover the 50 seeds). Not in the default list
+    lap run sweeps/reacher.toml --variants "${SLICE%%:*}" --seed-range "${SLICE#*:}" --quiet --resume --no-report \
+      --time-limit "$l" --out results/paper --checkpoints results/paper/checkpoints
+    v=${SLICE%%:*}; r=${SLICE#*:}; complete "results/paper/reacher/$v.seeds_${r/:/_}/summary.json" && done_ $phase ;;
   ppo)
     lap run sweeps/reacher_ppo.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
     complete results/reacher_ppo/ppo/summary.json && done_ $phase ;;
