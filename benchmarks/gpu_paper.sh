@@ -19,8 +19,14 @@
 #            The single runs bandit_run, cartpole_n (Cartpole's alpha = n variant), td3_run, ppo,
 #            reacher_learns and reacher_paper are not in the default list (name them); once phase `paper`
 #            has run they are refused: their sweeps run there (it takes their results and checkpoints over).
+#   SLICE    phase `reacher_slice` (not in the default list): VARIANT:A:B, seeds A..B-1 of a Reacher LaPSRL
+#            variant into results/paper, for a variant longer than one machine's time (docs/reproduce.md).
+#            Phase chains_scaling (not in the default list either) times 10/25/50/100 chains: a slice's cost.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
+# What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
+# docs/results/paper` keeps it (sweeps, variants and seed slices, no checkpoints); phase `paper` starts
+# from that record (--from) whenever it exists.
 # JAX's persistent compilation cache (/tmp/jaxcache) travels the same way, as $OUT/jaxcache.tgz (copy it
 # into .gpustate/ too): a cold machine of the same card and image then loads the programs of the last
 # call instead of compiling them. It is packed whole when that takes at most JAXCACHE_MIB (default 8) MiB,
