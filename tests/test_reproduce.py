@@ -232,6 +232,28 @@ def test_time_limit_stops_a_sweep_skips_the_rest_and_resume_finishes(tmp_path, c
     assert not (out / "checkpoints" / "cartpole" / "psrl").exists()
 
 
+def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_several(tmp_path):
+    # a record filled by two machines: the bandit's PSRL on the CPU, its LaPSRL on a GPU of other versions
+    from lapsrl_mjx import paper_report
+
+    S, E = 3, 10
+    zeros = np.zeros((S, E), np.int32)
+    m = {"regret": np.ones((S, E)), "grad_evals": zeros, "capped": zeros.astype(bool)}
+    _write_sweep(tmp_path, "bandit", "bandit", {"psrl": {}, "lapsrl": {}}, {"psrl": m, "lapsrl": m}, E, S)
+    paper_report.make(tmp_path, tmp_path)
+    md = (tmp_path / "REPORT.md").read_text()
+    assert "- bandit: 1 x cpu (cpu), host test" in md and "Versions: python" in md, md
+    f = tmp_path / "bandit" / "lapsrl" / "summary.json"
+    gpu = {"device_count": 1, "device_kind": "NVIDIA H100", "platform": "gpu", "host": "vm"}
+    s = json.loads(f.read_text())
+    results.write_json(f, s | {"device": gpu, "versions": s["versions"] | {"jax": "0.11.2"}})
+    paper_report.make(tmp_path, tmp_path)
+    md = (tmp_path / "REPORT.md").read_text()
+    assert "- bandit/psrl: 1 x cpu (cpu), host test" in md, md
+    assert "- bandit/lapsrl: 1 x NVIDIA H100 (gpu), host vm" in md, md
+    assert "- bandit: 1 x" not in md and md.count("jax 0.11.2") == 1, md
+
+
 def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
     # LaPSRL as a curve over 10 episodes; TD3 and PPO, with 30x the episodes, as final levels: three colours
     from lapsrl_mjx import paper_report, report

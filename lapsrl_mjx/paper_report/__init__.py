@@ -132,17 +132,35 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
         if s.sweep:
             lines += settings_section(s)
     lines += ["## Machine, versions and wall time", ""]
-    first = next((next(iter(s.summaries.values())) for s in sweeps if s.summaries), None)
-    for s in sweeps:
-        if s.summaries:
-            d = next(iter(s.summaries.values()))["device"]
-            lines.append(
-                f"- {s.entry.name}: {d['device_count']} x {d['device_kind']} ({d['platform']}), "
-                f"host {d['host']}"
-            )
-    if first:
-        lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in first["versions"].items()), ""]
+    lines += machines_section(sweeps)
     lines += wall_times_section(sweeps, ledgers)
     md = out / "REPORT.md"
     md.write_text("\n".join(lines) + "\n")
     return written + [md]
+
+
+def _machine(d: dict) -> str:
+    return f"{d['device_count']} x {d['device_kind']} ({d['platform']}), host {d['host']}"
+
+
+def machines_section(sweeps: list) -> list[str]:
+    """The machine of each sweep (of each variant, where a record filled by several machines holds variants
+    of one sweep that ran on different ones) and every set of package versions the summaries name."""
+    lines, versions = [], {}
+    for s in sweeps:
+        if not s.summaries:
+            continue
+        machines = {v: _machine(summ["device"]) for v, summ in s.summaries.items()}
+        if len(set(machines.values())) == 1:
+            lines.append(f"- {s.entry.name}: {next(iter(machines.values()))}")
+        else:
+            lines += [f"- {s.entry.name}/{v}: {m}" for v, m in machines.items()]
+        for summ in s.summaries.values():
+            text = ", ".join(f"{k} {v}" for k, v in summ["versions"].items())
+            versions.setdefault(text, s.entry.name)
+    if len(versions) == 1:
+        lines += ["", "Versions: " + next(iter(versions)), ""]
+    elif versions:
+        lines += ["", "Versions (with the first sweep that ran on each set):", ""]
+        lines += [f"- {name}: {text}" for text, name in versions.items()] + [""]
+    return lines
