@@ -19,8 +19,9 @@
 #            The single runs bandit_run, cartpole_n (Cartpole's alpha = n variant), td3_run, ppo,
 #            reacher_learns and reacher_paper are not in the default list (name them); once phase `paper`
 #            has run they are refused: their sweeps run there (it takes their results and checkpoints over).
-#   SLICE    phase `reacher_slice` (not in the default list): VARIANT:A:B, seeds A..B-1 of a Reacher LaPSRL
-#            variant into results/paper, for a variant longer than one machine's time (docs/reproduce.md).
+#   SLICE    phase `reacher_slice` (not in the default list): [SWEEP/]VARIANT:A:B, seeds A..B-1 of a variant
+#            (a Reacher LaPSRL one by default) into results/paper, for a variant longer than one machine's
+#            time (docs/reproduce.md); SLICE_SET: its --set overrides (reacher_oracle: "episodes=100").
 #            Phase chains_scaling (not in the default list either) times 10/25/50/100 chains: a slice's cost.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
@@ -138,12 +139,16 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
     lap run sweeps/reacher.toml --variants $v --set episodes=$e --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
     complete "results/reacher/$v/summary.json" && done_ $phase ;;
-  reacher_slice)  # SLICE="VARIANT:A:B": seeds A..B-1 of a Reacher LaPSRL variant, into results/paper (a run
-                  # of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the finished slices, and
-                  # merges them once they cover the 50 seeds). Not in the default list
-    lap run sweeps/reacher.toml --variants "${SLICE%%:*}" --seed-range "${SLICE#*:}" --quiet --resume --no-report \
-      --time-limit "$l" --out results/paper --checkpoints results/paper/checkpoints
-    v=${SLICE%%:*}; r=${SLICE#*:}; complete "results/paper/reacher/$v.seeds_${r/:/_}/summary.json" && done_ $phase ;;
+  reacher_slice)  # SLICE="[SWEEP/]VARIANT:A:B" (SWEEP default reacher): seeds A..B-1 of one variant, into
+                  # results/paper (a run of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the
+                  # finished slices, and merges them once they cover the 50 seeds). SLICE_SET: --set
+                  # overrides, the plan's `full` ones (reacher_oracle: episodes=100). Not in the default list
+    spec=${SLICE%%:*}; r=${SLICE#*:}; sw=reacher; v=$spec
+    case $spec in */*) sw=${spec%%/*}; v=${spec#*/} ;; esac
+    lap run "sweeps/$sw.toml" --variants "$v" --seed-range "$r" --quiet --resume --no-report \
+      $(for o in ${SLICE_SET:-}; do echo --set "$o"; done) --time-limit "$l" --out results/paper \
+      --checkpoints results/paper/checkpoints
+    complete "results/paper/$sw/$v.seeds_${r/:/_}/summary.json" && done_ $phase ;;
   ppo)
     lap run sweeps/reacher_ppo.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
     complete results/reacher_ppo/ppo/summary.json && done_ $phase ;;
@@ -196,7 +201,7 @@ for d in checkpoints/*/*/ results/paper/checkpoints/*/*/; do
   ls -d "$d"[0-9]* 2>/dev/null | sort -V | head -n -1 | xargs -r rm -rf
 done
 echo $(( seq_here > seq_carried ? seq_here + 1 : seq_carried + 1 )) > results/gpu/seq
-tar cz --exclude=checkpoints/reacher_td3 --exclude=results/paper/checkpoints/reacher_td3 results checkpoints | split -b 15M - "$OUT/state.tgz.part"
+tar cz --exclude=checkpoints/reacher_td3 --exclude=results/paper/checkpoints/reacher_td3 $(ls -d results checkpoints 2>/dev/null) | split -b 15M - "$OUT/state.tgz.part"
 cp results/gpu/seq "$OUT/seq"
 # the next call carries this with the wheels (about 34 MiB) under a 64 MiB limit
 packed=$(cat "$OUT"/state.tgz.part* | wc -c)
@@ -211,4 +216,4 @@ if [ -d /tmp/jaxcache ]; then  # the compilation cache, only where state and cac
     echo "compilation cache packed ($what): $(( cached >> 10 )) KiB of $(du -sk /tmp/jaxcache | cut -f1) KiB"
   else echo "compilation cache not packed: $(( cached >> 10 )) KiB beside $(( packed >> 20 )) MiB of state"; fi
 fi
-ls -la "$OUT"; du -sh results checkpoints; echo "total: $(( $(date +%s) - T0 )) s"
+ls -la "$OUT"; du -sh $(ls -d results checkpoints 2>/dev/null); echo "total: $(( $(date +%s) - T0 )) s"
