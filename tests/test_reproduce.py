@@ -246,12 +246,12 @@ def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_sever
     f = tmp_path / "bandit" / "lapsrl" / "summary.json"
     gpu = {"device_count": 1, "device_kind": "NVIDIA H100", "platform": "gpu", "host": "vm"}
     s = json.loads(f.read_text())
-    results.write_json(f, s | {"device": gpu, "versions": s["versions"] | {"jax": "0.11.2"}})
+    results.write_json(f, s | {"device": gpu, "versions": s["versions"] | {"jax": "9.9.9"}})
     paper_report.make(tmp_path, tmp_path)
     md = (tmp_path / "REPORT.md").read_text()
     assert "- bandit/psrl: 1 x cpu (cpu), host test" in md, md
     assert "- bandit/lapsrl: 1 x NVIDIA H100 (gpu), host vm" in md, md
-    assert "- bandit: 1 x" not in md and md.count("jax 0.11.2") == 1, md
+    assert "- bandit: 1 x" not in md and md.count("jax 9.9.9") == 1, md
 
 
 def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
