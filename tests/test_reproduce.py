@@ -104,10 +104,11 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     for missing in ("cartpole", "reacher", "reacher_ppo"):
         assert f"missing: **{missing}**" in md, md
     assert "missing: **bandit**" not in md and "missing: **reacher_td3**" not in md
-    assert "bandit (present)" in md and "reacher_oracle (present, unfinished)" in md, md
+    assert "bandit (present, unfinished)" in md and "reacher_oracle (present, unfinished)" in md, md
     assert "unfinished: **reacher_oracle**: icem: 1 of 2 episodes" in md, md
     assert "unfinished: **reacher_td3**: td3_b: not run" in md, md
-    assert "unfinished: **bandit**" not in md
+    # sweeps/bandit.toml's third variant, which this folder's sweep.json does not list (it did not run)
+    assert "unfinished: **bandit**: lapsrl_bimodal: not run" in md, md
     assert (tmp_path / "paper_fig1.png").stat().st_size > 0 and (tmp_path / "paper_fig1.pdf").exists()
     assert "| lapsrl_gaussian |" in md and "regret exponent b" in md
     td3_row = next(line for line in md.splitlines() if line.startswith("| TD3 |"))

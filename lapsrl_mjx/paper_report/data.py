@@ -103,12 +103,24 @@ def load_sweeps(plan, found: dict[str, Path]) -> list[Sweep]:
     return out
 
 
+def file_variants(path) -> list[str]:
+    """The variant names of a sweep file, in order; none where it does not exist or cannot be read (a
+    folder's ``sweep.json`` lists only the variants that ran, a record's those that finished)."""
+    import tomllib
+
+    try:
+        return list(tomllib.loads(Path(path).read_text()).get("variants", {}))
+    except (OSError, tomllib.TOMLDecodeError):
+        return []
+
+
 def unfinished(s: Sweep) -> list[str]:
     """The variants of a present sweep that are not complete: ``"V: N of E episodes"`` for one a time limit
-    stopped, ``"V: not run"`` for one without results (only those the plan entry asks for)."""
+    stopped, ``"V: not run"`` for one without results: of the sweep file's variants and those ``sweep.json``
+    lists, or only of those the plan entry asks for."""
     if not s.sweep:
         return []
-    wanted = list(s.entry.variants or s.sweep["variants"])
+    wanted = list(s.entry.variants or dict.fromkeys([*file_variants(s.entry.file), *s.sweep["variants"]]))
     out = []
     for name in wanted:
         summary = (s.summaries or {}).get(name)
