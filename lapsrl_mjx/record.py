@@ -30,8 +30,9 @@ def _ledger(folder: Path) -> dict:
     return json.loads(f.read_text()) if f.exists() else {"sweeps": {}}
 
 
-def _merge_calls(src: Path, dst: Path, names: list[str], quick: bool) -> None:
-    """Add to ``dst``'s ledger the calls of ``names`` in ``src``'s it lacks (same start and argv)."""
+def _merge_calls(src: Path, dst: Path, names: dict[str, bool], quick: bool) -> None:
+    """Add to ``dst``'s ledger the calls of ``names`` in ``src``'s it lacks (same start and argv); a sweep's
+    status is "done" where ``names`` says it is complete in ``dst``, else "partial"."""
     from lapsrl_mjx import reproduce
 
     have, add = _ledger(dst), _ledger(src)
@@ -43,7 +44,7 @@ def _merge_calls(src: Path, dst: Path, names: list[str], quick: bool) -> None:
             if (c.get("started"), tuple(c.get("argv", []))) not in seen:
                 rec["calls"].append(c)
         rec["calls"].sort(key=lambda c: c.get("started", ""))
-        rec["status"] = "done"
+        rec["status"] = "done" if names[name] else "partial"
     f = dst / reproduce.LEDGER
     tmp = f.with_suffix(".tmp")
     tmp.write_text(json.dumps(have, indent=2) + "\n")
@@ -122,7 +123,7 @@ def transfer(
     if unknown:
         raise reproduce.PlanError(f"no sweep {unknown[0]!r} in the plan (have: {', '.join(names)})")
     per_sweep = reproduce.split_overrides(list(overrides), names)
-    copied = []
+    copied = {}  # sweep name: complete in dst
     for entry in plan:
         if (only and entry.name not in only) or not entry.file.exists():
             continue
@@ -132,7 +133,7 @@ def transfer(
         except sweeps.SweepError:
             continue  # reproduce reports a bad sweep file; here it has nothing to copy
         if (src / sweep.name).is_dir() and _transfer_sweep(src / sweep.name, dst / sweep.name, sweep):
-            copied.append(entry.name)
+            copied[entry.name] = reproduce.sweep_complete(dst / sweep.name, sweep)
     if copied:
         _merge_calls(src, dst, copied, quick)
-    return copied
+    return list(copied)

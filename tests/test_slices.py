@@ -84,11 +84,13 @@ quick = ["seeds=3", "episodes=4", "chunk=2", "max_steps=50"]
     assert (rec / "bandit" / "lapsrl_gaussian.seeds_0_2").is_dir() and not (
         rec / "bandit" / "sweep.json"
     ).exists()
+    status = lambda: json.loads((rec / "reproduce.json").read_text())["sweeps"]["bandit"]["status"]  # noqa: E731
+    assert status() == "partial"
     _run(tmp_path, b, "--seed-range", "2:3").check_returncode()  # on another machine, without slice 0:2
     assert not (b / "bandit" / "lapsrl_gaussian").exists()
     assert record.transfer(b, rec, quick=True, plan_path=plan) == ["bandit"]
     summary = json.loads((rec / "bandit" / "lapsrl_gaussian" / "summary.json").read_text())
-    assert summary["seeds"] == 3 and len(summary["slices"]) == 2
+    assert summary["seeds"] == 3 and len(summary["slices"]) == 2 and status() == "done"
     assert list(json.loads((rec / "bandit" / "sweep.json").read_text())["variants"]) == ["lapsrl_gaussian"]
     assert record.transfer(b, rec, quick=True, plan_path=plan) == []
 

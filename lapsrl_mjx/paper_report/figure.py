@@ -77,7 +77,17 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
         ax.set_ylabel("episode return")
     missing = [s.entry.name for s in sweeps if s.entry.panel == "reacher" and not s.metrics]
     if missing:
-        ax.text(0.02, 0.5, "missing: " + ", ".join(missing), transform=ax.transAxes, fontsize=8, color="gray")
+        ax.text(  # in the lower right corner, over what the curves leave there (returns rise to the top)
+            0.98,
+            0.03,
+            "missing: " + ", ".join(missing),
+            transform=ax.transAxes,
+            fontsize=8,
+            color="gray",
+            ha="right",
+            va="bottom",
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8},
+        )
     ax.set_xlabel("episode")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
