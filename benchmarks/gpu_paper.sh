@@ -22,6 +22,7 @@
 #   SLICE    phase `reacher_slice` (not in the default list): [SWEEP/]VARIANT:A:B, seeds A..B-1 of a variant
 #            (a Reacher LaPSRL one by default) into results/paper, for a variant longer than one machine's
 #            time (docs/reproduce.md); SLICE_SET: its --set overrides (reacher_oracle: "episodes=100").
+#            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
 #            Phase chains_scaling (not in the default list either) times 10/25/50/100 chains: a slice's cost.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
@@ -139,16 +140,26 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
     lap run sweeps/reacher.toml --variants $v --set episodes=$e --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
     complete "results/reacher/$v/summary.json" && done_ $phase ;;
-  reacher_slice)  # SLICE="[SWEEP/]VARIANT:A:B" (SWEEP default reacher): seeds A..B-1 of one variant, into
+  reacher_slice)  # SLICE="[SWEEP/]VARIANT:A:B ..." (SWEEP default reacher): seeds A..B-1 of one variant, into
                   # results/paper (a run of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the
                   # finished slices, and merges them once they cover the 50 seeds). SLICE_SET: --set
-                  # overrides, the plan's `full` ones (reacher_oracle: episodes=100). Not in the default list
-    spec=${SLICE%%:*}; r=${SLICE#*:}; sw=reacher; v=$spec
-    case $spec in */*) sw=${spec%%/*}; v=${spec#*/} ;; esac
-    lap run "sweeps/$sw.toml" --variants "$v" --seed-range "$r" --quiet --resume --no-report \
-      $(for o in ${SLICE_SET:-}; do echo --set "$o"; done) --time-limit "$l" --out results/paper \
-      --checkpoints results/paper/checkpoints
-    complete "results/paper/$sw/$v.seeds_${r/:/_}/summary.json" && done_ $phase ;;
+                  # overrides, the plan's `full` ones (reacher_oracle: episodes=100), for every slice named.
+                  # Several slices run side by side on the card, one process each with an equal share of its
+                  # memory (their small kernels leave the card idle between launches). Not in the default list
+    k=$(wc -w <<< "$SLICE"); pids=(); sums=()
+    for one in $SLICE; do
+      spec=${one%%:*}; r=${one#*:}; sw=reacher; v=$spec
+      case $spec in */*) sw=${spec%%/*}; v=${spec#*/} ;; esac
+      sums+=("results/paper/$sw/$v.seeds_${r/:/_}/summary.json")
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $k, 3))") \
+      lap run "sweeps/$sw.toml" --variants "$v" --seed-range "$r" --quiet --resume --no-report \
+        $(for o in ${SLICE_SET:-}; do echo --set "$o"; done) --time-limit "$l" --out results/paper \
+        --checkpoints results/paper/checkpoints > "results/gpu/slice_${sw}_${v}_${r/:/_}.log" 2>&1 &
+      pids+=($!)
+    done
+    for i in "${!pids[@]}"; do wait "${pids[$i]}"; echo "slice ${sums[$i]%/summary.json}: exit $?"; done
+    tail -n 3 results/gpu/slice_*.log
+    complete "${sums[@]}" && done_ $phase ;;
   ppo)
     lap run sweeps/reacher_ppo.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
     complete results/reacher_ppo/ppo/summary.json && done_ $phase ;;
