@@ -247,9 +247,13 @@ def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_sever
     f = tmp_path / "bandit" / "lapsrl" / "summary.json"
     gpu = {"device_count": 1, "device_kind": "NVIDIA H100", "platform": "gpu", "host": "vm"}
     s = json.loads(f.read_text())
-    results.write_json(f, s | {"device": gpu, "versions": s["versions"] | {"jax": "9.9.9"}})
+    results.write_json(f, s | {"device": gpu, "versions": s["versions"] | {"jax": "9.9.9"}, "chunk": 5})
     paper_report.make(tmp_path, tmp_path)
     md = (tmp_path / "REPORT.md").read_text()
+    # the GPU variant ran with `--set chunk=5`: its settings line says so, PSRL's (the sweep's chunk) does not
+    lapsrl_line = next(line for line in md.splitlines() if line.startswith("- `lapsrl`:"))
+    assert lapsrl_line.endswith("; ran in chunks of 5 episodes"), lapsrl_line
+    assert "ran in chunks" not in next(line for line in md.splitlines() if line.startswith("- `psrl`:"))
     assert "- bandit/psrl: 1 x cpu (cpu), host test" in md, md
     assert "- bandit/lapsrl: 1 x NVIDIA H100 (gpu), host vm" in md, md
     assert "- bandit: 1 x" not in md and md.count("jax 9.9.9") == 1, md

@@ -128,9 +128,12 @@ def settings_section(s: Sweep) -> list[str]:
     ]
     for name, v in variants.items():
         diff = {k: v.get(k) for k in keys if k not in shared}
+        # a variant run with `--set chunk=k` (not part of its fingerprint, same results) says so
+        chunk = ((s.summaries or {}).get(name) or {}).get("chunk", s.sweep["chunk"])
         lines.append(
             f"- `{name}`: "
             + (", ".join(f"`{k} = {json.dumps(x)}`" for k, x in diff.items()) or "(shared only)")
+            + (f"; ran in chunks of {chunk} episodes" if chunk != s.sweep["chunk"] else "")
         )
     return lines + [""]
 
