@@ -145,7 +145,8 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
                   # finished slices, and merges them once they cover the 50 seeds). SLICE_SET: --set
                   # overrides, the plan's `full` ones (reacher_oracle: episodes=100), for every slice named.
                   # Several slices run side by side on the card, one process each with an equal share of its
-                  # memory (their small kernels leave the card idle between launches). Not in the default list
+                  # memory; whether that beats one after another shows in the episode times of their logs
+                  # (results/gpu/slice_*.log) against a slice alone. Not in the default list
     k=$(wc -w <<< "$SLICE"); pids=(); sums=()
     for one in $SLICE; do
       spec=${one%%:*}; r=${one#*:}; sw=reacher; v=$spec
