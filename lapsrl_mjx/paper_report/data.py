@@ -104,13 +104,13 @@ def load_sweeps(plan, found: dict[str, Path]) -> list[Sweep]:
 
 
 def file_variants(path) -> list[str]:
-    """The variant names of a sweep file, in order; none where it does not exist or cannot be read (a
+    """The variants a sweep file declares, in order (``sweeps.load``); none where it does not load (a
     folder's ``sweep.json`` lists only the variants that ran, a record's those that finished)."""
-    import tomllib
+    from lapsrl_mjx import sweeps
 
     try:
-        return list(tomllib.loads(Path(path).read_text()).get("variants", {}))
-    except (OSError, tomllib.TOMLDecodeError):
+        return list(sweeps.load(path).declared)
+    except sweeps.SweepError:
         return []
 
 
