@@ -202,6 +202,13 @@ def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:
     return same and whole and done.get("config") == json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+def _prune(ckpt_dir: Path, results_dir: Path, sweep) -> None:
+    """Delete the checkpoints of every variant of ``sweep`` whose results in ``results_dir`` are finished."""
+    for n, c in sweep.variants.items():
+        if variant_done(results_dir, n, c, sweep):
+            shutil.rmtree(ckpt_dir / n, ignore_errors=True)
+
+
 def sweep_complete(results_dir: Path, sweep) -> bool:
     """Whether ``results_dir`` holds every selected variant of ``sweep`` (a loaded Sweep), sweep.json too."""
     f = results_dir / "sweep.json"
@@ -316,8 +323,11 @@ def run(
             failed.append(entry.name)
             continue
         res_dir = out / sweep.name
+        ck = ckpt_root / sweep.name
         if resume and sweep_complete(res_dir, sweep):
             _log(f"{tag}: already complete in {res_dir}/: skipped")
+            if prune:  # e.g. a sweep that --from brought in beside checkpoints of an earlier call
+                _prune(ck, res_dir, sweep)
             ledger.set_status(entry.name, "done")
             continue
         left = None if time_limit is None else time_limit - (clock() - t_all)
@@ -326,7 +336,6 @@ def run(
             ledger.set_status(entry.name, "not started (time limit)")
             unfinished.append(entry.name)
             continue
-        ck = ckpt_root / sweep.name
         if fresh:
             shutil.rmtree(ck, ignore_errors=True)
         elif not resume and ck.exists() and any(ck.iterdir()):
@@ -343,6 +352,8 @@ def run(
             if not todo:  # every variant finished, but the call was cut off before sweep.json
                 add_finished(res_dir, sweep)
                 _log(f"{tag}: already complete in {res_dir}/ (sweep.json written): skipped")
+                if prune:
+                    _prune(ck, res_dir, sweep)
                 ledger.set_status(entry.name, "done")
                 continue
         if todo != list(sweep.declared):
@@ -371,9 +382,7 @@ def run(
             add_finished(res_dir, sweep)
             stopped = not sweep_complete(res_dir, sweep)  # its time limit came first
         if prune:
-            for n, c in sweep.variants.items():
-                if variant_done(res_dir, n, c, sweep):
-                    shutil.rmtree(ck / n, ignore_errors=True)
+            _prune(ck, res_dir, sweep)
         if rc != 0:
             call["status"], word = f"failed (exit {rc})", f"FAILED (exit {rc})"
             ledger.set_status(entry.name, "failed")

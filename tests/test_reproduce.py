@@ -231,6 +231,13 @@ def test_time_limit_stops_a_sweep_skips_the_rest_and_resume_finishes(tmp_path, c
     assert [c["status"] for c in ledger["sweeps"]["bandit"]["calls"]] == ["stopped (time limit)", "done"]
     assert not (out / "checkpoints" / "bandit" / "psrl").exists()
     assert not (out / "checkpoints" / "cartpole" / "psrl").exists()
+    # a complete sweep that is skipped (as one --from brought in) loses a stale checkpoint too
+    stale = out / "checkpoints" / "bandit" / "psrl" / "2"
+    stale.mkdir(parents=True)
+    assert reproduce.run(out, resume=True, **kw) == 0 and stale.exists()  # only with --prune
+    assert reproduce.run(out, resume=True, prune=True, **kw) == 0
+    assert "bandit: already complete" in capsys.readouterr().err
+    assert not stale.parent.exists()
 
 
 def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_several(tmp_path):
