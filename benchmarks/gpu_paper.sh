@@ -24,6 +24,7 @@
 #            time (docs/reproduce.md); SLICE_SET: its --set overrides (reacher_oracle: "episodes=100").
 #            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
 #            Phase chains_scaling (not in the default list either) times 10/25/50/100 chains: a slice's cost.
+#            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -120,6 +121,17 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
                   # less than two of 50? Not in the default list
     timeout $(cap 150) python3 benchmarks/mlp_chain.py --chains 10 25 50 100 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 8 --repeats 2 --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
+  prng)  # the sampler's Gaussian noise: 50 SARAH-LD chains with JAX's default Threefry lowering, with its CUDA
+          # kernel (jax_threefry_gpu_kernel_lowering: the same bits, so equal checksums) and with the RBG
+          # implementation (other bits). Not in the default list
+    for e in default JAX_THREEFRY_GPU_KERNEL_LOWERING=true JAX_DEFAULT_PRNG_IMPL=rbg; do
+      f=results/gpu/mlp_chain_prng_$(case $e in default) echo default ;; *KERNEL*) echo kernel ;; *) echo rbg ;; esac).json
+      env $([ $e = default ] || echo $e) timeout $(cap 100) python3 benchmarks/mlp_chain.py --chains 50 --n 5000 \
+        --steps 3000 --grad-block 500 --fused 0 --unroll 8 --repeats 2 --out "$f" > /dev/null || break
+      python3 -c "import json, sys; r = json.load(open(sys.argv[1]))['rows'][0]
+print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'])" "$f"
+    done
+    [ "$(ls results/gpu/mlp_chain_prng_*.json | wc -l)" -eq 3 ] && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
     timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;
