@@ -4,7 +4,7 @@ For one variant of a sweep::
 
     keys   = [fold_in(key(seed), i) for i in range(seeds)]      # seed i has the same key whatever --seeds
     carry  = vmap(init)(keys)                                    # sharded over a mesh axis "seed"
-    repeat:  carry, metrics = jit(scan(vmap(episode, axis_name="seed"), length=chunk))(carry)
+    repeat:  carry, metrics = jit(scan(vmap(episode), length=chunk))(carry)
              save {carry, metrics so far, meta} with orbax under checkpoints/<sweep>/<variant>/
 
 Resuming restores the newest finalised checkpoint (orbax writes a step to a temporary folder and
@@ -36,7 +36,9 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from lapsrl_mjx.checkpointing import CheckpointMismatch, Checkpoints
-from lapsrl_mjx.experiments.base import SEED_AXIS, Experiment
+from lapsrl_mjx.experiments.base import Experiment
+
+SEED_AXIS = "seed"
 
 
 @dataclasses.dataclass
@@ -136,7 +138,7 @@ def chunk_function(exp: Experiment, cfg: Any, length: int):
     """
 
     def one_episode(carry, _):
-        carry, metrics = jax.vmap(lambda c: exp.episode(c, cfg), axis_name=SEED_AXIS)(carry)
+        carry, metrics = jax.vmap(lambda c: exp.episode(c, cfg))(carry)
         return carry, metrics
 
     def chunk(carry):

@@ -17,7 +17,6 @@ from conftest import ROOT
 from lapsrl_mjx import runner, sweeps
 from lapsrl_mjx.envs.point_mass import PointMass
 from lapsrl_mjx.experiments import reacher_ppo, reacher_rl, reacher_td3
-from lapsrl_mjx.experiments.base import seed_max
 
 TD3_CFG = reacher_td3.Config(
     env="point_mass", episodes=30, hidden=32, batch_size=32, buffer_size=2000, learning_starts=250
@@ -113,44 +112,6 @@ def test_td3_updates_start_after_learning_starts_and_the_actor_every_second_step
     assert float(carry.buffer.data.terminated[49]) == 0.0
     x49 = float(carry.buffer.data.obs[49, 0]) + 0.1 * float(jnp.clip(carry.buffer.data.action[49, 0], -1, 1))
     np.testing.assert_allclose(float(carry.buffer.data.next_obs[49, 0]), x49, rtol=1e-5, atol=1e-6)
-
-
-@pytest.mark.parametrize("learning_starts", [48, 49, 50, 99])
-def test_td3_episodes_before_learning_starts_skip_the_updates_and_run_the_same(monkeypatch, learning_starts):
-    # learning_starts 49 and 50: the first episode (steps 0..49) is the only one without an update
-    # (step 49 > 49 is not, step 50 > 50 is not); 48: none (step 49 learns); 99: the first two. Each run
-    # equals the run that computes and discards every update, bit for bit, and leaves the updates out
-    # where it should.
-    cfg = dataclasses.replace(TD3_CFG, episodes=3, learning_starts=learning_starts)
-    traced = []
-    step = reacher_td3.train_step
-
-    def counting(*args, **kw):
-        traced.append(args[-1] if len(args) > 8 else kw.get("update", True))
-        return step(*args, **kw)
-
-    monkeypatch.setattr(reacher_td3, "train_step", counting)
-    kw = dict(seeds=2, base_seed=BASE_SEED, episodes=3, chunk=3, ckpt_dir=None)
-    skipped = runner.run_variant(reacher_td3.EXPERIMENT, cfg, **kw).metrics
-    assert False in traced and True in traced  # both branches were built
-    monkeypatch.setattr(reacher_td3, "seed_max", lambda x: x + 10**6)  # never "before learning starts"
-    full = runner.run_variant(reacher_td3.EXPERIMENT, cfg, **kw).metrics
-    for k in full:
-        np.testing.assert_array_equal(skipped[k], full[k], err_msg=k)
-    no_update = (learning_starts + 1) // 50  # episodes whose every step is <= learning_starts
-    assert np.all(skipped["critic_loss"][:, :no_update] == 0) and np.all(
-        skipped["critic_loss"][:, no_update:] != 0
-    )
-
-
-def test_seed_max_is_one_unbatched_value_under_the_runners_vmap_and_the_value_alone_outside():
-    x = jnp.asarray([3, 7, 5])
-    jaxpr = jax.make_jaxpr(
-        jax.vmap(lambda v: jax.lax.cond(seed_max(v) > 6, lambda: v, lambda: -v), axis_name=runner.SEED_AXIS)
-    )(x)
-    assert "select_n" not in str(jaxpr) and "cond" in str(jaxpr)  # a branch, not a select of both sides
-    np.testing.assert_array_equal(jax.vmap(seed_max, axis_name=runner.SEED_AXIS)(x), [7, 7, 7])
-    assert int(jax.jit(seed_max)(jnp.int32(4))) == 4
 
 
 def test_ppo_records_every_episode_that_ends_in_a_rollout():

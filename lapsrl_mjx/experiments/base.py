@@ -5,24 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-import jax
 import numpy as np
-
-SEED_AXIS = "seed"  # the name of the runner's vmap over seeds (and of its device mesh axis)
-
-
-def seed_max(x: jax.Array) -> jax.Array:
-    """The maximum of ``x`` over the seeds the runner vmaps together, unbatched; ``x`` outside that vmap.
-
-    For a value every seed shares by construction (a global step count), this gives ``lax.cond`` a
-    predicate that vmap leaves a real branch instead of turning it into a select that computes both
-    sides. Under the runner's ``vmap(episode, axis_name=SEED_AXIS)`` it is ``lax.pmax`` over that axis
-    (across devices too); called without it (one seed, ``jit(episode)``), there is nothing to reduce.
-    """
-    try:
-        return jax.lax.pmax(x, SEED_AXIS)
-    except NameError:  # no axis of that name is bound: a single seed
-        return x
 
 
 class Panel(NamedTuple):
@@ -52,8 +35,7 @@ class Experiment(NamedTuple):
             field, which the runner fills from the sweep's top-level ``episodes`` (buffer capacities
             depend on it).
         init: ``init(key, config) -> carry`` for one seed.
-        episode: ``episode(carry, config) -> (carry, metrics)`` for one seed and one episode; the
-            runner vmaps it over seeds with ``axis_name=SEED_AXIS`` (see :func:`seed_max`).
+        episode: ``episode(carry, config) -> (carry, metrics)`` for one seed and one episode.
         panels: ``panels(metrics, config) -> list[Panel]`` for the report (numpy in, numpy out).
         summary: ``summary(metrics, config) -> dict[str, float]``: one row of the summary table.
     """

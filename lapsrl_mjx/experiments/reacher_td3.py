@@ -8,9 +8,7 @@ Reacher), so every target bootstraps. Inside an episode the steps run in blocks 
 ``policy_delay``: the episode starts on a global step that is a multiple of it (50 is), so the
 block's first step is the delayed-policy step (CleanRL's ``global_step % policy_frequency == 0``)
 and the actor update is placed there at trace time instead of a ``cond`` that vmap would turn into
-computing it on every step. An episode that lies wholly before learning starts runs no update at all
-(a ``cond`` on the global step, which every seed shares: ``base.seed_max``), where computing and
-discarding them cost as much as a learning episode.
+computing it on every step.
 
 Carry: key, agent, replay ring buffer, global env step. Metrics per episode: ``episode_return [1]``,
 ``episode_done [1]`` (the contract of ``experiments/reacher_rl.py``), ``critic_loss`` and
@@ -30,7 +28,7 @@ import numpy as np
 from lapsrl_mjx.agents import td3
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import reacher_rl
-from lapsrl_mjx.experiments.base import Experiment, seed_max
+from lapsrl_mjx.experiments.base import Experiment
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,12 +76,8 @@ def init(key: jax.Array, cfg: Config) -> Carry:
     return Carry(key, agent, buffer.ring_init(row, cfg.buffer_size), jnp.zeros((), jnp.int32))
 
 
-def train_step(key, agent, buf, env_state, obs, gstep, policy_step: bool, cfg: Config, update: bool = True):
+def train_step(key, agent, buf, env_state, obs, gstep, policy_step: bool, cfg: Config):
     """One env step and, once ``gstep > learning_starts``, one update (CleanRL's loop body).
-
-    ``update=False`` (static) leaves the update out, for a stretch of steps that all come before
-    ``learning_starts``, where its result would be discarded anyway: the same keys are drawn, so the
-    run is the same.
 
     Returns ``(agent, buf, env_state, next_obs, reward, info)``.
     """
@@ -101,9 +95,6 @@ def train_step(key, agent, buf, env_state, obs, gstep, policy_step: bool, cfg: C
     buf = buffer.ring_add(
         buf, td3.Transition(obs, action, out.reward, out.obs, out.terminated.astype(jnp.float32))
     )
-    if not update:
-        info = {k: jnp.zeros(()) for k in ("critic_loss", "actor_loss", "learn")}
-        return agent, buf, out.state, out.obs, out.reward, info
     # UPDATE (a select: under vmap a cond would run both branches anyway)
     batch = buffer.sample(k_sample, buf, cfg.batch_size)
     updated, info = td3.update(k_update, agent, batch, policy_step, cfg)
@@ -120,28 +111,21 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
     key, k_reset, k_run = jax.random.split(carry.key, 3)
     env_state, obs = env.reset(k_reset, env.default_params())
 
-    def steps(update: bool):
-        def block(c, keys):  # policy_delay env steps; the first is the delayed-policy step
-            agent, buf, env_state, obs, gstep = c
-            rewards, infos = [], []
-            for j in range(d):
-                agent, buf, env_state, obs, r, info = train_step(
-                    keys[j], agent, buf, env_state, obs, gstep, j == 0, cfg, update
-                )
-                gstep = gstep + 1
-                rewards.append(r)
-                infos.append(info)
-            return (agent, buf, env_state, obs, gstep), (jnp.stack(rewards), infos)
-
-        return lambda c0: jax.lax.scan(block, c0, keys)
+    def block(c, keys):  # policy_delay env steps; the first is the delayed-policy step
+        agent, buf, env_state, obs, gstep = c
+        rewards, infos = [], []
+        for j in range(d):
+            agent, buf, env_state, obs, r, info = train_step(
+                keys[j], agent, buf, env_state, obs, gstep, j == 0, cfg
+            )
+            gstep = gstep + 1
+            rewards.append(r)
+            infos.append(info)
+        return (agent, buf, env_state, obs, gstep), (jnp.stack(rewards), infos)
 
     keys = jax.random.split(k_run, length).reshape(length // d, d)
     c0 = (carry.agent, carry.buffer, env_state, obs, carry.step)
-    # An episode whose every step is at or before learning_starts updates nothing: leave its updates
-    # out (learning_starts / 50 = 500 of the 6,000 episodes). Every seed is on the same global step, so
-    # seed_max gives an unbatched predicate and the cond stays a branch under the runner's vmap.
-    random_only = seed_max(carry.step) + length <= cfg.learning_starts + 1
-    (agent, buf, _, _, gstep), (rewards, infos) = jax.lax.cond(random_only, steps(False), steps(True), c0)
+    (agent, buf, _, _, gstep), (rewards, infos) = jax.lax.scan(block, c0, keys)
     learned = jnp.maximum(sum(i["learn"].sum() for i in infos), 1.0)
     actor_steps = jnp.maximum(infos[0]["learn"].sum(), 1.0)
     metrics = {
