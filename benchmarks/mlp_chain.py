@@ -5,7 +5,11 @@ Every chain has the same n, so the vmapped loops run in step. Compared: full gra
 whole capacity (``--grad-block 0``, one masked sum, the reference) against blocks of ``--grad-block``
 rows over the ``ceil(n / block)`` blocks that hold data; the minibatch difference's two gradients one
 after the other (``--fused 0``) or as one batch of two (``--fused 1``); the loop layouts; and the
-nested loop's ``--unroll`` (minibatch steps per loop iteration).
+nested loop's ``--unroll`` (minibatch steps per loop iteration); and the likelihood's gradient by
+``jax.grad`` (``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad
+manual``: both minibatch gradients in one pass over the stacked pair, the thin layers as
+multiply-and-reduce), whose wide layers run at ``--precision highest`` (float32) or ``default`` (TF32
+where the card has it).
 A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
 median of ``--repeats``. The data are random (the cost does not depend on their values). The
 "checksum" column (the sum over chains of the first parameter array's sum) tells whether two settings
@@ -26,14 +30,25 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from lapsrl_mjx.models import mlp, priors
+from lapsrl_mjx.models import mlp, mlp_grad, priors
 from lapsrl_mjx.samplers import sarah_ld
 
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
 
 
-def make_chains(steps: int, grad_block: int | None, loop: str, fused: bool, unroll: int = 1):
+def make_chains(
+    steps: int,
+    grad_block: int | None,
+    loop: str,
+    fused: bool,
+    unroll: int = 1,
+    grad: str = "autodiff",
+    precision: str = "highest",
+    thin: int | None = None,
+):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
+    sizes = (IN, HIDDEN, HIDDEN, OUT)
+    manual = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin) if grad == "manual" else None
 
     def log_likelihood(theta, x):
         return jnp.sum(priors.normal_log_density(x["y"], mlp.apply(theta, x["x"]), 0.5))
@@ -55,6 +70,7 @@ def make_chains(steps: int, grad_block: int | None, loop: str, fused: bool, unro
             loop=loop,
             grad_block=grad_block,
             fused_difference=fused,
+            loglik_grad=manual,
             unroll=unroll,
         )
         return jax.tree.leaves(theta)[0].sum(), info.num_steps
@@ -80,6 +96,21 @@ def main(argv=None) -> None:
     ap.add_argument("--loop", nargs="+", default=["nested"], choices=sarah_ld.LOOPS)
     ap.add_argument("--fused", type=int, nargs="+", default=[0, 1], help="fused_difference off (0) / on (1)")
     ap.add_argument("--unroll", type=int, nargs="+", default=[1], help="the nested loop's unroll (1: none)")
+    ap.add_argument("--grad", nargs="+", default=["autodiff"], choices=("autodiff", "manual"))
+    ap.add_argument(
+        "--precision",
+        nargs="+",
+        default=["default"],
+        choices=tuple(mlp_grad.PRECISIONS),
+        help="of the matrix products (jax.grad's through jax.default_matmul_precision)",
+    )
+    ap.add_argument(
+        "--thin",
+        type=int,
+        nargs="+",
+        default=[-1],
+        help="the manual gradient's multiply-and-reduce width (0: none; -1: the backend's default)",
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
@@ -87,35 +118,46 @@ def main(argv=None) -> None:
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-    print("| loop | unroll | grad block | fused difference | chains | n | us / step | checksum |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| loop | unroll | grad block | fused difference | gradient | chains | n | us / step | checksum |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
+    grads = [
+        (g, p, t) for g in args.grad for p in args.precision for t in (args.thin if g == "manual" else [-1])
+    ]
     configs = [
-        (lp, u, b, f)
+        (lp, u, b, f, g)
         for lp in args.loop
         for u in args.unroll
         for b in args.grad_block
         for f in args.fused
-        if u == 1 or lp == "nested"
+        for g in grads
+        if (u == 1 or lp == "nested") and (f == 0 or g[0] == "autodiff")
     ]
-    for loop, unroll, block, fused in configs:
-        fn = make_chains(args.steps, block or None, loop, bool(fused), unroll)
+    for loop, unroll, block, fused, (grad, precision, thin) in configs:
+        thin = mlp_grad.default_thin() if thin < 0 else thin
+        fn = make_chains(args.steps, block or None, loop, bool(fused), unroll, grad, precision, thin)
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
             for n in args.n:
-                first, _ = jax.block_until_ready(fn(keys, data, n))  # compile (once per chain count), warm up
-                checksum = float(np.asarray(first, np.float64).sum())
-                times = []
-                for _ in range(args.repeats):
-                    t0 = time.perf_counter()
-                    jax.block_until_ready(fn(keys, data, n))
-                    times.append(time.perf_counter() - t0)
+                with jax.default_matmul_precision(precision):  # read when the program is traced
+                    first, _ = jax.block_until_ready(
+                        fn(keys, data, n)
+                    )  # compile (once per chain count), warm up
+                    checksum = float(np.asarray(first, np.float64).sum())
+                    times = []
+                    for _ in range(args.repeats):
+                        t0 = time.perf_counter()
+                        jax.block_until_ready(fn(keys, data, n))
+                        times.append(time.perf_counter() - t0)
                 us = 1e6 * statistics.median(times) / args.steps
                 row = {
                     "loop": loop,
                     "unroll": unroll,
                     "grad_block": block,
                     "fused": fused,
+                    "grad": grad,
+                    "precision": precision,
+                    "thin": thin,
                     "chains": chains,
                     "n": n,
                 }
@@ -123,7 +165,10 @@ def main(argv=None) -> None:
                 row["checksum"] = checksum
                 rows.append(row)
                 blk = block or "capacity"
-                cells = [loop, unroll, blk, bool(fused), chains, n, f"{us:.1f}", f"{checksum:.9g}"]
+                gname = (
+                    f"autodiff ({precision})" if grad == "autodiff" else f"manual ({precision}, thin {thin})"
+                )
+                cells = [loop, unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)
     if args.out:
         with open(args.out, "w") as f:

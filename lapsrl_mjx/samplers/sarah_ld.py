@@ -142,6 +142,7 @@ def build_kernel(
     batch_size: int | None = None,
     grad_block: int | None = None,
     fused_difference: bool = False,
+    loglik_grad: Callable | None = None,
 ) -> Kernel:
     """SARAH-LD's kernel for a model.
 
@@ -157,6 +158,10 @@ def build_kernel(
         fused_difference: evaluate the minibatch gradients at ``theta_k`` and ``theta_{k-1}`` as one
             batch of two (half the kernel launches on a GPU; equal up to float32 rounding) rather
             than one after the other.
+        loglik_grad: ``loglik_grad(flats [P, d], rows, weights [R]) -> [P, d]``, the gradient of
+            ``sum_r weights_r log_likelihood(theta_p, rows_r)`` at ``P`` flat points at once (a model's
+            own, e.g. ``models/mlp_grad.py``); ``None``: ``jax.grad`` of ``log_likelihood``. With it the
+            minibatch difference's two gradients are always one evaluation over the shared rows.
 
     Returns:
         A :class:`Kernel`.
@@ -169,7 +174,17 @@ def build_kernel(
         ll = jax.vmap(lambda x: log_likelihood(theta, x))(rows)
         return jnp.sum(weights * ll)
 
-    grad_loglik_sum = jax.grad(loglik_sum)
+    if loglik_grad is None:
+        grad_loglik_sum = jax.grad(loglik_sum)
+
+        def grad_loglik_pair(flats, rows, weights):
+            return jax.vmap(lambda f: grad_loglik_sum(f, rows, weights))(flats)
+    else:
+
+        def grad_loglik_sum(flat, rows, weights):
+            return loglik_grad(flat[None], rows, weights)[0]
+
+        grad_loglik_pair = loglik_grad
     grad_log_prior = jax.grad(lambda flat: log_prior(unravel(flat)))
 
     def context(data, num_data, step_size, epoch_length=None) -> Context:
@@ -225,11 +240,10 @@ def build_kernel(
         idx = buffer.uniform_indices(k_batch, ctx.n, b_cap)
         rows = jax.tree.map(lambda d: d[idx], ctx.data)
         new, old = state.position, state.previous
-        if fused_difference:
-            g = jax.vmap(lambda f: grad_loglik_sum(f, rows, ctx.batch_w) + grad_log_prior(f) / ctx.gamma)(
-                jnp.stack([new, old])
-            )
-            return -(g[0] - g[1]) + state.v
+        if fused_difference or loglik_grad is not None:
+            g = grad_loglik_pair(jnp.stack([new, old]), rows, ctx.batch_w)
+            g_prior = (grad_log_prior(new) - grad_log_prior(old)) / ctx.gamma
+            return -(g[0] - g[1] + g_prior) + state.v
         g_new = grad_loglik_sum(new, rows, ctx.batch_w) + grad_log_prior(new) / ctx.gamma
         g_old = grad_loglik_sum(old, rows, ctx.batch_w) + grad_log_prior(old) / ctx.gamma
         return -(g_new - g_old) + state.v
@@ -322,6 +336,7 @@ def sample(
     loop: str = "nested",
     grad_block: int | None = None,
     fused_difference: bool = False,
+    loglik_grad: Callable | None = None,
     unroll: int = 1,
 ) -> tuple[Any, Info]:
     """Run SARAH-LD from ``init`` and return the last iterate as the posterior sample.
@@ -345,6 +360,7 @@ def sample(
         loop: ``"nested"``, ``"flat"`` or ``"flat_select"`` (the same chain; see the module docstring).
         grad_block: block length of full gradients (see :func:`build_kernel`).
         fused_difference: see :func:`build_kernel`.
+        loglik_grad: see :func:`build_kernel`.
         unroll: static count of minibatch steps per loop iteration of the nested loop (the same chain;
             ``1``: one step per iteration). Only for ``loop="nested"``.
 
@@ -364,6 +380,7 @@ def sample(
         batch_size=batch_size,
         grad_block=grad_block,
         fused_difference=fused_difference,
+        loglik_grad=loglik_grad,
     )
     state = _new_state(init)
     ctx = kernel.context(data, num_data, step_size, epoch_length)

@@ -1,0 +1,156 @@
+"""The gradient of an MLP's Gaussian log-likelihood, written out by hand for several parameter points.
+
+SARAH-LD's minibatch step needs ``sum_i w_i grad log p(x_i | theta)`` at two points (``theta_k`` and
+``theta_{k-1}``) on the same rows. :func:`gaussian_loglik_grad` evaluates it for a stack of ``P``
+points in one forward and one backward pass, the rows shared; the result equals ``jax.grad`` of the
+per-datum log-likelihood summed over the rows up to float32 rounding (``tests/test_mlp_grad.py``).
+Written out, the layers can take the shape that suits their size:
+
+* on a GPU, a layer with a thin side (at most ``thin`` inputs or outputs, :data:`THIN`: the model's 8
+  inputs and 4 outputs) is a broadcast multiply and a reduction, which XLA fuses with the activation
+  around it, rather than a matrix product with a dimension of 8 or 4 (a poor fit for the matrix
+  units). On the CPU the same form is several times slower than XLA's dot (its reductions over the
+  rows are not vectorised), so there every layer is a matrix product (:func:`default_thin`);
+* the wide layers (128 x 128) are batched matrix products at the stated ``precision`` (``"highest"``:
+  float32; ``"default"`` lets XLA use TF32 on GPUs that have it).
+
+Shapes: ``P`` points, ``B`` rows, layer widths ``sizes = (in, hidden..., out)``; the flat parameter
+vector orders each layer's ``w [fan_in, fan_out]`` then ``b [fan_out]``, layer by layer (the order of
+``jax.flatten_util.ravel_pytree`` on ``mlp.Params``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+
+from lapsrl_mjx.models import mlp
+
+THIN = 16  # on a GPU, a layer with at most this many inputs or outputs is a multiply-and-reduce
+PRECISIONS = {"highest": jax.lax.Precision.HIGHEST, "default": jax.lax.Precision.DEFAULT}
+# activation -> its derivative as a function of its output h = act(z)
+DERIVATIVES: dict[str, Callable[[jax.Array], jax.Array]] = {
+    "tanh": lambda h: 1.0 - h * h,
+    "relu": lambda h: (h > 0).astype(h.dtype),
+}
+
+
+def _unflatten(flats: jax.Array, sizes: Sequence[int]) -> list[tuple[jax.Array, jax.Array]]:
+    """``[P, d]`` -> per layer ``(w [P, fan_in, fan_out], b [P, fan_out])``."""
+    layers, at = [], 0
+    for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
+        w = flats[:, at : at + fan_in * fan_out].reshape(-1, fan_in, fan_out)
+        at += fan_in * fan_out
+        layers.append((w, flats[:, at : at + fan_out]))
+        at += fan_out
+    if at != flats.shape[-1]:
+        raise ValueError(f"{flats.shape[-1]} parameters for layer sizes {tuple(sizes)} ({at} expected)")
+    return layers
+
+
+def default_thin() -> int:
+    """:data:`THIN` on a GPU, 0 (every layer a matrix product) elsewhere."""
+    return THIN if jax.default_backend() == "gpu" else 0
+
+
+def _forward(h: jax.Array, w: jax.Array, precision, thin: int) -> jax.Array:
+    """``h [P, B, i] @ w [P, i, o] -> [P, B, o]``."""
+    if min(w.shape[1:]) <= thin:
+        return jnp.sum(h[..., :, None] * w[:, None], axis=-2)
+    return jnp.einsum("pbi,pio->pbo", h, w, precision=precision)
+
+
+def _backward(d: jax.Array, w: jax.Array, precision, thin: int) -> jax.Array:
+    """``d [P, B, o] @ w[P, i, o]^T -> [P, B, i]``."""
+    if min(w.shape[1:]) <= thin:
+        return jnp.sum(d[..., None, :] * w[:, None], axis=-1)
+    return jnp.einsum("pbo,pio->pbi", d, w, precision=precision)
+
+
+def _weight_grad(h: jax.Array, d: jax.Array, precision, thin: int) -> jax.Array:
+    """``sum_b h [P, B, i] (x) d [P, B, o] -> [P, i, o]``."""
+    if min(h.shape[-1], d.shape[-1]) <= thin:
+        return jnp.sum(h[..., :, None] * d[..., None, :], axis=1)
+    return jnp.einsum("pbi,pbo->pio", h, d, precision=precision)
+
+
+def gaussian_loglik_grad(
+    flats: jax.Array,
+    x: jax.Array,
+    y: jax.Array,
+    weights: jax.Array,
+    *,
+    sizes: Sequence[int],
+    std: float,
+    activation: str = "tanh",
+    precision: str = "highest",
+    thin: int | None = None,
+) -> jax.Array:
+    """``sum_b weights_b grad_theta log N(y_b; mlp_theta(x_b), std^2 I)`` at each of ``P`` points.
+
+    Args:
+        flats: ``[P, d]`` flat parameter vectors (``d = mlp num_params`` for ``sizes``).
+        x: ``[B, in]`` inputs, shared by every point.
+        y: ``[B, out]`` targets.
+        weights: ``[B]`` row weights (zero for rows that do not count).
+        sizes: the layer widths ``(in, hidden..., out)``.
+        std: the likelihood's standard deviation.
+        activation: ``"tanh"`` or ``"relu"`` between layers (none after the last).
+        precision: ``"highest"`` or ``"default"``, of the wide layers' matrix products.
+        thin: layers with at most this many inputs or outputs are multiply-and-reduce (0: none);
+            ``None``: :func:`default_thin`.
+
+    Returns:
+        ``[P, d]``, the gradients, flattened as ``flats``.
+    """
+    if activation not in DERIVATIVES:
+        raise ValueError(f"activation must be one of {tuple(DERIVATIVES)}, got {activation!r}")
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {tuple(PRECISIONS)}, got {precision!r}")
+    prec = PRECISIONS[precision]
+    thin = default_thin() if thin is None else int(thin)
+    act, dact = mlp.ACTIVATIONS[activation], DERIVATIVES[activation]
+    layers = _unflatten(flats, sizes)
+    num_points = flats.shape[0]
+    # FORWARD: the activations of every layer, [P, B, width]
+    hs = [jnp.broadcast_to(x, (num_points, *x.shape))]
+    for i, (w, b) in enumerate(layers):
+        z = _forward(hs[-1], w, prec, thin) + b[:, None, :]
+        hs.append(z if i == len(layers) - 1 else act(z))
+    # d log N / d mean = (y - mean) / std^2, weighted per row
+    d = (y[None] - hs[-1]) * (weights[None, :, None] / (std * std))
+    # BACKWARD: from the last layer down
+    grads = []
+    for i in range(len(layers) - 1, -1, -1):
+        w, _ = layers[i]
+        grads.append(jnp.sum(d, axis=1))  # b
+        grads.append(_weight_grad(hs[i], d, prec, thin).reshape(num_points, -1))  # w
+        if i:
+            d = _backward(d, w, prec, thin) * dact(hs[i])
+    return jnp.concatenate(grads[::-1], axis=-1)
+
+
+def loglik_grad_fn(
+    sizes: Sequence[int], std: float, activation: str, precision: str = "highest", thin: int | None = None
+) -> Callable:
+    """``fn(flats [P, d], rows {"x", "y"}, weights [B]) -> [P, d]``, the form ``sarah_ld`` takes."""
+    sizes = tuple(int(s) for s in sizes)
+    if len(sizes) < 2 or min(sizes) < 1:
+        raise ValueError(f"an MLP needs at least two positive layer sizes, got {sizes}")
+
+    def fn(flats, rows, weights):
+        return gaussian_loglik_grad(
+            flats,
+            rows["x"],
+            rows["y"],
+            weights,
+            sizes=sizes,
+            std=std,
+            activation=activation,
+            precision=precision,
+            thin=thin,
+        )
+
+    return fn

@@ -1,0 +1,126 @@
+"""The hand-written MLP log-likelihood gradient against jax.grad, and SARAH-LD chains that use it."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
+
+from lapsrl_mjx.models import dynamics, mlp, mlp_grad, priors
+from lapsrl_mjx.samplers import sarah_ld
+
+
+def _reference(flats, unravel, x, y, w, std, activation):
+    """jax.grad of the per-datum Gaussian log-likelihood (the Reacher model's), weighted and summed."""
+
+    def total(flat):
+        theta = unravel(flat)
+        ll = jax.vmap(
+            lambda xr, yr: dynamics.log_likelihood(theta, {"x": xr, "y": yr}, std, "delta", activation)
+        )
+        return jnp.sum(w * ll(x, y))
+
+    return jax.vmap(jax.grad(total))(flats)
+
+
+def _problem(sizes, rows, points, seed):
+    rng = np.random.default_rng(seed)
+    like = mlp.init(jax.random.key(seed), sizes, "normal", std=0.3)
+    _, unravel = ravel_pytree(like)
+    d = mlp.num_params(like)
+    flats = jnp.asarray(rng.normal(0, 0.3, (points, d)), jnp.float32)
+    x = jnp.asarray(rng.normal(size=(rows, sizes[0])), jnp.float32)
+    y = jnp.asarray(rng.normal(size=(rows, sizes[-1])), jnp.float32)
+    w = jnp.asarray(rng.uniform(size=rows) * (rng.uniform(size=rows) > 0.3), jnp.float32)
+    return flats, unravel, x, y, w
+
+
+@pytest.mark.parametrize(
+    "sizes,activation",
+    [
+        ((8, 128, 128, 4), "tanh"),
+        ((8, 32, 32, 6), "relu"),
+        ((3, 20, 2), "tanh"),
+        ((5, 24, 40, 24, 3), "tanh"),
+    ],
+)
+def test_equals_jax_grad(sizes, activation):
+    flats, unravel, x, y, w = _problem(sizes, rows=37, points=2, seed=len(sizes))
+    got = jax.jit(
+        lambda f: mlp_grad.gaussian_loglik_grad(f, x, y, w, sizes=sizes, std=0.5, activation=activation)
+    )(flats)
+    want = _reference(flats, unravel, x, y, w, 0.5, activation)
+    assert got.shape == want.shape == flats.shape
+    rel = float(jnp.linalg.norm(got - want) / jnp.linalg.norm(want))
+    assert rel < 1e-5, rel
+    # each point has its own gradient (a mix-up of the two points would be far off)
+    swapped = _reference(flats[::-1], unravel, x, y, w, 0.5, activation)
+    assert float(jnp.linalg.norm(got - swapped) / jnp.linalg.norm(want)) > 0.1
+
+
+def test_default_precision_is_close_and_bad_options_are_refused():
+    sizes = (8, 128, 128, 4)
+    flats, unravel, x, y, w = _problem(sizes, rows=50, points=2, seed=3)
+    want = _reference(flats, unravel, x, y, w, 0.5, "tanh")
+    got = mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, precision="default")
+    assert float(jnp.linalg.norm(got - want) / jnp.linalg.norm(want)) < 1e-2  # TF32 where the card has it
+    with pytest.raises(ValueError, match="activation"):
+        mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, activation="gelu")
+    with pytest.raises(ValueError, match="precision"):
+        mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, precision="bf16")
+    with pytest.raises(ValueError, match="parameters for layer sizes"):
+        mlp_grad.gaussian_loglik_grad(flats[:, :-1], x, y, w, sizes=sizes, std=0.5)
+    with pytest.raises(ValueError, match="layer sizes"):
+        mlp_grad.loglik_grad_fn((8,), 0.5, "tanh")
+
+
+SIZES, CAP, STD = (8, 16, 16, 4), 60, 0.5
+
+
+def _chain_inputs():
+    rng = np.random.default_rng(7)
+    data = {
+        "x": jnp.asarray(rng.normal(size=(CAP, SIZES[0])), jnp.float32),
+        "y": jnp.asarray(rng.normal(0, 0.5, size=(CAP, SIZES[-1])), jnp.float32),
+    }
+    like = mlp.init(jax.random.key(0), SIZES, "normal", std=0.3)
+    return data, like
+
+
+def _chains(keys, steps, n, manual, grad_block=None):
+    data, like = _chain_inputs()
+    prior = priors.Gaussian(0.0, 1.0)
+
+    def one(key):
+        theta, info = sarah_ld.sample(
+            key,
+            lambda th, r: dynamics.log_likelihood(th, r, STD, "delta", "tanh"),
+            lambda th: priors.log_prior(prior, th),
+            data,
+            n,
+            like,
+            step_size=2e-3,
+            num_steps=steps,
+            max_steps=400,
+            grad_block=grad_block,
+            loglik_grad=mlp_grad.loglik_grad_fn(SIZES, STD, "tanh") if manual else None,
+        )
+        return ravel_pytree(theta)[0], info.num_steps
+
+    return jax.jit(jax.vmap(one))(keys)
+
+
+@pytest.mark.parametrize("chains", [1, 3])
+def test_sarah_ld_with_the_manual_gradient_follows_the_autodiff_chain(chains):
+    # 300 steps (15 epochs of m = 8 at n = 57, and full gradients by blocks): the same chain to float32
+    # rounding; one step more moves it far beyond that tolerance
+    keys = jax.random.split(jax.random.key(11), chains)
+    ref, steps_ref = _chains(keys, 300, 57, manual=False, grad_block=16)
+    got, steps_got = _chains(keys, 300, 57, manual=True, grad_block=16)
+    np.testing.assert_array_equal(np.asarray(steps_got), np.asarray(steps_ref))
+    tol = 1e-4
+    err = float(jnp.max(jnp.abs(got - ref)))
+    assert err < tol, err
+    longer, _ = _chains(keys, 301, 57, manual=True, grad_block=16)
+    assert float(jnp.max(jnp.abs(longer - ref))) > 100 * tol
+    assert bool(jnp.all(jnp.isfinite(got)))
