@@ -172,6 +172,10 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SweepError(path, "file", "no such file") from None
+    except IsADirectoryError:
+        raise SweepError(path, "file", "a directory, not a sweep file (give a .toml file)") from None
+    except OSError as err:
+        raise SweepError(path, "file", err.strerror or type(err).__name__) from None
     except UnicodeDecodeError as err:
         raise SweepError(path, "file", f"not UTF-8 text (byte {err.start})") from None
     except tomllib.TOMLDecodeError as err:

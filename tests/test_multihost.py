@@ -2,7 +2,8 @@
 
 * two processes on this machine, one CPU device each, run one sweep variant through the runner's
   multi-host path (``maybe_initialize_distributed`` from ``JAX_COORDINATOR_ADDRESS`` etc.); both
-  processes must get metrics bit-identical to a single-process run.
+  processes must get the single-process run's metrics (decisions exactly, floats to float32 rounding:
+  the two-device program is another program).
 * ``--xla_force_host_platform_device_count=4`` runs with 3, 4 and 50 seeds agree with one device.
 """
 
@@ -14,6 +15,7 @@ import textwrap
 
 import numpy as np
 from conftest import ROOT
+from programs import assert_moved, assert_same_function
 
 WORKER = textwrap.dedent("""
     import sys, jax, numpy as np
@@ -76,4 +78,6 @@ def test_two_processes_equal_one(tmp_path):
             with np.load(tmp_path / f"p{i}.npz") as got:
                 assert ref.files == got.files
                 for k in ref.files:
-                    np.testing.assert_array_equal(ref[k], got[k], err_msg=f"process {i} {k}")
+                    assert_same_function(got[k], ref[k], err_msg=f"process {i} {k}")
+        # the tolerance is far below what a real change does: another seed's sample
+        assert_moved(ref["theta"][1:], ref["theta"][:-1])

@@ -126,8 +126,10 @@ def test_ppo_records_every_episode_that_ends_in_a_rollout():
 
 
 def test_oracle_return_default_is_the_oracle_runs_figure():
-    assert reacher_rl.oracle_return_from_file() == reacher_td3.Config().oracle_return
-    assert reacher_ppo.Config().oracle_return == reacher_rl.ORACLE_RETURN
+    # the package holds the figure as a constant (it never reads a results file); it is the oracle run's
+    assert (
+        reacher_td3.Config().oracle_return == reacher_ppo.Config().oracle_return == reacher_rl.ORACLE_RETURN
+    )
     text = (ROOT / "docs/results/reacher_oracle/icem_summary.json").read_text()
     assert json.loads(text)["summary"]["oracle return"] == reacher_rl.ORACLE_RETURN
 

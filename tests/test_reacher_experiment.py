@@ -73,8 +73,10 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch):
     oracle = runner.run_variant(
         ro.EXPERIMENT, cfg, seeds=SEEDS, base_seed=3, episodes=4, chunk=4, ckpt_dir=None
     )
-    for k in ("init_qpos", "init_qvel"):
-        np.testing.assert_array_equal(oracle.metrics[k][:, :EPISODES], ref.metrics[k], err_msg=k)
+    for k in ("init_qpos", "init_qvel"):  # two programs: the same draws to float32 rounding
+        np.testing.assert_allclose(
+            oracle.metrics[k][:, :EPISODES], ref.metrics[k], rtol=0, atol=1e-6, err_msg=k
+        )
     regret = reacher.regret_vs_oracle(ref.metrics, oracle.metrics)
     np.testing.assert_allclose(regret, -ref.metrics["return"])  # the stub's return is 0
     # the helper itself: one key per (seed, episode), not a function of anything else

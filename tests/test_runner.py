@@ -190,28 +190,32 @@ SHARD_SCRIPT = textwrap.dedent("""
     from lapsrl_mjx.experiments import bandit
     ndev = int(sys.argv[1])
     assert len(jax.devices()) == ndev, jax.devices()
+    def same(a, b, msg):  # tests/programs.py's rule (this script runs in a subprocess)
+        if a.dtype.kind in "biu":
+            np.testing.assert_array_equal(a, b, err_msg=msg)
+        else:
+            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6, err_msg=msg)
     sw = sweeps.load("sweeps/bandit.toml", ["episodes=4", "max_steps=300"], only=["psrl", "lapsrl_bimodal"])
     def run(cfg, seeds, devices):
         return runner.run_variant(bandit.EXPERIMENT, cfg, seeds=seeds, base_seed=0, episodes=4, chunk=2,
                                   ckpt_dir=None, devices=devices).metrics
     for name, cfg in sw.variants.items():
-        # (a) same per-device batch: seeds 0..1 of a 2-per-device sharded run are bit-identical to a
-        #     one-device run of 2 seeds
+        # (a) same per-device batch: seeds 0..1 of a 2-per-device sharded run equal a one-device run of
+        #     2 seeds (decisions exactly, floats to float32 rounding: the partitioned program is another
+        #     program); another seed's sample is far beyond that tolerance
         ref = run(cfg, 2, jax.devices()[:1])
         sharded = run(cfg, 2 * ndev, jax.devices())
         for k in ref:
-            np.testing.assert_array_equal(ref[k], sharded[k][:2], err_msg=f"{name} {k}")
+            same(ref[k], sharded[k][:2], f"{name} {k}")
+        excess = np.max(np.abs(ref["theta"][1] - ref["theta"][0]) / (1e-6 + 1e-5 * np.abs(ref["theta"][0])))
+        assert excess > 100, (name, excess)
         # (b) any seed count, padded when it does not divide the device count: the same decisions and
         #     values equal to float32 rounding (XLA:CPU compiles another program for another batch shape)
         for seeds in map(int, sys.argv[2].split(",")):
             one, many = run(cfg, seeds, jax.devices()[:1]), run(cfg, seeds, jax.devices())
             for k in one:
                 assert one[k].shape == many[k].shape == (seeds,) + one[k].shape[1:], k
-                if one[k].dtype.kind in "biu":
-                    np.testing.assert_array_equal(one[k], many[k], err_msg=f"{name} {seeds} {k}")
-                else:
-                    np.testing.assert_allclose(one[k], many[k], rtol=1e-5, atol=1e-6,
-                                               err_msg=f"{name} {seeds} {k}")
+                same(one[k], many[k], f"{name} {seeds} {k}")
     print("SHARDING-EQUAL", ndev)
 """)
 

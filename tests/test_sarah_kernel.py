@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from programs import assert_moved, assert_same_function
 
 from lapsrl_mjx.models import priors
 from lapsrl_mjx.samplers import sarah_ld
@@ -67,18 +68,21 @@ def _vmapped(keys, ns, steps, **kw):
     return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, **kw)))(keys, ns, steps)
 
 
-def test_flat_loops_equal_the_nested_loops_bit_for_bit_under_vmap():
+def test_flat_loops_equal_the_nested_loops_under_vmap():
     # chains with different n (hence different m) and different step counts, vmapped together
     ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
     steps = jnp.asarray([64, 50, 17, 64], jnp.float32)
     keys = jax.random.split(jax.random.key(0), 4)
 
     a, ia = _vmapped(keys, ns, steps, loop="nested")
-    for loop in ("flat", "flat_select"):
+    for loop in ("flat", "flat_select"):  # other programs: the same chains to float32 rounding
         b, ib = _vmapped(keys, ns, steps, loop=loop)
         for leaf in ("w", "b"):
-            np.testing.assert_array_equal(np.asarray(a[leaf]), np.asarray(b[leaf]))
-        np.testing.assert_array_equal(np.asarray(ia.grad_evals), np.asarray(ib.grad_evals))
+            assert_same_function(b[leaf], a[leaf], err_msg=f"{loop} {leaf}")
+        assert_same_function(ib.grad_evals, ia.grad_evals, err_msg=loop)
+    # a loop that skipped or repeated a step would move the chains far beyond that tolerance
+    c, _ = _vmapped(keys, ns, steps - 1, loop="flat")
+    assert_moved(c["w"], a["w"])
     with pytest.raises(ValueError, match="loop"):
         _sample_eager(keys[0], 3, 4, loop="diagonal")
 
@@ -93,12 +97,12 @@ def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
     a, ia = _vmapped(keys, ns, steps, unroll=1)
     for unroll in (3, 8):
         b, ib = _vmapped(keys, ns, steps, unroll=unroll)
-        for leaf in ("w", "b"):
-            np.testing.assert_array_equal(np.asarray(b[leaf]), np.asarray(a[leaf]))
-        np.testing.assert_array_equal(np.asarray(ib.num_steps), np.asarray(ia.num_steps))
-    # an unroll that skipped or repeated a step would move the chain: a chain one step longer differs
+        for leaf in ("w", "b"):  # another program: the same chains to float32 rounding
+            assert_same_function(b[leaf], a[leaf], err_msg=f"unroll {unroll} {leaf}")
+        assert_same_function(ib.num_steps, ia.num_steps)
+    # an unroll that skipped or repeated a step would move the chain far beyond that tolerance
     c, _ = _vmapped(keys, ns, steps + 1, unroll=3)
-    assert not np.allclose(np.asarray(c["w"]), np.asarray(a["w"]), rtol=1e-4)
+    assert_moved(c["w"], a["w"])
     for bad, match in ((0, "unroll must be"), (2.0, "unroll must be")):
         with pytest.raises(ValueError, match=match):
             _sample_eager(keys[0], 3, 4, unroll=bad)

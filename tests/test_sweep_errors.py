@@ -3,6 +3,8 @@
 Run in-process through ``lapsrl_mjx.cli.main`` (validation happens before jax is imported by the CLI).
 """
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -159,6 +161,24 @@ def test_missing_file(tmp_path, capsys):
     code = cli.main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "nope.toml" in err and "no such file" in err, err
+
+
+def test_a_directory_given_as_the_sweep_file(tmp_path, capsys):
+    folder = tmp_path / "adir"
+    folder.mkdir()
+    code = cli.main(["run", str(folder), "--out", str(tmp_path / "r"), "--checkpoints", str(tmp_path / "c")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and str(folder) in err and "a directory" in err, err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "c").exists()
+
+
+def test_mjx_import_prints_nothing():
+    # mujoco.mjx probes its optional Warp backend and prints "Failed to import warp" where it is absent;
+    # the package's MJX envs import it without that line (and without anything else on the console)
+    code = "import lapsrl_mjx.envs.brax_reacher, lapsrl_mjx.envs.reacher, mujoco.mjx"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "warp" not in proc.stdout + proc.stderr, proc.stdout + proc.stderr
 
 
 def test_seeds_not_a_number(tmp_path, capsys):

@@ -14,6 +14,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+
+from lapsrl_mjx.envs import _quiet_mjx  # noqa: F401  (before brax, which imports mujoco.mjx)
+
+# isort: split
 from brax.envs.base import Env, State
 
 from lapsrl_mjx.envs.reacher import Reacher, ReacherParams

@@ -55,6 +55,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from lapsrl_mjx.envs import _quiet_mjx  # noqa: F401  (first: mujoco.mjx without its Warp probe's output)
+
+# isort: split
 import mujoco
 from mujoco import mjx
 

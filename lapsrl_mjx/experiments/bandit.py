@@ -115,7 +115,7 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     metrics = {"regret": regret, "arm": arm, "theta": theta, **info}
     if cfg.prior == "gaussian":  # sampler accuracy: distance of the played sample from the exact posterior
         # the barrier keeps XLA from fusing the posterior into this diagnostic differently in one- and
-        # many-device programs (tests/test_runner.py: a sharded run equals a one-device run bit for bit)
+        # many-device programs (tests/test_runner.py: a sharded run equals a one-device run)
         post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))
         metrics["posterior_z2"] = gaussian.mahalanobis2(theta, post)
     return Carry(key, theta, data, carry.episode + 1), metrics

@@ -16,8 +16,6 @@ episodes on an H100), copied here so that a run never reads a results file.
 from __future__ import annotations
 
 import functools
-import json
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -27,13 +25,7 @@ from lapsrl_mjx.experiments.base import Panel
 ENVS = ("reacher", "point_mass")
 EPISODE_LENGTH = 50  # Reacher-v5's time limit (and the point mass's)
 ORACLE_RETURN = -3.442638635635376  # docs/results/reacher_oracle/icem_summary.json, "oracle return"
-ORACLE_FILE = Path(__file__).resolve().parents[2] / "docs/results/reacher_oracle/icem_summary.json"
 SUMMARY_WINDOW = 100  # episodes averaged for the summary's final figures
-
-
-def oracle_return_from_file(path: Path = ORACLE_FILE) -> float:
-    """The ``"oracle return"`` of the oracle run's summary file."""
-    return float(json.loads(Path(path).read_text())["summary"]["oracle return"])
 
 
 @functools.lru_cache(maxsize=2)

@@ -29,11 +29,12 @@ The number of steps is traced (it comes from the Algorithm 3 schedule) and bound
 is exact; it is computed once per step rather than B times. With ``n = 0`` the chain targets the
 prior (``gamma = max(n, 1)``).
 
-Three loop layouts give the same chain bit for bit: ``"nested"`` (an epoch loop around a minibatch
-loop), ``"flat"`` (one loop over steps; the full gradient runs in a guarded sub-loop only at steps
-where some chain starts an epoch) and ``"flat_select"`` (one loop; the full gradient computed at every
-step and selected at epoch starts). Under ``jax.vmap`` chains of different ``m`` run the nested loops
-in lock-step (each epoch as long as the longest one), the flat loops in ``max(steps)`` iterations.
+Three loop layouts give the same chain, to float32 rounding (they are different programs):
+``"nested"`` (an epoch loop around a minibatch loop), ``"flat"`` (one loop over steps; the full
+gradient runs in a guarded sub-loop only at steps where some chain starts an epoch) and
+``"flat_select"`` (one loop; the full gradient computed at every step and selected at epoch starts).
+Under ``jax.vmap`` chains of different ``m`` run the nested loops in lock-step (each epoch as long as
+the longest one), the flat loops in ``max(steps)`` iterations.
 """
 
 from __future__ import annotations
