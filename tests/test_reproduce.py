@@ -267,7 +267,8 @@ def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_sever
 
 
 def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
-    # LaPSRL as a curve over 10 episodes; TD3 and PPO, with 30x the episodes, as final levels: three colours
+    # LaPSRL as a curve over 10 episodes; TD3 and PPO, with 30x the episodes, as curves over log-spaced bins
+    # on a log episode axis: three colours
     from lapsrl_mjx import paper_report, report
 
     rng = np.random.default_rng(1)
@@ -283,8 +284,26 @@ def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
     ax = figs[0].axes[2]
     lines = {line.get_label(): line.get_color() for line in ax.get_lines()}
     agents = [k for k in lines if k.startswith(("LaPSRL", "TD3", "PPO"))]
-    assert len(agents) == 3 and any("TD3 after 300" in k for k in agents), lines
+    assert len(agents) == 3 and any("TD3" in k and "(300 episodes)" in k for k in agents), lines
     assert len({lines[k] for k in agents}) == 3, lines
+    assert ax.get_xscale() == "log"
+    spans = {line.get_label(): line.get_xdata() for line in ax.get_lines()}
+    lap = next(v for k, v in spans.items() if k.startswith("LaPSRL"))
+    td3 = next(v for k, v in spans.items() if k.startswith("TD3"))
+    assert list(lap) == list(range(1, 11)) and 30 < len(td3) <= 60 and td3[0] == 1 and 250 < td3[-1] <= 300
+
+
+def test_log_binned_means_cover_every_episode_once():
+    from lapsrl_mjx.paper_report.data import log_binned
+
+    v = np.arange(2 * 1000, dtype=float).reshape(2, 1000)
+    x, b = log_binned(v, bins=40)
+    assert b.shape == (2, len(x)) and np.all(np.diff(x) > 0) and x[0] == 1.0
+    # the bins partition the episodes: their means weighted by width give the whole mean back
+    edges = np.unique(np.round(np.geomspace(1, 1001, 41)).astype(int))
+    np.testing.assert_allclose((b * np.diff(edges)).sum(1) / 1000, v.mean(1))
+    x_short, b_short = log_binned(v[:, :30], bins=40)  # short curves stay per episode
+    assert list(x_short) == list(range(1, 31)) and np.array_equal(b_short, v[:, :30])
 
 
 def _lapsrl_row(folder):

@@ -12,9 +12,7 @@ import numpy as np
 DIMENSIONS = {"bandit": 2, "cartpole": 20}
 FIGURE = "paper_fig1"
 PAPER_ALPHAS = (100.0, 1000.0, 10000.0)  # Cartpole: the paper's alpha / n
-PPO_LEVEL_FACTOR = (
-    3  # an agent with 3x the episodes of the others is drawn as its final level (the paper's PPO)
-)
+LOG_BINS = 60  # Reacher panel: curves longer than this many episodes are means over log-spaced bins
 
 
 def find_sweeps(dirs: list[Path]) -> dict[str, Path]:
@@ -79,6 +77,20 @@ def mean_se(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
     if v.shape[axis] < 2:
         return m, np.zeros_like(m)
     return m, v.std(axis, ddof=1) / np.sqrt(v.shape[axis])
+
+
+def log_binned(values: np.ndarray, bins: int = LOG_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """``values [seeds, E]`` per episode -> ``(x [K], v [seeds, K])``: each seed's mean over episode bins
+    of equal width on a log axis (the first bins a single episode each), ``x`` their geometric centre.
+    A curve of at most ``bins`` episodes is returned per episode."""
+    v = np.asarray(values, np.float64)
+    episodes = v.shape[1]
+    if episodes <= bins:
+        return np.arange(1, episodes + 1, dtype=np.float64), v
+    edges = np.unique(np.round(np.geomspace(1, episodes + 1, bins + 1)).astype(int))  # 1-based, [a, b)
+    x = np.sqrt(edges[:-1] * (edges[1:] - 1.0))
+    cols = [v[:, a - 1 : b - 1].mean(1) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    return x, np.stack(cols, axis=1)
 
 
 @dataclasses.dataclass

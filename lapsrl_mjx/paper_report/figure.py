@@ -8,9 +8,9 @@ import numpy as np
 
 from lapsrl_mjx.paper_report.data import (
     FIGURE,
-    PPO_LEVEL_FACTOR,
     Sweep,
     agent_returns,
+    log_binned,
     mean_se,
     oracle_level,
     panel_curves,
@@ -52,20 +52,14 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
     ax.set_title(titles["reacher"])
     oracle, agents = oracle_level(sweeps), agent_returns(sweeps)
     level = oracle[0] if oracle else None
-    lengths = [r.shape[1] for r in agents.values()]
-    short = min(lengths) if lengths else 0
-    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]  # one colour per agent, curve or level
+    # a log episode axis: LaPSRL's 100 episodes take half the width, TD3's and PPO's thousands the rest,
+    # every agent a whole curve (long ones as means over log-spaced bins)
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]  # one colour per agent
     for i, (label, r) in enumerate(agents.items()):
         color = cycle[i % len(cycle)]
-        y = (level - r) if level is not None else r
-        if short and r.shape[1] >= PPO_LEVEL_FACTOR * short and r.shape[1] > short:
-            tail = y[:, -max(1, r.shape[1] // 10) :].mean(1)
-            tag = f"{label} after {r.shape[1]} episodes"
-            ax.axhline(tail.mean(), color=color, ls="-.", lw=1.2, label=tag)
-            continue
+        x, y = log_binned((level - r) if level is not None else r)
         mean, se = mean_se(y)
-        x = np.arange(1, y.shape[1] + 1)
-        ax.plot(x, mean, color=color, label=label)
+        ax.plot(x, mean, color=color, label=f"{label} ({r.shape[1]} episodes)")
         ax.fill_between(x, mean - se, mean + se, color=color, alpha=0.25, linewidth=0)
     if oracle is not None:
         ax.axhspan(-oracle[1], oracle[1], color="k", alpha=0.15, linewidth=0)
@@ -88,7 +82,8 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
             va="bottom",
             bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8},
         )
-    ax.set_xlabel("episode")
+    ax.set_xscale("log")
+    ax.set_xlabel("episode (log scale)")
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
     for a in axes:
