@@ -6,6 +6,9 @@ amount of data: the sampler's cost grows with it), runs the chunk once to warm u
 ``--repeats`` calls from the same carry and keeps the median. It also times S_loop (default 50)
 seeds run as a Python loop of
 single-seed calls. Ratios are against one seed. Compile time is excluded and reported apart.
+With ``--group``, each seed count also times the variant's whole group (``runner.groups``: the
+variants that differ only in traced numbers) as the one program ``run`` gives it, against the variant
+alone ("x alone").
 "Langevin steps" is the most SARAH-LD steps one seed took in the chunk (the loop: the sum over its
 seeds, run one after another), so "us / step" is the wall time of one step of the (vmapped) chain.
 """
@@ -16,6 +19,7 @@ import statistics
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
@@ -23,10 +27,11 @@ from lapsrl_mjx import runner
 
 
 def _max_steps(metrics) -> int | None:
-    """The most Langevin steps one seed took in a chunk (metrics [seeds, chunk]); None for exact agents."""
+    """The most Langevin steps one seed took in a chunk (metrics [..., seeds, chunk]); None for exact
+    agents."""
     if "langevin_steps" not in metrics:
         return None
-    return int(np.asarray(metrics["langevin_steps"]).sum(axis=1).max())
+    return int(np.asarray(metrics["langevin_steps"]).sum(axis=-1).max())
 
 
 def _timed(fn, carry, repeats: int) -> tuple[float, int | None]:
@@ -60,6 +65,7 @@ def bench_chunk(
     base_seed: int = 0,
     start: int = 0,
     loop_repeats: int | None = None,
+    group: list | None = None,
 ):
     mesh = runner.seed_mesh()
     sharding = NamedSharding(mesh, PartitionSpec(runner.SEED_AXIS))
@@ -74,11 +80,31 @@ def bench_chunk(
         fn = jax.jit(runner.chunk_function(exp, cfg, chunk), out_shardings=sharding).lower(carry).compile()
         return fn, carry, time.perf_counter() - t0
 
+    def group_compiled_for(count):
+        keys = jax.device_put(runner.seed_keys(base_seed, count), sharding)
+        carries = []
+        for c in group:
+            carry = jax.jit(runner.init_function(exp, c), out_shardings=sharding)(keys)
+            carries.append(_advance(exp, c, carry, start, sharding))
+        stacked = NamedSharding(mesh, PartitionSpec(None, runner.SEED_AXIS))
+        carry = jax.jit(lambda cs: jax.tree.map(lambda *x: jnp.stack(x), *cs), out_shardings=stacked)(carries)
+        numbers = runner.traced_numbers(group)
+        t0 = time.perf_counter()
+        fn = runner.group_chunk_function(exp, group[0], sorted(numbers), chunk)
+        fn = jax.jit(fn, out_shardings=stacked).lower(carry, numbers).compile()
+        return (lambda c: fn(c, numbers)), carry, time.perf_counter() - t0
+
     for s in seeds_list:
         padded = runner.padded_seed_count(s, ndev)
         fn, carry, ct = compiled_for(padded)
         chunk_s, steps = _timed(fn, carry, repeats)
         rows.append({"mode": "vmap", "seeds": s, "chunk_s": chunk_s, "compile_s": ct, "max_steps": steps})
+        if group is not None and len(group) > 1:
+            gfn, gcarry, gct = group_compiled_for(padded)
+            g_s, g_steps = _timed(gfn, gcarry, repeats)
+            mode = f"group of {len(group)} ({g_s / chunk_s:.2f}x alone)"
+            rows.append({"mode": mode, "seeds": s, "chunk_s": g_s, "compile_s": gct, "max_steps": g_steps})
+            rows[-1]["group_size"] = len(group)
     # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
     # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
     single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
@@ -107,7 +133,7 @@ def bench_chunk(
     one = next((r["chunk_s"] for r in rows if r["mode"] == "vmap" and r["seeds"] == 1), rows[0]["chunk_s"])
     for r in rows:
         r["ratio_to_1_seed"] = r["chunk_s"] / one
-        r["seed_episodes_per_s"] = r["seeds"] * chunk / r["chunk_s"]
+        r["seed_episodes_per_s"] = r.get("group_size", 1) * r["seeds"] * chunk / r["chunk_s"]
         r["us_per_step"] = 1e6 * r["chunk_s"] / r["max_steps"] if r["max_steps"] else None
     return rows
 

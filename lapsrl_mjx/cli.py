@@ -180,6 +180,9 @@ def _parser() -> argparse.ArgumentParser:
         help="episodes played untimed before the timed chunk (default: half the sweep's episodes)",
     )
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
+    b.add_argument(
+        "--group", action="store_true", help="also time the variant's group (one program) against it alone"
+    )
     b.add_argument("--out", help="write the rows as JSON here")
 
     sub.add_parser("list", help="registered experiments and sweep files")
@@ -413,9 +416,10 @@ def cmd_bench(args) -> int:
         return _fail(str(err))
     import jax
 
-    from lapsrl_mjx import bench, experiments, results
+    from lapsrl_mjx import bench, experiments, results, runner
 
     exp = experiments.get(sweep.experiment)
+    sweep_all = sweeps.load(_sweep_path(args.sweep), list(args.set)) if args.group else sweep
     name = args.variant or next(
         (n for n, c in sweep.variants.items() if getattr(c, "agent", "") != "psrl"),
         next(iter(sweep.variants)),
@@ -433,6 +437,11 @@ def cmd_bench(args) -> int:
         repeats=args.repeats,
         loop_repeats=args.loop_repeats,
         start=start,
+        group=next(
+            list(map(sweep_all.variants.get, g)) for g in runner.groups(sweep_all.variants) if name in g
+        )
+        if args.group
+        else None,
     )
     dev = results.device_info()
     header = (

@@ -22,6 +22,7 @@ bit-identical.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -48,6 +49,7 @@ class VariantResult:
     compile_time_s: float
     chunk_times_s: list[float]  # every chunk's, those before a resume read from the checkpoint
     resumed_from: int  # episodes already done when the run started
+    group: tuple[str, ...] = ()  # the variants whose chunks ran as one program with it (none: alone)
 
 
 def maybe_initialize_distributed() -> bool:
@@ -187,6 +189,86 @@ def run_variant(
         A :class:`VariantResult`; metrics are ``[seeds, episodes, ...]`` numpy arrays.
     """
     t_start = time.perf_counter()
+    run = _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start)
+    return _advance(exp, [cfg], [run], episodes, chunk, t_start, [progress], stop_after_chunks, deadline)[0]
+
+
+def run_group(
+    exp: Experiment,
+    cfgs: dict[str, Any],
+    *,
+    seeds: int,
+    base_seed: int,
+    episodes: int,
+    chunk: int,
+    ckpt_dirs: dict[str, Path | None],
+    resume: bool = False,
+    progress=None,
+    stop_after_chunks: int | None = None,
+    deadline: float | None = None,
+    devices=None,
+    seed_start: int = 0,
+) -> dict[str, VariantResult]:
+    """Run variants that differ only in traced numbers (one :func:`groups` entry) as one program.
+
+    Each variant keeps its own fingerprint, checkpoints and results, as :func:`run_variant` gives them;
+    its floats equal a separate run's to float32 rounding (another program: XLA promises no equal
+    bits). Variants already finished are restored, not run; the others run together when their
+    checkpoints stand at the same episode, else one after another.
+
+    Args:
+        cfgs: ``{variant: config}``, the group's variants in order.
+        ckpt_dirs: ``{variant: checkpoint folder or None}``.
+        progress: ``progress(variant, episodes_done, episodes_total)`` after each chunk, or ``None``.
+        Others: as :func:`run_variant`.
+
+    Returns:
+        ``{variant: VariantResult}``; the grouped ones name the group in ``group``.
+    """
+    t_start = time.perf_counter()
+    runs = {
+        n: _prepare(exp, c, seeds, base_seed, ckpt_dirs[n], resume, devices, seed_start)
+        for n, c in cfgs.items()
+    }
+    todo = [n for n in cfgs if runs[n].done < episodes]
+    batches = [todo] if len({runs[n].done for n in todo}) == 1 else [[n] for n in todo]
+    batches += [[n] for n in cfgs if n not in todo]  # finished: nothing runs, the results are read back
+    out = {}
+    for names in batches:
+        prog = [None if progress is None else (lambda d, t, n=n: progress(n, d, t)) for n in names]
+        res = _advance(
+            exp,
+            [cfgs[n] for n in names],
+            [runs[n] for n in names],
+            episodes,
+            chunk,
+            t_start,
+            prog,
+            stop_after_chunks,
+            deadline,
+            names,
+        )
+        out.update(zip(names, res, strict=True))
+    return {n: out[n] for n in cfgs}
+
+
+@dataclasses.dataclass
+class _Run:
+    """One variant's state in the runner's loop: its checkpoints, carry and metrics so far."""
+
+    fp: dict
+    sharding: NamedSharding
+    abstract: Any
+    ckpt: Checkpoints | None
+    carry: Any
+    done: int
+    metrics_parts: list
+    chunk_times: list[float]
+    seeds: int
+
+
+def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) -> _Run:
+    """The seed mesh, fingerprint and initial carry of a variant, or its newest good checkpoint."""
     mesh = seed_mesh(devices)
     ndev = mesh.devices.size
     padded = padded_seed_count(seeds, ndev)
@@ -233,8 +315,26 @@ def run_variant(
                 chunk_times = [float(t) for t in saved_meta.get("chunk_times_s", [])]
     if carry is None:
         carry = init(indices)
-    resumed_from = done
+    return _Run(fp, sharding, abstract, ckpt, carry, done, metrics_parts, chunk_times, seeds)
 
+
+def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chunks, deadline, names=()):
+    """Run chunks until every run has ``episodes`` (or a stop): one run alone, or several (their
+    ``done`` equal) as one program vmapped over the variants (:func:`group_chunk_function`)."""
+    grouped = len(runs) > 1
+    if grouped:
+        sharding = NamedSharding(runs[0].sharding.mesh, PartitionSpec(None, SEED_AXIS))
+        numbers = traced_numbers(cfgs)
+        carry = jax.jit(lambda cs: jax.tree.map(lambda *x: jnp.stack(x), *cs), out_shardings=sharding)(
+            [r.carry for r in runs]
+        )
+        split = jax.jit(
+            lambda c: [jax.tree.map(lambda x, v=v: x[v], c) for v in range(len(runs))],
+            out_shardings=[r.sharding for r in runs],
+        )
+    else:
+        sharding, carry = runs[0].sharding, runs[0].carry
+    done, resumed_from = runs[0].done, runs[0].done
     compiled: dict[int, Any] = {}
     compile_time = 0.0
     chunks_run = 0
@@ -242,33 +342,104 @@ def run_variant(
         length = min(chunk, episodes - done)
         if length not in compiled:
             t0 = time.perf_counter()
-            fn = jax.jit(chunk_function(exp, cfg, length), out_shardings=sharding)
-            compiled[length] = fn.lower(carry).compile()
+            if grouped:
+                fn = group_chunk_function(exp, cfgs[0], sorted(numbers), length)
+                fn = jax.jit(fn, out_shardings=sharding)
+                compiled[length] = fn.lower(carry, numbers).compile()
+            else:
+                fn = jax.jit(chunk_function(exp, cfgs[0], length), out_shardings=sharding)
+                compiled[length] = fn.lower(carry).compile()
             compile_time += time.perf_counter() - t0
         t0 = time.perf_counter()
-        carry, m = compiled[length](carry)
-        m = _to_host(m)  # blocks until the chunk is done
-        chunk_times.append(time.perf_counter() - t0)
-        metrics_parts.append(m)
+        if grouped:
+            carry, m = compiled[length](carry, numbers)
+            m = _to_host(m)  # blocks until the chunk is done; [variants, seeds, length, ...]
+            parts = [(c, {k: x[v] for k, x in m.items()}) for v, c in enumerate(split(carry))]
+        else:
+            carry, m = compiled[length](carry)
+            parts = [(carry, _to_host(m))]  # blocks until the chunk is done
+        elapsed = time.perf_counter() - t0
         done += length
-        if ckpt is not None:
-            so_far = {k: np.concatenate([p[k] for p in metrics_parts], axis=1) for k in m}
-            metrics_parts = [so_far]
-            # a copy of the list: orbax may write the JSON after this loop has appended to it
-            meta = {"fingerprint": fp, "episodes_done": done, "chunk_times_s": list(chunk_times)}
-            ckpt.save(done, carry, so_far, meta)
-        if progress is not None:
-            progress(done, episodes)
+        for run, (c, part), prog in zip(runs, parts, progress, strict=True):
+            run.chunk_times.append(elapsed)
+            run.metrics_parts.append(part)
+            run.done = done
+            if run.ckpt is not None:
+                so_far = {k: np.concatenate([p[k] for p in run.metrics_parts], axis=1) for k in part}
+                run.metrics_parts = [so_far]
+                # a copy of the list: orbax may write the JSON after this loop has appended to it
+                meta = {"fingerprint": run.fp, "episodes_done": done, "chunk_times_s": list(run.chunk_times)}
+                run.ckpt.save(done, c, so_far, meta)
+            if prog is not None:
+                prog(done, episodes)
         chunks_run += 1
         if stop_after_chunks is not None and chunks_run >= stop_after_chunks and done < episodes:
             break
         if deadline is not None and time.perf_counter() >= deadline and done < episodes:
             break
-    if ckpt is not None:
-        ckpt.close()
-    keys_m = metrics_parts[0].keys() if metrics_parts else {}
-    metrics = {k: np.concatenate([p[k] for p in metrics_parts], axis=1)[:seeds] for k in keys_m}
-    return VariantResult(metrics, time.perf_counter() - t_start, compile_time, chunk_times, resumed_from)
+    out = []
+    group = tuple(names) if grouped else ()
+    for run in runs:
+        if run.ckpt is not None:
+            run.ckpt.close()
+        keys_m = run.metrics_parts[0].keys() if run.metrics_parts else {}
+        metrics = {k: np.concatenate([p[k] for p in run.metrics_parts], axis=1)[: run.seeds] for k in keys_m}
+        wall = time.perf_counter() - t_start
+        out.append(VariantResult(metrics, wall, compile_time, run.chunk_times, resumed_from, group))
+    return out
+
+
+def traced_fields(cfg: Any) -> tuple[str, ...]:
+    """The config fields whose metadata says ``traced=True``: numbers that enter the episode only through
+    traced arithmetic, so variants that differ in them alone can run as one program."""
+    return tuple(f.name for f in dataclasses.fields(cfg) if f.metadata.get("traced"))
+
+
+def group_key(cfg: Any) -> str:
+    """What variants of one program must share: the config less its traced numbers."""
+    config = dataclasses.asdict(cfg)
+    for name in traced_fields(cfg):
+        if isinstance(config[name], int | float) and not isinstance(config[name], bool):
+            del config[name]
+    return json.dumps(config, sort_keys=True, default=str)
+
+
+def groups(cfgs: dict[str, Any]) -> list[list[str]]:
+    """The variants of a sweep in groups that can run as one program (each in file order)."""
+    out: dict[str, list[str]] = {}
+    for name, cfg in cfgs.items():
+        out.setdefault(group_key(cfg), []).append(name)
+    return list(out.values())
+
+
+def traced_numbers(cfgs: list[Any]) -> dict[str, jax.Array]:
+    """``{field: [variants]}``: the traced fields in which the variants of a group differ, stacked."""
+    first = cfgs[0]
+    names = [n for n in traced_fields(first) if any(getattr(c, n) != getattr(first, n) for c in cfgs)]
+    return {n: jnp.asarray([getattr(c, n) for c in cfgs], jnp.float32) for n in names}
+
+
+def with_numbers(cfg: Any, numbers: dict[str, Any]) -> Any:
+    """A copy of the frozen ``cfg`` with ``numbers`` (traced values) in place of those fields. The
+    config's validation does not run again: the numbers were each validated in their own variant."""
+    new = copy.copy(cfg)
+    for name, value in numbers.items():
+        object.__setattr__(new, name, value)
+    return new
+
+
+def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: int):
+    """``chunk(carry, numbers) -> (carry, metrics)`` for a group of variants: the carry has leading
+    ``[variants, seeds]`` axes, ``numbers`` ``{field: [variants]}`` (``names``); every variant runs
+    :func:`chunk_function` with ``cfg`` and its own numbers, vmapped over the variants (not jitted)."""
+
+    def chunk(carry, numbers):
+        def one(c, nums):
+            return chunk_function(exp, with_numbers(cfg, dict(zip(names, nums, strict=True))), length)(c)
+
+        return jax.vmap(one)(carry, [numbers[n] for n in names])
+
+    return chunk
 
 
 def run_sweep(
@@ -280,7 +451,8 @@ def run_sweep(
     on_variant=None,
     deadline: float | None = None,
 ) -> dict[str, VariantResult]:
-    """Run every selected variant of a loaded sweep (``sweeps.load``), one after another.
+    """Run every selected variant of a loaded sweep (``sweeps.load``): one after another, or, where the
+    sweep says ``group = true``, each :func:`groups` entry of several variants as one program.
 
     Args:
         sweep: a ``sweeps.Sweep``.
@@ -298,27 +470,35 @@ def run_sweep(
 
     exp = experiments.get(sweep.experiment)
     start, stop = sweep.seed_range or (0, sweep.seeds)
+    batches = groups(sweep.variants) if sweep.group else [[n] for n in sweep.variants]
     out = {}
-    for name, cfg in sweep.variants.items():
+    for names in batches:
         if deadline is not None and out and time.perf_counter() >= deadline:
             break  # the first variant always runs at least one chunk
-        folder = slices.folder_name(name, sweep.seed_range) if sweep.seed_range else name
-        res = run_variant(
-            exp,
-            cfg,
-            seeds=stop - start,
-            seed_start=start,
-            base_seed=sweep.seed,
-            episodes=sweep.episodes,
-            chunk=sweep.chunk,
-            ckpt_dir=None if ckpt_root is None else Path(ckpt_root) / folder,
-            resume=resume,
-            progress=None if progress is None else (lambda d, t, name=name: progress(name, d, t)),
-            deadline=deadline,
-        )
-        if on_variant is not None:
-            on_variant(name, cfg, res)
-        out[name] = res
+        folders = {n: slices.folder_name(n, sweep.seed_range) if sweep.seed_range else n for n in names}
+        common = {
+            "seeds": stop - start,
+            "seed_start": start,
+            "base_seed": sweep.seed,
+            "episodes": sweep.episodes,
+            "chunk": sweep.chunk,
+            "resume": resume,
+            "deadline": deadline,
+        }
+        ckpt = {n: None if ckpt_root is None else Path(ckpt_root) / folders[n] for n in names}
+        if len(names) == 1:
+            name = names[0]
+            prog = None if progress is None else (lambda d, t, name=name: progress(name, d, t))
+            done = {
+                name: run_variant(exp, sweep.variants[name], ckpt_dir=ckpt[name], progress=prog, **common)
+            }
+        else:
+            cfgs = {n: sweep.variants[n] for n in names}
+            done = run_group(exp, cfgs, ckpt_dirs=ckpt, progress=progress, **common)
+        for name, res in done.items():
+            if on_variant is not None:
+                on_variant(name, sweep.variants[name], res)
+            out[name] = res
     return out
 
 
@@ -341,6 +521,7 @@ def variant_record(sweep: Any, name: str, res: VariantResult) -> dict:
         "chunk": sweep.chunk,
         "seed": sweep.seed,
         **({"seed_range": list(sweep.seed_range)} if sweep.seed_range else {}),
+        **({"group": list(res.group)} if res.group else {}),
         "resumed_from": res.resumed_from,
         "wall_time_s": res.wall_time_s,
         "compile_time_s": res.compile_time_s,
@@ -365,6 +546,7 @@ def sweep_record(sweep: Any, wall_time_s: float) -> dict:
         "episodes": sweep.episodes,
         "chunk": sweep.chunk,
         "seed": sweep.seed,
+        **({"group": True} if sweep.group else {}),
         "variants": {name: dataclasses.asdict(cfg) for name, cfg in sweep.variants.items()},
         "wall_time_s": wall_time_s,
     }

@@ -8,6 +8,7 @@ hyperparameter::
     episodes = 100
     chunk = 25                # episodes per jit call / checkpoint
     seed = 0                  # base seed: seed i uses fold_in(key(seed), i)
+    group = false             # true: variants that differ only in traced numbers run as one program
 
     [config]                  # shared by every variant
     pulls_per_episode = 20
@@ -37,6 +38,7 @@ TOP_LEVEL = {
     "episodes": int,
     "chunk": int,
     "seed": int,
+    "group": bool,
     "config": dict,
     "variants": dict,
 }
@@ -65,6 +67,7 @@ class Sweep:
     description: str = ""
     declared: tuple[str, ...] = ()  # every variant of the file, in its order (also those not selected)
     seed_range: tuple[int, int] | None = None  # run only seeds A .. B-1 (`run --seed-range`, slices.py)
+    group: bool = False  # variants that differ only in traced numbers run as one program (runner.groups)
 
 
 def _type_name(t: Any) -> str:
@@ -235,4 +238,5 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         variants=variants,
         description=raw.get("description", ""),
         declared=declared,
+        group=raw.get("group", False),
     )

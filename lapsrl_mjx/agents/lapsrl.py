@@ -26,6 +26,9 @@ from lapsrl_mjx.samplers import sarah_ld
 from lapsrl_mjx.samplers.schedule import Schedule
 
 STRICT = {"range": (1e-12, None)}
+# a positive number that enters the episode only through traced arithmetic: variants that differ in such
+# numbers alone run as one program (runner.groups)
+TRACED = {**STRICT, "traced": True}
 INITS = ("chained", "prior", "standard_normal")
 
 
@@ -84,7 +87,7 @@ class LaPSRLConfig:
     mixture_mean2: float = 1.0
     mixture_std2: float = field(default=0.5, metadata=STRICT)
     init: str = field(default="chained", metadata={"choices": INITS})
-    alpha_per_n: float = field(default=1.0, metadata=STRICT)
+    alpha_per_n: float = field(default=1.0, metadata=TRACED)
     L: float | str = field(default="alpha/n", metadata=_explicit(*EXPLICIT["L"]))
     log_term: float | str = field(default="n", metadata=_explicit(*EXPLICIT["log_term"]))
     eps: float | str = field(default="algorithm2", metadata=_explicit(*EXPLICIT["eps"]))
@@ -190,6 +193,7 @@ def langevin_sample(
     *,
     prior_when_empty: bool = False,
     step_size: float | None = None,
+    loglik_grad: Callable | None = None,
 ) -> tuple[Any, dict[str, jax.Array]]:
     """Algorithm 2, lines 3-10: one LaPSRL posterior sample by SARAH-LD.
 
@@ -207,6 +211,8 @@ def langevin_sample(
             Langevin step (the chain's target is then the prior itself); otherwise the chain runs.
         step_size: a fixed step size in place of Algorithm 3's (the number of steps still comes from
             the schedule); ``None`` for the schedule's.
+        loglik_grad: the model's own batched gradient of the log-likelihood (``sarah_ld.build_kernel``);
+            ``None``: ``jax.grad`` of ``log_likelihood``.
 
     Returns:
         ``(theta, info)`` with ``info`` as in :func:`exact_info`.
@@ -236,6 +242,7 @@ def langevin_sample(
         step_size=eta,
         num_steps=steps,
         max_steps=cfg.max_steps,
+        loglik_grad=loglik_grad,
         **cfg.sampler_options(buffer.capacity(data)),
     )
     if prior_when_empty:

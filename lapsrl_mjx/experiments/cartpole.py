@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx.agents import lapsrl, posterior_sampling
-from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
+from lapsrl_mjx.agents.lapsrl import STRICT, TRACED, LaPSRLConfig
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.envs.cartpole import Cartpole, CartpoleParams
 from lapsrl_mjx.experiments.base import Experiment, Panel
@@ -70,7 +70,7 @@ class Config(LaPSRLConfig):
     q_theta_dot: float = field(default=1.0, metadata=STRICT)
     r: float = field(default=1.0, metadata=STRICT)
     init: str = field(default="standard_normal", metadata={"choices": lapsrl.INITS})
-    alpha_per_n: float = field(default=100.0, metadata=STRICT)
+    alpha_per_n: float = field(default=100.0, metadata=TRACED)
 
     @property
     def capacity(self) -> int:

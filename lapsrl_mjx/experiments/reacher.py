@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig, langevin_sample
+from lapsrl_mjx.agents.lapsrl import STRICT, TRACED, LaPSRLConfig, langevin_sample
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
@@ -70,8 +70,8 @@ class Config(LaPSRLConfig, ICEMSettings):
     agent: str = field(default="lapsrl", metadata={"choices": ("lapsrl",)})
     init: str = field(default="chained", metadata={"choices": ("chained",)})
     prior_std: float = field(default=math.sqrt(0.1), metadata=STRICT)
-    likelihood_std: float = field(default=0.5, metadata=STRICT)
-    alpha_per_n: float = field(default=1e4, metadata=STRICT)
+    likelihood_std: float = field(default=0.5, metadata=TRACED)
+    alpha_per_n: float = field(default=1e4, metadata=TRACED)
     fixed_steps: int = field(default=150_000, metadata={"range": (0, None)})
     max_steps: int = field(default=150_000, metadata={"range": (1, None)})
     step_size: float = field(default=0.0, metadata={"range": (0.0, 1.0)})  # 0: Algorithm 3's

@@ -119,7 +119,8 @@ def log_likelihood(theta: mlp.Params, row: dict, std: float, param: str, activat
     mean = mlp.apply(theta, row["x"], activation)
     z = (row["y"] - mean) / std
     k = row["y"].shape[-1]
-    return -0.5 * jnp.sum(z * z) - k * (math.log(std) + 0.5 * math.log(2.0 * math.pi))
+    log_std = math.log(std) if isinstance(std, int | float) else jnp.log(std)  # traced in a variant group
+    return -0.5 * jnp.sum(z * z) - k * (log_std + 0.5 * math.log(2.0 * math.pi))
 
 
 def mean_nll(theta: mlp.Params, rows: dict, count: jax.Array, std: float, param: str, activation: str):

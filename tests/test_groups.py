@@ -1,0 +1,153 @@
+"""Variants that differ only in traced numbers run as one program (runner.groups, runner.run_group)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import ROOT, run_cli
+from programs import assert_moved, assert_same_function
+
+from lapsrl_mjx import runner, sweeps
+from lapsrl_mjx.experiments import bandit
+
+
+def test_groups_of_the_paper_sweeps():
+    cart = sweeps.load(ROOT / "sweeps/cartpole.toml")
+    got = runner.groups(cart.variants)  # lapsrl_n has its own max_steps (a static loop bound)
+    assert ["lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n"] in got and ["lapsrl_n"] in got, got
+    assert ["lapsrl_bimodal"] in got and ["psrl"] in got and len(got) == 4, got
+    reacher = sweeps.load(ROOT / "sweeps/reacher.toml")
+    # eps is a number in one variant and Algorithm 2's formula in the others: another code path
+    assert runner.groups(reacher.variants) == [
+        ["learns_sqrt_branch_4n"],
+        ["paper_alpha_10000n", "paper_alpha_100000n"],
+    ]
+    assert reacher.group and not cart.group
+    assert runner.groups(sweeps.load(ROOT / "sweeps/bandit.toml").variants) == [
+        ["psrl"],
+        ["lapsrl_gaussian"],
+        ["lapsrl_bimodal"],
+    ]
+    numbers = runner.traced_numbers(
+        [reacher.variants["paper_alpha_10000n"], reacher.variants["paper_alpha_100000n"]]
+    )
+    assert list(numbers) == ["alpha_per_n"] and numbers["alpha_per_n"].tolist() == [1e4, 1e5]
+
+
+BASE = sweeps.load(ROOT / "sweeps/bandit.toml", ["episodes=4", "max_steps=300"], only=["lapsrl_gaussian"])
+CFG = BASE.variants["lapsrl_gaussian"]
+KW = {"seeds": 3, "base_seed": 1, "episodes": 4, "chunk": 2}
+
+
+def _alone(cfg, **kw):
+    return runner.run_variant(bandit.EXPERIMENT, cfg, ckpt_dir=None, **KW, **kw).metrics
+
+
+def _group(cfgs, ckpt=None, **kw):
+    dirs = {n: None if ckpt is None else ckpt / n for n in cfgs}
+    return runner.run_group(bandit.EXPERIMENT, cfgs, ckpt_dirs=dirs, **KW, **kw)
+
+
+def test_a_group_equals_its_variants_run_alone():
+    cfgs = {
+        "a": dataclasses.replace(CFG, alpha_per_n=0.25),
+        "b": dataclasses.replace(CFG, alpha_per_n=1.0),
+        "c": dataclasses.replace(CFG, alpha_per_n=4.0),
+    }
+    assert runner.groups(cfgs) == [["a", "b", "c"]]
+    got = _group(cfgs)
+    for name, cfg in cfgs.items():
+        assert got[name].group == ("a", "b", "c")
+        ref = _alone(cfg)
+        assert ref.keys() == got[name].metrics.keys()
+        for k in ref:  # another program: decisions exactly, floats to float32 rounding
+            assert_same_function(got[name].metrics[k], ref[k], err_msg=f"{name} {k}")
+    # each variant ran with its own alpha: another alpha moves the samples far beyond the tolerance
+    assert_moved(got["c"].metrics["theta"], _alone(cfgs["a"])["theta"])
+    assert_moved(got["c"].metrics["step_size"], got["a"].metrics["step_size"])
+
+
+def test_a_nonfinite_chain_is_flagged_and_leaves_the_others_of_its_group_alone():
+    # alpha = 1e-9 n makes Algorithm 3's step size explode: the chain turns non-finite
+    cfgs = {
+        "ok": dataclasses.replace(CFG, alpha_per_n=0.25),
+        "bad": dataclasses.replace(CFG, alpha_per_n=1e-9),
+    }
+    got = _group(cfgs)
+    assert got["bad"].metrics["nonfinite"].any() and not got["ok"].metrics["nonfinite"].any()
+    assert np.isfinite(got["bad"].metrics["theta"]).all()  # the previous sample is kept
+    ref = _alone(cfgs["ok"])
+    for k in ref:
+        assert_same_function(got["ok"].metrics[k], ref[k], err_msg=k)
+
+
+def test_a_group_resumes_bit_identically_and_runs_only_its_unfinished_variants(tmp_path):
+    cfgs = {"a": dataclasses.replace(CFG, alpha_per_n=0.25), "b": dataclasses.replace(CFG, alpha_per_n=1.0)}
+    whole = _group(cfgs)
+    _group(cfgs, tmp_path / "ck", stop_after_chunks=1)  # episodes 2 of 4 saved for both
+    resumed = _group(cfgs, tmp_path / "ck", resume=True)
+    for n in cfgs:
+        assert resumed[n].resumed_from == 2 and resumed[n].group == ("a", "b")
+        for k, v in whole[n].metrics.items():  # the same program: bit for bit
+            np.testing.assert_array_equal(resumed[n].metrics[k], v, err_msg=f"{n} {k}")
+    # a third variant joins: the finished two are read back, only the new one runs (alone)
+    cfgs["c"] = dataclasses.replace(CFG, alpha_per_n=4.0)
+    again = _group(cfgs, tmp_path / "ck", resume=True)
+    assert again["a"].resumed_from == again["b"].resumed_from == 4 and again["c"].resumed_from == 0
+    assert again["c"].group == () and again["a"].chunk_times_s == resumed["a"].chunk_times_s
+    for k, v in whole["b"].metrics.items():
+        np.testing.assert_array_equal(again["b"].metrics[k], v, err_msg=k)
+
+
+@pytest.mark.parametrize("group", [True, False])
+def test_run_writes_each_variant_of_a_group_as_its_own(tmp_path, group):
+    sweep = tmp_path / "g.toml"
+    text = (ROOT / "sweeps/bandit.toml").read_text()
+    text = text.replace("seed = 0\n", f"seed = 0\ngroup = {str(group).lower()}\n", 1)
+    text = text.replace(
+        '[variants.lapsrl_bimodal]\nagent = "lapsrl"\nprior = "mixture"',
+        '[variants.lapsrl_big]\nagent = "lapsrl"\nalpha_per_n = 1.0\n[variants.x]\nprior = "mixture"',
+    )
+    sweep.write_text(text)
+    out, ck = tmp_path / "out", tmp_path / "ck"
+    args = (
+        "run",
+        sweep,
+        "--set",
+        "episodes=4",
+        "--set",
+        "max_steps=300",
+        "--seeds",
+        "2",
+        "--variants",
+        "lapsrl_gaussian,lapsrl_big",
+        "--out",
+        out,
+        "--checkpoints",
+        ck,
+        "--quiet",
+    )
+    run_cli(*args, check=True)
+    import json
+
+    for v in ("lapsrl_gaussian", "lapsrl_big"):
+        s = json.loads((out / "g" / v / "summary.json").read_text())
+        assert s["episodes_done"] == 4 and (s.get("group") == ["lapsrl_gaussian", "lapsrl_big"]) == group, s
+    assert json.loads((out / "g" / "sweep.json").read_text()).get("group", False) == group
+
+
+def test_bench_times_the_group_against_the_variant_alone():
+    from lapsrl_mjx import bench
+
+    group = [dataclasses.replace(CFG, alpha_per_n=a) for a in (0.25, 1.0, 4.0)]
+    rows = bench.bench_chunk(
+        bandit.EXPERIMENT, group[0], seeds_list=[2], loop_seeds=1, chunk=1, repeats=1, start=1, group=group
+    )
+    alone, grouped = rows[0], rows[1]
+    assert (
+        alone["mode"] == "vmap" and grouped["mode"].startswith("group of 3 (") and grouped["group_size"] == 3
+    )
+    # 3 variants x 2 seeds ran in the group's chunk; every chain took Langevin steps
+    assert grouped["seed_episodes_per_s"] == pytest.approx(3 * 2 / grouped["chunk_s"])
+    assert grouped["max_steps"] > 0 and alone["max_steps"] > 0
+    assert "group of 3" in bench.format_table(rows, "h")
