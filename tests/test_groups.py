@@ -17,11 +17,15 @@ def test_groups_of_the_paper_sweeps():
     assert ["lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n"] in got and ["lapsrl_n"] in got, got
     assert ["lapsrl_bimodal"] in got and ["psrl"] in got and len(got) == 4, got
     reacher = sweeps.load(ROOT / "sweeps/reacher.toml")
-    # eps is a number in one variant and Algorithm 2's formula in the others: another code path
+    # eps is a number in two variants and Algorithm 2's formula in the others: another code path
     assert runner.groups(reacher.variants) == [
-        ["learns_sqrt_branch_4n"],
+        ["learns_sqrt_branch_4n", "beyond_paper_fitted_std"],
         ["paper_alpha_10000n", "paper_alpha_100000n"],
     ]
+    two = [reacher.variants["learns_sqrt_branch_4n"], reacher.variants["beyond_paper_fitted_std"]]
+    pair = runner.traced_numbers(two)
+    assert pair["alpha_per_n"].tolist() == [4.0, 156.25]
+    np.testing.assert_allclose(pair["likelihood_std"], [0.5, 0.08])
     assert reacher.group and not cart.group
     assert runner.groups(sweeps.load(ROOT / "sweeps/bandit.toml").variants) == [
         ["psrl"],

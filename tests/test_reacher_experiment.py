@@ -94,10 +94,12 @@ def test_sweep_file_loads_and_bad_values_are_refused():
     sweep = sweeps.load(ROOT / "sweeps" / "reacher.toml")
     assert sweep.experiment == "reacher" and sweep.seeds == 50 and sweep.episodes >= 100
     assert set(sweep.variants) >= {"paper_alpha_10000n", "paper_alpha_100000n"}
-    for cfg in sweep.variants.values():
+    for name, cfg in sweep.variants.items():
         p = cfg.planner()
         assert (p.iterations, p.population, p.num_elites) == (8, 48, 5)
-        assert (cfg.hidden, cfg.layers, cfg.fixed_steps, cfg.likelihood_std) == (128, 2, 150_000, 0.5)
+        assert (cfg.hidden, cfg.layers, cfg.fixed_steps) == (128, 2, 150_000)
+        # the paper's likelihood std, but in the variant beyond the paper (fitted to the residuals)
+        assert cfg.likelihood_std == (0.08 if name == "beyond_paper_fitted_std" else 0.5), name
         assert cfg.capacity == sweep.episodes * 50
     assert sweep.variants["paper_alpha_10000n"].alpha_per_n == 1e4
     assert sweep.variants["paper_alpha_100000n"].alpha_per_n == 1e5

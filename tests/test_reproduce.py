@@ -411,3 +411,22 @@ def test_record_command_bad_input_is_one_line(tmp_path):
     assert proc.returncode == 2 and "no such folder" in proc.stderr, proc.stderr
     proc = run_cli("record", tmp_path, tmp_path / "rec", "--only", "pong")
     assert proc.returncode == 2 and "no sweep 'pong'" in proc.stderr, proc.stderr
+
+
+def test_wall_times_count_a_group_of_variants_once(tmp_path):
+    # two bandit variants that ran as one program share their wall and chunk times; a third ran alone
+    from lapsrl_mjx import paper_report
+
+    S, E = 3, 10
+    zeros = np.zeros((S, E), np.int32)
+    m = {"regret": np.ones((S, E)), "grad_evals": zeros, "capped": zeros.astype(bool)}
+    names = ("a", "b", "c")
+    _write_sweep(tmp_path, "bandit", "bandit", {n: {} for n in names}, {n: m for n in names}, E, S)
+    for n in ("a", "b"):
+        f = tmp_path / "bandit" / n / "summary.json"
+        results.write_json(f, json.loads(f.read_text()) | {"group": ["a", "b"]})
+    paper_report.make(tmp_path, tmp_path)
+    lines = (tmp_path / "REPORT.md").read_text().splitlines()
+    row = next(line for line in lines if line.startswith("| bandit | n/a |"))  # the wall-time table
+    assert "a + b (one program) 1.5; c 1.5 |" in row, row
+    assert "| n/a | 1.500 |" in row, row  # chunk times 0.75 for the group and 0.75 for c, not 2.25

@@ -148,16 +148,23 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
     for s in sweeps:
         if not s.summaries:
             continue
-        var = "; ".join(
-            f"{n} {v['wall_time_s']:.1f}"
-            + (f" (from ep. {v['resumed_from']})" if v.get("resumed_from") else "")
-            for n, v in s.summaries.items()
-        )
+        # variants that ran as one program (summary.json's "group") share their wall and chunk times:
+        # one entry for the group, counted once
+        entries, seen, chunks = [], set(), 0.0
+        for n, v in s.summaries.items():
+            members = tuple(m for m in v.get("group") or () if m in s.summaries) or (n,)
+            if members in seen:
+                continue
+            seen.add(members)
+            label = " + ".join(members) + (" (one program)" if len(members) > 1 else "")
+            resumed = f" (from ep. {v['resumed_from']})" if v.get("resumed_from") else ""
+            entries.append(f"{label} {v['wall_time_s']:.1f}{resumed}")
+            # the chunk times its checkpoints carried through all the calls that ran it (compile and
+            # start-up left out), also those of calls made outside this folder's ledger
+            chunks += sum(v.get("chunk_times_s") or [])
+        var = "; ".join(entries)
         c = calls.get(s.entry.name, [])
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
-        # the chunk times every variant's checkpoints carried through all the calls that ran it (compile
-        # and start-up left out), also those of calls made outside this folder's ledger
-        chunks = sum(sum(v.get("chunk_times_s") or []) for v in s.summaries.values())
         rows.append([s.entry.name, total, chunks, float(s.sweep.get("wall_time_s") or float("nan")), var])
     head = ["sweep", "reproduce: wall time (s)", "chunks, all calls (s)", "last `run` (s)", "variants (s)"]
     return md_table(head, rows)
