@@ -1,4 +1,4 @@
-"""benchmarks/cleanrl_rate.py: the training rate recovered from CleanRL-style cumulative SPS prints."""
+"""benchmarks/studies/cleanrl_rate.py: the training rate from CleanRL-style cumulative SPS prints."""
 
 import importlib.util
 import json
@@ -7,7 +7,9 @@ import re
 import pytest
 from conftest import ROOT
 
-_spec = importlib.util.spec_from_file_location("cleanrl_rate", ROOT / "benchmarks" / "cleanrl_rate.py")
+_spec = importlib.util.spec_from_file_location(
+    "cleanrl_rate", ROOT / "benchmarks" / "studies" / "cleanrl_rate.py"
+)
 cleanrl_rate = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(cleanrl_rate)
 

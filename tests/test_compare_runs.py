@@ -1,13 +1,8 @@
-"""benchmarks/compare_runs.py: shares of equal seed-episode entries, over a common prefix of episodes."""
-
-import importlib.util
+"""lapsrl_mjx.tools.compare_runs: shares of equal seed-episode entries, over a common prefix of episodes."""
 
 import numpy as np
-from conftest import ROOT
 
-_spec = importlib.util.spec_from_file_location("compare_runs", ROOT / "benchmarks" / "compare_runs.py")
-compare_runs = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(compare_runs)
+from lapsrl_mjx.tools import compare_runs
 
 
 def _run(root, solved):

@@ -1,14 +1,9 @@
-"""benchmarks/episode_table.py: per-episode and block means over seeds against hand-computed values."""
-
-import importlib.util
+"""lapsrl_mjx/tools/episode_table.py: per-episode and block means over seeds against hand-computed values."""
 
 import numpy as np
 import pytest
-from conftest import ROOT
 
-_spec = importlib.util.spec_from_file_location("episode_table", ROOT / "benchmarks" / "episode_table.py")
-episode_table = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(episode_table)
+from lapsrl_mjx.tools import episode_table
 
 # 3 seeds x 4 episodes
 RET = np.array([[-10.0, -8.0, -6.0, -4.0], [-12.0, -9.0, -7.0, -5.0], [-11.0, -7.0, -5.0, -3.0]])

@@ -1,5 +1,5 @@
-"""benchmarks/kernel_profile.py: kernel time per step from a Chrome trace, against hand-computed values,
-and one profiled call on the CPU end to end."""
+"""benchmarks/studies/kernel_profile.py: kernel time per step from a Chrome trace, against hand-computed
+values, and one profiled call on the CPU end to end."""
 
 import importlib.util
 import json
@@ -8,8 +8,10 @@ import sys
 import pytest
 from conftest import ROOT
 
-sys.path.insert(0, str(ROOT / "benchmarks"))
-_spec = importlib.util.spec_from_file_location("kernel_profile", ROOT / "benchmarks" / "kernel_profile.py")
+sys.path.insert(0, str(ROOT / "benchmarks" / "studies"))
+_spec = importlib.util.spec_from_file_location(
+    "kernel_profile", ROOT / "benchmarks" / "studies" / "kernel_profile.py"
+)
 kernel_profile = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(kernel_profile)
 

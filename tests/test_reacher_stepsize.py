@@ -1,5 +1,5 @@
-"""benchmarks/reacher_stepsize.py: the NLL-to-residual conversion of part ``noise`` against the model's
-own log-likelihood, on targets with known residuals."""
+"""benchmarks/studies/reacher_stepsize.py: the NLL-to-residual conversion of part ``noise`` against the
+model's own log-likelihood, on targets with known residuals."""
 
 import importlib.util
 import math
@@ -12,7 +12,7 @@ from conftest import ROOT
 
 from lapsrl_mjx.models import dynamics, mlp
 
-_path = ROOT / "benchmarks" / "reacher_stepsize.py"
+_path = ROOT / "benchmarks" / "studies" / "reacher_stepsize.py"
 _spec = importlib.util.spec_from_file_location("reacher_stepsize", _path)
 reacher_stepsize = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(reacher_stepsize)

@@ -1,15 +1,11 @@
-"""benchmarks/run_times.py: chunk sums and aggregate rates of summary.json files, against hand-computed
+"""lapsrl_mjx/tools/run_times.py: chunk sums and aggregate rates of summary.json files, against hand-computed
 values."""
 
-import importlib.util
 import json
 
 import pytest
-from conftest import ROOT
 
-_spec = importlib.util.spec_from_file_location("run_times", ROOT / "benchmarks" / "run_times.py")
-run_times = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(run_times)
+from lapsrl_mjx.tools import run_times
 
 
 def _summary(**kw):

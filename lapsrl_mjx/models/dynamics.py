@@ -9,10 +9,10 @@ to a normalised change of the arm state (``parametrisation="delta"``, the defaul
 
     y = [(q' - q) / 0.1 (2), (qvel' - qvel) / 2 (2)]                                  shape [4]
 
-or, for the comparison in ``benchmarks/reacher_stepsize.py``, to the normalised next state
+or, for the comparison in ``benchmarks/studies/reacher_stepsize.py``, to the normalised next state
 (``"absolute"``: ``[cos q', sin q', qvel' / 10]``, shape [6]). The scales (:data:`SCALES`) are fixed constants
 (not fitted to data, so a sample's meaning never changes between episodes), of the order of the spread
-of random-policy transitions (220 episodes of ``benchmarks/reacher_stepsize.py``: std of ``q' - q``
+of random-policy transitions (220 episodes of ``benchmarks/studies/reacher_stepsize.py``: std of ``q' - q``
 0.16 and 0.13 rad, of ``qvel' - qvel`` 2.3 and 2.6 rad/s, of ``qvel`` 8.0 and 6.5 rad/s).
 The likelihood is Gaussian with the paper's standard deviation (0.5) on every entry of ``y``, i.e.
 in these normalised units. The prior is elementwise Gaussian over every weight and bias
@@ -47,7 +47,7 @@ class Scales(NamedTuple):
 
 
 SCALES = Scales()  # the model's
-UNIT = Scales(1.0, 1.0, 1.0)  # no normalisation (the comparison in benchmarks/reacher_stepsize.py)
+UNIT = Scales(1.0, 1.0, 1.0)  # no normalisation (the comparison in benchmarks/studies/reacher_stepsize.py)
 IN_DIM = 8
 PARAMETRISATIONS = ("delta", "absolute")
 

@@ -10,7 +10,7 @@ the width alone. Three likelihoods of two means (the bandit's model, ``theta`` o
   finite floats) with a dense gradient.
 * ``static``: ``theta[0]`` only (no per-datum index): the floor of what one step costs.
 
-    python benchmarks/sarah_width.py --seeds 1 10 50 200 --n 1000 --steps 20000 --out width.json
+    python benchmarks/studies/sarah_width.py --seeds 1 10 50 200 --n 1000 --steps 20000 --out width.json
 """
 
 from __future__ import annotations

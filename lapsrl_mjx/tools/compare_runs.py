@@ -3,7 +3,7 @@
 Two runs of the same config on different machines (CPU and GPU) or with a different chunk length
 are not bit-identical (XLA's float rounding differs); this says how far apart they drifted.
 
-    python benchmarks/compare_runs.py results_cpu/full100/cartpole /tmp/gpu/results/cartpole
+    python -m lapsrl_mjx.tools.compare_runs results_cpu/full100/cartpole /tmp/gpu/results/cartpole
 
 With ``--episodes E`` only the first E episodes of each run are compared (runs of different lengths).
 """

@@ -1,6 +1,7 @@
 """How far a sharded run is from a one-device run, per metric (CPU forced host devices or GPUs).
 
-    XLA_FLAGS=--xla_force_host_platform_device_count=4 python benchmarks/sharding_diff.py --seeds 3 4 50
+    XLA_FLAGS=--xla_force_host_platform_device_count=4 \\
+        python benchmarks/studies/sharding_diff.py --seeds 3 4 50
 
 For each seed count it runs every variant of the sweep on one device and on all devices and prints,
 per metric, whether the arrays are bit-identical and the largest absolute difference.

@@ -5,7 +5,7 @@ run, over all the calls that resumed it; ``wall_time_s`` and ``compile_time_s`` 
 The aggregate rate is seeds x work / the sum of the chunk times, compile left out: env steps per second
 where the summary gives ``env steps per seed`` (TD3, PPO), seed-episodes per second otherwise.
 
-    python benchmarks/run_times.py docs/results/reacher_td3/td3_summary.json \
+    python -m lapsrl_mjx.tools.run_times docs/results/reacher_td3/td3_summary.json \
         docs/results/reacher_ppo/ppo_summary.json
 """
 

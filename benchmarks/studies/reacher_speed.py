@@ -8,9 +8,10 @@ physics steps (frame_skip 2) everywhere.
 
 Examples:
     # CPU dev box, small batches
-    python benchmarks/reacher_speed.py --batch-sizes 1 50 --steps 50 --out /tmp/reacher_cpu.json
+    python benchmarks/studies/reacher_speed.py --batch-sizes 1 50 --steps 50 --out /tmp/reacher_cpu.json
     # GPU (the issue's sizes)
-    python benchmarks/reacher_speed.py --batch-sizes 1 50 2400 24000 --steps 200 --out reacher_gpu.json
+    python benchmarks/studies/reacher_speed.py --batch-sizes 1 50 2400 24000 \\
+        --steps 200 --out reacher_gpu.json
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Reads one variant's ``metrics.npz`` (arrays of shape (seeds, episodes, ...)); ep
 from 1 and only those the run completed are shown. With ``--oracle-mean`` a regret row is added:
 the oracle's mean return minus the episode's return.
 
-    python benchmarks/episode_table.py results/reacher/learns_sqrt_branch_4n/metrics.npz \
+    python -m lapsrl_mjx.tools.episode_table results/reacher/learns_sqrt_branch_4n/metrics.npz \
         --metrics return train_nll model_error --episodes 1 2 5 10 20 --oracle-mean -3.443
 
 ``--block 5`` averages each seed over the five episodes ending at each listed episode first.

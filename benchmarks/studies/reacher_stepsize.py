@@ -25,10 +25,11 @@ c) / k)`` with ``c = k (log std + log(2 pi) / 2)``.
 
 Examples (CPU)::
 
-    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part a
-    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part adam
-    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part sampler --steps 150000
-    PYTHONPATH=$PWD nice python3 benchmarks/reacher_stepsize.py --part noise --train-episodes 100 --nll 0.9468
+    PYTHONPATH=$PWD nice python3 benchmarks/studies/reacher_stepsize.py --part a
+    PYTHONPATH=$PWD nice python3 benchmarks/studies/reacher_stepsize.py --part adam
+    PYTHONPATH=$PWD nice python3 benchmarks/studies/reacher_stepsize.py --part sampler --steps 150000
+    PYTHONPATH=$PWD nice python3 benchmarks/studies/reacher_stepsize.py --part noise \\
+        --train-episodes 100 --nll 0.9468
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@ For each seed count the runner runs two chunks of ``--chunk`` iterations (no che
 second, compiled and warm, is timed. Prints and writes (``--out``) the wall time of the chunk, env steps
 per seed and aggregate training env-steps/s, and each seed count's wall time over the first one's.
 
-    python3 benchmarks/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 --set learning_starts=0
+    python3 benchmarks/studies/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \\
+        --set learning_starts=0
 """
 
 from __future__ import annotations

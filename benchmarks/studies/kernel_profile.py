@@ -1,6 +1,6 @@
 """Where a SARAH-LD step on the Reacher model spends its time: the kernels of one profiled call.
 
-Runs the chains of ``benchmarks/mlp_chain.py`` (the 2x128 tanh MLP, a 7,500-row buffer with n in use)
+Runs the chains of ``benchmarks/studies/mlp_chain.py`` (the 2x128 tanh MLP, a 7,500-row buffer with n in use)
 once to compile, then once under ``jax.profiler.trace``, and reads the trace it writes
 (``*.trace.json.gz``, Chrome's trace format). On a GPU the kernels are the events of the device's
 stream threads; on the CPU (no device process) the XLA ops of the host's XLA threads. Printed per
@@ -9,7 +9,7 @@ buffer filled ends early), device-busy time per step (the union of the kernels' 
 left of the wall time is the loop's launch and host-sync latency), kernels per step, and the
 ``--top`` kernels by time with their launches and time per step.
 
-    python benchmarks/kernel_profile.py --chains 1 50 --n 5000 --steps 1000
+    python benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ recorded ``num_data`` and ``langevin_steps`` (no JAX needed) and prints the rati
 nested loops (``sampler_loop = "nested"``) and for the flat loop (``sampler_loop = "flat"``: one
 iteration per step, plus a full-gradient sub-iteration at every step where some chain starts an epoch).
 
-    python benchmarks/lockstep_iterations.py results/cartpole/lapsrl_100n/metrics.npz
+    python benchmarks/studies/lockstep_iterations.py results/cartpole/lapsrl_100n/metrics.npz
 """
 
 from __future__ import annotations

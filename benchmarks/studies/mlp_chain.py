@@ -15,7 +15,7 @@ median of ``--repeats``. The data are random (the cost does not depend on their 
 "checksum" column (the sum over chains of the first parameter array's sum) tells whether two settings
 (an unroll, a command-buffer flag in ``XLA_FLAGS``) ran the same chains.
 
-    python benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 2000 --grad-block 0 500
+    python benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 2000 --grad-block 0 500
 """
 
 from __future__ import annotations

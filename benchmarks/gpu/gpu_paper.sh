@@ -89,7 +89,7 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
       --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity --set grad_block=500 \
       --out results/gpu/bench_cartpole_shared_m_blocks.json && done_ $phase ;;
   unroll)  # minibatch steps per iteration of the nested loop: SARAH-LD on the MLP, then Cartpole and Reacher
-    timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
+    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 1 4 8 16 --repeats 2 --out results/gpu/mlp_chain_unroll.json \
     && timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
       --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 --set epoch_length=sqrt_n \
@@ -99,9 +99,9 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
       --out results/gpu/bench_reacher_unroll8.json && done_ $phase ;;
   cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
            # MLP with and without (each with unroll 1 and 8); the checksum column says whether the chains are the same
-    timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
+    timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_off.json \
-    && XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
+    && XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
       --grad-block 500 --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_on.json \
       && done_ $phase ;;
   cmdbuf_cartpole)  # the Cartpole bench with those command buffers (phase cartpole_shared_m is the same without)
@@ -113,20 +113,20 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
       sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 \
       --loop-repeats 1 --out results/gpu/bench_reacher_cmdbuf.json && done_ $phase ;;
   profile)  # the kernels of a SARAH-LD step on the MLP: device-busy against wall time per step, the top kernels
-    timeout $(cap 150) python3 benchmarks/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
+    timeout $(cap 150) python3 benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
       --out results/gpu/kernel_profile.json > results/gpu/kernel_profile.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile.txt | tail -45; [ -s results/gpu/kernel_profile.json ] && done_ $phase ;;
   chains_scaling)  # 10, 25, 50 and 100 chains (the unrolled loop of the paper alphas): what a run of part of
                   # the seeds costs, and would one program of both paper-alpha variants (100 chains) cost
                   # less than two of 50? Not in the default list
-    timeout $(cap 150) python3 benchmarks/mlp_chain.py --chains 10 25 50 100 --n 5000 --steps 3000 --grad-block 500 \
+    timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 8 --repeats 2 --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
   prng)  # the sampler's Gaussian noise: 50 SARAH-LD chains with JAX's default Threefry lowering, with its CUDA
           # kernel (jax_threefry_gpu_kernel_lowering: the same bits, so equal checksums) and with the RBG
           # implementation (other bits). Not in the default list
     for e in default JAX_THREEFRY_GPU_KERNEL_LOWERING=true JAX_DEFAULT_PRNG_IMPL=rbg; do
       f=results/gpu/mlp_chain_prng_$(case $e in default) echo default ;; *KERNEL*) echo kernel ;; *) echo rbg ;; esac).json
-      env $([ $e = default ] || echo $e) timeout $(cap 100) python3 benchmarks/mlp_chain.py --chains 50 --n 5000 \
+      env $([ $e = default ] || echo $e) timeout $(cap 100) python3 benchmarks/studies/mlp_chain.py --chains 50 --n 5000 \
         --steps 3000 --grad-block 500 --fused 0 --unroll 8 --repeats 2 --out "$f" > /dev/null || break
       python3 -c "import json, sys; r = json.load(open(sys.argv[1]))['rows'][0]
 print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'])" "$f"
@@ -140,23 +140,23 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
                 # then the MJX Reacher env step of 50 and 2400 envs with XLA's defaults, with command
                 # buffers that hold loops, and with Triton GEMMs
     st="--chains 1 50 150 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
-    timeout $(cap 120) python3 benchmarks/mlp_chain.py $st --fused 0 1 --grad autodiff --precision default \
+    timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py $st --fused 0 1 --grad autodiff --precision default \
       --out results/gpu/mlp_chain_stages_autodiff.json
-    timeout $(cap 60) python3 benchmarks/mlp_chain.py $st --fused 0 --grad autodiff --precision highest \
+    timeout $(cap 60) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad autodiff --precision highest \
       --out results/gpu/mlp_chain_stages_autodiff_f32.json
-    timeout $(cap 150) python3 benchmarks/mlp_chain.py $st --fused 0 --grad manual --precision highest default \
+    timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad manual --precision highest default \
       --thin 0 16 --out results/gpu/mlp_chain_stages.json
     timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 --out results/gpu/bench_reacher_group.json
     for f in none cmdbuf triton; do
       flags=$(case $f in none) echo "" ;; cmdbuf) echo "$CB_FLAGS" ;; triton) echo "--xla_gpu_triton_gemm_any=true" ;; esac)
-      XLA_FLAGS="$flags" timeout $(cap 90) python3 benchmarks/reacher_speed.py --batch-sizes 50 2400 --steps 200 \
+      XLA_FLAGS="$flags" timeout $(cap 90) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 200 \
         --repeats 3 --no-mujoco --out "results/gpu/reacher_speed_$f.json" | tail -3
     done
     [ -s results/gpu/mlp_chain_stages.json ] && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
-    timeout $(cap 200) python3 benchmarks/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
+    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;
   reacher_bench)  # one episode at n = 50: 1 vs 50 seeds
     timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
@@ -200,7 +200,7 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     lap run sweeps/reacher_ppo.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
     complete results/reacher_ppo/ppo/summary.json && done_ $phase ;;
   td3_speed)
-    timeout $(cap 200) python3 benchmarks/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \
+    timeout $(cap 200) python3 benchmarks/studies/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \
       --set learning_starts=0 --set buffer_size=100000 --out results/gpu/td3_speed.json && done_ $phase ;;
   cleanrl)
     python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/peersite .peerwhl/*.whl || continue

@@ -3,10 +3,11 @@
 CleanRL's `td3_continuous_action.py` prints `SPS: <int(global_step / elapsed)>` at every global step that
 is a multiple of 100 after learning starts (25,000 random steps by default), so each print is cumulative
 and includes the fast random steps. The rate of the training phase is the slope between two prints:
-(s2 - s1) / (s2 / sps2 - s1 / sps1). With `--ours` (a `benchmarks/rl_speed.py` JSON measured on the
+(s2 - s1) / (s2 / sps2 - s1 / sps1). With `--ours` (a `benchmarks/studies/rl_speed.py` JSON measured on the
 same card) it prints, per seed count, our aggregate env steps/s and its ratio to that rate.
 
-    python benchmarks/cleanrl_rate.py docs/results/gpu/cleanrl_td3.txt --ours docs/results/gpu/td3_speed.json
+    python benchmarks/studies/cleanrl_rate.py docs/results/gpu/cleanrl_td3.txt \\
+        --ours docs/results/gpu/td3_speed.json
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def main(argv=None) -> None:
         "--learning-starts", type=int, default=25_000, help="its --learning-starts (default 25000)"
     )
     ap.add_argument("--skip", type=int, default=10, help="SPS prints to leave out at the start (warm-up)")
-    ap.add_argument("--ours", type=Path, help="a benchmarks/rl_speed.py JSON from the same card")
+    ap.add_argument("--ours", type=Path, help="a benchmarks/studies/rl_speed.py JSON from the same card")
     args = ap.parse_args(argv)
     points = sps_points(args.log.read_text(errors="replace"), args.learning_starts)
     try:

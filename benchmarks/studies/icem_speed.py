@@ -10,9 +10,9 @@ included).
 
 Examples:
     # CPU, small (a few minutes, mostly compile)
-    python benchmarks/icem_speed.py --seeds 1 2 --steps 2 --horizon 10 --iterations 3 --population 16
+    python benchmarks/studies/icem_speed.py --seeds 1 2 --steps 2 --horizon 10 --iterations 3 --population 16
     # GPU, the oracle sweep's settings (8 iterations, 48 sequences, 5 elites, horizon 20)
-    python benchmarks/icem_speed.py --seeds 1 50 --steps 10 --out results/icem_speed_gpu.json
+    python benchmarks/studies/icem_speed.py --seeds 1 50 --steps 10 --out results/icem_speed_gpu.json
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ from the exact posterior N(m, Lambda^-1) (``posterior_z2``; 20 for exact draws, 
 control, the same for ``--chains`` exact draws. Also printed: n, the posterior precision's eigenvalue
 range (against the LSI constant alpha the schedule assumes), and each setting's step size and steps.
 
-    python benchmarks/cartpole_mixing.py --episodes 10 --chains 64 --settings 100:20000 100:190000 1:100000
+    python benchmarks/studies/cartpole_mixing.py --episodes 10 --chains 64 \\
+        --settings 100:20000 100:190000 1:100000
 """
 
 from __future__ import annotations

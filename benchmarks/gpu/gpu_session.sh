@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Device-tool calls of GPU work. Usage (on the GPU machine, from the repo root, with .whl carried):
-#   bash benchmarks/gpu_session.sh A    # benchmarks: bandit chunks vs seeds, MJX Reacher env steps/s,
+#   bash benchmarks/gpu/gpu_session.sh A    # benchmarks: bandit chunks vs seeds, MJX Reacher env steps/s,
 #                                       # iCEM planning time, the oracle sweep, Cartpole 1 vs 50 seeds
-#   bash benchmarks/gpu_session.sh B    # the Cartpole sweep, variant by variant under a deadline (run B again)
-#   bash benchmarks/gpu_session.sh bandit  # the bandit benchmark and sweep
+#   bash benchmarks/gpu/gpu_session.sh B    # the Cartpole sweep, variant by variant under a deadline (run B again)
+#   bash benchmarks/gpu/gpu_session.sh bandit  # the bandit benchmark and sweep
 # Everything it reports lands in $OUT (at most 8 files: logs, JSON, tarballs of results).
 set -uo pipefail
 T0=$(date +%s)
@@ -22,9 +22,9 @@ pack() { tar czf "$OUT/$1.tgz" -C results "$1" && echo "packed $1"; }
 case "$1" in
 A)
   timeout 100 python3 -m lapsrl_mjx bench sweeps/bandit.toml --repeats 5 --out "$OUT/bench_bandit_gpu.json"
-  timeout 150 python3 benchmarks/reacher_speed.py --batch-sizes 1 50 2400 24000 --steps 200 --repeats 3 --threads 16 \
+  timeout 150 python3 benchmarks/studies/reacher_speed.py --batch-sizes 1 50 2400 24000 --steps 200 --repeats 3 --threads 16 \
     --out "$OUT/reacher_speed_gpu.json"
-  timeout 120 python3 benchmarks/icem_speed.py --seeds 1 50 --steps 10 --repeats 3 --out "$OUT/icem_speed_gpu.json"
+  timeout 120 python3 benchmarks/studies/icem_speed.py --seeds 1 50 --steps 10 --repeats 3 --out "$OUT/icem_speed_gpu.json"
   timeout 120 python3 -m lapsrl_mjx run sweeps/reacher_oracle.toml --quiet --no-checkpoints && pack reacher_oracle
   timeout 90 python3 -m lapsrl_mjx bench sweeps/cartpole.toml --seeds 1,50 --loop-seeds 2 --chunk 2 --start 10 \
     --set epoch_length=sqrt_n --repeats 3 --out "$OUT/bench_cartpole_gpu.json"
