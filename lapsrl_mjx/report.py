@@ -8,39 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from lapsrl_mjx import experiments, results
-
-
-def _config(exp, values: dict):
-    import dataclasses
-
-    names = {f.name for f in dataclasses.fields(exp.config)}
-    return exp.config(
-        **{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names}
-    )
-
-
-def mean_se(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean over seeds (axis 0) and its standard error (zero for a single seed).
-
-    Non-finite entries (a chain that diverged) are left out of both, never averaged in: the mean and
-    standard error at each point are over the seeds with a finite value there (NaN where none has one).
-    :func:`count_masked` says how many entries were left out.
-    """
-    values = np.asarray(values, np.float64)
-    masked = np.where(np.isfinite(values), values, np.nan)
-    count = np.isfinite(values).sum(0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.nansum(masked, 0) / count
-        dev = np.where(np.isfinite(masked), masked - mean, 0.0)
-        var = (dev**2).sum(0) / (count - 1)
-        se = np.where(count >= 2, np.sqrt(var / count), 0.0)
-    mean = np.where(count > 0, mean, np.nan)
-    return mean, se
-
-
-def count_masked(values: np.ndarray) -> int:
-    """Entries of ``values`` that :func:`mean_se` leaves out (non-finite)."""
-    return int((~np.isfinite(np.asarray(values, np.float64))).sum())
+from lapsrl_mjx.stats import count_masked, mean_se  # noqa: F401  (mean_se: also this module's API)
 
 
 def nonfinite_samples(metrics: dict[str, np.ndarray]) -> int | None:
@@ -66,7 +34,7 @@ def make_report(results_dir: str | Path) -> list[Path]:
     exp = experiments.get(sweep["experiment"])
     per_variant = {}
     for name, m in metrics.items():
-        cfg = _config(exp, sweep["variants"][name])
+        cfg = results.variant_config(exp, sweep["variants"][name])
         per_variant[name] = (exp.panels(m, cfg), exp.summary(m, cfg))
 
     masked_notes: list[str] = []

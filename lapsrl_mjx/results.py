@@ -99,3 +99,14 @@ def read(results_dir: Path) -> tuple[dict, dict[str, dict[str, np.ndarray]], dic
                 metrics[name] = {k: z[k] for k in z.files}
             summaries[name] = json.loads((d / "summary.json").read_text())
     return sweep, metrics, summaries
+
+
+def variant_config(exp, values: dict):
+    """The experiment's ``Config`` from a variant's settings in ``sweep.json`` or ``summary.json``
+    (unknown keys left out, lists back to tuples)."""
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(exp.config)}
+    return exp.config(
+        **{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names}
+    )

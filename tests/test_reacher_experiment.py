@@ -111,6 +111,11 @@ def test_sweep_file_loads_and_bad_values_are_refused():
         ("elites=60", "elites"),
         ("activation='sigmoid'", "activation"),
         ("step_size=-1.0", "step_size"),
+        # the old spelling of "Algorithm 3 decides": refused with the word to write instead
+        ("step_size=0.0", "step_size: must be in .* or one of 'algorithm3', got 0.0"),
+        ("step_size='auto'", "algorithm3"),
     ]:
         with pytest.raises(sweeps.SweepError, match=what):
             sweeps.load(ROOT / "sweeps" / "reacher.toml", [bad])
+    fixed = sweeps.load(ROOT / "sweeps" / "reacher.toml", ["step_size=0.001"]).variants["paper_alpha_10000n"]
+    assert fixed.step_size == 0.001 and sweep.variants["paper_alpha_10000n"].step_size == "algorithm3"

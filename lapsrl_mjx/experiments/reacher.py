@@ -74,7 +74,10 @@ class Config(LaPSRLConfig, ICEMSettings):
     alpha_per_n: float = field(default=1e4, metadata=TRACED)
     fixed_steps: int = field(default=150_000, metadata={"range": (0, None)})
     max_steps: int = field(default=150_000, metadata={"range": (1, None)})
-    step_size: float = field(default=0.0, metadata={"range": (0.0, 1.0)})  # 0: Algorithm 3's
+    # "algorithm3": Algorithm 3's step size, or a fixed one (the number of steps still from the schedule)
+    step_size: float | str = field(
+        default="algorithm3", metadata={"range": (1e-12, 1.0), "words": ("algorithm3",)}
+    )
     # model
     hidden: int = field(default=128, metadata={"range": (1, 1024)})
     layers: int = field(default=2, metadata={"range": (1, 4)})
@@ -135,7 +138,7 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Par
         cfg,
         log_likelihood(cfg),
         prior_when_empty=True,
-        step_size=cfg.step_size if cfg.step_size > 0 else None,
+        step_size=None if cfg.step_size == "algorithm3" else cfg.step_size,
     )
 
 

@@ -8,6 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from lapsrl_mjx.results import variant_config
+from lapsrl_mjx.stats import mean_se
+
 # Parameter dimension d of the posterior per experiment (bandit: the two arm means; Cartpole: A 4x4, B 4x1).
 DIMENSIONS = {"bandit": 2, "cartpole": 20}
 FIGURE = "paper_fig1"
@@ -37,14 +40,6 @@ def _read(folder: Path) -> tuple[dict, dict, dict]:
     return results.read(folder)
 
 
-def variant_config(exp, values: dict):
-    """The experiment's ``Config`` from a variant's settings in ``sweep.json``, unknown keys left out."""
-    names = {f.name for f in dataclasses.fields(exp.config)}
-    return exp.config(
-        **{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names}
-    )
-
-
 def episode_returns(metrics: dict[str, np.ndarray]) -> np.ndarray:
     """Per-episode returns ``[seeds, episodes]`` (see the module docstring for the layouts); the TD3/PPO
     iterations' ``episode_return`` / ``episode_done`` go through ``reacher_rl.per_episode``."""
@@ -68,15 +63,6 @@ def episode_returns(metrics: dict[str, np.ndarray]) -> np.ndarray:
         f"'return' has shape {r.shape}: expected [seeds, episodes], "
         "or [seeds, iterations, K] with 'return_count'"
     )
-
-
-def mean_se(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Mean over ``axis`` and its standard error (zero for one seed)."""
-    v = np.asarray(values, np.float64)
-    m = v.mean(axis)
-    if v.shape[axis] < 2:
-        return m, np.zeros_like(m)
-    return m, v.std(axis, ddof=1) / np.sqrt(v.shape[axis])
 
 
 def log_binned(values: np.ndarray, bins: int = LOG_BINS) -> tuple[np.ndarray, np.ndarray]:

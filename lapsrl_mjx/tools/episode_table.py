@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from lapsrl_mjx.experiments.reacher_rl import per_episode
-from lapsrl_mjx.report import mean_se
+from lapsrl_mjx.stats import mean_se
 
 
 def by_episode(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -57,7 +57,7 @@ def episode_table(
 ) -> list[tuple[str, list[tuple[float, float]]]]:
     """[(row name, [(mean, s.e.) per column])] over seeds. Column e (1-based) is episode e, or with
     ``block`` > 1 each seed's mean over episodes e - block + 1 .. e. Means and standard errors are
-    the report's (:func:`lapsrl_mjx.report.mean_se`: non-finite entries left out, never averaged in)."""
+    the report's (:func:`lapsrl_mjx.stats.mean_se`: non-finite entries left out, never averaged in)."""
     rows = []
     cols = [slice(max(e - block, 0), e) for e in episodes]
     values = {}
