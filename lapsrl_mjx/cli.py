@@ -16,12 +16,8 @@ Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 o
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
-import json
-import shutil
 import sys
-import time
 from pathlib import Path
 
 EPILOG = """examples:
@@ -216,125 +212,18 @@ def cmd_run(args) -> int:
             sweep = dataclasses.replace(sweep, seed_range=slices.parse_range(args.seed_range, sweep.seeds))
     except ValueError as err:  # SweepError, SliceError
         return _fail(str(err))
-    from lapsrl_mjx import runner  # imports jax: after validation, so bad input fails fast
+    from lapsrl_mjx import store  # imports jax when it runs: after validation, so bad input fails fast
 
-    runner.maybe_initialize_distributed()
-    import jax
-
-    from lapsrl_mjx import results, slices
-
-    out_dir = Path(args.out) / sweep.name
-    ckpt_root = None if args.no_checkpoints else Path(args.checkpoints) / sweep.name
-    folders = {  # the variant's results and checkpoints, or its slice's
-        n: (slices.folder_name(n, sweep.seed_range) if sweep.seed_range else n) for n in sweep.variants
-    }
-    if args.fresh and ckpt_root is not None:
-        for name in sweep.variants:
-            shutil.rmtree(ckpt_root / folders[name], ignore_errors=True)
-    is_main = jax.process_index() == 0
-    print(
-        f"{sweep.name}: experiment {sweep.experiment}, {len(sweep.variants)} variant(s), "
-        f"{sweep.seeds} seeds"
-        + (f" (this run: {sweep.seed_range[0]}..{sweep.seed_range[1] - 1})" if sweep.seed_range else "")
-        + f", {sweep.episodes} episodes in chunks of {sweep.chunk}, on {len(jax.devices())} x "
-        f"{jax.devices()[0].device_kind}",
-        file=sys.stderr,
+    return store.run_sweep(
+        sweep,
+        Path(args.out),
+        None if args.no_checkpoints else Path(args.checkpoints),
+        resume=args.resume,
+        fresh=args.fresh,
+        time_limit=args.time_limit,
+        quiet=args.quiet,
+        report=not args.no_report,
     )
-    bar = None
-    if not args.quiet and is_main:
-        from tqdm import tqdm
-
-        bar = tqdm(total=sweep.episodes * len(sweep.variants), unit="ep", file=sys.stderr, dynamic_ncols=True)
-    t0 = time.perf_counter()
-    last: dict[str, int] = {}
-
-    def progress(name, done, total):
-        if bar is not None:
-            bar.set_description(name)
-            bar.update(done - last.get(name, 0))
-        elif is_main:  # --quiet: one line per chunk, for logs
-            print(f"{name}: {done}/{total} episodes, {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-        last[name] = done
-
-    def finished(name, cfg, res):
-        if bar is not None and res.resumed_from:
-            bar.write(f"{name}: resumed at episode {res.resumed_from}")
-        done = next(iter(res.metrics.values())).shape[1] if res.metrics else 0
-        if done < sweep.episodes and is_main:
-            print(
-                f"{name}: stopped at {done}/{sweep.episodes} episodes (time limit); --resume continues",
-                file=sys.stderr,
-            )
-        if is_main:
-            record = runner.variant_record(sweep, name, res)
-            results.write_variant(out_dir / folders[name], res.metrics, record)
-
-    try:
-        deadline = None if args.time_limit is None else t0 + args.time_limit
-        runner.run_sweep(
-            sweep,
-            ckpt_root=ckpt_root,
-            resume=args.resume,
-            progress=progress,
-            on_variant=finished,
-            deadline=deadline,
-        )
-    except runner.CheckpointMismatch as err:
-        return _fail(str(err))
-    finally:
-        if bar is not None:
-            bar.close()
-    if not is_main:
-        return 0
-    record = runner.sweep_record(sweep, time.perf_counter() - t0)
-    if sweep.seed_range:  # only the variants whose slices now cover every seed enter sweep.json
-        whole = [n for n, c in sweep.variants.items() if slices.merge(out_dir, n, c, sweep)]
-        for n in whole:
-            print(f"{n}: slices cover all {sweep.seeds} seeds, merged into {out_dir / n}/", file=sys.stderr)
-        record["variants"] = {n: v for n, v in record["variants"].items() if n in whole}
-        if not whole:
-            print(f"results: {out_dir}/ (slice {sweep.seed_range[0]}:{sweep.seed_range[1]})", file=sys.stderr)
-            return 0
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with _locked(out_dir / ".sweep.lock"):  # runs of other --variants may finish at the same time
-        merged = _merge_variants(out_dir / "sweep.json", record)
-        rank = {name: i for i, name in enumerate(sweep.declared)}  # the sweep file's order
-        record["variants"] = dict(sorted(merged.items(), key=lambda kv: rank.get(kv[0], len(rank))))
-        results.write_json(out_dir / "sweep.json", record)
-    print(f"results: {out_dir}/", file=sys.stderr)
-    if not args.no_report:
-        from lapsrl_mjx import report
-
-        for path in report.make_report(out_dir):
-            print(f"wrote {path}", file=sys.stderr)
-        print((out_dir / "summary.md").read_text())
-    return 0
-
-
-@contextlib.contextmanager
-def _locked(path: Path):
-    """An exclusive advisory lock on ``path`` (POSIX; elsewhere no lock: run variants one at a time)."""
-    try:
-        import fcntl
-    except ImportError:
-        yield
-        return
-    with open(path, "w") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        yield
-
-
-def _merge_variants(path: Path, record: dict) -> dict:
-    """Variants already in ``path`` from an earlier run of the same sweep (same experiment, seeds,
-    episodes and base seed, e.g. one started with ``--variants``) stay listed beside the new ones."""
-    if not path.exists():
-        return record["variants"]
-    old = json.loads(path.read_text())
-    same = all(old.get(k) == record[k] for k in ("experiment", "seeds", "episodes", "seed"))
-    if not same:
-        return record["variants"]
-    kept = {k: v for k, v in old.get("variants", {}).items() if (path.parent / k / "metrics.npz").exists()}
-    return {**kept, **record["variants"]}
 
 
 def cmd_report(args) -> int:

@@ -24,16 +24,16 @@ FILES = ("summary.json", "metrics.npz")
 
 
 def _ledger(folder: Path) -> dict:
-    from lapsrl_mjx import reproduce
+    from lapsrl_mjx import plan
 
-    f = folder / reproduce.LEDGER
+    f = folder / plan.LEDGER
     return json.loads(f.read_text()) if f.exists() else {"sweeps": {}}
 
 
 def _merge_calls(src: Path, dst: Path, names: dict[str, bool], quick: bool) -> None:
     """Add to ``dst``'s ledger the calls of ``names`` in ``src``'s it lacks (same start and argv); a sweep's
     status is "done" where ``names`` says it is complete in ``dst``, else "partial"."""
-    from lapsrl_mjx import reproduce
+    from lapsrl_mjx import plan
 
     have, add = _ledger(dst), _ledger(src)
     have["quick"] = quick
@@ -45,7 +45,7 @@ def _merge_calls(src: Path, dst: Path, names: dict[str, bool], quick: bool) -> N
                 rec["calls"].append(c)
         rec["calls"].sort(key=lambda c: c.get("started", ""))
         rec["status"] = "done" if names[name] else "partial"
-    f = dst / reproduce.LEDGER
+    f = dst / plan.LEDGER
     tmp = f.with_suffix(".tmp")
     tmp.write_text(json.dumps(have, indent=2) + "\n")
     tmp.replace(f)
@@ -67,23 +67,23 @@ def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
     """Copy what ``src`` finished of ``sweep`` and ``dst`` lacks: the whole sweep when it is complete in
     ``src``, else each finished variant and each finished seed slice (merged in ``dst`` once its slices
     cover every seed); returns the folders copied."""
-    from lapsrl_mjx import reproduce, slices
+    from lapsrl_mjx import slices, store
 
-    if reproduce.sweep_complete(dst, sweep):
+    if store.sweep_complete(dst, sweep):
         return []
     if (dst / "sweep.json").exists():  # a sweep of other settings (seeds, episodes, ...) is replaced
         old = json.loads((dst / "sweep.json").read_text())
         if any(old.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
             shutil.rmtree(dst)
-    if reproduce.sweep_complete(src, sweep):
+    if store.sweep_complete(src, sweep):
         files = ["sweep.json"] + [f"{v}/{f}" for v in sweep.variants for f in FILES]
         _copy_folder(src, dst, files)
         return list(sweep.variants)
     copied = []
     for name, cfg in sweep.variants.items():
-        if reproduce.variant_done(dst, name, cfg, sweep):
+        if store.variant_done(dst, name, cfg, sweep):
             continue
-        if reproduce.variant_done(src, name, cfg, sweep):
+        if store.variant_done(src, name, cfg, sweep):
             _copy_folder(src / name, dst / name, FILES)
             copied.append(name)
             continue
@@ -93,8 +93,8 @@ def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
                 _copy_folder(folder, dst / folder.name, FILES)
                 copied.append(folder.name)
         slices.merge(dst, name, cfg, sweep)
-    if any(reproduce.variant_done(dst, n, c, sweep) for n, c in sweep.variants.items()):
-        reproduce.add_finished(dst, sweep)
+    if any(store.variant_done(dst, n, c, sweep) for n, c in sweep.variants.items()):
+        store.add_finished(dst, sweep)
     return copied
 
 
@@ -111,20 +111,21 @@ def transfer(
     ``dst`` lacks (for the full settings, or the quick ones with ``quick``; ``overrides`` as reproduce's
     ``--set``): whole sweeps, finished variants and finished seed slices. Returns the sweeps from which
     something was copied. Raises ``FileNotFoundError`` when ``src`` is not a folder and
-    ``reproduce.PlanError`` for a bad plan, override or ``only`` name."""
-    from lapsrl_mjx import reproduce, sweeps
+    ``plan.PlanError`` for a bad plan, override or ``only`` name."""
+    from lapsrl_mjx import store, sweeps
+    from lapsrl_mjx.plan import PlanError, load_plan, split_overrides
 
     src, dst = Path(src), Path(dst)
     if not src.is_dir():
         raise FileNotFoundError(f"{src}: no such folder")
-    plan = reproduce.load_plan(plan_path)
-    names = [e.name for e in plan]
+    entries = load_plan(plan_path)
+    names = [e.name for e in entries]
     unknown = [n for n in only or [] if n not in names]
     if unknown:
-        raise reproduce.PlanError(f"no sweep {unknown[0]!r} in the plan (have: {', '.join(names)})")
-    per_sweep = reproduce.split_overrides(list(overrides), names)
+        raise PlanError(f"no sweep {unknown[0]!r} in the plan (have: {', '.join(names)})")
+    per_sweep = split_overrides(list(overrides), names)
     copied = {}  # sweep name: complete in dst
-    for entry in plan:
+    for entry in entries:
         if (only and entry.name not in only) or not entry.file.exists():
             continue
         sets = list(entry.quick if quick else entry.full) + per_sweep[entry.name]
@@ -133,7 +134,7 @@ def transfer(
         except sweeps.SweepError:
             continue  # reproduce reports a bad sweep file; here it has nothing to copy
         if (src / sweep.name).is_dir() and _transfer_sweep(src / sweep.name, dst / sweep.name, sweep):
-            copied[entry.name] = reproduce.sweep_complete(dst / sweep.name, sweep)
+            copied[entry.name] = store.sweep_complete(dst / sweep.name, sweep)
     if copied:
         _merge_calls(src, dst, copied, quick)
     return list(copied)

@@ -1,7 +1,7 @@
 """The paper's Fig. 1 from several sweeps' results: one figure of three panels and one ``REPORT.md``.
 
 ``lapsrl-mjx report DIR...`` (several sweep folders, or the folder of ``lapsrl-mjx reproduce``) calls
-:func:`make`. The sweeps and their panels come from ``sweeps/paper.toml`` (``reproduce.load_plan``):
+:func:`make`. The sweeps and their panels come from ``sweeps/paper.toml`` (``plan.load_plan``):
 
 * (a) bandit: cumulative expected regret against pulls, every variant of the ``bandit`` sweep;
 * (b) Cartpole: the fraction of runs that have solved the task by each episode;
@@ -65,18 +65,16 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
     Returns:
         The written paths (PNG, PDF, REPORT.md).
     """
-    from lapsrl_mjx import reproduce
+    from lapsrl_mjx.plan import LEDGER, load_plan
 
     dirs = [Path(d) for d in (dirs if isinstance(dirs, list | tuple) else [dirs])]
-    plan = reproduce.load_plan(plan_path)
+    plan = load_plan(plan_path)
     found = find_sweeps(dirs)
     sweeps = load_sweeps(plan, found)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = draw_figure(sweeps, out)
-    ledgers = [
-        json.loads((d / reproduce.LEDGER).read_text()) for d in dirs if (d / reproduce.LEDGER).exists()
-    ]
+    ledgers = [json.loads((d / LEDGER).read_text()) for d in dirs if (d / LEDGER).exists()]
     missing = [s.entry for s in sweeps if not s.metrics]
     lines = ["# Fig. 1 of the paper, reproduced", ""]
     lines += [f"![Fig. 1]({FIGURE}.png) ([PDF]({FIGURE}.pdf))", ""]

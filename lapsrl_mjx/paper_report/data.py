@@ -81,7 +81,7 @@ def log_binned(values: np.ndarray, bins: int = LOG_BINS) -> tuple[np.ndarray, np
 
 @dataclasses.dataclass
 class Sweep:
-    entry: object  # reproduce.Entry
+    entry: object  # plan.Entry
     folder: Path | None
     sweep: dict | None = None
     metrics: dict | None = None

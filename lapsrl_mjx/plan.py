@@ -1,0 +1,117 @@
+"""The plan of the paper's figure, ``sweeps/paper.toml``: its sweeps in order, the panel each fills,
+their quick and full overrides (:func:`load_plan`), and the ledger file every reproduce folder keeps.
+
+Read by ``lapsrl-mjx reproduce`` (``reproduce.py``), the record (``record.py``) and the report
+(``paper_report/``); it imports none of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+
+PANELS = ("bandit", "cartpole", "reacher")
+ROLES = ("oracle", "agents")
+DEFAULT_PLAN = "sweeps/paper.toml"
+LEDGER = "reproduce.json"  # a reproduce folder's ledger: every call of every sweep
+
+
+class PlanError(ValueError):
+    """A bad ``paper.toml``; ``str(err)`` is one line naming the file and the entry."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Entry:
+    """One sweep of the paper's figure.
+
+    Attributes:
+        name: its results folder name.
+        file: the sweep file (may not exist yet).
+        panel: ``"bandit"``, ``"cartpole"`` or ``"reacher"``.
+        role: Reacher only: ``"oracle"`` or ``"agents"`` (empty otherwise).
+        label: legend prefix (Reacher agents).
+        full: ``--set`` overrides of the full reproduction only (a setting that changes the cost, not the
+            run, e.g. TD3's buffer capacity at least its env steps).
+        quick: ``--set`` overrides of quick mode.
+        variants: run only these variants of the sweep (default: all).
+    """
+
+    name: str
+    file: Path
+    panel: str
+    role: str = ""
+    label: str = ""
+    full: tuple[str, ...] = ()
+    quick: tuple[str, ...] = ()
+    variants: tuple[str, ...] = ()
+
+
+def default_plan_path() -> Path:
+    """``sweeps/paper.toml`` in the working folder, else the one beside the package."""
+    here = Path(DEFAULT_PLAN)
+    return here if here.exists() else Path(__file__).resolve().parents[1] / DEFAULT_PLAN
+
+
+def load_plan(path: str | Path | None = None) -> list[Entry]:
+    """The sweeps of ``paper.toml`` in order. Raises :class:`PlanError`."""
+    path = Path(path) if path is not None else default_plan_path()
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise PlanError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise PlanError(f"{path}: {err}") from None
+    known = {f.name for f in dataclasses.fields(Entry)}
+    entries = []
+    for i, item in enumerate(raw.get("sweeps", [])):
+        where = f"{path}: sweeps[{i}]"
+        bad = set(item) - known
+        if bad:
+            raise PlanError(f"{where}: unknown key {sorted(bad)[0]!r} (known: {', '.join(sorted(known))})")
+        for key in ("name", "file", "panel"):
+            if not isinstance(item.get(key), str):
+                raise PlanError(f"{where}: {key}: expected a string")
+        if item["panel"] not in PANELS:
+            raise PlanError(f"{where}: panel: must be one of {', '.join(PANELS)}, got {item['panel']!r}")
+        role = item.get("role", "")
+        if item["panel"] == "reacher" and role not in ROLES:
+            raise PlanError(f"{where}: role: a Reacher sweep needs role 'oracle' or 'agents'")
+        for key in ("full", "quick"):
+            sets = item.get(key, [])
+            if not isinstance(sets, list) or not all(isinstance(q, str) and "=" in q for q in sets):
+                raise PlanError(f"{where}: {key}: expected a list of KEY=VALUE strings")
+        variants = item.get("variants", [])
+        if not isinstance(variants, list) or not all(isinstance(v, str) for v in variants):
+            raise PlanError(f"{where}: variants: expected a list of variant names")
+        entries.append(
+            Entry(
+                name=item["name"],
+                file=(path.parent / item["file"]),
+                panel=item["panel"],
+                role=role,
+                label=item.get("label", ""),
+                full=tuple(item.get("full", [])),
+                quick=tuple(item.get("quick", [])),
+                variants=tuple(variants),
+            )
+        )
+    if not entries:
+        raise PlanError(f"{path}: no [[sweeps]] entries")
+    return entries
+
+
+def split_overrides(items: list[str], names: list[str]) -> dict[str, list[str]]:
+    """``--set`` items for every sweep (``KEY=VALUE``) or one (``SWEEP:KEY=VALUE``), per sweep name."""
+    out = {n: [] for n in names}
+    for item in items:
+        head, _, _ = item.partition("=")
+        if ":" in head:
+            sweep, rest = item.split(":", 1)
+            if sweep not in out:
+                raise PlanError(f"--set {item}: no sweep {sweep!r} (have: {', '.join(names)})")
+            out[sweep].append(rest)
+        else:
+            for n in names:
+                out[n].append(item)
+    return out
