@@ -43,21 +43,13 @@ def folder_name(variant: str, seed_range: tuple[int, int]) -> str:
 
 def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], Path]:
     """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` that ran every episode of this
-    config, seed count and base seed."""
-    import dataclasses
+    config, seed count and base seed (``store.finished``)."""
+    from lapsrl_mjx import store
 
-    want = json.loads(json.dumps(dataclasses.asdict(cfg)))
     found = {}
     for d in sorted(Path(sweep_dir).glob(f"{variant}.seeds_*_*")):
         m = _NAME.match(d.name)
-        if not m or m["variant"] != variant:
-            continue
-        f = d / "summary.json"
-        if not f.exists() or not (d / "metrics.npz").exists():
-            continue
-        s = json.loads(f.read_text())
-        same = all(s.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
-        if same and s.get("episodes_done") == s.get("episodes") and s.get("config") == want:
+        if m and m["variant"] == variant and store.finished(d, cfg, sweep):
             found[(int(m["a"]), int(m["b"]))] = d
     return found
 

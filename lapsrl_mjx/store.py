@@ -26,17 +26,21 @@ import time
 from pathlib import Path
 
 
-def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:
-    """Whether ``results_dir/name`` holds the finished results of this variant's config (its summary.json:
-    same config, seeds, episodes and base seed, and every episode done: a run stopped by its time limit
-    writes a partial result, which is not finished)."""
-    d = results_dir / name
-    if not (d / "metrics.npz").exists() or not (d / "summary.json").exists():
+def finished(folder: Path, cfg, sweep) -> bool:
+    """Whether ``folder`` (a variant's or a seed slice's) holds the finished results of this config: its
+    summary.json has the same config, seeds, episodes and base seed, and every episode done (a run
+    stopped by its time limit writes a partial result, which is not finished)."""
+    if not (folder / "metrics.npz").exists() or not (folder / "summary.json").exists():
         return False
-    done = json.loads((d / "summary.json").read_text())
+    done = json.loads((folder / "summary.json").read_text())
     same = all(done.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
     whole = done.get("episodes_done", done.get("episodes")) == done.get("episodes")  # not a partial result
     return same and whole and done.get("config") == json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:
+    """Whether ``results_dir/name`` holds the variant's finished results (:func:`finished`)."""
+    return finished(results_dir / name, cfg, sweep)
 
 
 def sweep_complete(results_dir: Path, sweep) -> bool:
