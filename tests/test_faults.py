@@ -39,6 +39,10 @@ def _truncate_meta(step_dir):
     f.write_bytes(f.read_bytes()[:10])
 
 
+# Reading a damaged checkpoint on purpose can leave an orbax background thread that schedules a callback
+# on its asyncio loop after the loop closed ("Event loop is closed", raised outside the test, as pytest's
+# unraisable-exception warning); the test's own assertions are the run's output and its warning line
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 @pytest.mark.parametrize("corrupt", [_truncate_carry, _drop_carry_manifest, _truncate_meta])
 def test_unreadable_newest_checkpoint_falls_back_with_one_warning(tmp_path, capfd, corrupt):
     ref = _run(None).metrics
