@@ -10,7 +10,7 @@ For one variant of a sweep::
 Resuming restores the newest finalised checkpoint (orbax writes a step to a temporary folder and
 renames it when complete, so a ``kill -9`` mid-save leaves the previous step as the newest) and calls
 the same chunk function, so the result is bit-identical to an uninterrupted run. A checkpoint whose
-fingerprint (experiment, config, seeds, base seed, padded seed count) differs from the run's is refused.
+fingerprint (schema, experiment, config, seeds, base seed, padded seed count) differs from the run's is refused.
 
 The seed axis is padded to a multiple of the device count; padded seeds run real but unused keys and
 are dropped from the results. Seed i's key, initial state and first prior draw do not depend on the
@@ -105,24 +105,27 @@ def _to_host(tree: Any) -> Any:
     return jax.tree.map(np.asarray, tree)
 
 
-def _fingerprinted(cfg: Any) -> dict:
-    """The config as the fingerprint sees it. A field whose metadata says ``fingerprint="unless_default"``
-    (a setting added after runs were checkpointed, whose default gives the chain those runs had) is left
-    out at its default, so their checkpoints still resume; set to anything else, it changes the hash."""
-    config = dataclasses.asdict(cfg)
-    for f in dataclasses.fields(cfg):
-        if f.metadata.get("fingerprint") == "unless_default" and config[f.name] == f.default:
-            del config[f.name]
-    return config
+# The fingerprint's schema: raised whenever what a checkpointed carry means changes (a config field added
+# or removed, another meaning of a setting), so that a checkpoint of another schema is refused by its
+# number rather than matched field by field. 2: the whole config as it is (schema 1 left settings added
+# later out at their default).
+FINGERPRINT_SCHEMA = 2
 
 
 def fingerprint(
     exp: Experiment, cfg: Any, seeds: int, base_seed: int, padded: int, seed_start: int = 0
 ) -> dict:
-    config = _fingerprinted(cfg)
-    body = {"experiment": exp.name, "config": config, "seeds": seeds, "seed": base_seed, "padded": padded}
-    if seed_start:  # a slice of the seeds (lapsrl_mjx.slices); left out at 0, so old checkpoints resume
-        body["seed_start"] = seed_start
+    """What a checkpoint must match to resume: the schema, experiment, whole config, seeds (a slice's
+    start too), base seed and padded seed count, and their hash."""
+    body = {
+        "schema": FINGERPRINT_SCHEMA,
+        "experiment": exp.name,
+        "config": dataclasses.asdict(cfg),
+        "seeds": seeds,
+        "seed": base_seed,
+        "padded": padded,
+        "seed_start": seed_start,
+    }
     body["hash"] = hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return body
 
@@ -294,6 +297,14 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
                 meta = ckpt.read_meta(latest)
             except Exception:  # noqa: BLE001 -- unreadable newest step: judged by the next good one
                 meta = {"fingerprint": fp}
+            schema = meta.get("fingerprint", {}).get("schema", 1)
+            if schema != FINGERPRINT_SCHEMA:
+                ckpt.close()
+                raise CheckpointMismatch(
+                    f"{ckpt.dir} holds a checkpoint of fingerprint schema {schema} (another version of "
+                    f"lapsrl_mjx; this one writes schema {FINGERPRINT_SCHEMA}); pass --fresh to delete it "
+                    "and start again, or use another --checkpoints folder"
+                )
             if meta.get("fingerprint", {}).get("hash") != fp["hash"]:
                 ckpt.close()
                 raise CheckpointMismatch(

@@ -60,20 +60,21 @@ def test_existing_checkpoint_needs_resume_and_matching_config(tmp_path):
         )
 
 
-def test_a_later_setting_at_its_default_keeps_older_fingerprints(tmp_path):
-    # sampler_unroll came after checkpointed runs: at its default the hash is the one those runs
-    # have (their checkpoints resume); set, it changes the hash; other fields always count
-    # the hash the code before sampler_unroll (commit ef534e9) gave the sweep file's variant at 50 seeds
-    paper = sweeps.load(ROOT / "sweeps/bandit.toml", [], only=["lapsrl_gaussian"]).variants["lapsrl_gaussian"]
-    assert runner.fingerprint(bandit.EXPERIMENT, paper, 50, 0, 50)["hash"] == "5e58881f0b6d825d"
+def test_fingerprint_covers_the_whole_config_and_refuses_another_schema(tmp_path, monkeypatch):
     cfg = _cfg()
     fp = runner.fingerprint(bandit.EXPERIMENT, cfg, 3, 7, 3)
-    assert "sampler_unroll" not in fp["config"] and "fused_difference" in fp["config"]
+    assert fp["schema"] == runner.FINGERPRINT_SCHEMA and fp["config"] == dataclasses.asdict(cfg)
     unrolled = runner.fingerprint(bandit.EXPERIMENT, dataclasses.replace(cfg, sampler_unroll=4), 3, 7, 3)
     assert unrolled["config"]["sampler_unroll"] == 4 and unrolled["hash"] != fp["hash"]
+    sliced = runner.fingerprint(bandit.EXPERIMENT, cfg, 3, 7, 3, seed_start=3)
+    assert sliced["hash"] != fp["hash"]
     _run(tmp_path, stop_after_chunks=1)
     with pytest.raises(runner.CheckpointMismatch, match="different configuration"):
         _run(tmp_path, dataclasses.replace(_cfg(), sampler_unroll=4), resume=True)
+    # a checkpoint written under another schema (another version of the package) is refused by its number
+    monkeypatch.setattr(runner, "FINGERPRINT_SCHEMA", runner.FINGERPRINT_SCHEMA + 1)
+    with pytest.raises(runner.CheckpointMismatch, match=r"fingerprint schema 2 \(another version.*--fresh"):
+        _run(tmp_path, resume=True)
 
 
 def test_seed_results_do_not_depend_on_seed_count():

@@ -99,7 +99,7 @@ class LaPSRLConfig:
     sampler_loop: str = field(default="nested", metadata={"choices": sarah_ld.LOOPS})
     grad_block: int | str = field(default="capacity", metadata=_explicit(*EXPLICIT["grad_block"]))
     fused_difference: bool = False
-    sampler_unroll: int = field(default=1, metadata={"range": (1, 64), "fingerprint": "unless_default"})
+    sampler_unroll: int = field(default=1, metadata={"range": (1, 64)})
 
     def __post_init__(self):
         problem = explicit_setting_error(self)
