@@ -10,7 +10,8 @@ For one variant of a sweep::
 Resuming restores the newest finalised checkpoint (orbax writes a step to a temporary folder and
 renames it when complete, so a ``kill -9`` mid-save leaves the previous step as the newest) and calls
 the same chunk function, so the result is bit-identical to an uninterrupted run. A checkpoint whose
-fingerprint (schema, experiment, config, seeds, base seed, padded seed count) differs from the run's is refused.
+fingerprint (schema, experiment, config, seeds, base seed, padded seed count) differs from the run's is
+refused.
 
 The seed axis is padded to a multiple of the device count; padded seeds run real but unused keys and
 are dropped from the results. Seed i's key, initial state and first prior draw do not depend on the
