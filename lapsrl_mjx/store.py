@@ -35,7 +35,10 @@ def finished(folder: Path, cfg, sweep) -> bool:
     done = json.loads((folder / "summary.json").read_text())
     same = all(done.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
     whole = done.get("episodes_done", done.get("episodes")) == done.get("episodes")  # not a partial result
-    return same and whole and done.get("config") == json.loads(json.dumps(dataclasses.asdict(cfg)))
+    want, have = json.loads(json.dumps(dataclasses.asdict(cfg))), done.get("config") or {}
+    # every setting of the config as it is now; settings the package no longer has (sweeps.REMOVED) were
+    # options of the same chain and are not compared
+    return same and whole and all(k in have and have[k] == v for k, v in want.items())
 
 
 def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:

@@ -44,6 +44,11 @@ TOP_LEVEL = {
 }
 RANGES = {"seeds": (1, None), "episodes": (1, None), "chunk": (1, None), "seed": (0, 2**31 - 1)}
 RUNNER_FILLED = ("episodes",)  # Config fields the runner sets from the top level
+# settings the package no longer has: what an old sweep file that sets one should do instead
+REMOVED = {
+    "sampler_loop": "the sampler has one loop layout (the nested one); delete the line",
+    "fused_difference": "a benchmark option of samplers/sarah_ld.sample, not a setting; delete the line",
+}
 
 
 class SweepError(ValueError):
@@ -114,6 +119,8 @@ def build_config(path, config_cls: type, values: dict[str, Any], where: str) -> 
     fields = {f.name: f for f in dataclasses.fields(config_cls)}
     out = {}
     for key, value in values.items():
+        if key in REMOVED and key not in fields:
+            raise SweepError(path, f"{where}.{key}", f"removed: {REMOVED[key]}")
         if key not in fields:
             known = ", ".join(sorted(f for f in fields if f not in RUNNER_FILLED))
             raise SweepError(path, f"{where}.{key}", f"unknown key (known: {known})")

@@ -28,18 +28,10 @@ def test_explicit_settings_parse_into_the_schedule():
     # the paper's formula L = alpha / n against a number: the step size differs
     assert float(s(100, 2, 1)[0]) != float(cfg.schedule()(100, 2, 1)[0])
     opts = bandit.Config(epoch_length="sqrt_capacity", episodes=5, grad_block=64).sampler_options(100)
-    assert opts == {
-        "epoch_length": 10,
-        "loop": "nested",
-        "grad_block": 64,
-        "fused_difference": False,
-        "unroll": 1,
-    }
+    assert opts == {"epoch_length": 10, "grad_block": 64, "unroll": 1}
     assert bandit.Config(episodes=5).sampler_options(100) == {
         "epoch_length": None,
-        "loop": "nested",
         "grad_block": None,
-        "fused_difference": False,
         "unroll": 1,
     }
     assert bandit.Config(episodes=5, sampler_unroll=8).sampler_options(100)["unroll"] == 8
@@ -57,7 +49,9 @@ def test_explicit_settings_parse_into_the_schedule():
         ("fixed_steps=1.5", "fixed_steps"),
         ('fixed_steps="formula"', "schedule"),
         ('epoch_length="sqrt"', "sqrt_capacity"),
-        ('sampler_loop="diagonal"', "sampler_loop"),
+        # settings the package no longer has: refused with what to do instead
+        ('sampler_loop="flat"', "sampler_loop: removed: the sampler has one loop layout"),
+        ("fused_difference=true", "fused_difference: removed"),
         ("grad_block=0", "grad_block"),
         ("sampler_unroll=0", "sampler_unroll"),
         ("sampler_unroll=65", "sampler_unroll"),
@@ -71,10 +65,7 @@ def test_bad_explicit_settings_are_refused_in_one_line(override, words):
     assert "\n" not in msg and words in msg and str(BANDIT) in msg
 
 
-def test_an_unrolled_sampler_needs_the_nested_loop():
-    with pytest.raises(sweeps.SweepError) as err:
-        sweeps.load(BANDIT, ["sampler_unroll=4", 'sampler_loop="flat"'])
-    assert "needs sampler_loop = 'nested'" in str(err.value) and str(BANDIT) in str(err.value)
+def test_an_unrolled_sampler_is_a_setting():
     assert sweeps.load(BANDIT, ["sampler_unroll=4"]).variants["lapsrl_gaussian"].sampler_unroll == 4
 
 

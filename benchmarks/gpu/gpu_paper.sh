@@ -67,7 +67,7 @@ import json, sys
 sys.exit(0 if all(json.load(open(f)).get('episodes_done', 0) >= json.load(open(f))['episodes'] for f in sys.argv[1:]) else 1)" "$@" 2>/dev/null
 }
 cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
-for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
+for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
   [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
   l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
   case $phase in bandit_run|cartpole_n|reacher_learns|reacher_paper|td3_run|ppo)  # runs that phase `paper` took over
@@ -75,12 +75,6 @@ for phase in ${PHASES:-cartpole_flat cartpole_shared_m cmdbuf profile cmdbuf_car
   esac
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
   case $phase in
-  cartpole_flat)  # the Cartpole lock-step: 1 vs 50 seeds, flat and nested SARAH-LD loops on the same card
-    for loop in flat nested; do
-      timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
-        --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_n --set sampler_loop=$loop \
-        --out "results/gpu/bench_cartpole_$loop.json"
-    done && done_ $phase ;;
   cartpole_shared_m)  # one epoch length for every seed (m = sqrt(capacity)), then also full gradients by blocks
     timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
       --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \

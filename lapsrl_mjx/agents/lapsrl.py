@@ -63,11 +63,6 @@ class LaPSRLConfig:
     * ``grad_block``: full gradients over ``"capacity"`` (one masked sum) or over blocks of this many
       rows, only those holding data (same value up to float32 summation order).
 
-    ``fused_difference`` evaluates SARAH's two minibatch gradients as one batch (equal up to float32
-    rounding; fewer kernel launches on a GPU).
-
-    ``sampler_loop`` is SARAH-LD's loop layout, ``"nested"`` or ``"flat"`` (the same chain; the flat
-    loop avoids the lock-step of vmapped chains whose ``m`` differ, see ``samplers/sarah_ld.py``).
     ``sampler_unroll`` runs that many minibatch steps per iteration of the nested loop (the same chain,
     fewer loop iterations).
     """
@@ -96,9 +91,7 @@ class LaPSRLConfig:
     fixed_steps: int | str = field(default="schedule", metadata=_explicit(*EXPLICIT["fixed_steps"]))
     max_steps: int = field(default=20_000, metadata={"range": (1, None)})
     epoch_length: int | str = field(default="sqrt_n", metadata=_explicit(*EXPLICIT["epoch_length"]))
-    sampler_loop: str = field(default="nested", metadata={"choices": sarah_ld.LOOPS})
     grad_block: int | str = field(default="capacity", metadata=_explicit(*EXPLICIT["grad_block"]))
-    fused_difference: bool = False
     sampler_unroll: int = field(default=1, metadata={"range": (1, 64)})
 
     def __post_init__(self):
@@ -108,8 +101,6 @@ class LaPSRLConfig:
 
     def validate(self) -> str | None:
         """The PSRL/LaPSRL combination check (the sweep loader calls it): ``None`` or a message."""
-        if self.sampler_unroll > 1 and self.sampler_loop != "nested":
-            return f"sampler_unroll > 1 needs sampler_loop = 'nested', got {self.sampler_loop!r}"
         if self.agent == "psrl":
             if self.prior != "gaussian":
                 return "exact PSRL needs the conjugate prior: prior must be 'gaussian'"
@@ -147,9 +138,7 @@ class LaPSRLConfig:
         block = None if self.grad_block == "capacity" else self.grad_block
         return {
             "epoch_length": m,
-            "loop": self.sampler_loop,
             "grad_block": block,
-            "fused_difference": self.fused_difference,
             "unroll": self.sampler_unroll,
         }
 
