@@ -103,8 +103,8 @@ def test_a_group_resumes_bit_identically_and_runs_only_its_unfinished_variants(t
         np.testing.assert_array_equal(again["b"].metrics[k], v, err_msg=k)
 
 
-@pytest.mark.parametrize("group", [True, False])
-def test_run_writes_each_variant_of_a_group_as_its_own(tmp_path, group):
+def test_run_writes_each_variant_of_a_group_as_its_own(tmp_path):
+    group = True  # a sweep without it runs as the other CLI tests check
     sweep = tmp_path / "g.toml"
     text = (ROOT / "sweeps/bandit.toml").read_text()
     text = text.replace("seed = 0\n", f"seed = 0\ngroup = {str(group).lower()}\n", 1)
@@ -145,7 +145,7 @@ def test_bench_times_the_group_against_the_variant_alone():
 
     group = [dataclasses.replace(CFG, alpha_per_n=a) for a in (0.25, 1.0, 4.0)]
     rows = bench.bench_chunk(
-        bandit.EXPERIMENT, group[0], seeds_list=[2], loop_seeds=1, chunk=1, repeats=1, start=1, group=group
+        bandit.EXPERIMENT, group[0], seeds_list=[2], loop_seeds=1, chunk=1, repeats=1, start=0, group=group
     )
     alone, grouped = rows[0], rows[1]
     assert (

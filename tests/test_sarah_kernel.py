@@ -1,4 +1,4 @@
-"""SARAH-LD's kernel (init / step / build_kernel), its loop layouts and block-prefix full gradients.
+"""SARAH-LD's kernel (init / step / build_kernel), its unrolled epoch loop and block-prefix full gradients.
 
 The model has a data-dependent Hessian (a Poisson-like rate ``exp(theta . x)``), so the minibatch
 difference does not cancel and a wrong minibatch draw or recursion changes the chain.
@@ -41,9 +41,7 @@ def _sample_eager(key, n, steps, **kw):
     )
 
 
-_sample = jax.jit(
-    _sample_eager, static_argnames=("loop", "grad_block", "epoch_length", "fused_difference", "unroll")
-)
+_sample = jax.jit(_sample_eager, static_argnames=("grad_block", "epoch_length", "fused_difference", "unroll"))
 
 
 def test_stepping_the_kernel_equals_sample():
@@ -68,25 +66,6 @@ def _vmapped(keys, ns, steps, **kw):
     return jax.jit(jax.vmap(lambda k, n, s: _sample_eager(k, n, s, **kw)))(keys, ns, steps)
 
 
-def test_flat_loops_equal_the_nested_loops_under_vmap():
-    # chains with different n (hence different m) and different step counts, vmapped together
-    ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
-    steps = jnp.asarray([64, 50, 17, 64], jnp.float32)
-    keys = jax.random.split(jax.random.key(0), 4)
-
-    a, ia = _vmapped(keys, ns, steps, loop="nested")
-    for loop in ("flat", "flat_select"):  # other programs: the same chains to float32 rounding
-        b, ib = _vmapped(keys, ns, steps, loop=loop)
-        for leaf in ("w", "b"):
-            assert_same_function(b[leaf], a[leaf], err_msg=f"{loop} {leaf}")
-        assert_same_function(ib.grad_evals, ia.grad_evals, err_msg=loop)
-    # a loop that skipped or repeated a step would move the chains far beyond that tolerance
-    c, _ = _vmapped(keys, ns, steps - 1, loop="flat")
-    assert_moved(c["w"], a["w"])
-    with pytest.raises(ValueError, match="loop"):
-        _sample_eager(keys[0], 3, 4, loop="diagonal")
-
-
 def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
     # m = 2, 4, 5, 7 (n = 3, 10, 23, 40): epochs shorter and longer than the unroll, totals that cut
     # an epoch short; with the unroll 3 every epoch has a remainder run one step per iteration
@@ -106,8 +85,6 @@ def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
     for bad, match in ((0, "unroll must be"), (2.0, "unroll must be")):
         with pytest.raises(ValueError, match=match):
             _sample_eager(keys[0], 3, 4, unroll=bad)
-    with pytest.raises(ValueError, match="needs loop='nested'"):
-        _sample_eager(keys[0], 3, 4, unroll=2, loop="flat")
 
 
 def test_block_prefix_gradient_equals_the_masked_full_gradient():

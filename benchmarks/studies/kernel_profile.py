@@ -108,7 +108,7 @@ def summarise(trace: dict, steps: int, top: int = 10) -> dict:
 
 
 def profile(chains: int, n: int, steps: int, unroll: int, grad_block: int, trace_dir: str, top: int) -> dict:
-    fn = mlp_chain.make_chains(steps, grad_block or None, "nested", False, unroll)
+    fn = mlp_chain.make_chains(steps, grad_block or None, False, unroll)
     data = mlp_chain.random_data()
     keys = jax.random.split(jax.random.key(1), chains)
     jax.block_until_ready(fn(keys, data, n))  # compile and warm up

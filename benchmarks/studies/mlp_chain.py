@@ -4,11 +4,11 @@ about 18,000 parameters), a buffer of 7,500 rows with n in use, 1 and 50 vmapped
 Every chain has the same n, so the vmapped loops run in step. Compared: full gradients over the
 whole capacity (``--grad-block 0``, one masked sum, the reference) against blocks of ``--grad-block``
 rows over the ``ceil(n / block)`` blocks that hold data; the minibatch difference's two gradients one
-after the other (``--fused 0``) or as one batch of two (``--fused 1``); the loop layouts; and the
-nested loop's ``--unroll`` (minibatch steps per loop iteration); and the likelihood's gradient by
-``jax.grad`` (``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad
-manual``: both minibatch gradients in one pass over the stacked pair, the thin layers as
-multiply-and-reduce), whose wide layers run at ``--precision highest`` (float32) or ``default`` (TF32
+after the other (``--fused 0``) or as one batch of two (``--fused 1``); the epoch loop's
+``--unroll`` (minibatch steps per loop iteration); and the likelihood's gradient by ``jax.grad``
+(``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad manual``: both
+minibatch gradients in one pass over the stacked pair, the thin layers as multiply-and-reduce), whose
+wide layers run at ``--precision highest`` (float32) or ``default`` (TF32
 where the card has it).
 A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
 median of ``--repeats``. The data are random (the cost does not depend on their values). The
@@ -39,7 +39,6 @@ IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
 def make_chains(
     steps: int,
     grad_block: int | None,
-    loop: str,
     fused: bool,
     unroll: int = 1,
     grad: str = "autodiff",
@@ -67,7 +66,6 @@ def make_chains(
             step_size=1e-6,
             num_steps=steps,
             max_steps=steps,
-            loop=loop,
             grad_block=grad_block,
             fused_difference=fused,
             loglik_grad=manual,
@@ -93,7 +91,6 @@ def main(argv=None) -> None:
     ap.add_argument("--n", type=int, nargs="+", default=[500, 5000])
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--grad-block", type=int, nargs="+", default=[0, 500], help="0: the whole capacity")
-    ap.add_argument("--loop", nargs="+", default=["nested"], choices=sarah_ld.LOOPS)
     ap.add_argument("--fused", type=int, nargs="+", default=[0, 1], help="fused_difference off (0) / on (1)")
     ap.add_argument("--unroll", type=int, nargs="+", default=[1], help="the nested loop's unroll (1: none)")
     ap.add_argument("--grad", nargs="+", default=["autodiff"], choices=("autodiff", "manual"))
@@ -118,24 +115,23 @@ def main(argv=None) -> None:
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-    print("| loop | unroll | grad block | fused difference | gradient | chains | n | us / step | checksum |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| unroll | grad block | fused difference | gradient | chains | n | us / step | checksum |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     grads = [
         (g, p, t) for g in args.grad for p in args.precision for t in (args.thin if g == "manual" else [-1])
     ]
     configs = [
-        (lp, u, b, f, g)
-        for lp in args.loop
+        (u, b, f, g)
         for u in args.unroll
         for b in args.grad_block
         for f in args.fused
         for g in grads
-        if (u == 1 or lp == "nested") and (f == 0 or g[0] == "autodiff")
+        if f == 0 or g[0] == "autodiff"
     ]
-    for loop, unroll, block, fused, (grad, precision, thin) in configs:
+    for unroll, block, fused, (grad, precision, thin) in configs:
         thin = mlp_grad.default_thin() if thin < 0 else thin
-        fn = make_chains(args.steps, block or None, loop, bool(fused), unroll, grad, precision, thin)
+        fn = make_chains(args.steps, block or None, bool(fused), unroll, grad, precision, thin)
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
             for n in args.n:
@@ -151,7 +147,6 @@ def main(argv=None) -> None:
                         times.append(time.perf_counter() - t0)
                 us = 1e6 * statistics.median(times) / args.steps
                 row = {
-                    "loop": loop,
                     "unroll": unroll,
                     "grad_block": block,
                     "fused": fused,
@@ -168,7 +163,7 @@ def main(argv=None) -> None:
                 gname = (
                     f"autodiff ({precision})" if grad == "autodiff" else f"manual ({precision}, thin {thin})"
                 )
-                cells = [loop, unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
+                cells = [unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)
     if args.out:
         with open(args.out, "w") as f:

@@ -29,12 +29,8 @@ The number of steps is traced (it comes from the Algorithm 3 schedule) and bound
 is exact; it is computed once per step rather than B times. With ``n = 0`` the chain targets the
 prior (``gamma = max(n, 1)``).
 
-Three loop layouts give the same chain, to float32 rounding (they are different programs):
-``"nested"`` (an epoch loop around a minibatch loop), ``"flat"`` (one loop over steps; the full
-gradient runs in a guarded sub-loop only at steps where some chain starts an epoch) and
-``"flat_select"`` (one loop; the full gradient computed at every step and selected at epoch starts).
-Under ``jax.vmap`` chains of different ``m`` run the nested loops in lock-step (each epoch as long as
-the longest one), the flat loops in ``max(steps)`` iterations.
+The chain runs as an epoch loop around a minibatch loop. Under ``jax.vmap`` chains of different ``m``
+run in lock-step (each epoch as long as the longest one); ``epoch_length`` gives every chain one ``m``.
 """
 
 from __future__ import annotations
@@ -48,8 +44,6 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
 from lapsrl_mjx.data import buffer
-
-LOOPS = ("nested", "flat", "flat_select")
 
 
 class Info(NamedTuple):
@@ -298,29 +292,6 @@ def _run_nested(kernel: Kernel, key, state: State, ctx: Context, total, unroll: 
     return jax.lax.while_loop(lambda s: s.step < total, epoch, state)
 
 
-def _run_flat(kernel: Kernel, key, state: State, ctx: Context, total, guard: bool = True) -> State:
-    """One loop over steps; at an epoch start (``k % m == 0``) the full gradient replaces SARAH's.
-
-    ``guard``: compute the full gradient in a sub-loop of 0 or 1 iterations (under ``jax.vmap`` it runs
-    when any chain starts an epoch); otherwise at every step, selected (no sub-loop: cheaper where a
-    full gradient costs less than a loop iteration, e.g. small models on a GPU). The outer loop runs
-    ``max(total)`` iterations under ``jax.vmap``, whatever each chain's ``m``.
-    """
-
-    def body(s):
-        start = s.step % ctx.m == 0
-        if guard:
-            _, v_full = jax.lax.while_loop(
-                lambda c: c[0], lambda c: (jnp.zeros((), bool), kernel.full_gradient(s, ctx)), (start, s.v)
-            )
-        else:
-            v_full = kernel.full_gradient(s, ctx)
-        v = jnp.where(start, v_full, kernel.minibatch_gradient(key, s, ctx))
-        return kernel.move(key, s, v, ctx)
-
-    return jax.lax.while_loop(lambda s: s.step < total, body, state)
-
-
 def sample(
     key: jax.Array,
     log_likelihood: Callable[[Any, Any], jax.Array],
@@ -334,7 +305,6 @@ def sample(
     max_steps: int = 100_000,
     batch_size: int | None = None,
     epoch_length: jax.Array | int | None = None,
-    loop: str = "nested",
     grad_block: int | None = None,
     fused_difference: bool = False,
     loglik_grad: Callable | None = None,
@@ -358,22 +328,17 @@ def sample(
         batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` (traced, capped at
             ``ceil(sqrt(capacity))``), as in the paper's Theorem.
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
-        loop: ``"nested"``, ``"flat"`` or ``"flat_select"`` (the same chain; see the module docstring).
         grad_block: block length of full gradients (see :func:`build_kernel`).
         fused_difference: see :func:`build_kernel`.
         loglik_grad: see :func:`build_kernel`.
-        unroll: static count of minibatch steps per loop iteration of the nested loop (the same chain;
-            ``1``: one step per iteration). Only for ``loop="nested"``.
+        unroll: static count of minibatch steps per iteration of the epoch's loop (the same chain to
+            float32 rounding; ``1``: one step per iteration).
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
     """
-    if loop not in LOOPS:
-        raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
     if not isinstance(unroll, int) or isinstance(unroll, bool) or unroll < 1:
         raise ValueError(f"unroll must be an integer >= 1, got {unroll!r}")
-    if unroll > 1 and loop != "nested":
-        raise ValueError(f"unroll > 1 needs loop='nested', got loop={loop!r}")
     kernel = build_kernel(
         log_likelihood,
         log_prior,
@@ -389,10 +354,7 @@ def sample(
     capped = requested > max_steps
     total = jnp.minimum(requested, float(max_steps)).astype(jnp.int32)
 
-    if loop == "nested":
-        state = _run_nested(kernel, key, state, ctx, total, unroll)
-    else:
-        state = _run_flat(kernel, key, state, ctx, total, guard=loop == "flat")
+    state = _run_nested(kernel, key, state, ctx, total, unroll)
 
     n, m, b = ctx.n, ctx.m, ctx.b
     epochs = (total + m - 1) // m
