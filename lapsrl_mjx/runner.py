@@ -478,7 +478,7 @@ def run_sweep(
     Returns:
         ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as ``run_variant`` does.
     """
-    from lapsrl_mjx import experiments, slices
+    from lapsrl_mjx import experiments, sweeps
 
     exp = experiments.get(sweep.experiment)
     start, stop = sweep.seed_range or (0, sweep.seeds)
@@ -487,7 +487,7 @@ def run_sweep(
     for names in batches:
         if deadline is not None and out and time.perf_counter() >= deadline:
             break  # the first variant always runs at least one chunk
-        folders = {n: slices.folder_name(n, sweep.seed_range) if sweep.seed_range else n for n in names}
+        folders = {n: sweeps.folder_name(n, sweep.seed_range) for n in names}
         common = {
             "seeds": stop - start,
             "seed_start": start,
@@ -512,53 +512,3 @@ def run_sweep(
                 on_variant(name, sweep.variants[name], res)
             out[name] = res
     return out
-
-
-def variant_record(sweep: Any, name: str, res: VariantResult) -> dict:
-    """The ``summary.json`` record of one finished variant (its config, timings, the experiment's
-    summary row, versions and device)."""
-    from lapsrl_mjx import experiments, results
-
-    exp = experiments.get(sweep.experiment)
-    cfg = sweep.variants[name]
-    ge = res.metrics.get("grad_evals")
-    return {
-        "sweep": sweep.name,
-        "experiment": sweep.experiment,
-        "variant": name,
-        "config": dataclasses.asdict(cfg),
-        "seeds": sweep.seeds,
-        "episodes": sweep.episodes,
-        "episodes_done": int(next(iter(res.metrics.values())).shape[1]) if res.metrics else 0,
-        "chunk": sweep.chunk,
-        "seed": sweep.seed,
-        **({"seed_range": list(sweep.seed_range)} if sweep.seed_range else {}),
-        **({"group": list(res.group)} if res.group else {}),
-        "resumed_from": res.resumed_from,
-        "wall_time_s": res.wall_time_s,
-        "compile_time_s": res.compile_time_s,
-        "chunk_times_s": res.chunk_times_s,
-        "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
-        "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
-        "nonfinite_samples": int(res.metrics["nonfinite"].sum()) if "nonfinite" in res.metrics else None,
-        "summary": exp.summary(res.metrics, cfg),
-        "versions": results.versions(),
-        "device": results.device_info(),
-    }
-
-
-def sweep_record(sweep: Any, wall_time_s: float) -> dict:
-    """The ``sweep.json`` record of a run: the sweep's settings and every selected variant's config."""
-    return {
-        "name": sweep.name,
-        "path": sweep.path,
-        "experiment": sweep.experiment,
-        "description": sweep.description,
-        "seeds": sweep.seeds,
-        "episodes": sweep.episodes,
-        "chunk": sweep.chunk,
-        "seed": sweep.seed,
-        **({"group": True} if sweep.group else {}),
-        "variants": {name: dataclasses.asdict(cfg) for name, cfg in sweep.variants.items()},
-        "wall_time_s": wall_time_s,
-    }

@@ -38,7 +38,10 @@ def parse_range(text: str, seeds: int) -> tuple[int, int]:
 
 
 def folder_name(variant: str, seed_range: tuple[int, int]) -> str:
-    return f"{variant}.seeds_{seed_range[0]}_{seed_range[1]}"
+    """The results and checkpoint folder of seeds ``A..B-1`` of a variant (``sweeps.folder_name``)."""
+    from lapsrl_mjx import sweeps
+
+    return sweeps.folder_name(variant, seed_range)
 
 
 def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], Path]:

@@ -5,7 +5,7 @@
 Layout, for ``OUT`` and a checkpoint root ``CKPT``::
 
     OUT/<sweep>/sweep.json                       the sweep, resolved: every listed variant's config
-    OUT/<sweep>/<variant>/summary.json           a variant's record (runner.variant_record)
+    OUT/<sweep>/<variant>/summary.json           a variant's record (variant_record)
     OUT/<sweep>/<variant>/metrics.npz            its metrics, [seeds, episodes, ...]
     OUT/<sweep>/<variant>.seeds_A_B/             a seed slice of it (slices.py), merged once they cover
     CKPT/<sweep>/<variant or slice folder>/      orbax checkpoints (runner, checkpointing.py)
@@ -116,6 +116,56 @@ def merge_variants(path: Path, record: dict) -> dict:
     return {**kept, **record["variants"]}
 
 
+def variant_record(sweep, name: str, res) -> dict:
+    """The ``summary.json`` record of one finished variant (its config, timings, the experiment's
+    summary row, versions and device)."""
+    from lapsrl_mjx import experiments, results
+
+    exp = experiments.get(sweep.experiment)
+    cfg = sweep.variants[name]
+    ge = res.metrics.get("grad_evals")
+    return {
+        "sweep": sweep.name,
+        "experiment": sweep.experiment,
+        "variant": name,
+        "config": dataclasses.asdict(cfg),
+        "seeds": sweep.seeds,
+        "episodes": sweep.episodes,
+        "episodes_done": int(next(iter(res.metrics.values())).shape[1]) if res.metrics else 0,
+        "chunk": sweep.chunk,
+        "seed": sweep.seed,
+        **({"seed_range": list(sweep.seed_range)} if sweep.seed_range else {}),
+        **({"group": list(res.group)} if res.group else {}),
+        "resumed_from": res.resumed_from,
+        "wall_time_s": res.wall_time_s,
+        "compile_time_s": res.compile_time_s,
+        "chunk_times_s": res.chunk_times_s,
+        "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
+        "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
+        "nonfinite_samples": int(res.metrics["nonfinite"].sum()) if "nonfinite" in res.metrics else None,
+        "summary": exp.summary(res.metrics, cfg),
+        "versions": results.versions(),
+        "device": results.device_info(),
+    }
+
+
+def sweep_record(sweep, wall_time_s: float) -> dict:
+    """The ``sweep.json`` record of a run: the sweep's settings and every selected variant's config."""
+    return {
+        "name": sweep.name,
+        "path": sweep.path,
+        "experiment": sweep.experiment,
+        "description": sweep.description,
+        "seeds": sweep.seeds,
+        "episodes": sweep.episodes,
+        "chunk": sweep.chunk,
+        "seed": sweep.seed,
+        **({"group": True} if sweep.group else {}),
+        "variants": {name: dataclasses.asdict(cfg) for name, cfg in sweep.variants.items()},
+        "wall_time_s": wall_time_s,
+    }
+
+
 def _say(msg: str) -> None:
     print(msg, file=sys.stderr)
 
@@ -157,13 +207,13 @@ def run_sweep(
     runner.maybe_initialize_distributed()
     import jax
 
-    from lapsrl_mjx import results, slices
+    from lapsrl_mjx import results, slices, sweeps
 
     t0 = time.perf_counter()
     out_dir = Path(out) / sweep.name
     ckpt_root = None if checkpoints is None else Path(checkpoints) / sweep.name
     folders = {  # the variant's results and checkpoints, or its slice's
-        n: (slices.folder_name(n, sweep.seed_range) if sweep.seed_range else n) for n in sweep.variants
+        n: sweeps.folder_name(n, sweep.seed_range) for n in sweep.variants
     }
     if fresh and ckpt_root is not None:
         for name in sweep.variants:
@@ -198,7 +248,7 @@ def run_sweep(
         if done < sweep.episodes and is_main:
             _say(f"{name}: stopped at {done}/{sweep.episodes} episodes (time limit); --resume continues")
         if is_main:
-            record = runner.variant_record(sweep, name, res)
+            record = variant_record(sweep, name, res)
             results.write_variant(out_dir / folders[name], res.metrics, record)
 
     try:
@@ -219,7 +269,7 @@ def run_sweep(
             bar.close()
     if not is_main:
         return 0
-    record = runner.sweep_record(sweep, time.perf_counter() - t0)
+    record = sweep_record(sweep, time.perf_counter() - t0)
     if sweep.seed_range:  # only the variants whose slices now cover every seed enter sweep.json
         whole = [n for n, c in sweep.variants.items() if slices.merge(out_dir, n, c, sweep)]
         for n in whole:
