@@ -19,7 +19,6 @@ import statistics
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
@@ -86,8 +85,7 @@ def bench_chunk(
         for c in group:
             carry = jax.jit(runner.init_function(exp, c), out_shardings=sharding)(keys)
             carries.append(_advance(exp, c, carry, start, sharding))
-        stacked = NamedSharding(mesh, PartitionSpec(None, runner.SEED_AXIS))
-        carry = jax.jit(lambda cs: jax.tree.map(lambda *x: jnp.stack(x), *cs), out_shardings=stacked)(carries)
+        carry, stacked = runner.stack_carries(carries, mesh)
         numbers = runner.traced_numbers(group)
         t0 = time.perf_counter()
         fn = runner.group_chunk_function(exp, group[0], sorted(numbers), chunk)

@@ -335,11 +335,8 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
     ``done`` equal) as one program vmapped over the variants (:func:`group_chunk_function`)."""
     grouped = len(runs) > 1
     if grouped:
-        sharding = NamedSharding(runs[0].sharding.mesh, PartitionSpec(None, SEED_AXIS))
         numbers = traced_numbers(cfgs)
-        carry = jax.jit(lambda cs: jax.tree.map(lambda *x: jnp.stack(x), *cs), out_shardings=sharding)(
-            [r.carry for r in runs]
-        )
+        carry, sharding = stack_carries([r.carry for r in runs], runs[0].sharding.mesh)
         split = jax.jit(
             lambda c: [jax.tree.map(lambda x, v=v: x[v], c) for v in range(len(runs))],
             out_shardings=[r.sharding for r in runs],
@@ -366,7 +363,8 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
         if grouped:
             carry, m = compiled[length](carry, numbers)
             m = _to_host(m)  # blocks until the chunk is done; [variants, seeds, length, ...]
-            parts = [(c, {k: x[v] for k, x in m.items()}) for v, c in enumerate(split(carry))]
+            carries = split(carry) if any(r.ckpt is not None for r in runs) else [None] * len(runs)
+            parts = [(c, {k: x[v] for k, x in m.items()}) for v, c in enumerate(carries)]
         else:
             carry, m = compiled[length](carry)
             parts = [(carry, _to_host(m))]  # blocks until the chunk is done
@@ -399,6 +397,14 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
         wall = time.perf_counter() - t_start
         out.append(VariantResult(metrics, wall, compile_time, run.chunk_times, resumed_from, group))
     return out
+
+
+def stack_carries(carries: list, mesh: Mesh):
+    """The variants' carries ``[seeds, ...]`` stacked on a leading variant axis, ``[variants, seeds, ...]``
+    (the seed axis sharded as before), and that sharding."""
+    sharding = NamedSharding(mesh, PartitionSpec(None, SEED_AXIS))
+    stack = jax.jit(lambda cs: jax.tree.map(lambda *x: jnp.stack(x), *cs), out_shardings=sharding)
+    return stack(carries), sharding
 
 
 def traced_fields(cfg: Any) -> tuple[str, ...]:

@@ -37,13 +37,6 @@ def parse_range(text: str, seeds: int) -> tuple[int, int]:
     return a, b
 
 
-def folder_name(variant: str, seed_range: tuple[int, int]) -> str:
-    """The results and checkpoint folder of seeds ``A..B-1`` of a variant (``sweeps.folder_name``)."""
-    from lapsrl_mjx import sweeps
-
-    return sweeps.folder_name(variant, seed_range)
-
-
 def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], Path]:
     """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` that ran every episode of this
     config, seed count and base seed (``store.finished``)."""
