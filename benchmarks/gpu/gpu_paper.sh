@@ -129,8 +129,8 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
   step_stages)  # a SARAH-LD step on the Reacher model in stages (not in the default list): jax.grad's two
                 # minibatch gradients (one after the other, or vmapped as a pair) against models/mlp_grad.py's
                 # hand-written pair gradient (float32 or TF32 wide layers; thin layers as GEMMs or as
-                # multiply-and-reduce), for 1, 50 and 150 chains; the Reacher's two paper variants as one
-                # program against one (a tenth of the sampler's steps: the time per step is what counts);
+                # multiply-and-reduce) and the Pallas kernel, for 1, 50 and 150 chains; the Reacher's two paper
+                # variants as one program against one (a tenth of the sampler's steps: the time per step is what counts);
                 # then the MJX Reacher env step of 50 and 2400 envs with XLA's defaults, with command
                 # buffers that hold loops, and with Triton GEMMs
     st="--chains 1 50 150 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
@@ -140,6 +140,9 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       --out results/gpu/mlp_chain_stages_autodiff_f32.json
     timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad manual --precision highest default \
       --thin 0 16 --out results/gpu/mlp_chain_stages.json
+    # the Pallas kernel (samplers/pallas_sarah.py) against jax.grad with the kernel's noise: equal checksums, same chain
+    timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad autodiff pallas --noise counter \
+      --precision highest default --block 16 64 --out results/gpu/mlp_chain_stages_pallas.json
     timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 --out results/gpu/bench_reacher_group.json

@@ -9,7 +9,9 @@ after the other (``--fused 0``) or as one batch of two (``--fused 1``); the epoc
 (``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad manual``: both
 minibatch gradients in one pass over the stacked pair, the thin layers as multiply-and-reduce), whose
 wide layers run at ``--precision highest`` (float32) or ``default`` (TF32
-where the card has it).
+where the card has it), and the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
+``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
+differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
 A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
 median of ``--repeats``. The data are random (the cost does not depend on their values). The
 "checksum" column (the sum over chains of the first parameter array's sum) tells whether two settings
@@ -31,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx.models import mlp, mlp_grad, priors
-from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.samplers import pallas_sarah, sarah_ld
 
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
 
@@ -44,10 +46,16 @@ def make_chains(
     grad: str = "autodiff",
     precision: str = "highest",
     thin: int | None = None,
+    block: int = 32,
+    noise: str = "default",
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
     manual = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin) if grad == "manual" else None
+    target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.1)
+    kernel = pallas_sarah.sample_options(target, block=block, precision=precision) if grad == "pallas" else {}
+    if noise == "counter" and not kernel:
+        kernel = {"noise": pallas_sarah.counter_noise}
 
     def log_likelihood(theta, x):
         return jnp.sum(priors.normal_log_density(x["y"], mlp.apply(theta, x["x"]), 0.5))
@@ -70,6 +78,7 @@ def make_chains(
             fused_difference=fused,
             loglik_grad=manual,
             unroll=unroll,
+            **kernel,
         )
         return jax.tree.leaves(theta)[0].sum(), info.num_steps
 
@@ -93,7 +102,7 @@ def main(argv=None) -> None:
     ap.add_argument("--grad-block", type=int, nargs="+", default=[0, 500], help="0: the whole capacity")
     ap.add_argument("--fused", type=int, nargs="+", default=[0, 1], help="fused_difference off (0) / on (1)")
     ap.add_argument("--unroll", type=int, nargs="+", default=[1], help="the nested loop's unroll (1: none)")
-    ap.add_argument("--grad", nargs="+", default=["autodiff"], choices=("autodiff", "manual"))
+    ap.add_argument("--grad", nargs="+", default=["autodiff"], choices=("autodiff", "manual", "pallas"))
     ap.add_argument(
         "--precision",
         nargs="+",
@@ -108,6 +117,13 @@ def main(argv=None) -> None:
         default=[-1],
         help="the manual gradient's multiply-and-reduce width (0: none; -1: the backend's default)",
     )
+    ap.add_argument("--block", type=int, nargs="+", default=[32], help="the Pallas kernel's steps per launch")
+    ap.add_argument(
+        "--noise",
+        default="default",
+        choices=("default", "counter"),
+        help="XLA rows' noise (counter: the kernel's)",
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
@@ -119,7 +135,10 @@ def main(argv=None) -> None:
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     grads = [
-        (g, p, t) for g in args.grad for p in args.precision for t in (args.thin if g == "manual" else [-1])
+        (g, p, t)
+        for g in args.grad
+        for p in args.precision
+        for t in {"manual": args.thin, "pallas": args.block}.get(g, [-1])
     ]
     configs = [
         (u, b, f, g)
@@ -130,8 +149,13 @@ def main(argv=None) -> None:
         if f == 0 or g[0] == "autodiff"
     ]
     for unroll, block, fused, (grad, precision, thin) in configs:
-        thin = mlp_grad.default_thin() if thin < 0 else thin
-        fn = make_chains(args.steps, block or None, bool(fused), unroll, grad, precision, thin)
+        if grad == "pallas":
+            thin, kblock = -1, thin
+        else:
+            thin, kblock = (mlp_grad.default_thin() if thin < 0 else thin), 0
+        fn = make_chains(
+            args.steps, block or None, bool(fused), unroll, grad, precision, thin, kblock or 32, args.noise
+        )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
             for n in args.n:
@@ -153,6 +177,8 @@ def main(argv=None) -> None:
                     "grad": grad,
                     "precision": precision,
                     "thin": thin,
+                    "block": kblock,
+                    "noise": "counter" if grad == "pallas" else args.noise,
                     "chains": chains,
                     "n": n,
                 }
@@ -160,9 +186,11 @@ def main(argv=None) -> None:
                 row["checksum"] = checksum
                 rows.append(row)
                 blk = block or "capacity"
-                gname = (
-                    f"autodiff ({precision})" if grad == "autodiff" else f"manual ({precision}, thin {thin})"
-                )
+                gname = {
+                    "autodiff": f"autodiff ({precision})",
+                    "manual": f"manual ({precision}, thin {thin})",
+                    "pallas": f"pallas ({precision}, block {kblock})",
+                }[grad]
                 cells = [unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)
     if args.out:

@@ -138,6 +138,7 @@ def build_kernel(
     grad_block: int | None = None,
     fused_difference: bool = False,
     loglik_grad: Callable | None = None,
+    noise: Callable | None = None,
 ) -> Kernel:
     """SARAH-LD's kernel for a model.
 
@@ -157,6 +158,9 @@ def build_kernel(
             ``sum_r weights_r log_likelihood(theta_p, rows_r)`` at ``P`` flat points at once (a model's
             own, e.g. ``models/mlp_grad.py``); ``None``: ``jax.grad`` of ``log_likelihood``. With it the
             minibatch difference's two gradients are always one evaluation over the shared rows.
+        noise: ``noise(key, step, shape, dtype)``, the Gaussian noise of step ``step`` (e.g.
+            ``pallas_sarah.counter_noise``, the Pallas kernel's); ``None``: ``jax.random.normal`` of
+            ``fold_in(key, 2 step)``.
 
     Returns:
         A :class:`Kernel`.
@@ -245,7 +249,10 @@ def build_kernel(
 
     def move(key, state: State, v: jax.Array, ctx: Context) -> State:
         flat = state.position
-        eps = jax.random.normal(jax.random.fold_in(key, 2 * state.step), flat.shape, flat.dtype)
+        if noise is None:
+            eps = jax.random.normal(jax.random.fold_in(key, 2 * state.step), flat.shape, flat.dtype)
+        else:
+            eps = noise(key, state.step, flat.shape, flat.dtype)
         new = flat - ctx.eta * v + ctx.noise_scale * eps
         return State(new, flat, v, state.step + 1)
 
@@ -261,32 +268,37 @@ def build_kernel(
     return Kernel(context, full_gradient, minibatch_gradient, move, step, lambda s: unravel(s.position))
 
 
-def _run_nested(kernel: Kernel, key, state: State, ctx: Context, total, unroll: int = 1) -> State:
+def _run_nested(
+    kernel: Kernel, key, state: State, ctx: Context, total, unroll: int = 1, inner: Callable | None = None
+) -> State:
     """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``.
 
     ``unroll`` minibatch steps run per iteration of the epoch's loop while at least that many remain,
     then the rest one per iteration: the same steps in the same order, fewer loop iterations (on a GPU
-    each iteration copies its predicate to the host).
+    each iteration copies its predicate to the host). ``inner(key, state, ctx, end)``, if given, takes
+    an epoch's minibatch steps in its place (``pallas_sarah.inner``).
     """
 
     def one(s):
         return kernel.move(key, s, kernel.minibatch_gradient(key, s, ctx), ctx)
 
-    def inner(carry):
+    def one_step(carry):
         end, s = carry
         return end, one(s)
 
-    def inner_unrolled(carry):
+    def unrolled_steps(carry):
         end, s = carry
         return end, jax.lax.fori_loop(0, unroll, lambda _, t: one(t), s, unroll=True)
 
     def epoch(s):
         s = kernel.move(key, s, kernel.full_gradient(s, ctx), ctx)
         end = jnp.minimum(s.step - 1 + ctx.m, total)
+        if inner is not None:
+            return inner(key, s, ctx, end)
         carry = (end, s)
         if unroll > 1:
-            carry = jax.lax.while_loop(lambda c: c[0] - c[1].step >= unroll, inner_unrolled, carry)
-        _, s = jax.lax.while_loop(lambda c: c[1].step < c[0], inner, carry)
+            carry = jax.lax.while_loop(lambda c: c[0] - c[1].step >= unroll, unrolled_steps, carry)
+        _, s = jax.lax.while_loop(lambda c: c[1].step < c[0], one_step, carry)
         return s
 
     return jax.lax.while_loop(lambda s: s.step < total, epoch, state)
@@ -308,6 +320,8 @@ def sample(
     grad_block: int | None = None,
     fused_difference: bool = False,
     loglik_grad: Callable | None = None,
+    noise: Callable | None = None,
+    inner: Callable | None = None,
     unroll: int = 1,
 ) -> tuple[Any, Info]:
     """Run SARAH-LD from ``init`` and return the last iterate as the posterior sample.
@@ -331,6 +345,9 @@ def sample(
         grad_block: block length of full gradients (see :func:`build_kernel`).
         fused_difference: see :func:`build_kernel`.
         loglik_grad: see :func:`build_kernel`.
+        noise: see :func:`build_kernel`.
+        inner: ``inner(key, state, ctx, end) -> State``, the minibatch steps of an epoch up to step
+            ``end`` in place of the XLA loop (``pallas_sarah.sample_options`` gives it with its noise).
         unroll: static count of minibatch steps per iteration of the epoch's loop (the same chain to
             float32 rounding; ``1``: one step per iteration).
 
@@ -347,6 +364,7 @@ def sample(
         grad_block=grad_block,
         fused_difference=fused_difference,
         loglik_grad=loglik_grad,
+        noise=noise,
     )
     state = _new_state(init)
     ctx = kernel.context(data, num_data, step_size, epoch_length)
@@ -354,7 +372,7 @@ def sample(
     capped = requested > max_steps
     total = jnp.minimum(requested, float(max_steps)).astype(jnp.int32)
 
-    state = _run_nested(kernel, key, state, ctx, total, unroll)
+    state = _run_nested(kernel, key, state, ctx, total, unroll, inner)
 
     n, m, b = ctx.n, ctx.m, ctx.b
     epochs = (total + m - 1) // m
