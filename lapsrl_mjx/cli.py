@@ -1,7 +1,7 @@
 """The ``lapsrl-mjx`` command.
 
     lapsrl-mjx run sweeps/bandit.toml                 # every variant, 50 seeds: results, figure, checkpoints
-    lapsrl-mjx run sweeps/bandit.toml --seeds 5 --set episodes=20 --set variants.psrl.prior_std=2.0
+    lapsrl-mjx run sweeps/bandit.toml --seeds 5 --set episodes=20 --set psrl.prior.std=2.0
     lapsrl-mjx run sweeps/bandit.toml --resume        # continue from the newest checkpoints
     lapsrl-mjx report results/bandit                  # figure (PNG, PDF) and summary.md
     lapsrl-mjx reproduce --quick                      # every sweep of the paper's Fig. 1, then REPORT.md
@@ -61,7 +61,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("sweep", help="a sweep file, e.g. sweeps/bandit.toml (or a name in sweeps/)")
     # a string, validated with the sweep (one-line error naming the file and the key, exit 2)
     r.add_argument("--seeds", help="number of seeds (overrides the sweep file)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a setting: KEY a top-level key, a setting (schedule.alpha_per_n, or its flat name "
+        "alpha_per_n) for every variant, or VARIANT.setting",
+    )
     r.add_argument("--variants", help="comma-separated subset of variants to run")
     r.add_argument(
         "--seed-range",

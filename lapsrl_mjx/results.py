@@ -20,6 +20,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from lapsrl_mjx import settings
+
 PACKAGES = (
     "lapsrl_mjx",
     "jax",
@@ -103,10 +105,5 @@ def read(results_dir: Path) -> tuple[dict, dict[str, dict[str, np.ndarray]], dic
 
 def variant_config(exp, values: dict):
     """The experiment's ``Config`` from a variant's settings in ``sweep.json`` or ``summary.json``
-    (unknown keys left out, lists back to tuples)."""
-    import dataclasses
-
-    names = {f.name for f in dataclasses.fields(exp.config)}
-    return exp.config(
-        **{k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in names}
-    )
+    (nested or, from older versions, flat; unknown keys left out: ``settings.build``)."""
+    return settings.build(exp.config, values, lenient=True)

@@ -23,7 +23,6 @@ bit-identical.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import hashlib
 import json
@@ -37,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from lapsrl_mjx import settings
 from lapsrl_mjx.checkpointing import CheckpointMismatch, Checkpoints
 from lapsrl_mjx.experiments.base import Experiment
 
@@ -109,8 +109,8 @@ def _to_host(tree: Any) -> Any:
 # The fingerprint's schema: raised whenever what a checkpointed carry means changes (a config field added
 # or removed, another meaning of a setting), so that a checkpoint of another schema is refused by its
 # number rather than matched field by field. 2: the whole config as it is (schema 1 left settings added
-# later out at their default).
-FINGERPRINT_SCHEMA = 2
+# later out at their default); 3: the config composed of parts (settings.py), nested.
+FINGERPRINT_SCHEMA = 3
 
 
 def fingerprint(
@@ -121,7 +121,7 @@ def fingerprint(
     body = {
         "schema": FINGERPRINT_SCHEMA,
         "experiment": exp.name,
-        "config": dataclasses.asdict(cfg),
+        "config": settings.to_dict(cfg),
         "seeds": seeds,
         "seed": base_seed,
         "padded": padded,
@@ -408,14 +408,14 @@ def stack_carries(carries: list, mesh: Mesh):
 
 
 def traced_fields(cfg: Any) -> tuple[str, ...]:
-    """The config fields whose metadata says ``traced=True``: numbers that enter the episode only through
-    traced arithmetic, so variants that differ in them alone can run as one program."""
-    return tuple(f.name for f in dataclasses.fields(cfg) if f.metadata.get("traced"))
+    """The settings (dotted paths) whose metadata says ``traced=True``: numbers that enter the episode
+    only through traced arithmetic, so variants that differ in them alone can run as one program."""
+    return settings.traced_paths(cfg)
 
 
 def group_key(cfg: Any) -> str:
     """What variants of one program must share: the config less its traced numbers."""
-    config = dataclasses.asdict(cfg)
+    config = settings.leaves(settings.to_dict(cfg))
     for name in traced_fields(cfg):
         if isinstance(config[name], int | float) and not isinstance(config[name], bool):
             del config[name]
@@ -433,17 +433,15 @@ def groups(cfgs: dict[str, Any]) -> list[list[str]]:
 def traced_numbers(cfgs: list[Any]) -> dict[str, jax.Array]:
     """``{field: [variants]}``: the traced fields in which the variants of a group differ, stacked."""
     first = cfgs[0]
-    names = [n for n in traced_fields(first) if any(getattr(c, n) != getattr(first, n) for c in cfgs)]
-    return {n: jnp.asarray([getattr(c, n) for c in cfgs], jnp.float32) for n in names}
+    get = settings.get
+    names = [n for n in traced_fields(first) if any(get(c, n) != get(first, n) for c in cfgs)]
+    return {n: jnp.asarray([get(c, n) for c in cfgs], jnp.float32) for n in names}
 
 
 def with_numbers(cfg: Any, numbers: dict[str, Any]) -> Any:
     """A copy of the frozen ``cfg`` with ``numbers`` (traced values) in place of those fields. The
     config's validation does not run again: the numbers were each validated in their own variant."""
-    new = copy.copy(cfg)
-    for name, value in numbers.items():
-        object.__setattr__(new, name, value)
-    return new
+    return settings.with_unchecked(cfg, numbers)
 
 
 def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: int):

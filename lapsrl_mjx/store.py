@@ -18,12 +18,13 @@ complete when sweep.json lists every selected variant and each is finished (:fun
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import shutil
 import sys
 import time
 from pathlib import Path
+
+from lapsrl_mjx import settings
 
 
 def finished(folder: Path, cfg, sweep) -> bool:
@@ -35,10 +36,14 @@ def finished(folder: Path, cfg, sweep) -> bool:
     done = json.loads((folder / "summary.json").read_text())
     same = all(done.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
     whole = done.get("episodes_done", done.get("episodes")) == done.get("episodes")  # not a partial result
-    want, have = json.loads(json.dumps(dataclasses.asdict(cfg))), done.get("config") or {}
-    # every setting of the config as it is now; settings the package no longer has (sweeps.REMOVED) were
-    # options of the same chain and are not compared
-    return same and whole and all(k in have and have[k] == v for k, v in want.items())
+    # the settings it ran with, read as the config is now (settings.build, lenient): settings the package
+    # no longer has were options of the same chain and are left out, settings added since take their
+    # default (the behaviour before they existed), flat names of older folders find their parts
+    try:
+        have = settings.build(type(cfg), done.get("config") or {}, lenient=True)
+    except (TypeError, ValueError):
+        return False
+    return same and whole and settings.to_dict(have) == settings.to_dict(cfg)
 
 
 def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:
@@ -128,7 +133,7 @@ def variant_record(sweep, name: str, res) -> dict:
         "sweep": sweep.name,
         "experiment": sweep.experiment,
         "variant": name,
-        "config": dataclasses.asdict(cfg),
+        "config": settings.to_dict(cfg),
         "seeds": sweep.seeds,
         "episodes": sweep.episodes,
         "episodes_done": int(next(iter(res.metrics.values())).shape[1]) if res.metrics else 0,
@@ -161,7 +166,7 @@ def sweep_record(sweep, wall_time_s: float) -> dict:
         "chunk": sweep.chunk,
         "seed": sweep.seed,
         **({"group": True} if sweep.group else {}),
-        "variants": {name: dataclasses.asdict(cfg) for name, cfg in sweep.variants.items()},
+        "variants": {name: settings.to_dict(cfg) for name, cfg in sweep.variants.items()},
         "wall_time_s": wall_time_s,
     }
 

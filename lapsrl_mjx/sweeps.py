@@ -13,9 +13,14 @@ hyperparameter::
     [config]                  # shared by every variant
     pulls_per_episode = 20
 
+    [config.schedule]         # a part of the config (settings.py) as a sub-table
+    eps = 1.0
+
     [variants.psrl]           # one table per variant, overriding [config]
     agent = "psrl"
 
+A part's setting may also be written with a dot (``"schedule.eps" = 1.0``, ``--set schedule.eps=1``) or,
+as older files do, by its flat name (``eps = 1.0``; a renamed one by its old name, ``prior_std``).
 Validation is complete before anything is written: an unknown key, a wrong type or an
 out-of-range value raises :class:`SweepError` naming the file and the key.
 """
@@ -24,11 +29,10 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
-import typing
 from pathlib import Path
 from typing import Any
 
-from lapsrl_mjx import experiments
+from lapsrl_mjx import experiments, settings
 
 TOP_LEVEL = {
     "name": str,
@@ -44,11 +48,6 @@ TOP_LEVEL = {
 }
 RANGES = {"seeds": (1, None), "episodes": (1, None), "chunk": (1, None), "seed": (0, 2**31 - 1)}
 RUNNER_FILLED = ("episodes",)  # Config fields the runner sets from the top level
-# settings the package no longer has: what an old sweep file that sets one should do instead
-REMOVED = {
-    "sampler_loop": "the sampler has one loop layout (the nested one); delete the line",
-    "fused_difference": "a benchmark option of samplers/sarah_ld.sample, not a setting; delete the line",
-}
 
 
 class SweepError(ValueError):
@@ -75,66 +74,23 @@ class Sweep:
     group: bool = False  # variants that differ only in traced numbers run as one program (runner.groups)
 
 
-def _type_name(t: Any) -> str:
-    return getattr(t, "__name__", str(t))
-
-
-def _check_value(path, key: str, value: Any, typ: Any, meta: dict) -> Any:
-    """Check ``value`` against the annotation ``typ`` and ``meta``; return it (ints widened to float)."""
-    options = typing.get_args(typ) if typing.get_origin(typ) in (typing.Union, type(int | None)) else (typ,)
-    options = tuple(o for o in options if o is not type(None))
-    ok = None
-    for o in options:
-        if o is float and isinstance(value, int | float) and not isinstance(value, bool):
-            ok = float(value)
-        elif o is int and isinstance(value, int) and not isinstance(value, bool):
-            ok = value
-        elif o is bool and isinstance(value, bool):
-            ok = value
-        elif o is str and isinstance(value, str):
-            ok = value
-        if ok is not None:
-            break
-    if ok is None:
-        want = " or ".join(_type_name(o) for o in options)
-        raise SweepError(path, key, f"expected {want}, got {type(value).__name__} {value!r}")
-    words = meta.get("words")
-    if words is not None and isinstance(ok, str) and ok not in words:
-        raise SweepError(path, key, f"must be a number or one of {', '.join(map(repr, words))}, got {ok!r}")
-    choices = meta.get("choices")
-    if choices is not None and ok not in choices:
-        raise SweepError(path, key, f"must be one of {', '.join(map(repr, choices))}, got {ok!r}")
-    lo, hi = meta.get("range", (None, None))
-    if isinstance(ok, int | float) and not isinstance(ok, bool) and not isinstance(ok, str):
-        if (lo is not None and ok < lo) or (hi is not None and ok > hi):
-            span = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
-            alt = f" or one of {', '.join(map(repr, words))}" if words else ""
-            raise SweepError(path, key, f"must be in {span}{alt}, got {ok!r}")
-    return ok
-
-
 def build_config(path, config_cls: type, values: dict[str, Any], where: str) -> Any:
-    """Validate ``values`` against ``config_cls``'s fields and build it."""
-    hints = typing.get_type_hints(config_cls)
-    fields = {f.name: f for f in dataclasses.fields(config_cls)}
-    out = {}
-    for key, value in values.items():
-        if key in REMOVED and key not in fields:
-            raise SweepError(path, f"{where}.{key}", f"removed: {REMOVED[key]}")
-        if key not in fields:
-            known = ", ".join(sorted(f for f in fields if f not in RUNNER_FILLED))
-            raise SweepError(path, f"{where}.{key}", f"unknown key (known: {known})")
-        out[key] = _check_value(path, f"{where}.{key}", value, hints[key], dict(fields[key].metadata))
+    """Validate ``values`` (flat, dotted or nested, ``settings.flatten``) and build the config."""
     try:
-        cfg = config_cls(**out)
+        return settings.build(config_cls, values)
+    except settings.SettingError as err:
+        raise SweepError(path, f"{where}.{err.key}" if err.key else where, err.message) from None
     except (TypeError, ValueError) as err:
         raise SweepError(path, where, str(err)) from None
-    check = getattr(cfg, "validate", None)
-    if check is not None:
-        problem = check()
-        if problem:
-            raise SweepError(path, where, problem)
-    return cfg
+
+
+def _flat(path, cls: type, table: Any, where: str) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise SweepError(path, where, "expected a table")
+    try:
+        return settings.flatten(cls, table)
+    except settings.SettingError as err:
+        raise SweepError(path, f"{where}.{err.key}", err.message) from None
 
 
 def parse_value(text: str) -> Any:
@@ -145,34 +101,29 @@ def parse_value(text: str) -> Any:
         return text
 
 
-def apply_overrides(raw: dict, overrides: list[str], path) -> dict:
-    """Apply ``key=value`` overrides.
+def _is_top_level(item: str) -> bool:
+    key = item.split("=", 1)[0].strip()
+    return key in TOP_LEVEL and key not in ("config", "variants")
 
-    Keys: a top-level key, a config field (set for every variant), or ``[variants.]VARIANT.field``.
-    """
-    for table in ("config", "variants"):
-        if not isinstance(raw.get(table, {}), dict):
-            raise SweepError(path, table, f"expected a table, got {raw[table]!r}")
-    raw = {**raw, "config": dict(raw.get("config", {}))}
-    raw["variants"] = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.get("variants", {}).items()}
+
+def _override_fields(path, cls, base: dict, tables: dict, overrides: list[str]) -> None:
+    """Apply ``key=value`` overrides of settings, in order, to the flattened ``[config]`` (``base``) and
+    variant tables. Keys: a setting (``alpha_per_n``, ``schedule.alpha_per_n``), set for every
+    variant (the command line wins over the variant tables), or ``[variants.]VARIANT.setting``."""
     for item in overrides:
-        if "=" not in item:
-            raise SweepError(path, item, "an override must look like key=value")
         key, text = item.split("=", 1)
         key, value = key.strip(), parse_value(text.strip())
-        if key in TOP_LEVEL and key not in ("config", "variants"):
-            raw[key] = value
-        elif "." in key:
-            variant, field = key.removeprefix("variants.").split(".", 1)
-            if variant not in raw["variants"]:
-                raise SweepError(path, key, f"no variant {variant!r} (have: {', '.join(raw['variants'])})")
-            raw["variants"][variant][field] = value
+        head, dot, rest = key.removeprefix("variants.").partition(".")
+        if dot and head in tables:
+            tables[head].update(_flat(path, cls, {rest: value}, f"variants.{head}"))
+        elif key.startswith("variants."):
+            raise SweepError(path, key, f"no variant {head!r} (have: {', '.join(tables)})")
         else:
-            raw["config"][key] = value
-            for v in raw["variants"].values():  # the command line wins over the variant tables
-                if isinstance(v, dict):
-                    v.pop(key, None)
-    return raw
+            dotted = _flat(path, cls, {key: value}, "config")
+            base.update(dotted)
+            for table in tables.values():
+                for k in dotted:
+                    table.pop(k, None)
 
 
 def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = None) -> Sweep:
@@ -195,7 +146,16 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         and isinstance(raw.get("episodes", 10), int)
         and raw["chunk"] > raw.get("episodes", 10)
     )
-    raw = apply_overrides(raw, list(overrides), path)
+    overrides = list(overrides)
+    for item in overrides:
+        if "=" not in item:
+            raise SweepError(path, item, "an override must look like key=value")
+    for item in filter(_is_top_level, overrides):
+        key, text = item.split("=", 1)
+        raw[key.strip()] = parse_value(text.strip())
+    for table in ("config", "variants"):
+        if not isinstance(raw.get(table, {}), dict):
+            raise SweepError(path, table, f"expected a table, got {raw[table]!r}")
     for key, value in raw.items():
         if key not in TOP_LEVEL:
             raise SweepError(path, key, f"unknown top-level key (known: {', '.join(TOP_LEVEL)})")
@@ -203,7 +163,10 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         if not isinstance(value, want) or (want is int and isinstance(value, bool)):
             raise SweepError(path, key, f"expected {want.__name__}, got {value!r}")
         if key in RANGES:
-            _check_value(path, key, value, int, {"range": RANGES[key]})
+            try:
+                settings.check_value(key, value, int, {"range": RANGES[key]})
+            except settings.SettingError as err:
+                raise SweepError(path, key, err.message) from None
     if "experiment" not in raw:
         raise SweepError(path, "experiment", f"missing (one of: {', '.join(experiments.names())})")
     try:
@@ -214,26 +177,29 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         raise SweepError(path, "variants", "empty table: no variant to run (omit it to run [config] alone)")
     variants_raw = raw.get("variants") or {"default": {}}
     declared = tuple(variants_raw)
+    cls = exp.config
+    for table in [raw.get("config", {}), *(t for t in variants_raw.values() if isinstance(t, dict))]:
+        for key in RUNNER_FILLED:
+            if key in table:
+                raise SweepError(path, key, "set at the top level of the sweep file, not per variant")
+    base = _flat(path, cls, raw.get("config", {}), "config")
+    tables = {name: _flat(path, cls, t, f"variants.{name}") for name, t in variants_raw.items()}
+    _override_fields(path, cls, base, tables, [o for o in overrides if not _is_top_level(o)])
     if only:
-        missing = [v for v in only if v not in variants_raw]
+        missing = [v for v in only if v not in tables]
         if missing:
-            raise SweepError(path, "variants", f"no variant {missing[0]!r} (have: {', '.join(variants_raw)})")
-        variants_raw = {k: variants_raw[k] for k in only}
+            raise SweepError(path, "variants", f"no variant {missing[0]!r} (have: {', '.join(tables)})")
+        tables = {k: tables[k] for k in only}
     episodes = raw.get("episodes", 10)
     # a chunk longer than the episodes is an error where it was written (the file, or --set chunk=);
     # a smaller --set episodes= for a quick look shortens the file's chunk to the episodes
     chunk_set = any(o.split("=", 1)[0].strip() == "chunk" for o in overrides)
     if "chunk" in raw and raw["chunk"] > episodes and (chunk_set or file_chunk_too_long):
         raise SweepError(path, "chunk", f"{raw['chunk']} exceeds episodes ({episodes})")
-    variants = {}
-    for name, table in variants_raw.items():
-        if not isinstance(table, dict):
-            raise SweepError(path, f"variants.{name}", "expected a table")
-        for key in RUNNER_FILLED:
-            if key in table or key in raw.get("config", {}):
-                raise SweepError(path, key, "set at the top level of the sweep file, not per variant")
-        values = {**raw.get("config", {}), **table, "episodes": episodes}
-        variants[name] = build_config(path, exp.config, values, f"variants.{name}")
+    variants = {
+        name: build_config(path, cls, {**base, **table, "episodes": episodes}, f"variants.{name}")
+        for name, table in tables.items()
+    }
     return Sweep(
         name=raw.get("name", path.stem),
         path=str(path),

@@ -12,29 +12,71 @@ from lapsrl_mjx import sweeps
 from lapsrl_mjx.agents import lapsrl, posterior_sampling
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import bandit, cartpole
+from lapsrl_mjx.samplers.schedule import Schedule
+from lapsrl_mjx.settings import build
 
 ROOT = Path(__file__).resolve().parents[1]
 BANDIT = ROOT / "sweeps" / "bandit.toml"
 
 
 def test_explicit_settings_parse_into_the_schedule():
-    sw = sweeps.load(BANDIT, ["L=2.5", "fixed_steps=150", "eps=0.5"], only=["lapsrl_gaussian"])
-    cfg = sw.variants["lapsrl_gaussian"]
-    s = cfg.schedule()
+    sw = sweeps.load(BANDIT, ["L=2.5", "fixed_steps=150", "schedule.eps=0.5"], only=["lapsrl_gaussian"])
+    s = sw.variants["lapsrl_gaussian"].schedule
     assert (s.L, s.fixed_steps, s.eps, s.log_term) == (2.5, 150, 0.5, 4.0)
-    words = sweeps.load(BANDIT, ['L="alpha/n"', 'fixed_steps="schedule"', 'eps="algorithm2"', 'log_term="n"'])
-    s = words.variants["lapsrl_gaussian"].schedule()
-    assert (s.L, s.fixed_steps, s.eps, s.log_term) == (None, None, None, "n")
+    words = sweeps.load(
+        BANDIT, ['L="alpha/n"', 'fixed_steps="algorithm3"', 'eps="algorithm2"', 'schedule.log_term="n"']
+    )
+    w = words.variants["lapsrl_gaussian"].schedule
+    assert (w.L, w.fixed_steps, w.eps, w.log_term) == ("alpha/n", "algorithm3", "algorithm2", "n")
+    # older files' word for the formula's step count reads as the new one
+    assert (
+        sweeps.load(BANDIT, ['fixed_steps="schedule"']).variants["psrl"].schedule.fixed_steps == "algorithm3"
+    )
     # the paper's formula L = alpha / n against a number: the step size differs
-    assert float(s(100, 2, 1)[0]) != float(cfg.schedule()(100, 2, 1)[0])
-    opts = bandit.Config(epoch_length="sqrt_capacity", episodes=5, grad_block=64).sampler_options(100)
-    assert opts == {"epoch_length": 10, "grad_block": 64, "unroll": 1}
-    assert bandit.Config(episodes=5).sampler_options(100) == {
+    assert float(w(100, 2, 1)[0]) != float(s(100, 2, 1)[0])
+    # a fixed step size replaces the formula's, the number of steps stays the formula's
+    fixed = build(bandit.Config, step_size=1e-3).schedule
+    eta, steps = fixed(100, 2, 1)
+    assert float(eta) == pytest.approx(1e-3) and float(steps) == float(w(100, 2, 1)[1])
+    opts = build(bandit.Config, epoch_length="sqrt_capacity", episodes=5, grad_block=64).sampler.options(100)
+    assert opts == {"max_steps": 20_000, "epoch_length": 10, "grad_block": 64, "unroll": 1}
+    assert build(bandit.Config, episodes=5).sampler.options(100) == {
+        "max_steps": 20_000,
         "epoch_length": None,
         "grad_block": None,
         "unroll": 1,
     }
-    assert bandit.Config(episodes=5, sampler_unroll=8).sampler_options(100)["unroll"] == 8
+    assert build(bandit.Config, episodes=5, sampler_unroll=8).sampler.options(100)["unroll"] == 8
+
+
+def test_parts_as_sub_tables_dotted_keys_and_flat_names_build_the_same_config(tmp_path):
+    nested = tmp_path / "nested.toml"
+    nested.write_text(
+        'experiment = "bandit"\nepisodes = 4\n[config.sampler]\nmax_steps = 30\n'
+        '[variants.a]\nagent = "lapsrl"\n[variants.a.schedule]\nalpha_per_n = 2.0\n'
+        '[variants.a.prior]\nkind = "mixture"\nweight = 0.25\n'
+    )
+    flat = tmp_path / "flat.toml"
+    flat.write_text(
+        'experiment = "bandit"\nepisodes = 4\n[config]\nmax_steps = 30\n'
+        '[variants.a]\nagent = "lapsrl"\nalpha_per_n = 2\nprior = "mixture"\nmixture_weight = 0.25\n'
+    )
+    a, b = (sweeps.load(f).variants["a"] for f in (nested, flat))
+    assert a == b
+    assert (a.schedule.alpha_per_n, a.prior.kind, a.prior.weight, a.sampler.max_steps) == (
+        2.0,
+        "mixture",
+        0.25,
+        30,
+    )
+    assert a.prior.std1 == 0.5  # the bandit's own default for its mixture, not the part's
+    # the command line, in any of the three forms, wins over the file
+    for key in ("alpha_per_n", "schedule.alpha_per_n", "a.schedule.alpha_per_n", "variants.a.alpha_per_n"):
+        assert sweeps.load(nested, [f"{key}=7"]).variants["a"].schedule.alpha_per_n == 7.0
+    with pytest.raises(sweeps.SweepError, match=r"variants\.a\.schedule\.nope: unknown key"):
+        sweeps.load(nested, ["a.schedule.nope=1"])
+    with pytest.raises(sweeps.SweepError, match=r"variants\.a\.schedule: expected a table"):
+        sweeps.load(nested, ["a.schedule=3"])
 
 
 @pytest.mark.parametrize(
@@ -47,15 +89,16 @@ def test_explicit_settings_parse_into_the_schedule():
         ('eps="paper"', "algorithm2"),
         ("fixed_steps=0", "fixed_steps"),
         ("fixed_steps=1.5", "fixed_steps"),
-        ('fixed_steps="formula"', "schedule"),
+        ('fixed_steps="formula"', "algorithm3"),
         ('epoch_length="sqrt"', "sqrt_capacity"),
         # settings the package no longer has: refused with what to do instead
         ('sampler_loop="flat"', "sampler_loop: removed: the sampler has one loop layout"),
         ("fused_difference=true", "fused_difference: removed"),
         ("grad_block=0", "grad_block"),
-        ("sampler_unroll=0", "sampler_unroll"),
-        ("sampler_unroll=65", "sampler_unroll"),
-        ('sampler_unroll="auto"', "sampler_unroll"),
+        ("sampler_unroll=0", "sampler.unroll"),
+        ("sampler_unroll=65", "sampler.unroll"),
+        ('sampler.unroll="auto"', "sampler.unroll"),
+        ('variants.psrl.init="x"', "variants.psrl.init"),
     ],
 )
 def test_bad_explicit_settings_are_refused_in_one_line(override, words):
@@ -66,23 +109,30 @@ def test_bad_explicit_settings_are_refused_in_one_line(override, words):
 
 
 def test_an_unrolled_sampler_is_a_setting():
-    assert sweeps.load(BANDIT, ["sampler_unroll=4"]).variants["lapsrl_gaussian"].sampler_unroll == 4
+    assert sweeps.load(BANDIT, ["sampler_unroll=4"]).variants["lapsrl_gaussian"].sampler.unroll == 4
 
 
 def test_python_construction_refuses_sentinels():
-    with pytest.raises(ValueError, match="L: must be a number >= 1e-12 or one of 'alpha/n'"):
-        bandit.Config(L=0.0)
-    with pytest.raises(ValueError, match="fixed_steps"):
-        cartpole.Config(fixed_steps=0)
+    with pytest.raises(ValueError, match="schedule.L: must be in .* or one of 'alpha/n'"):
+        build(bandit.Config, L=0.0)
+    with pytest.raises(ValueError, match="schedule.fixed_steps"):
+        build(cartpole.Config, fixed_steps=0)
+    # the part refuses the same values when built in code, with the same one validator
+    with pytest.raises(ValueError, match="L: must be in"):
+        Schedule(L=0.0)
+    with pytest.raises(ValueError, match="fixed_steps: must be in"):
+        Schedule(fixed_steps=0)
+    with pytest.raises(ValueError, match="expected a Schedule"):
+        bandit.Config(schedule={"L": 1.0})
 
 
 def test_psrl_needs_the_conjugate_prior():
     with pytest.raises(sweeps.SweepError, match="conjugate prior"):
         sweeps.load(BANDIT, ['variants.psrl.prior="mixture"'])
-    assert bandit.Config(agent="psrl", prior_mean=1.0).validate() is None  # the bandit's is conjugate
-    msg = cartpole.Config(agent="psrl", prior_mean=1.0).validate()  # the BLR needs a zero mean
-    assert msg is not None and "prior_mean" in msg
-    assert cartpole.Config(agent="lapsrl", prior="mixture").validate() is None
+    assert build(bandit.Config, agent="psrl", prior_mean=1.0).validate() is None  # the bandit's is conjugate
+    with pytest.raises(ValueError, match="prior.mean = 0"):  # the BLR needs a zero mean
+        build(cartpole.Config, agent="psrl", prior_mean=1.0)
+    assert build(cartpole.Config, agent="lapsrl", prior="mixture").validate() is None
 
 
 def _tiny(count):
@@ -100,8 +150,8 @@ def test_dispatch_picks_the_branch_and_returns_one_metric_record():
         return jnp.full((2,), 7.0) + 0 * data.count
 
     kw = {"log_likelihood": ll, "exact": exact}
-    cfg_p = bandit.Config(agent="psrl", episodes=2, max_steps=5)
-    cfg_l = bandit.Config(agent="lapsrl", episodes=2, max_steps=5, fixed_steps=5)
+    cfg_p = build(bandit.Config, agent="psrl", episodes=2, max_steps=5)
+    cfg_l = build(bandit.Config, agent="lapsrl", episodes=2, max_steps=5, fixed_steps=5)
     th_p, info_p = posterior_sampling.sample(jax.random.key(0), cfg_p, prev, _tiny(4), 1, **kw)
     th_l, info_l = posterior_sampling.sample(jax.random.key(0), cfg_l, prev, _tiny(4), 1, **kw)
     np.testing.assert_array_equal(np.asarray(th_p), 7.0)
@@ -116,7 +166,7 @@ def test_nonfinite_sample_is_flagged_and_the_previous_one_kept():
     def ll(th, x):  # the gradient blows up to inf / nan within a few steps at this step size
         return jnp.exp(10.0 * th[0]) * x["y"]
 
-    cfg = bandit.Config(agent="lapsrl", episodes=2, max_steps=50, fixed_steps=50, L=1e-3)
+    cfg = build(bandit.Config, agent="lapsrl", episodes=2, max_steps=50, fixed_steps=50, L=1e-3)
     th, info = lapsrl.langevin_sample(jax.random.key(0), prev, _tiny(4), 1, cfg, ll)
     assert bool(info["nonfinite"])
     np.testing.assert_array_equal(np.asarray(th), np.asarray(prev))
@@ -124,14 +174,14 @@ def test_nonfinite_sample_is_flagged_and_the_previous_one_kept():
 
 def test_every_lapsrl_experiment_reports_nonfinite():
     for mod, kw in ((bandit, {}), (cartpole, {"horizon": 5})):
-        cfg = mod.Config(agent="lapsrl", episodes=2, max_steps=5, **kw)
+        cfg = build(mod.Config, agent="lapsrl", episodes=2, max_steps=5, **kw)
         carry = jax.eval_shape(lambda k, c=cfg, m=mod: m.init(k, c), jax.random.key(0))
         _, metrics = jax.eval_shape(lambda c, cfg=cfg, m=mod: m.episode(c, cfg), carry)
         assert metrics["nonfinite"].dtype == jnp.bool_ and metrics["nonfinite"].shape == ()
 
 
 def test_prior_when_empty_draws_from_the_prior_without_steps():
-    cfg = bandit.Config(agent="lapsrl", episodes=2, max_steps=500, prior_mean=2.0, prior_std=0.5)
+    cfg = build(bandit.Config, agent="lapsrl", episodes=2, max_steps=500, prior_mean=2.0, prior_std=0.5)
     prev = jnp.zeros((2,), jnp.float32)
 
     def one(key):

@@ -6,6 +6,7 @@ import numpy as np
 
 from lapsrl_mjx import runner, sweeps
 from lapsrl_mjx.experiments import bandit
+from lapsrl_mjx.settings import build
 
 
 def _run(cfg, seeds, episodes):
@@ -17,7 +18,7 @@ def _run(cfg, seeds, episodes):
 
 def test_psrl_regret_is_sublinear():
     # 60 seeds, 40 episodes (800 pulls): regret per episode falls, so cumulative regret bends down.
-    cfg = bandit.Config(agent="psrl", episodes=40)
+    cfg = build(bandit.Config, agent="psrl", episodes=40)
     r = _run(cfg, 60, 40).metrics["regret"]
     first, last = r[:, :10].mean(), r[:, -10:].mean()
     assert last < 0.5 * first
@@ -47,7 +48,7 @@ def test_lapsrl_learns_and_reports_costs():
 
 
 def test_chained_and_prior_init_differ():
-    base = bandit.Config(agent="lapsrl", episodes=3, max_steps=200)
+    base = build(bandit.Config, agent="lapsrl", episodes=3, max_steps=200)
     a = _run(base, 2, 3).metrics["theta"]
     b = _run(dataclasses.replace(base, init="prior"), 2, 3).metrics["theta"]
     assert not np.array_equal(a, b)
@@ -59,7 +60,7 @@ def test_likelihood_is_the_indexed_gaussian_and_its_gradient():
     import jax
     import jax.numpy as jnp
 
-    cfg = bandit.Config(agent="lapsrl", likelihood_std=0.5)
+    cfg = build(bandit.Config, agent="lapsrl", likelihood_std=0.5)
     ll = bandit.log_likelihood(cfg)
     theta = jnp.asarray([0.3, -1.2])
     for arm, reward in [(0, 0.7), (1, 0.1), (1, -2.0)]:

@@ -12,6 +12,7 @@ import numpy as np
 
 from lapsrl_mjx import cli, experiments, sweeps
 from lapsrl_mjx.experiments import cartpole as cp
+from lapsrl_mjx.settings import build
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,21 +24,22 @@ def test_sweep_file_holds_the_paper_settings():
     v = sweep.variants
     paper = {"lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n", "lapsrl_bimodal", "psrl"}
     assert set(v) == paper | {"lapsrl_n"}  # lapsrl_n: beyond the paper (alpha = n, docs/reproduce.md)
-    assert v["lapsrl_n"].alpha_per_n == 1.0 and v["lapsrl_n"].max_steps == 100_000
-    assert all(v[n].max_steps == 20_000 for n in paper)
-    assert [v[f"lapsrl_{a}n"].alpha_per_n for a in (100, 1000, 10000)] == [100.0, 1000.0, 10000.0]
+    assert v["lapsrl_n"].schedule.alpha_per_n == 1.0 and v["lapsrl_n"].sampler.max_steps == 100_000
+    assert all(v[n].sampler.max_steps == 20_000 for n in paper)
+    alphas = [v[f"lapsrl_{a}n"].schedule.alpha_per_n for a in (100, 1000, 10000)]
+    assert alphas == [100.0, 1000.0, 10000.0]
     for cfg in v.values():
         assert cfg.likelihood_std == 0.5 and cfg.horizon == 200 and cfg.capacity == sweep.episodes * 200
-        assert cfg.init == "standard_normal" and cfg.L == "alpha/n" and cfg.log_term == "n"
-        assert cfg.epoch_length == "sqrt_capacity"  # one m for every seed (docs/experiments.md)
-    mix = v["lapsrl_bimodal"].prior_record()
+        assert cfg.init == "standard_normal" and cfg.schedule.L == "alpha/n" and cfg.schedule.log_term == "n"
+        assert cfg.sampler.epoch_length == "sqrt_capacity"  # one m for every seed (docs/experiments.md)
+    mix = v["lapsrl_bimodal"].prior.record()
     assert mix.weights == (0.5, 0.5) and mix.means == (0.0, 1.0) and mix.stds == (1.0, 0.5)  # N(1, 0.25)
-    assert v["psrl"].agent == "psrl" and v["psrl"].prior_record() == (0.0, 1.0)
+    assert v["psrl"].agent == "psrl" and v["psrl"].prior.record() == (0.0, 1.0)
 
 
 def test_episode_buffer_alive_mask_and_fallback():
     """One PSRL and one forced-fallback episode: only alive steps are stored, metrics consistent."""
-    cfg = cp.Config(episodes=2, agent="psrl")
+    cfg = build(cp.Config, episodes=2, agent="psrl")
     carry = cp.init(jax.random.key(0), cfg)
     carry, m = jax.jit(lambda c: cp.episode(c, cfg))(carry)
     length = int(m["length"])

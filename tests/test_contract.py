@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from lapsrl_mjx import experiments, runner
+from lapsrl_mjx import experiments, runner, settings
 
 
 def _tiny(name):
@@ -24,7 +24,7 @@ def _tiny(name):
             f"experiment {name!r}: {module.__name__} needs a module-level TINY dict of Config overrides "
             "(episodes included, at least 2) that runs in seconds on a CPU, for this contract test"
         )
-    return exp, exp.config(**tiny)
+    return exp, settings.build(exp.config, tiny)
 
 
 @pytest.mark.parametrize("name", experiments.names())

@@ -1,13 +1,11 @@
 """Variants that differ only in traced numbers run as one program (runner.groups, runner.run_group)."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 from conftest import ROOT, run_cli
 from programs import assert_moved, assert_same_function
 
-from lapsrl_mjx import runner, sweeps
+from lapsrl_mjx import runner, settings, sweeps
 from lapsrl_mjx.experiments import bandit
 
 
@@ -24,7 +22,7 @@ def test_groups_of_the_paper_sweeps():
     ]
     two = [reacher.variants["learns_sqrt_branch_4n"], reacher.variants["beyond_paper_fitted_std"]]
     pair = runner.traced_numbers(two)
-    assert pair["alpha_per_n"].tolist() == [4.0, 156.25]
+    assert pair["schedule.alpha_per_n"].tolist() == [4.0, 156.25]
     np.testing.assert_allclose(pair["likelihood_std"], [0.5, 0.08])
     assert reacher.group and not cart.group
     assert runner.groups(sweeps.load(ROOT / "sweeps/bandit.toml").variants) == [
@@ -35,7 +33,10 @@ def test_groups_of_the_paper_sweeps():
     numbers = runner.traced_numbers(
         [reacher.variants["paper_alpha_10000n"], reacher.variants["paper_alpha_100000n"]]
     )
-    assert list(numbers) == ["alpha_per_n"] and numbers["alpha_per_n"].tolist() == [1e4, 1e5]
+    assert list(numbers) == ["schedule.alpha_per_n"] and numbers["schedule.alpha_per_n"].tolist() == [
+        1e4,
+        1e5,
+    ]
 
 
 BASE = sweeps.load(ROOT / "sweeps/bandit.toml", ["episodes=4", "max_steps=300"], only=["lapsrl_gaussian"])
@@ -54,9 +55,9 @@ def _group(cfgs, ckpt=None, **kw):
 
 def test_a_group_equals_its_variants_run_alone():
     cfgs = {
-        "a": dataclasses.replace(CFG, alpha_per_n=0.25),
-        "b": dataclasses.replace(CFG, alpha_per_n=1.0),
-        "c": dataclasses.replace(CFG, alpha_per_n=4.0),
+        "a": settings.update(CFG, alpha_per_n=0.25),
+        "b": settings.update(CFG, alpha_per_n=1.0),
+        "c": settings.update(CFG, alpha_per_n=4.0),
     }
     assert runner.groups(cfgs) == [["a", "b", "c"]]
     got = _group(cfgs)
@@ -74,8 +75,8 @@ def test_a_group_equals_its_variants_run_alone():
 def test_a_nonfinite_chain_is_flagged_and_leaves_the_others_of_its_group_alone():
     # alpha = 1e-9 n makes Algorithm 3's step size explode: the chain turns non-finite
     cfgs = {
-        "ok": dataclasses.replace(CFG, alpha_per_n=0.25),
-        "bad": dataclasses.replace(CFG, alpha_per_n=1e-9),
+        "ok": settings.update(CFG, alpha_per_n=0.25),
+        "bad": settings.update(CFG, alpha_per_n=1e-9),
     }
     got = _group(cfgs)
     assert got["bad"].metrics["nonfinite"].any() and not got["ok"].metrics["nonfinite"].any()
@@ -86,7 +87,7 @@ def test_a_nonfinite_chain_is_flagged_and_leaves_the_others_of_its_group_alone()
 
 
 def test_a_group_resumes_bit_identically_and_runs_only_its_unfinished_variants(tmp_path):
-    cfgs = {"a": dataclasses.replace(CFG, alpha_per_n=0.25), "b": dataclasses.replace(CFG, alpha_per_n=1.0)}
+    cfgs = {"a": settings.update(CFG, alpha_per_n=0.25), "b": settings.update(CFG, alpha_per_n=1.0)}
     whole = _group(cfgs)
     _group(cfgs, tmp_path / "ck", stop_after_chunks=1)  # episodes 2 of 4 saved for both
     resumed = _group(cfgs, tmp_path / "ck", resume=True)
@@ -95,7 +96,7 @@ def test_a_group_resumes_bit_identically_and_runs_only_its_unfinished_variants(t
         for k, v in whole[n].metrics.items():  # the same program: bit for bit
             np.testing.assert_array_equal(resumed[n].metrics[k], v, err_msg=f"{n} {k}")
     # a third variant joins: the finished two are read back, only the new one runs (alone)
-    cfgs["c"] = dataclasses.replace(CFG, alpha_per_n=4.0)
+    cfgs["c"] = settings.update(CFG, alpha_per_n=4.0)
     again = _group(cfgs, tmp_path / "ck", resume=True)
     assert again["a"].resumed_from == again["b"].resumed_from == 4 and again["c"].resumed_from == 0
     assert again["c"].group == () and again["a"].chunk_times_s == resumed["a"].chunk_times_s
@@ -109,8 +110,8 @@ def test_run_writes_each_variant_of_a_group_as_its_own(tmp_path):
     text = (ROOT / "sweeps/bandit.toml").read_text()
     text = text.replace("seed = 0\n", f"seed = 0\ngroup = {str(group).lower()}\n", 1)
     text = text.replace(
-        '[variants.lapsrl_bimodal]\nagent = "lapsrl"\nprior = "mixture"',
-        '[variants.lapsrl_big]\nagent = "lapsrl"\nalpha_per_n = 1.0\n[variants.x]\nprior = "mixture"',
+        '[variants.lapsrl_bimodal]\nagent = "lapsrl"\n',
+        '[variants.lapsrl_big]\nagent = "lapsrl"\nschedule.alpha_per_n = 1.0\n\n[variants.lapsrl_bimodal]\n',
     )
     sweep.write_text(text)
     out, ck = tmp_path / "out", tmp_path / "ck"
@@ -143,7 +144,7 @@ def test_run_writes_each_variant_of_a_group_as_its_own(tmp_path):
 def test_bench_times_the_group_against_the_variant_alone():
     from lapsrl_mjx import bench
 
-    group = [dataclasses.replace(CFG, alpha_per_n=a) for a in (0.25, 1.0, 4.0)]
+    group = [settings.update(CFG, alpha_per_n=a) for a in (0.25, 1.0, 4.0)]
     rows = bench.bench_chunk(
         bandit.EXPERIMENT, group[0], seeds_list=[2], loop_seeds=1, chunk=1, repeats=1, start=0, group=group
     )

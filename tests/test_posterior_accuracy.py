@@ -1,7 +1,5 @@
 """The sampler-accuracy metric ``posterior_z2``: its formula, and exact PSRL draws as its control."""
 
-import dataclasses
-
 import jax.numpy as jnp
 import numpy as np
 
@@ -9,6 +7,7 @@ from lapsrl_mjx import runner
 from lapsrl_mjx.experiments import bandit
 from lapsrl_mjx.experiments import cartpole as cp
 from lapsrl_mjx.posteriors import blr, gaussian
+from lapsrl_mjx.settings import build, update
 
 
 def _run(exp, cfg, seeds, episodes):
@@ -35,20 +34,20 @@ def test_mahalanobis_equals_the_dense_quadratic_form():
 def test_bandit_psrl_draws_are_chi2_and_langevin_from_the_prior_is_not():
     # exact draws: z2 ~ chi^2_2 per seed and episode; 40 seeds x 10 episodes = 400 draws, mean 2 with
     # s.e. 2 / sqrt(400) = 0.1
-    cfg = bandit.Config(agent="psrl", episodes=10)
+    cfg = build(bandit.Config, agent="psrl", episodes=10)
     z = _run(bandit.EXPERIMENT, cfg, 40, 10).metrics["posterior_z2"]
     assert z.shape == (40, 10) and 1.6 < z.mean() < 2.4, z.mean()
     # a chain that takes no step from a far start: the played sample is the start, not the posterior
-    far = dataclasses.replace(cfg, agent="lapsrl", init="prior", prior_mean=3.0, max_steps=1)
+    far = update(cfg, agent="lapsrl", init="prior", prior_mean=3.0, max_steps=1)
     zf = _run(bandit.EXPERIMENT, far, 8, 10).metrics["posterior_z2"]
     assert zf[:, 5:].mean() > 10 * 2.0, zf.mean()
     # no exact posterior under the bimodal prior: no metric
-    mix = dataclasses.replace(cfg, agent="lapsrl", prior="mixture", max_steps=50)
+    mix = update(cfg, agent="lapsrl", prior="mixture", max_steps=50)
     assert "posterior_z2" not in _run(bandit.EXPERIMENT, mix, 2, 2).metrics
 
 
 def test_cartpole_psrl_draws_are_chi2_20():
     # 12 seeds x 4 episodes = 48 draws of chi^2_20: mean 20, s.e. sqrt(40 / 48) = 0.91
-    cfg = cp.Config(agent="psrl", episodes=4, horizon=50)
+    cfg = build(cp.Config, agent="psrl", episodes=4, horizon=50)
     z = _run(cp.EXPERIMENT, cfg, 12, 4).metrics["posterior_z2"]
     assert z.shape == (12, 4) and 16.5 < z.mean() < 23.5, z.mean()

@@ -108,8 +108,8 @@ def test_initialisation_is_cleanrls_layer_init():
     "bad, message",
     [
         ({"num_minibatches": 3}, "must divide num_steps"),
-        ({"clip_coef": -0.1}, "clip_coef must be in"),
-        ({"gae_lambda": 1.5}, "gae_lambda must be in"),
+        ({"clip_coef": -0.1}, "clip_coef: must be in"),
+        ({"gae_lambda": 1.5}, "gae_lambda: must be in"),
     ],
 )
 def test_bad_settings_are_refused(bad, message):

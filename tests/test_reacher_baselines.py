@@ -16,7 +16,8 @@ from conftest import ROOT
 
 from lapsrl_mjx import runner, sweeps
 from lapsrl_mjx.envs.point_mass import PointMass
-from lapsrl_mjx.experiments import reacher_ppo, reacher_rl, reacher_td3
+from lapsrl_mjx.experiments import reacher, reacher_common, reacher_ppo, reacher_rl, reacher_td3
+from lapsrl_mjx.settings import build
 
 TD3_CFG = reacher_td3.Config(
     env="point_mass", episodes=30, hidden=32, batch_size=32, buffer_size=2000, learning_starts=250
@@ -126,12 +127,15 @@ def test_ppo_records_every_episode_that_ends_in_a_rollout():
 
 
 def test_oracle_return_default_is_the_oracle_runs_figure():
-    # the package holds the figure as a constant (it never reads a results file); it is the oracle run's
-    assert (
-        reacher_td3.Config().oracle_return == reacher_ppo.Config().oracle_return == reacher_rl.ORACLE_RETURN
-    )
+    # the package holds the figure once, as a constant (it never reads a results file); it is the
+    # oracle run's, and every Reacher agent's regret refers to it
+    want = reacher_common.ORACLE_MEAN_RETURN
+    assert reacher_td3.Config().oracle_mean_return == reacher_ppo.Config().oracle_mean_return == want
+    assert reacher.Config().oracle_mean_return == want
     text = (ROOT / "docs/results/reacher_oracle/icem_summary.json").read_text()
-    assert json.loads(text)["summary"]["oracle return"] == reacher_rl.ORACLE_RETURN
+    assert json.loads(text)["summary"]["oracle return"] == want
+    # results folders written with the old name read back the same setting
+    assert build(reacher_ppo.Config, lenient=True, oracle_return=-3.0).oracle_mean_return == -3.0
 
 
 def test_summary_and_panels_turn_iterations_into_episodes():
@@ -140,7 +144,7 @@ def test_summary_and_panels_turn_iterations_into_episodes():
         "episode_done": np.asarray([[[True, True, False], [True, False, False]]] * 2),
     }
     np.testing.assert_array_equal(reacher_rl.per_episode(m), [[-5.0, -4.0, -3.0]] * 2)
-    cfg = dataclasses.replace(PPO_CFG, oracle_return=-1.0)
+    cfg = dataclasses.replace(PPO_CFG, oracle_mean_return=-1.0)
     panels = reacher_ppo.panels(m, cfg)
     np.testing.assert_array_equal(panels[1].values, [[4.0, 3.0, 2.0]] * 2)
     np.testing.assert_array_equal(panels[2].values, [[4.0, 7.0, 9.0]] * 2)

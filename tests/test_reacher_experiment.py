@@ -13,13 +13,14 @@ from conftest import ROOT
 from lapsrl_mjx import experiments, runner, sweeps
 from lapsrl_mjx.experiments import reacher, reacher_common
 from lapsrl_mjx.experiments import reacher_oracle as ro
+from lapsrl_mjx.settings import build
 
 TINY = {k: v for k, v in reacher.TINY.items() if k != "episodes"}  # the contract test's settings
 EPISODES, SEEDS = reacher.TINY["episodes"], 2
 
 
 def _run(ckpt, **kw):
-    cfg = reacher.Config(episodes=EPISODES, **TINY)
+    cfg = build(reacher.Config, episodes=EPISODES, **TINY)
     return runner.run_variant(
         reacher.EXPERIMENT, cfg, seeds=SEEDS, base_seed=3, episodes=EPISODES, chunk=1, ckpt_dir=ckpt, **kw
     )
@@ -50,12 +51,12 @@ def test_runs_vmapped_and_resumes_bit_identically(runs):
     assert part.metrics["return"].shape == (SEEDS, 1) and resumed.resumed_from == 1
     for k in m:
         np.testing.assert_array_equal(resumed.metrics[k], m[k], err_msg=k)
-    summary = reacher.summary(m, reacher.Config(episodes=EPISODES, **TINY))
+    summary = reacher.summary(m, build(reacher.Config, episodes=EPISODES, **TINY))
     np.testing.assert_allclose(summary["return (all episodes)"], m["return"].mean(), rtol=1e-6)
     assert summary["regret vs oracle mean (last 10)"] == pytest.approx(
         summary["oracle mean return"] - summary["return (last 10 episodes)"]
     )
-    assert len(reacher.panels(m, reacher.Config(episodes=EPISODES, **TINY))) == 4
+    assert len(reacher.panels(m, build(reacher.Config, episodes=EPISODES, **TINY))) == 4
 
 
 def test_oracle_meets_the_agents_initial_states(runs, monkeypatch):
@@ -69,7 +70,7 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch):
         return z, z, z, state
 
     monkeypatch.setattr(ro, "rollouts", no_planning)
-    cfg = ro.Config(episodes=4, episode_length=5)
+    cfg = build(ro.Config, episodes=4, episode_length=5)
     oracle = runner.run_variant(
         ro.EXPERIMENT, cfg, seeds=SEEDS, base_seed=3, episodes=4, chunk=4, ckpt_dir=None
     )
@@ -95,14 +96,14 @@ def test_sweep_file_loads_and_bad_values_are_refused():
     assert sweep.experiment == "reacher" and sweep.seeds == 50 and sweep.episodes >= 100
     assert set(sweep.variants) >= {"paper_alpha_10000n", "paper_alpha_100000n"}
     for name, cfg in sweep.variants.items():
-        p = cfg.planner()
+        p = cfg.planner.config()
         assert (p.iterations, p.population, p.num_elites) == (8, 48, 5)
-        assert (cfg.hidden, cfg.layers, cfg.fixed_steps) == (128, 2, 150_000)
+        assert (cfg.model.hidden, cfg.model.layers, cfg.schedule.fixed_steps) == (128, 2, 150_000)
         # the paper's likelihood std, but in the variant beyond the paper (fitted to the residuals)
         assert cfg.likelihood_std == (0.08 if name == "beyond_paper_fitted_std" else 0.5), name
         assert cfg.capacity == sweep.episodes * 50
-    assert sweep.variants["paper_alpha_10000n"].alpha_per_n == 1e4
-    assert sweep.variants["paper_alpha_100000n"].alpha_per_n == 1e5
+    assert sweep.variants["paper_alpha_10000n"].schedule.alpha_per_n == 1e4
+    assert sweep.variants["paper_alpha_100000n"].schedule.alpha_per_n == 1e5
     for bad, what in [
         ("horizon=1", "horizon"),
         ("population=2", "population"),
@@ -118,4 +119,5 @@ def test_sweep_file_loads_and_bad_values_are_refused():
         with pytest.raises(sweeps.SweepError, match=what):
             sweeps.load(ROOT / "sweeps" / "reacher.toml", [bad])
     fixed = sweeps.load(ROOT / "sweeps" / "reacher.toml", ["step_size=0.001"]).variants["paper_alpha_10000n"]
-    assert fixed.step_size == 0.001 and sweep.variants["paper_alpha_10000n"].step_size == "algorithm3"
+    assert fixed.schedule.step_size == 0.001
+    assert sweep.variants["paper_alpha_10000n"].schedule.step_size == "algorithm3"

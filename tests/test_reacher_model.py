@@ -10,6 +10,7 @@ from scipy import stats
 
 from lapsrl_mjx.experiments import reacher
 from lapsrl_mjx.models import dynamics, mlp, priors
+from lapsrl_mjx.settings import build
 
 
 def _tiny(key, out=4):
@@ -32,7 +33,7 @@ def test_log_likelihood_and_prior_match_closed_forms():
     got_prior = priors.log_prior(priors.Gaussian(0.0, math.sqrt(0.1)), theta)
     np.testing.assert_allclose(float(got_prior), want_prior, rtol=1e-5)
     # the experiment's config reads the paper's N(0, 0.1) as a variance
-    assert reacher.Config().prior_record() == priors.Gaussian(0.0, math.sqrt(0.1))
+    assert reacher.Config().prior.record() == priors.Gaussian(0.0, math.sqrt(0.1))
 
 
 def test_fingertip_matches_mjx_body_positions():
@@ -83,12 +84,14 @@ def test_nonfinite_sample_falls_back_to_the_previous_one():
 
 
 def test_short_chained_run_lowers_the_training_nll():
-    cfg = reacher.Config(episodes=1, hidden=16, layers=2, fixed_steps=3000, max_steps=3000, step_size=2e-3)
+    cfg = build(
+        reacher.Config, episodes=1, hidden=16, layers=2, fixed_steps=3000, max_steps=3000, step_size=2e-3
+    )
     rng = np.random.default_rng(4)
     n = 20
     x = rng.uniform(-1, 1, size=(n, 8)).astype(np.float32)
     y = np.stack([x[:, 4], x[:, 5], 0.5 * x[:, 6], -0.5 * x[:, 7]], axis=1).astype(np.float32)
-    carry = reacher.init(jax.random.key(5), reacher.Config(episodes=1, episode_length=n, hidden=16))
+    carry = reacher.init(jax.random.key(5), build(reacher.Config, episodes=1, episode_length=n, hidden=16))
     from lapsrl_mjx.data import buffer
 
     data = buffer.add(carry.data, {"x": jnp.asarray(x), "y": jnp.asarray(y)})

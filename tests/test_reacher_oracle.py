@@ -12,6 +12,7 @@ import numpy as np
 
 from lapsrl_mjx import experiments, runner, sweeps
 from lapsrl_mjx.experiments import reacher_oracle as ro
+from lapsrl_mjx.settings import build
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,13 +21,13 @@ def test_sweep_file_loads_and_holds_the_paper_settings():
     sweep = sweeps.load(ROOT / "sweeps" / "reacher_oracle.toml")
     assert sweep.experiment == "reacher_oracle" and sweep.seeds == 50
     for cfg in sweep.variants.values():
-        planner = cfg.planner()
+        planner = cfg.planner.config()
         assert (planner.iterations, planner.population, planner.num_elites) == (8, 48, 5)
         assert cfg.episode_length == 50
 
 
 def test_oracle_beats_random_policy_on_a_short_run():
-    cfg = ro.Config(episodes=1, episode_length=15, horizon=10, iterations=3, population=16, elites=4)
+    cfg = build(ro.Config, episodes=1, episode_length=15, horizon=10, iterations=3, population=16, elites=4)
     assert experiments.get("reacher_oracle") is ro.EXPERIMENT
     res = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=0, episodes=1, chunk=1, ckpt_dir=None)
     m = res.metrics

@@ -7,6 +7,7 @@ import numpy as np
 
 from lapsrl_mjx import report, results
 from lapsrl_mjx.experiments import bandit
+from lapsrl_mjx.settings import build
 
 
 def test_mean_se_leaves_non_finite_values_out():
@@ -23,7 +24,7 @@ def test_mean_se_leaves_non_finite_values_out():
 
 def _write(tmp_path, variants):
     out = tmp_path / "bandit"
-    cfg = dataclasses.asdict(bandit.Config(episodes=4))
+    cfg = dataclasses.asdict(build(bandit.Config, episodes=4))
     device = {"device_count": 1, "device_kind": "cpu", "platform": "cpu"}
     for name, m in variants.items():
         results.write_variant(out / name, m, {"wall_time_s": 1.0, "device": device, "resumed_from": 0})

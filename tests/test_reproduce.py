@@ -10,6 +10,7 @@ import pytest
 from conftest import ROOT, run_cli
 
 from lapsrl_mjx import paper_report, results
+from lapsrl_mjx.settings import build
 
 
 @pytest.mark.parametrize("exponent", [0.35, 0.6])
@@ -27,19 +28,20 @@ def test_regret_exponent_fit_recovers_a_known_exponent(exponent):
     assert not (fit["lo"] < exponent + 0.15 < fit["hi"])
 
 
-def test_episode_returns_flattens_fixed_size_iterations_by_count():
+def test_episode_returns_come_from_each_experiment_s_per_episode_view():
     r = np.arange(2 * 3 * 4, dtype=float).reshape(2, 3, 4)
     count = np.array([[2, 0, 1], [1, 3, 4]])
-    out = paper_report.episode_returns({"return": r, "return_count": count})
-    # seed 0 has 3 finished episodes, seed 1 has 8: both cut to 3, in order
-    np.testing.assert_array_equal(out, [[0, 1, 8], [12, 16, 17]])
-    with pytest.raises(ValueError, match="return_count"):
-        paper_report.episode_returns({"return": r})
-    # the TD3/PPO layout: episode_return with its episode_done mask, the same episodes
+    # the TD3/PPO layout: iterations' episode_return with its episode_done mask, flattened in order and
+    # cut to the shortest seed (seed 0 finished 3 episodes, seed 1 eight)
     done = np.arange(4)[None, None, :] < count[..., None]
-    np.testing.assert_array_equal(
-        paper_report.episode_returns({"episode_return": r, "episode_done": done}), [[0, 1, 8], [12, 16, 17]]
-    )
+    m = {"episode_return": r, "episode_done": done}
+    for exp in ("reacher_td3", "reacher_ppo"):
+        np.testing.assert_array_equal(paper_report.episode_returns(exp, m), [[0, 1, 8], [12, 16, 17]])
+    # the LaPSRL Reacher's unit is the episode: its return is the view
+    ret = np.arange(6.0).reshape(2, 3)
+    np.testing.assert_array_equal(paper_report.episode_returns("reacher", {"return": ret}), ret)
+    with pytest.raises(KeyError, match="no 'return'"):
+        paper_report.episode_returns("reacher", {"return": r})
 
 
 def _summary(name, wall):
@@ -77,8 +79,8 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     rng = np.random.default_rng(0)
     S, E = 5, 30
     cfgs = {
-        "psrl": dataclasses.asdict(bandit.Config(agent="psrl", episodes=E)),
-        "lapsrl_gaussian": dataclasses.asdict(bandit.Config(agent="lapsrl", episodes=E, eps=1.0)),
+        "psrl": dataclasses.asdict(build(bandit.Config, agent="psrl", episodes=E)),
+        "lapsrl_gaussian": dataclasses.asdict(build(bandit.Config, agent="lapsrl", episodes=E, eps=1.0)),
     }
     bm = {
         v: {
@@ -92,7 +94,12 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     oracle = {"icem": {"return": rng.normal(-3.5, 0.2, (S, 2)), "random_return": rng.normal(-42, 1, (S, 2))}}
     _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, 2, S)
     # TD3 in the fixed-size layout: 6 iterations x 2 slots, one finished episode per iteration
-    td3 = {"td3": {"return": rng.normal(-10, 1, (S, 6, 2)), "return_count": np.ones((S, 6), int)}}
+    td3 = {
+        "td3": {
+            "episode_return": rng.normal(-10, 1, (S, 6, 2)),
+            "episode_done": np.arange(2) < np.ones((S, 6, 1)),
+        }
+    }
     # the TD3 sweep also lists a variant that has not run yet
     _write_sweep(tmp_path, "reacher_td3", "reacher_td3", {"td3": {"agent": "td3"}, "td3_b": {}}, td3, 6, S)
     # the oracle stopped by a time limit after 1 of its 2 episodes
@@ -276,7 +283,12 @@ def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
     lap = {"learns": {"return": rng.normal(-5, 1, (S, 10))}}
     _write_sweep(tmp_path, "reacher", "reacher", {"learns": {"agent": "lapsrl"}}, lap, 10, S)
     for name in ("reacher_td3", "reacher_ppo"):
-        m = {"a": {"return": rng.normal(-8, 1, (S, 300, 1)), "return_count": np.ones((S, 300), int)}}
+        m = {
+            "a": {
+                "episode_return": rng.normal(-8, 1, (S, 300, 1)),
+                "episode_done": np.ones((S, 300, 1), bool),
+            }
+        }
         _write_sweep(tmp_path, name, name, {"a": {"agent": name[8:]}}, m, 300, S)
     figs = []
     monkeypatch.setattr(report, "save_figure", lambda fig, stem: figs.append(fig) or [])
@@ -349,7 +361,7 @@ def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
         tmp_path, "reacher", "reacher", {"learns": {"agent": "lapsrl"}}, {"learns": {"return": lap}}, 10, S
     )
     for name, r in (("reacher_td3", td3), ("reacher_ppo", ppo)):
-        m = {"a": {"return": r, "return_count": np.ones((S, 300), int)}}
+        m = {"a": {"episode_return": r, "episode_done": np.ones((S, 300, 1), bool)}}
         _write_sweep(tmp_path, name, name, {"a": {"agent": name[8:]}}, m, 300, S)
     run_cli("report", tmp_path, check=True)
     md = (tmp_path / "REPORT.md").read_text()

@@ -1,6 +1,5 @@
 """Runner: interrupted-and-resumed runs are bit-identical; sharded runs equal one-device runs."""
 
-import dataclasses
 import json
 import os
 import signal
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, run_cli
 
-from lapsrl_mjx import runner, sweeps
+from lapsrl_mjx import runner, settings, sweeps
 from lapsrl_mjx.experiments import bandit
 
 SMALL = ["episodes=6", "chunk=1", "max_steps=300"]
@@ -63,17 +62,20 @@ def test_existing_checkpoint_needs_resume_and_matching_config(tmp_path):
 def test_fingerprint_covers_the_whole_config_and_refuses_another_schema(tmp_path, monkeypatch):
     cfg = _cfg()
     fp = runner.fingerprint(bandit.EXPERIMENT, cfg, 3, 7, 3)
-    assert fp["schema"] == runner.FINGERPRINT_SCHEMA and fp["config"] == dataclasses.asdict(cfg)
-    unrolled = runner.fingerprint(bandit.EXPERIMENT, dataclasses.replace(cfg, sampler_unroll=4), 3, 7, 3)
-    assert unrolled["config"]["sampler_unroll"] == 4 and unrolled["hash"] != fp["hash"]
+    assert fp["schema"] == runner.FINGERPRINT_SCHEMA and fp["config"] == settings.to_dict(cfg)
+    unrolled = runner.fingerprint(bandit.EXPERIMENT, settings.update(cfg, sampler_unroll=4), 3, 7, 3)
+    assert unrolled["config"]["sampler"]["unroll"] == 4 and unrolled["hash"] != fp["hash"]
     sliced = runner.fingerprint(bandit.EXPERIMENT, cfg, 3, 7, 3, seed_start=3)
     assert sliced["hash"] != fp["hash"]
     _run(tmp_path, stop_after_chunks=1)
     with pytest.raises(runner.CheckpointMismatch, match="different configuration"):
-        _run(tmp_path, dataclasses.replace(_cfg(), sampler_unroll=4), resume=True)
+        _run(tmp_path, settings.update(_cfg(), sampler_unroll=4), resume=True)
     # a checkpoint written under another schema (another version of the package) is refused by its number
     monkeypatch.setattr(runner, "FINGERPRINT_SCHEMA", runner.FINGERPRINT_SCHEMA + 1)
-    with pytest.raises(runner.CheckpointMismatch, match=r"fingerprint schema 2 \(another version.*--fresh"):
+    with pytest.raises(
+        runner.CheckpointMismatch,
+        match=rf"fingerprint schema {runner.FINGERPRINT_SCHEMA - 1} \(another version.*--fresh",
+    ):
         _run(tmp_path, resume=True)
 
 

@@ -16,6 +16,7 @@ import pytest
 
 from lapsrl_mjx.models import priors
 from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.settings import build
 
 NOISE = 0.5
 
@@ -272,7 +273,7 @@ def test_bandit_one_hot_likelihood_matches_conjugate_posterior(epoch_length):
     # length ceil(sqrt(n)) = 6 and a long one (50), where v rests on the minibatch recursion longer.
     from lapsrl_mjx.experiments import bandit
 
-    ll = bandit.log_likelihood(bandit.Config(likelihood_std=NOISE))
+    ll = bandit.log_likelihood(build(bandit.Config, likelihood_std=NOISE))
     arms = np.array([0] * 28 + [1] * 7, np.int32)
     n, cap = len(arms), 48
     rng = np.random.default_rng(2)
@@ -322,7 +323,7 @@ def test_padding_rows_are_never_drawn():
     # minibatch or the full gradient (the other arm, a huge reward) against zero padding: bit-equal.
     from lapsrl_mjx.experiments import bandit
 
-    ll = bandit.log_likelihood(bandit.Config(likelihood_std=NOISE))
+    ll = bandit.log_likelihood(build(bandit.Config, likelihood_std=NOISE))
     n, cap = 6, 64
     clean = {"arm": np.zeros(cap, np.int32), "reward": np.zeros(cap, np.float32)}
     clean["arm"][:n] = [0, 0, 1, 0, 1, 0]

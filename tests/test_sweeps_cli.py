@@ -29,7 +29,7 @@ GOOD = (ROOT / "sweeps/bandit.toml").read_text()
         (lambda s: s.replace('agent = "psrl"', 'agent = "ucb"'), "agent", "must be one of"),
         (lambda s: s.replace("alpha_per_n = 0.25", "alpha_per_n = -1.0"), "alpha_per_n", "must be in"),
         (
-            lambda s: s.replace('prior = "mixture"', 'prior = "mixture"\nmixture_wieght = 0.3'),
+            lambda s: s.replace('kind = "mixture"', 'kind = "mixture"\nmixture_wieght = 0.3'),
             "mixture_wieght",
             "unknown key",
         ),
@@ -68,7 +68,7 @@ def test_bad_override_rejected(tmp_path, cli):
 def test_overrides_apply():
     sw = sweeps.load(ROOT / "sweeps/bandit.toml", ["seeds=3", "prior_std=2", "variants.psrl.prior_std=3"])
     assert sw.seeds == 3
-    assert sw.variants["psrl"].prior_std == 3.0 and sw.variants["lapsrl_gaussian"].prior_std == 2.0
+    assert sw.variants["psrl"].prior.std == 3.0 and sw.variants["lapsrl_gaussian"].prior.std == 2.0
     assert all(v.episodes == sw.episodes for v in sw.variants.values())
 
 

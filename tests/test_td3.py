@@ -125,10 +125,10 @@ def test_critic_loss_falls_on_a_fixed_batch():
 @pytest.mark.parametrize(
     "bad, message",
     [
-        ({"buffer_size": -1}, "buffer_size must be in"),
+        ({"buffer_size": -1}, "buffer_size: must be in"),
         ({"batch_size": 11}, "larger than buffer_size"),
-        ({"policy_delay": 0}, "policy_delay must be in"),
-        ({"tau": 1.5}, "tau must be in"),
+        ({"policy_delay": 0}, "policy_delay: must be in"),
+        ({"tau": 1.5}, "tau: must be in"),
     ],
 )
 def test_bad_settings_are_refused(bad, message):

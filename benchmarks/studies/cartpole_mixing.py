@@ -16,14 +16,13 @@ range (against the LSI constant alpha the schedule assumes), and each setting's 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 
 import jax
 import numpy as np
 
-from lapsrl_mjx import sweeps
+from lapsrl_mjx import settings, sweeps
 from lapsrl_mjx.agents import lapsrl
 from lapsrl_mjx.experiments import cartpole as cp
 from lapsrl_mjx.models import lqr
@@ -80,7 +79,7 @@ def main(argv=None) -> int:
     ]
     for s in args.settings:
         a, m = s.split(":")
-        cfg = dataclasses.replace(base, alpha_per_n=float(a), max_steps=int(m))
+        cfg = settings.update(base, alpha_per_n=float(a), max_steps=int(m))
 
         def one(k, cfg=cfg):
             theta, info = lapsrl.langevin_sample(

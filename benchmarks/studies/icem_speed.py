@@ -18,6 +18,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import time
@@ -95,13 +96,14 @@ def main(argv=None) -> list[dict]:
         env_kwargs["ls_iterations"] = args.ls_iterations
     env = Reacher(**env_kwargs)
     # the oracle sweep's planner settings (init_std, gamma, keep_fraction, alpha), with the sizes above
-    cfg = reacher_oracle.Config(
+    cfg = dataclasses.replace(
+        reacher_oracle.Config().planner,
         horizon=args.horizon,
         iterations=args.iterations,
         population=args.population,
         elites=args.elites,
         beta=args.beta,
-    ).planner()
+    ).config()
     device = jax.devices()[0]
     machine = {
         "backend": jax.default_backend(),

@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from lapsrl_mjx.agents.settings import check_fields
+from lapsrl_mjx import settings
 from lapsrl_mjx.models import mlp
 
 POSITIVE = {"range": (1, None)}
@@ -87,7 +87,7 @@ class Config:
     norm_epsilon: float = field(default=1e-8, metadata={"range": (0.0, 1.0)})
 
     def __post_init__(self):
-        check_fields(self)
+        settings.check(self)
         if self.num_steps % self.num_minibatches:
             raise ValueError(f"num_minibatches {self.num_minibatches} must divide num_steps {self.num_steps}")
         if self.num_steps // self.num_minibatches < 2:

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from lapsrl_mjx.agents.settings import check_fields
+from lapsrl_mjx import settings
 from lapsrl_mjx.models import mlp
 
 POSITIVE = {"range": (1, None)}
@@ -75,7 +75,7 @@ class Config:
     action_high: float = 1.0
 
     def __post_init__(self):
-        check_fields(self)
+        settings.check(self)
         if self.batch_size > self.buffer_size:
             raise ValueError(f"batch_size {self.batch_size} is larger than buffer_size {self.buffer_size}")
         if not self.action_low < self.action_high:

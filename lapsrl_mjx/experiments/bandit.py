@@ -26,8 +26,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lapsrl_mjx import settings
 from lapsrl_mjx.agents import posterior_sampling
-from lapsrl_mjx.agents.lapsrl import STRICT, LaPSRLConfig
+from lapsrl_mjx.agents.lapsrl import LaPSRLConfig
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.models import priors
@@ -38,19 +39,19 @@ NUM_ARMS = 2
 
 @dataclasses.dataclass(frozen=True)
 class Config(LaPSRLConfig):
-    """One variant of the bandit experiment (agent, prior and schedule fields: ``LaPSRLConfig``).
+    """One variant of the bandit experiment (agent, prior, schedule and sampler: ``LaPSRLConfig``).
 
-    Standard deviations throughout (not variances).
+    Standard deviations throughout (not variances). The prior's mixture is the paper's
+    1/2 N(0, 1/4) + 1/2 N(1, 1).
     """
 
     episodes: int = field(default=100, metadata={"range": (1, None)})
     arm0_mean: float = 0.0
     arm1_mean: float = 0.1
-    reward_std: float = field(default=0.5, metadata=STRICT)
+    reward_std: float = field(default=0.5, metadata=settings.STRICT)
     pulls_per_episode: int = field(default=20, metadata={"range": (1, None)})
-    mixture_std1: float = field(default=0.5, metadata=STRICT)  # the paper's 1/2 N(0, 1/4) + 1/2 N(1, 1)
-    mixture_std2: float = field(default=1.0, metadata=STRICT)
     init: str = field(default="chained", metadata={"choices": ("chained", "prior")})
+    prior: priors.PriorSettings = field(default_factory=lambda: priors.PriorSettings(std1=0.5, std2=1.0))
 
     @property
     def capacity(self) -> int:
@@ -66,7 +67,7 @@ class Carry(NamedTuple):
 
 def init(key: jax.Array, cfg: Config) -> Carry:
     key, k_theta = jax.random.split(key)
-    theta = priors.sample_prior(k_theta, cfg.prior_record(), jnp.zeros((NUM_ARMS,), jnp.float32))
+    theta = priors.sample_prior(k_theta, cfg.prior.record(), jnp.zeros((NUM_ARMS,), jnp.float32))
     row = {"arm": jnp.zeros((), jnp.int32), "reward": jnp.zeros((), jnp.float32)}
     return Carry(key, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
 
@@ -86,7 +87,7 @@ def exact_posterior(data: buffer.Buffer, cfg: Config) -> gaussian.Normal:
     count, total = gaussian.grouped_stats(
         data.data["reward"], data.data["arm"], buffer.valid_mask(data), NUM_ARMS
     )
-    return gaussian.posterior(cfg.prior_mean, cfg.prior_std, cfg.likelihood_std, count, total)
+    return gaussian.posterior(cfg.prior.mean, cfg.prior.std, cfg.likelihood_std, count, total)
 
 
 def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[jax.Array, dict]:
@@ -113,7 +114,7 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     data = buffer.add(carry.data, rows)
     regret = cfg.pulls_per_episode * (jnp.max(means) - means[arm])
     metrics = {"regret": regret, "arm": arm, "theta": theta, **info}
-    if cfg.prior == "gaussian":  # sampler accuracy: distance of the played sample from the exact posterior
+    if cfg.prior.kind == "gaussian":  # sampler accuracy: distance of the played sample from the exact posterior
         # the barrier keeps XLA from fusing the posterior into this diagnostic differently in one- and
         # many-device programs (tests/test_runner.py: a sharded run equals a one-device run)
         post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))

@@ -26,8 +26,19 @@ class Panel(NamedTuple):
     x: np.ndarray
 
 
+def same_episodes(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The per-episode view of an experiment whose runner unit is the episode: the metrics themselves."""
+    return metrics
+
+
 class Experiment(NamedTuple):
     """An experiment of the paper, as the runner sees it.
+
+    The metrics contract: ``episode`` returns a flat dict of fixed-shape arrays per runner unit;
+    ``per_episode`` turns the stacked ``[seeds, units, ...]`` metrics into per-episode ones, among them
+    ``return [seeds, episodes]`` for every experiment with an episode return (the Reacher panel reads
+    it). Where the unit is the episode (every experiment but TD3's and PPO's, whose unit is a training
+    iteration) the view is the metrics themselves.
 
     Attributes:
         name: registry name (the sweep file's ``experiment``).
@@ -38,6 +49,7 @@ class Experiment(NamedTuple):
         episode: ``episode(carry, config) -> (carry, metrics)`` for one seed and one episode.
         panels: ``panels(metrics, config) -> list[Panel]`` for the report (numpy in, numpy out).
         summary: ``summary(metrics, config) -> dict[str, float]``: one row of the summary table.
+        per_episode: ``per_episode(metrics) -> metrics`` per episode (see above).
     """
 
     name: str
@@ -46,3 +58,4 @@ class Experiment(NamedTuple):
     episode: Callable[[Any, Any], tuple[Any, dict]]
     panels: Callable[[dict[str, np.ndarray], Any], list[Panel]]
     summary: Callable[[dict[str, np.ndarray], Any], dict[str, float]]
+    per_episode: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]] = same_episodes

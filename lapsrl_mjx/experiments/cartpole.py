@@ -41,13 +41,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx.agents import lapsrl, posterior_sampling
-from lapsrl_mjx.agents.lapsrl import STRICT, TRACED, LaPSRLConfig
+from lapsrl_mjx.agents.lapsrl import LaPSRLConfig
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.envs.cartpole import Cartpole, CartpoleParams
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.models import lqr, priors
 from lapsrl_mjx.planners import riccati
 from lapsrl_mjx.posteriors import blr
+from lapsrl_mjx.samplers.schedule import Schedule
+from lapsrl_mjx.settings import STRICT
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,7 +64,7 @@ class Config(LaPSRLConfig):
     episodes: int = field(default=30, metadata={"range": (1, None)})
     # environment
     horizon: int = field(default=200, metadata={"range": (1, None)})
-    # the paper's 0.5 N(0, 1) + 0.5 N(1, 0.25) has stds 1 and 0.5 (LaPSRLConfig's defaults)
+    # the paper's 0.5 N(0, 1) + 0.5 N(1, 0.25) has stds 1 and 0.5 (PriorSettings' defaults)
     # planner: LQR stage cost s'Qs + r a^2 (Q diagonal)
     q_x: float = field(default=1.0, metadata=STRICT)
     q_x_dot: float = field(default=1.0, metadata=STRICT)
@@ -70,7 +72,7 @@ class Config(LaPSRLConfig):
     q_theta_dot: float = field(default=1.0, metadata=STRICT)
     r: float = field(default=1.0, metadata=STRICT)
     init: str = field(default="standard_normal", metadata={"choices": lapsrl.INITS})
-    alpha_per_n: float = field(default=100.0, metadata=TRACED)
+    schedule: Schedule = field(default_factory=lambda: Schedule(alpha_per_n=100.0))
 
     @property
     def capacity(self) -> int:
@@ -90,7 +92,7 @@ class Carry(NamedTuple):
 
 def init(key: jax.Array, cfg: Config) -> Carry:
     key, k_theta = jax.random.split(key)
-    theta = priors.sample_prior(k_theta, cfg.prior_record(), lqr.init_theta())
+    theta = priors.sample_prior(k_theta, cfg.prior.record(), lqr.init_theta())
     row = {"s": jnp.zeros((4,), jnp.float32), "a": jnp.zeros((1,), jnp.float32), "s_next": jnp.zeros((4,))}
     return Carry(key, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
 
@@ -99,7 +101,7 @@ def exact_posterior(data: buffer.Buffer, cfg: Config) -> blr.BLRPosterior:
     """The conjugate Bayesian-linear-regression posterior of ``W = [A B]`` given ``data`` (zero-mean
     Gaussian prior)."""
     X, Y = lqr.to_regression(data.data)
-    return blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior_std)
+    return blr.posterior(X, Y, data.count, cfg.likelihood_std, cfg.prior.std)
 
 
 def posterior_z2(theta: dict, post: blr.BLRPosterior) -> jax.Array:
@@ -176,7 +178,7 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         "num_data": carry.data.count,
         **info,
     }
-    if cfg.prior == "gaussian" and cfg.prior_mean == 0.0:  # sampler accuracy against the exact posterior
+    if cfg.prior.kind == "gaussian" and cfg.prior.mean == 0.0:  # sampler accuracy against the exact posterior
         post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))  # as in the bandit
         metrics["posterior_z2"] = posterior_z2(theta, post)
     return Carry(key, theta, data, carry.episode + 1), metrics

@@ -46,57 +46,62 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from lapsrl_mjx.agents.lapsrl import STRICT, TRACED, LaPSRLConfig, langevin_sample
+from lapsrl_mjx import settings
+from lapsrl_mjx.agents.lapsrl import langevin_sample
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.models import dynamics, mlp, priors
 from lapsrl_mjx.planners import icem
+from lapsrl_mjx.samplers import pallas_sarah
+from lapsrl_mjx.samplers.sarah_ld import SamplerSettings
+from lapsrl_mjx.samplers.schedule import Schedule
 
-# The oracle sweep's mean return (sweeps/reacher_oracle.toml, 50 seeds x 4 episodes; docs/experiments.md).
-ORACLE_MEAN_RETURN = -3.443
+PALLAS_BLOCK = 64  # minibatch steps per launch of the Pallas kernel: an epoch (m <= 71 at n <= 5000) in two
 
 
 @dataclasses.dataclass(frozen=True)
-class Config(LaPSRLConfig, ICEMSettings):
-    """One LaPSRL Reacher variant: model, prior, schedule (``LaPSRLConfig``), iCEM (``ICEMSettings``).
+class Config:
+    """One LaPSRL Reacher variant: its leaves and five parts (prior, schedule, sampler, model, planner).
 
     Standard deviations throughout: the paper's prior N(0, 0.1) is read as N(mean, variance), as for
-    the bandit and Cartpole, so ``prior_std = sqrt(0.1)``.
+    the bandit and Cartpole, so ``prior.std = sqrt(0.1)``. The schedule's defaults are the paper's
+    (alpha = 10000 n, 150,000 steps every sampling); the sampler's cap is the same.
+
+    Attributes:
+        episodes: episodes per seed (the runner fills it from the sweep file).
+        episode_length: MJX steps per episode (Reacher-v5's limit: 50).
+        likelihood_std: the transition likelihood's noise (traced: variants that differ in it group).
+        oracle_in_episode: also run the oracle inside each episode (costly; small runs).
+        oracle_mean_return: the regret's reference (:data:`reacher_common.ORACLE_MEAN_RETURN`).
     """
 
     episodes: int = field(default=100, metadata={"range": (1, None)})
-    agent: str = field(default="lapsrl", metadata={"choices": ("lapsrl",)})
-    init: str = field(default="chained", metadata={"choices": ("chained",)})
-    prior_std: float = field(default=math.sqrt(0.1), metadata=STRICT)
-    likelihood_std: float = field(default=0.5, metadata=TRACED)
-    alpha_per_n: float = field(default=1e4, metadata=TRACED)
-    fixed_steps: int = field(default=150_000, metadata={"range": (0, None)})
-    max_steps: int = field(default=150_000, metadata={"range": (1, None)})
-    # "algorithm3": Algorithm 3's step size, or a fixed one (the number of steps still from the schedule)
-    step_size: float | str = field(
-        default="algorithm3", metadata={"range": (1e-12, 1.0), "words": ("algorithm3",)}
-    )
-    # model
-    hidden: int = field(default=128, metadata={"range": (1, 1024)})
-    layers: int = field(default=2, metadata={"range": (1, 4)})
-    activation: str = field(default="tanh", metadata={"choices": tuple(mlp.ACTIVATIONS)})
-    parametrisation: str = field(default="delta", metadata={"choices": dynamics.PARAMETRISATIONS})
-    # references
+    episode_length: int = field(default=reacher_common.EPISODE_LENGTH, metadata={"range": (1, 1000)})
+    likelihood_std: float = field(default=0.5, metadata=settings.TRACED)
+    prior: priors.PriorSettings = field(default_factory=lambda: priors.PriorSettings(std=math.sqrt(0.1)))
+    schedule: Schedule = field(default_factory=lambda: Schedule(alpha_per_n=1e4, fixed_steps=150_000))
+    sampler: SamplerSettings = field(default_factory=lambda: SamplerSettings(max_steps=150_000))
+    model: dynamics.ModelSettings = field(default_factory=dynamics.ModelSettings)
+    planner: ICEMSettings = field(default_factory=ICEMSettings)
     oracle_in_episode: bool = False
-    oracle_mean_return: float = ORACLE_MEAN_RETURN
+    oracle_mean_return: float = reacher_common.ORACLE_MEAN_RETURN
+
+    def __post_init__(self):
+        settings.check(self)
 
     def validate(self) -> str | None:
-        return self.planner_problem()
+        if self.sampler.kernel == "pallas":
+            if self.prior.kind != "gaussian":
+                return "sampler.kernel 'pallas' needs prior.kind 'gaussian'"
+            if self.model.activation not in pallas_sarah.ACTIVATIONS:
+                return f"sampler.kernel 'pallas' needs model.activation in {pallas_sarah.ACTIVATIONS}"
+        return None
 
     @property
     def capacity(self) -> int:
         return self.episodes * self.episode_length
-
-    @property
-    def sizes(self) -> tuple[int, ...]:
-        return (self.hidden,) * self.layers
 
 
 class Carry(NamedTuple):
@@ -110,16 +115,18 @@ class Carry(NamedTuple):
 def init(key: jax.Array, cfg: Config) -> Carry:
     k_carry = reacher_common.carried_key(key)
     k_carry, k_theta = jax.random.split(k_carry)
-    template = dynamics.init_like(cfg.parametrisation, cfg.sizes)
-    theta = priors.sample_prior(k_theta, cfg.prior_record(), template)
-    k = dynamics.out_dim(cfg.parametrisation)
+    template = dynamics.init_like(cfg.model.parametrisation, cfg.model.sizes)
+    theta = priors.sample_prior(k_theta, cfg.prior.record(), template)
+    k = dynamics.out_dim(cfg.model.parametrisation)
     row = {"x": jnp.zeros((dynamics.IN_DIM,), jnp.float32), "y": jnp.zeros((k,), jnp.float32)}
     return Carry(key, k_carry, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
 
 
 def log_likelihood(cfg: Config):
     def ll(theta, row):
-        return dynamics.log_likelihood(theta, row, cfg.likelihood_std, cfg.parametrisation, cfg.activation)
+        return dynamics.log_likelihood(
+            theta, row, cfg.likelihood_std, cfg.model.parametrisation, cfg.model.activation
+        )
 
     return ll
 
@@ -138,8 +145,18 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Par
         cfg,
         log_likelihood(cfg),
         prior_when_empty=True,
-        step_size=None if cfg.step_size == "algorithm3" else cfg.step_size,
+        kernel_options=kernel_options(cfg),
     )
+
+
+def kernel_options(cfg: Config) -> dict:
+    """``sarah_ld.sample``'s options for ``cfg.sampler.kernel``: none for ``"xla"``; for ``"pallas"`` the
+    kernel of ``samplers/pallas_sarah.py`` on this model, likelihood and prior."""
+    if cfg.sampler.kernel == "xla":
+        return {}
+    sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.out_dim(cfg.model.parametrisation))
+    target = pallas_sarah.MLPTarget(sizes, cfg.model.activation, cfg.likelihood_std, cfg.prior.std)
+    return pallas_sarah.sample_options(target, block=PALLAS_BLOCK)
 
 
 def keep_finite(
@@ -165,10 +182,10 @@ def act(key: jax.Array, theta: mlp.Params, state0, cfg: Config):
     """
     env = reacher_common.environment()
     params = env.default_params()
-    planner_cfg = cfg.planner()
+    planner_cfg = cfg.planner.config()
 
     def model(s, a):
-        return dynamics.step(theta, s, a, cfg.parametrisation, cfg.activation)
+        return dynamics.step(theta, s, a, cfg.model.parametrisation, cfg.model.activation)
 
     def body(carry, k):
         state, planner = carry
@@ -180,7 +197,7 @@ def act(key: jax.Array, theta: mlp.Params, state0, cfg: Config):
             action,
             out.state.qpos[:2],
             out.state.qvel[:2],
-            cfg.parametrisation,
+            cfg.model.parametrisation,
         )
         return (out.state, planner), (row, out.reward, info["planned_return"])
 
@@ -195,8 +212,8 @@ def one_step_error(theta: mlp.Params, rows: dict, cfg: Config) -> jax.Array:
     x = rows["x"]
     qvel = x[:, 4:6] * sc.vel
     q = jnp.arctan2(x[:, 2:4], x[:, 0:2])
-    q_model, _ = dynamics.predict(theta, q, qvel, x[:, 6:8], cfg.parametrisation, cfg.activation)
-    if cfg.parametrisation == "delta":
+    q_model, _ = dynamics.predict(theta, q, qvel, x[:, 6:8], cfg.model.parametrisation, cfg.model.activation)
+    if cfg.model.parametrisation == "delta":
         q_true = q + sc.dq * rows["y"][:, :2]
     else:
         q_true = jnp.arctan2(rows["y"][:, 2:4], rows["y"][:, 0:2])
@@ -213,7 +230,8 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
 
     def nll(th):
         d = carry.data
-        return dynamics.mean_nll(th, d.data, d.count, cfg.likelihood_std, cfg.parametrisation, cfg.activation)
+        m = cfg.model
+        return dynamics.mean_nll(th, d.data, d.count, cfg.likelihood_std, m.parametrisation, m.activation)
 
     theta, finite = keep_finite(theta, carry.theta, nll(theta))
     train_nll = nll(theta)  # 0 on the empty buffer of episode 1

@@ -1,8 +1,9 @@
 """What every Reacher experiment shares: the iCEM settings, the MJX env and each episode's reset key.
 
-* :class:`ICEMSettings`: ONE definition of the iCEM fields (defaults and sweep-loader ranges) that the
-  oracle (``reacher_oracle``) and LaPSRL (``reacher``) configs inherit; :meth:`ICEMSettings.planner`
-  builds the planner's :class:`~lapsrl_mjx.planners.icem.ICEMConfig` from them.
+* :class:`ICEMSettings`: ONE definition of the iCEM settings (defaults and ranges), the ``planner``
+  part of the oracle's (``reacher_oracle``) and LaPSRL's (``reacher``) configs;
+  :meth:`ICEMSettings.config` builds the planner's :class:`~lapsrl_mjx.planners.icem.ICEMConfig`.
+* :data:`ORACLE_MEAN_RETURN`: the oracle's mean return, the reference of every Reacher agent's regret.
 * :func:`reset_key`: episode ``e`` of the seed whose runner key is ``seed_key`` starts from
   ``env.reset(reset_key(seed_key, e))``, whatever the experiment and however many episodes it runs,
   so the oracle and every agent of one base seed meet the same initial states.
@@ -16,23 +17,27 @@ from dataclasses import field
 
 import jax
 
+from lapsrl_mjx import settings
 from lapsrl_mjx.planners import icem
 
-POSITIVE = {"range": (1, None)}
+# iCEM in the true MJX dynamics, its mean return over the initial-state distribution: the "oracle return"
+# of the reacher_oracle sweep (sweeps/reacher_oracle.toml, 50 seeds x 4 episodes, docs/experiments.md),
+# written here so that a run never reads a results file
+ORACLE_MEAN_RETURN = -3.442638635635376
+EPISODE_LENGTH = 50  # Reacher-v5's time limit
 RESET_STREAM = 0x5E7  # fold_in tag of the reset-key stream (other streams split the carried key)
 OTHER_STREAM = 0
 
 
 @dataclasses.dataclass(frozen=True)
 class ICEMSettings:
-    """iCEM settings of the Reacher experiments and the episode length.
+    """iCEM settings of the Reacher experiments (a config part, ``[planner]`` in sweep files).
 
     The paper fixes iterations (8), population (48) and elites (5); horizon 20, beta 2 and init_std
     0.1 (the reference iCEM's 0.5 makes the executed first actions noisy: gear 200 needs only small
     controls) are ours, chosen on CPU runs recorded in docs/experiments.md ("iCEM and the oracle").
     """
 
-    episode_length: int = field(default=50, metadata={"range": (1, 1000)})  # Reacher-v5's limit: 50
     horizon: int = field(default=20, metadata={"range": (2, 200)})
     iterations: int = field(default=8, metadata={"range": (1, 100)})
     population: int = field(default=48, metadata={"range": (4, 10_000)})
@@ -43,12 +48,15 @@ class ICEMSettings:
     alpha: float = field(default=0.1, metadata={"range": (0.0, 0.999)})  # iCEM momentum (not the LSI alpha)
     init_std: float = field(default=0.1, metadata={"range": (1e-6, None)})
 
-    def planner_problem(self) -> str | None:
+    def __post_init__(self):
+        settings.check(self)
+
+    def validate(self) -> str | None:
         if self.elites > self.population:
             return f"elites ({self.elites}) must not exceed population ({self.population})"
         return None
 
-    def planner(self) -> icem.ICEMConfig:
+    def config(self) -> icem.ICEMConfig:
         return icem.ICEMConfig(
             action_dim=2,
             horizon=self.horizon,

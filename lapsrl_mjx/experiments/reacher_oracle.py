@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lapsrl_mjx import settings
 from lapsrl_mjx.experiments import reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.experiments.reacher_common import ICEMSettings
@@ -32,18 +33,19 @@ from lapsrl_mjx.planners import icem
 
 # Gymnasium's registered reward threshold for Reacher-v5 ("solved" when the mean return exceeds it).
 SOLVED_THRESHOLD = -3.75
-POSITIVE = {"range": (1, None)}
 
 
 @dataclasses.dataclass(frozen=True)
-class Config(ICEMSettings):
-    """One variant of the oracle run: the episode length and the iCEM settings (``ICEMSettings``, shared
-    with the LaPSRL Reacher experiment), and the number of episodes."""
+class Config:
+    """One variant of the oracle run: episodes, their length and the iCEM settings (the ``planner``
+    part, shared with the LaPSRL Reacher experiment)."""
 
-    episodes: int = field(default=3, metadata=POSITIVE)
+    episodes: int = field(default=3, metadata=settings.POSITIVE)
+    episode_length: int = field(default=reacher_common.EPISODE_LENGTH, metadata={"range": (1, 1000)})
+    planner: ICEMSettings = field(default_factory=ICEMSettings)
 
-    def validate(self) -> str | None:
-        return self.planner_problem()
+    def __post_init__(self):
+        settings.check(self)
 
 
 def environment():
@@ -73,7 +75,7 @@ def rollouts(key: jax.Array, state, cfg: Config):
     """
     env = environment()
     params = env.default_params()
-    planner_cfg = cfg.planner()
+    planner_cfg = cfg.planner.config()
     step_both = jax.vmap(env.step, in_axes=(0, 0, None))
 
     def reward(s, a, s_next):

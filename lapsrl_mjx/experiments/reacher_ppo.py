@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx.agents import ppo
-from lapsrl_mjx.experiments import reacher_rl
+from lapsrl_mjx.experiments import reacher_common, reacher_rl
 from lapsrl_mjx.experiments.base import Experiment
 
 
@@ -43,12 +43,14 @@ class Config(ppo.Config):
     Attributes:
         episodes: PPO iterations per seed (the runner fills it; ``num_steps`` env steps each).
         env: ``"reacher"`` (MJX Reacher-v5) or ``"point_mass"`` (the tests' tiny task).
-        oracle_return: the reference of the regret (see ``experiments/reacher_rl.py``).
+        oracle_mean_return: the reference of the regret (``reacher_common.ORACLE_MEAN_RETURN``).
     """
 
     episodes: int = field(default=2, metadata={"range": (1, None)})
     env: str = field(default="reacher", metadata={"choices": reacher_rl.ENVS})
-    oracle_return: float = reacher_rl.ORACLE_RETURN
+    oracle_mean_return: float = field(
+        default=reacher_common.ORACLE_MEAN_RETURN, metadata={"legacy": "oracle_return"}
+    )
 
     @property
     def slots(self) -> int:
@@ -203,7 +205,7 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     return reacher_rl.summary(metrics, cfg, cfg.num_steps)
 
 
-EXPERIMENT = Experiment("reacher_ppo", Config, init, episode, panels, summary)
+EXPERIMENT = Experiment("reacher_ppo", Config, init, episode, panels, summary, reacher_rl.episode_metrics)
 
 # The contract test's smallest run (tests/test_contract.py): MJX Reacher, whose state carries over
 # between iterations (so it round-trips through the checkpoint), 64-step rollouts (the settings of

@@ -8,9 +8,7 @@ in order, in the first slots, and a mask of those slots (TD3: ``K = 1``, always 
 :func:`per_episode` turns ``[seeds, iterations, K]`` into ``[seeds, episodes]`` curves.
 
 Regret is against the oracle's mean return over the initial-state distribution, the setting
-``oracle_return``: its default is the ``"oracle return"`` of
-``docs/results/reacher_oracle/icem_summary.json`` (iCEM in the true MJX dynamics, 50 seeds x 4
-episodes on an H100), copied here so that a run never reads a results file.
+``oracle_mean_return`` (default ``reacher_common.ORACLE_MEAN_RETURN``, shared with the LaPSRL Reacher).
 """
 
 from __future__ import annotations
@@ -24,7 +22,6 @@ from lapsrl_mjx.experiments.base import Panel
 
 ENVS = ("reacher", "point_mass")
 EPISODE_LENGTH = 50  # Reacher-v5's time limit (and the point mass's)
-ORACLE_RETURN = -3.442638635635376  # docs/results/reacher_oracle/icem_summary.json, "oracle return"
 SUMMARY_WINDOW = 100  # episodes averaged for the summary's final figures
 
 
@@ -62,9 +59,14 @@ def per_episode(metrics: dict[str, np.ndarray]) -> np.ndarray:
     return np.stack([r[:n] for r in rows])
 
 
+def episode_metrics(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The experiments' per-episode view (``Experiment.per_episode``): ``{"return": [seeds, episodes]}``."""
+    return {"return": per_episode(metrics).astype(np.float64)}
+
+
 def panels(metrics: dict[str, np.ndarray], cfg) -> list[Panel]:
     returns = per_episode(metrics)
-    regret = cfg.oracle_return - returns
+    regret = cfg.oracle_mean_return - returns
     x = np.arange(returns.shape[1]) + 1
     return [
         Panel("Episode return", "return", "episode", returns, x),
@@ -85,7 +87,7 @@ def summary(metrics: dict[str, np.ndarray], cfg, steps_per_iteration: int) -> di
         "env steps per seed": float(metrics["episode_return"].shape[1] * steps_per_iteration),
         f"return (last {SUMMARY_WINDOW} episodes)": float(last.mean()),
         "s.e.": se(last),
-        f"regret (last {SUMMARY_WINDOW} episodes)": float(cfg.oracle_return - last.mean()),
+        f"regret (last {SUMMARY_WINDOW} episodes)": float(cfg.oracle_mean_return - last.mean()),
         "first-episode return": float(returns[:, 0].mean()),
-        "oracle return": float(cfg.oracle_return),
+        "oracle return": float(cfg.oracle_mean_return),
     }

@@ -27,7 +27,7 @@ import numpy as np
 
 from lapsrl_mjx.agents import td3
 from lapsrl_mjx.data import buffer
-from lapsrl_mjx.experiments import reacher_rl
+from lapsrl_mjx.experiments import reacher_common, reacher_rl
 from lapsrl_mjx.experiments.base import Experiment
 
 
@@ -38,12 +38,14 @@ class Config(td3.Config):
     Attributes:
         episodes: Reacher episodes per seed (the runner fills it; 50 env steps each).
         env: ``"reacher"`` (MJX Reacher-v5) or ``"point_mass"`` (the tests' tiny task).
-        oracle_return: the reference of the regret (see ``experiments/reacher_rl.py``).
+        oracle_mean_return: the reference of the regret (``reacher_common.ORACLE_MEAN_RETURN``).
     """
 
     episodes: int = field(default=10, metadata={"range": (1, None)})
     env: str = field(default="reacher", metadata={"choices": reacher_rl.ENVS})
-    oracle_return: float = reacher_rl.ORACLE_RETURN
+    oracle_mean_return: float = field(
+        default=reacher_common.ORACLE_MEAN_RETURN, metadata={"legacy": "oracle_return"}
+    )
     action_low: float = field(default=-1.0, metadata={"choices": (-1.0,)})  # both envs' box
     action_high: float = field(default=1.0, metadata={"choices": (1.0,)})
 
@@ -146,7 +148,7 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     return reacher_rl.summary(metrics, cfg, length)
 
 
-EXPERIMENT = Experiment("reacher_td3", Config, init, episode, panels, summary)
+EXPERIMENT = Experiment("reacher_td3", Config, init, episode, panels, summary, reacher_rl.episode_metrics)
 
 # The contract test's smallest run (tests/test_contract.py): learning starts inside the first episode.
 TINY = {

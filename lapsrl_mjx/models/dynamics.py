@@ -25,12 +25,15 @@ reward is Reacher-v5's, so iCEM plans in the sampled model with the true reward.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import field
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from lapsrl_mjx import settings
 from lapsrl_mjx.models import mlp
 
 LINK0 = 0.1  # joint0 -> joint1 (m)
@@ -50,6 +53,31 @@ SCALES = Scales()  # the model's
 UNIT = Scales(1.0, 1.0, 1.0)  # no normalisation (the comparison in benchmarks/studies/reacher_stepsize.py)
 IN_DIM = 8
 PARAMETRISATIONS = ("delta", "absolute")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelSettings:
+    """The dynamics model (a config part, ``[model]`` in sweep files): a ``layers x hidden`` MLP.
+
+    Attributes:
+        hidden: units per hidden layer.
+        layers: hidden layers.
+        activation: between layers (``models/mlp.py``'s activations).
+        parametrisation: ``"delta"`` (the normalised change of ``(q, qvel)``) or ``"absolute"``.
+    """
+
+    hidden: int = field(default=128, metadata={"range": (1, 1024)})
+    layers: int = field(default=2, metadata={"range": (1, 4)})
+    activation: str = field(default="tanh", metadata={"choices": tuple(mlp.ACTIVATIONS)})
+    parametrisation: str = field(default="delta", metadata={"choices": PARAMETRISATIONS})
+
+    def __post_init__(self):
+        settings.check(self)
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        """The hidden layers' widths."""
+        return (self.hidden,) * self.layers
 
 
 def out_dim(parametrisation: str) -> int:

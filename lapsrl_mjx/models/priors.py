@@ -10,12 +10,16 @@ The sweep files give standard deviations too (see docs/experiments.md).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import field
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
+
+from lapsrl_mjx import settings
 
 
 class Gaussian(NamedTuple):
@@ -72,3 +76,35 @@ def sample_prior(key: jax.Array, prior: Prior, like: Any) -> Any:
     m = jnp.asarray(prior.means, flat.dtype)[comp]
     s = jnp.asarray(prior.stds, flat.dtype)[comp]
     return unravel(m + s * eps)
+
+
+@dataclasses.dataclass(frozen=True)
+class PriorSettings:
+    """The prior of a sweep variant (a config part, ``[prior]`` in sweep files). Standard deviations.
+
+    Attributes:
+        kind: ``"gaussian"`` (N(mean, std^2)) or ``"mixture"`` (``weight`` N(mean1, std1^2) +
+            (1 - ``weight``) N(mean2, std2^2)), the same for every entry of the parameters.
+        mean, std: the Gaussian's.
+        weight, mean1, std1, mean2, std2: the mixture's (its first component has weight ``weight``).
+    """
+
+    kind: str = field(default="gaussian", metadata={"choices": ("gaussian", "mixture"), "legacy": "prior"})
+    mean: float = field(default=0.0, metadata={"legacy": "prior_mean"})
+    std: float = field(default=1.0, metadata={**settings.STRICT, "legacy": "prior_std"})
+    weight: float = field(default=0.5, metadata={"range": (0.0, 1.0), "legacy": "mixture_weight"})
+    mean1: float = field(default=0.0, metadata={"legacy": "mixture_mean1"})
+    std1: float = field(default=1.0, metadata={**settings.STRICT, "legacy": "mixture_std1"})
+    mean2: float = field(default=1.0, metadata={"legacy": "mixture_mean2"})
+    std2: float = field(default=0.5, metadata={**settings.STRICT, "legacy": "mixture_std2"})
+
+    def __post_init__(self):
+        settings.check(self)
+
+    def record(self) -> Prior:
+        """The prior as :class:`Gaussian` or :class:`Mixture` (what :func:`log_prior` and
+        :func:`sample_prior` take)."""
+        if self.kind == "gaussian":
+            return Gaussian(self.mean, self.std)
+        w = self.weight
+        return Mixture((w, 1.0 - w), (self.mean1, self.mean2), (self.std1, self.std2))

@@ -12,11 +12,10 @@
 Curves are the mean over seeds with a band of one standard error. A sweep of the plan that has no results
 is listed as missing in the report and in its panel; nothing fails.
 
-Contract for the Reacher agents' results (LaPSRL, TD3, PPO): ``metrics.npz`` holds ``return``, the
-undiscounted return of every finished episode, as ``[seeds, episodes]``. An agent that logs a fixed-size
-array per iteration may instead write ``return`` as ``[seeds, iterations, K]`` with ``return_count``
-``[seeds, iterations]`` (how many of the K slots of each iteration hold a finished episode):
-:func:`episode_returns` then flattens it in order and cuts every seed to the shortest seed's count.
+Contract for the Reacher agents' results (LaPSRL, TD3, PPO): their experiment's per-episode view
+(``Experiment.per_episode``, ``experiments/base.py``) holds ``return``, the undiscounted return of every
+finished episode, as ``[seeds, episodes]`` (:func:`episode_returns`); TD3 and PPO, whose runner unit is a
+training iteration, derive it from their iterations' ``episode_return`` and ``episode_done``.
 
 Beyond the paper: a fitted regret exponent for the bandit (:func:`fit_exponent`), the sampler's gradient
 evaluations per episode against the paper's gradient-complexity bound (:func:`gradient_bound`) and, where

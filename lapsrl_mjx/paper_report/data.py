@@ -40,29 +40,17 @@ def _read(folder: Path) -> tuple[dict, dict, dict]:
     return results.read(folder)
 
 
-def episode_returns(metrics: dict[str, np.ndarray]) -> np.ndarray:
-    """Per-episode returns ``[seeds, episodes]`` (see the module docstring for the layouts); the TD3/PPO
-    iterations' ``episode_return`` / ``episode_done`` go through ``reacher_rl.per_episode``."""
-    if "return" not in metrics and "episode_return" in metrics and "episode_done" in metrics:
-        from lapsrl_mjx.experiments import reacher_rl
+def episode_returns(experiment: str, metrics: dict[str, np.ndarray]) -> np.ndarray:
+    """Per-episode returns ``[seeds, episodes]`` of a Reacher agent: its experiment's per-episode view
+    (``Experiment.per_episode``, the one metrics contract)."""
+    from lapsrl_mjx import experiments
 
-        return reacher_rl.per_episode(metrics).astype(np.float64)
-    if "return" not in metrics:
-        raise KeyError("a Reacher agent's metrics.npz must hold 'return' ([seeds, episodes])")
-    r = np.asarray(metrics["return"], np.float64)
-    if r.ndim == 2:
-        return r
-    if r.ndim == 3 and "return_count" in metrics:
-        count = np.asarray(metrics["return_count"]).astype(int)
-        rows = [
-            np.concatenate([r[s, i, : count[s, i]] for i in range(r.shape[1])]) for s in range(r.shape[0])
-        ]
-        n = min(len(x) for x in rows)
-        return np.stack([x[:n] for x in rows])
-    raise ValueError(
-        f"'return' has shape {r.shape}: expected [seeds, episodes], "
-        "or [seeds, iterations, K] with 'return_count'"
-    )
+    view = experiments.get(experiment).per_episode(metrics)
+    if "return" not in view or np.ndim(view["return"]) != 2:
+        raise KeyError(
+            f"experiment {experiment!r}: its per-episode metrics hold no 'return' [seeds, episodes]"
+        )
+    return np.asarray(view["return"], np.float64)
 
 
 def log_binned(values: np.ndarray, bins: int = LOG_BINS) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +166,7 @@ def agent_variants(sweeps: list[Sweep]):
 
 def agent_returns(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     """``{label: returns [seeds, episodes]}`` of every Reacher agent variant present."""
-    return {label: episode_returns(m) for label, _, m in agent_variants(sweeps)}
+    return {label: episode_returns(exp, m) for label, exp, m in agent_variants(sweeps)}
 
 
 def same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:

@@ -6,9 +6,11 @@ import json
 
 import numpy as np
 
+from lapsrl_mjx import experiments, settings
 from lapsrl_mjx.paper_report.data import DIMENSIONS, Sweep
 from lapsrl_mjx.paper_report.panels import md_table
 from lapsrl_mjx.paper_report.stats import data_counts, gradient_bound
+from lapsrl_mjx.results import variant_config
 
 
 def _with_dimension(sweeps: list[Sweep]):
@@ -37,14 +39,14 @@ def gradient_section(sweeps: list[Sweep]) -> list[str]:
     ]
     rows = []
     for s, d, name, m in _with_dimension(sweeps):
-        cfg = s.sweep["variants"][name]
-        if cfg.get("agent") != "lapsrl" or "grad_evals" not in m:
+        cfg = variant_config(experiments.get(s.sweep["experiment"]), s.sweep["variants"][name])
+        if cfg.agent != "lapsrl" or "grad_evals" not in m:
             continue
         n = data_counts(s.sweep["experiment"], m, cfg)
         ep = np.arange(1, n.shape[1] + 1)
         meas = np.asarray(m["grad_evals"], np.float64).mean(0)
         nm = n.mean(0)
-        bound = gradient_bound(nm, cfg, d, ep)
+        bound = gradient_bound(nm, cfg.schedule, d, ep)
         ok = (nm > 0) & (meas > 0) & np.isfinite(bound) & (bound > 0)
         if ok.sum() < 2:
             continue
@@ -111,7 +113,7 @@ def accuracy_section(sweeps: list[Sweep]) -> list[str]:
 
 def settings_section(s: Sweep) -> list[str]:
     """REPORT.md lines: a sweep's settings shared by every variant, then each variant's own."""
-    variants = s.sweep["variants"]
+    variants = {n: settings.leaves(v) for n, v in s.sweep["variants"].items()}  # parts as dotted names
     keys = sorted({k for v in variants.values() for k in v})
     shared = {
         k: variants[next(iter(variants))].get(k)

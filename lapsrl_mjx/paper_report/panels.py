@@ -96,16 +96,15 @@ def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
     exp = experiments.get("cartpole")
     rows, med = [], {}
     for name, m in s.metrics.items():
-        sm = exp.summary(m, variant_config(exp, s.sweep["variants"][name]))
+        cfg = variant_config(exp, s.sweep["variants"][name])
+        sm = exp.summary(m, cfg)
         cum = np.maximum.accumulate(m["solved"].astype(np.float64), axis=1)[:, -1]
         cm, cse = mean_se(cum)
         med[name] = (sm["episodes to first solve (median)"], sm["ever solved (share)"])
         rows.append(
             [
                 name,
-                "-"
-                if s.sweep["variants"][name].get("agent") == "psrl"
-                else s.sweep["variants"][name]["alpha_per_n"],
+                "-" if cfg.agent == "psrl" else cfg.schedule.alpha_per_n,
                 float(cm),
                 float(cse),
                 sm["episodes to first solve (median)"],
@@ -155,11 +154,11 @@ def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
             + ", ".join(f"{n} {_fmt(m)}" for n, (m, _) in lap.items())
             + (" (agrees)" if len(faster) == len(lap) else f" ({len(faster)} of {len(lap)} faster: differs)")
         )
+    cfgs = {n: variant_config(exp, s.sweep["variants"][n]) for n in lap}
     gauss = sorted(
-        (s.sweep["variants"][n]["alpha_per_n"], n)
-        for n in lap
-        if s.sweep["variants"][n].get("prior") == "gaussian"
-        and s.sweep["variants"][n]["alpha_per_n"] in PAPER_ALPHAS
+        (c.schedule.alpha_per_n, n)
+        for n, c in cfgs.items()
+        if c.prior.kind == "gaussian" and c.schedule.alpha_per_n in PAPER_ALPHAS
     )
     if len(gauss) >= 2:
         ms = [med[n][0] for _, n in gauss]

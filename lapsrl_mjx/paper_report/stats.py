@@ -43,32 +43,33 @@ def fit_exponent(
     return {"b": float(b), "lo": float(lo), "hi": float(hi), "a": float(a), "points": points}
 
 
-def gradient_bound(n: np.ndarray, cfg: dict, d: int, episode: np.ndarray) -> np.ndarray:
+def gradient_bound(n: np.ndarray, schedule, d: int, episode: np.ndarray) -> np.ndarray:
     """The paper's gradient complexity of one SARAH-LD sample (Theorem "Corollary 2.1 of Kinoshita and
     Suzuki" in the appendix, which its Corollary ``corr:sample_complexity`` instantiates with gamma = n),
     without the constants and log factors its O-tilde hides::
 
         G(n) = (n + d sqrt(n) / eps) * gamma^2 L^2 / alpha^2,   gamma = n, alpha = alpha_per_n * n
 
-    with the sweep's ``L`` (``alpha / n`` for ``"alpha/n"``, so that the last factor is 1) and ``eps``
-    (Algorithm 2's ``g / (l Delta_max^2)`` for ``"algorithm2"``).
+    with the variant's ``schedule`` (``samplers/schedule.Schedule``): its ``L`` (``alpha / n`` for
+    ``"alpha/n"``, so that the last factor is 1) and ``eps`` (Algorithm 2's ``g / (l Delta_max^2)`` for
+    ``"algorithm2"``).
     """
     n = np.asarray(n, np.float64)
-    alpha = cfg.get("alpha_per_n", 1.0) * n
-    L = cfg.get("L", "alpha/n")
+    alpha = schedule.alpha_per_n * n
+    L = schedule.L
     L = alpha / np.maximum(n, 1.0) if isinstance(L, str) else np.full_like(n, float(L))
-    eps = cfg.get("eps", "algorithm2")
+    eps = schedule.eps
     if isinstance(eps, str):
-        eps = cfg.get("g", 1.0) / (np.asarray(episode, np.float64) * cfg.get("delta_max", 1.0) ** 2)
+        eps = schedule.g / (np.asarray(episode, np.float64) * schedule.delta_max**2)
     with np.errstate(divide="ignore", invalid="ignore"):
         return (n + d * np.sqrt(n) / eps) * (n * L / alpha) ** 2
 
 
-def data_counts(experiment: str, metrics: dict, cfg: dict) -> np.ndarray:
+def data_counts(experiment: str, metrics: dict, cfg) -> np.ndarray:
     """Data points the sample of each episode conditioned on, ``[seeds, episodes]``."""
     if "num_data" in metrics:
         return np.asarray(metrics["num_data"], np.float64)
     if experiment == "bandit":
         s, e = metrics["regret"].shape
-        return np.broadcast_to(np.arange(e, dtype=np.float64) * cfg["pulls_per_episode"], (s, e))
+        return np.broadcast_to(np.arange(e, dtype=np.float64) * cfg.pulls_per_episode, (s, e))
     raise KeyError("no 'num_data' metric")

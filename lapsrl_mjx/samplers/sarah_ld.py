@@ -35,15 +35,20 @@ run in lock-step (each epoch as long as the longest one); ``epoch_length`` gives
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
+from dataclasses import field
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
+from lapsrl_mjx import settings
 from lapsrl_mjx.data import buffer
+
+SQRT_N, SQRT_CAPACITY, CAPACITY = "sqrt_n", "sqrt_capacity", "capacity"
 
 
 class Info(NamedTuple):
@@ -110,6 +115,43 @@ class Kernel(NamedTuple):
     move: Callable
     step: Callable
     position: Callable
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplerSettings:
+    """How the chain runs (a config part, ``[sampler]`` in sweep files); all structure, none traced.
+
+    Attributes:
+        max_steps: the static cap on a chain's steps (the schedule's count is clipped to it).
+        epoch_length: SARAH's ``m``: ``"sqrt_n"`` (the paper, per chain), ``"sqrt_capacity"`` (one
+            ``m`` for every seed: vmapped chains run in lock-step) or a number.
+        grad_block: full gradients over the whole ``"capacity"`` (one masked sum) or over blocks of this
+            many rows, only those holding data (the same value up to float32 summation order).
+        unroll: minibatch steps per iteration of the epoch's loop (the same chain, fewer iterations).
+        kernel: ``"xla"`` (the minibatch steps as XLA ops, the reference) or ``"pallas"`` (an epoch's
+            minibatch steps as one Pallas kernel per chain, ``samplers/pallas_sarah.py``: an MLP model
+            with a Gaussian likelihood and prior, the Reacher's; its own noise, so another chain).
+    """
+
+    max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
+    epoch_length: int | str = field(default=SQRT_N, metadata=settings.explicit((SQRT_N, SQRT_CAPACITY), 1))
+    grad_block: int | str = field(default=CAPACITY, metadata=settings.explicit((CAPACITY,), 1))
+    unroll: int = field(default=1, metadata={"range": (1, 64), "legacy": "sampler_unroll"})
+    kernel: str = field(default="xla", metadata={"choices": ("xla", "pallas")})
+
+    def __post_init__(self):
+        settings.check(self)
+
+    def options(self, capacity: int) -> dict[str, Any]:
+        """Keyword arguments of :func:`sample` for a buffer of ``capacity`` rows."""
+        if self.epoch_length == SQRT_N:
+            m = None
+        elif self.epoch_length == SQRT_CAPACITY:
+            m = max(1, math.isqrt(max(capacity - 1, 0)) + 1)
+        else:
+            m = self.epoch_length
+        block = None if self.grad_block == CAPACITY else self.grad_block
+        return {"max_steps": self.max_steps, "epoch_length": m, "grad_block": block, "unroll": self.unroll}
 
 
 def _ceil_sqrt(n: jax.Array) -> jax.Array:

@@ -9,18 +9,25 @@ tolerated KL error ``eps``:
 Algorithm 2, line 3: ``eps_l = g(H, S, A) / (l Delta_max^2)`` in episode ``l`` (1-based).
 
 The paper's practical choices (appendix "Experimental details") are expressed by
-:class:`Schedule`: ``alpha = alpha_per_n * n``; ``L = alpha / n`` when ``L`` is not given; the log
+:class:`Schedule`: ``alpha = alpha_per_n * n``; ``L = alpha / n`` (``L = "alpha/n"``) or a constant; the log
 term replaced by ``n`` (``log_term="n"``) or a constant; a fixed number of steps instead of the
-formula (Reacher: 150000); and a cap (``max_steps``) applied by the sampler.
+formula (Reacher: 150000); and a cap (``max_steps``, a sampler setting) applied by the sampler.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import field
 
 import jax
 import jax.numpy as jnp
+
+from lapsrl_mjx import settings
+
+ALPHA_OVER_N = "alpha/n"  # L = alpha / n
+ALGORITHM2 = "algorithm2"  # eps from Algorithm 2's tolerance
+ALGORITHM3 = "algorithm3"  # the step size or number of steps of Algorithm 3's formula
 
 
 def step_size(alpha, L, n, d, eps) -> jax.Array:
@@ -52,34 +59,51 @@ def lapsrl_tolerance(episode, g, delta_max) -> jax.Array:
 
 @dataclasses.dataclass(frozen=True)
 class Schedule:
-    """Static schedule settings (closed over; every field can be set from a sweep file).
+    """Algorithm 3's settings (a config part, ``[schedule]`` in sweep files); calling it gives a step
+    size and a number of steps.
+
+    Settings that default to one of the paper's formulas take that formula's word or a number:
 
     Attributes:
-        alpha_per_n: ``alpha = alpha_per_n * n`` (the paper evaluates 100n, 1000n, 10000n, ...).
-        L: smoothness constant; ``None`` means the paper's ``L = alpha / n``.
-        log_term: ``"n"`` (the paper's bound) or a positive constant replacing the log term.
-        eps: tolerated KL error; ``None`` means Algorithm 2's ``g / (l Delta_max^2)``.
+        alpha_per_n: ``alpha = alpha_per_n * n`` (the paper evaluates 100n, 1000n, 10000n, ...); traced.
+        L: ``"alpha/n"`` (the paper's continuous experiments) or a smoothness constant.
+        log_term: ``"n"`` (the paper's bound on ``log(2 KL / eps)``) or a constant.
+        eps: ``"algorithm2"`` (Algorithm 2's ``g / (l Delta_max^2)``) or a tolerated KL.
         g: regret order ``g(H, S, A)`` for Algorithm 2.
         delta_max: maximal regret of one episode for Algorithm 2.
-        fixed_steps: if set, the number of steps, ignoring the formula (step size still from it).
+        fixed_steps: ``"algorithm3"`` (the formula's step count) or a fixed number of steps.
+        step_size: ``"algorithm3"`` (the formula's) or a fixed step size (the number of steps is
+            still ``fixed_steps``'s).
     """
 
-    alpha_per_n: float = 1.0
-    L: float | None = None
-    log_term: str | float = "n"
-    eps: float | None = None
-    g: float = 1.0
-    delta_max: float = 1.0
-    fixed_steps: int | None = None
+    alpha_per_n: float = field(default=1.0, metadata=settings.TRACED)
+    L: float | str = field(default=ALPHA_OVER_N, metadata=settings.explicit((ALPHA_OVER_N,), 1e-12))
+    log_term: float | str = field(default="n", metadata=settings.explicit(("n",), 1e-12))
+    eps: float | str = field(default=ALGORITHM2, metadata=settings.explicit((ALGORITHM2,), 1e-12))
+    g: float = field(default=1.0, metadata=settings.STRICT)
+    delta_max: float = field(default=1.0, metadata=settings.STRICT)
+    fixed_steps: int | str = field(default=ALGORITHM3, metadata=settings.explicit((ALGORITHM3,), 1))
+    step_size: float | str = field(
+        default=ALGORITHM3, metadata={"range": (1e-12, 1.0), "words": (ALGORITHM3,)}
+    )
+
+    def __post_init__(self):
+        if self.fixed_steps == "schedule":  # the word of older sweep files
+            object.__setattr__(self, "fixed_steps", ALGORITHM3)
+        settings.check(self)
 
     def __call__(self, n, d: int, episode) -> tuple[jax.Array, jax.Array]:
         """Step size and (uncapped, float) number of steps for ``n`` data in ``episode`` (1-based)."""
         nf = jnp.maximum(jnp.asarray(n, jnp.float32), 1.0)
         alpha = self.alpha_per_n * nf
-        L = alpha / nf if self.L is None else jnp.asarray(self.L, jnp.float32)
-        eps = lapsrl_tolerance(episode, self.g, self.delta_max) if self.eps is None else self.eps
+        L = alpha / nf if self.L == ALPHA_OVER_N else jnp.asarray(self.L, jnp.float32)
+        eps = lapsrl_tolerance(episode, self.g, self.delta_max) if self.eps == ALGORITHM2 else self.eps
         eta = step_size(alpha, L, nf, d, eps)
-        if self.fixed_steps is not None:
-            return eta, jnp.asarray(float(self.fixed_steps), jnp.float32)
-        log_term = nf if self.log_term == "n" else jnp.asarray(float(self.log_term), jnp.float32)
-        return eta, num_steps(nf, alpha, eta, log_term)
+        if self.fixed_steps != ALGORITHM3:
+            steps = jnp.asarray(float(self.fixed_steps), jnp.float32)
+        else:
+            log_term = nf if self.log_term == "n" else jnp.asarray(float(self.log_term), jnp.float32)
+            steps = num_steps(nf, alpha, eta, log_term)
+        if self.step_size != ALGORITHM3:
+            eta = jnp.asarray(self.step_size, jnp.float32)
+        return eta, steps
