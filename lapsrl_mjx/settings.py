@@ -162,9 +162,10 @@ def _legacy_leaf(cls: type, key: str) -> str | None:
     return None
 
 
-def flatten(cls: type, table: dict, *, lenient: bool = False) -> dict[str, Any]:
+def flatten(cls: type, table: dict, *, lenient: bool = False, hide: tuple[str, ...] = ()) -> dict[str, Any]:
     """A sweep table (sub-tables, dotted keys or flat names) as ``{dotted path: value}``; raises
-    :class:`SettingError` for an unknown or removed key (``lenient``: leaves those out)."""
+    :class:`SettingError` for an unknown or removed key (``lenient``: leaves those out; ``hide``: settings
+    the message's list of known keys leaves out)."""
     out: dict[str, Any] = {}
     leaves = {f.name for f in dataclasses.fields(cls)}
     sub = parts(cls)
@@ -189,7 +190,8 @@ def flatten(cls: type, table: dict, *, lenient: bool = False) -> dict[str, Any]:
         elif key in REMOVED:
             raise SettingError(key, f"removed: {REMOVED[key]}")
         else:
-            raise SettingError(key, f"unknown key (known: {', '.join(paths(cls))})")
+            known = ", ".join(p for p in paths(cls) if p not in hide)
+            raise SettingError(key, f"unknown key (known: {known})")
     return out
 
 

@@ -88,7 +88,7 @@ def _flat(path, cls: type, table: Any, where: str) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise SweepError(path, where, "expected a table")
     try:
-        return settings.flatten(cls, table)
+        return settings.flatten(cls, table, hide=RUNNER_FILLED)
     except settings.SettingError as err:
         raise SweepError(path, f"{where}.{err.key}", err.message) from None
 

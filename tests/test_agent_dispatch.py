@@ -75,6 +75,10 @@ def test_parts_as_sub_tables_dotted_keys_and_flat_names_build_the_same_config(tm
         assert sweeps.load(nested, [f"{key}=7"]).variants["a"].schedule.alpha_per_n == 7.0
     with pytest.raises(sweeps.SweepError, match=r"variants\.a\.schedule\.nope: unknown key"):
         sweeps.load(nested, ["a.schedule.nope=1"])
+    with pytest.raises(sweeps.SweepError, match=r"variants\.a\.nope: unknown key") as err:
+        sweeps.load(nested, ["a.nope=1"])
+    # the known keys by their dotted paths, without the one the runner fills from the top level
+    assert "schedule.alpha_per_n" in str(err.value) and "episodes" not in str(err.value)
     with pytest.raises(sweeps.SweepError, match=r"variants\.a\.schedule: expected a table"):
         sweeps.load(nested, ["a.schedule=3"])
 
