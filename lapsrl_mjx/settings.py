@@ -67,6 +67,11 @@ def _options(typ: Any) -> tuple:
     return (typ,)
 
 
+def _settable(cls_or_obj: Any) -> tuple[dataclasses.Field, ...]:
+    """The fields a config takes (``init=False`` fields are fixed by the class, not settings)."""
+    return tuple(f for f in dataclasses.fields(cls_or_obj) if f.init)
+
+
 def is_part(typ: Any) -> bool:
     return isinstance(typ, type) and dataclasses.is_dataclass(typ)
 
@@ -74,7 +79,7 @@ def is_part(typ: Any) -> bool:
 def parts(cls: type) -> dict[str, type]:
     """``{field: part class}`` of a config class."""
     hints = _hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls) if is_part(hints[f.name])}
+    return {f.name: hints[f.name] for f in _settable(cls) if is_part(hints[f.name])}
 
 
 def check_value(key: str, value: Any, typ: Any, meta: dict) -> Any:
@@ -120,7 +125,7 @@ def check(obj: Any) -> None:
     object's own ``validate()`` (``None`` or a one-line message). A traced field holding an array (the
     runner's variant groups) is not checked. Raises :class:`SettingError`."""
     cls, hints = type(obj), _hints(type(obj))
-    for f in dataclasses.fields(obj):
+    for f in _settable(obj):
         value, typ = getattr(obj, f.name), hints[f.name]
         if is_part(typ):
             if not isinstance(value, typ):
@@ -140,7 +145,7 @@ def check(obj: Any) -> None:
 def paths(cls: type) -> list[str]:
     """Every leaf of a config class as a dotted path (``schedule.alpha_per_n``)."""
     out, sub = [], parts(cls)
-    for f in dataclasses.fields(cls):
+    for f in _settable(cls):
         out += [f"{f.name}.{p}" for p in paths(sub[f.name])] if f.name in sub else [f.name]
     return out
 
@@ -149,14 +154,14 @@ def _find(cls: type, key: str) -> str | None:
     """The dotted path of the part field that a flat ``key`` names (by name or legacy name), if one."""
     found = []
     for name, part in parts(cls).items():
-        for f in dataclasses.fields(part):
+        for f in _settable(part):
             if key in (f.name, f.metadata.get("legacy")):
                 found.append(f"{name}.{f.name}")
     return found[0] if len(found) == 1 else None
 
 
 def _legacy_leaf(cls: type, key: str) -> str | None:
-    for f in dataclasses.fields(cls):
+    for f in _settable(cls):
         if f.metadata.get("legacy") == key:
             return f.name
     return None
@@ -167,7 +172,7 @@ def flatten(cls: type, table: dict, *, lenient: bool = False, hide: tuple[str, .
     :class:`SettingError` for an unknown or removed key (``lenient``: leaves those out; ``hide``: settings
     the message's list of known keys leaves out)."""
     out: dict[str, Any] = {}
-    leaves = {f.name for f in dataclasses.fields(cls)}
+    leaves = {f.name for f in _settable(cls)}
     sub = parts(cls)
     for key, value in table.items():
         head, dot, rest = key.partition(".")
@@ -291,7 +296,7 @@ def get(obj: Any, path: str) -> Any:
 def traced_paths(obj: Any) -> tuple[str, ...]:
     """The dotted paths of the leaves whose metadata says ``traced=True``."""
     out, sub = [], parts(type(obj))
-    for f in dataclasses.fields(obj):
+    for f in _settable(obj):
         if f.name in sub:
             out += [f"{f.name}.{p}" for p in traced_paths(getattr(obj, f.name))]
         elif f.metadata.get("traced"):

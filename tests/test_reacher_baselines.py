@@ -163,6 +163,8 @@ def test_summary_and_panels_turn_iterations_into_episodes():
         ("reacher_td3", 'env="cartpole"', "must be one of"),
         ("reacher_ppo", "num_minibatches=3", "must divide num_steps"),
         ("reacher_ppo", "gae_lambda=2.0", "gae_lambda: must be in"),
+        # the envs' action box is fixed by the env: no setting of the run
+        ("reacher_td3", "action_low=-2.0", "action_low: unknown key"),
     ],
 )
 def test_bad_sweep_settings_are_refused(sweep, override, message):

@@ -46,8 +46,9 @@ class Config(td3.Config):
     oracle_mean_return: float = field(
         default=reacher_common.ORACLE_MEAN_RETURN, metadata={"legacy": "oracle_return"}
     )
-    action_low: float = field(default=-1.0, metadata={"choices": (-1.0,)})  # both envs' box
-    action_high: float = field(default=1.0, metadata={"choices": (1.0,)})
+    # both envs' action box: fixed by the env, not a setting of the run
+    action_low: float = field(default=-1.0, init=False)
+    action_high: float = field(default=1.0, init=False)
 
     def __post_init__(self):
         super().__post_init__()
