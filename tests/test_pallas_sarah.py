@@ -1,5 +1,7 @@
 """The Pallas SARAH-LD kernel (interpret mode on the CPU) against the XLA step, and its noise."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -57,7 +59,10 @@ def test_padded_blocks_round_trip(sizes):
 SIZES, CAP, STD, PRIOR_STD = (5, 24, 24, 3), 50, 0.5, 0.8
 
 
-def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh"):
+@functools.cache
+def _chain_fn(pallas: bool, block: int, n: int, activation: str):
+    """One jitted program per setting; the keys and the number of steps are its arguments (a step more
+    or another key reuses the compiled program)."""
     rng = np.random.default_rng(3)
     data = {
         "x": jnp.asarray(rng.normal(size=(CAP, SIZES[0])), jnp.float32),
@@ -72,7 +77,7 @@ def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh"):
         else {"noise": pallas_sarah.counter_noise}
     )
 
-    def one(key):
+    def one(key, steps):
         theta, info = sarah_ld.sample(
             key,
             lambda th, r: dynamics.log_likelihood(th, r, STD, "delta", activation),
@@ -87,7 +92,11 @@ def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh"):
         )
         return ravel_pytree(theta)[0], info.num_steps, info.grad_evals
 
-    return jax.jit(jax.vmap(one))(keys)
+    return jax.jit(jax.vmap(one, in_axes=(0, None)))
+
+
+def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh"):
+    return _chain_fn(pallas, block, n, activation)(keys, jnp.int32(steps))
 
 
 @pytest.mark.parametrize("chains,block", [(1, 8), (3, 4)])
