@@ -212,7 +212,8 @@ def build(cls: type, values: dict | None = None, /, *, lenient: bool = False, **
     return _assemble(cls, dotted)
 
 
-def _assemble(cls: type, dotted: dict[str, Any]) -> Any:
+def _split(dotted: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """``{dotted path: value}`` -> (this level's leaves, ``{part: its dotted paths}``)."""
     top, by_part = {}, {}
     for key, value in dotted.items():
         head, dot, rest = key.partition(".")
@@ -220,15 +221,24 @@ def _assemble(cls: type, dotted: dict[str, Any]) -> Any:
             by_part.setdefault(head, {})[rest] = value
         else:
             top[key] = _tuples(value)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    return top, by_part
+
+
+def _with_parts(top: dict[str, Any], by_part: dict[str, dict], base) -> dict[str, Any]:
+    """``top`` with each part rebuilt from ``base(name)`` and its paths (errors named under the part)."""
     for name, inner in by_part.items():
-        base = _default(fields[name])
         try:
-            top[name] = _replace(base, inner)
+            top[name] = _replace(base(name), inner)
         except SettingError as err:
             raise err.under(name) from None
+    return top
+
+
+def _assemble(cls: type, dotted: dict[str, Any]) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    top, by_part = _split(dotted)
     try:
-        return cls(**top)
+        return cls(**_with_parts(top, by_part, lambda name: _default(fields[name])))
     except TypeError as err:
         raise SettingError("", str(err)) from None
 
@@ -241,37 +251,17 @@ def _default(f: dataclasses.Field) -> Any:
 
 def _replace(obj: Any, dotted: dict[str, Any]) -> Any:
     """``obj`` with the leaves at ``dotted`` paths replaced (parts rebuilt, each checked)."""
-    top, by_part = {}, {}
-    for key, value in dotted.items():
-        head, dot, rest = key.partition(".")
-        if dot:
-            by_part.setdefault(head, {})[rest] = value
-        else:
-            top[key] = _tuples(value)
-    for name, inner in by_part.items():
-        try:
-            top[name] = _replace(getattr(obj, name), inner)
-        except SettingError as err:
-            raise err.under(name) from None
-    return dataclasses.replace(obj, **top)
-
-
-def replace(obj: Any, dotted: dict[str, Any]) -> Any:
-    """A copy of the frozen config ``obj`` with the leaves at the dotted paths replaced."""
-    return _replace(obj, dotted)
+    top, by_part = _split(dotted)
+    return dataclasses.replace(obj, **_with_parts(top, by_part, lambda name: getattr(obj, name)))
 
 
 def with_unchecked(obj: Any, dotted: dict[str, Any]) -> Any:
     """A copy of ``obj`` with the leaves at the dotted paths set, not validated again (the runner puts
     traced arrays in place of numbers each validated in its own variant)."""
     new = copy.copy(obj)
-    by_part: dict[str, dict] = {}
-    for key, value in dotted.items():
-        head, dot, rest = key.partition(".")
-        if dot:
-            by_part.setdefault(head, {})[rest] = value
-        else:
-            object.__setattr__(new, key, value)
+    top, by_part = _split(dotted)
+    for name, value in top.items():
+        object.__setattr__(new, name, value)
     for name, inner in by_part.items():
         object.__setattr__(new, name, with_unchecked(getattr(obj, name), inner))
     return new
