@@ -37,6 +37,9 @@ REMOVED = {
     "fused_difference": "a benchmark option of samplers/sarah_ld.sample, not a setting; delete the line",
     "agent": "this experiment has one agent; delete the line",
     "init": "this experiment has one initialisation (chained); delete the line",
+    "grad_block": "the sampler chooses its gradient blocks from the capacity and the model; delete the line",
+    "unroll": "the sampler chooses its loop's unroll for the backend; delete the line",
+    "sampler_unroll": "the sampler chooses its loop's unroll for the backend; delete the line",
 }
 
 

@@ -12,6 +12,7 @@ from lapsrl_mjx import sweeps
 from lapsrl_mjx.agents import lapsrl, posterior_sampling
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import bandit, cartpole
+from lapsrl_mjx.samplers import sarah_ld
 from lapsrl_mjx.samplers.schedule import Schedule
 from lapsrl_mjx.settings import build
 
@@ -38,15 +39,18 @@ def test_explicit_settings_parse_into_the_schedule():
     fixed = build(bandit.Config, step_size=1e-3).schedule
     eta, steps = fixed(100, 2, 1)
     assert float(eta) == pytest.approx(1e-3) and float(steps) == float(w(100, 2, 1)[1])
-    opts = build(bandit.Config, epoch_length="sqrt_capacity", episodes=5, grad_block=64).sampler.options(100)
-    assert opts == {"max_steps": 20_000, "epoch_length": 10, "grad_block": 64, "unroll": 1}
-    assert build(bandit.Config, episodes=5).sampler.options(100) == {
-        "max_steps": 20_000,
-        "epoch_length": None,
-        "grad_block": None,
-        "unroll": 1,
-    }
-    assert build(bandit.Config, episodes=5, sampler_unroll=8).sampler.options(100)["unroll"] == 8
+    opts = build(bandit.Config, epoch_length="sqrt_capacity", episodes=5).sampler.options(100, 2)
+    # on the CPU one minibatch step per loop iteration; a small buffer's full gradient is one masked sum
+    assert opts == {"max_steps": 20_000, "epoch_length": 10, "grad_block": None, "unroll": 1}
+    assert build(bandit.Config, episodes=5).sampler.options(100, 2)["epoch_length"] is None
+
+
+def test_the_sampler_chooses_its_gradient_blocks_and_unroll():
+    # the bandit's and Cartpole's buffers: one masked sum; the Reacher's MLP over 5,000 rows: ten blocks
+    assert sarah_ld.gradient_blocks(2_000, 2) is None and sarah_ld.gradient_blocks(20_000, 20) is None
+    assert sarah_ld.gradient_blocks(5_000, 18_180) == 500 and sarah_ld.gradient_blocks(5_001, 18_180) == 501
+    assert sarah_ld.epoch_unroll() == sarah_ld.epoch_unroll("cpu") == 1  # the tests run on the CPU
+    assert sarah_ld.epoch_unroll("gpu") == sarah_ld.ACCELERATOR_UNROLL > 1
 
 
 def test_parts_as_sub_tables_dotted_keys_and_flat_names_build_the_same_config(tmp_path):
@@ -98,10 +102,9 @@ def test_parts_as_sub_tables_dotted_keys_and_flat_names_build_the_same_config(tm
         # settings the package no longer has: refused with what to do instead
         ('sampler_loop="flat"', "sampler_loop: removed: the sampler has one loop layout"),
         ("fused_difference=true", "fused_difference: removed"),
-        ("grad_block=0", "grad_block"),
-        ("sampler_unroll=0", "sampler.unroll"),
-        ("sampler_unroll=65", "sampler.unroll"),
-        ('sampler.unroll="auto"', "sampler.unroll"),
+        ("grad_block=500", "grad_block: removed: the sampler chooses its gradient blocks"),
+        ("sampler_unroll=8", "sampler_unroll: removed: the sampler chooses its loop's unroll"),
+        ("sampler.unroll=8", "sampler.unroll: removed: the sampler chooses"),
         ('variants.psrl.init="x"', "variants.psrl.init"),
     ],
 )
@@ -110,10 +113,6 @@ def test_bad_explicit_settings_are_refused_in_one_line(override, words):
         sweeps.load(BANDIT, [override])
     msg = str(err.value)
     assert "\n" not in msg and words in msg and str(BANDIT) in msg
-
-
-def test_an_unrolled_sampler_is_a_setting():
-    assert sweeps.load(BANDIT, ["sampler_unroll=4"]).variants["lapsrl_gaussian"].sampler.unroll == 4
 
 
 def test_python_construction_refuses_sentinels():

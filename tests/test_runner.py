@@ -63,13 +63,13 @@ def test_fingerprint_covers_the_whole_config_and_refuses_another_schema(tmp_path
     cfg = _cfg()
     fp = runner.fingerprint(bandit.EXPERIMENT, cfg, 3, 7, 3)
     assert fp["schema"] == runner.FINGERPRINT_SCHEMA and fp["config"] == settings.to_dict(cfg)
-    unrolled = runner.fingerprint(bandit.EXPERIMENT, settings.update(cfg, sampler_unroll=4), 3, 7, 3)
-    assert unrolled["config"]["sampler"]["unroll"] == 4 and unrolled["hash"] != fp["hash"]
+    capped = runner.fingerprint(bandit.EXPERIMENT, settings.update(cfg, max_steps=77), 3, 7, 3)
+    assert capped["config"]["sampler"]["max_steps"] == 77 and capped["hash"] != fp["hash"]
     sliced = runner.fingerprint(bandit.EXPERIMENT, cfg, 3, 7, 3, seed_start=3)
     assert sliced["hash"] != fp["hash"]
     _run(tmp_path, stop_after_chunks=1)
     with pytest.raises(runner.CheckpointMismatch, match="different configuration"):
-        _run(tmp_path, settings.update(_cfg(), sampler_unroll=4), resume=True)
+        _run(tmp_path, settings.update(_cfg(), max_steps=77), resume=True)
     # a checkpoint written under another schema (another version of the package) is refused by its number
     monkeypatch.setattr(runner, "FINGERPRINT_SCHEMA", runner.FINGERPRINT_SCHEMA + 1)
     with pytest.raises(

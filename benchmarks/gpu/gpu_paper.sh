@@ -75,22 +75,13 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
   esac
   echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
   case $phase in
-  cartpole_shared_m)  # one epoch length for every seed (m = sqrt(capacity)), then also full gradients by blocks
+  cartpole_shared_m)  # one epoch length for every seed (m = sqrt(capacity))
     timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
       --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
-      --out results/gpu/bench_cartpole_shared_m.json \
-    && timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
-      --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity --set grad_block=500 \
-      --out results/gpu/bench_cartpole_shared_m_blocks.json && done_ $phase ;;
-  unroll)  # minibatch steps per iteration of the nested loop: SARAH-LD on the MLP, then Cartpole and Reacher
+      --out results/gpu/bench_cartpole_shared_m.json && done_ $phase ;;
+  unroll)  # minibatch steps per iteration of the nested loop: SARAH-LD on the MLP (sarah_ld.ACCELERATOR_UNROLL)
     timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
-      --fused 0 --unroll 1 4 8 16 --repeats 2 --out results/gpu/mlp_chain_unroll.json \
-    && timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
-      --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 --set epoch_length=sqrt_n \
-      --out results/gpu/bench_cartpole_unroll8.json \
-    && timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
-      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --set sampler_unroll=8 \
-      --out results/gpu/bench_reacher_unroll8.json && done_ $phase ;;
+      --fused 0 --unroll 1 4 8 16 --repeats 2 --out results/gpu/mlp_chain_unroll.json && done_ $phase ;;
   cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
            # MLP with and without (each with unroll 1 and 8); the checksum column says whether the chains are the same
     timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \

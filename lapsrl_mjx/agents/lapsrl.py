@@ -143,7 +143,7 @@ def langevin_sample(
         step_size=eta,
         num_steps=steps,
         loglik_grad=loglik_grad,
-        **cfg.sampler.options(buffer.capacity(data)),
+        **cfg.sampler.options(buffer.capacity(data), dim),
         **(kernel_options or {}),
     )
     if prior_when_empty:

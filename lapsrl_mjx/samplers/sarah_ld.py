@@ -48,7 +48,7 @@ from jax.flatten_util import ravel_pytree
 from lapsrl_mjx import settings
 from lapsrl_mjx.data import buffer
 
-SQRT_N, SQRT_CAPACITY, CAPACITY = "sqrt_n", "sqrt_capacity", "capacity"
+SQRT_N, SQRT_CAPACITY = "sqrt_n", "sqrt_capacity"
 
 
 class Info(NamedTuple):
@@ -121,13 +121,13 @@ class Kernel(NamedTuple):
 class SamplerSettings:
     """How the chain runs (a config part, ``[sampler]`` in sweep files); all structure, none traced.
 
+    Two performance details are not settings: :meth:`options` chooses them for the buffer and the model
+    (:func:`gradient_blocks`, :func:`epoch_unroll`); ``sample`` keeps them as arguments for benchmarks.
+
     Attributes:
         max_steps: the static cap on a chain's steps (the schedule's count is clipped to it).
         epoch_length: SARAH's ``m``: ``"sqrt_n"`` (the paper, per chain), ``"sqrt_capacity"`` (one
             ``m`` for every seed: vmapped chains run in lock-step) or a number.
-        grad_block: full gradients over the whole ``"capacity"`` (one masked sum) or over blocks of this
-            many rows, only those holding data (the same value up to float32 summation order).
-        unroll: minibatch steps per iteration of the epoch's loop (the same chain, fewer iterations).
         kernel: ``"xla"`` (the minibatch steps as XLA ops, the reference) or ``"pallas"`` (an epoch's
             minibatch steps as one Pallas kernel per chain, ``samplers/pallas_sarah.py``: an MLP model
             with a Gaussian likelihood and prior, the Reacher's; its own noise, so another chain).
@@ -135,23 +135,48 @@ class SamplerSettings:
 
     max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
     epoch_length: int | str = field(default=SQRT_N, metadata=settings.explicit((SQRT_N, SQRT_CAPACITY), 1))
-    grad_block: int | str = field(default=CAPACITY, metadata=settings.explicit((CAPACITY,), 1))
-    unroll: int = field(default=1, metadata={"range": (1, 64), "legacy": "sampler_unroll"})
     kernel: str = field(default="xla", metadata={"choices": ("xla", "pallas")})
 
     def __post_init__(self):
         settings.check(self)
 
-    def options(self, capacity: int) -> dict[str, Any]:
-        """Keyword arguments of :func:`sample` for a buffer of ``capacity`` rows."""
+    def options(self, capacity: int, dim: int) -> dict[str, Any]:
+        """Keyword arguments of :func:`sample` for a buffer of ``capacity`` rows and ``dim`` parameters."""
         if self.epoch_length == SQRT_N:
             m = None
         elif self.epoch_length == SQRT_CAPACITY:
             m = max(1, math.isqrt(max(capacity - 1, 0)) + 1)
         else:
             m = self.epoch_length
-        block = None if self.grad_block == CAPACITY else self.grad_block
-        return {"max_steps": self.max_steps, "epoch_length": m, "grad_block": block, "unroll": self.unroll}
+        return {
+            "max_steps": self.max_steps,
+            "epoch_length": m,
+            "grad_block": gradient_blocks(capacity, dim),
+            "unroll": epoch_unroll(),
+        }
+
+
+# A full gradient over the whole buffer is one masked sum while it is small: capacity x parameters up to
+# 2^24 (the bandit's 2 x 2,000, Cartpole's 20 x 20,000: blocks changed nothing there on an H100). Beyond
+# it (the Reacher's MLP, ~18k parameters x 5,000 rows) the sum runs over ten blocks, only those holding
+# data: early episodes pay for the rows they have, not the buffer.
+WHOLE_SUM_WORK = 2**24
+GRADIENT_BLOCKS = 10
+# Minibatch steps per iteration of the epoch's loop on an accelerator: 8 took 14-16% off a step for 1
+# and 50 chains on an H200; on the CPU, with no launches to save, 1 (8 was 13% slower on the bandit).
+ACCELERATOR_UNROLL = 8
+
+
+def gradient_blocks(capacity: int, dim: int) -> int | None:
+    """``grad_block`` of :func:`sample` for ``capacity`` rows and ``dim`` parameters (``None``: one sum)."""
+    if capacity * dim <= WHOLE_SUM_WORK:
+        return None
+    return -(-capacity // GRADIENT_BLOCKS)
+
+
+def epoch_unroll(backend: str | None = None) -> int:
+    """``unroll`` of :func:`sample` on ``backend`` (``None``: the one that traces the program)."""
+    return 1 if (backend or jax.default_backend()) == "cpu" else ACCELERATOR_UNROLL
 
 
 def _ceil_sqrt(n: jax.Array) -> jax.Array:
