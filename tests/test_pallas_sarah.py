@@ -175,3 +175,37 @@ def test_the_reacher_s_kernel_setting_is_its_xla_chain_with_the_kernel_s_noise()
         build(bandit.Config, **{"sampler.kernel": "pallas"})
     with pytest.raises(ValueError, match="needs prior.kind 'gaussian'"):
         update(cfg, **{"sampler.kernel": "pallas", "prior.kind": "mixture"})
+
+
+@pytest.mark.parametrize("precision", ["highest", "default"])
+def test_the_reacher_sized_chain_lowers_to_triton_for_a_gpu(precision):
+    # what a GPU would compile, lowered here (no GPU needed): the whole chain of 3 vmapped Reacher-sized
+    # MLPs (8 -> 128 -> 128 -> 4, 64 steps a launch) with the kernel compiled, not interpreted; Pallas's
+    # Triton lowering refuses arrays whose sizes are not powers of two (a layer left unpadded: 100 wide)
+    # and ops it has no rule for. What only Triton's own compiler sees (registers, shared memory) the GPU
+    # benchmark finds
+    sizes, cap = (8, 128, 128, 4), 500
+    target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.3)
+    options = pallas_sarah.sample_options(target, block=64, precision=precision, interpret=False)
+    data = {"x": jnp.zeros((cap, 8)), "y": jnp.zeros((cap, 4))}
+    like = mlp.init(jax.random.key(0), sizes, "normal", std=0.3)
+
+    def one(key):
+        theta, _ = sarah_ld.sample(
+            key,
+            lambda th, r: dynamics.log_likelihood(th, r, 0.5, "delta", "tanh"),
+            lambda th: priors.log_prior(priors.Gaussian(0.0, 0.3), th),
+            data,
+            jnp.int32(300),
+            like,
+            step_size=1e-4,
+            num_steps=jnp.int32(1000),
+            max_steps=1000,
+            **options,
+        )
+        return theta
+
+    traced = jax.jit(jax.vmap(one)).trace(jax.random.split(jax.random.key(1), 3))
+    text = traced.lower(lowering_platforms=("cuda",)).as_text()
+    assert text.count("xla.gpu.triton") == 1 and "sarah_ld_minibatch_steps" in text
+    assert "grid_x = 3" in text  # one program per chain
