@@ -48,12 +48,17 @@ def make_chains(
     thin: int | None = None,
     block: int = 32,
     noise: str = "default",
+    warps: int = 4,
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
     manual = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin) if grad == "manual" else None
     target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.1)
-    kernel = pallas_sarah.sample_options(target, block=block, precision=precision) if grad == "pallas" else {}
+    kernel = (
+        pallas_sarah.sample_options(target, block=block, precision=precision, num_warps=warps)
+        if grad == "pallas"
+        else {}
+    )
     if noise == "counter" and not kernel:
         kernel = {"noise": pallas_sarah.counter_noise}
 
@@ -118,6 +123,7 @@ def main(argv=None) -> None:
         help="the manual gradient's multiply-and-reduce width (0: none; -1: the backend's default)",
     )
     ap.add_argument("--block", type=int, nargs="+", default=[32], help="the Pallas kernel's steps per launch")
+    ap.add_argument("--warps", type=int, nargs="+", default=[4], help="the Pallas kernel's Triton warps")
     ap.add_argument(
         "--noise",
         default="default",
@@ -138,7 +144,9 @@ def main(argv=None) -> None:
         (g, p, t)
         for g in args.grad
         for p in args.precision
-        for t in {"manual": args.thin, "pallas": args.block}.get(g, [-1])
+        for t in {"manual": args.thin, "pallas": [(b, w) for b in args.block for w in args.warps]}.get(
+            g, [-1]
+        )
     ]
     configs = [
         (u, b, f, g)
@@ -150,25 +158,54 @@ def main(argv=None) -> None:
     ]
     for unroll, block, fused, (grad, precision, thin) in configs:
         if grad == "pallas":
-            thin, kblock = -1, thin
+            thin, (kblock, warps) = -1, thin
         else:
-            thin, kblock = (mlp_grad.default_thin() if thin < 0 else thin), 0
+            thin, kblock, warps = (mlp_grad.default_thin() if thin < 0 else thin), 0, 0
         fn = make_chains(
-            args.steps, block or None, bool(fused), unroll, grad, precision, thin, kblock or 32, args.noise
+            args.steps,
+            block or None,
+            bool(fused),
+            unroll,
+            grad,
+            precision,
+            thin,
+            kblock or 32,
+            args.noise,
+            warps or 4,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
             for n in args.n:
-                with jax.default_matmul_precision(precision):  # read when the program is traced
-                    first, _ = jax.block_until_ready(
-                        fn(keys, data, n)
-                    )  # compile (once per chain count), warm up
-                    checksum = float(np.asarray(first, np.float64).sum())
-                    times = []
-                    for _ in range(args.repeats):
-                        t0 = time.perf_counter()
-                        jax.block_until_ready(fn(keys, data, n))
-                        times.append(time.perf_counter() - t0)
+                try:
+                    with jax.default_matmul_precision(precision):  # read when the program is traced
+                        first, _ = jax.block_until_ready(
+                            fn(keys, data, n)
+                        )  # compile (once per chain count), warm up
+                        checksum = float(np.asarray(first, np.float64).sum())
+                        times = []
+                        for _ in range(args.repeats):
+                            t0 = time.perf_counter()
+                            jax.block_until_ready(fn(keys, data, n))
+                            times.append(time.perf_counter() - t0)
+                except Exception as err:  # a kernel the card's compiler refuses: say so, go on with the rest
+                    first_line = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
+                    print(
+                        f"| {grad} ({precision}, block {kblock}, warps {warps}) | {chains} chains | failed: "
+                        f"{type(err).__name__}: {first_line} |",
+                        flush=True,
+                    )
+                    rows.append(
+                        {
+                            "grad": grad,
+                            "precision": precision,
+                            "block": kblock,
+                            "warps": warps,
+                            "chains": chains,
+                            "n": n,
+                            "error": f"{type(err).__name__}: {first_line}",
+                        }
+                    )
+                    continue
                 us = 1e6 * statistics.median(times) / args.steps
                 row = {
                     "unroll": unroll,
@@ -178,6 +215,7 @@ def main(argv=None) -> None:
                     "precision": precision,
                     "thin": thin,
                     "block": kblock,
+                    "warps": warps,
                     "noise": "counter" if grad == "pallas" else args.noise,
                     "chains": chains,
                     "n": n,
@@ -189,7 +227,7 @@ def main(argv=None) -> None:
                 gname = {
                     "autodiff": f"autodiff ({precision})",
                     "manual": f"manual ({precision}, thin {thin})",
-                    "pallas": f"pallas ({precision}, block {kblock})",
+                    "pallas": f"pallas ({precision}, block {kblock}, warps {warps})",
                 }[grad]
                 cells = [unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)
