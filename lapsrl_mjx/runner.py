@@ -110,7 +110,7 @@ def _to_host(tree: Any) -> Any:
 # or removed, another meaning of a setting), so that a checkpoint of another schema is refused by its
 # number rather than matched field by field. 2: the whole config as it is (schema 1 left settings added
 # later out at their default); 3: the config composed of parts (settings.py), nested; 4: the gradient
-# blocks and the unroll chosen by the sampler (no longer settings).
+# blocks and the unroll chosen by the sampler (no longer settings), the Reacher model's precision.
 FINGERPRINT_SCHEMA = 4
 
 

@@ -109,3 +109,33 @@ def test_short_chained_run_lowers_the_training_nll():
     assert after1 < start - 1.0 and after2 < start - 1.0
     # the second chain starts where the first ended: it stays in the low-NLL region
     assert after2 < 0.5 * (start + after1)
+
+
+def test_the_model_s_matmul_precision_reaches_the_sampler_and_the_planner():
+    # "default" (TF32 where the GPU has it) and "highest" (float32): the setting is in the programs of
+    # the likelihood's gradient, the planner's model step and the Pallas kernel's options
+    theta = _tiny(jax.random.key(0))
+    row = {"x": jnp.ones(8), "y": jnp.ones(4)}
+    arm = dynamics.ArmState(jnp.zeros(2), jnp.zeros(2), jnp.zeros(2))
+    for precision in ("default", "highest"):
+        cfg = build(reacher.Config, episodes=2, hidden=3, layers=1, **{"model.precision": precision})
+        grad = jax.jit(jax.grad(reacher.log_likelihood(cfg))).lower(theta, row).as_text()
+        step = jax.jit(
+            lambda th, s, a, c=cfg: dynamics.step(
+                th, s, a, c.model.parametrisation, c.model.activation, c.model.precision
+            )
+        )
+        planned = step.lower(theta, arm, jnp.zeros(2)).as_text()
+        for text in (grad, planned):
+            assert ("HIGHEST" in text) == (precision == "highest")
+            assert "dot_general" in text
+    # on the CPU both are float32: the same numbers
+    values = [
+        float(
+            reacher.log_likelihood(build(reacher.Config, episodes=2, **{"model.precision": p}))(
+                mlp.init(jax.random.key(1), (dynamics.IN_DIM, 128, 128, 4), "normal", std=0.3), row
+            )
+        )
+        for p in ("default", "highest")
+    ]
+    assert values[0] == values[1]

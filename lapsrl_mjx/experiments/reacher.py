@@ -124,8 +124,9 @@ def init(key: jax.Array, cfg: Config) -> Carry:
 
 def log_likelihood(cfg: Config):
     def ll(theta, row):
+        m = cfg.model
         return dynamics.log_likelihood(
-            theta, row, cfg.likelihood_std, cfg.model.parametrisation, cfg.model.activation
+            theta, row, cfg.likelihood_std, m.parametrisation, m.activation, m.precision
         )
 
     return ll
@@ -156,7 +157,7 @@ def kernel_options(cfg: Config) -> dict:
         return {}
     sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.out_dim(cfg.model.parametrisation))
     target = pallas_sarah.MLPTarget(sizes, cfg.model.activation, cfg.likelihood_std, cfg.prior.std)
-    return pallas_sarah.sample_options(target, block=PALLAS_BLOCK)
+    return pallas_sarah.sample_options(target, block=PALLAS_BLOCK, precision=cfg.model.precision)
 
 
 def keep_finite(
@@ -185,7 +186,9 @@ def act(key: jax.Array, theta: mlp.Params, state0, cfg: Config):
     planner_cfg = cfg.planner.config()
 
     def model(s, a):
-        return dynamics.step(theta, s, a, cfg.model.parametrisation, cfg.model.activation)
+        return dynamics.step(
+            theta, s, a, cfg.model.parametrisation, cfg.model.activation, cfg.model.precision
+        )
 
     def body(carry, k):
         state, planner = carry
@@ -212,7 +215,10 @@ def one_step_error(theta: mlp.Params, rows: dict, cfg: Config) -> jax.Array:
     x = rows["x"]
     qvel = x[:, 4:6] * sc.vel
     q = jnp.arctan2(x[:, 2:4], x[:, 0:2])
-    q_model, _ = dynamics.predict(theta, q, qvel, x[:, 6:8], cfg.model.parametrisation, cfg.model.activation)
+    m = cfg.model
+    q_model, _ = dynamics.predict(
+        theta, q, qvel, x[:, 6:8], m.parametrisation, m.activation, precision=m.precision
+    )
     if cfg.model.parametrisation == "delta":
         q_true = q + sc.dq * rows["y"][:, :2]
     else:
@@ -231,7 +237,9 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     def nll(th):
         d = carry.data
         m = cfg.model
-        return dynamics.mean_nll(th, d.data, d.count, cfg.likelihood_std, m.parametrisation, m.activation)
+        return dynamics.mean_nll(
+            th, d.data, d.count, cfg.likelihood_std, m.parametrisation, m.activation, m.precision
+        )
 
     theta, finite = keep_finite(theta, carry.theta, nll(theta))
     train_nll = nll(theta)  # 0 on the empty buffer of episode 1

@@ -64,12 +64,16 @@ class ModelSettings:
         layers: hidden layers.
         activation: between layers (``models/mlp.py``'s activations).
         parametrisation: ``"delta"`` (the normalised change of ``(q, qvel)``) or ``"absolute"``.
+        precision: of the network's matrix products, in the sampler's gradients and the planner's
+            rollouts alike: ``"default"`` (XLA may use TF32 on GPUs that have it: H100, H200; float32 on
+            the CPU) or ``"highest"`` (float32 everywhere); see ``models/mlp.PRECISIONS``.
     """
 
     hidden: int = field(default=128, metadata={"range": (1, 1024)})
     layers: int = field(default=2, metadata={"range": (1, 4)})
     activation: str = field(default="tanh", metadata={"choices": tuple(mlp.ACTIVATIONS)})
     parametrisation: str = field(default="delta", metadata={"choices": PARAMETRISATIONS})
+    precision: str = field(default="default", metadata={"choices": tuple(mlp.PRECISIONS)})
 
     def __post_init__(self):
         settings.check(self)
@@ -119,19 +123,33 @@ def targets(q, qvel, q_next, qvel_next, param: str, sc: Scales = SCALES) -> jax.
 
 
 def predict(
-    theta: mlp.Params, q, qvel, action, param: str, activation: str, sc: Scales = SCALES
+    theta: mlp.Params,
+    q,
+    qvel,
+    action,
+    param: str,
+    activation: str,
+    sc: Scales = SCALES,
+    precision: str = "default",
 ) -> tuple[jax.Array, jax.Array]:
     """The model's next ``(q', qvel')`` (``[2]`` each) from ``q``, ``qvel``, ``action``."""
-    y = mlp.apply(theta, features(q, qvel, action, sc), activation)
+    y = mlp.apply(theta, features(q, qvel, action, sc), activation, precision=precision)
     if param == "delta":
         return q + sc.dq * y[..., :2], qvel + sc.dv * y[..., 2:]
     q_next = jnp.arctan2(y[..., 2:4], y[..., 0:2])
     return q_next, sc.vel * y[..., 4:6]
 
 
-def step(theta: mlp.Params, state: ArmState, action: jax.Array, param: str, activation: str) -> ArmState:
+def step(
+    theta: mlp.Params,
+    state: ArmState,
+    action: jax.Array,
+    param: str,
+    activation: str,
+    precision: str = "default",
+) -> ArmState:
     """One model transition of the planner's state (the target is carried)."""
-    q, qvel = predict(theta, state.q, state.qvel, action, param, activation)
+    q, qvel = predict(theta, state.q, state.qvel, action, param, activation, precision=precision)
     return ArmState(q, qvel, state.target)
 
 
@@ -142,18 +160,28 @@ def reward(state: ArmState, action: jax.Array, next_state: ArmState) -> jax.Arra
     return -dist - jnp.sum(jnp.square(action))
 
 
-def log_likelihood(theta: mlp.Params, row: dict, std: float, param: str, activation: str) -> jax.Array:
+def log_likelihood(
+    theta: mlp.Params, row: dict, std: float, param: str, activation: str, precision: str = "default"
+) -> jax.Array:
     """Gaussian log-likelihood of ONE transition ``row = {"x": [8], "y": [k]}`` (features, targets)."""
-    mean = mlp.apply(theta, row["x"], activation)
+    mean = mlp.apply(theta, row["x"], activation, precision=precision)
     z = (row["y"] - mean) / std
     k = row["y"].shape[-1]
     log_std = math.log(std) if isinstance(std, int | float) else jnp.log(std)  # traced in a variant group
     return -0.5 * jnp.sum(z * z) - k * (log_std + 0.5 * math.log(2.0 * math.pi))
 
 
-def mean_nll(theta: mlp.Params, rows: dict, count: jax.Array, std: float, param: str, activation: str):
+def mean_nll(
+    theta: mlp.Params,
+    rows: dict,
+    count: jax.Array,
+    std: float,
+    param: str,
+    activation: str,
+    precision: str = "default",
+):
     """Mean negative log-likelihood over the first ``count`` rows (the rest are padding)."""
-    ll = jax.vmap(lambda r: log_likelihood(theta, r, std, param, activation))(rows)
+    ll = jax.vmap(lambda r: log_likelihood(theta, r, std, param, activation, precision))(rows)
     valid = jnp.arange(ll.shape[0]) < count
     return -jnp.sum(jnp.where(valid, ll, 0.0)) / jnp.maximum(count, 1)
 

@@ -25,6 +25,11 @@ ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
 }
 
 
+# Matrix-product precision by name: "default" lets XLA use TF32 on GPUs that have it (H100, H200) and is
+# float32 on the CPU; "highest" is float32 everywhere.
+PRECISIONS = {"default": jax.lax.Precision.DEFAULT, "highest": jax.lax.Precision.HIGHEST}
+
+
 class Dense(NamedTuple):
     w: jax.Array  # [fan_in, fan_out]
     b: jax.Array  # [fan_out]
@@ -84,12 +89,19 @@ def init(
     return tuple(layers)
 
 
-def apply(params: Params, x: jax.Array, activation: str = "tanh", final: str | None = None) -> jax.Array:
-    """The network on ``x`` (``[in]`` or ``[..., in]``); ``activation`` between layers, ``final`` last."""
-    act = ACTIVATIONS[activation]
+def apply(
+    params: Params,
+    x: jax.Array,
+    activation: str = "tanh",
+    final: str | None = None,
+    precision: str = "default",
+) -> jax.Array:
+    """The network on ``x`` (``[in]`` or ``[..., in]``); ``activation`` between layers, ``final`` last;
+    matrix products at ``precision`` (:data:`PRECISIONS`)."""
+    act, prec = ACTIVATIONS[activation], PRECISIONS[precision]
     for layer in params[:-1]:
-        x = act(x @ layer.w + layer.b)
-    x = x @ params[-1].w + params[-1].b
+        x = act(jnp.matmul(x, layer.w, precision=prec) + layer.b)
+    x = jnp.matmul(x, params[-1].w, precision=prec) + params[-1].b
     return x if final is None else ACTIVATIONS[final](x)
 
 

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 from lapsrl_mjx.models import mlp
 
 THIN = 16  # on a GPU, a layer with at most this many inputs or outputs is a multiply-and-reduce
-PRECISIONS = {"highest": jax.lax.Precision.HIGHEST, "default": jax.lax.Precision.DEFAULT}
+PRECISIONS = mlp.PRECISIONS
 # activation -> its derivative as a function of its output h = act(z)
 DERIVATIVES: dict[str, Callable[[jax.Array], jax.Array]] = {
     "tanh": lambda h: 1.0 - h * h,

@@ -41,10 +41,11 @@ import jax.numpy as jnp
 from jax.experimental import pallas as pl
 
 from lapsrl_mjx.data import buffer
+from lapsrl_mjx.models import mlp
 from lapsrl_mjx.samplers import sarah_ld
 
 ACTIVATIONS = ("tanh", "relu")
-PRECISIONS = {"highest": jax.lax.Precision.HIGHEST, "default": jax.lax.Precision.DEFAULT}
+PRECISIONS = mlp.PRECISIONS
 MIN_PAD = 16  # smallest padded layer width (the GPU's matrix units take no less)
 _ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 _PARITY = 0x1BD11BDA
