@@ -113,7 +113,7 @@ def test_short_chained_run_lowers_the_training_nll():
 
 def test_the_model_s_matmul_precision_reaches_the_sampler_and_the_planner():
     # "default" (TF32 where the GPU has it) and "highest" (float32): the setting is in the programs of
-    # the likelihood's gradient, the planner's model step and the Pallas kernel's options
+    # the likelihood's gradient and the planner's model step
     theta = _tiny(jax.random.key(0))
     row = {"x": jnp.ones(8), "y": jnp.ones(4)}
     arm = dynamics.ArmState(jnp.zeros(2), jnp.zeros(2), jnp.zeros(2))
@@ -129,6 +129,8 @@ def test_the_model_s_matmul_precision_reaches_the_sampler_and_the_planner():
         for text in (grad, planned):
             assert ("HIGHEST" in text) == (precision == "highest")
             assert "dot_general" in text
+    if jax.default_backend() != "cpu":
+        return  # elsewhere "default" may be TF32: other numbers
     # on the CPU both are float32: the same numbers
     values = [
         float(

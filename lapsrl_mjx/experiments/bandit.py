@@ -114,9 +114,8 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     data = buffer.add(carry.data, rows)
     regret = cfg.pulls_per_episode * (jnp.max(means) - means[arm])
     metrics = {"regret": regret, "arm": arm, "theta": theta, **info}
-    if (
-        cfg.prior.kind == "gaussian"
-    ):  # sampler accuracy: distance of the played sample from the exact posterior
+    # sampler accuracy: distance of the played sample from the exact posterior
+    if cfg.prior.kind == "gaussian":
         # the barrier keeps XLA from fusing the posterior into this diagnostic differently in one- and
         # many-device programs (tests/test_runner.py: a sharded run equals a one-device run)
         post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))
