@@ -88,7 +88,7 @@ def make_report(results_dir: str | Path) -> list[Path]:
 
 def _stopped(summaries: dict, episodes: int) -> str:
     """``" (stopped early: V after N of E)"`` for the variants a time limit stopped, else ``""``."""
-    done = {n: s.get("episodes_done", episodes) for n, s in summaries.items()}
+    done = {n: results.episodes_done({"episodes": episodes, **s}) for n, s in summaries.items()}
     short = {n: d for n, d in done.items() if d < episodes}
     if not short:
         return ""

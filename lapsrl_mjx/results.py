@@ -69,6 +69,12 @@ def write_variant(directory: Path, metrics: dict[str, np.ndarray], summary: dict
     (directory / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
 
 
+def episodes_done(summary: dict) -> int:
+    """The episodes a variant's ``summary.json`` holds: ``episodes_done`` (fewer than ``episodes`` where a
+    time limit stopped the run), or all of them for a summary from before that field existed."""
+    return int(summary.get("episodes_done", summary["episodes"]))
+
+
 def _json_default(o):
     if dataclasses.is_dataclass(o):
         return dataclasses.asdict(o)

@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from lapsrl_mjx import settings
+from lapsrl_mjx import results, settings
 
 
 def finished(folder: Path, cfg, sweep) -> bool:
@@ -35,7 +35,7 @@ def finished(folder: Path, cfg, sweep) -> bool:
         return False
     done = json.loads((folder / "summary.json").read_text())
     same = all(done.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
-    whole = done.get("episodes_done", done.get("episodes")) == done.get("episodes")  # not a partial result
+    whole = "episodes" in done and results.episodes_done(done) == done["episodes"]  # not a partial result
     # the settings it ran with, read as the config is now (settings.build, lenient): settings the package
     # no longer has were options of the same chain and are left out, settings added since take their
     # default (the behaviour before they existed), flat names of older folders find their parts
@@ -124,7 +124,7 @@ def merge_variants(path: Path, record: dict) -> dict:
 def variant_record(sweep, name: str, res) -> dict:
     """The ``summary.json`` record of one finished variant (its config, timings, the experiment's
     summary row, versions and device)."""
-    from lapsrl_mjx import experiments, results
+    from lapsrl_mjx import experiments
 
     exp = experiments.get(sweep.experiment)
     cfg = sweep.variants[name]

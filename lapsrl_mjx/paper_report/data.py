@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lapsrl_mjx.results import variant_config
+from lapsrl_mjx.results import episodes_done, variant_config
 from lapsrl_mjx.stats import mean_se
 
 # Parameter dimension d of the posterior per experiment (bandit: the two arm means; Cartpole: A 4x4, B 4x1).
@@ -114,8 +114,7 @@ def unfinished(s: Sweep) -> list[str]:
             out.append(f"{name}: not run")
             continue
         total = summary.get("episodes")
-        done = summary.get("episodes_done", total)
-        if total is not None and done < total:
+        if total is not None and (done := episodes_done(summary)) < total:
             out.append(f"{name}: {done} of {total} episodes")
     return out
 

@@ -15,6 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
+from lapsrl_mjx import results
+
 
 def run_times(summary: dict) -> dict:
     """The row of one run: its chunks, their time range and sum, and the aggregate rate over that sum."""
@@ -23,7 +25,7 @@ def run_times(summary: dict) -> dict:
         raise ValueError("the summary lists no chunk times (a run that completed no chunk)")
     seeds, total = int(summary["seeds"]), sum(chunks)
     steps = (summary.get("summary") or {}).get("env steps per seed")
-    done = int(summary.get("episodes_done", summary["episodes"]))
+    done = results.episodes_done(summary)
     work, unit = (float(steps), "env steps/s") if steps is not None else (float(done), "seed-episodes/s")
     return {
         "run": f"{summary['sweep']}/{summary['variant']}",
