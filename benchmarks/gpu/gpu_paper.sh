@@ -129,15 +129,19 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     [ "$(ls results/gpu/mlp_chain_prng_*.json | wc -l)" -eq 3 ] && done_ $phase ;;
   step_stages)  # a SARAH-LD step on the Reacher model in stages (not in the default list), 50 and 150 chains,
                 # in order of what they decide: jax.grad against the Pallas kernel (samplers/pallas_sarah.py;
-                # both with the kernel's noise, so equal checksums are the same chains), float32 and TF32,
-                # 4 and 16 Triton warps; one Reacher episode of the two paper variants as one program (a
-                # tenth of the sampler's steps) with the XLA step and with the kernel; the MJX Reacher env
-                # step of 50 and 2400 envs with XLA's defaults, command buffers that hold loops, and Triton
-                # GEMMs; models/mlp_grad.py's hand-written pair gradient (thin layers as GEMMs or
+                # both with the kernel's noise, so equal checksums are the same chains) at the sweep's
+                # precision, 4 and 16 Triton warps; one Reacher episode of the two paper variants as one
+                # program (a tenth of the sampler's steps) with the XLA step and with the kernel; the MJX
+                # Reacher env step of 50 and 2400 envs with XLA's defaults, command buffers that hold loops,
+                # and Triton GEMMs; the kernel against jax.grad in float32; models/mlp_grad.py's
+                # hand-written pair gradient (thin layers as GEMMs or
                 # multiply-and-reduce); jax.grad's two gradients one after the other or as a pair
     st="--chains 50 150 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
-    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad autodiff pallas --noise counter \
-      --precision highest default --block 64 --warps 4 16 --out results/gpu/mlp_chain_stages_pallas.json
+    kernel() {  # jax.grad against the kernel, at one matrix precision
+      timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad autodiff pallas --noise counter \
+        --precision $1 --block 64 --warps 4 16 --out results/gpu/mlp_chain_stages_pallas_$1.json
+    }
+    kernel default  # the sweep's precision (TF32 where the card has it); float32 after the env step
     for k in xla pallas; do
       timeout $(cap 120) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
         --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
@@ -148,11 +152,12 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       XLA_FLAGS="$flags" timeout $(cap 60) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 200 \
         --repeats 3 --no-mujoco --out "results/gpu/reacher_speed_$f.json" | tail -3
     done
+    kernel highest
     timeout $(cap 110) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad manual --precision highest default \
       --thin 0 16 --out results/gpu/mlp_chain_stages.json
     timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --fused 0 1 --grad autodiff --precision default \
       --out results/gpu/mlp_chain_stages_autodiff.json
-    [ -s results/gpu/mlp_chain_stages_pallas.json ] && done_ $phase ;;
+    [ -s results/gpu/mlp_chain_stages_pallas_default.json ] && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
     timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;
