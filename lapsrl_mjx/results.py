@@ -17,7 +17,6 @@ import platform
 from pathlib import Path
 from typing import Any
 
-import jax
 import numpy as np
 
 from lapsrl_mjx import settings
@@ -50,6 +49,8 @@ def versions() -> dict[str, str]:
 
 
 def device_info() -> dict[str, Any]:
+    import jax  # here, so that reading results (tools, reports) does not start jax
+
     devs = jax.devices()
     return {
         "platform": devs[0].platform,
