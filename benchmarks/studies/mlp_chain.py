@@ -48,7 +48,7 @@ def make_chains(
     thin: int | None = None,
     block: int = 32,
     noise: str = "default",
-    warps: int = 4,
+    warps: int = 8,
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
@@ -123,7 +123,7 @@ def main(argv=None) -> None:
         help="the manual gradient's multiply-and-reduce width (0: none; -1: the backend's default)",
     )
     ap.add_argument("--block", type=int, nargs="+", default=[32], help="the Pallas kernel's steps per launch")
-    ap.add_argument("--warps", type=int, nargs="+", default=[4], help="the Pallas kernel's Triton warps")
+    ap.add_argument("--warps", type=int, nargs="+", default=[8], help="the Pallas kernel's Triton warps")
     ap.add_argument(
         "--noise",
         default="default",
@@ -171,7 +171,7 @@ def main(argv=None) -> None:
             thin,
             kblock or 32,
             args.noise,
-            warps or 4,
+            warps or 8,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)

@@ -234,7 +234,7 @@ def inner(
     block: int = 32,
     precision: str = "highest",
     interpret: bool | None = None,
-    num_warps: int = 4,
+    num_warps: int = 8,
 ) -> Callable:
     """``inner(key, state, ctx, end) -> State``: minibatch steps up to step ``end``, ``block`` a launch.
 
@@ -246,7 +246,8 @@ def inner(
         precision: ``"highest"`` (float32) or ``"default"`` (TF32 on GPUs that have it) for the
             matrix products.
         interpret: run in Pallas's interpret mode; ``None``: unless the default backend is a GPU.
-        num_warps: Triton's warps per program (GPU only).
+        num_warps: Triton's warps per program (GPU only); 8 was the fastest of 4, 8 and 16 on an H200
+            (docs/performance.md).
     """
     sizes = tuple(int(s) for s in target.sizes)
     if len(sizes) < 2 or min(sizes) < 1:
