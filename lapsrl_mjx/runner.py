@@ -19,10 +19,15 @@ seed count, but its floats may: XLA compiles each batch size on its own and may 
 and a chaotic run (Reacher: sampler, planner and arm in a loop) grows a last-bit difference into
 another trajectory within a few episodes. A run resumed or repeated with the same seed count is
 bit-identical.
+
+The process keeps its last few compiled chunk programs (``PROGRAMS_KEPT``): a second run of the same
+program in one process (a resume, a test's reference and resumed runs) is neither traced nor compiled
+again. ``forget_programs`` drops them, for a caller that replaces a function the episode calls.
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import hashlib
 import json
@@ -41,6 +46,8 @@ from lapsrl_mjx.checkpointing import CheckpointMismatch, Checkpoints
 from lapsrl_mjx.experiments.base import Experiment
 
 SEED_AXIS = "seed"
+PROGRAMS_KEPT = 4  # compiled chunk programs this process keeps for its next runs (newest used first)
+_programs: collections.OrderedDict = collections.OrderedDict()
 
 
 @dataclasses.dataclass
@@ -331,6 +338,35 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
     return _Run(fp, sharding, abstract, ckpt, carry, done, metrics_parts, chunk_times, seeds)
 
 
+def forget_programs() -> None:
+    """Drop the compiled chunk programs this process keeps (:func:`_program`), e.g. after replacing a
+    function that an experiment's episode calls: the kept programs were traced with the old one."""
+    _programs.clear()
+
+
+def _program(key: tuple, jitted, *args) -> Any:
+    """``jitted`` lowered for ``args`` and compiled, unless this process already holds it. A second run
+    of the same program (a resume in the same process, the reference and resumed runs of a test) then
+    skips tracing, lowering and compiling, which XLA's persistent cache alone does not: the MJX Reacher's
+    iCEM episode takes longer to trace than its cached compile (benchmarks/studies/program_cost.py,
+    docs/performance.md). As with ``jax.jit``'s own cache, the
+    key is the program's inputs (``key``: experiment, whole config, chunk length; and the shapes, dtypes
+    and shardings of ``args``), not the code its functions call."""
+    key = (*key, _signature(*args))
+    if key in _programs:
+        _programs.move_to_end(key)
+        return _programs[key]
+    compiled = _programs[key] = jitted.lower(*args).compile()
+    while len(_programs) > PROGRAMS_KEPT:
+        _programs.popitem(last=False)
+    return compiled
+
+
+def _signature(*trees) -> tuple:
+    leaves, treedef = jax.tree.flatten(trees)
+    return treedef, tuple((tuple(x.shape), str(x.dtype), x.sharding) for x in leaves)
+
+
 def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chunks, deadline, names=()):
     """Run chunks until every run has ``episodes`` (or a stop): one run alone, or several (their
     ``done`` equal) as one program vmapped over the variants (:func:`group_chunk_function`)."""
@@ -352,14 +388,16 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
         length = min(chunk, episodes - done)
         if length not in compiled:
             t0 = time.perf_counter()
+            config = json.dumps(settings.to_dict(cfgs[0]), sort_keys=True, default=str)
             if grouped:
                 fn = group_chunk_function(exp, cfgs[0], sorted(numbers), length)
-                fn = jax.jit(fn, out_shardings=sharding)
-                compiled[length] = fn.lower(carry, numbers).compile()
+                key = ("group", exp, config, tuple(sorted(numbers)), length)
+                compiled[length] = _program(key, jax.jit(fn, out_shardings=sharding), carry, numbers)
             else:
+                key = ("variant", exp, config, length)
                 fn = jax.jit(chunk_function(exp, cfgs[0], length), out_shardings=sharding)
-                compiled[length] = fn.lower(carry).compile()
-            compile_time += time.perf_counter() - t0
+                compiled[length] = _program(key, fn, carry)
+            compile_time += time.perf_counter() - t0  # near 0 for a program this process holds
         t0 = time.perf_counter()
         if grouped:
             carry, m = compiled[length](carry, numbers)

@@ -14,6 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # a cached executable is the one XLA compiled for the same program.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="lapsrl_jax_cache_"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+# two test processes (pyproject.toml: pytest -n 2) on a GPU machine must not each take 75% of its memory
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 
 def run_cli(*args, env=None, cwd=ROOT, check=False, timeout=600):

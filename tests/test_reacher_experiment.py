@@ -59,7 +59,7 @@ def test_runs_vmapped_and_resumes_bit_identically(runs):
     assert len(reacher.panels(m, build(reacher.Config, episodes=EPISODES, **TINY))) == 4
 
 
-def test_oracle_meets_the_agents_initial_states(runs, monkeypatch):
+def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):
     """The oracle's episodes reset from the shared key: same initial states as the agent's for each seed
     and episode, whatever the number of episodes (the oracle runs 4 here, the agent 3). Its planning is
     stubbed out (only the reset is under test), so the MJX step is not compiled again."""
@@ -70,6 +70,10 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch):
         return z, z, z, state
 
     monkeypatch.setattr(ro, "rollouts", no_planning)
+    # the runner keeps compiled programs for the process: none traced with the real rollouts now,
+    # none with the stub after this test
+    runner.forget_programs()
+    request.addfinalizer(runner.forget_programs)
     cfg = build(ro.Config, episodes=4, episode_length=5)
     oracle = runner.run_variant(
         ro.EXPERIMENT, cfg, seeds=SEEDS, base_seed=3, episodes=4, chunk=4, ckpt_dir=None
