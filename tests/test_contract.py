@@ -7,8 +7,6 @@ and resumed through orbax equals an uninterrupted run bit for bit (the carry of 
 round-trips: the Cartpole buffers, the MJX Reacher state).
 """
 
-import sys
-
 import numpy as np
 import pytest
 
@@ -17,11 +15,10 @@ from lapsrl_mjx import experiments, runner, settings
 
 def _tiny(name):
     exp = experiments.get(name)
-    module = sys.modules[exp.init.__module__]
-    tiny = getattr(module, "TINY", None)
+    tiny = experiments.tiny(name)
     if not isinstance(tiny, dict) or "episodes" not in tiny:
         pytest.fail(
-            f"experiment {name!r}: {module.__name__} needs a module-level TINY dict of Config overrides "
+            f"experiment {name!r}: {exp.init.__module__} needs a module-level TINY dict of Config overrides "
             "(episodes included, at least 2) that runs in seconds on a CPU, for this contract test"
         )
     return exp, settings.build(exp.config, tiny)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 
@@ -27,8 +26,7 @@ from lapsrl_mjx import experiments, runner, settings  # noqa: E402
 
 
 def tiny_config(name: str):
-    exp = experiments.get(name)
-    tiny = getattr(sys.modules[exp.init.__module__], "TINY", None)
+    exp, tiny = experiments.get(name), experiments.tiny(name)
     if not isinstance(tiny, dict):
         raise SystemExit(f"experiment {name!r} has no TINY settings")
     return exp, settings.build(exp.config, tiny)

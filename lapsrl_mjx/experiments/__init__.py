@@ -26,3 +26,10 @@ def get(name: str) -> Experiment:
     if name not in _MODULES:
         raise KeyError(f"unknown experiment {name!r}; known: {', '.join(names())}")
     return importlib.import_module(_MODULES[name]).EXPERIMENT
+
+
+def tiny(name: str) -> dict | None:
+    """The ``TINY`` dict of ``Config`` overrides that experiment ``name``'s module defines (settings that
+    run in seconds on a CPU: its contract test's), or ``None`` where the module has none."""
+    get(name)
+    return getattr(importlib.import_module(_MODULES[name]), "TINY", None)
