@@ -67,6 +67,25 @@ def test_cpu_trace_counts_xla_ops_not_wrappers():
     assert r["busy_us_per_step"] == pytest.approx(10.0)
 
 
+def test_cpu_ops_run_inline_on_the_client_thread_count():
+    # a small program's ops run on the client's own thread, each followed by an "end: " marker
+    events = [
+        _meta("process_name", 5, 0, "/host:CPU"),
+        _meta("thread_name", 5, 2, "tf_XLAPjRtCpuClient/9"),
+        _meta("thread_name", 5, 3, "python3"),
+        _x(5, 2, "ThunkExecutor::Execute", 0, 30),
+        _x(5, 2, "dot.1", 0, 4),
+        _x(5, 2, "end: dot.1", 4, 0),
+        _x(5, 2, "add_fusion.2", 5, 2),
+        _x(5, 2, "dot.1", 10, 4),
+        _x(5, 3, "$python frame", 0, 30),
+    ]
+    r = kernel_profile.summarise({"traceEvents": events}, steps=2)
+    assert r["source"] == "host"
+    assert {k["name"]: k["launches_per_step"] for k in r["top"]} == {"dot.1": 1.0, "add_fusion.2": 0.5}
+    assert r["busy_us_per_step"] == pytest.approx(5.0)
+
+
 def test_profiles_one_call_on_the_cpu(tmp_path, capsys):
     out = tmp_path / "k.json"
     kernel_profile.main(

@@ -174,6 +174,12 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
       --precision default --out results/gpu/mlp_chain_pair.json
     [ -s results/gpu/bench_reacher_group.json ] && done_ $phase ;;
+  env_profile)  # the kernels of an MJX Reacher env step, 50 and 2400 envs: kernels per step and device-busy
+                # time against wall time (not in the default list)
+    timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --repeats 2 \
+      --profile --top 12 --no-mujoco --out results/gpu/reacher_profile.json > results/gpu/reacher_profile.txt 2>&1
+    grep -v "^[WEI]0000" results/gpu/reacher_profile.txt | tail -40
+    [ -s results/gpu/reacher_profile.json ] && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
     timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;

@@ -30,8 +30,9 @@ import mlp_chain  # noqa: E402
 
 # GPU: lines the profiler derives from the kernels (they would count each kernel twice)
 _DERIVED = ("XLA Ops", "XLA Modules", "Steps", "Framework", "Source", "TensorFlow")
-# CPU: executor spans, Python frames and control flow (its body's ops are events of their own)
-_HOST_WRAPPERS = ("ThunkExecutor", "Thunk::", "$", "while", "conditional", "call")
+# CPU: executor spans, Python frames, control flow (its body's ops are events of their own) and the
+# markers of an op's end
+_HOST_WRAPPERS = ("ThunkExecutor", "Thunk::", "$", "while", "conditional", "call", "end: ")
 
 
 _TRACE_FILES = ("*.trace.json.gz", "perfetto_trace.json.gz")
@@ -52,7 +53,8 @@ def _kernel_threads(events: list[dict]) -> tuple[set, str]:
     device = device or {k for k in on_device if not threads[k].startswith(_DERIVED)}
     if device:
         return device, "device"
-    host = {k for k, name in threads.items() if name.startswith("tf_XLA") and "Client" not in name}
+    # XLA's CPU threads: its pool's, and the client's, which runs a small program's ops inline
+    host = {k for k, name in threads.items() if name.startswith("tf_XLA")}
     return host, "host"
 
 
@@ -107,11 +109,9 @@ def summarise(trace: dict, steps: int, top: int = 10) -> dict:
     }
 
 
-def profile(chains: int, n: int, steps: int, unroll: int, grad_block: int, trace_dir: str, top: int) -> dict:
-    fn = mlp_chain.make_chains(steps, grad_block or None, False, unroll)
-    data = mlp_chain.random_data()
-    keys = jax.random.split(jax.random.key(1), chains)
-    jax.block_until_ready(fn(keys, data, n))  # compile and warm up
+def trace_call(call, trace_dir: str) -> tuple[dict, float]:
+    """Run ``call()`` (compiled and warmed up already) once under ``jax.profiler.trace``; return the
+    Chrome trace it wrote and the call's wall time in seconds."""
     os.makedirs(trace_dir, exist_ok=True)
 
     def traces():  # the Chrome-format file, else the perfetto one (also Chrome's format)
@@ -121,17 +121,48 @@ def profile(chains: int, n: int, steps: int, unroll: int, grad_block: int, trace
     before = traces()
     with jax.profiler.trace(trace_dir, create_perfetto_trace=True):
         t0 = time.perf_counter()
-        jax.block_until_ready(fn(keys, data, n))
+        jax.block_until_ready(call())
         wall = time.perf_counter() - t0
     new = [sorted(now - old) for now, old in zip(traces(), before, strict=True)]
     new = new[0] or new[1]
     if not new:
         raise RuntimeError(f"jax.profiler.trace wrote no *.trace.json.gz under {trace_dir}")
     with gzip.open(new[-1]) as f:
-        trace = json.load(f)
+        return json.load(f), wall
+
+
+def profile_call(call, steps: int, trace_dir: str, top: int) -> dict:
+    """:func:`summarise` of one traced ``call()`` of ``steps`` steps, with its wall time per step and the
+    share of the call its kernels span (the profiler's event buffer is finite: a trace that ends early
+    undercounts every kernel)."""
+    trace, wall = trace_call(call, trace_dir)
     r = summarise(trace, steps, top)
-    # the profiler's event buffer is finite: a trace that ends early undercounts every kernel
     return {"wall_us_per_step": 1e6 * wall / steps, "covered": r["span_us"] / (1e6 * wall), **r}
+
+
+def print_profile(r: dict, what: str) -> None:
+    """The summary line and the top kernels of :func:`profile_call`'s result, as a markdown table."""
+    print(
+        f"\n{what}: {r['wall_us_per_step']:.1f} us/step wall, "
+        f"{r['busy_us_per_step']:.1f} us/step {r['source']} busy, "
+        f"{r['kernels_per_step']:.1f} kernels/step; the kernels span {r['covered']:.0%} of the call"
+    )
+    if r["covered"] < 0.9:
+        print("  (the trace ends early, as its event buffer filled: fewer steps count every kernel)")
+    print("| kernel | launches / step | us / step | share of kernel time |")
+    print("| --- | --- | --- | --- |")
+    for k in r["top"]:
+        name = k["name"] if len(k["name"]) <= 70 else k["name"][:67] + "..."
+        cells = [name, f"{k['launches_per_step']:.2f}", f"{k['us_per_step']:.2f}", f"{k['share']:.1%}"]
+        print("| " + " | ".join(cells) + " |")
+
+
+def profile(chains: int, n: int, steps: int, unroll: int, grad_block: int, trace_dir: str, top: int) -> dict:
+    fn = mlp_chain.make_chains(steps, grad_block or None, False, unroll)
+    data = mlp_chain.random_data()
+    keys = jax.random.split(jax.random.key(1), chains)
+    jax.block_until_ready(fn(keys, data, n))  # compile and warm up
+    return profile_call(lambda: fn(keys, data, n), steps, trace_dir, top)
 
 
 def main(argv=None) -> None:
@@ -158,26 +189,7 @@ def main(argv=None) -> None:
             r = profile(chains, n, args.steps, args.unroll, args.grad_block, args.trace_dir, args.top)
             r.update(chains=chains, n=n)
             out.append(r)
-            print(
-                f"\n{chains} chain(s), n = {n}: {r['wall_us_per_step']:.1f} us/step wall, "
-                f"{r['busy_us_per_step']:.1f} us/step {r['source']} busy, "
-                f"{r['kernels_per_step']:.1f} kernels/step; the kernels span {r['covered']:.0%} of the call"
-            )
-            if r["covered"] < 0.9:
-                print(
-                    "  (the trace ends early, as its event buffer filled: fewer --steps count every kernel)"
-                )
-            print("| kernel | launches / step | us / step | share of kernel time |")
-            print("| --- | --- | --- | --- |")
-            for k in r["top"]:
-                name = k["name"] if len(k["name"]) <= 70 else k["name"][:67] + "..."
-                cells = [
-                    name,
-                    f"{k['launches_per_step']:.2f}",
-                    f"{k['us_per_step']:.2f}",
-                    f"{k['share']:.1%}",
-                ]
-                print("| " + " | ".join(cells) + " |")
+            print_profile(r, f"{chains} chain(s), n = {n}")
     if args.out:
         with open(args.out, "w") as f:
             meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}

@@ -12,6 +12,8 @@ Examples:
     # GPU (the issue's sizes)
     python benchmarks/studies/reacher_speed.py --batch-sizes 1 50 2400 24000 \\
         --steps 200 --out reacher_gpu.json
+    # the kernels of an env step (kernel_profile.py's summary: device-busy time, kernels per step)
+    python benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --profile --no-mujoco
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 
 import jax
@@ -28,8 +31,13 @@ import numpy as np
 
 from lapsrl_mjx.envs.reacher import FRAME_SKIP, Reacher
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import kernel_profile  # noqa: E402
 
-def bench_mjx(env: Reacher, batch: int, steps: int, repeats: int) -> dict:
+
+def bench_mjx(env: Reacher, batch: int, steps: int, repeats: int, profile: dict | None = None) -> dict:
+    """Time ``steps`` env steps of ``batch`` envs; with ``profile`` (``{"trace_dir", "top"}``) also
+    profile one more call's kernels (``kernel_profile.profile_call``, under the key ``profile``)."""
     params = env.default_params()
 
     @jax.jit
@@ -56,7 +64,7 @@ def bench_mjx(env: Reacher, batch: int, steps: int, repeats: int) -> dict:
         jax.block_until_ready(run(k))
         times.append(time.perf_counter() - t0)
     best = min(times)
-    return {
+    row = {
         "backend": f"mjx-{jax.default_backend()}",
         "batch": batch,
         "steps": steps,
@@ -65,6 +73,12 @@ def bench_mjx(env: Reacher, batch: int, steps: int, repeats: int) -> dict:
         "env_steps_per_s": batch * steps / best,
         "ms_per_batched_step": 1e3 * best / steps,
     }
+    if profile is not None:
+        k = jax.random.fold_in(key, repeats + 1)
+        row["profile"] = kernel_profile.profile_call(
+            lambda: run(k), steps, profile["trace_dir"], profile["top"]
+        )
+    return row
 
 
 def bench_mujoco_loop(model: mujoco.MjModel, steps: int, repeats: int) -> dict:
@@ -134,14 +148,26 @@ def main() -> None:
         help="batch sizes for mujoco.rollout (default: the MJX sizes up to 2400)",
     )
     p.add_argument("--no-mujoco", action="store_true", help="skip the C MuJoCo rows")
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="also profile one call of each MJX batch size: kernels and device-busy time per env step",
+    )
+    p.add_argument("--top", type=int, default=12, help="--profile: the kernels listed, by time")
+    p.add_argument("--trace-dir", default="/tmp/lapsrl_reacher_profile", help="--profile: where traces go")
     p.add_argument("--out", type=str, default=None, help="write the rows as JSON here")
     args = p.parse_args()
+    if args.steps < 1 or args.repeats < 1 or args.top < 1 or min(args.batch_sizes) < 1:
+        p.error("--steps, --repeats, --top and every batch size must be at least 1")
 
     env = Reacher(args.solver_iterations, args.ls_iterations, args.warmstart)
+    prof = {"trace_dir": args.trace_dir, "top": args.top} if args.profile else None
     rows = []
     for b in args.batch_sizes:
-        rows.append(bench_mjx(env, b, args.steps, args.repeats))
+        rows.append(bench_mjx(env, b, args.steps, args.repeats, prof))
         print(f"  done mjx batch {b}", flush=True)
+        if prof is not None:
+            kernel_profile.print_profile(rows[-1]["profile"], f"MJX Reacher env step, batch {b}")
     if not args.no_mujoco:
         model = mujoco.MjModel.from_xml_path(
             os.path.join(os.path.dirname(__file__), "..", "lapsrl_mjx", "envs", "assets", "reacher.xml")
