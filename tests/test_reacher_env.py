@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import gymnasium as gym  # a test dependency: a missing one must fail, not skip
 import jax
+import jax.extend
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -79,14 +80,20 @@ def env() -> Reacher:
     return Reacher()
 
 
-@pytest.fixture(scope="module")
-def step_fn(env):
-    return jax.jit(lambda s, a: env.step(s, a, env.default_params()))
+@pytest.fixture(scope="module", params=["dense", "sparse"])
+def physics(request, env) -> Reacher:
+    """The env with each of MJX's mass-matrix layouts: both must be Gymnasium's physics."""
+    return env if request.param == "dense" else Reacher(jacobian=request.param)
 
 
 @pytest.fixture(scope="module")
-def from_ref(env):
-    return jax.jit(env.state_from_qpos_qvel)
+def step_fn(physics):
+    return jax.jit(lambda s, a: physics.step(s, a, physics.default_params()))
+
+
+@pytest.fixture(scope="module")
+def from_ref(physics):
+    return jax.jit(physics.state_from_qpos_qvel)
 
 
 @pytest.fixture(scope="module", params=["random", "limit"])
@@ -255,3 +262,33 @@ def test_brax_wrapper_under_jit_and_training_wrappers(env):
     np.testing.assert_allclose(state.metrics["reward_ctrl"], -0.5, rtol=1e-6)
     np.testing.assert_array_equal(state.info["steps"], [3, 3])
     assert isinstance(state.pipeline_state, ReacherState) and not state.done.any()
+
+
+# ----------------------------------------------------------------------------- mass-matrix layout
+def _primitives(env: Reacher, name: str) -> int:
+    """How many ``name`` equations one env step's jaxpr holds (sub-jaxprs included)."""
+    state, _ = env.reset(jax.random.key(0), env.default_params())
+    jaxpr = jax.make_jaxpr(lambda s, a: env.step(s, a, env.default_params()))(state, jnp.zeros(2))
+
+    def subs(params):
+        for v in params.values():
+            for x in v if isinstance(v, (tuple, list)) else (v,):
+                if isinstance(x, jax.extend.core.ClosedJaxpr):
+                    yield x.jaxpr
+                elif isinstance(x, jax.extend.core.Jaxpr):
+                    yield x
+
+    def count(j):
+        return sum((eqn.primitive.name == name) + sum(map(count, subs(eqn.params))) for eqn in j.eqns)
+
+    return count(jaxpr.jaxpr)
+
+
+def test_sparse_layout_factors_the_mass_matrix_without_cholesky(env):
+    sparse = Reacher(jacobian="sparse")
+    # the dense layout factors M by Cholesky in every RK4 stage; the constraint solver's Newton step
+    # factors its Hessian by Cholesky in both layouts (the traced program: 6 against 4 on mujoco 3.17)
+    dense_n, sparse_n = _primitives(env, "cholesky"), _primitives(sparse, "cholesky")
+    assert 0 < sparse_n < dense_n, (sparse_n, dense_n)
+    with pytest.raises(ValueError, match="jacobian must be one of"):
+        Reacher(jacobian="auto")

@@ -180,6 +180,19 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       --profile --top 12 --no-mujoco --out results/gpu/reacher_profile.json > results/gpu/reacher_profile.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/reacher_profile.txt | tail -40
     [ -s results/gpu/reacher_profile.json ] && done_ $phase ;;
+  env_layout)  # MJX's dense mass matrix (batched Cholesky library calls) against its sparse one (element-wise
+               # LDL), the same physics: env steps of 50 and 2400 envs, the sparse step's kernels at 50 envs,
+               # and iCEM planning per env step for 50 seeds, the oracle's (not in the default list)
+    timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 200 --repeats 3 \
+      --jacobian dense sparse --no-mujoco --out results/gpu/reacher_layout.json > results/gpu/reacher_layout.txt 2>&1
+    timeout $(cap 90) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 --steps 50 --repeats 1 --profile \
+      --top 8 --jacobian sparse --no-mujoco --out results/gpu/reacher_profile_sparse.json >> results/gpu/reacher_layout.txt 2>&1
+    for j in dense sparse; do
+      timeout $(cap 150) python3 benchmarks/studies/icem_speed.py --seeds 50 --steps 5 --repeats 2 --jacobian $j \
+        --out results/gpu/icem_$j.json >> results/gpu/reacher_layout.txt 2>&1
+    done
+    grep -v "^[WEI]0000" results/gpu/reacher_layout.txt | grep -v warp | tail -50
+    [ -s results/gpu/icem_sparse.json ] && done_ $phase ;;
   mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
     timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;

@@ -86,10 +86,13 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--beta", type=float, default=2.0)
     p.add_argument("--solver-iterations", type=int, default=None, help="override the env's opt.iterations")
     p.add_argument("--ls-iterations", type=int, default=None, help="override the env's opt.ls_iterations")
+    p.add_argument(
+        "--jacobian", choices=["dense", "sparse"], default="dense", help="MJX's mass-matrix layout (Reacher)"
+    )
     p.add_argument("--out", default=None, help="write the rows and the machine as JSON here")
     args = p.parse_args(argv)
 
-    env_kwargs = {}
+    env_kwargs = {"jacobian": args.jacobian}
     if args.solver_iterations is not None:
         env_kwargs["solver_iterations"] = args.solver_iterations
     if args.ls_iterations is not None:
@@ -114,6 +117,7 @@ def main(argv=None) -> list[dict]:
         "solver": {
             "iterations": int(env.mj_model.opt.iterations),
             "ls_iterations": int(env.mj_model.opt.ls_iterations),
+            "jacobian": args.jacobian,
         },
         "icem": {
             "horizon": cfg.horizon,

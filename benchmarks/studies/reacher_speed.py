@@ -14,6 +14,8 @@ Examples:
         --steps 200 --out reacher_gpu.json
     # the kernels of an env step (kernel_profile.py's summary: device-busy time, kernels per step)
     python benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --profile --no-mujoco
+    # MJX's dense mass matrix (library Cholesky calls) against its sparse one (element-wise LDL)
+    python benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --jacobian dense sparse --no-mujoco
 """
 
 from __future__ import annotations
@@ -139,6 +141,13 @@ def main() -> None:
     p.add_argument("--solver-iterations", type=int, default=1)
     p.add_argument("--ls-iterations", type=int, default=1)
     p.add_argument("--warmstart", action="store_true", help="keep MuJoCo's solver warm start")
+    p.add_argument(
+        "--jacobian",
+        nargs="+",
+        choices=["dense", "sparse"],
+        default=["dense"],
+        help="MJX's mass-matrix layouts to time, each over every batch size (Reacher(jacobian=...))",
+    )
     p.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="threads for mujoco.rollout")
     p.add_argument(
         "--rollout-batch",
@@ -160,14 +169,17 @@ def main() -> None:
     if args.steps < 1 or args.repeats < 1 or args.top < 1 or min(args.batch_sizes) < 1:
         p.error("--steps, --repeats, --top and every batch size must be at least 1")
 
-    env = Reacher(args.solver_iterations, args.ls_iterations, args.warmstart)
     prof = {"trace_dir": args.trace_dir, "top": args.top} if args.profile else None
     rows = []
-    for b in args.batch_sizes:
-        rows.append(bench_mjx(env, b, args.steps, args.repeats, prof))
-        print(f"  done mjx batch {b}", flush=True)
-        if prof is not None:
-            kernel_profile.print_profile(rows[-1]["profile"], f"MJX Reacher env step, batch {b}")
+    for jacobian in args.jacobian:
+        env = Reacher(args.solver_iterations, args.ls_iterations, args.warmstart, jacobian=jacobian)
+        for b in args.batch_sizes:
+            rows.append(bench_mjx(env, b, args.steps, args.repeats, prof))
+            rows[-1]["jacobian"] = jacobian
+            print(f"  done mjx batch {b} ({jacobian})", flush=True)
+            if prof is not None:
+                title = f"MJX Reacher env step, batch {b}, {jacobian} mass matrix"
+                kernel_profile.print_profile(rows[-1]["profile"], title)
     if not args.no_mujoco:
         model = mujoco.MjModel.from_xml_path(
             os.path.join(os.path.dirname(__file__), "..", "lapsrl_mjx", "envs", "assets", "reacher.xml")
@@ -197,11 +209,13 @@ def main() -> None:
         f"\nReacher env steps/s (one env step = {FRAME_SKIP} physics steps); {meta['device_kind']}, "
         f"jax {meta['jax']}, mujoco {meta['mujoco']}"
     )
-    print(f"{'backend':<22} {'batch':>6} {'steps':>6} {'env-steps/s':>13} {'ms/batched step':>16}")
+    print(
+        f"{'backend':<22} {'matrix':>6} {'batch':>6} {'steps':>6} {'env-steps/s':>13} {'ms/batched step':>16}"
+    )
     for r in rows:
         print(
-            f"{r['backend']:<22} {r['batch']:>6} {r['steps']:>6} {r['env_steps_per_s']:>13,.0f} "
-            f"{r['ms_per_batched_step']:>16.3f}"
+            f"{r['backend']:<22} {r.get('jacobian', '-'):>6} {r['batch']:>6} {r['steps']:>6} "
+            f"{r['env_steps_per_s']:>13,.0f} {r['ms_per_batched_step']:>16.3f}"
         )
     if args.out:
         with open(args.out, "w") as f:

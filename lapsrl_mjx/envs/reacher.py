@@ -113,6 +113,10 @@ class Reacher:
         ls_iterations: ``opt.ls_iterations`` of its line search (Gymnasium: 50).
         warmstart: start the solver from the previous step's acceleration (MuJoCo's default)
             instead of the unconstrained one.
+        jacobian: ``"dense"`` or ``"sparse"``, MJX's layout of the mass matrix (``opt.jacobian``;
+            MuJoCo's AUTO is dense at this size). Dense factors and solves it with the
+            batched Cholesky and triangular-solve library calls, sparse with MuJoCo's tree-based
+            LDL in fused element-wise code; the physics is the same to float32 rounding (tested).
         xml_path: the MJCF file.
     """
 
@@ -125,9 +129,14 @@ class Reacher:
         solver_iterations: int = 1,
         ls_iterations: int = 1,
         warmstart: bool = False,
+        jacobian: str = "dense",
         xml_path: str = XML_PATH,
     ):
+        layouts = {"dense": mujoco.mjtJacobian.mjJAC_DENSE, "sparse": mujoco.mjtJacobian.mjJAC_SPARSE}
+        if jacobian not in layouts:
+            raise ValueError(f"jacobian must be one of {sorted(layouts)}, got {jacobian!r}")
         mj_model = mujoco.MjModel.from_xml_path(xml_path)
+        mj_model.opt.jacobian = layouts[jacobian]
         mj_model.opt.iterations = solver_iterations
         mj_model.opt.ls_iterations = ls_iterations
         if not warmstart:
