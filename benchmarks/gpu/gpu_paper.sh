@@ -25,6 +25,8 @@
 #            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
 #            Phase chains_scaling (not in the default list either) times 10/25/50/100 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
+#            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
+#            against its sparse one: env steps and the oracle's iCEM planning) are not in it either.
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
