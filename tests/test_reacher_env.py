@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
 from lapsrl_mjx.envs.reacher import XML_PATH, Reacher, ReacherState
 
@@ -266,9 +267,9 @@ def test_brax_wrapper_under_jit_and_training_wrappers(env):
 
 # ----------------------------------------------------------------------------- mass-matrix layout
 def _primitives(env: Reacher, name: str) -> int:
-    """How many ``name`` equations one env step's jaxpr holds (sub-jaxprs included)."""
-    state, _ = env.reset(jax.random.key(0), env.default_params())
-    jaxpr = jax.make_jaxpr(lambda s, a: env.step(s, a, env.default_params()))(state, jnp.zeros(2))
+    """How many ``name`` equations the jaxpr of one MJX forward pass holds (sub-jaxprs included)."""
+    data = env._data0
+    jaxpr = jax.make_jaxpr(lambda d: mjx.forward(env.model, d))(data)
 
     def subs(params):
         for v in params.values():
@@ -285,10 +286,9 @@ def _primitives(env: Reacher, name: str) -> int:
 
 
 def test_sparse_layout_factors_the_mass_matrix_without_cholesky(env):
-    sparse = Reacher(jacobian="sparse")
-    # the dense layout factors M by Cholesky in every RK4 stage; the constraint solver's Newton step
-    # factors its Hessian by Cholesky in both layouts (the traced program: 6 against 4 on mujoco 3.17)
-    dense_n, sparse_n = _primitives(env, "cholesky"), _primitives(sparse, "cholesky")
+    # a forward pass factors the mass matrix (by Cholesky in the dense layout, by MuJoCo's LDL in the
+    # sparse one) and the constraint solver's Newton step factors its Hessian by Cholesky in both
+    dense_n, sparse_n = _primitives(env, "cholesky"), _primitives(Reacher(jacobian="sparse"), "cholesky")
     assert 0 < sparse_n < dense_n, (sparse_n, dense_n)
     with pytest.raises(ValueError, match="jacobian must be one of"):
         Reacher(jacobian="auto")
