@@ -456,7 +456,7 @@ def group_key(cfg: Any) -> str:
     """What variants of one program must share: the config less its traced numbers."""
     config = settings.leaves(settings.to_dict(cfg))
     for name in traced_fields(cfg):
-        if isinstance(config[name], int | float) and not isinstance(config[name], bool):
+        if settings.traced_value(cfg, name) is not None:
             del config[name]
     return json.dumps(config, sort_keys=True, default=str)
 
@@ -470,11 +470,12 @@ def groups(cfgs: dict[str, Any]) -> list[list[str]]:
 
 
 def traced_numbers(cfgs: list[Any]) -> dict[str, jax.Array]:
-    """``{field: [variants]}``: the traced fields in which the variants of a group differ, stacked."""
+    """``{field: [variants]}``: the traced fields in which the variants of a group differ, stacked (a
+    field's word as NaN, :func:`settings.traced_value`)."""
     first = cfgs[0]
     get = settings.get
     names = [n for n in traced_fields(first) if any(get(c, n) != get(first, n) for c in cfgs)]
-    return {n: jnp.asarray([get(c, n) for c in cfgs], jnp.float32) for n in names}
+    return {n: jnp.asarray([settings.traced_value(c, n) for c in cfgs], jnp.float32) for n in names}
 
 
 def with_numbers(cfg: Any, numbers: dict[str, Any]) -> Any:

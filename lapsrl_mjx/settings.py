@@ -9,7 +9,9 @@ overrides a part's defaults by giving the field a ``default_factory``. Each leaf
 * ``choices``: the allowed values; ``words``: words a number field also takes (``"alpha/n"``);
 * ``traced``: a number that enters the episode only through traced arithmetic, so variants that
   differ in such numbers alone can run as one program (``runner.groups``); every other leaf is
-  structure (shapes, code paths);
+  structure (shapes, code paths). A traced setting may also take one word (``eps = "algorithm2"``):
+  in a group's program the word enters as NaN, "no number" (:func:`traced_value`), and the code that
+  reads the field picks the word's formula where it finds NaN;
 * ``legacy``: the flat name an older sweep file or results folder used for it (``prior_mean``).
 
 :func:`check` is the one validator: every config and part calls it in ``__post_init__``, so a config
@@ -57,6 +59,22 @@ class SettingError(ValueError):
 def explicit(words: tuple[str, ...], lo: float) -> dict:
     """Metadata of a setting that is a number ``>= lo`` or one of ``words``."""
     return {"range": (lo, None), "words": words}
+
+
+def traced_or_word(word: str, lo: float) -> dict:
+    """Metadata of a traced number ``>= lo`` that may also be ``word`` (NaN in a group's program)."""
+    return {**explicit((word,), lo), "traced": True}
+
+
+def traced_value(obj: Any, path: str) -> float | None:
+    """The number a traced setting enters a group's program as: a number as it is, the field's word as
+    NaN; ``None`` for anything else (then the setting is structure, as an untraced one)."""
+    value = get(obj, path)
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int | float):
+        return float(value)
+    return float("nan") if isinstance(value, str) else None
 
 
 @functools.cache
@@ -134,7 +152,7 @@ def check(obj: Any) -> None:
             if not isinstance(value, typ):
                 raise SettingError(f.name, f"expected a {typ.__name__} (a table), got {value!r}")
             continue
-        if f.metadata.get("traced") and not isinstance(value, int | float):
+        if f.metadata.get("traced") and not isinstance(value, int | float | str):
             continue
         checked = check_value(f.name, value, typ, dict(f.metadata))
         if type(checked) is not type(value):  # an int where the annotation says float

@@ -15,15 +15,16 @@ def test_groups_of_the_paper_sweeps():
     assert ["lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n"] in got and ["lapsrl_n"] in got, got
     assert ["lapsrl_bimodal"] in got and ["psrl"] in got and len(got) == 4, got
     reacher = sweeps.load(ROOT / "sweeps/reacher.toml")
-    # eps is a number in two variants and Algorithm 2's formula in the others: another code path
-    assert runner.groups(reacher.variants) == [
-        ["learns_sqrt_branch_4n", "beyond_paper_fitted_std"],
-        ["paper_alpha_10000n", "paper_alpha_100000n"],
-    ]
-    two = [reacher.variants["learns_sqrt_branch_4n"], reacher.variants["beyond_paper_fitted_std"]]
-    pair = runner.traced_numbers(two)
-    assert pair["schedule.alpha_per_n"].tolist() == [4.0, 156.25]
-    np.testing.assert_allclose(pair["likelihood_std"], [0.5, 0.08])
+    # eps is a number in two variants and Algorithm 2's word in the others: traced, the word as NaN
+    order = ["learns_sqrt_branch_4n", "beyond_paper_fitted_std", "paper_alpha_10000n", "paper_alpha_100000n"]
+    assert runner.groups(reacher.variants) == [order]
+    four = runner.traced_numbers([reacher.variants[v] for v in order])
+    assert sorted(four) == ["likelihood_std", "schedule.alpha_per_n", "schedule.eps"]
+    assert four["schedule.alpha_per_n"].tolist() == [4.0, 156.25, 1e4, 1e5]
+    np.testing.assert_allclose(four["likelihood_std"], [0.5, 0.08, 0.5, 0.5])
+    np.testing.assert_array_equal(four["schedule.eps"], [1e6, 1e6, np.nan, np.nan])
+    pair = runner.traced_numbers([reacher.variants[v] for v in order[:2]])
+    assert sorted(pair) == ["likelihood_std", "schedule.alpha_per_n"]  # the same eps: not traced
     assert reacher.group and not cart.group
     assert runner.groups(sweeps.load(ROOT / "sweeps/bandit.toml").variants) == [
         ["psrl"],
@@ -70,6 +71,21 @@ def test_a_group_equals_its_variants_run_alone():
     # each variant ran with its own alpha: another alpha moves the samples far beyond the tolerance
     assert_moved(got["c"].metrics["theta"], _alone(cfgs["a"])["theta"])
     assert_moved(got["c"].metrics["step_size"], got["a"].metrics["step_size"])
+
+
+def test_a_word_and_a_number_of_one_setting_run_as_one_program():
+    # Algorithm 2's tolerance 1/l against a fixed KL: NaN in the group's eps picks the formula per variant
+    cfgs = {"word": settings.update(CFG, eps="algorithm2"), "number": settings.update(CFG, eps=1.0)}
+    assert runner.groups(cfgs) == [["word", "number"]]
+    got = _group(cfgs)
+    for name, cfg in cfgs.items():
+        ref = _alone(cfg)
+        for k in ref:
+            assert_same_function(got[name].metrics[k], ref[k], err_msg=f"{name} {k}")
+    # episode l > 1 has eps = 1/l < 1: a smaller step size than the fixed KL's (Algorithm 3's second branch)
+    word, number = got["word"].metrics["step_size"], got["number"].metrics["step_size"]
+    assert (word[:, 1:] < number[:, 1:]).all(), (word, number)
+    assert_moved(word, number)
 
 
 def test_a_nonfinite_chain_is_flagged_and_leaves_the_others_of_its_group_alone():

@@ -60,3 +60,18 @@ def test_schedule_options():
     e1, _ = schedule.Schedule(alpha_per_n=1.0, g=1.0, delta_max=1.0)(10_000, 100, 1)
     e9, _ = schedule.Schedule(alpha_per_n=1.0, g=1.0, delta_max=1.0)(10_000, 100, 9)
     np.testing.assert_allclose(float(e1) / float(e9), 9.0, rtol=1e-5)
+
+
+def test_traced_eps_takes_algorithm2_where_nan_and_a_bad_word_is_refused():
+    from lapsrl_mjx import settings
+
+    s = schedule.Schedule(eps=schedule.ALGORITHM2, g=3.0, delta_max=2.0)
+    assert float(s.tolerance(4)) == pytest.approx(3 / 16)
+    assert schedule.Schedule(eps=0.5).tolerance(4) == 0.5
+    # a group's traced eps: NaN (the word) gives Algorithm 2's tolerance, a number itself
+    group = settings.with_unchecked(s, {"eps": np.array([np.nan, 0.5], np.float32)})
+    np.testing.assert_allclose(group.tolerance(4), [3 / 16, 0.5], rtol=1e-6)
+    assert settings.traced_value(s, "eps") != settings.traced_value(s, "eps")  # NaN
+    assert settings.traced_value(schedule.Schedule(eps=2), "eps") == 2.0
+    with pytest.raises(settings.SettingError, match="eps"):
+        schedule.Schedule(eps="algorithm3")

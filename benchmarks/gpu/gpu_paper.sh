@@ -23,7 +23,7 @@
 #            (a Reacher LaPSRL one by default) into results/paper, for a variant longer than one machine's
 #            time (docs/reproduce.md); SLICE_SET: its --set overrides (reacher_oracle: "episodes=100").
 #            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
-#            Phase chains_scaling (not in the default list either) times 10/25/50/100 chains: a slice's cost.
+#            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
 #            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
 #            against its sparse one: env steps and the oracle's iCEM planning) are not in it either.
@@ -103,10 +103,10 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
     timeout $(cap 150) python3 benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
       --out results/gpu/kernel_profile.json > results/gpu/kernel_profile.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile.txt | tail -45; [ -s results/gpu/kernel_profile.json ] && done_ $phase ;;
-  chains_scaling)  # 10, 25, 50 and 100 chains (the unrolled loop of the paper alphas): what a run of part of
-                  # the seeds costs, and would one program of both paper-alpha variants (100 chains) cost
-                  # less than two of 50? Not in the default list
-    timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 --n 5000 --steps 3000 --grad-block 500 \
+  chains_scaling)  # 10 to 200 chains (the unrolled loop of the paper alphas): what a run of part of the seeds
+                  # costs, and the sweep's four variants as one program (100 chains in a 25-seed slice, 200 in
+                  # all 50 seeds) against four programs of 25 or 50. Not in the default list
+    timeout $(cap 180) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 200 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 8 --repeats 2 --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
   precision)  # the Reacher model's matrix products, TF32 ("default") against float32 ("highest"): 50 seeds x 5
               # episodes of the variant that learns with each, then compare_runs (the share of equal entries)
@@ -162,14 +162,15 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     [ -s results/gpu/mlp_chain_stages_pallas_default.json ] && done_ $phase ;;
   step_rest)  # what phase step_stages left unmeasured (not in the default list), in order of what it decides:
               # one Reacher episode (a tenth of the sampler's steps) of a paper variant alone against the
-              # two paper variants as one program; jax.grad at 100 chains (one group's chains); the
+              # sweep's four variants as one program; jax.grad at 100 and 200 chains (the group's chains
+              # in a 25-seed slice and in all 50 seeds); the
               # hand-written pair gradient at the sweep's precision, thin layers as GEMMs or
               # multiply-and-reduce; jax.grad's two gradients one after the other or as a pair
     timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 --out results/gpu/bench_reacher_group.json
     st="--n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
-    timeout $(cap 60) python3 benchmarks/studies/mlp_chain.py $st --chains 100 --fused 0 --grad autodiff \
+    timeout $(cap 80) python3 benchmarks/studies/mlp_chain.py $st --chains 100 200 --fused 0 --grad autodiff \
       --precision default --out results/gpu/mlp_chain_100.json
     timeout $(cap 90) python3 benchmarks/studies/mlp_chain.py $st --chains 50 --fused 0 --grad manual \
       --precision default --thin 0 16 --out results/gpu/mlp_chain_manual.json

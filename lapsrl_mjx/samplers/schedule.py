@@ -68,7 +68,8 @@ class Schedule:
         alpha_per_n: ``alpha = alpha_per_n * n`` (the paper evaluates 100n, 1000n, 10000n, ...); traced.
         L: ``"alpha/n"`` (the paper's continuous experiments) or a smoothness constant.
         log_term: ``"n"`` (the paper's bound on ``log(2 KL / eps)``) or a constant.
-        eps: ``"algorithm2"`` (Algorithm 2's ``g / (l Delta_max^2)``) or a tolerated KL.
+        eps: ``"algorithm2"`` (Algorithm 2's ``g / (l Delta_max^2)``) or a tolerated KL; traced (NaN
+            in a group's program stands for the word).
         g: regret order ``g(H, S, A)`` for Algorithm 2.
         delta_max: maximal regret of one episode for Algorithm 2.
         fixed_steps: ``"algorithm3"`` (the formula's step count) or a fixed number of steps.
@@ -79,7 +80,7 @@ class Schedule:
     alpha_per_n: float = field(default=1.0, metadata=settings.TRACED)
     L: float | str = field(default=ALPHA_OVER_N, metadata=settings.explicit((ALPHA_OVER_N,), 1e-12))
     log_term: float | str = field(default="n", metadata=settings.explicit(("n",), 1e-12))
-    eps: float | str = field(default=ALGORITHM2, metadata=settings.explicit((ALGORITHM2,), 1e-12))
+    eps: float | str = field(default=ALGORITHM2, metadata=settings.traced_or_word(ALGORITHM2, 1e-12))
     g: float = field(default=1.0, metadata=settings.STRICT)
     delta_max: float = field(default=1.0, metadata=settings.STRICT)
     fixed_steps: int | str = field(default=ALGORITHM3, metadata=settings.explicit((ALGORITHM3,), 1))
@@ -92,12 +93,22 @@ class Schedule:
             object.__setattr__(self, "fixed_steps", ALGORITHM3)
         settings.check(self)
 
+    def tolerance(self, episode) -> jax.Array | float:
+        """``eps`` in ``episode``: Algorithm 2's for the word, else the number; a group's traced value
+        (:func:`settings.traced_value`) takes Algorithm 2's where it is NaN."""
+        if isinstance(self.eps, str):
+            return lapsrl_tolerance(episode, self.g, self.delta_max)
+        if isinstance(self.eps, int | float):
+            return self.eps
+        eps = jnp.asarray(self.eps, jnp.float32)
+        return jnp.where(jnp.isnan(eps), lapsrl_tolerance(episode, self.g, self.delta_max), eps)
+
     def __call__(self, n, d: int, episode) -> tuple[jax.Array, jax.Array]:
         """Step size and (uncapped, float) number of steps for ``n`` data in ``episode`` (1-based)."""
         nf = jnp.maximum(jnp.asarray(n, jnp.float32), 1.0)
         alpha = self.alpha_per_n * nf
         L = alpha / nf if self.L == ALPHA_OVER_N else jnp.asarray(self.L, jnp.float32)
-        eps = lapsrl_tolerance(episode, self.g, self.delta_max) if self.eps == ALGORITHM2 else self.eps
+        eps = self.tolerance(episode)
         eta = step_size(alpha, L, nf, d, eps)
         if self.fixed_steps != ALGORITHM3:
             steps = jnp.asarray(float(self.fixed_steps), jnp.float32)
