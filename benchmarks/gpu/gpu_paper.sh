@@ -19,9 +19,11 @@
 #            The single runs bandit_run, cartpole_n (Cartpole's alpha = n variant), td3_run, ppo,
 #            reacher_learns and reacher_paper are not in the default list (name them); once phase `paper`
 #            has run they are refused: their sweeps run there (it takes their results and checkpoints over).
-#   SLICE    phase `reacher_slice` (not in the default list): [SWEEP/]VARIANT:A:B, seeds A..B-1 of a variant
+#   SLICE    phase `reacher_slice` (not in the default list): [SWEEP/]VARIANTS:A:B, seeds A..B-1 of a variant
 #            (a Reacher LaPSRL one by default) into results/paper, for a variant longer than one machine's
-#            time (docs/reproduce.md); SLICE_SET: its --set overrides (reacher_oracle: "episodes=100").
+#            time (docs/reproduce.md); VARIANTS may be several, comma-separated: one process runs them, as
+#            one program where the sweep groups them (reacher: all four); SLICE_SET: its --set overrides
+#            (reacher_oracle: "episodes=100").
 #            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
 #            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
@@ -216,27 +218,27 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     lap run sweeps/reacher.toml --variants $v --set episodes=$e --quiet --resume --time-limit "$l" \
       --out results --checkpoints checkpoints
     complete "results/reacher/$v/summary.json" && done_ $phase ;;
-  reacher_slice)  # SLICE="[SWEEP/]VARIANT:A:B ..." (SWEEP default reacher): seeds A..B-1 of one variant, into
+  reacher_slice)  # SLICE="[SWEEP/]VARIANTS:A:B ..." (SWEEP default reacher): seeds A..B-1 of those variants, into
                   # results/paper (a run of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the
                   # finished slices, and merges them once they cover the 50 seeds). SLICE_SET: --set
                   # overrides, the plan's `full` ones (reacher_oracle: episodes=100), for every slice named.
                   # Several slices run side by side on the card, one process each with an equal share of its
                   # memory; whether that beats one after another shows in the episode times of their logs
                   # (results/gpu/slice_*.log) against a slice alone. Not in the default list
-    k=$(wc -w <<< "$SLICE"); pids=(); sums=()
+    k=$(wc -w <<< "$SLICE"); pids=(); sums=(); names=()
     for one in $SLICE; do
       spec=${one%%:*}; r=${one#*:}; sw=reacher; v=$spec
       case $spec in */*) sw=${spec%%/*}; v=${spec#*/} ;; esac
-      sums+=("results/paper/$sw/$v.seeds_${r/:/_}/summary.json")
+      for one_v in ${v//,/ }; do sums+=("results/paper/$sw/$one_v.seeds_${r/:/_}/summary.json"); done
       XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $k, 3))") \
       lap run "sweeps/$sw.toml" --variants "$v" --seed-range "$r" --quiet --resume --no-report \
         $(for o in ${SLICE_SET:-}; do echo --set "$o"; done) --time-limit "$l" --out results/paper \
-        --checkpoints results/paper/checkpoints > "results/gpu/slice_${sw}_${v}_${r/:/_}.log" 2>&1 &
-      pids+=($!)
+        --checkpoints results/paper/checkpoints > "results/gpu/slice_${sw}_${v//,/+}_${r/:/_}.log" 2>&1 &
+      pids+=($!); names+=("$sw/$v:$r")
     done
-    for i in "${!pids[@]}"; do wait "${pids[$i]}"; echo "slice ${sums[$i]%/summary.json}: exit $?"; done
-    tail -n 3 results/gpu/slice_*.log
-    complete "${sums[@]}" && done_ $phase ;;
+    for i in "${!pids[@]}"; do wait "${pids[$i]}"; echo "slice ${names[$i]}: exit $?"; done
+    tail -n 3 results/gpu/slice_*.log  # no marker: the next SLICE names other slices (a finished one returns at once)
+    complete "${sums[@]}" && echo "phase $phase: every slice of SLICE complete at $(( $(date +%s) - T0 )) s" ;;
   ppo)
     lap run sweeps/reacher_ppo.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
     complete results/reacher_ppo/ppo/summary.json && done_ $phase ;;
