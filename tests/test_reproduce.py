@@ -106,10 +106,17 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     f = tmp_path / "reacher_oracle" / "icem" / "summary.json"
     results.write_json(f, json.loads(f.read_text()) | {"episodes": 2, "episodes_done": 1})
 
+    # the Reacher sweep has one finished seed slice of one variant: still missing, with the slice named
+    results.write_json(
+        tmp_path / "reacher" / "paper_alpha_10000n.seeds_0_2" / "summary.json",
+        {"episodes": 3, "episodes_done": 3},
+    )
     proc = run_cli("report", tmp_path, check=True)
     md = (tmp_path / "REPORT.md").read_text()
     for missing in ("cartpole", "reacher", "reacher_ppo"):
         assert f"missing: **{missing}**" in md, md
+    assert "seed slices so far: paper_alpha_10000n.seeds_0_2 (3 of 3 episodes)" in md, md
+    assert "reacher_ppo.toml`): no results in the given folders" in md, md
     assert "missing: **bandit**" not in md and "missing: **reacher_td3**" not in md
     assert "bandit (present, unfinished)" in md and "reacher_oracle (present, unfinished)" in md, md
     assert "unfinished: **reacher_oracle**: icem: 1 of 2 episodes" in md, md

@@ -35,6 +35,11 @@ def test_seed_episode_rate_counts_the_episodes_done_not_asked():
     assert r["rate"] == pytest.approx(4 * 6 / 6.0) and r["unit"] == "seed-episodes/s"
 
 
+def test_a_seed_slice_counts_its_own_seeds():
+    r = run_times.run_times(_summary(seeds=50, seed_range=[0, 25]))
+    assert r["seeds"] == 25 and r["rate"] == pytest.approx(25 * 6 / 6.0) and r["run"] == "s/v seeds 0:25"
+
+
 def test_a_run_without_chunks_is_refused(tmp_path, capsys):
     path = tmp_path / "summary.json"
     path.write_text(json.dumps(_summary(chunk_times_s=[])))

@@ -58,6 +58,16 @@ __all__ = [
 ]
 
 
+def seed_slices(dirs: list[Path], name: str) -> list[str]:
+    """The seed slices (``V.seeds_A_B``, ``lapsrl_mjx/slices.py``) of sweep ``name`` in ``dirs``, each with
+    its episodes (``"icem.seeds_0_25 (100 of 100 episodes)"``): what a sweep has before a variant merges."""
+    out = []
+    for f in sorted({p for d in dirs for p in (d / name).glob("*.seeds_*_*/summary.json")}):
+        s = json.loads(f.read_text())
+        out.append(f"{f.parent.name} ({s.get('episodes_done', 0)} of {s.get('episodes', '?')} episodes)")
+    return out
+
+
 def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Path]:
     """Draw the three-panel figure and write ``REPORT.md`` in ``out`` from the sweeps found in ``dirs``.
 
@@ -92,6 +102,8 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
         why = (
             "its sweep file does not exist yet" if not e.file.exists() else "no results in the given folders"
         )
+        if parts := seed_slices(dirs, e.name):
+            why = "no variant has every seed yet; seed slices so far: " + ", ".join(parts)
         lines.append(f"- missing: **{e.name}** (`{e.file}`): {why}")
     for name, notes in short.items():
         if notes:

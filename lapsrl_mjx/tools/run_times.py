@@ -23,12 +23,13 @@ def run_times(summary: dict) -> dict:
     chunks = [float(t) for t in summary.get("chunk_times_s") or []]
     if not chunks:
         raise ValueError("the summary lists no chunk times (a run that completed no chunk)")
-    seeds, total = int(summary["seeds"]), sum(chunks)
+    span = summary.get("seed_range")  # a seed slice (lapsrl_mjx/slices.py) ran seeds A..B-1 of the sweep's
+    seeds, total = (span[1] - span[0] if span else int(summary["seeds"])), sum(chunks)
     steps = (summary.get("summary") or {}).get("env steps per seed")
     done = results.episodes_done(summary)
     work, unit = (float(steps), "env steps/s") if steps is not None else (float(done), "seed-episodes/s")
     return {
-        "run": f"{summary['sweep']}/{summary['variant']}",
+        "run": f"{summary['sweep']}/{summary['variant']}" + (f" seeds {span[0]}:{span[1]}" if span else ""),
         "seeds": seeds,
         "iterations": done,
         "chunks": len(chunks),
