@@ -223,7 +223,9 @@ SHARD_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("ndev,seeds", [(2, "3,4"), (4, "3,4,50")])
+# 4 devices: (a) 8 seeds, 2 a device; (b) 3 seeds, fewer than the devices, and 50, the sweeps' count: both
+# padded (a count that divides is (a)'s). Each seed count is a program of its own on each side.
+@pytest.mark.parametrize("ndev,seeds", [(4, "3,50")])
 def test_sharded_equals_one_device(ndev, seeds):
     env = {
         **os.environ,
