@@ -163,17 +163,17 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       --out results/gpu/mlp_chain_stages_autodiff.json
     [ -s results/gpu/mlp_chain_stages_pallas_default.json ] && done_ $phase ;;
   step_rest)  # what phase step_stages left unmeasured (not in the default list), in order of what it decides:
-              # one Reacher episode (a tenth of the sampler's steps) of a paper variant alone against the
-              # sweep's four variants as one program; jax.grad at 100 and 200 chains (the group's chains
-              # in a 25-seed slice and in all 50 seeds); the
+              # jax.grad at 100 and 200 chains (the group's chains in a 25-seed slice and in all 50
+              # seeds); one Reacher episode (a tenth of the sampler's steps) of a paper variant alone
+              # against the sweep's four variants as one program; the
               # hand-written pair gradient at the sweep's precision, thin layers as GEMMs or
               # multiply-and-reduce; jax.grad's two gradients one after the other or as a pair
-    timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-      --set max_steps=15000 --out results/gpu/bench_reacher_group.json
     st="--n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
     timeout $(cap 80) python3 benchmarks/studies/mlp_chain.py $st --chains 100 200 --fused 0 --grad autodiff \
       --precision default --out results/gpu/mlp_chain_100.json
+    timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+      --set max_steps=15000 --out results/gpu/bench_reacher_group.json
     timeout $(cap 90) python3 benchmarks/studies/mlp_chain.py $st --chains 50 --fused 0 --grad manual \
       --precision default --thin 0 16 --out results/gpu/mlp_chain_manual.json
     timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
