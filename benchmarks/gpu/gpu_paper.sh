@@ -293,16 +293,20 @@ done
 echo $(( seq_here > seq_carried ? seq_here + 1 : seq_carried + 1 )) > results/gpu/seq
 tar cz --exclude=checkpoints/reacher_td3 --exclude=results/paper/checkpoints/reacher_td3 $(ls -d results checkpoints 2>/dev/null) | split -b 15M - "$OUT/state.tgz.part"
 cp results/gpu/seq "$OUT/seq"
-# the next call carries this with the wheels (about 34 MiB) under a 64 MiB limit
+# the next call carries this beside the repo and its wheels (about 21 MB with slim_wheels.py's wheels, 49
+# with the full set) under a 64 MiB limit: room is what they leave, less 1 MiB
 packed=$(cat "$OUT"/state.tgz.part* | wc -c)
-[ "$packed" -gt $(( 28 * 1024 * 1024 )) ] && echo "WARNING: state packed to $(( packed >> 20 )) MiB: with the wheels it may not fit the next call's carry"
-if [ -d /tmp/jaxcache ]; then  # the compilation cache, only where state and cache stay within those 28 MiB
+rest=$(du -sb --exclude=./results --exclude=./checkpoints --exclude=./.gpustate --exclude=./.git . | cut -f1)
+room=$(( (63 << 20) - rest ))
+echo "state packed: $(( packed >> 10 )) KiB; room beside the repo and wheels ($(( rest >> 20 )) MiB): $(( room >> 20 )) MiB"
+[ "$packed" -gt "$room" ] && echo "WARNING: state packed to $(( packed >> 20 )) MiB: with the repo and wheels it does not fit the next call's carry"
+if [ -d /tmp/jaxcache ]; then  # the compilation cache, only where state and cache fit that room
   tar czf /tmp/jaxcache.tgz -C /tmp jaxcache; cached=$(wc -c < /tmp/jaxcache.tgz); what=whole
   if [ "$cached" -gt $(( ${JAXCACHE_MIB:-8} << 20 )) ]; then
     (cd /tmp && find jaxcache -type f -newer /tmp/.call_start | tar czf /tmp/jaxcache.tgz -T -)
     cached=$(wc -c < /tmp/jaxcache.tgz); what="this call's programs"
   fi
-  if [ $(( packed + cached )) -le $(( 28 * 1024 * 1024 )) ]; then cp /tmp/jaxcache.tgz "$OUT/"
+  if [ $(( packed + cached )) -le "$room" ]; then cp /tmp/jaxcache.tgz "$OUT/"
     echo "compilation cache packed ($what): $(( cached >> 10 )) KiB of $(du -sk /tmp/jaxcache | cut -f1) KiB"
   else echo "compilation cache not packed: $(( cached >> 10 )) KiB beside $(( packed >> 20 )) MiB of state"; fi
 fi
