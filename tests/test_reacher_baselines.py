@@ -211,11 +211,10 @@ def test_sweeps_hold_cleanrls_settings():
 
 
 def test_one_iteration_of_each_on_mjx_reacher():
-    small_td3 = reacher_td3.Config(
-        env="reacher", episodes=1, hidden=8, batch_size=8, buffer_size=64, learning_starts=20, policy_delay=1
-    )
-    small_ppo = reacher_ppo.Config(**reacher_ppo.TINY)  # the contract test's: one compile serves both
-    for exp, cfg in ((reacher_td3.EXPERIMENT, small_td3), (reacher_ppo.EXPERIMENT, small_ppo)):
+    # the contract test's settings (experiments' TINY): XLA's cache then serves the programs it compiled
+    for exp, module in ((reacher_td3.EXPERIMENT, reacher_td3), (reacher_ppo.EXPERIMENT, reacher_ppo)):
+        cfg = module.Config(**module.TINY)
+        assert cfg.env == "reacher", exp.name
         m = runner.run_variant(exp, cfg, seeds=2, base_seed=0, episodes=cfg.episodes, chunk=1, ckpt_dir=None)
         m = m.metrics
         ret = m["episode_return"][m["episode_done"]]

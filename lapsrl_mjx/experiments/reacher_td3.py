@@ -151,10 +151,11 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 EXPERIMENT = Experiment("reacher_td3", Config, init, episode, panels, summary, reacher_rl.episode_metrics)
 
-# The contract test's smallest run (tests/test_contract.py): learning starts inside the first episode.
+# The contract test's smallest run (tests/test_contract.py) on the MJX Reacher: learning starts inside the
+# first episode. tests/test_reacher_baselines.py runs the same program (one compile serves both).
 TINY = {
     "episodes": 2,
-    "env": "point_mass",
+    "env": "reacher",
     "hidden": 8,
     "buffer_size": 200,
     "batch_size": 8,
