@@ -37,3 +37,26 @@ def run_cli(*args, env=None, cwd=ROOT, check=False, timeout=600):
 @pytest.fixture
 def cli():
     return run_cli
+
+
+# The files that take longest, longest first (worker time of the suite on the 2-core CPU, most of it
+# compiling MJX programs). The two xdist workers take files in collection order (pyproject.toml:
+# --no-loadscope-reorder, else xdist orders files by their number of tests): starting with the long ones
+# leaves the short ones to even out the two workers' ends.
+LONGEST_FIRST = (
+    "test_contract.py",
+    "test_reacher_baselines.py",
+    "test_reacher_env.py",
+    "test_sweeps_cli.py",
+    "test_reproduce.py",
+    "test_groups.py",
+    "test_runner.py",
+    "test_pallas_sarah.py",
+    "test_slices.py",
+    "test_sarah_ld.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: in-file order kept

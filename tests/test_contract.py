@@ -47,3 +47,15 @@ def test_contract(name, tmp_path):
     assert resumed.metrics.keys() == ref.keys()
     for k in ref:
         np.testing.assert_array_equal(resumed.metrics[k], ref[k], err_msg=f"{name}: {k}")
+
+
+@pytest.mark.parametrize("name", ["reacher_td3", "reacher_ppo"])
+def test_the_baselines_tiny_runs_play_mjx_reacher_episodes(name):
+    # the contract run's own program (this file's worker holds it): TD3 and PPO on the MJX Reacher, not
+    # only on tests/test_reacher_baselines.py's point mass
+    exp, cfg = _tiny(name)
+    assert cfg.env == "reacher", name
+    m = runner.run_variant(exp, cfg, seeds=2, base_seed=0, episodes=cfg.episodes, chunk=1, ckpt_dir=None)
+    ret = m.metrics["episode_return"][m.metrics["episode_done"]]
+    assert ret.size >= 2 and np.all(np.isfinite(ret)) and np.all(ret < 0), name
+    assert np.all(ret > -200), name  # 50 steps, reward >= -(0.4 + 2) per step

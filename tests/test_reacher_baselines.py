@@ -1,7 +1,7 @@
 """TD3 and PPO experiments: learning on the point mass, vmap = single seeds, resume, sweeps, MJX smoke.
 
-Learning, vmap and resume run on the 1-d point mass (``envs/point_mass.py``) with small networks;
-MJX Reacher is used once per experiment (one iteration, tiny sizes).
+Learning, vmap and resume run on the 1-d point mass (``envs/point_mass.py``) with small networks; the
+MJX Reacher runs in tests/test_contract.py (the experiments' TINY settings).
 """
 
 import dataclasses
@@ -208,15 +208,3 @@ def test_sweeps_hold_cleanrls_settings():
         0.5,
     )
     assert p.episodes * p.num_steps >= 7000 * 50
-
-
-def test_one_iteration_of_each_on_mjx_reacher():
-    # the contract test's settings (experiments' TINY): XLA's cache then serves the programs it compiled
-    for exp, module in ((reacher_td3.EXPERIMENT, reacher_td3), (reacher_ppo.EXPERIMENT, reacher_ppo)):
-        cfg = module.Config(**module.TINY)
-        assert cfg.env == "reacher", exp.name
-        m = runner.run_variant(exp, cfg, seeds=2, base_seed=0, episodes=cfg.episodes, chunk=1, ckpt_dir=None)
-        m = m.metrics
-        ret = m["episode_return"][m["episode_done"]]
-        assert ret.size >= 2 and np.all(np.isfinite(ret)) and np.all(ret < 0), exp.name
-        assert np.all(ret > -200), exp.name  # 50 steps, reward >= -(0.4 + 2) per step
