@@ -57,6 +57,26 @@ LONGEST_FIRST = (
 )
 
 
+# Files whose tests run the contract test's programs (the experiments' TINY settings) join its work unit,
+# so that they run after it in the same worker, which then holds those programs (runner._program): run in
+# the other worker at the same time, they would trace and compile the same MJX programs again.
+WITH_THE_CONTRACT = ("test_reacher_experiment.py", "test_reacher_oracle.py")
+
+
+def pytest_xdist_make_scheduler(config, log):
+    if config.getoption("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class SharedPrograms(LoadFileScheduling):
+        def _split_scope(self, nodeid):
+            path = super()._split_scope(nodeid)
+            head, _, name = path.rpartition("/")
+            return f"{head}/test_contract.py" if name in WITH_THE_CONTRACT else path
+
+    return SharedPrograms(config, log)
+
+
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: in-file order kept

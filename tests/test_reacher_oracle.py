@@ -1,9 +1,9 @@
 """The Reacher oracle (iCEM in the true MJX dynamics) beats a random policy by a wide margin.
 
-Kept tiny for CPU: 2 seeds, one episode of 15 steps, iCEM with horizon 10, 3 iterations, 16
-sequences, 4 elites (about 800 env steps per plan instead of the paper settings' 11,760). Compiling
-the MJX step twice (planner rollout and execution) dominates: 1-2 minutes on a loaded 2-core CPU;
-the run itself takes about a second.
+Kept tiny for CPU (the experiment's TINY settings): 2 seeds, two episodes of 15 steps, iCEM with
+horizon 10, 3 iterations, 16 sequences, 4 elites (about 800 env steps per plan instead of the paper
+settings' 11,760). Compiling the MJX step twice (planner rollout and execution) dominates: 1-2 minutes
+on a loaded 2-core CPU; the run itself takes about a second.
 """
 
 from pathlib import Path
@@ -27,9 +27,18 @@ def test_sweep_file_loads_and_holds_the_paper_settings():
 
 
 def test_oracle_beats_random_policy_on_a_short_run():
-    cfg = build(ro.Config, episodes=1, episode_length=15, horizon=10, iterations=3, population=16, elites=4)
+    cfg = build(
+        ro.Config, **ro.TINY
+    )  # the contract test's program (tests/conftest.py runs this file after it)
+    assert (cfg.episodes, cfg.episode_length, cfg.horizon, cfg.iterations, cfg.population) == (
+        2,
+        15,
+        10,
+        3,
+        16,
+    )
     assert experiments.get("reacher_oracle") is ro.EXPERIMENT
-    res = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=0, episodes=1, chunk=1, ckpt_dir=None)
+    res = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=0, episodes=2, chunk=1, ckpt_dir=None)
     m = res.metrics
     print(
         "oracle",
@@ -38,8 +47,8 @@ def test_oracle_beats_random_policy_on_a_short_run():
         m["random_return"].ravel(),
         f"run {res.chunk_times_s[0]:.1f} s",
     )
-    assert m["return"].shape == (2, 1) and m["rewards"].shape == (2, 1, 15)
-    assert m["init_qpos"].shape == (2, 1, 4) and m["init_qvel"].shape == (2, 1, 4)
+    assert m["return"].shape == (2, 2) and m["rewards"].shape == (2, 2, 15)
+    assert m["init_qpos"].shape == (2, 2, 4) and m["init_qvel"].shape == (2, 2, 4)
     for v in m.values():
         assert np.all(np.isfinite(v))
     np.testing.assert_allclose(m["rewards"].sum(-1), m["return"], rtol=1e-5)
@@ -54,4 +63,4 @@ def test_oracle_beats_random_policy_on_a_short_run():
     summary = ro.summary(m, cfg)
     assert summary["oracle return"] > summary["random return"]
     panels = ro.panels(m, cfg)
-    assert panels[0].values.shape == (2, 1)
+    assert panels[0].values.shape == (2, 2)
