@@ -27,16 +27,9 @@ def test_sweep_file_loads_and_holds_the_paper_settings():
 
 
 def test_oracle_beats_random_policy_on_a_short_run():
-    cfg = build(
-        ro.Config, **ro.TINY
-    )  # the contract test's program (tests/conftest.py runs this file after it)
-    assert (cfg.episodes, cfg.episode_length, cfg.horizon, cfg.iterations, cfg.population) == (
-        2,
-        15,
-        10,
-        3,
-        16,
-    )
+    cfg = build(ro.Config, **ro.TINY)  # the contract's program: conftest.py runs this file after it
+    p = cfg.planner
+    assert (cfg.episodes, cfg.episode_length, p.horizon, p.iterations, p.population) == (2, 15, 10, 3, 16)
     assert experiments.get("reacher_oracle") is ro.EXPERIMENT
     res = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=0, episodes=2, chunk=1, ckpt_dir=None)
     m = res.metrics

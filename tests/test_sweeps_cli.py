@@ -113,15 +113,13 @@ def test_run_and_report_end_to_end(tmp_path, cli):
 
 def test_variants_run_separately_share_one_report(tmp_path, cli):
     common = ["--seeds", "2", "--set", "episodes=2", "--set", "max_steps=100", "--out", tmp_path / "r"]
-    cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
-    proc = cli(
-        "run", "sweeps/bandit.toml", "--variants", "lapsrl_gaussian", *common, "--no-checkpoints", check=True
-    )
+    # the file's second variant first, then its first one (twice): the record lists them in the file's order
+    cli("run", "sweeps/bandit.toml", "--variants", "lapsrl_gaussian", *common, "--no-checkpoints", check=True)
+    proc = cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
     assert "| psrl |" in proc.stdout and "| lapsrl_gaussian |" in proc.stdout
-    cli("run", "sweeps/bandit.toml", "--variants", "lapsrl_bimodal", *common, "--no-checkpoints", check=True)
     cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
     listed = json.loads((tmp_path / "r" / "bandit" / "sweep.json").read_text())["variants"]
-    assert list(listed) == ["psrl", "lapsrl_gaussian", "lapsrl_bimodal"]  # the file's order
+    assert list(listed) == ["psrl", "lapsrl_gaussian"]
     # another seed count starts a new record: the old variant is no longer listed
     common[1] = "3"
     proc = cli("run", "sweeps/bandit.toml", "--variants", "psrl", *common, "--no-checkpoints", check=True)
