@@ -14,11 +14,6 @@ ROOT = Path(__file__).resolve().parents[1]
 # a cached executable is the one XLA compiled for the same program.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="lapsrl_jax_cache_"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
-# XLA:CPU's newer fusion emitters compile this suite's programs more slowly than its older ones: the
-# TINY chunk of the bandit 5.1 against 3.4 s, Cartpole's 7.9 against 6.1 s, the MJX Reacher's 60.8 against
-# 48.2 s (CPU (Xeon), jax 0.10.2). The tests check what the programs compute, which both emitters must
-# get right; a user's own XLA_FLAGS replace this.
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
 # two test processes (pyproject.toml: pytest -n 2) on a GPU machine must not each take 75% of its memory
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
