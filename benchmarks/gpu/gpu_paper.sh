@@ -4,7 +4,8 @@
 # project's wheels in .whl/ (CleanRL's in .peerwhl/ and peers/cleanrl for the `cleanrl` phase).
 # The wheels the package imports: mujoco, mujoco-mjx, brax, jaxopt, trimesh, glfw (`reproduce --quick` ran
 # whole with flask, flask-cors, blinker, itsdangerous, websockets, pyopengl, tensorboardx and ml-collections
-# made unimportable): the others may stay behind when the carry is near its size limit.
+# made unimportable): the others may stay behind; benchmarks/gpu/slim_wheels.py drops them and what of
+# MuJoCo the package does not use (39.1 -> 10.4 MB), leaving room for more packed state.
 #   PHASES   space-separated, in order (default: all below). A phase whose marker results/gpu/done_<phase>
 #            exists is skipped; the long runs (reacher_*, ppo, td3_run) resume from their checkpoints.
 #   BUDGET   seconds from the script's start (default 550); a run phase gets what is left minus RESERVE.
