@@ -14,6 +14,12 @@ ROOT = Path(__file__).resolve().parents[1]
 # a cached executable is the one XLA compiled for the same program.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="lapsrl_jax_cache_"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+# XLA:CPU's older fusion emitters compile this suite's many small programs faster: `XLA_FLAGS=... python3
+# benchmarks/studies/program_cost.py --experiments bandit cartpole reacher --repeats 1` (CPU (Xeon), jax
+# 0.10.2) printed compiles of 4.1 s against 6.9 s for the bandit's TINY chunk, 7.7 against 10.9 s for
+# Cartpole's, 65.9 against 67.3 s for the MJX Reacher's. The tests check what the programs compute, which
+# both emitters must get right; a user's own XLA_FLAGS replace this.
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
 # two test processes (pyproject.toml: pytest -n 2) on a GPU machine must not each take 75% of its memory
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 

@@ -229,7 +229,7 @@ SHARD_SCRIPT = textwrap.dedent("""
 def test_sharded_equals_one_device(ndev, seeds):
     env = {
         **os.environ,
-        "XLA_FLAGS": f"--xla_force_host_platform_device_count={ndev}",
+        "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={ndev}",
         "JAX_PLATFORMS": "cpu",
     }
     proc = subprocess.run(
