@@ -152,7 +152,7 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 EXPERIMENT = Experiment("reacher_td3", Config, init, episode, panels, summary, reacher_rl.episode_metrics)
 
 # The contract test's smallest run (tests/test_contract.py) on the MJX Reacher: learning starts inside the
-# first episode. tests/test_reacher_baselines.py runs the same program (one compile serves both).
+# first episode. The same file's MJX smoke test runs the same program (one compile serves both).
 TINY = {
     "episodes": 2,
     "env": "reacher",
