@@ -60,7 +60,7 @@ SIZES, CAP, STD, PRIOR_STD = (5, 24, 24, 3), 50, 0.5, 0.8
 
 
 @functools.cache
-def _chain_fn(pallas: bool, block: int, n: int, activation: str):
+def _chain_fn(pallas: bool, block: int, n: int, activation: str, design: str = "carries"):
     """One jitted program per setting; the keys and the number of steps are its arguments (a step more
     or another key reuses the compiled program)."""
     rng = np.random.default_rng(3)
@@ -72,7 +72,7 @@ def _chain_fn(pallas: bool, block: int, n: int, activation: str):
     prior = priors.Gaussian(0.2, PRIOR_STD)  # a non-zero mean: only prior gradients' differences enter
     target = pallas_sarah.MLPTarget(SIZES, activation, STD, PRIOR_STD)
     options = (
-        pallas_sarah.sample_options(target, block=block, interpret=True)
+        pallas_sarah.sample_options(target, block=block, interpret=True, design=design)
         if pallas
         else {"noise": pallas_sarah.counter_noise}
     )
@@ -95,31 +95,37 @@ def _chain_fn(pallas: bool, block: int, n: int, activation: str):
     return jax.jit(jax.vmap(one, in_axes=(0, None)))
 
 
-def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh"):
-    return _chain_fn(pallas, block, n, activation)(keys, jnp.int32(steps))
+def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh", design="carries"):
+    return _chain_fn(pallas, block, n, activation, design)(keys, jnp.int32(steps))
 
 
+@pytest.mark.parametrize("design", pallas_sarah.DESIGNS)
 @pytest.mark.parametrize("chains,block", [(1, 8), (3, 4)])
-def test_kernel_follows_the_xla_chain(chains, block):
+def test_kernel_follows_the_xla_chain(chains, block, design):
     # 300 steps at n = 41: epochs of m = 7 (a full-gradient step in XLA, six minibatch steps in the
     # kernel, in launches of `block` steps and a shorter last one): the XLA step's chain with the same
     # noise to float32 rounding; one step more, or another key, moves it far beyond that tolerance
     keys = jax.random.split(jax.random.key(11), chains)
     ref = _chains(keys, 300, pallas=False)
-    got = _chains(keys, 300, pallas=True, block=block)
+    got = _chains(keys, 300, pallas=True, block=block, design=design)
     for g, r, what in zip(got, ref, ("theta", "steps", "grad_evals"), strict=True):
         assert_same_function(g, r, err_msg=what)
     assert bool(jnp.all(jnp.isfinite(got[0])))
-    assert_moved(_chains(keys, 301, pallas=True, block=block)[0], ref[0], err_msg="one step more")
+    assert_moved(
+        _chains(keys, 301, pallas=True, block=block, design=design)[0], ref[0], err_msg="one step more"
+    )
     other = jax.random.split(jax.random.key(12), chains)
-    assert_moved(_chains(other, 300, pallas=True, block=block)[0], ref[0], err_msg="another key")
+    assert_moved(
+        _chains(other, 300, pallas=True, block=block, design=design)[0], ref[0], err_msg="another key"
+    )
 
 
-def test_relu_and_a_chain_shorter_than_an_epoch():
+@pytest.mark.parametrize("design", pallas_sarah.DESIGNS)
+def test_relu_and_a_chain_shorter_than_an_epoch(design):
     keys = jax.random.split(jax.random.key(2), 2)
     for steps in (5, 60):
         ref = _chains(keys, steps, pallas=False, activation="relu")
-        got = _chains(keys, steps, pallas=True, block=16, activation="relu")
+        got = _chains(keys, steps, pallas=True, block=16, activation="relu", design=design)
         assert_same_function(got[0], ref[0], err_msg=f"{steps} steps")
 
 
@@ -131,6 +137,8 @@ def test_bad_options_are_refused():
         pallas_sarah.inner(target, precision="bf16")
     with pytest.raises(ValueError, match="block"):
         pallas_sarah.inner(target, block=0)
+    with pytest.raises(ValueError, match="design"):
+        pallas_sarah.inner(target, design="registers")
     with pytest.raises(ValueError, match="layer sizes"):
         pallas_sarah.inner(target._replace(sizes=(4,)))
 
@@ -177,8 +185,10 @@ def test_the_reacher_s_kernel_setting_is_its_xla_chain_with_the_kernel_s_noise()
         update(cfg, **{"sampler.kernel": "pallas", "prior.kind": "mixture"})
 
 
-@pytest.mark.parametrize("precision", ["highest", "default"])
-def test_the_reacher_sized_chain_lowers_to_triton_for_a_gpu(precision):
+@pytest.mark.parametrize(
+    "precision,design", [("highest", "carries"), ("default", "carries"), ("default", "memory")]
+)
+def test_the_reacher_sized_chain_lowers_to_triton_for_a_gpu(precision, design):
     # what a GPU would compile, lowered here (no GPU needed): the whole chain of 3 vmapped Reacher-sized
     # MLPs (8 -> 128 -> 128 -> 4, 64 steps a launch) with the kernel compiled, not interpreted; Pallas's
     # Triton lowering refuses arrays whose sizes are not powers of two (a layer left unpadded: 100 wide)
@@ -186,7 +196,9 @@ def test_the_reacher_sized_chain_lowers_to_triton_for_a_gpu(precision):
     # benchmark finds
     sizes, cap = (8, 128, 128, 4), 500
     target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.3)
-    options = pallas_sarah.sample_options(target, block=64, precision=precision, interpret=False)
+    options = pallas_sarah.sample_options(
+        target, block=64, precision=precision, interpret=False, design=design
+    )
     data = {"x": jnp.zeros((cap, 8)), "y": jnp.zeros((cap, 4))}
     like = mlp.init(jax.random.key(0), sizes, "normal", std=0.3)
 

@@ -49,13 +49,14 @@ def make_chains(
     block: int = 32,
     noise: str = "default",
     warps: int = 8,
+    design: str = "carries",
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
     manual = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin) if grad == "manual" else None
     target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.1)
     kernel = (
-        pallas_sarah.sample_options(target, block=block, precision=precision, num_warps=warps)
+        pallas_sarah.sample_options(target, block=block, precision=precision, num_warps=warps, design=design)
         if grad == "pallas"
         else {}
     )
@@ -125,6 +126,13 @@ def main(argv=None) -> None:
     ap.add_argument("--block", type=int, nargs="+", default=[32], help="the Pallas kernel's steps per launch")
     ap.add_argument("--warps", type=int, nargs="+", default=[8], help="the Pallas kernel's Triton warps")
     ap.add_argument(
+        "--design",
+        nargs="+",
+        default=["carries"],
+        choices=pallas_sarah.DESIGNS,
+        help="the Pallas kernel's: the chain as loop carries, or in memory (samplers/pallas_rows.py)",
+    )
+    ap.add_argument(
         "--noise",
         default="default",
         choices=("default", "counter"),
@@ -144,9 +152,10 @@ def main(argv=None) -> None:
         (g, p, t)
         for g in args.grad
         for p in args.precision
-        for t in {"manual": args.thin, "pallas": [(b, w) for b in args.block for w in args.warps]}.get(
-            g, [-1]
-        )
+        for t in {
+            "manual": args.thin,
+            "pallas": [(b, w, d) for b in args.block for w in args.warps for d in args.design],
+        }.get(g, [-1])
     ]
     configs = [
         (u, b, f, g)
@@ -158,9 +167,9 @@ def main(argv=None) -> None:
     ]
     for unroll, block, fused, (grad, precision, thin) in configs:
         if grad == "pallas":
-            thin, (kblock, warps) = -1, thin
+            thin, (kblock, warps, design) = -1, thin
         else:
-            thin, kblock, warps = (mlp_grad.default_thin() if thin < 0 else thin), 0, 0
+            thin, kblock, warps, design = (mlp_grad.default_thin() if thin < 0 else thin), 0, 0, ""
         fn = make_chains(
             args.steps,
             block or None,
@@ -172,6 +181,7 @@ def main(argv=None) -> None:
             kblock or 32,
             args.noise,
             warps or 8,
+            design or "carries",
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
@@ -190,7 +200,8 @@ def main(argv=None) -> None:
                 except Exception as err:  # a kernel the card's compiler refuses: say so, go on with the rest
                     first_line = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
                     print(
-                        f"| {grad} ({precision}, block {kblock}, warps {warps}) | {chains} chains | failed: "
+                        f"| {grad} ({precision}, block {kblock}, warps {warps}, {design}) | "
+                        f"{chains} chains | failed: "
                         f"{type(err).__name__}: {first_line} |",
                         flush=True,
                     )
@@ -200,6 +211,7 @@ def main(argv=None) -> None:
                             "precision": precision,
                             "block": kblock,
                             "warps": warps,
+                            "design": design,
                             "chains": chains,
                             "n": n,
                             "error": f"{type(err).__name__}: {first_line}",
@@ -216,6 +228,7 @@ def main(argv=None) -> None:
                     "thin": thin,
                     "block": kblock,
                     "warps": warps,
+                    "design": design,
                     "noise": "counter" if grad == "pallas" else args.noise,
                     "chains": chains,
                     "n": n,
@@ -227,7 +240,7 @@ def main(argv=None) -> None:
                 gname = {
                     "autodiff": f"autodiff ({precision})",
                     "manual": f"manual ({precision}, thin {thin})",
-                    "pallas": f"pallas ({precision}, block {kblock}, warps {warps})",
+                    "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design})",
                 }[grad]
                 cells = [unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)

@@ -45,6 +45,7 @@ from lapsrl_mjx.models import mlp
 from lapsrl_mjx.samplers import sarah_ld
 
 ACTIVATIONS = ("tanh", "relu")
+DESIGNS = ("carries", "memory")
 PRECISIONS = mlp.PRECISIONS
 MIN_PAD = 16  # smallest padded layer width (the GPU's matrix units take no less)
 _ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
@@ -235,6 +236,7 @@ def inner(
     precision: str = "highest",
     interpret: bool | None = None,
     num_warps: int = 8,
+    design: str = "carries",
 ) -> Callable:
     """``inner(key, state, ctx, end) -> State``: minibatch steps up to step ``end``, ``block`` a launch.
 
@@ -248,6 +250,9 @@ def inner(
         interpret: run in Pallas's interpret mode; ``None``: unless the default backend is a GPU.
         num_warps: Triton's warps per program (GPU only); 8 was the fastest of 4, 8 and 16 on an H200
             (docs/performance.md).
+        design: ``"carries"`` (the chain's state as the kernel loop's carries, this module) or
+            ``"memory"`` (the state in the kernel's buffers, worked on in small tiles:
+            ``samplers/pallas_rows.py``); the same chain to float32 rounding.
     """
     sizes = tuple(int(s) for s in target.sizes)
     if len(sizes) < 2 or min(sizes) < 1:
@@ -258,13 +263,22 @@ def inner(
         raise ValueError(f"precision must be one of {tuple(PRECISIONS)}, got {precision!r}")
     if not isinstance(block, int) or block < 1:
         raise ValueError(f"block must be an integer >= 1, got {block!r}")
+    if design not in DESIGNS:
+        raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
     interpret = jax.default_backend() != "gpu" if interpret is None else bool(interpret)
-    call = _block_call(sizes, target.activation, precision, interpret, num_warps)
     pin, pout = _padded(sizes[0]), _padded(sizes[-1])
 
     def one_block(key, state: sarah_ld.State, ctx: sarah_ld.Context, end) -> sarah_ld.State:
         b_cap = ctx.batch_w.shape[0]
-        bp = _padded(b_cap)
+        if design == "carries":
+            bp = _padded(b_cap)
+            call = _block_call(sizes, target.activation, precision, interpret, num_warps)
+        else:
+            from lapsrl_mjx.samplers import pallas_rows
+
+            bp = pallas_rows.padded_rows(b_cap)
+            chunks = bp // pallas_rows.ROWS
+            call = pallas_rows.block_call(sizes, target.activation, precision, interpret, num_warps, chunks)
         steps = state.step + jnp.arange(block, dtype=jnp.int32)
         # the XLA step's minibatch of step k: fold_in(key, 2k + 1)
         draw = lambda k: buffer.uniform_indices(jax.random.fold_in(key, 2 * k + 1), ctx.n, b_cap)  # noqa: E731
