@@ -60,7 +60,7 @@ SIZES, CAP, STD, PRIOR_STD = (5, 24, 24, 3), 50, 0.5, 0.8
 
 
 @functools.cache
-def _chain_fn(pallas: bool, block: int, n: int, activation: str, design: str = "carries"):
+def _chain_fn(pallas: bool, block: int, n: int, activation: str, design: str = "carries", rows: int = 16):
     """One jitted program per setting; the keys and the number of steps are its arguments (a step more
     or another key reuses the compiled program)."""
     rng = np.random.default_rng(3)
@@ -72,7 +72,7 @@ def _chain_fn(pallas: bool, block: int, n: int, activation: str, design: str = "
     prior = priors.Gaussian(0.2, PRIOR_STD)  # a non-zero mean: only prior gradients' differences enter
     target = pallas_sarah.MLPTarget(SIZES, activation, STD, PRIOR_STD)
     options = (
-        pallas_sarah.sample_options(target, block=block, interpret=True, design=design)
+        pallas_sarah.sample_options(target, block=block, interpret=True, design=design, rows=rows)
         if pallas
         else {"noise": pallas_sarah.counter_noise}
     )
@@ -95,8 +95,8 @@ def _chain_fn(pallas: bool, block: int, n: int, activation: str, design: str = "
     return jax.jit(jax.vmap(one, in_axes=(0, None)))
 
 
-def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh", design="carries"):
-    return _chain_fn(pallas, block, n, activation, design)(keys, jnp.int32(steps))
+def _chains(keys, steps, *, pallas, block=8, n=41, activation="tanh", design="carries", rows=16):
+    return _chain_fn(pallas, block, n, activation, design, rows)(keys, jnp.int32(steps))
 
 
 @pytest.mark.parametrize("design", pallas_sarah.DESIGNS)
@@ -120,12 +120,12 @@ def test_kernel_follows_the_xla_chain(chains, block, design):
     )
 
 
-@pytest.mark.parametrize("design", pallas_sarah.DESIGNS)
-def test_relu_and_a_chain_shorter_than_an_epoch(design):
+@pytest.mark.parametrize("design,rows", [("carries", 16), ("memory", 16), ("memory", 32)])
+def test_relu_and_a_chain_shorter_than_an_epoch(design, rows):
     keys = jax.random.split(jax.random.key(2), 2)
     for steps in (5, 60):
         ref = _chains(keys, steps, pallas=False, activation="relu")
-        got = _chains(keys, steps, pallas=True, block=16, activation="relu", design=design)
+        got = _chains(keys, steps, pallas=True, block=16, activation="relu", design=design, rows=rows)
         assert_same_function(got[0], ref[0], err_msg=f"{steps} steps")
 
 
@@ -139,6 +139,8 @@ def test_bad_options_are_refused():
         pallas_sarah.inner(target, block=0)
     with pytest.raises(ValueError, match="design"):
         pallas_sarah.inner(target, design="registers")
+    with pytest.raises(ValueError, match="rows"):
+        pallas_sarah.inner(target, design="memory", rows=24)
     with pytest.raises(ValueError, match="layer sizes"):
         pallas_sarah.inner(target._replace(sizes=(4,)))
 

@@ -50,13 +50,16 @@ def make_chains(
     noise: str = "default",
     warps: int = 8,
     design: str = "carries",
+    rows: int = 16,
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
     manual = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin) if grad == "manual" else None
     target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.1)
     kernel = (
-        pallas_sarah.sample_options(target, block=block, precision=precision, num_warps=warps, design=design)
+        pallas_sarah.sample_options(
+            target, block=block, precision=precision, num_warps=warps, design=design, rows=rows
+        )
         if grad == "pallas"
         else {}
     )
@@ -132,6 +135,7 @@ def main(argv=None) -> None:
         choices=pallas_sarah.DESIGNS,
         help="the Pallas kernel's: the chain as loop carries, or in memory (samplers/pallas_rows.py)",
     )
+    ap.add_argument("--rows", type=int, nargs="+", default=[16], help="design memory: rows per chunk")
     ap.add_argument(
         "--noise",
         default="default",
@@ -154,7 +158,13 @@ def main(argv=None) -> None:
         for p in args.precision
         for t in {
             "manual": args.thin,
-            "pallas": [(b, w, d) for b in args.block for w in args.warps for d in args.design],
+            "pallas": [
+                (b, w, d, r)
+                for b in args.block
+                for w in args.warps
+                for d in args.design
+                for r in (args.rows if d == "memory" else [16])
+            ],
         }.get(g, [-1])
     ]
     configs = [
@@ -167,9 +177,9 @@ def main(argv=None) -> None:
     ]
     for unroll, block, fused, (grad, precision, thin) in configs:
         if grad == "pallas":
-            thin, (kblock, warps, design) = -1, thin
+            thin, (kblock, warps, design, krows) = -1, thin
         else:
-            thin, kblock, warps, design = (mlp_grad.default_thin() if thin < 0 else thin), 0, 0, ""
+            thin, kblock, warps, design, krows = (mlp_grad.default_thin() if thin < 0 else thin), 0, 0, "", 0
         fn = make_chains(
             args.steps,
             block or None,
@@ -182,6 +192,7 @@ def main(argv=None) -> None:
             args.noise,
             warps or 8,
             design or "carries",
+            krows or 16,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
@@ -212,6 +223,7 @@ def main(argv=None) -> None:
                             "block": kblock,
                             "warps": warps,
                             "design": design,
+                            "rows": krows,
                             "chains": chains,
                             "n": n,
                             "error": f"{type(err).__name__}: {first_line}",
@@ -229,6 +241,7 @@ def main(argv=None) -> None:
                     "block": kblock,
                     "warps": warps,
                     "design": design,
+                    "rows": krows,
                     "noise": "counter" if grad == "pallas" else args.noise,
                     "chains": chains,
                     "n": n,
@@ -240,7 +253,8 @@ def main(argv=None) -> None:
                 gname = {
                     "autodiff": f"autodiff ({precision})",
                     "manual": f"manual ({precision}, thin {thin})",
-                    "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design})",
+                    "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design}"
+                    + (f", rows {krows})" if design == "memory" else ")"),
                 }[grad]
                 cells = [unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)

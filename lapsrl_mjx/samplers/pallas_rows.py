@@ -6,10 +6,11 @@ registers, so Triton spills them and a step costs 2.6 times the XLA step (docs/p
 design (``pallas_sarah.inner(..., design="memory")``) keeps the three in the kernel's output buffers
 and works on them piece by piece, so that what is live at any time is a few small tiles:
 
-- the minibatch's rows run in chunks of ``rows`` (16 by default): for each chunk the forward pass of
-  both points ``theta_k`` and ``theta_{k-1}``, then their backward passes, each layer's weight
-  gradient added into an accumulator buffer (``sum_rows [grad f(theta_k) - grad f(theta_{k-1})]``);
-- after the last chunk the update runs over each parameter block in tiles of ``tile`` rows (16):
+- the minibatch's rows run in chunks of ``rows`` (:data:`ROWS` by default, a power of two >= 16):
+  for each chunk the forward pass of both points ``theta_k`` and ``theta_{k-1}``, then their backward
+  passes, each layer's weight gradient added into an accumulator buffer
+  (``sum_rows [grad f(theta_k) - grad f(theta_{k-1})]``);
+- after the last chunk the update runs over each parameter block in tiles of :data:`TILE` rows:
   ``v <- v - acc + (theta_k - theta_{k-1}) / (prior_std^2 n)``, ``theta_{k-1} <- theta_k``,
   ``theta_k <- theta_k - eta v + sqrt(2 eta / n) eps``, the noise hashed from the step and each
   parameter's flat index as in ``pallas_sarah`` (:func:`pallas_sarah.counter_normal`), so both kernels
@@ -31,7 +32,7 @@ from jax.experimental import pallas as pl
 
 from lapsrl_mjx.samplers import pallas_sarah
 
-ROWS = 16  # minibatch rows per chunk (Triton's matrix units take no fewer)
+ROWS = 16  # minibatch rows per chunk by default (Triton's matrix units take no fewer)
 TILE = 16  # parameter rows per tile of the update
 
 
@@ -44,7 +45,9 @@ def _tile_index(layer, r0: int, height: int) -> tuple[jax.Array, jax.Array]:
     return index, (row[:, None] < fan_in) & (col[None, :] < fan_out)
 
 
-def _kernel(meta_ref, imeta_ref, seed_ref, x_ref, y_ref, w_ref, *refs, sizes, activation, precision, chunks):
+def _kernel(
+    meta_ref, imeta_ref, seed_ref, x_ref, y_ref, w_ref, *refs, sizes, activation, precision, chunks, rows
+):
     """One chain: ``imeta[1]`` minibatch steps from step ``imeta[0]``, the state in ``refs``' outputs."""
     layout = pallas_sarah._layout(sizes)
     nl = len(layout)
@@ -78,9 +81,9 @@ def _kernel(meta_ref, imeta_ref, seed_ref, x_ref, y_ref, w_ref, *refs, sizes, ac
             ref[...] = ref[...] + value if sign > 0 else ref[...] - value
 
     def chunk(j, c):
-        x = x_ref[j, pl.ds(c * ROWS, ROWS), :]
-        y = y_ref[j, pl.ds(c * ROWS, ROWS), :]
-        w = w_ref[pl.ds(c * ROWS, ROWS)]
+        x = x_ref[j, pl.ds(c * rows, rows), :]
+        y = y_ref[j, pl.ds(c * rows, rows), :]
+        w = w_ref[pl.ds(c * rows, rows)]
         for sign, params in ((1.0, pos), (-1.0, prev)):  # grad at theta_k, minus grad at theta_{k-1}
             hs = forward(params, x)
             d = (y - hs[-1]) * (w[:, None] * inv_var)
@@ -121,11 +124,11 @@ def _kernel(meta_ref, imeta_ref, seed_ref, x_ref, y_ref, w_ref, *refs, sizes, ac
     jax.lax.fori_loop(0, count, body, 0)
 
 
-def block_call(sizes, activation, precision, interpret, num_warps, chunks):
+def block_call(sizes, activation, precision, interpret, num_warps, chunks, rows=ROWS):
     """``call(meta, imeta, seed, x, y, w, blocks) -> blocks``, ``pallas_sarah._block_call``'s form with
-    the minibatch's rows padded to ``chunks * ROWS``."""
+    the minibatch's rows padded to ``chunks * rows`` (:func:`padded_rows`)."""
     kernel = functools.partial(
-        _kernel, sizes=sizes, activation=activation, precision=precision, chunks=chunks
+        _kernel, sizes=sizes, activation=activation, precision=precision, chunks=chunks, rows=rows
     )
 
     def call(meta, imeta, seed, x, y, w, blocks):
@@ -144,6 +147,6 @@ def block_call(sizes, activation, precision, interpret, num_warps, chunks):
     return call
 
 
-def padded_rows(batch: int) -> int:
-    """Rows the kernel takes for a minibatch of ``batch``: whole chunks of :data:`ROWS`."""
-    return -(-batch // ROWS) * ROWS
+def padded_rows(batch: int, rows: int = ROWS) -> int:
+    """Rows the kernel takes for a minibatch of ``batch``: whole chunks of ``rows``."""
+    return -(-batch // rows) * rows

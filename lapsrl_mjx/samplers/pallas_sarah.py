@@ -237,6 +237,7 @@ def inner(
     interpret: bool | None = None,
     num_warps: int = 8,
     design: str = "carries",
+    rows: int = 16,
 ) -> Callable:
     """``inner(key, state, ctx, end) -> State``: minibatch steps up to step ``end``, ``block`` a launch.
 
@@ -253,6 +254,7 @@ def inner(
         design: ``"carries"`` (the chain's state as the kernel loop's carries, this module) or
             ``"memory"`` (the state in the kernel's buffers, worked on in small tiles:
             ``samplers/pallas_rows.py``); the same chain to float32 rounding.
+        rows: design ``"memory"``: minibatch rows per chunk, a power of two >= 16.
     """
     sizes = tuple(int(s) for s in target.sizes)
     if len(sizes) < 2 or min(sizes) < 1:
@@ -265,6 +267,8 @@ def inner(
         raise ValueError(f"block must be an integer >= 1, got {block!r}")
     if design not in DESIGNS:
         raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
+    if not isinstance(rows, int) or rows < MIN_PAD or rows & (rows - 1):
+        raise ValueError(f"rows must be a power of two >= {MIN_PAD}, got {rows!r}")
     interpret = jax.default_backend() != "gpu" if interpret is None else bool(interpret)
     pin, pout = _padded(sizes[0]), _padded(sizes[-1])
 
@@ -276,9 +280,11 @@ def inner(
         else:
             from lapsrl_mjx.samplers import pallas_rows
 
-            bp = pallas_rows.padded_rows(b_cap)
-            chunks = bp // pallas_rows.ROWS
-            call = pallas_rows.block_call(sizes, target.activation, precision, interpret, num_warps, chunks)
+            bp = pallas_rows.padded_rows(b_cap, rows)
+            chunks = bp // rows
+            call = pallas_rows.block_call(
+                sizes, target.activation, precision, interpret, num_warps, chunks, rows
+            )
         steps = state.step + jnp.arange(block, dtype=jnp.int32)
         # the XLA step's minibatch of step k: fold_in(key, 2k + 1)
         draw = lambda k: buffer.uniform_indices(jax.random.fold_in(key, 2 * k + 1), ctx.n, b_cap)  # noqa: E731
