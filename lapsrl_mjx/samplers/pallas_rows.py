@@ -16,10 +16,10 @@ and works on them piece by piece, so that what is live at any time is a few smal
   parameter's flat index as in ``pallas_sarah`` (:func:`pallas_sarah.counter_normal`), so both kernels
   and the XLA step with ``noise=counter_noise`` draw the same noise.
 
-The buffers stay in the GPU's caches (a chain's three are about 215 KB; 50 chains' fit in L2), so a
-step reads and writes them instead of spilling registers. It is the same chain as ``pallas_sarah``'s
-kernel to float32 rounding (``tests/test_pallas_sarah.py`` runs both designs); padded rows and
-parameters stay zero in both.
+The buffers stay in the GPU's caches (a chain's padded state and accumulators are 332 KB; 50 chains' 17
+MB fit in L2), so a step reads and writes them instead of spilling registers. It is the same chain as
+``pallas_sarah``'s kernel to float32 rounding (``tests/test_pallas_sarah.py`` runs both designs); padded
+rows and parameters stay zero in both.
 """
 
 from __future__ import annotations
