@@ -73,9 +73,16 @@ class ICEMSettings:
         )
 
 
+# MJX's sparse mass-matrix layout: the same physics as the dense one to float32 rounding (both pass the
+# Gymnasium equality tests), 15-17% faster an env step and in iCEM's planning on an H100, 13% faster in
+# the planning on the CPU, compiled as fast (docs/performance.md)
+JACOBIAN = "sparse"
+
+
 @functools.lru_cache(maxsize=1)
 def environment():
-    """The MJX Reacher (its model is compiled once per process) with the env's default solver.
+    """The MJX Reacher (its model is compiled once per process) with the env's default solver and
+    the sparse mass-matrix layout (:data:`JACOBIAN`).
 
     Built eagerly even when first called inside a trace (``ensure_compile_time_eval``): arrays that
     ``Reacher()`` makes with jnp ops inside the first jit trace made a second ``lower().compile()``
@@ -85,7 +92,7 @@ def environment():
     from lapsrl_mjx.envs.reacher import Reacher
 
     with jax.ensure_compile_time_eval():
-        return Reacher()
+        return Reacher(jacobian=JACOBIAN)
 
 
 def reset_key(seed_key: jax.Array, episode: jax.Array | int) -> jax.Array:
