@@ -50,7 +50,7 @@ def make_chains(
     noise: str = "default",
     warps: int = 8,
     design: str = "carries",
-    rows: int = 16,
+    rows: int = 32,
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
@@ -135,7 +135,7 @@ def main(argv=None) -> None:
         choices=pallas_sarah.DESIGNS,
         help="the Pallas kernel's: the chain as loop carries, or in memory (samplers/pallas_rows.py)",
     )
-    ap.add_argument("--rows", type=int, nargs="+", default=[16], help="design memory: rows per chunk")
+    ap.add_argument("--rows", type=int, nargs="+", default=[32], help="design memory: rows per chunk")
     ap.add_argument(
         "--noise",
         default="default",
@@ -163,7 +163,7 @@ def main(argv=None) -> None:
                 for b in args.block
                 for w in args.warps
                 for d in args.design
-                for r in (args.rows if d == "memory" else [16])
+                for r in (args.rows if d == "memory" else [0])
             ],
         }.get(g, [-1])
     ]
@@ -192,7 +192,7 @@ def main(argv=None) -> None:
             args.noise,
             warps or 8,
             design or "carries",
-            krows or 16,
+            krows or 32,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)

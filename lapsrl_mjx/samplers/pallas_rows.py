@@ -19,7 +19,9 @@ and works on them piece by piece, so that what is live at any time is a few smal
 The buffers stay in the GPU's caches (a chain's padded state and accumulators are 332 KB; 50 chains' 17
 MB fit in L2), so a step reads and writes them instead of spilling registers. It is the same chain as
 ``pallas_sarah``'s kernel to float32 rounding (``tests/test_pallas_sarah.py`` runs both designs); padded
-rows and parameters stay zero in both.
+rows and parameters stay zero in both. On an H100 its best setting (8 warps, 32 rows) takes 153.9 us a
+step for 50 chains, 2.1 times faster than the first design's best and 1.1 times the XLA step's time, so
+the XLA step stays the sampler (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from jax.experimental import pallas as pl
 
 from lapsrl_mjx.samplers import pallas_sarah
 
-ROWS = 16  # minibatch rows per chunk by default (Triton's matrix units take no fewer)
+ROWS = 32  # minibatch rows per chunk by default: the fastest of 16, 32 and 64 on an H100 (performance.md)
 TILE = 16  # parameter rows per tile of the update
 
 

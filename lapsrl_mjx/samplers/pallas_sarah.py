@@ -237,7 +237,7 @@ def inner(
     interpret: bool | None = None,
     num_warps: int = 8,
     design: str = "carries",
-    rows: int = 16,
+    rows: int = 32,
 ) -> Callable:
     """``inner(key, state, ctx, end) -> State``: minibatch steps up to step ``end``, ``block`` a launch.
 
@@ -254,7 +254,8 @@ def inner(
         design: ``"carries"`` (the chain's state as the kernel loop's carries, this module) or
             ``"memory"`` (the state in the kernel's buffers, worked on in small tiles:
             ``samplers/pallas_rows.py``); the same chain to float32 rounding.
-        rows: design ``"memory"``: minibatch rows per chunk, a power of two >= 16.
+        rows: design ``"memory"``: minibatch rows per chunk, a power of two >= 16 (32 was the fastest
+            of 16, 32 and 64 on an H100).
     """
     sizes = tuple(int(s) for s in target.sizes)
     if len(sizes) < 2 or min(sizes) < 1:
