@@ -8,6 +8,7 @@ save a second run in the same process.
 
 Example:
     python3 benchmarks/studies/program_cost.py --experiments reacher_oracle reacher --repeats 2
+    python3 benchmarks/studies/program_cost.py --experiments reacher_oracle --repeats 1 --jacobian dense
 """
 
 from __future__ import annotations
@@ -36,9 +37,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--experiments", nargs="+", default=["reacher_oracle"], choices=experiments.names())
     ap.add_argument("--repeats", type=int, default=2, help="rounds per experiment (at least 1)")
+    ap.add_argument(
+        "--jacobian",
+        choices=("dense", "sparse"),
+        help="the MJX Reacher's mass-matrix layout (default: the experiments', reacher_common.JACOBIAN)",
+    )
     args = ap.parse_args()
     if args.repeats < 1:
         ap.error("--repeats must be at least 1")
+    if args.jacobian:
+        from lapsrl_mjx.experiments import reacher_common
+
+        reacher_common.JACOBIAN = args.jacobian  # read when the env is first built, below
+        print(f"MJX Reacher mass matrix: {args.jacobian}")
     print(f"jax {jax.__version__}, {jax.devices()[0].device_kind}")
     print("| experiment | round | trace and lower (s) | compile (s) | one chunk (s) |")
     print("| --- | --- | --- | --- | --- |")
