@@ -80,17 +80,24 @@ def bench_chunk(
         return fn, carry, time.perf_counter() - t0
 
     def group_compiled_for(count):
+        # the untimed episodes run as the group's own program too: one compile for the group, not one
+        # per variant (on a GPU each Reacher variant's program took a compile of its own)
         keys = jax.device_put(runner.seed_keys(base_seed, count), sharding)
-        carries = []
-        for c in group:
-            carry = jax.jit(runner.init_function(exp, c), out_shardings=sharding)(keys)
-            carries.append(_advance(exp, c, carry, start, sharding))
+        carries = [jax.jit(runner.init_function(exp, c), out_shardings=sharding)(keys) for c in group]
         carry, stacked = runner.stack_carries(carries, mesh)
         numbers = runner.traced_numbers(group)
+
+        def compiled(length):
+            fn = runner.group_chunk_function(exp, group[0], sorted(numbers), length)
+            return jax.jit(fn, out_shardings=stacked).lower(carry, numbers).compile()
+
         t0 = time.perf_counter()
-        fn = runner.group_chunk_function(exp, group[0], sorted(numbers), chunk)
-        fn = jax.jit(fn, out_shardings=stacked).lower(carry, numbers).compile()
-        return (lambda c: fn(c, numbers)), carry, time.perf_counter() - t0
+        fn = compiled(chunk)
+        ct = time.perf_counter() - t0
+        if start > 0:
+            advance = fn if start == chunk else compiled(start)
+            carry = jax.block_until_ready(advance(carry, numbers)[0])
+        return (lambda c: fn(c, numbers)), carry, ct
 
     for s in seeds_list:
         padded = runner.padded_seed_count(s, ndev)
