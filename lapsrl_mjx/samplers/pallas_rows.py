@@ -20,8 +20,8 @@ The buffers stay in the GPU's caches (a chain's padded state and accumulators ar
 MB fit in L2), so a step reads and writes them instead of spilling registers. It is the same chain as
 ``pallas_sarah``'s kernel to float32 rounding (``tests/test_pallas_sarah.py`` runs both designs); padded
 rows and parameters stay zero in both. On an H100 its best setting (8 warps, 32 rows) takes 153.9 us a
-step for 50 chains, 2.1 times faster than the first design's best and 1.1 times the XLA step's time, so
-the XLA step stays the sampler (docs/performance.md).
+step for 50 chains, 1.1 times the XLA step's time (the first design: 2.6 times, on an H200), so the XLA
+step stays the sampler (docs/performance.md).
 """
 
 from __future__ import annotations
