@@ -38,15 +38,6 @@ ROWS = 32  # minibatch rows per chunk by default: the fastest of 16, 32 and 64 o
 TILE = 16  # parameter rows per tile of the update
 
 
-def _tile_index(layer, r0: int, height: int) -> tuple[jax.Array, jax.Array]:
-    """Flat indices and real-entry mask of rows ``r0 .. r0 + height`` of a layer's padded weight block."""
-    fan_in, fan_out, _pin, pout, at = layer
-    row = r0 + jnp.arange(height, dtype=jnp.int32)
-    col = jnp.arange(pout, dtype=jnp.int32)
-    index = at + row[:, None] * fan_out + col[None, :]
-    return index, (row[:, None] < fan_in) & (col[None, :] < fan_out)
-
-
 def _kernel(
     meta_ref, imeta_ref, seed_ref, x_ref, y_ref, w_ref, *refs, sizes, activation, precision, chunks, rows
 ):
@@ -106,15 +97,12 @@ def _kernel(
 
     def update(step):
         for li, layer in enumerate(layout):
-            pin = layer[2]
-            for r0 in range(0, pin, min(TILE, pin)):  # the weight block in tiles of rows
-                height = min(TILE, pin)
-                rs = pl.ds(r0, height)
-                index, real = _tile_index(layer, r0, height)
-                k = 2 * li
-                move(pos[k], prev[k], vel[k], acc[k], (rs, slice(None)), index, real, step)
+            height = min(TILE, layer[2])
+            w, b = 2 * li, 2 * li + 1
+            for r0 in range(0, layer[2], height):  # the weight block in tiles of rows
+                index, real = pallas_sarah._block_index(layer, False, r0, height)
+                move(pos[w], prev[w], vel[w], acc[w], (pl.ds(r0, height), slice(None)), index, real, step)
             index, real = pallas_sarah._block_index(layer, True)
-            b = 2 * li + 1
             move(pos[b], prev[b], vel[b], acc[b], (slice(None),), index, real, step)
 
     def body(j, carry):

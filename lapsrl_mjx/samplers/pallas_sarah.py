@@ -145,13 +145,14 @@ def from_blocks(blocks: Sequence[jax.Array], sizes: Sequence[int]) -> jax.Array:
     return jnp.concatenate(parts)
 
 
-def _block_index(layer, is_bias: bool) -> tuple[jax.Array, jax.Array]:
-    """The flat index of each entry of a padded block and whether it is a real parameter."""
+def _block_index(layer, is_bias: bool, r0: int = 0, height: int | None = None) -> tuple[jax.Array, jax.Array]:
+    """The flat index of each entry of a padded block and whether it is a real parameter; for a weight
+    block, of its rows ``r0 .. r0 + height`` only (default: all)."""
     fan_in, fan_out, pin, pout, at = layer
     col = jnp.arange(pout, dtype=jnp.int32)
     if is_bias:
         return at + fan_in * fan_out + col, col < fan_out
-    row = jnp.arange(pin, dtype=jnp.int32)
+    row = r0 + jnp.arange(pin if height is None else height, dtype=jnp.int32)
     index = at + row[:, None] * fan_out + col[None, :]
     return index, (row[:, None] < fan_in) & (col[None, :] < fan_out)
 
