@@ -124,3 +124,45 @@ def test_sarah_ld_with_the_manual_gradient_follows_the_autodiff_chain(chains):
     longer, _ = _chains(keys, 301, 57, manual=True, grad_block=16)
     assert float(jnp.max(jnp.abs(longer - ref))) > 100 * tol
     assert bool(jnp.all(jnp.isfinite(got)))
+
+
+def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced_std():
+    # sampler.kernel = "manual" on the Reacher: the same posterior sample as jax.grad's chain (same noise)
+    # to float32 rounding, for two likelihood stds vmapped as a variant group traces them; another key
+    # moves it far beyond that. The setting needs an activation the hand-written gradient knows
+    from lapsrl_mjx.data import buffer
+    from lapsrl_mjx.experiments import bandit, reacher
+    from lapsrl_mjx.settings import build, update, with_unchecked
+    from tests.programs import assert_moved, assert_same_function
+
+    cfg = build(
+        reacher.Config, episodes=3, episode_length=5, hidden=8, fixed_steps=60, max_steps=60, step_size=2e-3
+    )
+    cfg = update(cfg, **{"prior.std": 0.5})
+    carry = reacher.init(jax.random.key(0), cfg)
+    rng = np.random.default_rng(1)
+    rows = {"x": jnp.asarray(rng.normal(size=(12, 8)), jnp.float32)}
+    rows["y"] = jnp.asarray(rng.normal(0, 0.3, size=(12, 4)), jnp.float32)
+    carry = carry._replace(data=buffer.add(carry.data, rows), episode=jnp.asarray(2, jnp.int32))
+    stds = jnp.asarray([0.3, 0.6], jnp.float32)
+
+    def samples(kernel, key):
+        def one(std):
+            c = with_unchecked(update(cfg, **{"sampler.kernel": kernel}), {"likelihood_std": std})
+            theta, info = reacher.posterior_sample(key, carry, c)
+            return ravel_pytree(theta)[0], info["langevin_steps"]
+
+        return jax.jit(jax.vmap(one))(stds)
+
+    got, steps = samples("manual", jax.random.key(3))
+    want, steps_want = samples("xla", jax.random.key(3))
+    other, _ = samples("manual", jax.random.key(4))
+    np.testing.assert_array_equal(np.asarray(steps), [60, 60])
+    np.testing.assert_array_equal(np.asarray(steps), np.asarray(steps_want))
+    assert_same_function(got, want, rtol=1e-4, atol=1e-5, err_msg="manual against jax.grad")
+    assert_moved(other, want, rtol=1e-4, atol=1e-5, err_msg="another key")
+    assert_moved(got[1], got[0], rtol=1e-4, atol=1e-5, err_msg="another std")
+    with pytest.raises(ValueError, match="sampler.kernel 'manual' is the MLP model's"):
+        build(bandit.Config, **{"sampler.kernel": "manual"})
+    with pytest.raises(ValueError, match="needs model.activation in"):
+        update(cfg, **{"sampler.kernel": "manual", "model.activation": "silu"})

@@ -65,7 +65,8 @@ class LaPSRLConfig:
             if self.PSRL_ZERO_MEAN and self.prior.mean != 0.0:
                 return "exact PSRL (Bayesian linear regression) needs prior.mean = 0"
         if self.sampler.kernel != "xla":
-            return "sampler.kernel 'pallas' is the MLP model's (the Reacher's); this experiment takes 'xla'"
+            kernel = self.sampler.kernel
+            return f"sampler.kernel {kernel!r} is the MLP model's (the Reacher's); here only 'xla'"
         return None
 
 
@@ -92,7 +93,6 @@ def langevin_sample(
     *,
     init: str | None = None,
     prior_when_empty: bool = False,
-    loglik_grad: Callable | None = None,
     kernel_options: dict[str, Any] | None = None,
 ) -> tuple[Any, dict[str, jax.Array]]:
     """Algorithm 2, lines 3-10: one LaPSRL posterior sample by SARAH-LD.
@@ -111,10 +111,9 @@ def langevin_sample(
             config without one (the Reacher's).
         prior_when_empty: with no data (``data.count == 0``) return a draw from the prior and take no
             Langevin step (the chain's target is then the prior itself); otherwise the chain runs.
-        loglik_grad: the model's own batched gradient of the log-likelihood (``sarah_ld.build_kernel``);
-            ``None``: ``jax.grad`` of ``log_likelihood``.
-        kernel_options: more keyword arguments of ``sarah_ld.sample`` (``inner`` and ``noise``, e.g.
-            ``pallas_sarah.sample_options``).
+        kernel_options: more keyword arguments of ``sarah_ld.sample``: ``inner`` and ``noise`` (e.g.
+            ``pallas_sarah.sample_options``), or ``loglik_grad``, the model's own batched gradient of the
+            log-likelihood (e.g. ``models/mlp_grad.py``'s; without it ``jax.grad`` of ``log_likelihood``).
 
     Returns:
         ``(theta, info)`` with ``info`` as in :func:`exact_info`.
@@ -142,7 +141,6 @@ def langevin_sample(
         rho0,
         step_size=eta,
         num_steps=steps,
-        loglik_grad=loglik_grad,
         **cfg.sampler.options(buffer.capacity(data), dim),
         **(kernel_options or {}),
     )

@@ -52,7 +52,7 @@ from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.experiments.reacher_common import ICEMSettings
-from lapsrl_mjx.models import dynamics, mlp, priors
+from lapsrl_mjx.models import dynamics, mlp, mlp_grad, priors
 from lapsrl_mjx.planners import icem
 from lapsrl_mjx.samplers import pallas_sarah
 from lapsrl_mjx.samplers.sarah_ld import SamplerSettings
@@ -92,6 +92,8 @@ class Config:
         settings.check(self)
 
     def validate(self) -> str | None:
+        if self.sampler.kernel == "manual" and self.model.activation not in mlp_grad.DERIVATIVES:
+            return f"sampler.kernel 'manual' needs model.activation in {tuple(mlp_grad.DERIVATIVES)}"
         if self.sampler.kernel == "pallas":
             if self.prior.kind != "gaussian":
                 return "sampler.kernel 'pallas' needs prior.kind 'gaussian'"
@@ -151,11 +153,15 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Par
 
 
 def kernel_options(cfg: Config) -> dict:
-    """``sarah_ld.sample``'s options for ``cfg.sampler.kernel``: none for ``"xla"``; for ``"pallas"`` the
+    """``sarah_ld.sample``'s options for ``cfg.sampler.kernel``: none for ``"xla"``; for ``"manual"`` the
+    hand-written gradient of ``models/mlp_grad.py`` (this model and likelihood); for ``"pallas"`` the
     kernel of ``samplers/pallas_sarah.py`` on this model, likelihood and prior."""
     if cfg.sampler.kernel == "xla":
         return {}
     sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.out_dim(cfg.model.parametrisation))
+    if cfg.sampler.kernel == "manual":
+        m = cfg.model
+        return {"loglik_grad": mlp_grad.loglik_grad_fn(sizes, cfg.likelihood_std, m.activation, m.precision)}
     target = pallas_sarah.MLPTarget(sizes, cfg.model.activation, cfg.likelihood_std, cfg.prior.std)
     return pallas_sarah.sample_options(target, block=PALLAS_BLOCK, precision=cfg.model.precision)
 

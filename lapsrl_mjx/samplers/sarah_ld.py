@@ -117,6 +117,9 @@ class Kernel(NamedTuple):
     position: Callable
 
 
+KERNELS = ("xla", "manual", "pallas")  # SamplerSettings.kernel
+
+
 @dataclasses.dataclass(frozen=True)
 class SamplerSettings:
     """How the chain runs (a config part, ``[sampler]`` in sweep files); all structure, none traced.
@@ -128,14 +131,18 @@ class SamplerSettings:
         max_steps: the static cap on a chain's steps (the schedule's count is clipped to it).
         epoch_length: SARAH's ``m``: ``"sqrt_n"`` (the paper, per chain), ``"sqrt_capacity"`` (one
             ``m`` for every seed: vmapped chains run in lock-step) or a number.
-        kernel: ``"xla"`` (the minibatch steps as XLA ops, the reference) or ``"pallas"`` (an epoch's
-            minibatch steps as one Pallas kernel per chain, ``samplers/pallas_sarah.py``: an MLP model
-            with a Gaussian likelihood and prior, the Reacher's; its own noise, so another chain).
+        kernel: ``"xla"`` (the minibatch steps as XLA ops with ``jax.grad``'s gradients, the
+            reference), ``"manual"`` (the same steps with an MLP's Gaussian log-likelihood gradient written
+            out, ``models/mlp_grad.py``: both points of a minibatch difference in one pass over its rows,
+            the thin layers multiply-and-reduce on a GPU; the same chain up to float32 rounding) or
+            ``"pallas"`` (an epoch's minibatch steps as one Pallas kernel per chain,
+            ``samplers/pallas_sarah.py``; its own noise, so another chain). The last two are the MLP
+            model's, with a Gaussian likelihood (the Reacher's); ``"pallas"`` also needs a Gaussian prior.
     """
 
     max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
     epoch_length: int | str = field(default=SQRT_N, metadata=settings.explicit((SQRT_N, SQRT_CAPACITY), 1))
-    kernel: str = field(default="xla", metadata={"choices": ("xla", "pallas")})
+    kernel: str = field(default="xla", metadata={"choices": KERNELS})
 
     def __post_init__(self):
         settings.check(self)
