@@ -99,3 +99,21 @@ def test_bad_seed_range_is_one_line(tmp_path):
     proc = _run(tmp_path, tmp_path / "o", "--seed-range", "2:9")
     assert proc.returncode == 2 and "not within the sweep's 3 seeds" in proc.stderr, proc.stderr
     assert proc.stderr.strip().count("\n") == 0
+
+
+def test_the_report_names_each_slice_s_machine_where_they_differ():
+    from types import SimpleNamespace
+
+    from lapsrl_mjx.paper_report import machines_section
+
+    def dev(kind):
+        return {"device_count": 1, "device_kind": kind, "platform": "gpu", "host": "vm"}
+
+    def sweep(*kinds):
+        slices_ = [{"seed_range": [25 * i, 25 * i + 25], "device": dev(k)} for i, k in enumerate(kinds)]
+        summ = {"device": dev(kinds[-1]), "versions": {"jax": "0.11.2"}, "slices": slices_}
+        return SimpleNamespace(entry=SimpleNamespace(name="oracle"), summaries={"icem": summ})
+
+    two = machines_section([sweep("H200", "H100")])
+    assert two[0] == "- oracle: seeds 0-24 on 1 x H200 (gpu), host vm; seeds 25-49 on 1 x H100 (gpu), host vm"
+    assert machines_section([sweep("H100", "H100")])[0] == "- oracle: 1 x H100 (gpu), host vm"

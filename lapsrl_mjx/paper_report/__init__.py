@@ -152,14 +152,23 @@ def _machine(d: dict) -> str:
     return f"{d['device_count']} x {d['device_kind']} ({d['platform']}), host {d['host']}"
 
 
+def _variant_machine(summary: dict) -> str:
+    """The machine of a variant; of each seed slice, where one merged from slices ran on several."""
+    parts = [(r["seed_range"], _machine(r["device"])) for r in summary.get("slices") or [] if r.get("device")]
+    if len({m for _, m in parts}) < 2:
+        return _machine(summary["device"])
+    return "; ".join(f"seeds {a}-{b - 1} on {m}" for (a, b), m in parts)
+
+
 def machines_section(sweeps: list) -> list[str]:
     """The machine of each sweep (of each variant, where a record filled by several machines holds variants
-    of one sweep that ran on different ones) and every set of package versions the summaries name."""
+    of one sweep that ran on different ones; of each seed slice of a variant merged from slices that ran on
+    different ones) and every set of package versions the summaries name."""
     lines, versions = [], {}
     for s in sweeps:
         if not s.summaries:
             continue
-        machines = {v: _machine(summ["device"]) for v, summ in s.summaries.items()}
+        machines = {v: _variant_machine(summ) for v, summ in s.summaries.items()}
         if len(set(machines.values())) == 1:
             lines.append(f"- {s.entry.name}: {next(iter(machines.values()))}")
         else:
