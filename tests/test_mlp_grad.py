@@ -166,3 +166,8 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
         build(bandit.Config, **{"sampler.kernel": "manual"})
     with pytest.raises(ValueError, match="needs model.activation in"):
         update(cfg, **{"sampler.kernel": "manual", "model.activation": "silu"})
+    # "auto" (the sweep's): the hand-written gradient on an accelerator, jax.grad's on the CPU
+    auto = update(cfg, **{"sampler.kernel": "auto"})
+    assert [auto.sampler.kernel_on(b) for b in ("cpu", "gpu", "tpu")] == ["xla", "manual", "manual"]
+    want_auto = {} if jax.default_backend() == "cpu" else {"loglik_grad"}
+    assert set(reacher.kernel_options(auto)) == set(want_auto)

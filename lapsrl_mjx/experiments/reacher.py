@@ -92,8 +92,9 @@ class Config:
         settings.check(self)
 
     def validate(self) -> str | None:
-        if self.sampler.kernel == "manual" and self.model.activation not in mlp_grad.DERIVATIVES:
-            return f"sampler.kernel 'manual' needs model.activation in {tuple(mlp_grad.DERIVATIVES)}"
+        kernel = self.sampler.kernel
+        if kernel in ("manual", "auto") and self.model.activation not in mlp_grad.DERIVATIVES:
+            return f"sampler.kernel {kernel!r} needs model.activation in {tuple(mlp_grad.DERIVATIVES)}"
         if self.sampler.kernel == "pallas":
             if self.prior.kind != "gaussian":
                 return "sampler.kernel 'pallas' needs prior.kind 'gaussian'"
@@ -153,13 +154,15 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Par
 
 
 def kernel_options(cfg: Config) -> dict:
-    """``sarah_ld.sample``'s options for ``cfg.sampler.kernel``: none for ``"xla"``; for ``"manual"`` the
+    """``sarah_ld.sample``'s options for ``cfg.sampler.kernel`` (``"auto"`` resolved for the backend that
+    traces): none for ``"xla"``; for ``"manual"`` the
     hand-written gradient of ``models/mlp_grad.py`` (this model and likelihood); for ``"pallas"`` the
     kernel of ``samplers/pallas_sarah.py`` on this model, likelihood and prior."""
-    if cfg.sampler.kernel == "xla":
+    kernel = cfg.sampler.kernel_on()
+    if kernel == "xla":
         return {}
     sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.out_dim(cfg.model.parametrisation))
-    if cfg.sampler.kernel == "manual":
+    if kernel == "manual":
         m = cfg.model
         return {"loglik_grad": mlp_grad.loglik_grad_fn(sizes, cfg.likelihood_std, m.activation, m.precision)}
     target = pallas_sarah.MLPTarget(sizes, cfg.model.activation, cfg.likelihood_std, cfg.prior.std)

@@ -117,7 +117,7 @@ class Kernel(NamedTuple):
     position: Callable
 
 
-KERNELS = ("xla", "manual", "pallas")  # SamplerSettings.kernel
+KERNELS = ("xla", "manual", "pallas", "auto")  # SamplerSettings.kernel
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,6 +138,8 @@ class SamplerSettings:
             ``"pallas"`` (an epoch's minibatch steps as one Pallas kernel per chain,
             ``samplers/pallas_sarah.py``; its own noise, so another chain). The last two are the MLP
             model's, with a Gaussian likelihood (the Reacher's); ``"pallas"`` also needs a Gaussian prior.
+            ``"auto"``: ``"manual"`` on an accelerator, where it is the faster, ``"xla"`` on the CPU,
+            where it is the slower (docs/performance.md, "The hand-written gradient on an H100").
     """
 
     max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
@@ -146,6 +148,12 @@ class SamplerSettings:
 
     def __post_init__(self):
         settings.check(self)
+
+    def kernel_on(self, backend: str | None = None) -> str:
+        """:attr:`kernel` with ``"auto"`` resolved for ``backend`` (``None``: the one that traces)."""
+        if self.kernel != "auto":
+            return self.kernel
+        return "xla" if (backend or jax.default_backend()) == "cpu" else "manual"
 
     def options(self, capacity: int, dim: int) -> dict[str, Any]:
         """Keyword arguments of :func:`sample` for a buffer of ``capacity`` rows and ``dim`` parameters."""
