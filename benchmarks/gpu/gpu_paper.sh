@@ -29,7 +29,9 @@
 #            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
 #            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
-#            against its sparse one: env steps and the oracle's iCEM planning) are not in it either.
+#            against its sparse one: env steps and the oracle's iCEM planning) are not in it either, nor
+#            step_manual (the four-variant Reacher episode and the kernels of a step with the sampler's
+#            hand-written gradient, which the sweep takes on a GPU).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -180,6 +182,19 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
       --precision default --out results/gpu/mlp_chain_pair.json
     [ -s results/gpu/bench_reacher_group.json ] && done_ $phase ;;
+  step_manual)  # the sweep's SARAH-LD step on a GPU now (the hand-written gradient, sampler.kernel "auto";
+                # not in the default list): the Reacher's four variants as one program against one alone,
+                # one episode (a tenth of the sampler's steps; phase step_rest's bench ran jax.grad), then
+                # the kernels of a 50-chain step with jax.grad, the hand-written gradient and the Pallas
+                # kernel (its second design), at the sweep's precision
+    timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+      --set max_steps=15000 --out results/gpu/bench_reacher_group_manual.json
+    timeout $(cap 200) python3 benchmarks/studies/kernel_profile.py --chains 50 --n 5000 --steps 1000 --unroll 8 \
+      --grad autodiff manual pallas --precision default --top 12 --out results/gpu/kernel_profile_manual.json \
+      > results/gpu/kernel_profile_manual.txt 2>&1
+    grep -v "^[WEI]0000" results/gpu/kernel_profile_manual.txt | tail -50
+    [ -s results/gpu/bench_reacher_group_manual.json ] && [ -s results/gpu/kernel_profile_manual.json ] && done_ $phase ;;
   env_profile)  # the kernels of an MJX Reacher env step, 50 and 2400 envs: kernels per step and device-busy
                 # time against wall time (not in the default list)
     timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --repeats 2 \

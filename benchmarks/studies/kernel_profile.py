@@ -157,8 +157,23 @@ def print_profile(r: dict, what: str) -> None:
         print("| " + " | ".join(cells) + " |")
 
 
-def profile(chains: int, n: int, steps: int, unroll: int, grad_block: int, trace_dir: str, top: int) -> dict:
-    fn = mlp_chain.make_chains(steps, grad_block or None, False, unroll)
+# the Pallas kernel's setting profiled: its second design at its best on an H100 (docs/performance.md)
+PALLAS = {"block": 64, "warps": 8, "design": "memory", "rows": 32}
+
+
+def profile(
+    chains: int,
+    n: int,
+    steps: int,
+    unroll: int,
+    grad_block: int,
+    trace_dir: str,
+    top: int,
+    grad: str = "autodiff",
+    precision: str = "highest",
+) -> dict:
+    kernel = PALLAS if grad == "pallas" else {}
+    fn = mlp_chain.make_chains(steps, grad_block or None, False, unroll, grad, precision, **kernel)
     data = mlp_chain.random_data()
     keys = jax.random.split(jax.random.key(1), chains)
     jax.block_until_ready(fn(keys, data, n))  # compile and warm up
@@ -173,6 +188,15 @@ def main(argv=None) -> None:
     ap.add_argument("--unroll", type=int, default=1)
     ap.add_argument("--grad-block", type=int, default=500, help="0: the whole capacity")
     ap.add_argument("--top", type=int, default=10)
+    ap.add_argument(
+        "--grad",
+        nargs="+",
+        default=["autodiff"],
+        choices=("autodiff", "manual", "pallas"),
+        help="jax.grad, the hand-written gradient (models/mlp_grad.py) or the Pallas kernel "
+        f"({', '.join(f'{k} {v}' for k, v in PALLAS.items())})",
+    )
+    ap.add_argument("--precision", default="highest", choices=("default", "highest"))
     ap.add_argument("--trace-dir", default="/tmp/lapsrl_kernel_profile")
     ap.add_argument("--out", help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -184,17 +208,31 @@ def main(argv=None) -> None:
         f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}, unroll {args.unroll}, grad block {args.grad_block}"
     )
     out = []
-    for chains in args.chains:
-        for n in args.n:
-            r = profile(chains, n, args.steps, args.unroll, args.grad_block, args.trace_dir, args.top)
-            r.update(chains=chains, n=n)
-            out.append(r)
-            print_profile(r, f"{chains} chain(s), n = {n}")
+    for grad in args.grad:
+        for chains in args.chains:
+            for n in args.n:
+                r = profile(
+                    chains,
+                    n,
+                    args.steps,
+                    args.unroll,
+                    args.grad_block,
+                    args.trace_dir,
+                    args.top,
+                    grad,
+                    args.precision,
+                )
+                r.update(chains=chains, n=n, grad=grad)
+                out.append(r)
+                print_profile(r, f"{grad} ({args.precision}), {chains} chain(s), n = {n}")
     if args.out:
         with open(args.out, "w") as f:
             meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}
             meta.update(
-                xla_flags=os.environ.get("XLA_FLAGS", ""), unroll=args.unroll, grad_block=args.grad_block
+                xla_flags=os.environ.get("XLA_FLAGS", ""),
+                unroll=args.unroll,
+                grad_block=args.grad_block,
+                precision=args.precision,
             )
             json.dump({**meta, "rows": out}, f)
 
