@@ -186,6 +186,13 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--group", action="store_true", help="also time the variant's group (one program) against it alone"
     )
+    b.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="TOP",
+        help="profile one more chunk of each vmapped and group program: its TOP largest kernels (0: off)",
+    )
     b.add_argument("--out", help="write the rows as JSON here")
 
     sub.add_parser("list", help="registered experiments and sweep files")
@@ -306,6 +313,8 @@ def cmd_bench(args) -> int:
         return _fail(f"--seeds: expected comma-separated seed counts, got {args.seeds!r}")
     if not seeds_list or min(seeds_list) < 1:
         return _fail(f"--seeds: expected seed counts of at least 1, got {args.seeds!r}")
+    if args.profile < 0:
+        return _fail(f"--profile: expected a number of kernels (0: off), got {args.profile}")
     try:
         sweep = sweeps.load(_sweep_path(args.sweep), list(args.set), [args.variant] if args.variant else None)
     except ValueError as err:
@@ -338,6 +347,7 @@ def cmd_bench(args) -> int:
         )
         if args.group
         else None,
+        profile_top=args.profile,
     )
     dev = results.device_info()
     header = (

@@ -98,6 +98,9 @@ def test_profiles_one_call_on_the_cpu(tmp_path, capsys):
             "20",
             "--top",
             "3",
+            "--grad",
+            "autodiff",
+            "manual",
             "--trace-dir",
             str(tmp_path / "t"),
             "--out",
@@ -105,10 +108,12 @@ def test_profiles_one_call_on_the_cpu(tmp_path, capsys):
         ]
     )
     rows = json.loads(out.read_text())["rows"]
-    assert len(rows) == 1 and rows[0]["chains"] == 1 and rows[0]["n"] == 50
-    assert rows[0]["source"] == "host" and len(rows[0]["top"]) == 3
-    assert 0 < rows[0]["busy_us_per_step"] and rows[0]["kernels_per_step"] > 1
-    assert "kernels/step" in capsys.readouterr().out
+    assert [r["grad"] for r in rows] == ["autodiff", "manual"]
+    for r in rows:
+        assert r["chains"] == 1 and r["n"] == 50
+        assert r["source"] == "host" and len(r["top"]) == 3
+        assert 0 < r["busy_us_per_step"] and r["kernels_per_step"] > 1
+    assert capsys.readouterr().out.count("kernels/step") == 2
 
 
 def test_device_without_stream_threads_skips_derived_lines():

@@ -184,12 +184,20 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     [ -s results/gpu/bench_reacher_group.json ] && done_ $phase ;;
   step_manual)  # the sweep's SARAH-LD step on a GPU now (the hand-written gradient, sampler.kernel "auto";
                 # not in the default list): the Reacher's four variants as one program against one alone,
-                # one episode (a tenth of the sampler's steps; phase step_rest's bench ran jax.grad), then
-                # the kernels of a 50-chain step with jax.grad, the hand-written gradient and the Pallas
-                # kernel (its second design), at the sweep's precision
+                # one episode (a tenth of the sampler's steps; phase step_rest's bench ran jax.grad), the
+                # kernels of both programs (lapsrl-mjx bench --profile), then those of a 50-chain step
+                # with jax.grad, the hand-written gradient and the Pallas kernel (its second design), at
+                # the sweep's precision
     timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 --out results/gpu/bench_reacher_group_manual.json
+    # the same two programs' kernels, one profiled episode of 2,000 steps each (the profiler's event
+    # buffer holds a short call whole)
+    timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
+      --set max_steps=2000 --profile 12 --out results/gpu/bench_reacher_group_profile.json \
+      > results/gpu/bench_reacher_group_profile.txt 2>&1
+    grep -v "^[WEI]0000" results/gpu/bench_reacher_group_profile.txt | tail -40
     timeout $(cap 200) python3 benchmarks/studies/kernel_profile.py --chains 50 --n 5000 --steps 1000 --unroll 8 \
       --grad autodiff manual pallas --precision default --top 12 --out results/gpu/kernel_profile_manual.json \
       > results/gpu/kernel_profile_manual.txt 2>&1
