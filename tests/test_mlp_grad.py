@@ -130,10 +130,11 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     # sampler.kernel = "manual" on the Reacher: the same posterior sample as jax.grad's chain (same noise)
     # to float32 rounding, for two likelihood stds vmapped as a variant group traces them; another key
     # moves it far beyond that. The setting needs an activation the hand-written gradient knows
+    from programs import assert_moved, assert_same_function
+
     from lapsrl_mjx.data import buffer
     from lapsrl_mjx.experiments import bandit, reacher
     from lapsrl_mjx.settings import build, update, with_unchecked
-    from tests.programs import assert_moved, assert_same_function
 
     cfg = build(
         reacher.Config, episodes=3, episode_length=5, hidden=8, fixed_steps=60, max_steps=60, step_size=2e-3

@@ -12,10 +12,12 @@ wide layers run at ``--precision highest`` (float32) or ``default`` (TF32
 where the card has it), and the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
 ``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
 differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
-A step is timed as (wall time of ``--steps`` steps) / steps, after a compile-and-warm-up call; the
-median of ``--repeats``. The data are random (the cost does not depend on their values). The
-"checksum" column (the sum over chains of the first parameter array's sum) tells whether two settings
-(an unroll, a command-buffer flag in ``XLA_FLAGS``) ran the same chains.
+With ``--per-chain`` every chain has its own copy of the buffer and its own n (all equal), as the seeds
+of an experiment's vmapped episode have them: the loops' trip counts and the minibatch's gathers are
+then batched, as there. A step is timed as (wall time of ``--steps`` steps) / steps, after a
+compile-and-warm-up call; the median of ``--repeats``. The data are random (the cost does not depend on
+their values). The "checksum" column (the sum over chains of the first parameter array's sum) tells
+whether two settings (an unroll, a command-buffer flag in ``XLA_FLAGS``) ran the same chains.
 
     python benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 2000 --grad-block 0 500
 """
@@ -51,6 +53,7 @@ def make_chains(
     warps: int = 8,
     design: str = "carries",
     rows: int = 32,
+    per_chain: bool = False,
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
@@ -91,7 +94,15 @@ def make_chains(
         )
         return jax.tree.leaves(theta)[0].sum(), info.num_steps
 
-    return jax.jit(jax.vmap(one, in_axes=(0, None, None)))
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0) if per_chain else (0, None, None)))
+
+
+def chain_inputs(data: dict, n: int, chains: int, per_chain: bool) -> tuple[dict, jax.Array | int]:
+    """``(data, n)`` as :func:`make_chains`'s program takes them: shared, or one copy per chain."""
+    if not per_chain:
+        return data, n
+    copies = jax.tree.map(lambda x: jnp.broadcast_to(x, (chains, *x.shape)).copy(), data)
+    return copies, jnp.full((chains,), n, jnp.int32)
 
 
 def random_data(seed: int = 0) -> dict:
@@ -141,6 +152,11 @@ def main(argv=None) -> None:
         default="default",
         choices=("default", "counter"),
         help="XLA rows' noise (counter: the kernel's)",
+    )
+    ap.add_argument(
+        "--per-chain",
+        action="store_true",
+        help="every chain its own buffer and n (an experiment's layout: batched loops and gathers)",
     )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
@@ -193,20 +209,22 @@ def main(argv=None) -> None:
             warps or 8,
             design or "carries",
             krows or 32,
+            args.per_chain,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
-            for n in args.n:
+            for n_rows in args.n:
+                chain_data, n = chain_inputs(data, n_rows, chains, args.per_chain)
                 try:
                     with jax.default_matmul_precision(precision):  # read when the program is traced
                         first, _ = jax.block_until_ready(
-                            fn(keys, data, n)
+                            fn(keys, chain_data, n)
                         )  # compile (once per chain count), warm up
                         checksum = float(np.asarray(first, np.float64).sum())
                         times = []
                         for _ in range(args.repeats):
                             t0 = time.perf_counter()
-                            jax.block_until_ready(fn(keys, data, n))
+                            jax.block_until_ready(fn(keys, chain_data, n))
                             times.append(time.perf_counter() - t0)
                 except Exception as err:  # a kernel the card's compiler refuses: say so, go on with the rest
                     first_line = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
@@ -225,7 +243,7 @@ def main(argv=None) -> None:
                             "design": design,
                             "rows": krows,
                             "chains": chains,
-                            "n": n,
+                            "n": n_rows,
                             "error": f"{type(err).__name__}: {first_line}",
                         }
                     )
@@ -244,7 +262,8 @@ def main(argv=None) -> None:
                     "rows": krows,
                     "noise": "counter" if grad == "pallas" else args.noise,
                     "chains": chains,
-                    "n": n,
+                    "n": n_rows,
+                    "per_chain": args.per_chain,
                 }
                 row["us_per_step"] = us
                 row["checksum"] = checksum
@@ -255,8 +274,8 @@ def main(argv=None) -> None:
                     "manual": f"manual ({precision}, thin {thin})",
                     "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design}"
                     + (f", rows {krows})" if design == "memory" else ")"),
-                }[grad]
-                cells = [unroll, blk, bool(fused), gname, chains, n, f"{us:.1f}", f"{checksum:.9g}"]
+                }[grad] + (", per chain" if args.per_chain else "")
+                cells = [unroll, blk, bool(fused), gname, chains, n_rows, f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)
     if args.out:
         with open(args.out, "w") as f:
