@@ -200,14 +200,14 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       && done_ $phase ;;
   step_kernels)  # the SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
                  # per chain (mlp_chain.py --per-chain: batched loops and gathers, as in the group's
-                 # episode), then the kernels of a 50-chain step with jax.grad, the hand-written gradient
+                 # episode), then the kernels of a 50- and a 200-chain step with jax.grad, the hand-written gradient
                  # and the Pallas kernel (its second design), at the sweep's precision (not in the default list)
     for layout in shared per_chain; do
       timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 200 --n 5000 --steps 2000 --grad-block 500 \
         --unroll 8 --repeats 2 --fused 0 --grad manual --precision default $([ $layout = per_chain ] && echo --per-chain) \
         --out results/gpu/mlp_chain_$layout.json | tail -1
     done
-    timeout $(cap 200) python3 benchmarks/studies/kernel_profile.py --chains 50 --n 5000 --steps 1000 --unroll 8 \
+    timeout $(cap 280) python3 benchmarks/studies/kernel_profile.py --chains 50 200 --n 5000 --steps 1000 --unroll 8 \
       --grad autodiff manual pallas --precision default --top 12 --out results/gpu/kernel_profile_manual.json \
       > results/gpu/kernel_profile_manual.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile_manual.txt | tail -50
