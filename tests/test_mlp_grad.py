@@ -44,10 +44,15 @@ def _problem(sizes, rows, points, seed):
         ((5, 24, 40, 24, 3), "tanh"),
     ],
 )
-def test_equals_jax_grad(sizes, activation):
+@pytest.mark.parametrize("thin", [0, mlp_grad.THIN])
+def test_equals_jax_grad(sizes, activation, thin):
+    # thin 0: every layer a matrix product (the CPU's form); THIN: the layers with a side of at most 16
+    # as multiply-and-reduce (the GPU's form, which the Reacher sweep runs there)
     flats, unravel, x, y, w = _problem(sizes, rows=37, points=2, seed=len(sizes))
     got = jax.jit(
-        lambda f: mlp_grad.gaussian_loglik_grad(f, x, y, w, sizes=sizes, std=0.5, activation=activation)
+        lambda f: mlp_grad.gaussian_loglik_grad(
+            f, x, y, w, sizes=sizes, std=0.5, activation=activation, thin=thin
+        )
     )(flats)
     want = _reference(flats, unravel, x, y, w, 0.5, activation)
     assert got.shape == want.shape == flats.shape
