@@ -486,14 +486,37 @@ def with_numbers(cfg: Any, numbers: dict[str, Any]) -> Any:
 
 def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: int):
     """``chunk(carry, numbers) -> (carry, metrics)`` for a group of variants: the carry has leading
-    ``[variants, seeds]`` axes, ``numbers`` ``{field: [variants]}`` (``names``); every variant runs
-    :func:`chunk_function` with ``cfg`` and its own numbers, vmapped over the variants (not jitted)."""
+    ``[variants, seeds]`` axes, ``numbers`` ``{field: [variants]}`` (``names``); every (variant, seed)
+    runs ``exp.episode`` with ``cfg`` and its variant's numbers (not jitted); metrics come back as
+    ``[variants, seeds, length, ...]``.
+
+    The episodes run vmapped over one flat axis of seeds x variants (seed-major, so that a seed-sharded
+    carry stays sharded in contiguous blocks), as a run of that many seeds of one variant would: the
+    same program shape as :func:`chunk_function`'s. On the CPU the Reacher's group compiled in 22-23 s
+    this way against 26-34 s as a vmap of :func:`chunk_function` over the variants (two batch axes),
+    its chunk as fast (docs/performance.md, "Variants in one program").
+    """
+
+    def flat(x):  # [variants, seeds, ...] -> [seeds * variants, ...]
+        x = jnp.swapaxes(x, 0, 1)
+        return x.reshape(-1, *x.shape[2:])
+
+    def unflat(x, variants):  # [seeds * variants, ...] -> [variants, seeds, ...]
+        return jnp.swapaxes(x.reshape(-1, variants, *x.shape[1:]), 0, 1)
 
     def chunk(carry, numbers):
-        def one(c, nums):
-            return chunk_function(exp, with_numbers(cfg, dict(zip(names, nums, strict=True))), length)(c)
+        variants, seeds = jax.tree.leaves(carry)[0].shape[:2]
+        nums = [jnp.tile(jnp.asarray(numbers[n]), seeds) for n in names]  # seed-major, as flat()
 
-        return jax.vmap(one)(carry, [numbers[n] for n in names])
+        def one_episode(c, _):
+            def one(ci, ni):
+                return exp.episode(ci, with_numbers(cfg, dict(zip(names, ni, strict=True))))
+
+            return jax.vmap(one)(c, nums)
+
+        out, metrics = jax.lax.scan(one_episode, jax.tree.map(flat, carry), None, length=length)
+        metrics = jax.tree.map(lambda m: unflat(jnp.swapaxes(m, 0, 1), variants), metrics)
+        return jax.tree.map(lambda x: unflat(x, variants), out), metrics
 
     return chunk
 

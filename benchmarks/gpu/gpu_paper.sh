@@ -31,8 +31,8 @@
 #            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
 #            against its sparse one: env steps and the oracle's iCEM planning) are not in it either, nor
 #            step_manual (the four-variant Reacher episode with the sampler's hand-written gradient,
-#            which the sweep takes on a GPU, and its kernels) and step_kernels (the loop with a shared
-#            buffer and one per chain; a step's kernels with each gradient).
+#            which the sweep takes on a GPU, and with jax.grad's), step_profile (its kernels; the loop
+#            with a shared buffer and one per chain) and step_kernels (a step's kernels, each gradient).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -183,35 +183,40 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
       --precision default --out results/gpu/mlp_chain_pair.json
     [ -s results/gpu/bench_reacher_group.json ] && done_ $phase ;;
-  step_manual)  # the sweep's SARAH-LD step on a GPU now (the hand-written gradient, sampler.kernel "auto";
-                # not in the default list): the Reacher's four variants as one program against one alone,
-                # one episode (a tenth of the sampler's steps; phase step_rest's bench ran jax.grad), then
-                # the kernels of both programs (lapsrl-mjx bench --profile, an episode of 2,000 steps: the
-                # profiler's event buffer holds a short call whole)
-    timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-      --set max_steps=15000 --out results/gpu/bench_reacher_group_manual.json
+  step_manual)  # the sweep's group program now (one flat axis of seeds x variants) on a GPU, one episode (a
+                # tenth of the sampler's steps) of the Reacher's four variants as one program against one
+                # alone: with the hand-written gradient the sweep takes there (sampler.kernel "auto"), then
+                # with jax.grad's (phase step_rest's bench ran jax.grad in the earlier two-axis group
+                # program). Not in the default list
+    for k in auto xla; do
+      timeout $(cap 270) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+        --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+        --set max_steps=15000 --set sampler.kernel=$k --out results/gpu/bench_reacher_group_$k.json | tail -4
+    done
+    [ -s results/gpu/bench_reacher_group_xla.json ] && done_ $phase ;;
+  step_profile)  # the kernels of both programs of phase step_manual (lapsrl-mjx bench --profile, an episode
+                 # of 2,000 steps: the profiler's event buffer holds a short call whole), then the
+                 # SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
+                 # per chain (mlp_chain.py --per-chain: batched loops and gathers, as in the group's
+                 # episode). Not in the default list
     timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
       --set max_steps=2000 --profile 12 --out results/gpu/bench_reacher_group_profile.json \
       > results/gpu/bench_reacher_group_profile.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/bench_reacher_group_profile.txt | tail -40
-    [ -s results/gpu/bench_reacher_group_manual.json ] && [ -s results/gpu/bench_reacher_group_profile.json ] \
-      && done_ $phase ;;
-  step_kernels)  # the SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
-                 # per chain (mlp_chain.py --per-chain: batched loops and gathers, as in the group's
-                 # episode), then the kernels of a 50- and a 200-chain step with jax.grad, the hand-written gradient
-                 # and the Pallas kernel (its second design), at the sweep's precision (not in the default list)
     for layout in shared per_chain; do
       timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 200 --n 5000 --steps 2000 --grad-block 500 \
         --unroll 8 --repeats 2 --fused 0 --grad manual --precision default $([ $layout = per_chain ] && echo --per-chain) \
         --out results/gpu/mlp_chain_$layout.json | tail -1
     done
+    [ -s results/gpu/bench_reacher_group_profile.json ] && [ -s results/gpu/mlp_chain_per_chain.json ] && done_ $phase ;;
+  step_kernels)  # the kernels of a 50- and a 200-chain SARAH-LD step with jax.grad, the hand-written gradient
+                 # and the Pallas kernel (its second design), at the sweep's precision. Not in the default list
     timeout $(cap 280) python3 benchmarks/studies/kernel_profile.py --chains 50 200 --n 5000 --steps 1000 --unroll 8 \
       --grad autodiff manual pallas --precision default --top 12 --out results/gpu/kernel_profile_manual.json \
       > results/gpu/kernel_profile_manual.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile_manual.txt | tail -50
-    [ -s results/gpu/mlp_chain_per_chain.json ] && [ -s results/gpu/kernel_profile_manual.json ] && done_ $phase ;;
+    [ -s results/gpu/kernel_profile_manual.json ] && done_ $phase ;;
   env_profile)  # the kernels of an MJX Reacher env step, 50 and 2400 envs: kernels per step and device-busy
                 # time against wall time (not in the default list)
     timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --repeats 2 \
