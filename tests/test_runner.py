@@ -219,6 +219,18 @@ SHARD_SCRIPT = textwrap.dedent("""
             for k in one:
                 assert one[k].shape == many[k].shape == (seeds,) + one[k].shape[1:], k
                 same(one[k], many[k], f"{name} {seeds} {k}")
+    # (c) a group of two variants as one program (its episodes on one flat axis of seeds x variants),
+    #     6 seeds padded to 8: the sharded group equals the one-device group
+    from lapsrl_mjx import settings
+    cfg = sw.variants["lapsrl_bimodal"]
+    cfgs = {"a": cfg, "b": settings.update(cfg, alpha_per_n=4 * cfg.schedule.alpha_per_n)}
+    def group(devices):
+        return runner.run_group(bandit.EXPERIMENT, cfgs, seeds=6, base_seed=0, episodes=4, chunk=2,
+                                ckpt_dirs={"a": None, "b": None}, devices=devices)
+    one, many = group(jax.devices()[:1]), group(jax.devices())
+    for v in cfgs:
+        for k in one[v].metrics:
+            same(one[v].metrics[k], many[v].metrics[k], f"group {v} {k}")
     print("SHARDING-EQUAL", ndev)
 """)
 
