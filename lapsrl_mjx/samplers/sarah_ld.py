@@ -139,7 +139,8 @@ class SamplerSettings:
             ``samplers/pallas_sarah.py``; its own noise, so another chain). The last two are the MLP
             model's, with a Gaussian likelihood (the Reacher's); ``"pallas"`` also needs a Gaussian prior.
             ``"auto"``: ``"manual"`` on an accelerator, where it is the faster, ``"xla"`` on the CPU,
-            where it is the slower (docs/performance.md, "The hand-written gradient on an H100").
+            where it is the slower (docs/performance.md, "The hand-written gradient, the four variants as one
+            program").
     """
 
     max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
