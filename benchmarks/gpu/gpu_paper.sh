@@ -112,8 +112,10 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
   chains_scaling)  # 10 to 200 chains (the unrolled loop of the paper alphas): what a run of part of the seeds
                   # costs, and the sweep's four variants as one program (100 chains in a 25-seed slice, 200 in
                   # all 50 seeds) against four programs of 25 or 50. Not in the default list
-    timeout $(cap 180) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 200 --n 5000 --steps 3000 --grad-block 500 \
-      --fused 0 --unroll 8 --repeats 2 --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
+    # with jax.grad and with the hand-written gradient the sweep takes on a GPU (what a seed slice costs now)
+    timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 200 --n 5000 --steps 3000 --grad-block 500 \
+      --fused 0 --unroll 8 --repeats 2 --grad autodiff manual --precision default \
+      --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
   precision)  # the Reacher model's matrix products, TF32 ("default") against float32 ("highest"): 50 seeds x 5
               # episodes of the variant that learns with each, then compare_runs (the share of equal entries)
               # and the per-episode returns. Not in the default list
