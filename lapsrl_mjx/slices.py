@@ -112,11 +112,13 @@ def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
                 "wall_time_s": rec["wall_time_s"],
                 "chunk_time_s": float(sum(rec.get("chunk_times_s") or [])),
                 "device": rec.get("device"),
+                **({"environment": rec["environment"]} if rec.get("environment") else {}),
             }
             for r, rec in zip(tiles, records, strict=True)
         ],
         "versions": last.get("versions"),
         "device": last.get("device"),
+        **({"environment": last["environment"]} if last.get("environment") else {}),
     }
     results.write_variant(sweep_dir / variant, metrics, summary)
     return True

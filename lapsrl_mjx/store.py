@@ -151,6 +151,7 @@ def variant_record(sweep, name: str, res) -> dict:
         "summary": exp.summary(res.metrics, cfg),
         "versions": results.versions(),
         "device": results.device_info(),
+        **({"environment": env} if (env := exp.environment and exp.environment(cfg)) else {}),
     }
 
 

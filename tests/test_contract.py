@@ -7,10 +7,13 @@ and resumed through orbax equals an uninterrupted run bit for bit (the carry of 
 round-trips: the Cartpole buffers, the MJX Reacher state).
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
-from lapsrl_mjx import experiments, runner, settings
+from lapsrl_mjx import experiments, runner, settings, store
+from lapsrl_mjx.experiments import reacher_common
 
 
 def _tiny(name):
@@ -40,6 +43,23 @@ def test_contract(name, tmp_path):
         if v.dtype.kind in "fc":
             assert np.isfinite(v).all(), f"{name}: metric {k} is not finite"
     assert exp.summary(ref, cfg) and exp.panels(ref, cfg)
+    # summary.json records how an MJX Reacher was built (its mass-matrix layout), nothing for the others
+    sweep = SimpleNamespace(
+        name=name,
+        experiment=name,
+        variants={"v": cfg},
+        seeds=2,
+        episodes=episodes,
+        chunk=1,
+        seed=5,
+        seed_range=None,
+    )
+    res = SimpleNamespace(
+        metrics=ref, group=(), resumed_from=0, wall_time_s=0.0, compile_time_s=0.0, chunk_times_s=[]
+    )
+    mjx = name.startswith("reacher")  # every Reacher experiment's TINY runs the MJX Reacher
+    want = {"mjx_jacobian": reacher_common.JACOBIAN} if mjx else None
+    assert store.variant_record(sweep, "v", res).get("environment") == want, name
     part = run(ckpt_dir=tmp_path / "ck", stop_after_chunks=1)
     assert part.metrics[next(iter(ref))].shape[1] == 1
     resumed = run(ckpt_dir=tmp_path / "ck", resume=True)

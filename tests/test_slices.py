@@ -109,11 +109,24 @@ def test_the_report_names_each_slice_s_machine_where_they_differ():
     def dev(kind):
         return {"device_count": 1, "device_kind": kind, "platform": "gpu", "host": "vm"}
 
-    def sweep(*kinds):
+    def sweep(*kinds, envs=None):
         slices_ = [{"seed_range": [25 * i, 25 * i + 25], "device": dev(k)} for i, k in enumerate(kinds)]
+        for sl, env in zip(slices_, envs or [], strict=False):
+            if env:
+                sl["environment"] = {"mjx_jacobian": env}
         summ = {"device": dev(kinds[-1]), "versions": {"jax": "0.11.2"}, "slices": slices_}
+        if envs and envs[-1]:
+            summ["environment"] = {"mjx_jacobian": envs[-1]}
         return SimpleNamespace(entry=SimpleNamespace(name="oracle"), summaries={"icem": summ})
 
     two = machines_section([sweep("H200", "H100")])
     assert two[0] == "- oracle: seeds 0-24 on 1 x H200 (gpu), host vm; seeds 25-49 on 1 x H100 (gpu), host vm"
     assert machines_section([sweep("H100", "H100")])[0] == "- oracle: 1 x H100 (gpu), host vm"
+    # one card, two layouts (a slice from before summaries recorded it, one after): each slice's own
+    mixed = machines_section([sweep("H100", "H100", envs=[None, "sparse"])])[0]
+    assert mixed == (
+        "- oracle: seeds 0-24 on 1 x H100 (gpu), host vm; "
+        "seeds 25-49 on 1 x H100 (gpu), host vm, mjx_jacobian = sparse"
+    )
+    same = machines_section([sweep("H100", "H100", envs=["sparse", "sparse"])])[0]
+    assert same == "- oracle: 1 x H100 (gpu), host vm, mjx_jacobian = sparse"

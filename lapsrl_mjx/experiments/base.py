@@ -50,6 +50,9 @@ class Experiment(NamedTuple):
         panels: ``panels(metrics, config) -> list[Panel]`` for the report (numpy in, numpy out).
         summary: ``summary(metrics, config) -> dict[str, float]``: one row of the summary table.
         per_episode: ``per_episode(metrics) -> metrics`` per episode (see above).
+        environment: ``environment(config) -> dict``, how the episode's environment is built where a
+            choice outside the config decides it (the MJX Reacher's mass-matrix layout); ``summary.json``
+            records it. ``None``: nothing to record.
     """
 
     name: str
@@ -59,3 +62,4 @@ class Experiment(NamedTuple):
     panels: Callable[[dict[str, np.ndarray], Any], list[Panel]]
     summary: Callable[[dict[str, np.ndarray], Any], dict[str, float]]
     per_episode: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]] = same_episodes
+    environment: Callable[[Any], dict] | None = None

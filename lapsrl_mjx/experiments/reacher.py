@@ -369,7 +369,9 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     return out
 
 
-EXPERIMENT = Experiment("reacher", Config, init, episode, panels, summary)
+EXPERIMENT = Experiment(
+    "reacher", Config, init, episode, panels, summary, environment=reacher_common.environment_record
+)
 
 # The contract test's smallest run (tests/test_contract.py), also tests/test_reacher_experiment.py's (the
 # same programs, so the session's compilation cache serves both): 5-step episodes, a 2x8 network, a

@@ -95,6 +95,12 @@ def environment():
         return Reacher(jacobian=JACOBIAN)
 
 
+def environment_record(cfg=None) -> dict:
+    """What a run's ``summary.json`` records of :func:`environment`: the mass-matrix layout (the runs
+    made before the experiments took the sparse one were dense; both are the same physics)."""
+    return {"mjx_jacobian": JACOBIAN}
+
+
 def reset_key(seed_key: jax.Array, episode: jax.Array | int) -> jax.Array:
     """The key of ``env.reset`` in episode ``episode`` (0-based) of the seed keyed ``seed_key``."""
     return jax.random.fold_in(jax.random.fold_in(seed_key, RESET_STREAM), episode)

@@ -150,7 +150,9 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     }
 
 
-EXPERIMENT = Experiment("reacher_oracle", Config, init, episode, panels, summary)
+EXPERIMENT = Experiment(
+    "reacher_oracle", Config, init, episode, panels, summary, environment=reacher_common.environment_record
+)
 
 # A tiny configuration (Config overrides) for tests/test_contract.py: the planner of
 # tests/test_reacher_oracle.py, so that one compile (the session cache) serves both.

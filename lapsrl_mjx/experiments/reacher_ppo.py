@@ -205,7 +205,16 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     return reacher_rl.summary(metrics, cfg, cfg.num_steps)
 
 
-EXPERIMENT = Experiment("reacher_ppo", Config, init, episode, panels, summary, reacher_rl.episode_metrics)
+EXPERIMENT = Experiment(
+    "reacher_ppo",
+    Config,
+    init,
+    episode,
+    panels,
+    summary,
+    reacher_rl.episode_metrics,
+    reacher_rl.environment_record,
+)
 
 # The contract test's smallest run (tests/test_contract.py): MJX Reacher, whose state carries over
 # between iterations (so it round-trips through the checkpoint), 64-step rollouts (the settings of

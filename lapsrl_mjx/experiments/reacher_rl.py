@@ -44,6 +44,14 @@ def environment(name: str):
     raise ValueError(f"unknown env {name!r}; known: {', '.join(ENVS)}")
 
 
+def environment_record(cfg) -> dict:
+    """``summary.json``'s record of the env's build (the MJX Reacher's mass-matrix layout; none for the
+    point mass)."""
+    from lapsrl_mjx.experiments import reacher_common
+
+    return reacher_common.environment_record() if cfg.env == "reacher" else {}
+
+
 def episode_length(env) -> int:
     length = int(env.default_params().max_steps)
     if length != EPISODE_LENGTH:

@@ -149,7 +149,16 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     return reacher_rl.summary(metrics, cfg, length)
 
 
-EXPERIMENT = Experiment("reacher_td3", Config, init, episode, panels, summary, reacher_rl.episode_metrics)
+EXPERIMENT = Experiment(
+    "reacher_td3",
+    Config,
+    init,
+    episode,
+    panels,
+    summary,
+    reacher_rl.episode_metrics,
+    reacher_rl.environment_record,
+)
 
 # The contract test's smallest run (tests/test_contract.py) on the MJX Reacher: learning starts inside the
 # first episode. The same file's MJX smoke test runs the same program (one compile serves both).

@@ -152,11 +152,18 @@ def _machine(d: dict) -> str:
     return f"{d['device_count']} x {d['device_kind']} ({d['platform']}), host {d['host']}"
 
 
+def _run_machine(record: dict) -> str:
+    """A run's machine, with what its summary records of its environment's build (``environment``)."""
+    env = record.get("environment") or {}
+    return _machine(record["device"]) + "".join(f", {k} = {v}" for k, v in env.items())
+
+
 def _variant_machine(summary: dict) -> str:
-    """The machine of a variant; of each seed slice, where one merged from slices ran on several."""
-    parts = [(r["seed_range"], _machine(r["device"])) for r in summary.get("slices") or [] if r.get("device")]
+    """The machine of a variant; of each seed slice, where one merged from slices ran on several (or
+    with environments built differently)."""
+    parts = [(r["seed_range"], _run_machine(r)) for r in summary.get("slices") or [] if r.get("device")]
     if len({m for _, m in parts}) < 2:
-        return _machine(summary["device"])
+        return _run_machine(summary)
     return "; ".join(f"seeds {a}-{b - 1} on {m}" for (a, b), m in parts)
 
 
