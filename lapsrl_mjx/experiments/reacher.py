@@ -95,7 +95,7 @@ class Config:
         kernel = self.sampler.kernel
         if kernel in ("manual", "auto") and self.model.activation not in mlp_grad.DERIVATIVES:
             return f"sampler.kernel {kernel!r} needs model.activation in {tuple(mlp_grad.DERIVATIVES)}"
-        if self.sampler.kernel == "pallas":
+        if kernel == "pallas":
             if self.prior.kind != "gaussian":
                 return "sampler.kernel 'pallas' needs prior.kind 'gaussian'"
             if self.model.activation not in pallas_sarah.ACTIVATIONS:
