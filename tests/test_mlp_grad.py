@@ -72,7 +72,7 @@ def test_default_precision_is_close_and_bad_options_are_refused():
     with pytest.raises(ValueError, match="activation"):
         mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, activation="gelu")
     with pytest.raises(ValueError, match="precision"):
-        mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, precision="bf16")
+        mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, precision="fp8")
     with pytest.raises(ValueError, match="parameters for layer sizes"):
         mlp_grad.gaussian_loglik_grad(flats[:, :-1], x, y, w, sizes=sizes, std=0.5)
     with pytest.raises(ValueError, match="layer sizes"):
@@ -177,3 +177,29 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     assert [auto.sampler.kernel_on(b) for b in ("cpu", "gpu", "tpu")] == ["xla", "manual", "manual"]
     want_auto = {} if jax.default_backend() == "cpu" else {"loglik_grad"}
     assert set(reacher.kernel_options(auto)) == set(want_auto)
+
+
+def test_named_dot_algorithms_reach_the_wide_layers():
+    """Each name of ``mlp.PRECISIONS`` lowers to its dot algorithm in the wide layers (``tf32`` to float32
+    on the CPU, which refuses TF32); XLA:CPU computes the bfloat16 algorithms in float32 (jax 0.10.2), so
+    here every name gives float32's gradient."""
+    sizes = (8, 128, 128, 4)
+    flats, unravel, x, y, w = _problem(sizes, rows=50, points=2, seed=4)
+
+    def grad(precision):
+        return jax.jit(
+            lambda f: mlp_grad.gaussian_loglik_grad(f, x, y, w, sizes=sizes, std=0.5, precision=precision, thin=0)
+        )
+
+    want = grad("highest")(flats)
+    marks = {"highest": "HIGHEST", "tf32": "HIGHEST", "bf16": "bf16", "bf16_3x": "num_primitive_operations = 3"}
+    for name, mark in marks.items():
+        text = grad(name).lower(flats).as_text()
+        assert text.count(mark) >= 3, (name, mark)  # the wide layer's forward, backward and weight products
+        got = grad(name)(flats)
+        assert float(jnp.linalg.norm(got - want) / jnp.linalg.norm(want)) < 1e-5, name
+    assert "bf16" not in grad("highest").lower(flats).as_text()
+    assert mlp.dot_precision("tf32", "gpu") == jax.lax.DotAlgorithmPreset.TF32_TF32_F32
+    assert mlp.dot_precision("tf32", "cpu") == jax.lax.Precision.HIGHEST
+    with pytest.raises(ValueError, match="precision"):
+        mlp.dot_precision("half")

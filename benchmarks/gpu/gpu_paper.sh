@@ -32,7 +32,8 @@
 #            against its sparse one: env steps and the oracle's iCEM planning) are not in it either, nor
 #            step_manual (the four-variant Reacher episode with the sampler's hand-written gradient,
 #            which the sweep takes on a GPU, and with jax.grad's), step_profile (its kernels; the loop
-#            with a shared buffer and one per chain) and step_kernels (a step's kernels, each gradient).
+#            with a shared buffer and one per chain), step_kernels (a step's kernels, each gradient) and
+#            step_precision (the wide layers' dot algorithm: XLA's default, float32, TF32, bfloat16).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -185,6 +186,19 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
       --precision default --out results/gpu/mlp_chain_pair.json
     [ -s results/gpu/bench_reacher_group.json ] && done_ $phase ;;
+  step_precision)  # the wide layers' dot algorithm (models/mlp.PRECISIONS): XLA's default, float32, TF32 tensor
+                   # cores, three or one bfloat16 passes, in the SARAH-LD loop at 50 and 200 chains with the
+                   # hand-written gradient (and jax.grad's at 50), then the sweep's four-variant episode with
+                   # TF32 (phase step_manual's bench with --set model.precision=tf32). Not in the default list
+    st="--n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2 --fused 0"
+    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py $st --chains 50 200 --grad manual \
+      --precision default highest tf32 bf16_3x bf16 --out results/gpu/mlp_chain_precision.json | grep '^|'
+    timeout $(cap 80) python3 benchmarks/studies/mlp_chain.py $st --chains 50 --grad autodiff \
+      --precision default tf32 bf16 --out results/gpu/mlp_chain_precision_autodiff.json | grep '^|'
+    timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+      --set max_steps=15000 --set model.precision=tf32 --out results/gpu/bench_reacher_group_tf32.json | tail -4
+    [ -s results/gpu/mlp_chain_precision.json ] && done_ $phase ;;
   step_manual)  # the sweep's group program now (one flat axis of seeds x variants) on a GPU, one episode (a
                 # tenth of the sampler's steps) of the Reacher's four variants as one program against one
                 # alone: with the hand-written gradient the sweep takes there (sampler.kernel "auto"), then

@@ -8,8 +8,8 @@ after the other (``--fused 0``) or as one batch of two (``--fused 1``); the epoc
 ``--unroll`` (minibatch steps per loop iteration); and the likelihood's gradient by ``jax.grad``
 (``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad manual``: both
 minibatch gradients in one pass over the stacked pair, the thin layers as multiply-and-reduce), whose
-wide layers run at ``--precision highest`` (float32) or ``default`` (TF32
-where the card has it), and the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
+layers, like jax.grad's, run at ``--precision`` (``models/mlp.PRECISIONS``: ``highest`` float32,
+``default`` XLA's choice, ``tf32`` TF32 tensor cores, ``bf16_3x`` and ``bf16`` bfloat16 passes), and the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
 ``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
 differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
 With ``--per-chain`` every chain has its own copy of the buffer and its own n (all equal), as the seeds
@@ -70,7 +70,8 @@ def make_chains(
         kernel = {"noise": pallas_sarah.counter_noise}
 
     def log_likelihood(theta, x):
-        return jnp.sum(priors.normal_log_density(x["y"], mlp.apply(theta, x["x"]), 0.5))
+        mean = mlp.apply(theta, x["x"], precision=precision)
+        return jnp.sum(priors.normal_log_density(x["y"], mean, 0.5))
 
     def log_prior(theta):
         return priors.log_prior(priors.Gaussian(0.0, 0.1), theta)
@@ -128,7 +129,7 @@ def main(argv=None) -> None:
         nargs="+",
         default=["default"],
         choices=tuple(mlp_grad.PRECISIONS),
-        help="of the matrix products (jax.grad's through jax.default_matmul_precision)",
+        help="of the matrix products (models/mlp.PRECISIONS; the Pallas kernel takes default and highest)",
     )
     ap.add_argument(
         "--thin",
@@ -216,16 +217,14 @@ def main(argv=None) -> None:
             for n_rows in args.n:
                 chain_data, n = chain_inputs(data, n_rows, chains, args.per_chain)
                 try:
-                    with jax.default_matmul_precision(precision):  # read when the program is traced
-                        first, _ = jax.block_until_ready(
-                            fn(keys, chain_data, n)
-                        )  # compile (once per chain count), warm up
-                        checksum = float(np.asarray(first, np.float64).sum())
-                        times = []
-                        for _ in range(args.repeats):
-                            t0 = time.perf_counter()
-                            jax.block_until_ready(fn(keys, chain_data, n))
-                            times.append(time.perf_counter() - t0)
+                    # compile (once per chain count), warm up
+                    first, _ = jax.block_until_ready(fn(keys, chain_data, n))
+                    checksum = float(np.asarray(first, np.float64).sum())
+                    times = []
+                    for _ in range(args.repeats):
+                        t0 = time.perf_counter()
+                        jax.block_until_ready(fn(keys, chain_data, n))
+                        times.append(time.perf_counter() - t0)
                 except Exception as err:  # a kernel the card's compiler refuses: say so, go on with the rest
                     first_line = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
                     print(

@@ -100,6 +100,8 @@ class Config:
                 return "sampler.kernel 'pallas' needs prior.kind 'gaussian'"
             if self.model.activation not in pallas_sarah.ACTIVATIONS:
                 return f"sampler.kernel 'pallas' needs model.activation in {pallas_sarah.ACTIVATIONS}"
+            if self.model.precision not in pallas_sarah.PRECISIONS:
+                return f"sampler.kernel 'pallas' needs model.precision in {tuple(pallas_sarah.PRECISIONS)}"
         return None
 
     @property

@@ -25,9 +25,28 @@ ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
 }
 
 
-# Matrix-product precision by name: "default" lets XLA use TF32 on GPUs that have it (H100, H200) and is
-# float32 on the CPU; "highest" is float32 everywhere.
-PRECISIONS = {"default": jax.lax.Precision.DEFAULT, "highest": jax.lax.Precision.HIGHEST}
+# Matrix-product precision by name. "default" leaves the algorithm to XLA (float32 on the CPU); "highest"
+# is float32 everywhere. The others name a dot algorithm (float32 in and out, float32 accumulation):
+# "tf32" one pass on TF32 tensor cores (inputs rounded to a 10-bit mantissa) on a GPU, float32 on the
+# CPU, which has no TF32 (XLA:CPU refuses the algorithm); "bf16_3x" three bfloat16 passes (about
+# float32's accuracy); "bf16" one bfloat16 pass (inputs rounded to an 8-bit mantissa).
+PRECISIONS = {
+    "default": jax.lax.Precision.DEFAULT,
+    "highest": jax.lax.Precision.HIGHEST,
+    "tf32": jax.lax.DotAlgorithmPreset.TF32_TF32_F32,
+    "bf16_3x": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X3,
+    "bf16": jax.lax.DotAlgorithmPreset.BF16_BF16_F32,
+}
+
+
+def dot_precision(name: str, backend: str | None = None):
+    """The ``precision=`` of ``jnp.matmul`` for :data:`PRECISIONS`'s ``name`` on ``backend`` (``None``: the
+    one that traces): ``"tf32"`` is float32 (``HIGHEST``) on the CPU."""
+    if name not in PRECISIONS:
+        raise ValueError(f"precision must be one of {tuple(PRECISIONS)}, got {name!r}")
+    if name == "tf32" and (backend or jax.default_backend()) == "cpu":
+        return jax.lax.Precision.HIGHEST
+    return PRECISIONS[name]
 
 
 class Dense(NamedTuple):
@@ -98,7 +117,7 @@ def apply(
 ) -> jax.Array:
     """The network on ``x`` (``[in]`` or ``[..., in]``); ``activation`` between layers, ``final`` last;
     matrix products at ``precision`` (:data:`PRECISIONS`)."""
-    act, prec = ACTIVATIONS[activation], PRECISIONS[precision]
+    act, prec = ACTIVATIONS[activation], dot_precision(precision)
     for layer in params[:-1]:
         x = act(jnp.matmul(x, layer.w, precision=prec) + layer.b)
     x = jnp.matmul(x, params[-1].w, precision=prec) + params[-1].b

@@ -11,8 +11,8 @@ Written out, the layers can take the shape that suits their size:
   around it, rather than a matrix product with a dimension of 8 or 4 (a poor fit for the matrix
   units). On the CPU the same form is several times slower than XLA's dot (its reductions over the
   rows are not vectorised), so there every layer is a matrix product (:func:`default_thin`);
-* the wide layers (128 x 128) are batched matrix products at the stated ``precision`` (``"highest"``:
-  float32; ``"default"`` lets XLA use TF32 on GPUs that have it).
+* the wide layers (128 x 128) are batched matrix products at the stated ``precision``
+  (``mlp.PRECISIONS``: ``"highest"`` float32, ``"tf32"`` TF32 tensor cores on a GPU, ...).
 
 Shapes: ``P`` points, ``B`` rows, layer widths ``sizes = (in, hidden..., out)``; the flat parameter
 vector orders each layer's ``w [fan_in, fan_out]`` then ``b [fan_out]``, layer by layer (the order of
@@ -98,7 +98,7 @@ def gaussian_loglik_grad(
         sizes: the layer widths ``(in, hidden..., out)``.
         std: the likelihood's standard deviation.
         activation: ``"tanh"`` or ``"relu"`` between layers (none after the last).
-        precision: ``"highest"`` or ``"default"``, of the wide layers' matrix products.
+        precision: of the wide layers' matrix products, a name of ``mlp.PRECISIONS``.
         thin: layers with at most this many inputs or outputs are multiply-and-reduce (0: none);
             ``None``: :func:`default_thin`.
 
@@ -107,9 +107,7 @@ def gaussian_loglik_grad(
     """
     if activation not in DERIVATIVES:
         raise ValueError(f"activation must be one of {tuple(DERIVATIVES)}, got {activation!r}")
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {tuple(PRECISIONS)}, got {precision!r}")
-    prec = PRECISIONS[precision]
+    prec = mlp.dot_precision(precision)
     thin = default_thin() if thin is None else int(thin)
     act, dact = mlp.ACTIVATIONS[activation], DERIVATIVES[activation]
     layers = _unflatten(flats, sizes)

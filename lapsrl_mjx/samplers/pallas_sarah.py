@@ -46,7 +46,7 @@ from lapsrl_mjx.samplers import sarah_ld
 
 ACTIVATIONS = ("tanh", "relu")
 DESIGNS = ("carries", "memory")
-PRECISIONS = mlp.PRECISIONS
+PRECISIONS = {k: mlp.PRECISIONS[k] for k in ("default", "highest")}  # what its Triton dots take
 MIN_PAD = 16  # smallest padded layer width (the GPU's matrix units take no less)
 _ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 _PARITY = 0x1BD11BDA
