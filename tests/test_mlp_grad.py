@@ -187,12 +187,16 @@ def test_named_dot_algorithms_reach_the_wide_layers():
     flats, unravel, x, y, w = _problem(sizes, rows=50, points=2, seed=4)
 
     def grad(precision):
-        return jax.jit(
-            lambda f: mlp_grad.gaussian_loglik_grad(f, x, y, w, sizes=sizes, std=0.5, precision=precision, thin=0)
-        )
+        def g(f):
+            return mlp_grad.gaussian_loglik_grad(
+                f, x, y, w, sizes=sizes, std=0.5, precision=precision, thin=0
+            )
+
+        return jax.jit(g)
 
     want = grad("highest")(flats)
-    marks = {"highest": "HIGHEST", "tf32": "HIGHEST", "bf16": "bf16", "bf16_3x": "num_primitive_operations = 3"}
+    marks = {"highest": "HIGHEST", "tf32": "HIGHEST", "bf16": "bf16"}
+    marks["bf16_3x"] = "num_primitive_operations = 3"
     for name, mark in marks.items():
         text = grad(name).lower(flats).as_text()
         assert text.count(mark) >= 3, (name, mark)  # the wide layer's forward, backward and weight products

@@ -9,7 +9,8 @@ after the other (``--fused 0``) or as one batch of two (``--fused 1``); the epoc
 (``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad manual``: both
 minibatch gradients in one pass over the stacked pair, the thin layers as multiply-and-reduce), whose
 layers, like jax.grad's, run at ``--precision`` (``models/mlp.PRECISIONS``: ``highest`` float32,
-``default`` XLA's choice, ``tf32`` TF32 tensor cores, ``bf16_3x`` and ``bf16`` bfloat16 passes), and the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
+``default`` XLA's choice, ``tf32`` TF32 tensor cores, ``bf16_3x`` and ``bf16`` bfloat16 passes), and
+the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
 ``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
 differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
 With ``--per-chain`` every chain has its own copy of the buffer and its own n (all equal), as the seeds
