@@ -117,16 +117,20 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
     timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 200 --n 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 8 --repeats 2 --grad autodiff manual --precision default \
       --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
-  precision)  # the Reacher model's matrix products, TF32 ("default") against float32 ("highest"): 50 seeds x 5
-              # episodes of the variant that learns with each, then compare_runs (the share of equal entries)
-              # and the per-episode returns. Not in the default list
-    for p in default highest; do
+  precision)  # the Reacher model's matrix products, XLA's default and TF32 tensor cores ("tf32") against float32
+              # ("highest"): 50 seeds x 5 episodes of the variant that learns with each (PRECISIONS: which),
+              # then compare_runs (the share of equal entries) and the per-episode returns. Not in the
+              # default list
+    for p in ${PRECISIONS:-default highest tf32}; do
       timeout $(cap 240) python3 -m lapsrl_mjx run sweeps/reacher.toml --variants learns_sqrt_branch_4n \
         --set episodes=5 --set chunk=5 --set model.precision=$p --quiet --no-checkpoints \
         --out "results/gpu/precision_$p" || break
     done
-    python3 -m lapsrl_mjx.tools.compare_runs results/gpu/precision_default/reacher results/gpu/precision_highest/reacher \
-      | tee results/gpu/precision_compare.txt && done_ $phase ;;
+    for p in default tf32; do  # each against float32
+      [ -d results/gpu/precision_$p ] && python3 -m lapsrl_mjx.tools.compare_runs results/gpu/precision_$p/reacher \
+        results/gpu/precision_highest/reacher | tee -a results/gpu/precision_compare.txt
+    done
+    [ -s results/gpu/precision_compare.txt ] && done_ $phase ;;
   prng)  # the sampler's Gaussian noise: 50 SARAH-LD chains with JAX's default Threefry lowering, with its CUDA
           # kernel (jax_threefry_gpu_kernel_lowering: the same bits, so equal checksums) and with the RBG
           # implementation (other bits). Not in the default list
