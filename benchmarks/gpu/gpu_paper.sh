@@ -208,10 +208,13 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
                 # alone: with the hand-written gradient the sweep takes there (sampler.kernel "auto"), then
                 # with jax.grad's (phase step_rest's bench ran jax.grad in the earlier two-axis group
                 # program). Not in the default list
-    for k in auto xla; do
+    # then the same programs' episode with one Langevin step: the planning and the env steps alone, whose
+    # time the 15,000-step rows spread over a tenth of the sweep's steps
+    for k in auto xla auto_1; do
       timeout $(cap 270) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-        --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-        --set max_steps=15000 --set sampler.kernel=$k --out results/gpu/bench_reacher_group_$k.json | tail -4
+        --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group \
+        --set fixed_steps=$([ $k = auto_1 ] && echo 1 || echo 15000) --set max_steps=15000 \
+        --set sampler.kernel=${k%_1} --out results/gpu/bench_reacher_group_$k.json | tail -4
     done
     [ -s results/gpu/bench_reacher_group_xla.json ] && done_ $phase ;;
   step_profile)  # the kernels of both programs of phase step_manual (lapsrl-mjx bench --profile, an episode
