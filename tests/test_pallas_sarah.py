@@ -185,6 +185,10 @@ def test_the_reacher_s_kernel_setting_is_its_xla_chain_with_the_kernel_s_noise()
         build(bandit.Config, **{"sampler.kernel": "pallas"})
     with pytest.raises(ValueError, match="needs prior.kind 'gaussian'"):
         update(cfg, **{"sampler.kernel": "pallas", "prior.kind": "mixture"})
+    with pytest.raises(ValueError, match="needs model.precision in"):  # its Triton dots: default, highest
+        update(cfg, **{"sampler.kernel": "pallas", "model.precision": "tf32"})
+    with pytest.raises(ValueError, match="precision must be one of"):
+        pallas_sarah.sample_options(pallas_sarah.MLPTarget((8, 16, 4), "tanh", 0.5, 0.1), precision="bf16")
 
 
 @pytest.mark.parametrize(
