@@ -210,13 +210,13 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
                 # program). Not in the default list
     # then the same programs' episode with one Langevin step: the planning and the env steps alone, whose
     # time the 15,000-step rows spread over a tenth of the sweep's steps
-    for k in auto xla auto_1; do
+    for k in auto auto_1 xla; do
       timeout $(cap 270) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
         --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group \
         --set fixed_steps=$([ $k = auto_1 ] && echo 1 || echo 15000) --set max_steps=15000 \
         --set sampler.kernel=${k%_1} --out results/gpu/bench_reacher_group_$k.json | tail -4
     done
-    [ -s results/gpu/bench_reacher_group_xla.json ] && done_ $phase ;;
+    [ -s results/gpu/bench_reacher_group_auto_1.json ] && done_ $phase ;;
   step_profile)  # the kernels of both programs of phase step_manual (lapsrl-mjx bench --profile, an episode
                  # of 2,000 steps: the profiler's event buffer holds a short call whole), then the
                  # SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
