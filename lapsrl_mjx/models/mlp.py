@@ -29,7 +29,8 @@ ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
 # is float32 everywhere. The others name a dot algorithm (float32 in and out, float32 accumulation):
 # "tf32" one pass on TF32 tensor cores (inputs rounded to a 10-bit mantissa) on a GPU, float32 on the
 # CPU, which has no TF32 (XLA:CPU refuses the algorithm); "bf16_3x" three bfloat16 passes (about
-# float32's accuracy); "bf16" one bfloat16 pass (inputs rounded to an 8-bit mantissa).
+# float32's accuracy); "bf16" one bfloat16 pass (inputs rounded to an 8-bit mantissa). XLA:CPU takes the
+# bfloat16 algorithms but computes them in float32 (jax 0.10.2): their rounding shows on a GPU only.
 PRECISIONS = {
     "default": jax.lax.Precision.DEFAULT,
     "highest": jax.lax.Precision.HIGHEST,
