@@ -41,7 +41,7 @@ def test_explicit_settings_parse_into_the_schedule():
     assert float(eta) == pytest.approx(1e-3) and float(steps) == float(w(100, 2, 1)[1])
     opts = build(bandit.Config, epoch_length="sqrt_capacity", episodes=5).sampler.options(100, 2)
     # on the CPU one minibatch step per loop iteration; a small buffer's full gradient is one masked sum
-    assert opts == {"max_steps": 20_000, "epoch_length": 10, "grad_block": None, "unroll": 1}
+    assert opts == {"max_steps": 20_000, "epoch_length": 10, "grad_block": None, "unroll": 1, "draws": "step"}
     assert build(bandit.Config, episodes=5).sampler.options(100, 2)["epoch_length"] is None
 
 

@@ -29,3 +29,11 @@ def test_per_chain_buffers_run_the_same_chains(tmp_path, capsys):
     assert_same_function(own[0]["checksum"], shared[0]["checksum"], err_msg="per chain against shared")
     assert_moved(longer[0]["checksum"], own[0]["checksum"], err_msg="one step more")
     assert "autodiff (default), per chain | 2 | 50 |" in capsys.readouterr().out
+
+
+def test_block_draws_run_the_same_chains(tmp_path):
+    # the bench's --draws rows (an unrolled block's rows and noise at once) are the step-by-step chains
+    extra = ["--steps", "20", "--unroll", "4", "--draws", "step", "block", "--per-chain"]
+    rows = _rows(tmp_path, "draws", *extra)
+    assert [r["draws"] for r in rows] == ["step", "block"]
+    assert_same_function(rows[1]["checksum"], rows[0]["checksum"], err_msg="block draws against step draws")

@@ -41,7 +41,9 @@ def _sample_eager(key, n, steps, **kw):
     )
 
 
-_sample = jax.jit(_sample_eager, static_argnames=("grad_block", "epoch_length", "fused_difference", "unroll"))
+_sample = jax.jit(
+    _sample_eager, static_argnames=("grad_block", "epoch_length", "fused_difference", "unroll", "draws")
+)
 
 
 def test_stepping_the_kernel_equals_sample():
@@ -85,6 +87,32 @@ def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
     for bad, match in ((0, "unroll must be"), (2.0, "unroll must be")):
         with pytest.raises(ValueError, match=match):
             _sample_eager(keys[0], 3, 4, unroll=bad)
+
+
+def test_block_draws_are_the_step_draws_under_vmap():
+    # an unrolled block that draws its minibatch rows (and noise) before its steps takes the same random
+    # numbers as step-by-step draws: the same chains; epochs with and without a remainder (m = 2 .. 7)
+    ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
+    steps = jnp.asarray([64, 50, 17, 61], jnp.float32)
+    keys = jax.random.split(jax.random.key(2), 4)
+    for unroll in (3, 8):
+        a, ia = _vmapped(keys, ns, steps, unroll=unroll)
+        for draws in ("block_rows", "block"):
+            b, ib = _vmapped(keys, ns, steps, unroll=unroll, draws=draws)
+            for leaf in ("w", "b"):
+                assert_same_function(b[leaf], a[leaf], err_msg=f"unroll {unroll} {draws} {leaf}")
+            assert_same_function(ib.num_steps, ia.num_steps)
+    # a block that reused one step's rows or noise for the others, or shifted them by a step, moves the
+    # chain far beyond the tolerance, as another key does
+    kernel = sarah_ld.build_kernel(ll, log_prior, THETA0)
+    ctx = kernel.context(_data(), 40, 0.05)
+    key = jax.random.key(5)
+    assert_moved(kernel.noise(key, 4, ctx), kernel.noise(key, 3, ctx))
+    assert_moved(kernel.minibatch(key, 4, ctx)["x"], kernel.minibatch(key, 3, ctx)["x"])
+    c, _ = _vmapped(jax.random.split(jax.random.key(3), 4), ns, steps, unroll=3, draws="block")
+    assert_moved(c["w"], a["w"])
+    with pytest.raises(ValueError, match="draws must be one of"):
+        _sample_eager(keys[0], 3, 4, draws="epoch")
 
 
 def test_block_prefix_gradient_equals_the_masked_full_gradient():

@@ -33,7 +33,8 @@
 #            step_manual (the four-variant Reacher episode with the sampler's hand-written gradient,
 #            which the sweep takes on a GPU, and with jax.grad's), step_profile (its kernels; the loop
 #            with a shared buffer and one per chain), step_kernels (a step's kernels, each gradient) and
-#            step_precision (the wide layers' dot algorithm: XLA's default, float32, TF32, bfloat16).
+#            step_precision (the wide layers' dot algorithm: XLA's default, float32, TF32, bfloat16) and
+#            step_draws (an unrolled block's minibatch rows and noise drawn before its steps).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -203,6 +204,18 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 --set model.precision=tf32 --out results/gpu/bench_reacher_group_tf32.json | tail -4
     [ -s results/gpu/mlp_chain_precision.json ] && done_ $phase ;;
+  step_draws)  # an unrolled block of 8 minibatch steps drawing its rows, or its rows and noise, in one go before
+               # its steps (sampler.draws, sarah_ld.DRAWS: the same random numbers, fewer launches) against
+               # step by step: the SARAH-LD loop of 50 and 200 chains with the hand-written gradient, each
+               # chain its own buffer as in the group's episode, then that episode with "block" (compare
+               # phase step_manual's auto row). Not in the default list
+    timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
+      --repeats 2 --fused 0 --chains 50 200 --grad manual --precision default --per-chain \
+      --draws step block_rows block --out results/gpu/mlp_chain_draws.json | grep '^|'
+    timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+      --set max_steps=15000 --set sampler.draws=block --out results/gpu/bench_reacher_group_draws.json | tail -4
+    [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase ;;
   step_manual)  # the sweep's group program now (one flat axis of seeds x variants) on a GPU, one episode (a
                 # tenth of the sampler's steps) of the Reacher's four variants as one program against one
                 # alone: with the hand-written gradient the sweep takes there (sampler.kernel "auto"), then

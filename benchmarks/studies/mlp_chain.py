@@ -13,6 +13,8 @@ layers, like jax.grad's, run at ``--precision`` (``models/mlp.PRECISIONS``: ``hi
 the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
 ``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
 differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
+``--draws`` says when an unrolled block of minibatch steps draws its rows and noise (``sarah_ld.DRAWS``:
+step by step, the block's rows at once, or its rows and noise at once: the same chains, fewer launches).
 With ``--per-chain`` every chain has its own copy of the buffer and its own n (all equal), as the seeds
 of an experiment's vmapped episode have them: the loops' trip counts and the minibatch's gathers are
 then batched, as there. A step is timed as (wall time of ``--steps`` steps) / steps, after a
@@ -55,6 +57,7 @@ def make_chains(
     design: str = "carries",
     rows: int = 32,
     per_chain: bool = False,
+    draws: str = "step",
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
@@ -92,6 +95,7 @@ def make_chains(
             fused_difference=fused,
             loglik_grad=manual,
             unroll=unroll,
+            draws=draws,
             **kernel,
         )
         return jax.tree.leaves(theta)[0].sum(), info.num_steps
@@ -160,6 +164,13 @@ def main(argv=None) -> None:
         action="store_true",
         help="every chain its own buffer and n (an experiment's layout: batched loops and gathers)",
     )
+    ap.add_argument(
+        "--draws",
+        nargs="+",
+        default=["step"],
+        choices=sarah_ld.DRAWS,
+        help="an unrolled block's minibatch rows and noise: by step, the rows by block, both by block",
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
@@ -167,8 +178,8 @@ def main(argv=None) -> None:
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
     print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-    print("| unroll | grad block | fused difference | gradient | chains | n | us / step | checksum |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| unroll | draws | grad block | fused difference | gradient | chains | n | us / step | checksum |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     grads = [
         (g, p, t)
@@ -186,14 +197,15 @@ def main(argv=None) -> None:
         }.get(g, [-1])
     ]
     configs = [
-        (u, b, f, g)
+        (u, dr, b, f, g)
         for u in args.unroll
+        for dr in args.draws
         for b in args.grad_block
         for f in args.fused
         for g in grads
         if f == 0 or g[0] == "autodiff"
     ]
-    for unroll, block, fused, (grad, precision, thin) in configs:
+    for unroll, draws, block, fused, (grad, precision, thin) in configs:
         if grad == "pallas":
             thin, (kblock, warps, design, krows) = -1, thin
         else:
@@ -212,6 +224,7 @@ def main(argv=None) -> None:
             design or "carries",
             krows or 32,
             args.per_chain,
+            draws,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
@@ -251,6 +264,7 @@ def main(argv=None) -> None:
                 us = 1e6 * statistics.median(times) / args.steps
                 row = {
                     "unroll": unroll,
+                    "draws": draws,
                     "grad_block": block,
                     "fused": fused,
                     "grad": grad,
@@ -275,7 +289,8 @@ def main(argv=None) -> None:
                     "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design}"
                     + (f", rows {krows})" if design == "memory" else ")"),
                 }[grad] + (", per chain" if args.per_chain else "")
-                cells = [unroll, blk, bool(fused), gname, chains, n_rows, f"{us:.1f}", f"{checksum:.9g}"]
+                cells = [unroll, draws, blk, bool(fused), gname, chains, n_rows]
+                cells += [f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)
     if args.out:
         with open(args.out, "w") as f:

@@ -103,10 +103,15 @@ class Kernel(NamedTuple):
     Attributes:
         context: ``context(data, num_data, step_size, epoch_length=None) -> Context``.
         full_gradient: ``full_gradient(state, ctx) -> [d]``, ``grad F`` at ``state.position``.
-        minibatch_gradient: ``minibatch_gradient(key, state, ctx) -> [d]``, SARAH's recursive estimate.
-        move: ``move(key, state, v, ctx) -> State``, the Langevin update with gradient estimate ``v``.
+        minibatch_gradient: ``minibatch_gradient(key, state, ctx, rows=None) -> [d]``, SARAH's recursive
+            estimate, on the step's minibatch ``rows`` (``None``: drawn here, as ``minibatch(...)``).
+        move: ``move(key, state, v, ctx, eps=None) -> State``, the Langevin update with gradient estimate
+            ``v`` and the step's standard normal noise ``eps`` (``None``: drawn here, as ``noise(...)``).
         step: ``step(key, state, ctx) -> State``, one step (full gradient at an epoch start).
         position: ``position(state)``, the iterate as a parameter pytree.
+        minibatch: ``minibatch(key, step, ctx) -> rows``, the minibatch rows of step ``step`` (leaves
+            ``[b_cap, ...]``), drawn from ``fold_in(key, 2 step + 1)``.
+        noise: ``noise(key, step, ctx) -> [d]``, the standard normal noise of step ``step``.
     """
 
     context: Callable
@@ -115,9 +120,14 @@ class Kernel(NamedTuple):
     move: Callable
     step: Callable
     position: Callable
+    minibatch: Callable
+    noise: Callable
 
 
 KERNELS = ("xla", "manual", "pallas", "auto")  # SamplerSettings.kernel
+# SamplerSettings.draws: when an unrolled block of the epoch's loop draws its random numbers
+STEP, BLOCK_ROWS, BLOCK = "step", "block_rows", "block"
+DRAWS = (STEP, BLOCK_ROWS, BLOCK)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,11 +151,18 @@ class SamplerSettings:
             ``"auto"``: ``"manual"`` on an accelerator, where it is the faster, ``"xla"`` on the CPU,
             where it is the slower (docs/performance.md, "The hand-written gradient, the four variants as one
             program").
+        draws: when the minibatch steps of an unrolled block of the epoch's loop (on an accelerator,
+            :func:`epoch_unroll`) draw their minibatches and noise: ``"step"``, each step its own;
+            ``"block_rows"``, the block's minibatch rows in one draw and one gather before its steps;
+            ``"block"``, its noise too. The same random numbers, so the same chain up to float32
+            rounding; fewer kernel launches a step. Nothing changes where the loop is not unrolled (the
+            CPU) or with the Pallas kernel, which gathers its rows by launch.
     """
 
     max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
     epoch_length: int | str = field(default=SQRT_N, metadata=settings.explicit((SQRT_N, SQRT_CAPACITY), 1))
     kernel: str = field(default="xla", metadata={"choices": KERNELS})
+    draws: str = field(default=STEP, metadata={"choices": DRAWS})
 
     def __post_init__(self):
         settings.check(self)
@@ -169,6 +186,7 @@ class SamplerSettings:
             "epoch_length": m,
             "grad_block": gradient_blocks(capacity, dim),
             "unroll": epoch_unroll(),
+            "draws": self.draws,
         }
 
 
@@ -315,12 +333,19 @@ def build_kernel(
         flat = state.position
         return -(masked_loglik_grad(flat, ctx) + grad_log_prior(flat)) / ctx.gamma
 
-    def minibatch_gradient(key, state: State, ctx: Context) -> jax.Array:
+    def minibatch(key, step, ctx: Context):
+        idx = buffer.uniform_indices(jax.random.fold_in(key, 2 * step + 1), ctx.n, ctx.batch_w.shape[0])
+        return jax.tree.map(lambda d: d[idx], ctx.data)
+
+    def step_noise(key, step, ctx: Context) -> jax.Array:
+        if noise is None:
+            return jax.random.normal(jax.random.fold_in(key, 2 * step), flat_like.shape, dtype)
+        return noise(key, step, flat_like.shape, dtype)
+
+    def minibatch_gradient(key, state: State, ctx: Context, rows=None) -> jax.Array:
         # (1/B) sum_I [grad f_i(new) - grad f_i(old)] + v
-        b_cap = ctx.batch_w.shape[0]
-        k_batch = jax.random.fold_in(key, 2 * state.step + 1)
-        idx = buffer.uniform_indices(k_batch, ctx.n, b_cap)
-        rows = jax.tree.map(lambda d: d[idx], ctx.data)
+        if rows is None:
+            rows = minibatch(key, state.step, ctx)
         new, old = state.position, state.previous
         if fused_difference or loglik_grad is not None:
             g = grad_loglik_pair(jnp.stack([new, old]), rows, ctx.batch_w)
@@ -330,12 +355,10 @@ def build_kernel(
         g_old = grad_loglik_sum(old, rows, ctx.batch_w) + grad_log_prior(old) / ctx.gamma
         return -(g_new - g_old) + state.v
 
-    def move(key, state: State, v: jax.Array, ctx: Context) -> State:
+    def move(key, state: State, v: jax.Array, ctx: Context, eps=None) -> State:
         flat = state.position
-        if noise is None:
-            eps = jax.random.normal(jax.random.fold_in(key, 2 * state.step), flat.shape, flat.dtype)
-        else:
-            eps = noise(key, state.step, flat.shape, flat.dtype)
+        if eps is None:
+            eps = step_noise(key, state.step, ctx)
         new = flat - ctx.eta * v + ctx.noise_scale * eps
         return State(new, flat, v, state.step + 1)
 
@@ -348,22 +371,40 @@ def build_kernel(
         )
         return move(key, state, v, ctx)
 
-    return Kernel(context, full_gradient, minibatch_gradient, move, step, lambda s: unravel(s.position))
+    return Kernel(
+        context,
+        full_gradient,
+        minibatch_gradient,
+        move,
+        step,
+        lambda s: unravel(s.position),
+        minibatch,
+        step_noise,
+    )
 
 
 def _run_nested(
-    kernel: Kernel, key, state: State, ctx: Context, total, unroll: int = 1, inner: Callable | None = None
+    kernel: Kernel,
+    key,
+    state: State,
+    ctx: Context,
+    total,
+    unroll: int = 1,
+    inner: Callable | None = None,
+    draws: str = STEP,
 ) -> State:
     """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``.
 
     ``unroll`` minibatch steps run per iteration of the epoch's loop while at least that many remain,
     then the rest one per iteration: the same steps in the same order, fewer loop iterations (on a GPU
-    each iteration copies its predicate to the host). ``inner(key, state, ctx, end)``, if given, takes
-    an epoch's minibatch steps in its place (``pallas_sarah.inner``).
+    each iteration copies its predicate to the host). ``draws`` (:data:`DRAWS`) says whether an unrolled
+    iteration draws its steps' minibatch rows (and noise) step by step or all at once before them.
+    ``inner(key, state, ctx, end)``, if given, takes an epoch's minibatch steps in its place
+    (``pallas_sarah.inner``).
     """
 
-    def one(s):
-        return kernel.move(key, s, kernel.minibatch_gradient(key, s, ctx), ctx)
+    def one(s, rows=None, eps=None):
+        return kernel.move(key, s, kernel.minibatch_gradient(key, s, ctx, rows), ctx, eps)
 
     def one_step(carry):
         end, s = carry
@@ -371,7 +412,14 @@ def _run_nested(
 
     def unrolled_steps(carry):
         end, s = carry
-        return end, jax.lax.fori_loop(0, unroll, lambda _, t: one(t), s, unroll=True)
+        if draws == STEP:
+            return end, jax.lax.fori_loop(0, unroll, lambda _, t: one(t), s, unroll=True)
+        steps = s.step + jnp.arange(unroll, dtype=s.step.dtype)
+        rows = jax.vmap(lambda k: kernel.minibatch(key, k, ctx))(steps)  # leaves [unroll, b_cap, ...]
+        eps = jax.vmap(lambda k: kernel.noise(key, k, ctx))(steps) if draws == BLOCK else None
+        for j in range(unroll):  # the unroll itself: one step per block entry, in order
+            s = one(s, jax.tree.map(lambda r, j=j: r[j], rows), None if eps is None else eps[j])
+        return end, s
 
     def epoch(s):
         s = kernel.move(key, s, kernel.full_gradient(s, ctx), ctx)
@@ -406,6 +454,7 @@ def sample(
     noise: Callable | None = None,
     inner: Callable | None = None,
     unroll: int = 1,
+    draws: str = STEP,
 ) -> tuple[Any, Info]:
     """Run SARAH-LD from ``init`` and return the last iterate as the posterior sample.
 
@@ -433,12 +482,17 @@ def sample(
             ``end`` in place of the XLA loop (``pallas_sarah.sample_options`` gives it with its noise).
         unroll: static count of minibatch steps per iteration of the epoch's loop (the same chain to
             float32 rounding; ``1``: one step per iteration).
+        draws: static, :data:`DRAWS`: an unrolled iteration's minibatch rows (``"block_rows"``) or rows
+            and noise (``"block"``) drawn at once before its steps, or step by step (``"step"``); the
+            same random numbers either way (see :class:`SamplerSettings`).
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
     """
     if not isinstance(unroll, int) or isinstance(unroll, bool) or unroll < 1:
         raise ValueError(f"unroll must be an integer >= 1, got {unroll!r}")
+    if draws not in DRAWS:
+        raise ValueError(f"draws must be one of {DRAWS}, got {draws!r}")
     kernel = build_kernel(
         log_likelihood,
         log_prior,
@@ -455,7 +509,7 @@ def sample(
     capped = requested > max_steps
     total = jnp.minimum(requested, float(max_steps)).astype(jnp.int32)
 
-    state = _run_nested(kernel, key, state, ctx, total, unroll, inner)
+    state = _run_nested(kernel, key, state, ctx, total, unroll, inner, draws)
 
     n, m, b = ctx.n, ctx.m, ctx.b
     epochs = (total + m - 1) // m
