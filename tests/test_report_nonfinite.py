@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from lapsrl_mjx import report, results
+from lapsrl_mjx import report, results, stats
 from lapsrl_mjx.experiments import bandit
 from lapsrl_mjx.settings import build
 
@@ -20,6 +20,15 @@ def test_mean_se_leaves_non_finite_values_out():
     assert np.isnan(mean[2])  # no finite value: no point drawn, not a zero
     assert report.count_masked(v) == 4
     assert report.nonfinite_samples({"regret": v}) is None
+
+
+def test_summary_se_counts_every_seed_and_needs_two():
+    # the summary tables' s.e.: sample std over seeds / sqrt(seeds); NaN, not zero, from one seed;
+    # a non-finite seed makes it non-finite (the table flags it), unlike mean_se, which leaves it out
+    assert stats.summary_se(np.array([1.0, 3.0, 5.0])) == np.std([1, 3, 5], ddof=1) / np.sqrt(3)
+    assert np.isnan(stats.summary_se(np.array([2.0])))
+    assert not np.isfinite(stats.summary_se(np.array([1.0, np.nan, 5.0])))
+    assert stats.mean_se(np.array([2.0]))[1] == 0.0
 
 
 def _write(tmp_path, variants):

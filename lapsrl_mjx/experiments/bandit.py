@@ -33,6 +33,7 @@ from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.models import priors
 from lapsrl_mjx.posteriors import gaussian
+from lapsrl_mjx.stats import summary_se
 
 NUM_ARMS = 2
 
@@ -141,10 +142,9 @@ def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
 
 def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     cum = metrics["regret"].sum(1)
-    s = len(cum)
     return {
         "final cumulative regret": float(cum.mean()),
-        "s.e.": float(cum.std(ddof=1) / np.sqrt(s)) if s > 1 else float("nan"),
+        "s.e.": summary_se(cum),
         "optimal-arm share": float((metrics["regret"] == 0).mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
         "cap bound (share)": float(metrics["capped"].mean()),

@@ -50,6 +50,7 @@ from lapsrl_mjx.planners import riccati
 from lapsrl_mjx.posteriors import blr
 from lapsrl_mjx.samplers.schedule import Schedule
 from lapsrl_mjx.settings import STRICT
+from lapsrl_mjx.stats import summary_se
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,13 +218,12 @@ def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
 
 def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     solved = metrics["solved"].astype(bool)
-    s = solved.shape[0]
     last = solved[:, -1].astype(np.float64)
     first = _first_solve(solved)
     hit = first[~np.isnan(first)]
     return {
         "solved at last episode": float(last.mean()),
-        "s.e.": float(last.std(ddof=1) / np.sqrt(s)) if s > 1 else float("nan"),
+        "s.e.": summary_se(last),
         "ever solved (share)": float((~np.isnan(first)).mean()),
         "episodes to first solve (median)": float(np.median(hit)) if hit.size else float("nan"),
         "episodes to first solve (q25)": float(np.percentile(hit, 25)) if hit.size else float("nan"),

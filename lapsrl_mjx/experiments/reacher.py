@@ -57,6 +57,7 @@ from lapsrl_mjx.planners import icem
 from lapsrl_mjx.samplers import pallas_sarah
 from lapsrl_mjx.samplers.sarah_ld import SamplerSettings
 from lapsrl_mjx.samplers.schedule import Schedule
+from lapsrl_mjx.stats import summary_se
 
 PALLAS_BLOCK = 64  # minibatch steps per launch of the Pallas kernel: an epoch (m <= 71 at n <= 5000) in two
 
@@ -305,10 +306,6 @@ def load_regret(agent_npz: str | Path, oracle_npz: str | Path) -> np.ndarray:
         return regret_vs_oracle(dict(a), dict(o))
 
 
-def _se(a: np.ndarray) -> float:
-    return float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
-
-
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
     ret = metrics["return"].astype(np.float64)
     x = np.arange(ret.shape[1]) + 1
@@ -355,9 +352,9 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     last = ret[:, -min(10, ret.shape[1]) :].mean(1)  # per seed
     out = {
         "return (all episodes)": float(ret.mean()),
-        "s.e.": _se(ret.mean(1)),
+        "s.e.": summary_se(ret.mean(1)),
         "return (last 10 episodes)": float(last.mean()),
-        "last-10 s.e.": _se(last),
+        "last-10 s.e.": summary_se(last),
         "oracle mean return": cfg.oracle_mean_return,
         "regret vs oracle mean (last 10)": float(cfg.oracle_mean_return - last.mean()),
         "model error, last episode (m)": float(metrics["model_error"][:, -1].mean()),
@@ -367,7 +364,7 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     if "regret" in metrics and np.all(np.isfinite(metrics["regret"])):
         reg = metrics["regret"].astype(np.float64)
         out["regret vs same-state oracle (all)"] = float(reg.mean())
-        out["regret s.e."] = _se(reg.mean(1))
+        out["regret s.e."] = summary_se(reg.mean(1))
     return out
 
 

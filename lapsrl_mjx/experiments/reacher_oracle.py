@@ -30,6 +30,7 @@ from lapsrl_mjx.experiments import reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.planners import icem
+from lapsrl_mjx.stats import summary_se
 
 # Gymnasium's registered reward threshold for Reacher-v5 ("solved" when the mean return exceeds it).
 SOLVED_THRESHOLD = -3.75
@@ -136,14 +137,11 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     ret, rnd = metrics["return"], metrics["random_return"]
     n = ret.size
 
-    def se(a):
-        return float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
-
     return {
         "oracle return": float(ret.mean()),
-        "s.e.": se(ret),
+        "s.e.": summary_se(ret),
         "random return": float(rnd.mean()),
-        "random s.e.": se(rnd),
+        "random s.e.": summary_se(rnd),
         "solved threshold": SOLVED_THRESHOLD,
         "episodes above threshold (share)": float((ret > SOLVED_THRESHOLD).sum() / n),
         "final distance": float(metrics["final_distance"].mean()),

@@ -19,6 +19,7 @@ import jax
 import numpy as np
 
 from lapsrl_mjx.experiments.base import Panel
+from lapsrl_mjx.stats import summary_se
 
 ENVS = ("reacher", "point_mass")
 EPISODE_LENGTH = 50  # Reacher-v5's time limit (and the point mass's)
@@ -87,14 +88,11 @@ def summary(metrics: dict[str, np.ndarray], cfg, steps_per_iteration: int) -> di
     returns = per_episode(metrics)
     last = returns[:, -SUMMARY_WINDOW:].mean(1)  # per seed
 
-    def se(a):
-        return float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
-
     return {
         "episodes": float(returns.shape[1]),
         "env steps per seed": float(metrics["episode_return"].shape[1] * steps_per_iteration),
         f"return (last {SUMMARY_WINDOW} episodes)": float(last.mean()),
-        "s.e.": se(last),
+        "s.e.": summary_se(last),
         f"regret (last {SUMMARY_WINDOW} episodes)": float(cfg.oracle_mean_return - last.mean()),
         "first-episode return": float(returns[:, 0].mean()),
         "oracle return": float(cfg.oracle_mean_return),
