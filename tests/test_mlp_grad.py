@@ -61,6 +61,18 @@ def test_equals_jax_grad(sizes, activation, thin):
     # each point has its own gradient (a mix-up of the two points would be far off)
     swapped = _reference(flats[::-1], unravel, x, y, w, 0.5, activation)
     assert float(jnp.linalg.norm(got - swapped) / jnp.linalg.norm(want)) > 0.1
+    # signs (1, -1): SARAH's minibatch difference formed inside the pass, one product over both points'
+    # rows per layer: jax.grad's difference to float32 rounding; the other order is its negative
+    diff = jax.jit(
+        lambda f: mlp_grad.gaussian_loglik_grad(
+            f, x, y, w, sizes=sizes, std=0.5, activation=activation, thin=thin, signs=(1.0, -1.0)
+        )
+    )(flats)
+    want_diff = want[0] - want[1]
+    assert diff.shape == want_diff.shape == flats.shape[1:]
+    rel = float(jnp.linalg.norm(diff - want_diff) / jnp.linalg.norm(want_diff))
+    assert rel < 1e-5, rel
+    assert float(jnp.linalg.norm(diff + want_diff) / jnp.linalg.norm(want_diff)) > 1.0
 
 
 def test_default_precision_is_close_and_bad_options_are_refused():
@@ -73,6 +85,8 @@ def test_default_precision_is_close_and_bad_options_are_refused():
         mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, activation="gelu")
     with pytest.raises(ValueError, match="precision"):
         mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, precision="fp8")
+    with pytest.raises(ValueError, match="3 signs for 2 points"):
+        mlp_grad.gaussian_loglik_grad(flats, x, y, w, sizes=sizes, std=0.5, signs=(1.0, -1.0, 1.0))
     with pytest.raises(ValueError, match="parameters for layer sizes"):
         mlp_grad.gaussian_loglik_grad(flats[:, :-1], x, y, w, sizes=sizes, std=0.5)
     with pytest.raises(ValueError, match="layer sizes"):
@@ -132,7 +146,8 @@ def test_sarah_ld_with_the_manual_gradient_follows_the_autodiff_chain(chains):
 
 
 def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced_std():
-    # sampler.kernel = "manual" on the Reacher: the same posterior sample as jax.grad's chain (same noise)
+    # sampler.kernel = "manual" (and "manual_difference") on the Reacher: the same posterior sample as
+    # jax.grad's chain (same noise)
     # to float32 rounding, for two likelihood stds vmapped as a variant group traces them; another key
     # moves it far beyond that. The setting needs an activation the hand-written gradient knows
     from programs import assert_moved, assert_same_function
@@ -161,11 +176,13 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
         return jax.jit(jax.vmap(one))(stds)
 
     got, steps = samples("manual", jax.random.key(3))
+    got_diff, _ = samples("manual_difference", jax.random.key(3))
     want, steps_want = samples("xla", jax.random.key(3))
     other, _ = samples("manual", jax.random.key(4))
     np.testing.assert_array_equal(np.asarray(steps), [60, 60])
     np.testing.assert_array_equal(np.asarray(steps), np.asarray(steps_want))
     assert_same_function(got, want, rtol=1e-4, atol=1e-5, err_msg="manual against jax.grad")
+    assert_same_function(got_diff, want, rtol=1e-4, atol=1e-5, err_msg="manual_difference against jax.grad")
     assert_moved(other, want, rtol=1e-4, atol=1e-5, err_msg="another key")
     assert_moved(got[1], got[0], rtol=1e-4, atol=1e-5, err_msg="another std")
     with pytest.raises(ValueError, match="sampler.kernel 'manual' is the MLP model's"):

@@ -58,8 +58,9 @@ def main(argv=None) -> None:
         "--grad",
         nargs="+",
         default=["autodiff"],
-        choices=("autodiff", "manual", "pallas"),
-        help="jax.grad, the hand-written gradient (models/mlp_grad.py) or the Pallas kernel "
+        choices=mlp_chain.GRADS,
+        help="jax.grad, the hand-written gradient (models/mlp_grad.py), with the minibatch difference "
+        "formed inside its pass, or the Pallas kernel "
         f"({', '.join(f'{k} {v}' for k, v in PALLAS.items())})",
     )
     ap.add_argument("--precision", default="highest", choices=("default", "highest"))

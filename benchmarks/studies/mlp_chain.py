@@ -7,7 +7,8 @@ rows over the ``ceil(n / block)`` blocks that hold data; the minibatch differenc
 after the other (``--fused 0``) or as one batch of two (``--fused 1``); the epoch loop's
 ``--unroll`` (minibatch steps per loop iteration); and the likelihood's gradient by ``jax.grad``
 (``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad manual``: both
-minibatch gradients in one pass over the stacked pair, the thin layers as multiply-and-reduce), whose
+minibatch gradients in one pass over the stacked pair, the thin layers as multiply-and-reduce;
+``--grad manual_difference``: their difference formed inside that pass), whose
 layers, like jax.grad's, run at ``--precision`` (``models/mlp.PRECISIONS``: ``highest`` float32,
 ``default`` XLA's choice, ``tf32`` TF32 tensor cores, ``bf16_3x`` and ``bf16`` bfloat16 passes), and
 the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
@@ -41,6 +42,7 @@ from lapsrl_mjx.models import mlp, mlp_grad, priors
 from lapsrl_mjx.samplers import pallas_sarah, sarah_ld
 
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
+GRADS = ("autodiff", "manual", "manual_difference", "pallas")
 
 
 def make_chains(
@@ -61,7 +63,16 @@ def make_chains(
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
-    manual = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin) if grad == "manual" else None
+    manual = (
+        mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin)
+        if grad in ("manual", "manual_difference")
+        else None
+    )
+    difference = (
+        mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin, signs=(1.0, -1.0))
+        if grad == "manual_difference"
+        else None
+    )
     target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.1)
     kernel = (
         pallas_sarah.sample_options(
@@ -94,6 +105,7 @@ def make_chains(
             grad_block=grad_block,
             fused_difference=fused,
             loglik_grad=manual,
+            loglik_grad_difference=difference,
             unroll=unroll,
             draws=draws,
             **kernel,
@@ -128,7 +140,7 @@ def main(argv=None) -> None:
     ap.add_argument("--grad-block", type=int, nargs="+", default=[0, 500], help="0: the whole capacity")
     ap.add_argument("--fused", type=int, nargs="+", default=[0, 1], help="fused_difference off (0) / on (1)")
     ap.add_argument("--unroll", type=int, nargs="+", default=[1], help="the nested loop's unroll (1: none)")
-    ap.add_argument("--grad", nargs="+", default=["autodiff"], choices=("autodiff", "manual", "pallas"))
+    ap.add_argument("--grad", nargs="+", default=["autodiff"], choices=GRADS)
     ap.add_argument(
         "--precision",
         nargs="+",
@@ -187,6 +199,7 @@ def main(argv=None) -> None:
         for p in args.precision
         for t in {
             "manual": args.thin,
+            "manual_difference": args.thin,
             "pallas": [
                 (b, w, d, r)
                 for b in args.block
@@ -286,6 +299,7 @@ def main(argv=None) -> None:
                 gname = {
                     "autodiff": f"autodiff ({precision})",
                     "manual": f"manual ({precision}, thin {thin})",
+                    "manual_difference": f"manual difference ({precision}, thin {thin})",
                     "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design}"
                     + (f", rows {krows})" if design == "memory" else ")"),
                 }[grad] + (", per chain" if args.per_chain else "")

@@ -94,7 +94,10 @@ class Config:
 
     def validate(self) -> str | None:
         kernel = self.sampler.kernel
-        if kernel in ("manual", "auto") and self.model.activation not in mlp_grad.DERIVATIVES:
+        if (
+            kernel in ("manual", "manual_difference", "auto")
+            and self.model.activation not in mlp_grad.DERIVATIVES
+        ):
             return f"sampler.kernel {kernel!r} needs model.activation in {tuple(mlp_grad.DERIVATIVES)}"
         if kernel == "pallas":
             if self.prior.kind != "gaussian":
@@ -159,15 +162,21 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Par
 def kernel_options(cfg: Config) -> dict:
     """``sarah_ld.sample``'s options for ``cfg.sampler.kernel`` (``"auto"`` resolved for the backend that
     traces): none for ``"xla"``; for ``"manual"`` the
-    hand-written gradient of ``models/mlp_grad.py`` (this model and likelihood); for ``"pallas"`` the
+    hand-written gradient of ``models/mlp_grad.py`` (this model and likelihood), for ``"manual_difference"``
+    also its minibatch difference in one pass; for ``"pallas"`` the
     kernel of ``samplers/pallas_sarah.py`` on this model, likelihood and prior."""
     kernel = cfg.sampler.kernel_on()
     if kernel == "xla":
         return {}
     sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.out_dim(cfg.model.parametrisation))
-    if kernel == "manual":
-        m = cfg.model
-        return {"loglik_grad": mlp_grad.loglik_grad_fn(sizes, cfg.likelihood_std, m.activation, m.precision)}
+    if kernel in ("manual", "manual_difference"):
+        m, std = cfg.model, cfg.likelihood_std
+        out = {"loglik_grad": mlp_grad.loglik_grad_fn(sizes, std, m.activation, m.precision)}
+        if kernel == "manual_difference":
+            out["loglik_grad_difference"] = mlp_grad.loglik_grad_fn(
+                sizes, std, m.activation, m.precision, signs=(1.0, -1.0)
+            )
+        return out
     target = pallas_sarah.MLPTarget(sizes, cfg.model.activation, cfg.likelihood_std, cfg.prior.std)
     return pallas_sarah.sample_options(target, block=PALLAS_BLOCK, precision=cfg.model.precision)
 

@@ -14,6 +14,11 @@ Written out, the layers can take the shape that suits their size:
 * the wide layers (128 x 128) are batched matrix products at the stated ``precision``
   (``mlp.PRECISIONS``: ``"highest"`` float32, ``"tf32"`` TF32 tensor cores on a GPU, ...).
 
+With ``signs`` it returns ``sum_p signs_p grad_p`` instead, SARAH's minibatch difference
+``grad(theta_k) - grad(theta_{k-1})`` for ``signs = (1, -1)``: the sign enters the output error, which
+the backward pass carries linearly, and each layer's weight gradient is one product over the rows of
+every point (``P B`` rows) rather than one per point followed by a subtraction.
+
 Shapes: ``P`` points, ``B`` rows, layer widths ``sizes = (in, hidden..., out)``; the flat parameter
 vector orders each layer's ``w [fan_in, fan_out]`` then ``b [fan_out]``, layer by layer (the order of
 ``jax.flatten_util.ravel_pytree`` on ``mlp.Params``).
@@ -69,11 +74,11 @@ def _backward(d: jax.Array, w: jax.Array, precision, thin: int) -> jax.Array:
     return jnp.einsum("pbo,pio->pbi", d, w, precision=precision)
 
 
-def _weight_grad(h: jax.Array, d: jax.Array, precision, thin: int) -> jax.Array:
-    """``sum_b h [P, B, i] (x) d [P, B, o] -> [P, i, o]``."""
+def _weight_grad(h: jax.Array, d: jax.Array, precision, thin: int, over_points: bool) -> jax.Array:
+    """``sum_b h [P, B, i] (x) d [P, B, o] -> [P, i, o]``; summed over the points too, ``[i, o]``."""
     if min(h.shape[-1], d.shape[-1]) <= thin:
-        return jnp.sum(h[..., :, None] * d[..., None, :], axis=1)
-    return jnp.einsum("pbi,pbo->pio", h, d, precision=precision)
+        return jnp.sum(h[..., :, None] * d[..., None, :], axis=(0, 1) if over_points else 1)
+    return jnp.einsum("pbi,pbo->io" if over_points else "pbi,pbo->pio", h, d, precision=precision)
 
 
 def gaussian_loglik_grad(
@@ -87,6 +92,7 @@ def gaussian_loglik_grad(
     activation: str = "tanh",
     precision: str = "highest",
     thin: int | None = None,
+    signs: Sequence[float] | None = None,
 ) -> jax.Array:
     """``sum_b weights_b grad_theta log N(y_b; mlp_theta(x_b), std^2 I)`` at each of ``P`` points.
 
@@ -101,9 +107,11 @@ def gaussian_loglik_grad(
         precision: of the wide layers' matrix products, a name of ``mlp.PRECISIONS``.
         thin: layers with at most this many inputs or outputs are multiply-and-reduce (0: none);
             ``None``: :func:`default_thin`.
+        signs: static, ``P`` numbers: return ``sum_p signs_p grad_p`` (``(1, -1)``: the difference of
+            two points' gradients); ``None``: every point's gradient.
 
     Returns:
-        ``[P, d]``, the gradients, flattened as ``flats``.
+        ``[P, d]``, the gradients, flattened as ``flats``; with ``signs``, ``[d]``.
     """
     if activation not in DERIVATIVES:
         raise ValueError(f"activation must be one of {tuple(DERIVATIVES)}, got {activation!r}")
@@ -112,6 +120,8 @@ def gaussian_loglik_grad(
     act, dact = mlp.ACTIVATIONS[activation], DERIVATIVES[activation]
     layers = _unflatten(flats, sizes)
     num_points = flats.shape[0]
+    if signs is not None and len(signs) != num_points:
+        raise ValueError(f"{len(signs)} signs for {num_points} points")
     # FORWARD: the activations of every layer, [P, B, width]
     hs = [jnp.broadcast_to(x, (num_points, *x.shape))]
     for i, (w, b) in enumerate(layers):
@@ -119,21 +129,31 @@ def gaussian_loglik_grad(
         hs.append(z if i == len(layers) - 1 else act(z))
     # d log N / d mean = (y - mean) / std^2, weighted per row
     d = (y[None] - hs[-1]) * (weights[None, :, None] / (std * std))
+    if signs is not None:
+        d = d * jnp.asarray(signs, d.dtype)[:, None, None]
+    over = signs is not None
+    shape = () if over else (num_points,)
     # BACKWARD: from the last layer down
     grads = []
     for i in range(len(layers) - 1, -1, -1):
         w, _ = layers[i]
-        grads.append(jnp.sum(d, axis=1))  # b
-        grads.append(_weight_grad(hs[i], d, prec, thin).reshape(num_points, -1))  # w
+        grads.append(jnp.sum(d, axis=(0, 1) if over else 1))  # b
+        grads.append(_weight_grad(hs[i], d, prec, thin, over).reshape(*shape, -1))  # w
         if i:
             d = _backward(d, w, prec, thin) * dact(hs[i])
     return jnp.concatenate(grads[::-1], axis=-1)
 
 
 def loglik_grad_fn(
-    sizes: Sequence[int], std: float, activation: str, precision: str = "highest", thin: int | None = None
+    sizes: Sequence[int],
+    std: float,
+    activation: str,
+    precision: str = "highest",
+    thin: int | None = None,
+    signs: Sequence[float] | None = None,
 ) -> Callable:
-    """``fn(flats [P, d], rows {"x", "y"}, weights [B]) -> [P, d]``, the form ``sarah_ld`` takes."""
+    """``fn(flats [P, d], rows {"x", "y"}, weights [B]) -> [P, d]``, the form ``sarah_ld`` takes as
+    ``loglik_grad``; with ``signs = (1, -1)``, ``-> [d]``, its ``loglik_grad_difference``."""
     sizes = tuple(int(s) for s in sizes)
     if len(sizes) < 2 or min(sizes) < 1:
         raise ValueError(f"an MLP needs at least two positive layer sizes, got {sizes}")
@@ -149,6 +169,7 @@ def loglik_grad_fn(
             activation=activation,
             precision=precision,
             thin=thin,
+            signs=signs,
         )
 
     return fn

@@ -124,7 +124,7 @@ class Kernel(NamedTuple):
     noise: Callable
 
 
-KERNELS = ("xla", "manual", "pallas", "auto")  # SamplerSettings.kernel
+KERNELS = ("xla", "manual", "manual_difference", "pallas", "auto")  # SamplerSettings.kernel
 # SamplerSettings.draws: when an unrolled block of the epoch's loop draws its random numbers
 STEP, BLOCK_ROWS, BLOCK = "step", "block_rows", "block"
 DRAWS = (STEP, BLOCK_ROWS, BLOCK)
@@ -144,7 +144,9 @@ class SamplerSettings:
         kernel: ``"xla"`` (the minibatch steps as XLA ops with ``jax.grad``'s gradients, the
             reference), ``"manual"`` (the same steps with an MLP's Gaussian log-likelihood gradient written
             out, ``models/mlp_grad.py``: both points of a minibatch difference in one pass over its rows,
-            the thin layers multiply-and-reduce on a GPU; the same chain up to float32 rounding) or
+            the thin layers multiply-and-reduce on a GPU; the same chain up to float32 rounding),
+            ``"manual_difference"`` (the same, the minibatch difference formed inside the pass: each
+            layer's weight gradient one product over both points' rows) or
             ``"pallas"`` (an epoch's minibatch steps as one Pallas kernel per chain,
             ``samplers/pallas_sarah.py``; its own noise, so another chain). The last two are the MLP
             model's, with a Gaussian likelihood (the Reacher's); ``"pallas"`` also needs a Gaussian prior.
@@ -239,6 +241,7 @@ def build_kernel(
     grad_block: int | None = None,
     fused_difference: bool = False,
     loglik_grad: Callable | None = None,
+    loglik_grad_difference: Callable | None = None,
     noise: Callable | None = None,
 ) -> Kernel:
     """SARAH-LD's kernel for a model.
@@ -259,6 +262,9 @@ def build_kernel(
             ``sum_r weights_r log_likelihood(theta_p, rows_r)`` at ``P`` flat points at once (a model's
             own, e.g. ``models/mlp_grad.py``); ``None``: ``jax.grad`` of ``log_likelihood``. With it the
             minibatch difference's two gradients are always one evaluation over the shared rows.
+        loglik_grad_difference: ``fn(flats [2, d], rows, weights [R]) -> [d]``, the first point's
+            ``loglik_grad`` minus the second's in one evaluation (``models/mlp_grad.py`` with
+            ``signs=(1, -1)``); used for the minibatch difference when given.
         noise: ``noise(key, step, shape, dtype)``, the Gaussian noise of step ``step`` (e.g.
             ``pallas_sarah.counter_noise``, the Pallas kernel's); ``None``: ``jax.random.normal`` of
             ``fold_in(key, 2 step)``.
@@ -347,6 +353,10 @@ def build_kernel(
         if rows is None:
             rows = minibatch(key, state.step, ctx)
         new, old = state.position, state.previous
+        if loglik_grad_difference is not None:
+            g = loglik_grad_difference(jnp.stack([new, old]), rows, ctx.batch_w)
+            g_prior = (grad_log_prior(new) - grad_log_prior(old)) / ctx.gamma
+            return -(g + g_prior) + state.v
         if fused_difference or loglik_grad is not None:
             g = grad_loglik_pair(jnp.stack([new, old]), rows, ctx.batch_w)
             g_prior = (grad_log_prior(new) - grad_log_prior(old)) / ctx.gamma
@@ -451,6 +461,7 @@ def sample(
     grad_block: int | None = None,
     fused_difference: bool = False,
     loglik_grad: Callable | None = None,
+    loglik_grad_difference: Callable | None = None,
     noise: Callable | None = None,
     inner: Callable | None = None,
     unroll: int = 1,
@@ -477,6 +488,7 @@ def sample(
         grad_block: block length of full gradients (see :func:`build_kernel`).
         fused_difference: see :func:`build_kernel`.
         loglik_grad: see :func:`build_kernel`.
+        loglik_grad_difference: see :func:`build_kernel`.
         noise: see :func:`build_kernel`.
         inner: ``inner(key, state, ctx, end) -> State``, the minibatch steps of an epoch up to step
             ``end`` in place of the XLA loop (``pallas_sarah.sample_options`` gives it with its noise).
@@ -501,6 +513,7 @@ def sample(
         grad_block=grad_block,
         fused_difference=fused_difference,
         loglik_grad=loglik_grad,
+        loglik_grad_difference=loglik_grad_difference,
         noise=noise,
     )
     state = _new_state(init)
