@@ -91,17 +91,17 @@ def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
 
 def test_block_draws_are_the_step_draws_under_vmap():
     # an unrolled block that draws its minibatch rows (and noise) before its steps takes the same random
-    # numbers as step-by-step draws: the same chains; epochs with and without a remainder (m = 2 .. 7)
+    # numbers as step-by-step draws: the same chains; with the unroll 3, epochs (m = 2, 4, 5, 7) with no
+    # block, one or two blocks, and remainders of one or two steps
     ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
     steps = jnp.asarray([64, 50, 17, 61], jnp.float32)
     keys = jax.random.split(jax.random.key(2), 4)
-    for unroll in (3, 8):
-        a, ia = _vmapped(keys, ns, steps, unroll=unroll)
-        for draws in ("block_rows", "block"):
-            b, ib = _vmapped(keys, ns, steps, unroll=unroll, draws=draws)
-            for leaf in ("w", "b"):
-                assert_same_function(b[leaf], a[leaf], err_msg=f"unroll {unroll} {draws} {leaf}")
-            assert_same_function(ib.num_steps, ia.num_steps)
+    a, ia = _vmapped(keys, ns, steps, unroll=3)
+    for draws in ("block_rows", "block"):
+        b, ib = _vmapped(keys, ns, steps, unroll=3, draws=draws)
+        for leaf in ("w", "b"):
+            assert_same_function(b[leaf], a[leaf], err_msg=f"{draws} {leaf}")
+        assert_same_function(ib.num_steps, ia.num_steps)
     # a block that reused one step's rows or noise for the others, or shifted them by a step, moves the
     # chain far beyond the tolerance, as another key does
     kernel = sarah_ld.build_kernel(ll, log_prior, THETA0)
