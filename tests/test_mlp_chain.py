@@ -1,10 +1,12 @@
 """benchmarks/studies/mlp_chain.py: its --per-chain layout (each chain its own buffer and n, as an
-experiment's seeds) runs the same chains as the shared one."""
+experiment's seeds) and its --draws run the same chains as the shared, step-by-step one; --fastest-of
+names the fastest row's settings."""
 
 import importlib.util
 import json
 import sys
 
+import pytest
 from conftest import ROOT
 from programs import assert_moved, assert_same_function
 
@@ -37,3 +39,27 @@ def test_block_draws_run_the_same_chains(tmp_path):
     rows = _rows(tmp_path, "draws", *extra)
     assert [r["draws"] for r in rows] == ["step", "block"]
     assert_same_function(rows[1]["checksum"], rows[0]["checksum"], err_msg="block draws against step draws")
+
+
+def test_fastest_sets_name_the_fastest_rows_settings(tmp_path, capsys):
+    rows = [
+        {"grad": "manual", "precision": "default", "draws": "step", "chains": 200, "us_per_step": 380.0},
+        {
+            "grad": "manual_difference",
+            "precision": "tf32",
+            "draws": "block",
+            "chains": 200,
+            "us_per_step": 300.0,
+        },
+        {"grad": "autodiff", "precision": "default", "draws": "step", "chains": 50, "us_per_step": 100.0},
+        {"grad": "pallas", "precision": "default", "chains": 200, "error": "refused"},
+    ]
+    want = ["sampler.kernel=manual_difference", "model.precision=tf32", "sampler.draws=block"]
+    assert mlp_chain.fastest_sets(rows, 200) == want
+    assert mlp_chain.fastest_sets(rows, 50)[0] == "sampler.kernel=xla"
+    path = tmp_path / "rows.json"
+    path.write_text(json.dumps({"rows": rows}))
+    mlp_chain.main(["--fastest-of", str(path), "--chains", "200"])
+    assert capsys.readouterr().out.split() == [w for x in want for w in ("--set", x)]
+    with pytest.raises(ValueError, match="no timed row at 100 chains"):
+        mlp_chain.fastest_sets(rows, 100)

@@ -204,21 +204,20 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 --set model.precision=tf32 --out results/gpu/bench_reacher_group_tf32.json | tail -4
     [ -s results/gpu/mlp_chain_precision.json ] && done_ $phase ;;
-  step_draws)  # an unrolled block of 8 minibatch steps drawing its rows, or its rows and noise, in one go before
-               # its steps (sampler.draws, sarah_ld.DRAWS: the same random numbers, fewer launches) against
-               # step by step: the SARAH-LD loop of 50 and 200 chains with the hand-written gradient, each
-               # chain its own buffer as in the group's episode; the same loop with the minibatch difference
-               # formed inside the gradient's pass (sampler.kernel "manual_difference"); then the episode
-               # with draws "block" (compare phase step_manual's auto row). Not in the default list
-    timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
-      --repeats 2 --fused 0 --chains 50 200 --grad manual --precision default --per-chain \
-      --draws step block_rows block --out results/gpu/mlp_chain_draws.json | grep '^|'
-    timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
-      --repeats 2 --fused 0 --chains 50 200 --grad manual_difference --precision default --per-chain \
-      --out results/gpu/mlp_chain_difference.json | grep '^|'
-    timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-      --set max_steps=15000 --set sampler.draws=block --out results/gpu/bench_reacher_group_draws.json | tail -4
+  step_draws)  # the SARAH-LD loop of 50 and 200 chains (each chain its own buffer, as in the group's episode)
+               # with the hand-written gradient (sampler.kernel "manual") and with the minibatch difference
+               # formed inside its pass ("manual_difference"), XLA's default precision and TF32, an unrolled
+               # block's draws step by step and at once before its steps (sampler.draws "block": the same
+               # random numbers, fewer launches); then the four-variant episode (phase step_manual's bench)
+               # with the fastest of those at 200 chains (mlp_chain.py --fastest-of). Not in the default list
+    timeout $(cap 320) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
+      --repeats 2 --fused 0 --chains 50 200 --grad manual manual_difference --precision default tf32 --per-chain \
+      --draws step block --out results/gpu/mlp_chain_draws.json | grep '^|'
+    sets=$(python3 benchmarks/studies/mlp_chain.py --fastest-of results/gpu/mlp_chain_draws.json --chains 200) \
+      && echo "the fastest at 200 chains: $sets" \
+      && timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+        --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+        --set max_steps=15000 $sets --out results/gpu/bench_reacher_group_fastest.json | tail -4
     [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase ;;
   step_manual)  # the sweep's group program now (one flat axis of seeds x variants) on a GPU, one episode (a
                 # tenth of the sampler's steps) of the Reacher's four variants as one program against one

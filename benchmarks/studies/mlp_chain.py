@@ -123,6 +123,29 @@ def chain_inputs(data: dict, n: int, chains: int, per_chain: bool) -> tuple[dict
     return copies, jnp.full((chains,), n, jnp.int32)
 
 
+KERNEL_OF_GRAD = {
+    "autodiff": "xla",
+    "manual": "manual",
+    "manual_difference": "manual_difference",
+    "pallas": "pallas",
+}
+
+
+def fastest_sets(rows: list[dict], chains: int) -> list[str]:
+    """The ``--set`` overrides of ``lapsrl-mjx bench`` for the fastest timed row at ``chains`` chains:
+    ``sampler.kernel``, ``model.precision`` and ``sampler.draws`` (rows of ``--out``'s JSON)."""
+    timed = [r for r in rows if r.get("chains") == chains and r.get("us_per_step") is not None]
+    if not timed:
+        raise ValueError(f"no timed row at {chains} chains")
+    best = min(timed, key=lambda r: r["us_per_step"])
+    sets = {
+        "sampler.kernel": KERNEL_OF_GRAD[best["grad"]],
+        "model.precision": best["precision"],
+        "sampler.draws": best.get("draws", "step"),
+    }
+    return [f"{k}={v}" for k, v in sets.items()]
+
+
 def random_data(seed: int = 0) -> dict:
     """A full buffer of random rows (a step's cost does not depend on the values)."""
     rng = np.random.default_rng(seed)
@@ -183,9 +206,18 @@ def main(argv=None) -> None:
         choices=sarah_ld.DRAWS,
         help="an unrolled block's minibatch rows and noise: by step, the rows by block, both by block",
     )
+    ap.add_argument(
+        "--fastest-of",
+        metavar="JSON",
+        help="print the bench overrides of the fastest row of an earlier --out at the first --chains; exit",
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", help="write the rows as JSON here")
     args = ap.parse_args(argv)
+    if args.fastest_of:
+        with open(args.fastest_of) as f:
+            print(" ".join(f"--set {x}" for x in fastest_sets(json.load(f)["rows"], args.chains[0])))
+        return
     data = random_data()
     dev = jax.devices()[0]
     print(f"SARAH-LD on a 2x{HIDDEN} tanh MLP, capacity {CAPACITY}, {args.steps} steps, {dev.device_kind}")
