@@ -125,31 +125,32 @@ def bench_chunk(
             rows.append({"mode": mode, "seeds": s, "chunk_s": g_s, "compile_s": gct, "max_steps": g_steps})
             rows[-1]["group_size"] = len(group)
             profiled(rows[-1], gfn, gcarry)
-    # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
-    # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
-    single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-    keys = runner.seed_keys(base_seed, loop_seeds)
-    batch = jax.jit(runner.init_function(exp, cfg), out_shardings=single)(keys)
-    batch = _advance(exp, cfg, batch, start, single)
-    carries = [jax.tree.map(lambda x, i=i: x[i : i + 1], batch) for i in range(loop_seeds)]
-    fn1 = jax.jit(runner.chunk_function(exp, cfg, chunk)).lower(carries[0]).compile()
-    jax.block_until_ready(fn1(carries[0]))
-    times = []
-    for _ in range(repeats if loop_repeats is None else loop_repeats):
-        t0 = time.perf_counter()
-        outs = [fn1(c) for c in carries]
-        jax.block_until_ready(outs)
-        times.append(time.perf_counter() - t0)
-    steps = [_max_steps(out[1]) for out in outs]  # read from the last timed pass, not a pass of its own
-    rows.append(
-        {
-            "mode": "python loop",
-            "seeds": loop_seeds,
-            "chunk_s": statistics.median(times),
-            "compile_s": 0.0,
-            "max_steps": None if None in steps else sum(steps),  # the loop runs them one after another
-        }
-    )
+    if loop_seeds > 0:  # 0: no loop baseline (a program whose single-seed chunk costs what 50 seeds do)
+        # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
+        # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
+        single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        keys = runner.seed_keys(base_seed, loop_seeds)
+        batch = jax.jit(runner.init_function(exp, cfg), out_shardings=single)(keys)
+        batch = _advance(exp, cfg, batch, start, single)
+        carries = [jax.tree.map(lambda x, i=i: x[i : i + 1], batch) for i in range(loop_seeds)]
+        fn1 = jax.jit(runner.chunk_function(exp, cfg, chunk)).lower(carries[0]).compile()
+        jax.block_until_ready(fn1(carries[0]))
+        times = []
+        for _ in range(repeats if loop_repeats is None else loop_repeats):
+            t0 = time.perf_counter()
+            outs = [fn1(c) for c in carries]
+            jax.block_until_ready(outs)
+            times.append(time.perf_counter() - t0)
+        steps = [_max_steps(out[1]) for out in outs]  # read from the last timed pass, not a pass of its own
+        rows.append(
+            {
+                "mode": "python loop",
+                "seeds": loop_seeds,
+                "chunk_s": statistics.median(times),
+                "compile_s": 0.0,
+                "max_steps": None if None in steps else sum(steps),  # the loop runs them one after another
+            }
+        )
     one = next((r["chunk_s"] for r in rows if r["mode"] == "vmap" and r["seeds"] == 1), rows[0]["chunk_s"])
     for r in rows:
         r["ratio_to_1_seed"] = r["chunk_s"] / one

@@ -168,7 +168,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
     b.add_argument("--variant", help="variant to time (default: the first non-exact one)")
     b.add_argument("--seeds", default="1,10,50,200", help="comma-separated seed counts")
-    b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline")
+    b.add_argument(
+        "--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline (0: no baseline)"
+    )
     b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
     b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
     b.add_argument(
@@ -315,6 +317,8 @@ def cmd_bench(args) -> int:
         return _fail(f"--seeds: expected seed counts of at least 1, got {args.seeds!r}")
     if args.profile < 0:
         return _fail(f"--profile: expected a number of kernels (0: off), got {args.profile}")
+    if args.loop_seeds < 0:
+        return _fail(f"--loop-seeds: expected a seed count (0: no loop baseline), got {args.loop_seeds}")
     try:
         sweep = sweeps.load(_sweep_path(args.sweep), list(args.set), [args.variant] if args.variant else None)
     except ValueError as err:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -148,8 +149,11 @@ def chunk_function(exp: Experiment, cfg: Any, length: int):
     """``chunk(carry) -> (carry, metrics)``: ``length`` episodes of every seed (not jitted).
 
     The carry has a leading seed axis; metrics come back as ``[seeds, length, ...]``. The runner
-    jits this per chunk length; ``lapsrl-mjx bench`` times it.
+    jits this per chunk length; ``lapsrl-mjx bench`` times it. An experiment with
+    ``independent_episodes`` runs the chunk's episodes at once (``Experiment``).
     """
+    if exp.independent_episodes is not None:
+        return jax.vmap(lambda c: exp.independent_episodes(c, cfg, length))
 
     def one_episode(carry, _):
         carry, metrics = jax.vmap(lambda c: exp.episode(c, cfg))(carry)
@@ -507,6 +511,16 @@ def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: in
     def chunk(carry, numbers):
         variants, seeds = jax.tree.leaves(carry)[0].shape[:2]
         nums = [jnp.tile(jnp.asarray(numbers[n]), seeds) for n in names]  # seed-major, as flat()
+        if exp.independent_episodes is not None:  # the chunk's episodes at once (Experiment)
+
+            def episodes(ci, ni):
+                return exp.independent_episodes(
+                    ci, with_numbers(cfg, dict(zip(names, ni, strict=True))), length
+                )
+
+            out, metrics = jax.vmap(episodes)(jax.tree.map(flat, carry), nums)
+            unflatten = functools.partial(unflat, variants=variants)
+            return jax.tree.map(unflatten, out), jax.tree.map(unflatten, metrics)
 
         def one_episode(c, _):
             def one(ci, ni):

@@ -46,3 +46,6 @@ def test_bench_profiles_each_vmapped_program(tmp_path):
     assert prof["kernels_per_step"] > 0 and prof["busy_us_per_step"] > 0
     table = bench.format_table(rows, "h")
     assert "vmap, 2 seeds, per Langevin step:" in table and table.count("| kernel | launches") == 1
+    # no loop baseline with loop_seeds=0: the vmapped rows alone
+    rows = bench.bench_chunk(exp, cfg, seeds_list=[2], loop_seeds=0, chunk=1, repeats=1, start=1)
+    assert [r["mode"] for r in rows] == ["vmap"] and rows[0]["ratio_to_1_seed"] == 1.0

@@ -8,6 +8,8 @@ on a loaded 2-core CPU; the run itself takes about a second.
 
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx import experiments, runner, sweeps
@@ -57,3 +59,39 @@ def test_oracle_beats_random_policy_on_a_short_run():
     assert summary["oracle return"] > summary["random return"]
     panels = ro.panels(m, cfg)
     assert panels[0].values.shape == (2, 2)
+
+
+def test_a_chunk_s_episodes_at_once_are_the_episodes_one_after_another():
+    # chunk 1 runs the contract's program (groups of one episode); chunk 2 plans both episodes of a seed
+    # in one batch: the same episodes to float32 tolerance; another base seed moves them far beyond it
+    from programs import assert_moved, assert_same_function
+
+    cfg = build(ro.Config, **ro.TINY)
+    one = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=0, episodes=2, chunk=1, ckpt_dir=None)
+    both = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=0, episodes=2, chunk=2, ckpt_dir=None)
+    for k, v in one.metrics.items():
+        assert_same_function(both.metrics[k], v, err_msg=k)
+    other = runner.run_variant(ro.EXPERIMENT, cfg, seeds=2, base_seed=1, episodes=2, chunk=2, ckpt_dir=None)
+    assert_moved(other.metrics["return"], both.metrics["return"])
+
+
+def test_independent_episodes_draw_the_keys_of_sequential_episodes(monkeypatch):
+    # the episode itself stubbed (no MJX): each episode's planner key, index and seed key, and the carry
+    # after the chunk, are those of as many calls of episode(); groups of 3 for 6 episodes, 1 for 7
+    def stub(seed_key, k_run, index, cfg):
+        return {"k_run": jax.random.key_data(k_run), "index": index, "seed": jax.random.key_data(seed_key)}
+
+    monkeypatch.setattr(ro, "_one_episode", stub)
+    cfg = build(ro.Config, **ro.TINY)
+    assert [ro.group_size(n, 3) for n in (6, 7, 1)] == [3, 1, 1] and ro.group_size(100) == 10
+    for length in (6, 7):
+        carry = ro.init(jax.random.key(3), cfg)._replace(episode=jnp.asarray(4, jnp.int32))
+        got_carry, got = ro.independent_episodes(carry, cfg, length)
+        want = []
+        for _ in range(length):
+            carry, m = ro.episode(carry, cfg)
+            want.append(m)
+        for k in got:
+            np.testing.assert_array_equal(np.asarray(got[k]), np.stack([np.asarray(w[k]) for w in want]))
+        np.testing.assert_array_equal(jax.random.key_data(got_carry.key), jax.random.key_data(carry.key))
+        assert int(got_carry.episode) == int(carry.episode) == 4 + length

@@ -33,8 +33,9 @@
 #            step_manual (the four-variant Reacher episode with the sampler's hand-written gradient,
 #            which the sweep takes on a GPU, and with jax.grad's), step_profile (its kernels; the loop
 #            with a shared buffer and one per chain), step_kernels (a step's kernels, each gradient) and
-#            step_precision (the wide layers' dot algorithm: XLA's default, float32, TF32, bfloat16) and
-#            step_draws (an unrolled block's minibatch rows and noise drawn before its steps).
+#            step_precision (the wide layers' dot algorithm: XLA's default, float32, TF32, bfloat16),
+#            step_draws (an unrolled block's minibatch rows and noise drawn before its steps) and
+#            oracle_batch (the oracle's chunk of episodes planned at once against one episode a chunk).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -219,6 +220,14 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
         --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
         --set max_steps=15000 $sets --out results/gpu/bench_reacher_group_fastest.json | tail -4
     [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase ;;
+  oracle_batch)  # the Reacher oracle, 50 seeds: a chunk of one episode against a chunk of ten planned at once
+                 # (reacher_oracle.independent_episodes: 10 x 2,400 rollouts a planning step). Not in the
+                 # default list
+    for c in 1 10; do
+      timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher_oracle.toml --seeds 50 --chunk $c --start 0 \
+        --repeats 1 --loop-seeds 0 --set episodes=10 --out results/gpu/bench_oracle_chunk$c.json | tail -3
+    done
+    [ -s results/gpu/bench_oracle_chunk10.json ] && done_ $phase ;;
   step_manual)  # the sweep's group program now (one flat axis of seeds x variants) on a GPU, one episode (a
                 # tenth of the sampler's steps) of the Reacher's four variants as one program against one
                 # alone: with the hand-written gradient the sweep takes there (sampler.kernel "auto"), then

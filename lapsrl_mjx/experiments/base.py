@@ -53,6 +53,11 @@ class Experiment(NamedTuple):
         environment: ``environment(config) -> dict``, how the episode's environment is built where a
             choice outside the config decides it (the MJX Reacher's mass-matrix layout); ``summary.json``
             records it. ``None``: nothing to record.
+        independent_episodes: ``independent_episodes(carry, config, length) -> (carry, metrics)`` for an
+            experiment whose episodes share nothing but their keys (the Reacher oracle): ``length``
+            episodes of one seed at once, metrics ``[length, ...]``, what ``length`` calls of ``episode``
+            give (to float32 rounding). The runner calls it for a chunk in place of scanning ``episode``.
+            ``None``: episodes one after another.
     """
 
     name: str
@@ -63,3 +68,4 @@ class Experiment(NamedTuple):
     summary: Callable[[dict[str, np.ndarray], Any], dict[str, float]]
     per_episode: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]] = same_episodes
     environment: Callable[[Any], dict] | None = None
+    independent_episodes: Callable[[Any, Any, int], tuple[Any, dict]] | None = None

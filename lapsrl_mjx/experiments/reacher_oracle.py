@@ -100,14 +100,23 @@ def rollouts(key: jax.Array, state, cfg: Config):
     return rewards[:, 0], rewards[:, 1], planned, final
 
 
-def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
+# Episodes of a chunk run at once in groups of at most this many (independent_episodes): 10 x 50 seeds x
+# 48 trajectories make 24,000 MJX rollouts a planning step, where the env step is launch-bound at 2,400
+# (docs/performance.md).
+PARALLEL_EPISODES = 10
+
+
+def _one_episode(
+    seed_key: jax.Array, k_run: jax.Array, index: jax.Array, cfg: Config
+) -> dict[str, jax.Array]:
+    """Episode ``index`` (0-based) of the seed keyed ``seed_key``, its planner and random policy keyed
+    ``k_run``: its metrics."""
     env = environment()
-    key, k_run = jax.random.split(carry.key)
     # RESET from the shared per-episode key: every Reacher agent of this seed meets this state
-    state0, _ = env.reset(reacher_common.reset_key(carry.seed_key, carry.episode), env.default_params())
+    state0, _ = env.reset(reacher_common.reset_key(seed_key, index), env.default_params())
     # ORACLE and RANDOM from the same initial state
     rewards, random_rewards, planned, final = rollouts(k_run, state0, cfg)
-    metrics = {
+    return {
         "return": rewards.sum(),
         "rewards": rewards,
         "random_return": random_rewards.sum(),
@@ -116,7 +125,40 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
         "init_qpos": state0.qpos,
         "init_qvel": state0.qvel,
     }
-    return Carry(carry.seed_key, key, carry.episode + 1), metrics
+
+
+def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
+    key, k_run = jax.random.split(carry.key)
+    return Carry(carry.seed_key, key, carry.episode + 1), _one_episode(
+        carry.seed_key, k_run, carry.episode, cfg
+    )
+
+
+def group_size(length: int, most: int = PARALLEL_EPISODES) -> int:
+    """The largest divisor of ``length`` that is at most ``most``: episodes run at once."""
+    return max(g for g in range(1, min(length, most) + 1) if length % g == 0)
+
+
+def independent_episodes(carry: Carry, cfg: Config, length: int) -> tuple[Carry, dict[str, jax.Array]]:
+    """``length`` episodes of one seed, what as many calls of :func:`episode` give: their keys drawn as
+    those calls draw them, then the episodes in groups of :func:`group_size`, each group at once (a vmap:
+    the planner's rollouts of every episode of a group in one batch)."""
+
+    def split(key, _):
+        key, k_run = jax.random.split(key)
+        return key, k_run
+
+    key, k_runs = jax.lax.scan(split, carry.key, None, length=length)
+    index = carry.episode + jnp.arange(length, dtype=carry.episode.dtype)
+    g = group_size(length)
+
+    def group(_, xs):
+        return None, jax.vmap(lambda k, i: _one_episode(carry.seed_key, k, i, cfg))(*xs)
+
+    xs = (k_runs.reshape(length // g, g), index.reshape(length // g, g))
+    _, metrics = jax.lax.scan(group, None, xs)
+    metrics = jax.tree.map(lambda m: m.reshape(length, *m.shape[2:]), metrics)
+    return Carry(carry.seed_key, key, carry.episode + length), metrics
 
 
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
@@ -149,7 +191,14 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 
 EXPERIMENT = Experiment(
-    "reacher_oracle", Config, init, episode, panels, summary, environment=reacher_common.environment_record
+    "reacher_oracle",
+    Config,
+    init,
+    episode,
+    panels,
+    summary,
+    environment=reacher_common.environment_record,
+    independent_episodes=independent_episodes,
 )
 
 # A tiny configuration (Config overrides) for tests/test_contract.py: the planner of
