@@ -6,7 +6,7 @@ amount of data: the sampler's cost grows with it), runs the chunk once to warm u
 ``--repeats`` calls from the same carry and keeps the median. It also times S_loop (default 50)
 seeds run as a Python loop of
 single-seed calls. Ratios are against one seed. Compile time is excluded and reported apart.
-With ``--group``, each seed count also times the variant's whole group (``runner.groups``: the
+With ``--group``, each seed count also times the variant's whole group (``grouping.groups``: the
 variants that differ only in traced numbers) as the one program ``run`` gives it, against the variant
 alone ("x alone").
 "Langevin steps" is the most SARAH-LD steps one seed took in the chunk (the loop: the sum over its
@@ -26,7 +26,7 @@ import jax
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from lapsrl_mjx import runner
+from lapsrl_mjx import grouping, mesh, runner
 from lapsrl_mjx.tools import kernel_trace
 
 
@@ -72,13 +72,13 @@ def bench_chunk(
     group: list | None = None,
     profile_top: int = 0,
 ):
-    mesh = runner.seed_mesh()
-    sharding = NamedSharding(mesh, PartitionSpec(runner.SEED_AXIS))
-    ndev = mesh.devices.size
+    seeds_mesh = mesh.seed_mesh()
+    sharding = NamedSharding(seeds_mesh, PartitionSpec(mesh.SEED_AXIS))
+    ndev = seeds_mesh.devices.size
     rows = []
 
     def compiled_for(count):
-        keys = jax.device_put(runner.seed_keys(base_seed, count), sharding)
+        keys = jax.device_put(mesh.seed_keys(base_seed, count), sharding)
         carry = jax.jit(runner.init_function(exp, cfg), out_shardings=sharding)(keys)
         carry = _advance(exp, cfg, carry, start, sharding)
         t0 = time.perf_counter()
@@ -88,13 +88,13 @@ def bench_chunk(
     def group_compiled_for(count):
         # the untimed episodes run as the group's own program too: one compile for the group, not one
         # per variant (on a GPU each Reacher variant's program took a compile of its own)
-        keys = jax.device_put(runner.seed_keys(base_seed, count), sharding)
+        keys = jax.device_put(mesh.seed_keys(base_seed, count), sharding)
         carries = [jax.jit(runner.init_function(exp, c), out_shardings=sharding)(keys) for c in group]
-        carry, stacked = runner.stack_carries(carries, mesh)
-        numbers = runner.traced_numbers(group)
+        carry, stacked = grouping.stack_carries(carries, seeds_mesh)
+        numbers = grouping.traced_numbers(group)
 
         def compiled(length):
-            fn = runner.group_chunk_function(exp, group[0], sorted(numbers), length)
+            fn = grouping.group_chunk_function(exp, group[0], sorted(numbers), length)
             return jax.jit(fn, out_shardings=stacked).lower(carry, numbers).compile()
 
         t0 = time.perf_counter()
@@ -113,7 +113,7 @@ def bench_chunk(
             row["profile"] = kernel_trace.profile_call(call, row["max_steps"] or 1, trace_dir, profile_top)
 
     for s in seeds_list:
-        padded = runner.padded_seed_count(s, ndev)
+        padded = mesh.padded_seed_count(s, ndev)
         fn, carry, ct = compiled_for(padded)
         chunk_s, steps = _timed(fn, carry, repeats)
         rows.append({"mode": "vmap", "seeds": s, "chunk_s": chunk_s, "compile_s": ct, "max_steps": steps})
@@ -129,7 +129,7 @@ def bench_chunk(
         # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
         # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
         single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-        keys = runner.seed_keys(base_seed, loop_seeds)
+        keys = mesh.seed_keys(base_seed, loop_seeds)
         batch = jax.jit(runner.init_function(exp, cfg), out_shardings=single)(keys)
         batch = _advance(exp, cfg, batch, start, single)
         carries = [jax.tree.map(lambda x, i=i: x[i : i + 1], batch) for i in range(loop_seeds)]

@@ -46,6 +46,38 @@ class Checkpoints:
         out = self.mngr.restore(step, args=self.ocp.args.Composite(meta=self.ocp.args.JsonRestore()))
         return out["meta"]
 
+    def check_resumable(self, latest: int, fingerprint: dict, schema: int, resume: bool) -> None:
+        """Raise :class:`CheckpointMismatch` (closing this manager) unless the run of ``fingerprint``
+        (written with fingerprint schema ``schema``) may resume from step ``latest``: the step's schema
+        and hash must be the run's and ``resume`` asked. An unreadable newest step is judged by the next
+        good one (:meth:`restore_newest_good`)."""
+        try:
+            meta = self.read_meta(latest)
+        except Exception:  # noqa: BLE001 -- unreadable newest step: judged by the next good one
+            meta = {"fingerprint": fingerprint}
+        saved = meta.get("fingerprint", {})
+        if saved.get("schema", 1) != schema:
+            msg = (
+                f"{self.dir} holds a checkpoint of fingerprint schema {saved.get('schema', 1)} (another "
+                f"version of lapsrl_mjx; this one writes schema {schema}); pass --fresh to delete it "
+                "and start again, or use another --checkpoints folder"
+            )
+        elif saved.get("hash") != fingerprint["hash"]:
+            msg = (
+                f"{self.dir} holds a checkpoint of a different configuration "
+                f"(its hash {saved.get('hash')}, this run {fingerprint['hash']}); "
+                "pass --fresh to delete it and start again, or use another --checkpoints folder"
+            )
+        elif not resume:
+            msg = (
+                f"{self.dir} already holds a checkpoint at episode {latest}; pass --resume to continue "
+                "it, or --fresh to delete it and start again"
+            )
+        else:
+            return
+        self.close()
+        raise CheckpointMismatch(msg)
+
     def restore(self, step: int, abstract_carry: Any) -> tuple[Any, dict, dict]:
         a = self.ocp.args
         out = self.mngr.restore(

@@ -325,7 +325,7 @@ def cmd_bench(args) -> int:
         return _fail(str(err))
     import jax
 
-    from lapsrl_mjx import bench, experiments, results, runner
+    from lapsrl_mjx import bench, experiments, grouping, results
 
     exp = experiments.get(sweep.experiment)
     sweep_all = sweeps.load(_sweep_path(args.sweep), list(args.set)) if args.group else sweep
@@ -347,7 +347,7 @@ def cmd_bench(args) -> int:
         loop_repeats=args.loop_repeats,
         start=start,
         group=next(
-            list(map(sweep_all.variants.get, g)) for g in runner.groups(sweep_all.variants) if name in g
+            list(map(sweep_all.variants.get, g)) for g in grouping.groups(sweep_all.variants) if name in g
         )
         if args.group
         else None,

@@ -20,19 +20,19 @@ and a chaotic run (Reacher: sampler, planner and arm in a loop) grows a last-bit
 another trajectory within a few episodes. A run resumed or repeated with the same seed count is
 bit-identical.
 
-The process keeps its last few compiled chunk programs (``PROGRAMS_KEPT``): a second run of the same
-program in one process (a resume, a test's reference and resumed runs) is neither traced nor compiled
-again. ``forget_programs`` drops them, for a caller that replaces a function the episode calls.
+The process keeps its last few compiled chunk programs (:mod:`lapsrl_mjx.programs`): a second run of
+the same program in one process (a resume, a test's reference and resumed runs) is neither traced nor
+compiled again. ``programs.forget()`` drops them, for a caller that replaces a function the episode calls.
+
+The seed mesh and keys are :mod:`lapsrl_mjx.mesh`'s; variants grouped into one program,
+:mod:`lapsrl_mjx.grouping`'s.
 """
 
 from __future__ import annotations
 
-import collections
 import dataclasses
-import functools
 import hashlib
 import json
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -40,15 +40,13 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jax.sharding import NamedSharding, PartitionSpec
 
-from lapsrl_mjx import settings
-from lapsrl_mjx.checkpointing import CheckpointMismatch, Checkpoints
+from lapsrl_mjx import programs, settings
+from lapsrl_mjx.checkpointing import CheckpointMismatch, Checkpoints  # noqa: F401 -- what run_* raise
 from lapsrl_mjx.experiments.base import Experiment
-
-SEED_AXIS = "seed"
-PROGRAMS_KEPT = 4  # compiled chunk programs this process keeps for its next runs (newest used first)
-_programs: collections.OrderedDict = collections.OrderedDict()
+from lapsrl_mjx.grouping import group_chunk_function, groups, stack_carries, traced_numbers
+from lapsrl_mjx.mesh import SEED_AXIS, padded_seed_count, seed_indices, seed_mesh, to_host
 
 
 @dataclasses.dataclass
@@ -59,59 +57,6 @@ class VariantResult:
     chunk_times_s: list[float]  # every chunk's, those before a resume read from the checkpoint
     resumed_from: int  # episodes already done when the run started
     group: tuple[str, ...] = ()  # the variants whose chunks ran as one program with it (none: alone)
-
-
-def maybe_initialize_distributed() -> bool:
-    """Call ``jax.distributed.initialize()`` when a multi-host launch is detected.
-
-    Detected from the environment: ``JAX_COORDINATOR_ADDRESS`` (with ``JAX_NUM_PROCESSES`` and
-    ``JAX_PROCESS_ID``), or a SLURM / Open MPI / Cloud TPU launch that jax auto-detects when
-    ``LAPSRL_DISTRIBUTED=1``. Returns whether it initialised. See docs/multihost.md.
-    """
-    import os
-
-    if os.environ.get("JAX_COORDINATOR_ADDRESS"):
-        jax.distributed.initialize(
-            coordinator_address=os.environ["JAX_COORDINATOR_ADDRESS"],
-            num_processes=int(os.environ["JAX_NUM_PROCESSES"]),
-            process_id=int(os.environ["JAX_PROCESS_ID"]),
-        )
-        return True
-    if os.environ.get("LAPSRL_DISTRIBUTED") == "1":
-        jax.distributed.initialize()
-        return True
-    return False
-
-
-def seed_mesh(devices=None) -> Mesh:
-    """A 1-d mesh over all devices (all hosts' devices in a multi-host run) named ``"seed"``."""
-    devices = jax.devices() if devices is None else devices
-    return Mesh(np.asarray(devices), (SEED_AXIS,))
-
-
-def padded_seed_count(seeds: int, num_devices: int) -> int:
-    return int(math.ceil(seeds / num_devices) * num_devices)
-
-
-def seed_keys(base_seed: int, count: int) -> jax.Array:
-    """Typed keys ``fold_in(key(base_seed), i)`` for ``i < count``: seed ``i`` never depends on ``count``."""
-    base = jax.random.key(base_seed)
-    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(count, dtype=jnp.uint32))
-
-
-def _seed_indices(count: int, sharding: NamedSharding, start: int = 0) -> jax.Array:
-    """``arange(start, start + count)`` as a global array laid out by ``sharding`` (across processes too)."""
-    host = np.arange(start, start + count, dtype=np.uint32)
-    return jax.make_array_from_callback((count,), sharding, lambda idx: host[idx])
-
-
-def _to_host(tree: Any) -> Any:
-    """Fetch a (possibly multi-process) sharded pytree to numpy on every process."""
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
-        return jax.tree.map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
-    return jax.tree.map(np.asarray, tree)
 
 
 # The fingerprint's schema: raised whenever what a checkpointed carry means changes (a config field added
@@ -291,7 +236,7 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
     sharding = NamedSharding(mesh, PartitionSpec(SEED_AXIS))
     fp = fingerprint(exp, cfg, seeds, base_seed, padded, seed_start)
 
-    indices = _seed_indices(padded, sharding, seed_start)
+    indices = seed_indices(padded, sharding, seed_start)
 
     def init_one(i):
         return exp.init(jax.random.fold_in(jax.random.key(base_seed), i), cfg)
@@ -306,31 +251,7 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
     if ckpt is not None:
         latest = ckpt.latest()
         if latest is not None:
-            try:
-                meta = ckpt.read_meta(latest)
-            except Exception:  # noqa: BLE001 -- unreadable newest step: judged by the next good one
-                meta = {"fingerprint": fp}
-            schema = meta.get("fingerprint", {}).get("schema", 1)
-            if schema != FINGERPRINT_SCHEMA:
-                ckpt.close()
-                raise CheckpointMismatch(
-                    f"{ckpt.dir} holds a checkpoint of fingerprint schema {schema} (another version of "
-                    f"lapsrl_mjx; this one writes schema {FINGERPRINT_SCHEMA}); pass --fresh to delete it "
-                    "and start again, or use another --checkpoints folder"
-                )
-            if meta.get("fingerprint", {}).get("hash") != fp["hash"]:
-                ckpt.close()
-                raise CheckpointMismatch(
-                    f"{ckpt.dir} holds a checkpoint of a different configuration "
-                    f"(its hash {meta.get('fingerprint', {}).get('hash')}, this run {fp['hash']}); "
-                    "pass --fresh to delete it and start again, or use another --checkpoints folder"
-                )
-            if not resume:
-                ckpt.close()
-                raise CheckpointMismatch(
-                    f"{ckpt.dir} already holds a checkpoint at episode {latest}; pass --resume to continue "
-                    "it, or --fresh to delete it and start again"
-                )
+            ckpt.check_resumable(latest, fp, FINGERPRINT_SCHEMA, resume)
             # the newest step that reads back whole (unreadable newer ones: one warning line)
             good = ckpt.restore_newest_good(abstract, fp["hash"])
             if good is not None:
@@ -340,35 +261,6 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
     if carry is None:
         carry = init(indices)
     return _Run(fp, sharding, abstract, ckpt, carry, done, metrics_parts, chunk_times, seeds)
-
-
-def forget_programs() -> None:
-    """Drop the compiled chunk programs this process keeps (:func:`_program`), e.g. after replacing a
-    function that an experiment's episode calls: the kept programs were traced with the old one."""
-    _programs.clear()
-
-
-def _program(key: tuple, jitted, *args) -> Any:
-    """``jitted`` lowered for ``args`` and compiled, unless this process already holds it. A second run
-    of the same program (a resume in the same process, the reference and resumed runs of a test) then
-    skips tracing, lowering and compiling, which XLA's persistent cache alone does not: the MJX Reacher's
-    iCEM episode takes longer to trace than its cached compile (benchmarks/studies/program_cost.py,
-    docs/performance.md). As with ``jax.jit``'s own cache, the
-    key is the program's inputs (``key``: experiment, whole config, chunk length; and the shapes, dtypes
-    and shardings of ``args``), not the code its functions call."""
-    key = (*key, _signature(*args))
-    if key in _programs:
-        _programs.move_to_end(key)
-        return _programs[key]
-    compiled = _programs[key] = jitted.lower(*args).compile()
-    while len(_programs) > PROGRAMS_KEPT:
-        _programs.popitem(last=False)
-    return compiled
-
-
-def _signature(*trees) -> tuple:
-    leaves, treedef = jax.tree.flatten(trees)
-    return treedef, tuple((tuple(x.shape), str(x.dtype), x.sharding) for x in leaves)
 
 
 def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chunks, deadline, names=()):
@@ -396,21 +288,21 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
             if grouped:
                 fn = group_chunk_function(exp, cfgs[0], sorted(numbers), length)
                 key = ("group", exp, config, tuple(sorted(numbers)), length)
-                compiled[length] = _program(key, jax.jit(fn, out_shardings=sharding), carry, numbers)
+                compiled[length] = programs.compiled(key, jax.jit(fn, out_shardings=sharding), carry, numbers)
             else:
                 key = ("variant", exp, config, length)
                 fn = jax.jit(chunk_function(exp, cfgs[0], length), out_shardings=sharding)
-                compiled[length] = _program(key, fn, carry)
+                compiled[length] = programs.compiled(key, fn, carry)
             compile_time += time.perf_counter() - t0  # near 0 for a program this process holds
         t0 = time.perf_counter()
         if grouped:
             carry, m = compiled[length](carry, numbers)
-            m = _to_host(m)  # blocks until the chunk is done; [variants, seeds, length, ...]
+            m = to_host(m)  # blocks until the chunk is done; [variants, seeds, length, ...]
             carries = split(carry) if any(r.ckpt is not None for r in runs) else [None] * len(runs)
             parts = [(c, {k: x[v] for k, x in m.items()}) for v, c in enumerate(carries)]
         else:
             carry, m = compiled[length](carry)
-            parts = [(carry, _to_host(m))]  # blocks until the chunk is done
+            parts = [(carry, to_host(m))]  # blocks until the chunk is done
         elapsed = time.perf_counter() - t0
         done += length
         for run, (c, part), prog in zip(runs, parts, progress, strict=True):
@@ -440,99 +332,6 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
         wall = time.perf_counter() - t_start
         out.append(VariantResult(metrics, wall, compile_time, run.chunk_times, resumed_from, group))
     return out
-
-
-def stack_carries(carries: list, mesh: Mesh):
-    """The variants' carries ``[seeds, ...]`` stacked on a leading variant axis, ``[variants, seeds, ...]``
-    (the seed axis sharded as before), and that sharding."""
-    sharding = NamedSharding(mesh, PartitionSpec(None, SEED_AXIS))
-    stack = jax.jit(lambda cs: jax.tree.map(lambda *x: jnp.stack(x), *cs), out_shardings=sharding)
-    return stack(carries), sharding
-
-
-def traced_fields(cfg: Any) -> tuple[str, ...]:
-    """The settings (dotted paths) whose metadata says ``traced=True``: numbers that enter the episode
-    only through traced arithmetic, so variants that differ in them alone can run as one program."""
-    return settings.traced_paths(cfg)
-
-
-def group_key(cfg: Any) -> str:
-    """What variants of one program must share: the config less its traced numbers."""
-    config = settings.leaves(settings.to_dict(cfg))
-    for name in traced_fields(cfg):
-        if settings.traced_value(cfg, name) is not None:
-            del config[name]
-    return json.dumps(config, sort_keys=True, default=str)
-
-
-def groups(cfgs: dict[str, Any]) -> list[list[str]]:
-    """The variants of a sweep in groups that can run as one program (each in file order)."""
-    out: dict[str, list[str]] = {}
-    for name, cfg in cfgs.items():
-        out.setdefault(group_key(cfg), []).append(name)
-    return list(out.values())
-
-
-def traced_numbers(cfgs: list[Any]) -> dict[str, jax.Array]:
-    """``{field: [variants]}``: the traced fields in which the variants of a group differ, stacked (a
-    field's word as NaN, :func:`settings.traced_value`)."""
-    first = cfgs[0]
-    get = settings.get
-    names = [n for n in traced_fields(first) if any(get(c, n) != get(first, n) for c in cfgs)]
-    return {n: jnp.asarray([settings.traced_value(c, n) for c in cfgs], jnp.float32) for n in names}
-
-
-def with_numbers(cfg: Any, numbers: dict[str, Any]) -> Any:
-    """A copy of the frozen ``cfg`` with ``numbers`` (traced values) in place of those fields. The
-    config's validation does not run again: the numbers were each validated in their own variant."""
-    return settings.with_unchecked(cfg, numbers)
-
-
-def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: int):
-    """``chunk(carry, numbers) -> (carry, metrics)`` for a group of variants: the carry has leading
-    ``[variants, seeds]`` axes, ``numbers`` ``{field: [variants]}`` (``names``); every (variant, seed)
-    runs ``exp.episode`` with ``cfg`` and its variant's numbers (not jitted); metrics come back as
-    ``[variants, seeds, length, ...]``.
-
-    The episodes run vmapped over one flat axis of seeds x variants (seed-major, so that a seed-sharded
-    carry stays sharded in contiguous blocks), as a run of that many seeds of one variant would: the
-    same program shape as :func:`chunk_function`'s. On the CPU the Reacher's group compiled in 22-23 s
-    this way against 26-34 s as a vmap of :func:`chunk_function` over the variants (two batch axes),
-    its chunk as fast (docs/performance.md, "Variants in one program").
-    """
-
-    def flat(x):  # [variants, seeds, ...] -> [seeds * variants, ...]
-        x = jnp.swapaxes(x, 0, 1)
-        return x.reshape(-1, *x.shape[2:])
-
-    def unflat(x, variants):  # [seeds * variants, ...] -> [variants, seeds, ...]
-        return jnp.swapaxes(x.reshape(-1, variants, *x.shape[1:]), 0, 1)
-
-    def chunk(carry, numbers):
-        variants, seeds = jax.tree.leaves(carry)[0].shape[:2]
-        nums = [jnp.tile(jnp.asarray(numbers[n]), seeds) for n in names]  # seed-major, as flat()
-        if exp.independent_episodes is not None:  # the chunk's episodes at once (Experiment)
-
-            def episodes(ci, ni):
-                return exp.independent_episodes(
-                    ci, with_numbers(cfg, dict(zip(names, ni, strict=True))), length
-                )
-
-            out, metrics = jax.vmap(episodes)(jax.tree.map(flat, carry), nums)
-            unflatten = functools.partial(unflat, variants=variants)
-            return jax.tree.map(unflatten, out), jax.tree.map(unflatten, metrics)
-
-        def one_episode(c, _):
-            def one(ci, ni):
-                return exp.episode(ci, with_numbers(cfg, dict(zip(names, ni, strict=True))))
-
-            return jax.vmap(one)(c, nums)
-
-        out, metrics = jax.lax.scan(one_episode, jax.tree.map(flat, carry), None, length=length)
-        metrics = jax.tree.map(lambda m: unflat(jnp.swapaxes(m, 0, 1), variants), metrics)
-        return jax.tree.map(lambda x: unflat(x, variants), out), metrics
-
-    return chunk
 
 
 def run_sweep(

@@ -8,7 +8,7 @@ overrides a part's defaults by giving the field a ``default_factory``. Each leaf
 * ``range``: ``(lo, hi)`` for a number (``None``: unbounded);
 * ``choices``: the allowed values; ``words``: words a number field also takes (``"alpha/n"``);
 * ``traced``: a number that enters the episode only through traced arithmetic, so variants that
-  differ in such numbers alone can run as one program (``runner.groups``); every other leaf is
+  differ in such numbers alone can run as one program (``grouping.groups``); every other leaf is
   structure (shapes, code paths). A traced setting may also take one word (``eps = "algorithm2"``):
   in a group's program the word enters as NaN, "no number" (:func:`traced_value`), and the code that
   reads the field picks the word's formula where it finds NaN;

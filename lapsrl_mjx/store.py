@@ -208,9 +208,9 @@ def run_sweep(
     Returns:
         0, or 2 where a checkpoint of another configuration (or one without ``resume``) is in the way.
     """
-    from lapsrl_mjx import runner  # imports jax
+    from lapsrl_mjx import mesh, runner  # imports jax
 
-    runner.maybe_initialize_distributed()
+    mesh.maybe_initialize_distributed()
     import jax
 
     from lapsrl_mjx import results, slices, sweeps

@@ -71,7 +71,7 @@ class Sweep:
     description: str = ""
     declared: tuple[str, ...] = ()  # every variant of the file, in its order (also those not selected)
     seed_range: tuple[int, int] | None = None  # run only seeds A .. B-1 (`run --seed-range`, slices.py)
-    group: bool = False  # variants that differ only in traced numbers run as one program (runner.groups)
+    group: bool = False  # variants that differ only in traced numbers run as one program (grouping.groups)
 
 
 def build_config(path, config_cls: type, values: dict[str, Any], where: str) -> Any:

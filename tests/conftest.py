@@ -64,7 +64,7 @@ LONGEST_FIRST = (
 
 
 # Files whose tests run the contract test's programs (the experiments' TINY settings) join its work unit,
-# so that they run after it in the same worker, which then holds those programs (runner._program): run in
+# so that they run after it in the same worker, which then holds those programs (programs.compiled): run in
 # the other worker at the same time, they would trace and compile the same MJX programs again.
 WITH_THE_CONTRACT = ("test_reacher_experiment.py", "test_reacher_oracle.py")
 

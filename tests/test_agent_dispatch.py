@@ -12,7 +12,7 @@ from lapsrl_mjx import sweeps
 from lapsrl_mjx.agents import lapsrl, posterior_sampling
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.experiments import bandit, cartpole
-from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.samplers import sampler_settings
 from lapsrl_mjx.samplers.schedule import Schedule
 from lapsrl_mjx.settings import build
 
@@ -47,10 +47,11 @@ def test_explicit_settings_parse_into_the_schedule():
 
 def test_the_sampler_chooses_its_gradient_blocks_and_unroll():
     # the bandit's and Cartpole's buffers: one masked sum; the Reacher's MLP over 5,000 rows: ten blocks
-    assert sarah_ld.gradient_blocks(2_000, 2) is None and sarah_ld.gradient_blocks(20_000, 20) is None
-    assert sarah_ld.gradient_blocks(5_000, 18_180) == 500 and sarah_ld.gradient_blocks(5_001, 18_180) == 501
-    assert sarah_ld.epoch_unroll() == sarah_ld.epoch_unroll("cpu") == 1  # the tests run on the CPU
-    assert sarah_ld.epoch_unroll("gpu") == sarah_ld.ACCELERATOR_UNROLL > 1
+    ss = sampler_settings
+    assert ss.gradient_blocks(2_000, 2) is None and ss.gradient_blocks(20_000, 20) is None
+    assert ss.gradient_blocks(5_000, 18_180) == 500 and ss.gradient_blocks(5_001, 18_180) == 501
+    assert ss.epoch_unroll() == ss.epoch_unroll("cpu") == 1  # the tests run on the CPU
+    assert ss.epoch_unroll("gpu") == ss.ACCELERATOR_UNROLL > 1
 
 
 def test_parts_as_sub_tables_dotted_keys_and_flat_names_build_the_same_config(tmp_path):

@@ -1,37 +1,37 @@
-"""Variants that differ only in traced numbers run as one program (runner.groups, runner.run_group)."""
+"""Variants that differ only in traced numbers run as one program (grouping.groups, runner.run_group)."""
 
 import numpy as np
 import pytest
 from conftest import ROOT, run_cli
 from programs import assert_moved, assert_same_function
 
-from lapsrl_mjx import runner, settings, sweeps
+from lapsrl_mjx import grouping, runner, settings, sweeps
 from lapsrl_mjx.experiments import bandit
 
 
 def test_groups_of_the_paper_sweeps():
     cart = sweeps.load(ROOT / "sweeps/cartpole.toml")
-    got = runner.groups(cart.variants)  # lapsrl_n has its own max_steps (a static loop bound)
+    got = grouping.groups(cart.variants)  # lapsrl_n has its own max_steps (a static loop bound)
     assert ["lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n"] in got and ["lapsrl_n"] in got, got
     assert ["lapsrl_bimodal"] in got and ["psrl"] in got and len(got) == 4, got
     reacher = sweeps.load(ROOT / "sweeps/reacher.toml")
     # eps is a number in two variants and Algorithm 2's word in the others: traced, the word as NaN
     order = ["learns_sqrt_branch_4n", "beyond_paper_fitted_std", "paper_alpha_10000n", "paper_alpha_100000n"]
-    assert runner.groups(reacher.variants) == [order]
-    four = runner.traced_numbers([reacher.variants[v] for v in order])
+    assert grouping.groups(reacher.variants) == [order]
+    four = grouping.traced_numbers([reacher.variants[v] for v in order])
     assert sorted(four) == ["likelihood_std", "schedule.alpha_per_n", "schedule.eps"]
     assert four["schedule.alpha_per_n"].tolist() == [4.0, 156.25, 1e4, 1e5]
     np.testing.assert_allclose(four["likelihood_std"], [0.5, 0.08, 0.5, 0.5])
     np.testing.assert_array_equal(four["schedule.eps"], [1e6, 1e6, np.nan, np.nan])
-    pair = runner.traced_numbers([reacher.variants[v] for v in order[:2]])
+    pair = grouping.traced_numbers([reacher.variants[v] for v in order[:2]])
     assert sorted(pair) == ["likelihood_std", "schedule.alpha_per_n"]  # the same eps: not traced
     assert reacher.group and not cart.group
-    assert runner.groups(sweeps.load(ROOT / "sweeps/bandit.toml").variants) == [
+    assert grouping.groups(sweeps.load(ROOT / "sweeps/bandit.toml").variants) == [
         ["psrl"],
         ["lapsrl_gaussian"],
         ["lapsrl_bimodal"],
     ]
-    numbers = runner.traced_numbers(
+    numbers = grouping.traced_numbers(
         [reacher.variants["paper_alpha_10000n"], reacher.variants["paper_alpha_100000n"]]
     )
     assert list(numbers) == ["schedule.alpha_per_n"] and numbers["schedule.alpha_per_n"].tolist() == [
@@ -60,7 +60,7 @@ def test_a_group_equals_its_variants_run_alone():
         "b": settings.update(CFG, alpha_per_n=1.0),
         "c": settings.update(CFG, alpha_per_n=4.0),
     }
-    assert runner.groups(cfgs) == [["a", "b", "c"]]
+    assert grouping.groups(cfgs) == [["a", "b", "c"]]
     got = _group(cfgs)
     for name, cfg in cfgs.items():
         assert got[name].group == ("a", "b", "c")
@@ -76,7 +76,7 @@ def test_a_group_equals_its_variants_run_alone():
 def test_a_word_and_a_number_of_one_setting_run_as_one_program():
     # Algorithm 2's tolerance 1/l against a fixed KL: NaN in the group's eps picks the formula per variant
     cfgs = {"word": settings.update(CFG, eps="algorithm2"), "number": settings.update(CFG, eps=1.0)}
-    assert runner.groups(cfgs) == [["word", "number"]]
+    assert grouping.groups(cfgs) == [["word", "number"]]
     got = _group(cfgs)
     for name, cfg in cfgs.items():
         ref = _alone(cfg)

@@ -20,11 +20,11 @@ from programs import assert_moved, assert_same_function
 WORKER = textwrap.dedent("""
     import sys, jax, numpy as np
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
-    from lapsrl_mjx import runner, sweeps
+    from lapsrl_mjx import mesh, runner, sweeps
     from lapsrl_mjx.experiments import bandit
     out = sys.argv[1]
     if len(sys.argv) > 2:
-        assert runner.maybe_initialize_distributed()
+        assert mesh.maybe_initialize_distributed()
         assert jax.process_count() == 2 and len(jax.devices()) == 2 and len(jax.local_devices()) == 1
     sw = sweeps.load("sweeps/bandit.toml", ["episodes=4", "max_steps=300"], only=["lapsrl_bimodal"])
     r = runner.run_variant(bandit.EXPERIMENT, sw.variants["lapsrl_bimodal"], seeds=3, base_seed=0, episodes=4,

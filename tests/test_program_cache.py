@@ -5,7 +5,7 @@ program."""
 import numpy as np
 from conftest import ROOT
 
-from lapsrl_mjx import runner, sweeps
+from lapsrl_mjx import programs, runner, sweeps
 from lapsrl_mjx.experiments import bandit
 
 SMALL = ["episodes=4", "chunk=2", "max_steps=100"]
@@ -59,6 +59,6 @@ def test_another_config_chunk_or_seed_count_is_another_program():
 def test_forget_programs_traces_again():
     exp, traces = _counting_experiment()
     _run(exp, _cfg())
-    runner.forget_programs()
+    programs.forget()
     _run(exp, _cfg())
     assert len(traces) == 2

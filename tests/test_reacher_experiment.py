@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from lapsrl_mjx import experiments, runner, sweeps
+from lapsrl_mjx import experiments, mesh, programs, runner, sweeps
 from lapsrl_mjx.experiments import reacher, reacher_common
 from lapsrl_mjx.experiments import reacher_oracle as ro
 from lapsrl_mjx.settings import build
@@ -72,8 +72,8 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):
     monkeypatch.setattr(ro, "rollouts", no_planning)
     # the runner keeps compiled programs for the process: none traced with the real rollouts now,
     # none with the stub after this test
-    runner.forget_programs()
-    request.addfinalizer(runner.forget_programs)
+    programs.forget()
+    request.addfinalizer(programs.forget)
     cfg = build(ro.Config, episodes=4, episode_length=5)
     oracle = runner.run_variant(
         ro.EXPERIMENT, cfg, seeds=SEEDS, base_seed=3, episodes=4, chunk=4, ckpt_dir=None
@@ -85,7 +85,7 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):
     regret = reacher.regret_vs_oracle(ref.metrics, oracle.metrics)
     np.testing.assert_allclose(regret, -ref.metrics["return"])  # the stub's return is 0
     # the helper itself: one key per (seed, episode), not a function of anything else
-    keys = runner.seed_keys(3, SEEDS)
+    keys = mesh.seed_keys(3, SEEDS)
     k0 = reacher_common.reset_key(keys[1], 2)
     assert not np.array_equal(
         jax.random.key_data(k0), jax.random.key_data(reacher_common.reset_key(keys[1], 1))

@@ -90,7 +90,7 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
     timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
       --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
       --out results/gpu/bench_cartpole_shared_m.json && done_ $phase ;;
-  unroll)  # minibatch steps per iteration of the nested loop: SARAH-LD on the MLP (sarah_ld.ACCELERATOR_UNROLL)
+  unroll)  # minibatch steps per iteration of the nested loop: SARAH-LD on the MLP (sampler_settings.ACCELERATOR_UNROLL)
     timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
       --fused 0 --unroll 1 4 8 16 --repeats 2 --out results/gpu/mlp_chain_unroll.json && done_ $phase ;;
   cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the

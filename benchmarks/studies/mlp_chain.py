@@ -14,8 +14,9 @@ layers, like jax.grad's, run at ``--precision`` (``models/mlp.PRECISIONS``: ``hi
 the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
 ``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
 differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
-``--draws`` says when an unrolled block of minibatch steps draws its rows and noise (``sarah_ld.DRAWS``:
-step by step, the block's rows at once, or its rows and noise at once: the same chains, fewer launches).
+``--draws`` says when an unrolled block of minibatch steps draws its rows and noise
+(``sampler_settings.DRAWS``: step by step, the block's rows at once, or its rows and noise at once:
+the same chains, fewer launches).
 With ``--per-chain`` every chain has its own copy of the buffer and its own n (all equal), as the seeds
 of an experiment's vmapped episode have them: the loops' trip counts and the minibatch's gathers are
 then batched, as there. A step is timed as (wall time of ``--steps`` steps) / steps, after a
@@ -39,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx.models import mlp, mlp_grad, priors
-from lapsrl_mjx.samplers import pallas_sarah, sarah_ld
+from lapsrl_mjx.samplers import pallas_sarah, sampler_settings, sarah_ld
 
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
 GRADS = ("autodiff", "manual", "manual_difference", "pallas")
@@ -203,7 +204,7 @@ def main(argv=None) -> None:
         "--draws",
         nargs="+",
         default=["step"],
-        choices=sarah_ld.DRAWS,
+        choices=sampler_settings.DRAWS,
         help="an unrolled block's minibatch rows and noise: by step, the rows by block, both by block",
     )
     ap.add_argument(

@@ -23,6 +23,7 @@ from lapsrl_mjx import settings
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.models import priors
 from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.samplers.sampler_settings import SamplerSettings
 from lapsrl_mjx.samplers.schedule import Schedule
 
 INITS = ("chained", "prior", "standard_normal")
@@ -32,7 +33,7 @@ INITS = ("chained", "prior", "standard_normal")
 class LaPSRLConfig:
     """What the bandit's and Cartpole's variants share: the agent, the chain's start, the likelihood
     noise and three parts, the prior (``models/priors.py``), Algorithm 3's schedule
-    (``samplers/schedule.py``) and the sampler's settings (``samplers/sarah_ld.py``). An experiment's
+    (``samplers/schedule.py``) and the sampler's settings (``samplers/sampler_settings.py``). An experiment's
     ``Config`` adds its own fields and may give a part other defaults (a ``default_factory``).
     Standard deviations throughout (not variances).
 
@@ -52,7 +53,7 @@ class LaPSRLConfig:
     likelihood_std: float = field(default=0.5, metadata=settings.STRICT)
     prior: priors.PriorSettings = field(default_factory=priors.PriorSettings)
     schedule: Schedule = field(default_factory=Schedule)
-    sampler: sarah_ld.SamplerSettings = field(default_factory=sarah_ld.SamplerSettings)
+    sampler: SamplerSettings = field(default_factory=SamplerSettings)
 
     def __post_init__(self):
         settings.check(self)

@@ -55,7 +55,7 @@ from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.models import dynamics, mlp, mlp_grad, priors
 from lapsrl_mjx.planners import icem
 from lapsrl_mjx.samplers import pallas_sarah
-from lapsrl_mjx.samplers.sarah_ld import SamplerSettings
+from lapsrl_mjx.samplers.sampler_settings import SamplerSettings
 from lapsrl_mjx.samplers.schedule import Schedule
 from lapsrl_mjx.stats import summary_se
 

@@ -29,26 +29,25 @@ The number of steps is traced (it comes from the Algorithm 3 schedule) and bound
 is exact; it is computed once per step rather than B times. With ``n = 0`` the chain targets the
 prior (``gamma = max(n, 1)``).
 
-The chain runs as an epoch loop around a minibatch loop. Under ``jax.vmap`` chains of different ``m``
-run in lock-step (each epoch as long as the longest one); ``epoch_length`` gives every chain one ``m``.
+The chain runs as an epoch loop around a minibatch loop (``samplers/sarah_epochs.py``); the
+``sampler`` part of a config is ``samplers/sampler_settings.py``'s. Under ``jax.vmap`` chains of
+different ``m`` run in lock-step (each epoch as long as the longest one); ``epoch_length`` gives every
+chain one ``m``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import field
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
-from lapsrl_mjx import settings
 from lapsrl_mjx.data import buffer
-
-SQRT_N, SQRT_CAPACITY = "sqrt_n", "sqrt_capacity"
+from lapsrl_mjx.samplers import sarah_epochs
+from lapsrl_mjx.samplers.sampler_settings import DRAWS, STEP
 
 
 class Info(NamedTuple):
@@ -122,97 +121,6 @@ class Kernel(NamedTuple):
     position: Callable
     minibatch: Callable
     noise: Callable
-
-
-KERNELS = ("xla", "manual", "manual_difference", "pallas", "auto")  # SamplerSettings.kernel
-# SamplerSettings.draws: when an unrolled block of the epoch's loop draws its random numbers
-STEP, BLOCK_ROWS, BLOCK = "step", "block_rows", "block"
-DRAWS = (STEP, BLOCK_ROWS, BLOCK)
-
-
-@dataclasses.dataclass(frozen=True)
-class SamplerSettings:
-    """How the chain runs (a config part, ``[sampler]`` in sweep files); all structure, none traced.
-
-    Two performance details are not settings: :meth:`options` chooses them for the buffer and the model
-    (:func:`gradient_blocks`, :func:`epoch_unroll`); ``sample`` keeps them as arguments for benchmarks.
-
-    Attributes:
-        max_steps: the static cap on a chain's steps (the schedule's count is clipped to it).
-        epoch_length: SARAH's ``m``: ``"sqrt_n"`` (the paper, per chain), ``"sqrt_capacity"`` (one
-            ``m`` for every seed: vmapped chains run in lock-step) or a number.
-        kernel: ``"xla"`` (the minibatch steps as XLA ops with ``jax.grad``'s gradients, the
-            reference), ``"manual"`` (the same steps with an MLP's Gaussian log-likelihood gradient written
-            out, ``models/mlp_grad.py``: both points of a minibatch difference in one pass over its rows,
-            the thin layers multiply-and-reduce on a GPU; the same chain up to float32 rounding),
-            ``"manual_difference"`` (the same, the minibatch difference formed inside the pass: each
-            layer's weight gradient one product over both points' rows) or
-            ``"pallas"`` (an epoch's minibatch steps as one Pallas kernel per chain,
-            ``samplers/pallas_sarah.py``; its own noise, so another chain). The last two are the MLP
-            model's, with a Gaussian likelihood (the Reacher's); ``"pallas"`` also needs a Gaussian prior.
-            ``"auto"``: ``"manual"`` on an accelerator, where it is the faster, ``"xla"`` on the CPU,
-            where it is the slower (docs/performance.md, "The hand-written gradient, the four variants as one
-            program").
-        draws: when the minibatch steps of an unrolled block of the epoch's loop (on an accelerator,
-            :func:`epoch_unroll`) draw their minibatches and noise: ``"step"``, each step its own;
-            ``"block_rows"``, the block's minibatch rows in one draw and one gather before its steps;
-            ``"block"``, its noise too. The same random numbers, so the same chain up to float32
-            rounding; fewer kernel launches a step. Nothing changes where the loop is not unrolled (the
-            CPU) or with the Pallas kernel, which gathers its rows by launch.
-    """
-
-    max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
-    epoch_length: int | str = field(default=SQRT_N, metadata=settings.explicit((SQRT_N, SQRT_CAPACITY), 1))
-    kernel: str = field(default="xla", metadata={"choices": KERNELS})
-    draws: str = field(default=STEP, metadata={"choices": DRAWS})
-
-    def __post_init__(self):
-        settings.check(self)
-
-    def kernel_on(self, backend: str | None = None) -> str:
-        """:attr:`kernel` with ``"auto"`` resolved for ``backend`` (``None``: the one that traces)."""
-        if self.kernel != "auto":
-            return self.kernel
-        return "xla" if (backend or jax.default_backend()) == "cpu" else "manual"
-
-    def options(self, capacity: int, dim: int) -> dict[str, Any]:
-        """Keyword arguments of :func:`sample` for a buffer of ``capacity`` rows and ``dim`` parameters."""
-        if self.epoch_length == SQRT_N:
-            m = None
-        elif self.epoch_length == SQRT_CAPACITY:
-            m = max(1, math.isqrt(max(capacity - 1, 0)) + 1)
-        else:
-            m = self.epoch_length
-        return {
-            "max_steps": self.max_steps,
-            "epoch_length": m,
-            "grad_block": gradient_blocks(capacity, dim),
-            "unroll": epoch_unroll(),
-            "draws": self.draws,
-        }
-
-
-# A full gradient over the whole buffer is one masked sum while it is small: capacity x parameters up to
-# 2^24 (the bandit's 2 x 2,000, Cartpole's 20 x 20,000: blocks changed nothing there on an H100). Beyond
-# it (the Reacher's MLP, ~18k parameters x 5,000 rows) the sum runs over ten blocks, only those holding
-# data: early episodes pay for the rows they have, not the buffer.
-WHOLE_SUM_WORK = 2**24
-GRADIENT_BLOCKS = 10
-# Minibatch steps per iteration of the epoch's loop on an accelerator: 8 took 14-16% off a step for 1
-# and 50 chains on an H200; on the CPU, with no launches to save, 1 (8 was 13% slower on the bandit).
-ACCELERATOR_UNROLL = 8
-
-
-def gradient_blocks(capacity: int, dim: int) -> int | None:
-    """``grad_block`` of :func:`sample` for ``capacity`` rows and ``dim`` parameters (``None``: one sum)."""
-    if capacity * dim <= WHOLE_SUM_WORK:
-        return None
-    return -(-capacity // GRADIENT_BLOCKS)
-
-
-def epoch_unroll(backend: str | None = None) -> int:
-    """``unroll`` of :func:`sample` on ``backend`` (``None``: the one that traces the program)."""
-    return 1 if (backend or jax.default_backend()) == "cpu" else ACCELERATOR_UNROLL
 
 
 def _ceil_sqrt(n: jax.Array) -> jax.Array:
@@ -393,58 +301,6 @@ def build_kernel(
     )
 
 
-def _run_nested(
-    kernel: Kernel,
-    key,
-    state: State,
-    ctx: Context,
-    total,
-    unroll: int = 1,
-    inner: Callable | None = None,
-    draws: str = STEP,
-) -> State:
-    """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``.
-
-    ``unroll`` minibatch steps run per iteration of the epoch's loop while at least that many remain,
-    then the rest one per iteration: the same steps in the same order, fewer loop iterations (on a GPU
-    each iteration copies its predicate to the host). ``draws`` (:data:`DRAWS`) says whether an unrolled
-    iteration draws its steps' minibatch rows (and noise) step by step or all at once before them.
-    ``inner(key, state, ctx, end)``, if given, takes an epoch's minibatch steps in its place
-    (``pallas_sarah.inner``).
-    """
-
-    def one(s, rows=None, eps=None):
-        return kernel.move(key, s, kernel.minibatch_gradient(key, s, ctx, rows), ctx, eps)
-
-    def one_step(carry):
-        end, s = carry
-        return end, one(s)
-
-    def unrolled_steps(carry):
-        end, s = carry
-        if draws == STEP:
-            return end, jax.lax.fori_loop(0, unroll, lambda _, t: one(t), s, unroll=True)
-        steps = s.step + jnp.arange(unroll, dtype=s.step.dtype)
-        rows = jax.vmap(lambda k: kernel.minibatch(key, k, ctx))(steps)  # leaves [unroll, b_cap, ...]
-        eps = jax.vmap(lambda k: kernel.noise(key, k, ctx))(steps) if draws == BLOCK else None
-        for j in range(unroll):  # the unroll itself: one step per block entry, in order
-            s = one(s, jax.tree.map(lambda r, j=j: r[j], rows), None if eps is None else eps[j])
-        return end, s
-
-    def epoch(s):
-        s = kernel.move(key, s, kernel.full_gradient(s, ctx), ctx)
-        end = jnp.minimum(s.step - 1 + ctx.m, total)
-        if inner is not None:
-            return inner(key, s, ctx, end)
-        carry = (end, s)
-        if unroll > 1:
-            carry = jax.lax.while_loop(lambda c: c[0] - c[1].step >= unroll, unrolled_steps, carry)
-        _, s = jax.lax.while_loop(lambda c: c[1].step < c[0], one_step, carry)
-        return s
-
-    return jax.lax.while_loop(lambda s: s.step < total, epoch, state)
-
-
 def sample(
     key: jax.Array,
     log_likelihood: Callable[[Any, Any], jax.Array],
@@ -496,7 +352,7 @@ def sample(
             float32 rounding; ``1``: one step per iteration).
         draws: static, :data:`DRAWS`: an unrolled iteration's minibatch rows (``"block_rows"``) or rows
             and noise (``"block"``) drawn at once before its steps, or step by step (``"step"``); the
-            same random numbers either way (see :class:`SamplerSettings`).
+            same random numbers either way (see :class:`sampler_settings.SamplerSettings`).
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
@@ -522,7 +378,7 @@ def sample(
     capped = requested > max_steps
     total = jnp.minimum(requested, float(max_steps)).astype(jnp.int32)
 
-    state = _run_nested(kernel, key, state, ctx, total, unroll, inner, draws)
+    state = sarah_epochs.run(kernel, key, state, ctx, total, unroll, inner, draws)
 
     n, m, b = ctx.n, ctx.m, ctx.b
     epochs = (total + m - 1) // m
