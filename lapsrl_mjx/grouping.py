@@ -7,7 +7,6 @@ variant keeping its own fingerprint, checkpoints and results.
 
 from __future__ import annotations
 
-import functools
 import json
 from typing import Any
 
@@ -86,25 +85,19 @@ def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: in
     def unflat(x, variants):  # [seeds * variants, ...] -> [variants, seeds, ...]
         return jnp.swapaxes(x.reshape(-1, variants, *x.shape[1:]), 0, 1)
 
+    def config_of(ni):  # cfg with one (variant, seed)'s traced numbers
+        return with_numbers(cfg, dict(zip(names, ni, strict=True)))
+
     def chunk(carry, numbers):
         variants, seeds = jax.tree.leaves(carry)[0].shape[:2]
         nums = [jnp.tile(jnp.asarray(numbers[n]), seeds) for n in names]  # seed-major, as flat()
         if exp.independent_episodes is not None:  # the chunk's episodes at once (Experiment)
-
-            def episodes(ci, ni):
-                return exp.independent_episodes(
-                    ci, with_numbers(cfg, dict(zip(names, ni, strict=True))), length
-                )
-
-            out, metrics = jax.vmap(episodes)(jax.tree.map(flat, carry), nums)
-            unflatten = functools.partial(unflat, variants=variants)
-            return jax.tree.map(unflatten, out), jax.tree.map(unflatten, metrics)
+            episodes = jax.vmap(lambda ci, ni: exp.independent_episodes(ci, config_of(ni), length))
+            out, metrics = episodes(jax.tree.map(flat, carry), nums)
+            return jax.tree.map(lambda x: unflat(x, variants), (out, metrics))
 
         def one_episode(c, _):
-            def one(ci, ni):
-                return exp.episode(ci, with_numbers(cfg, dict(zip(names, ni, strict=True))))
-
-            return jax.vmap(one)(c, nums)
+            return jax.vmap(lambda ci, ni: exp.episode(ci, config_of(ni)))(c, nums)
 
         out, metrics = jax.lax.scan(one_episode, jax.tree.map(flat, carry), None, length=length)
         metrics = jax.tree.map(lambda m: unflat(jnp.swapaxes(m, 0, 1), variants), metrics)
