@@ -189,10 +189,12 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
         build(bandit.Config, **{"sampler.kernel": "manual"})
     with pytest.raises(ValueError, match="needs model.activation in"):
         update(cfg, **{"sampler.kernel": "manual", "model.activation": "silu"})
-    # "auto" (the sweep's): the hand-written gradient on an accelerator, jax.grad's on the CPU
+    # "auto" (the sweep's): the hand-written gradient with its difference in one pass on an accelerator,
+    # jax.grad's on the CPU
     auto = update(cfg, **{"sampler.kernel": "auto"})
-    assert [auto.sampler.kernel_on(b) for b in ("cpu", "gpu", "tpu")] == ["xla", "manual", "manual"]
-    want_auto = {} if jax.default_backend() == "cpu" else {"loglik_grad"}
+    want_on = ["xla", "manual_difference", "manual_difference"]
+    assert [auto.sampler.kernel_on(b) for b in ("cpu", "gpu", "tpu")] == want_on
+    want_auto = {} if jax.default_backend() == "cpu" else {"loglik_grad", "loglik_grad_difference"}
     assert set(reacher.kernel_options(auto)) == set(want_auto)
 
 

@@ -43,9 +43,9 @@ class SamplerSettings:
             ``"pallas"`` (an epoch's minibatch steps as one Pallas kernel per chain,
             ``samplers/pallas_sarah.py``; its own noise, so another chain). The last two are the MLP
             model's, with a Gaussian likelihood (the Reacher's); ``"pallas"`` also needs a Gaussian prior.
-            ``"auto"``: ``"manual"`` on an accelerator, where it is the faster, ``"xla"`` on the CPU,
-            where it is the slower (docs/performance.md, "The hand-written gradient, the four variants as one
-            program").
+            ``"auto"``: ``"manual_difference"`` on an accelerator, where it is the fastest, ``"xla"`` on
+            the CPU, where the hand-written gradient is the slower (docs/performance.md, "The hand-written
+            gradient, the four variants as one program" and "The minibatch difference in one pass").
         draws: when the minibatch steps of an unrolled block of the epoch's loop (on an accelerator,
             :func:`epoch_unroll`) draw their minibatches and noise: ``"step"``, each step its own;
             ``"block_rows"``, the block's minibatch rows in one draw and one gather before its steps;
@@ -66,7 +66,7 @@ class SamplerSettings:
         """:attr:`kernel` with ``"auto"`` resolved for ``backend`` (``None``: the one that traces)."""
         if self.kernel != "auto":
             return self.kernel
-        return "xla" if (backend or jax.default_backend()) == "cpu" else "manual"
+        return "xla" if (backend or jax.default_backend()) == "cpu" else "manual_difference"
 
     def options(self, capacity: int, dim: int) -> dict[str, Any]:
         """Keyword arguments of :func:`sample` for a buffer of ``capacity`` rows and ``dim`` parameters."""
