@@ -82,7 +82,7 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):
         np.testing.assert_allclose(
             oracle.metrics[k][:, :EPISODES], ref.metrics[k], rtol=0, atol=1e-6, err_msg=k
         )
-    regret = reacher.regret_vs_oracle(ref.metrics, oracle.metrics)
+    regret = ro.regret_vs_oracle(ref.metrics, oracle.metrics)
     np.testing.assert_allclose(regret, -ref.metrics["return"])  # the stub's return is 0
     # the helper itself: one key per (seed, episode), not a function of anything else
     keys = mesh.seed_keys(3, SEEDS)
@@ -92,7 +92,7 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):
     )
     other = dict(ref.metrics, init_qpos=ref.metrics["init_qpos"] + 0.01)
     with pytest.raises(ValueError, match="init_qpos"):
-        reacher.regret_vs_oracle(other, oracle.metrics)
+        ro.regret_vs_oracle(other, oracle.metrics)
 
 
 def test_sweep_file_loads_and_bad_values_are_refused():

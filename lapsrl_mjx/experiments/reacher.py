@@ -20,11 +20,11 @@ Per seed and episode:
 
 Regret against the oracle on the same initial state: the oracle's return is the ``return`` of the
 ``reacher_oracle`` sweep with the same base seed and seed count (the reset key is shared, and
-``init_qpos``/``init_qvel`` are recorded here and there to check it); :func:`regret_vs_oracle` pairs
-the two result files. With ``oracle_in_episode = true`` the oracle is also run inside each episode
-(in the true dynamics, from the same state: costly, for small runs) and ``regret`` is recorded
-directly. The oracle's mean return over the initial-state distribution, ``oracle_mean_return``, is the
-reference every agent of the figure shares.
+``init_qpos``/``init_qvel`` are recorded here and there to check it);
+``reacher_oracle.regret_vs_oracle`` pairs the two result files. With ``oracle_in_episode = true`` the
+oracle is also run inside each episode (in the true dynamics, from the same state: costly, for small
+runs) and ``regret`` is recorded directly. The oracle's mean return over the initial-state
+distribution, ``oracle_mean_return``, is the reference every agent of the figure shares.
 
 Metrics per episode: ``return``, ``rewards [T]``, ``final_distance``, ``planned_return``,
 ``init_qpos [4]``, ``init_qvel [4]``, ``num_data`` (transitions the sample was conditioned on),
@@ -38,7 +38,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import field
-from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -288,31 +287,10 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         **info,
         "nonfinite": info["nonfinite"] | ~finite,
     }
-    if cfg.oracle_in_episode:  # otherwise regret comes from the oracle sweep (regret_vs_oracle)
+    if cfg.oracle_in_episode:  # else regret comes from the oracle sweep (reacher_oracle.regret_vs_oracle)
         metrics["oracle_return"] = oracle_return
         metrics["regret"] = oracle_return - rewards.sum()
     return Carry(carry.seed_key, key, theta, data, carry.episode + 1), metrics
-
-
-def regret_vs_oracle(metrics: dict[str, np.ndarray], oracle: dict[str, np.ndarray]) -> np.ndarray:
-    """Per-episode regret ``[seeds, episodes]`` = oracle return - agent return on the same initial states.
-
-    ``oracle`` is a ``reacher_oracle`` result (``metrics.npz``) of the same base seed with at least as
-    many seeds and episodes. Raises ``ValueError`` if the initial states differ.
-    """
-    s, e = metrics["return"].shape
-    if oracle["return"].shape[0] < s or oracle["return"].shape[1] < e:
-        raise ValueError(f"oracle has {oracle['return'].shape} seeds x episodes, agent needs {(s, e)}")
-    for k in ("init_qpos", "init_qvel"):
-        if not np.allclose(oracle[k][:s, :e], metrics[k], atol=1e-6):
-            raise ValueError(f"{k} differ: the oracle ran other initial states (base seed?)")
-    return oracle["return"][:s, :e] - metrics["return"]
-
-
-def load_regret(agent_npz: str | Path, oracle_npz: str | Path) -> np.ndarray:
-    """:func:`regret_vs_oracle` of two ``metrics.npz`` files."""
-    with np.load(agent_npz) as a, np.load(oracle_npz) as o:
-        return regret_vs_oracle(dict(a), dict(o))
 
 
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:

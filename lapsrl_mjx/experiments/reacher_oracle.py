@@ -9,6 +9,8 @@ executed. Its return is the reference return of that initial state: later,
 per-episode regret = oracle return - agent return on the same initial states, so the initial
 ``qpos``/``qvel`` (target = ``qpos[2:]``) are recorded; ``Reacher.state_from_qpos_qvel`` rebuilds the
 state. A uniformly random policy is run from the same initial state for comparison.
+:func:`regret_vs_oracle` (:func:`load_regret` for two ``metrics.npz`` files) is that regret of an agent's
+result against this experiment's, after checking that their initial states agree.
 
 Metrics per episode: ``return``, ``rewards [T]``, ``random_return``, ``planned_return`` (mean over
 steps of the return iCEM expected over its horizon), ``final_distance`` (fingertip to target after
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import field
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -188,6 +191,27 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
         "episodes above threshold (share)": float((ret > SOLVED_THRESHOLD).sum() / n),
         "final distance": float(metrics["final_distance"].mean()),
     }
+
+
+def regret_vs_oracle(metrics: dict[str, np.ndarray], oracle: dict[str, np.ndarray]) -> np.ndarray:
+    """Per-episode regret ``[seeds, episodes]`` = oracle return - agent return on the same initial states.
+
+    ``oracle`` is a ``reacher_oracle`` result (``metrics.npz``) of the same base seed with at least as
+    many seeds and episodes. Raises ``ValueError`` if the initial states differ.
+    """
+    s, e = metrics["return"].shape
+    if oracle["return"].shape[0] < s or oracle["return"].shape[1] < e:
+        raise ValueError(f"oracle has {oracle['return'].shape} seeds x episodes, agent needs {(s, e)}")
+    for k in ("init_qpos", "init_qvel"):
+        if not np.allclose(oracle[k][:s, :e], metrics[k], atol=1e-6):
+            raise ValueError(f"{k} differ: the oracle ran other initial states (base seed?)")
+    return oracle["return"][:s, :e] - metrics["return"]
+
+
+def load_regret(agent_npz: str | Path, oracle_npz: str | Path) -> np.ndarray:
+    """:func:`regret_vs_oracle` of two ``metrics.npz`` files."""
+    with np.load(agent_npz) as a, np.load(oracle_npz) as o:
+        return regret_vs_oracle(dict(a), dict(o))
 
 
 EXPERIMENT = Experiment(

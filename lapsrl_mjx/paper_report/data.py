@@ -171,9 +171,9 @@ def agent_returns(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
 def same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     """``{label: regret [seeds, episodes]}`` against the oracle on each seed-episode's own initial state,
     for the Reacher agents that record their initial states (LaPSRL) when the oracle sweep ran the same
-    seeds and at least as many episodes (``experiments.reacher.regret_vs_oracle``; other initial states
+    seeds and at least as many episodes (``experiments.reacher_oracle.regret_vs_oracle``; other initial states
     than the agent's, e.g. another base seed, leave the agent out)."""
-    from lapsrl_mjx.experiments.reacher import regret_vs_oracle
+    from lapsrl_mjx.experiments.reacher_oracle import regret_vs_oracle
 
     oracle = _oracle_metrics(sweeps)
     out: dict[str, np.ndarray] = {}
