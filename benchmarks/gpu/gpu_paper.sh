@@ -35,7 +35,9 @@
 #            with a shared buffer and one per chain), step_kernels (a step's kernels, each gradient) and
 #            step_precision (the wide layers' dot algorithm: XLA's default, float32, TF32, bfloat16),
 #            step_draws (an unrolled block's minibatch rows and noise drawn before its steps) and
-#            oracle_batch (the oracle's chunk of episodes planned at once against one episode a chunk).
+#            oracle_batch (the oracle's chunk of episodes planned at once against one episode a chunk),
+#            reacher_seeds (one Reacher episode of the variant that learns at 10, 25 and 50 seeds: what a
+#            seed slice of it costs, so that a slice that ends inside one machine's time can be chosen).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -220,6 +222,16 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
         --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
         --set max_steps=15000 $sets --out results/gpu/bench_reacher_group_fastest.json | tail -4
     [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase ;;
+  reacher_seeds)  # one Reacher episode (episode 2, a tenth of the sampler's steps) of learns_sqrt_branch_4n at
+                  # 10, 25 and 50 seeds with the sweep's settings: a seed slice's us a Langevin step, whose
+                  # 99 x 150,000 steps (tools.sampler_time) say which slice ends inside one machine's time.
+                  # Not in the default list
+    timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n \
+      --seeds 10,25,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 --set fixed_steps=15000 \
+      --set max_steps=15000 --out results/gpu/bench_reacher_seeds.json | tail -6
+    [ -s results/gpu/bench_reacher_seeds.json ] && python3 -m lapsrl_mjx.tools.sampler_time \
+      results/gpu/bench_reacher_seeds.json:seeds=10 results/gpu/bench_reacher_seeds.json:seeds=25 \
+      results/gpu/bench_reacher_seeds.json:seeds=50 && done_ $phase ;;
   oracle_batch)  # the Reacher oracle, 50 seeds: a chunk of one episode against a chunk of ten planned at once
                  # (reacher_oracle.independent_episodes: 10 x 2,400 rollouts a planning step). Not in the
                  # default list
