@@ -126,3 +126,20 @@ def test_device_without_stream_threads_skips_derived_lines():
     ]
     r = kernel_profile.summarise({"traceEvents": events}, steps=1)
     assert r["source"] == "device" and [k["name"] for k in r["top"]] == ["gemm"]
+
+
+def test_names_what_the_top_kernels_run_with_the_sweep_s_step(tmp_path, capsys):
+    # --hlo: each top kernel's HLO instruction, its fused ops and their source lines, for the step the
+    # Reacher sweep takes (the difference in one pass, block draws, one buffer per chain)
+    out = tmp_path / "k.json"
+    argv = ["--chains", "2", "--n", "50", "--steps", "8", "--unroll", "2", "--top", "4"]
+    argv += ["--grad", "manual_difference", "--draws", "block", "--per-chain", "--hlo"]
+    kernel_profile.main([*argv, "--trace-dir", str(tmp_path / "t"), "--out", str(out)])
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["grad"] == "manual_difference" and row["draws"] == "block" and row["per_chain"]
+    found = [k["hlo"] for k in row["top"] if k["hlo"] is not None]
+    assert found, row["top"]  # the CPU's op names are the HLO instructions' own
+    assert all(h["ops"] and h["hlo"] for h in found)
+    sources = [s for h in found for s in h["sources"]]
+    assert any(s.split(":")[0] in ("sarah_ld.py", "mlp_grad.py", "sarah_epochs.py") for s in sources), sources
+    assert "what it runs" in capsys.readouterr().out

@@ -37,7 +37,9 @@
 #            step_draws (an unrolled block's minibatch rows and noise drawn before its steps) and
 #            oracle_batch (the oracle's chunk of episodes planned at once against one episode a chunk),
 #            reacher_seeds (one Reacher episode of the variant that learns at 10, 25 and 50 seeds: what a
-#            seed slice of it costs, so that a slice that ends inside one machine's time can be chosen).
+#            seed slice of it costs, so that a slice that ends inside one machine's time can be chosen) and
+#            step_hlo (the kernels of the sweep's SARAH-LD step at 50 and 200 chains, each with the HLO it
+#            runs and the source lines of its ops: which lines of the step the largest kernels come from).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
 # them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
 # What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
@@ -222,6 +224,14 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
         --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
         --set max_steps=15000 $sets --out results/gpu/bench_reacher_group_fastest.json | tail -4
     [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase ;;
+  step_hlo)  # the kernels of the sweep's SARAH-LD step (the difference in one pass, block draws, one buffer
+             # per chain), 50 and 200 chains, with what each runs (kernel_profile.py --hlo). Not in the
+             # default list
+    timeout $(cap 200) python3 benchmarks/studies/kernel_profile.py --chains 50 200 --n 5000 --steps 1000 \
+      --unroll 8 --grad manual_difference --draws block --per-chain --precision default --top 16 --hlo \
+      --out results/gpu/kernel_profile_hlo.json > results/gpu/kernel_profile_hlo.txt 2>&1
+    grep -v "^[WEI]0000" results/gpu/kernel_profile_hlo.txt | tail -60
+    [ -s results/gpu/kernel_profile_hlo.json ] && done_ $phase ;;
   reacher_seeds)  # one Reacher episode (episode 2, a tenth of the sampler's steps) of learns_sqrt_branch_4n at
                   # 10, 25 and 50 seeds with the sweep's settings: a seed slice's us a Langevin step, whose
                   # 99 x 150,000 steps (tools.sampler_time) say which slice ends inside one machine's time.

@@ -4,9 +4,14 @@ Runs the chains of ``benchmarks/studies/mlp_chain.py`` (the 2x128 tanh MLP, a 7,
 once to compile, then once under ``jax.profiler.trace`` (``lapsrl_mjx.tools.kernel_trace``: on a GPU the
 device's kernels, on the CPU the host's XLA ops). Printed per setting: wall time per step, the share of
 the call the traced kernels span, device-busy time per step, kernels per step, and the ``--top`` kernels
-by time with their launches and time per step.
+by time with their launches and time per step. With ``--hlo``, also what each of those kernels runs: its
+HLO instruction in the compiled program, the ops fused into it and their source lines
+(``lapsrl_mjx.tools.hlo_fusions``). ``--draws`` and ``--per-chain`` are ``mlp_chain.py``'s (the sweep's
+step: ``--grad manual_difference --draws block --per-chain``).
 
     python benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000
+    python benchmarks/studies/kernel_profile.py --chains 50 --grad manual_difference --draws block \
+        --per-chain --unroll 8 --precision default --hlo
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ import jax
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import mlp_chain  # noqa: E402
 
+from lapsrl_mjx.samplers import sampler_settings  # noqa: E402
+from lapsrl_mjx.tools import hlo_fusions  # noqa: E402
 from lapsrl_mjx.tools.kernel_trace import print_profile, profile_call, summarise  # noqa: E402, F401
 
 # the Pallas kernel's setting profiled: its second design at its best on an H100 (docs/performance.md)
@@ -37,13 +44,31 @@ def profile(
     top: int,
     grad: str = "autodiff",
     precision: str = "highest",
+    draws: str = "step",
+    per_chain: bool = False,
+    hlo: bool = False,
 ) -> dict:
-    kernel = PALLAS if grad == "pallas" else {}
-    fn = mlp_chain.make_chains(steps, grad_block or None, False, unroll, grad, precision, **kernel)
-    data = mlp_chain.random_data()
+    kernel = dict(PALLAS) if grad == "pallas" else {}
+    fn = mlp_chain.make_chains(
+        steps, grad_block or None, False, unroll, grad, precision, per_chain=per_chain, draws=draws, **kernel
+    )
+    data, n_in = mlp_chain.chain_inputs(mlp_chain.random_data(), n, chains, per_chain)
     keys = jax.random.split(jax.random.key(1), chains)
-    jax.block_until_ready(fn(keys, data, n))  # compile and warm up
-    return profile_call(lambda: fn(keys, data, n), steps, trace_dir, top)
+    jax.block_until_ready(fn(keys, data, n_in))  # compile and warm up
+    r = profile_call(lambda: fn(keys, data, n_in), steps, trace_dir, top)
+    if hlo:
+        module = hlo_fusions.parse(fn.lower(keys, data, n_in).compile().as_text())
+        for k in r["top"]:
+            k["hlo"] = hlo_fusions.describe(module, k["name"])
+    return r
+
+
+def print_hlo(r: dict) -> None:
+    """What the top kernels of :func:`profile` (with ``hlo``) run, as a markdown table."""
+    print("| kernel | us / step | what it runs (HLO: opcode, shape, fused ops; source lines) |")
+    print("| --- | --- | --- |")
+    for k in r["top"]:
+        print(f"| {k['name'][:60]} | {k['us_per_step']:.2f} | {hlo_fusions.summary_line(k.get('hlo'))} |")
 
 
 def main(argv=None) -> None:
@@ -64,6 +89,11 @@ def main(argv=None) -> None:
         f"({', '.join(f'{k} {v}' for k, v in PALLAS.items())})",
     )
     ap.add_argument("--precision", default="highest", choices=("default", "highest"))
+    ap.add_argument(
+        "--draws", default="step", choices=sampler_settings.DRAWS, help="an unrolled block's draws"
+    )
+    ap.add_argument("--per-chain", action="store_true", help="one buffer and n per chain (as in a sweep)")
+    ap.add_argument("--hlo", action="store_true", help="also what the top kernels run (their HLO)")
     ap.add_argument("--trace-dir", default="/tmp/lapsrl_kernel_profile")
     ap.add_argument("--out", help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -88,10 +118,18 @@ def main(argv=None) -> None:
                     args.top,
                     grad,
                     args.precision,
+                    args.draws,
+                    args.per_chain,
+                    args.hlo,
                 )
-                r.update(chains=chains, n=n, grad=grad)
+                r.update(chains=chains, n=n, grad=grad, draws=args.draws, per_chain=args.per_chain)
                 out.append(r)
-                print_profile(r, f"{grad} ({args.precision}), {chains} chain(s), n = {n}")
+                layout = ", per chain" if args.per_chain else ""
+                print_profile(
+                    r, f"{grad} ({args.precision}, draws {args.draws}{layout}), {chains} chain(s), n = {n}"
+                )
+                if args.hlo:
+                    print_hlo(r)
     if args.out:
         with open(args.out, "w") as f:
             meta = {"device": dev.device_kind, "jax": jax.__version__, "steps": args.steps}
