@@ -106,9 +106,11 @@ def _chain_inputs():
     return data, like
 
 
-def _chains(keys, steps, n, manual, grad_block=None):
+def _chains(keys, steps, n, manual, grad_block=None, difference=False, thin=None, unroll=1, draws="step"):
     data, like = _chain_inputs()
     prior = priors.Gaussian(0.0, 1.0)
+    grad = mlp_grad.loglik_grad_fn(SIZES, STD, "tanh", thin=thin) if manual else None
+    diff = mlp_grad.loglik_grad_fn(SIZES, STD, "tanh", thin=thin, signs=(1.0, -1.0)) if difference else None
 
     def one(key):
         theta, info = sarah_ld.sample(
@@ -122,11 +124,30 @@ def _chains(keys, steps, n, manual, grad_block=None):
             num_steps=steps,
             max_steps=400,
             grad_block=grad_block,
-            loglik_grad=mlp_grad.loglik_grad_fn(SIZES, STD, "tanh") if manual else None,
+            loglik_grad=grad,
+            loglik_grad_difference=diff,
+            unroll=unroll,
+            draws=draws,
         )
         return ravel_pytree(theta)[0], info.num_steps
 
     return jax.jit(jax.vmap(one))(keys)
+
+
+def test_the_accelerator_s_sampler_settings_follow_the_autodiff_chain():
+    # what the Reacher sweep runs on a GPU ("auto": the hand-written gradient with the minibatch difference
+    # in one pass, its thin layers multiply-and-reduce; 8 minibatch steps an iteration, each block's rows
+    # and noise drawn before its steps) against jax.grad's step by step: the same chains to float32
+    # rounding over 300 steps; one step more moves them far beyond that
+    keys = jax.random.split(jax.random.key(12), 3)
+    ref, steps_ref = _chains(keys, 300, 57, manual=False, grad_block=16)
+    gpu = {"manual": True, "difference": True, "thin": 8, "unroll": 8, "draws": "block", "grad_block": 16}
+    got, steps_got = _chains(keys, 300, 57, **gpu)
+    np.testing.assert_array_equal(np.asarray(steps_got), np.asarray(steps_ref))
+    tol = 1e-4
+    assert float(jnp.max(jnp.abs(got - ref))) < tol
+    longer, _ = _chains(keys, 301, 57, **gpu)
+    assert float(jnp.max(jnp.abs(longer - ref))) > 100 * tol
 
 
 @pytest.mark.parametrize("chains", [1, 3])
