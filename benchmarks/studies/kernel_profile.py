@@ -48,16 +48,17 @@ def profile(
     per_chain: bool = False,
     hlo: bool = False,
 ) -> dict:
-    kernel = dict(PALLAS) if grad == "pallas" else {}
+    kernel = PALLAS if grad == "pallas" else {}
     fn = mlp_chain.make_chains(
         steps, grad_block or None, False, unroll, grad, precision, per_chain=per_chain, draws=draws, **kernel
     )
     data, n_in = mlp_chain.chain_inputs(mlp_chain.random_data(), n, chains, per_chain)
     keys = jax.random.split(jax.random.key(1), chains)
-    jax.block_until_ready(fn(keys, data, n_in))  # compile and warm up
-    r = profile_call(lambda: fn(keys, data, n_in), steps, trace_dir, top)
+    compiled = fn.lower(keys, data, n_in).compile()  # one program: profiled, and read with --hlo
+    jax.block_until_ready(compiled(keys, data, n_in))  # warm up
+    r = profile_call(lambda: compiled(keys, data, n_in), steps, trace_dir, top)
     if hlo:
-        module = hlo_fusions.parse(fn.lower(keys, data, n_in).compile().as_text())
+        module = hlo_fusions.parse(compiled.as_text())
         for k in r["top"]:
             k["hlo"] = hlo_fusions.describe(module, k["name"])
     return r
