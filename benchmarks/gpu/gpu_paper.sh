@@ -37,7 +37,9 @@
 #            step_draws (an unrolled block's minibatch rows and noise drawn before its steps) and
 #            oracle_batch (the oracle's chunk of episodes planned at once against one episode a chunk),
 #            reacher_seeds (one Reacher episode of the variant that learns at 10, 25 and 50 seeds: what a
-#            seed slice of it costs, so that a slice that ends inside one machine's time can be chosen) and
+#            seed slice of it costs, so that a slice that ends inside one machine's time can be chosen;
+#            then at 10 and 25 with command buffers), chains_cmdbuf (the sweep's SARAH-LD step at 1 to 50
+#            chains, without and with command buffers) and
 #            step_hlo (the kernels of the sweep's SARAH-LD step at 50 and 200 chains, each with the HLO it
 #            runs and the source lines of its ops: which lines of the step the largest kernels come from).
 # State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
@@ -232,6 +234,15 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       --out results/gpu/kernel_profile_hlo.json > results/gpu/kernel_profile_hlo.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile_hlo.txt | tail -60
     [ -s results/gpu/kernel_profile_hlo.json ] && done_ $phase ;;
+  chains_cmdbuf)  # the sweep's SARAH-LD step (the difference in one pass, block draws, one buffer per chain) at
+                  # 1, 10, 25 and 50 chains, without and with command buffers that hold the loops (CB_FLAGS):
+                  # what a seed slice's step costs. Not in the default list
+    st="--chains 1 10 25 50 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --fused 0 --grad manual_difference \
+      --draws block --per-chain --repeats 2"
+    timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py $st --out results/gpu/mlp_chain_slices.json | grep '^|'
+    XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py $st \
+      --out results/gpu/mlp_chain_slices_cmdbuf.json | grep '^|'
+    [ -s results/gpu/mlp_chain_slices_cmdbuf.json ] && done_ $phase ;;
   reacher_seeds)  # one Reacher episode (episode 2, a tenth of the sampler's steps) of learns_sqrt_branch_4n at
                   # 10, 25 and 50 seeds with the sweep's settings: a seed slice's us a Langevin step, whose
                   # 99 x 150,000 steps (tools.sampler_time) say which slice ends inside one machine's time.
@@ -241,7 +252,13 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       --set max_steps=15000 --out results/gpu/bench_reacher_seeds.json | tail -6
     [ -s results/gpu/bench_reacher_seeds.json ] && python3 -m lapsrl_mjx.tools.sampler_time \
       results/gpu/bench_reacher_seeds.json:seeds=10 results/gpu/bench_reacher_seeds.json:seeds=25 \
-      results/gpu/bench_reacher_seeds.json:seeds=50 && done_ $phase ;;
+      results/gpu/bench_reacher_seeds.json:seeds=50
+    # the same at 10 and 25 seeds with command buffers that hold the loops (CB_FLAGS): whether a slice's
+    # step, nearer the kernels' latency floor than 50 chains, loses part of it with them
+    XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 -m lapsrl_mjx bench sweeps/reacher.toml \
+      --variant learns_sqrt_branch_4n --seeds 10,25 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 \
+      --set fixed_steps=15000 --set max_steps=15000 --out results/gpu/bench_reacher_seeds_cmdbuf.json | tail -4
+    [ -s results/gpu/bench_reacher_seeds_cmdbuf.json ] && done_ $phase ;;
   oracle_batch)  # the Reacher oracle, 50 seeds: a chunk of one episode against a chunk of ten planned at once
                  # (reacher_oracle.independent_episodes: 10 x 2,400 rollouts a planning step). Not in the
                  # default list
