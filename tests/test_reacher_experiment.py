@@ -11,7 +11,7 @@ import pytest
 from conftest import ROOT
 
 from lapsrl_mjx import experiments, mesh, programs, runner, sweeps
-from lapsrl_mjx.experiments import reacher, reacher_common
+from lapsrl_mjx.experiments import reacher, reacher_common, reacher_report
 from lapsrl_mjx.experiments import reacher_oracle as ro
 from lapsrl_mjx.settings import build
 
@@ -51,12 +51,12 @@ def test_runs_vmapped_and_resumes_bit_identically(runs):
     assert part.metrics["return"].shape == (SEEDS, 1) and resumed.resumed_from == 1
     for k in m:
         np.testing.assert_array_equal(resumed.metrics[k], m[k], err_msg=k)
-    summary = reacher.summary(m, build(reacher.Config, episodes=EPISODES, **TINY))
+    summary = reacher_report.summary(m, build(reacher.Config, episodes=EPISODES, **TINY))
     np.testing.assert_allclose(summary["return (all episodes)"], m["return"].mean(), rtol=1e-6)
     assert summary["regret vs oracle mean (last 10)"] == pytest.approx(
         summary["oracle mean return"] - summary["return (last 10 episodes)"]
     )
-    assert len(reacher.panels(m, build(reacher.Config, episodes=EPISODES, **TINY))) == 4
+    assert len(reacher_report.panels(m, build(reacher.Config, episodes=EPISODES, **TINY))) == 4
 
 
 def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):

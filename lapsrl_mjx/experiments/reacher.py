@@ -42,21 +42,19 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from lapsrl_mjx import settings
 from lapsrl_mjx.agents.lapsrl import langevin_sample
 from lapsrl_mjx.data import buffer
-from lapsrl_mjx.experiments import reacher_common
-from lapsrl_mjx.experiments.base import Experiment, Panel
+from lapsrl_mjx.experiments import reacher_common, reacher_report
+from lapsrl_mjx.experiments.base import Experiment
 from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.models import dynamics, mlp, mlp_grad, priors
 from lapsrl_mjx.planners import icem
 from lapsrl_mjx.samplers import pallas_sarah
 from lapsrl_mjx.samplers.sampler_settings import SamplerSettings
 from lapsrl_mjx.samplers.schedule import Schedule
-from lapsrl_mjx.stats import summary_se
 
 PALLAS_BLOCK = 64  # minibatch steps per launch of the Pallas kernel: an epoch (m <= 71 at n <= 5000) in two
 
@@ -293,70 +291,14 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     return Carry(carry.seed_key, key, theta, data, carry.episode + 1), metrics
 
 
-def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
-    ret = metrics["return"].astype(np.float64)
-    x = np.arange(ret.shape[1]) + 1
-    out = []
-    if "regret" in metrics and np.all(np.isfinite(metrics["regret"])):
-        out.append(
-            Panel(
-                "Reacher (Fig. 1c): regret per episode",
-                "oracle - agent return",
-                "episode",
-                metrics["regret"].astype(np.float64),
-                x,
-            )
-        )
-    out += [
-        Panel("Reacher: episode return", "return", "episode", ret, x),
-        Panel(
-            "Regret vs the oracle's mean return",
-            f"{cfg.oracle_mean_return:.3f} - return",
-            "episode",
-            cfg.oracle_mean_return - ret,
-            x,
-        ),
-        Panel(
-            "Model one-step error (this episode)",
-            "fingertip error (m)",
-            "episode",
-            metrics["model_error"].astype(np.float64),
-            x,
-        ),
-        Panel(
-            "Sample's training NLL",
-            "mean NLL per transition",
-            "episode",
-            metrics["train_nll"].astype(np.float64),
-            x,
-        ),
-    ]
-    return out
-
-
-def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
-    ret = metrics["return"].astype(np.float64)
-    last = ret[:, -min(10, ret.shape[1]) :].mean(1)  # per seed
-    out = {
-        "return (all episodes)": float(ret.mean()),
-        "s.e.": summary_se(ret.mean(1)),
-        "return (last 10 episodes)": float(last.mean()),
-        "last-10 s.e.": summary_se(last),
-        "oracle mean return": cfg.oracle_mean_return,
-        "regret vs oracle mean (last 10)": float(cfg.oracle_mean_return - last.mean()),
-        "model error, last episode (m)": float(metrics["model_error"][:, -1].mean()),
-        "step size (last episode)": float(metrics["step_size"][:, -1].mean()),
-        "grad evals / episode": float(metrics["grad_evals"].mean()),
-    }
-    if "regret" in metrics and np.all(np.isfinite(metrics["regret"])):
-        reg = metrics["regret"].astype(np.float64)
-        out["regret vs same-state oracle (all)"] = float(reg.mean())
-        out["regret s.e."] = summary_se(reg.mean(1))
-    return out
-
-
 EXPERIMENT = Experiment(
-    "reacher", Config, init, episode, panels, summary, environment=reacher_common.environment_record
+    "reacher",
+    Config,
+    init,
+    episode,
+    reacher_report.panels,
+    reacher_report.summary,
+    environment=reacher_common.environment_record,
 )
 
 # The contract test's smallest run (tests/test_contract.py), also tests/test_reacher_experiment.py's (the
