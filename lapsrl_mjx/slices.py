@@ -26,6 +26,12 @@ class SliceError(ValueError):
     """A bad ``--seed-range``; ``str(err)`` is one line."""
 
 
+def parse_name(name: str) -> tuple[str, int, int] | None:
+    """A slice folder's name ``V.seeds_A_B`` as ``(V, A, B)``; ``None`` for any other name."""
+    m = _NAME.match(name)
+    return (m["variant"], int(m["a"]), int(m["b"])) if m else None
+
+
 def parse_range(text: str, seeds: int) -> tuple[int, int]:
     """``"A:B"`` as ``(A, B)`` with ``0 <= A < B <= seeds``; raises :class:`SliceError`."""
     m = re.fullmatch(r"\s*(\d+)\s*:\s*(\d+)\s*", text or "")
@@ -44,9 +50,9 @@ def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int
 
     found = {}
     for d in sorted(Path(sweep_dir).glob(f"{variant}.seeds_*_*")):
-        m = _NAME.match(d.name)
-        if m and m["variant"] == variant and store.finished(d, cfg, sweep):
-            found[(int(m["a"]), int(m["b"]))] = d
+        m = parse_name(d.name)
+        if m and m[0] == variant and store.finished(d, cfg, sweep):
+            found[m[1:]] = d
     return found
 
 

@@ -355,6 +355,36 @@ def test_report_gives_lapsrl_the_same_state_regret(tmp_path):
     assert _lapsrl_row(tmp_path)[7] == "n/a"
 
 
+def test_report_shows_a_variant_present_only_as_seed_slices(tmp_path):
+    # seeds 2-3 and 6 of 8, each slice finished; a third slice overlapping the first and an unfinished one
+    # are left out. The same-state regret pairs each row with the oracle's row of the same seed
+    S, E = 8, 10
+    qpos = np.arange(S * E * 4, dtype=float).reshape(S, E, 4)
+    oracle_ret = np.full((S, E), -3.0)
+    oracle_ret[:, -1] = -3.0 - np.arange(S)  # seed i's last episode: -3 - i
+    oracle = {"icem": {"return": oracle_ret, "init_qpos": qpos, "init_qvel": -qpos}}
+    _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, E, S)
+
+    def write_slice(a, b, done=E):
+        m = {"return": np.full((b - a, E), -5.0), "init_qpos": qpos[a:b], "init_qvel": -qpos[a:b]}
+        summary = {**_summary("learns", 1.0), "experiment": "reacher", "seeds": S, "episodes": E}
+        summary["episodes_done"] = done
+        results.write_variant(tmp_path / "reacher" / f"learns.seeds_{a}_{b}", m, summary)
+
+    write_slice(2, 4)
+    write_slice(3, 5)  # overlaps seeds 2-3: left out
+    write_slice(6, 7)
+    write_slice(7, 8, done=E - 1)  # unfinished: left out
+    run_cli("report", tmp_path, check=True)
+    md = (tmp_path / "REPORT.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| LaPSRL: learns (seeds 2-3, 6 of 8) |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1:3] == ["3", "10"]  # three seeds, ten episodes
+    # regret in episode 10 on seeds 2, 3, 6: (-3 - i) - (-5) = 0, -1, -4
+    assert float(cells[7]) == pytest.approx(-5 / 3, abs=1e-3)  # printed to 3 decimals
+    assert "no variant has every seed yet" in md and "panel (c) shows the finished ones" in md
+
+
 def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
     # LaPSRL's 10 episodes against TD3 and PPO over the same episodes (the last tenth: episode 10)
     S = 3

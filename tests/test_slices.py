@@ -117,7 +117,7 @@ def test_the_report_names_each_slice_s_machine_where_they_differ():
         summ = {"device": dev(kinds[-1]), "versions": {"jax": "0.11.2"}, "slices": slices_}
         if envs and envs[-1]:
             summ["environment"] = {"mjx_jacobian": envs[-1]}
-        return SimpleNamespace(entry=SimpleNamespace(name="oracle"), summaries={"icem": summ})
+        return SimpleNamespace(entry=SimpleNamespace(name="oracle"), summaries={"icem": summ}, partial={})
 
     two = machines_section([sweep("H200", "H100")])
     assert two[0] == "- oracle: seeds 0-24 on 1 x H200 (gpu), host vm; seeds 25-49 on 1 x H100 (gpu), host vm"

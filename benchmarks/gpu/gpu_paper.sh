@@ -24,7 +24,8 @@
 #            (a Reacher LaPSRL one by default) into results/paper, for a variant longer than one machine's
 #            time (docs/reproduce.md); VARIANTS may be several, comma-separated: one process runs them, as
 #            one program where the sweep groups them (reacher: all four); SLICE_SET: its --set overrides
-#            (reacher_oracle: "episodes=100").
+#            (reacher_oracle: "episodes=100"). XLA_FLAGS set before the script reach its runs (the record's
+#            first Reacher LaPSRL slice ran with XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL).
 #            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
 #            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
@@ -247,7 +248,7 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
                   # 10, 25 and 50 seeds with the sweep's settings: a seed slice's us a Langevin step, whose
                   # 99 x 150,000 steps (tools.sampler_time) say which slice ends inside one machine's time.
                   # Not in the default list
-    timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n \
+    timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n \
       --seeds 10,25,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 --set fixed_steps=15000 \
       --set max_steps=15000 --out results/gpu/bench_reacher_seeds.json | tail -6
     [ -s results/gpu/bench_reacher_seeds.json ] && python3 -m lapsrl_mjx.tools.sampler_time \
@@ -255,7 +256,7 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
       results/gpu/bench_reacher_seeds.json:seeds=50
     # the same at 10 and 25 seeds with command buffers that hold the loops (CB_FLAGS): whether a slice's
     # step, nearer the kernels' latency floor than 50 chains, loses part of it with them
-    XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 -m lapsrl_mjx bench sweeps/reacher.toml \
+    XLA_FLAGS="$CB_FLAGS" timeout $(cap 180) python3 -m lapsrl_mjx bench sweeps/reacher.toml \
       --variant learns_sqrt_branch_4n --seeds 10,25 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 \
       --set fixed_steps=15000 --set max_steps=15000 --out results/gpu/bench_reacher_seeds_cmdbuf.json | tail -4
     [ -s results/gpu/bench_reacher_seeds_cmdbuf.json ] && done_ $phase ;;

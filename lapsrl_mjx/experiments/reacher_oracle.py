@@ -193,19 +193,29 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
     }
 
 
-def regret_vs_oracle(metrics: dict[str, np.ndarray], oracle: dict[str, np.ndarray]) -> np.ndarray:
+def regret_vs_oracle(
+    metrics: dict[str, np.ndarray], oracle: dict[str, np.ndarray], seeds: np.ndarray | None = None
+) -> np.ndarray:
     """Per-episode regret ``[seeds, episodes]`` = oracle return - agent return on the same initial states.
 
     ``oracle`` is a ``reacher_oracle`` result (``metrics.npz``) of the same base seed with at least as
-    many seeds and episodes. Raises ``ValueError`` if the initial states differ.
+    many seeds and episodes. ``seeds``: the index in the whole run of each of the agent's rows (a seed
+    slice's, ``lapsrl_mjx/slices.py``); default ``0 .. S-1``. Raises ``ValueError`` if the initial states
+    differ.
     """
     s, e = metrics["return"].shape
-    if oracle["return"].shape[0] < s or oracle["return"].shape[1] < e:
-        raise ValueError(f"oracle has {oracle['return'].shape} seeds x episodes, agent needs {(s, e)}")
+    rows = np.arange(s) if seeds is None else np.asarray(seeds, np.int64)
+    if rows.shape != (s,):
+        raise ValueError(f"{rows.shape[0]} seed indices for {s} agent seeds")
+    if oracle["return"].shape[0] <= rows.max() or oracle["return"].shape[1] < e:
+        raise ValueError(
+            f"oracle has {oracle['return'].shape} seeds x episodes, agent needs seeds up to {rows.max()}"
+            f" and {e} episodes"
+        )
     for k in ("init_qpos", "init_qvel"):
-        if not np.allclose(oracle[k][:s, :e], metrics[k], atol=1e-6):
+        if not np.allclose(oracle[k][rows, :e], metrics[k], atol=1e-6):
             raise ValueError(f"{k} differ: the oracle ran other initial states (base seed?)")
-    return oracle["return"][:s, :e] - metrics["return"]
+    return oracle["return"][rows, :e] - metrics["return"]
 
 
 def load_regret(agent_npz: str | Path, oracle_npz: str | Path) -> np.ndarray:

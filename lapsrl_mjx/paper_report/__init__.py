@@ -79,7 +79,7 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
     dirs = [Path(d) for d in (dirs if isinstance(dirs, list | tuple) else [dirs])]
     plan = load_plan(plan_path)
     found = find_sweeps(dirs)
-    sweeps = load_sweeps(plan, found)
+    sweeps = load_sweeps(plan, found, dirs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = draw_figure(sweeps, out)
@@ -104,6 +104,8 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
         )
         if parts := seed_slices(dirs, e.name):
             why = "no variant has every seed yet; seed slices so far: " + ", ".join(parts)
+            if e.panel == "reacher" and e.role == "agents":
+                why += " (panel (c) shows the finished ones, their seeds in the label)"
         lines.append(f"- missing: **{e.name}** (`{e.file}`): {why}")
     for name, notes in short.items():
         if notes:
@@ -149,7 +151,8 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
 
 
 def _machine(d: dict) -> str:
-    return f"{d['device_count']} x {d['device_kind']} ({d['platform']}), host {d['host']}"
+    flags = f", XLA_FLAGS {d['xla_flags']}" if d.get("xla_flags") else ""
+    return f"{d['device_count']} x {d['device_kind']} ({d['platform']}), host {d['host']}{flags}"
 
 
 def _run_machine(record: dict) -> str:
@@ -183,6 +186,16 @@ def machines_section(sweeps: list) -> list[str]:
         for summ in s.summaries.values():
             text = ", ".join(f"{k} {v}" for k, v in summ["versions"].items())
             versions.setdefault(text, s.entry.name)
+    for s in sweeps:  # variants present only as seed slices: each slice's machine
+        for v, p in s.partial.items():
+            parts = [
+                f"seeds {a}-{b - 1} on {_run_machine(r)}"
+                for (a, b), r in zip(p.ranges, p.summaries, strict=True)
+            ]
+            lines.append(f"- {s.entry.name}/{v} (seed slices): " + "; ".join(parts))
+            for summ in p.summaries:
+                text = ", ".join(f"{k} {v}" for k, v in summ["versions"].items())
+                versions.setdefault(text, s.entry.name)
     if len(versions) == 1:
         lines += ["", "Versions: " + next(iter(versions)), ""]
     elif versions:

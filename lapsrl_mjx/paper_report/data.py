@@ -68,24 +68,89 @@ def log_binned(values: np.ndarray, bins: int = LOG_BINS) -> tuple[np.ndarray, np
 
 
 @dataclasses.dataclass
+class Partial:
+    """A variant present only as finished seed slices (``lapsrl_mjx/slices.py``) that do not yet cover its
+    seeds: the slices' metrics concatenated over seeds in order, with each row's seed in the whole run."""
+
+    experiment: str
+    metrics: dict
+    seed_ids: np.ndarray  # [rows], int
+    seeds: int  # the sweep's seed count
+    summaries: list  # each slice's summary.json
+    ranges: list  # each slice's (A, B): seeds A .. B-1
+
+    def seed_text(self) -> str:
+        """``"seeds 0-4 of 50"`` (several runs of consecutive seeds: ``"seeds 0-4, 10-19 of 50"``)."""
+        ids, runs = [int(i) for i in self.seed_ids], []
+        for i in ids:
+            if runs and runs[-1][1] == i - 1:
+                runs[-1][1] = i
+            else:
+                runs.append([i, i])
+        return "seeds " + ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in runs) + f" of {self.seeds}"
+
+
+@dataclasses.dataclass
 class Sweep:
     entry: object  # plan.Entry
     folder: Path | None
     sweep: dict | None = None
     metrics: dict | None = None
     summaries: dict | None = None
+    partial: dict = dataclasses.field(default_factory=dict)  # {variant: Partial} (Reacher agents)
 
 
-def load_sweeps(plan, found: dict[str, Path]) -> list[Sweep]:
-    """One :class:`Sweep` per plan entry, in order: its results where ``found`` has its folder, else empty."""
+def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
+    """``{variant: Partial}`` of sweep ``name``'s finished seed slices in ``dirs`` (``DIR/name/V.seeds_A_B``,
+    every episode run) whose variant is not among ``whole``: slices that overlap an earlier one (by start)
+    are left out; a variant whose slices hold different metrics is left out."""
+    from lapsrl_mjx.slices import parse_name
+
+    found: dict[str, dict] = {}
+    for d in map(Path, dirs):
+        for f in sorted((d / name).glob("*.seeds_*_*/summary.json")):
+            parsed = parse_name(f.parent.name)
+            if parsed is None or parsed[0] in whole or not (f.parent / "metrics.npz").exists():
+                continue
+            summary = json.loads(f.read_text())
+            if episodes_done(summary) >= summary.get("episodes", np.inf):
+                found.setdefault(parsed[0], {}).setdefault(parsed[1:], (f.parent, summary))
+    out = {}
+    for variant, ranges in found.items():
+        parts, ids, summaries, kept, end = [], [], [], [], 0
+        for (a, b), (folder, summary) in sorted(ranges.items()):
+            if a < end:
+                continue
+            with np.load(folder / "metrics.npz") as z:
+                parts.append({k: z[k] for k in z.files})
+            ids.append(np.arange(a, b))
+            summaries.append(summary)
+            kept.append((a, b))
+            end = b
+        if any(p.keys() != parts[0].keys() for p in parts):
+            continue
+        metrics = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+        first = summaries[0]
+        ids = np.concatenate(ids)
+        out[variant] = Partial(first["experiment"], metrics, ids, first["seeds"], summaries, kept)
+    return out
+
+
+def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
+    """One :class:`Sweep` per plan entry, in order: its results where ``found`` has its folder, else empty;
+    for the Reacher agents, also the variants that ``dirs`` hold only as finished seed slices
+    (:func:`partial_variants`)."""
     out = []
     for e in plan:
         folder = found.get(e.name)
-        if folder is None:
-            out.append(Sweep(e, None))
-            continue
-        sweep, metrics, summaries = _read(folder)
-        out.append(Sweep(e, folder, sweep, metrics, summaries) if metrics else Sweep(e, None))
+        s = Sweep(e, None)
+        if folder is not None:
+            sweep, metrics, summaries = _read(folder)
+            if metrics:
+                s = Sweep(e, folder, sweep, metrics, summaries)
+        if e.panel == "reacher" and e.role == "agents":
+            s.partial = partial_variants(list(dirs), e.name, set(s.metrics or ()))
+        out.append(s)
     return out
 
 
@@ -151,27 +216,30 @@ def oracle_level(sweeps: list[Sweep]):
 
 
 def agent_variants(sweeps: list[Sweep]):
-    """``(label, experiment, metrics)`` of every Reacher agent variant present, in plan order."""
+    """``(label, experiment, metrics, seed_ids)`` of every Reacher agent variant present, in plan order:
+    each sweep's whole variants (``seed_ids`` ``None``: seeds ``0 .. S-1``), then those present only as seed
+    slices, their seeds in the label."""
     for s in sweeps:
-        if s.entry.panel == "reacher" and s.entry.role == "agents" and s.metrics:
-            for name, m in s.metrics.items():
-                label = (
-                    f"{s.entry.label or s.entry.name}: {name}"
-                    if len(s.metrics) > 1
-                    else (s.entry.label or name)
-                )
-                yield label, s.sweep["experiment"], m
+        if s.entry.panel != "reacher" or s.entry.role != "agents":
+            continue
+        whole, prefix = s.metrics or {}, s.entry.label or s.entry.name
+        many = len(whole) + len(s.partial) > 1
+        for name, m in whole.items():
+            yield (f"{prefix}: {name}" if many else (s.entry.label or name)), s.sweep["experiment"], m, None
+        for name, p in s.partial.items():
+            yield f"{prefix}: {name} ({p.seed_text()})", p.experiment, p.metrics, p.seed_ids
 
 
 def agent_returns(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     """``{label: returns [seeds, episodes]}`` of every Reacher agent variant present."""
-    return {label: episode_returns(exp, m) for label, exp, m in agent_variants(sweeps)}
+    return {label: episode_returns(exp, m) for label, exp, m, _ in agent_variants(sweeps)}
 
 
 def same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     """``{label: regret [seeds, episodes]}`` against the oracle on each seed-episode's own initial state,
     for the Reacher agents that record their initial states (LaPSRL) when the oracle sweep ran the same
-    seeds and at least as many episodes (``experiments.reacher_oracle.regret_vs_oracle``; other initial states
+    seeds (a seed slice's seeds among them) and at least as many episodes
+    (``experiments.reacher_oracle.regret_vs_oracle``; other initial states
     than the agent's, e.g. another base seed, leave the agent out)."""
     from lapsrl_mjx.experiments.reacher_oracle import regret_vs_oracle
 
@@ -179,11 +247,11 @@ def same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     if oracle is None or "init_qpos" not in oracle:
         return out
-    for label, _, m in agent_variants(sweeps):
+    for label, _, m, seed_ids in agent_variants(sweeps):
         if "init_qpos" not in m or m["return"].ndim != 2:
             continue
         try:
-            out[label] = regret_vs_oracle(m, oracle)
+            out[label] = regret_vs_oracle(m, oracle, seed_ids)
         except ValueError:  # too few oracle seeds or episodes, or other initial states
             continue
     return out

@@ -168,5 +168,10 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
         c = calls.get(s.entry.name, [])
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
         rows.append([s.entry.name, total, chunks, float(s.sweep.get("wall_time_s") or float("nan")), var])
+    for s in sweeps:  # variants present only as seed slices: their slices' chunks
+        for v, p in s.partial.items():
+            chunks = sum(t for summ in p.summaries for t in summ.get("chunk_times_s") or [])
+            label = f"{v} ({p.seed_text()}, seed slices)"
+            rows.append([f"{s.entry.name} (partial)", "n/a", chunks, float("nan"), label])
     head = ["sweep", "reproduce: wall time (s)", "chunks, all calls (s)", "last `run` (s)", "variants (s)"]
     return md_table(head, rows)

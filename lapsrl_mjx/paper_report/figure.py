@@ -69,7 +69,11 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
         ax.set_ylabel("average regret per episode (oracle - return)")
     else:
         ax.set_ylabel("episode return")
-    missing = [s.entry.name for s in sweeps if s.entry.panel == "reacher" and not s.metrics]
+    missing = [
+        s.entry.name + (" (seed slices only)" if s.partial else "")
+        for s in sweeps
+        if s.entry.panel == "reacher" and not s.metrics
+    ]
     if missing:
         ax.text(  # in the lower right corner, over what the curves leave there (returns rise to the top)
             0.98,
@@ -89,8 +93,10 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
     for a in axes:
         a.grid(alpha=0.3)
     seeds = sorted({s.sweep["seeds"] for s in sweeps if s.sweep})
+    sliced = "; a seed slice's curve: over its seeds" if any(s.partial for s in sweeps) else ""
     fig.suptitle(
-        f"Fig. 1 reproduced: mean over {'/'.join(map(str, seeds)) or '?'} seeds, bands = ±1 standard error",
+        f"Fig. 1 reproduced: mean over {'/'.join(map(str, seeds)) or '?'} seeds{sliced}, bands = ±1 standard"
+        " error",
         fontsize=10,
     )
     fig.tight_layout()

@@ -236,7 +236,7 @@ def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
         claims.append(
             head + f"{best[0]}; " + "; ".join(f"{r[0]} {_fmt(r[col])} after {r[2]} episodes" for r in rows)
         )
-        claims += _reacher_verdict(equal, {label: e for label, e, _ in agent_variants(sweeps)}, short, ks)
+        claims += _reacher_verdict(equal, {label: e for label, e, *_ in agent_variants(sweeps)}, short, ks)
     return lines, claims
 
 
