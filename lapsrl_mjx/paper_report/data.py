@@ -138,8 +138,8 @@ def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
 
 def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
     """One :class:`Sweep` per plan entry, in order: its results where ``found`` has its folder, else empty;
-    for the Reacher agents, also the variants that ``dirs`` hold only as finished seed slices
-    (:func:`partial_variants`)."""
+    for the Reacher agents, also the variants (of those the entry names, if it names any) that ``dirs`` hold
+    only as finished seed slices (:func:`partial_variants`)."""
     out = []
     for e in plan:
         folder = found.get(e.name)
@@ -149,7 +149,8 @@ def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
             if metrics:
                 s = Sweep(e, folder, sweep, metrics, summaries)
         if e.panel == "reacher" and e.role == "agents":
-            s.partial = partial_variants(list(dirs), e.name, set(s.metrics or ()))
+            found_partial = partial_variants(list(dirs), e.name, set(s.metrics or ()))
+            s.partial = {v: p for v, p in found_partial.items() if not e.variants or v in e.variants}
         out.append(s)
     return out
 
