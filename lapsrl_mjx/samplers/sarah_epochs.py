@@ -1,6 +1,6 @@
 """SARAH-LD's chain as loops: epochs (a full-gradient step, then minibatch steps) until the step count.
 
-:func:`run` takes a :class:`sarah_ld.Kernel`'s pieces and runs them as XLA while loops: the epoch's
+:func:`run` takes a :class:`sarah_state.Kernel`'s pieces and runs them as XLA while loops: the epoch's
 minibatch steps ``unroll`` at a time while that many remain (fewer loop iterations: on a GPU each copies
 its predicate to the host), then one at a time; or, with ``inner``, as one call per epoch (the Pallas
 kernel's, ``pallas_sarah.inner``). ``sarah_ld.sample`` calls it.
@@ -9,27 +9,24 @@ kernel's, ``pallas_sarah.inner``). ``sarah_ld.sample`` calls it.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 
 from lapsrl_mjx.samplers.sampler_settings import BLOCK, STEP
-
-if TYPE_CHECKING:
-    from lapsrl_mjx.samplers import sarah_ld
+from lapsrl_mjx.samplers.sarah_state import Context, Kernel, State
 
 
 def run(
-    kernel: sarah_ld.Kernel,
+    kernel: Kernel,
     key,
-    state: sarah_ld.State,
-    ctx: sarah_ld.Context,
+    state: State,
+    ctx: Context,
     total,
     unroll: int = 1,
     inner: Callable | None = None,
     draws: str = STEP,
-) -> sarah_ld.State:
+) -> State:
     """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``.
 
     ``unroll`` minibatch steps run per iteration of the epoch's loop while at least that many remain,
