@@ -174,7 +174,7 @@ def machines_section(sweeps: list) -> list[str]:
     """The machine of each sweep (of each variant, where a record filled by several machines holds variants
     of one sweep that ran on different ones; of each seed slice of a variant merged from slices that ran on
     different ones) and every set of package versions the summaries name."""
-    lines, versions = [], {}
+    lines, ran = [], []  # ran: (sweep name, summary) of every run named, whole variants and seed slices
     for s in sweeps:
         if not s.summaries:
             continue
@@ -183,9 +183,7 @@ def machines_section(sweeps: list) -> list[str]:
             lines.append(f"- {s.entry.name}: {next(iter(machines.values()))}")
         else:
             lines += [f"- {s.entry.name}/{v}: {m}" for v, m in machines.items()]
-        for summ in s.summaries.values():
-            text = ", ".join(f"{k} {v}" for k, v in summ["versions"].items())
-            versions.setdefault(text, s.entry.name)
+        ran += [(s.entry.name, summ) for summ in s.summaries.values()]
     for s in sweeps:  # variants present only as seed slices: each slice's machine
         for v, p in s.partial.items():
             parts = [
@@ -193,9 +191,10 @@ def machines_section(sweeps: list) -> list[str]:
                 for (a, b), r in zip(p.ranges, p.summaries, strict=True)
             ]
             lines.append(f"- {s.entry.name}/{v} (seed slices): " + "; ".join(parts))
-            for summ in p.summaries:
-                text = ", ".join(f"{k} {v}" for k, v in summ["versions"].items())
-                versions.setdefault(text, s.entry.name)
+            ran += [(s.entry.name, summ) for summ in p.summaries]
+    versions = {}
+    for name, summ in ran:
+        versions.setdefault(", ".join(f"{k} {x}" for k, x in summ["versions"].items()), name)
     if len(versions) == 1:
         lines += ["", "Versions: " + next(iter(versions)), ""]
     elif versions:
