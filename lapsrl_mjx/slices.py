@@ -75,6 +75,18 @@ def cover(ranges, seeds: int) -> list[tuple[int, int]] | None:
     return walk(0)
 
 
+def concatenated(folders) -> dict[str, np.ndarray]:
+    """The ``metrics.npz`` of slice folders, in the order given, concatenated over seeds; raises
+    ``ValueError`` when they hold different metrics."""
+    parts = []
+    for folder in folders:
+        with np.load(Path(folder) / "metrics.npz") as z:
+            parts.append({k: z[k] for k in z.files})
+    if any(p.keys() != parts[0].keys() for p in parts):
+        raise ValueError("the slices hold different metrics")
+    return {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+
+
 def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
     """Write ``sweep_dir/variant/`` from the finished slices when they cover every seed; returns whether
     it did (``False``: slices missing, or the variant's result is already there)."""
@@ -87,15 +99,11 @@ def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
     tiles = cover(have, sweep.seeds)
     if tiles is None:
         return False
-    parts, records = [], []
-    for r in tiles:
-        with np.load(have[r] / "metrics.npz") as z:
-            parts.append({k: z[k] for k in z.files})
-        records.append(json.loads((have[r] / "summary.json").read_text()))
-    keys = parts[0].keys()
-    if any(p.keys() != keys for p in parts):
-        raise ValueError(f"{sweep_dir}: the slices of {variant} hold different metrics")
-    metrics = {k: np.concatenate([p[k] for p in parts], axis=0) for k in keys}
+    records = [json.loads((have[r] / "summary.json").read_text()) for r in tiles]
+    try:
+        metrics = concatenated([have[r] for r in tiles])
+    except ValueError:
+        raise ValueError(f"{sweep_dir}: the slices of {variant} hold different metrics") from None
     exp = experiments.get(sweep.experiment)
     last = records[-1]
     ge = metrics.get("grad_evals")

@@ -104,7 +104,7 @@ def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
     """``{variant: Partial}`` of sweep ``name``'s finished seed slices in ``dirs`` (``DIR/name/V.seeds_A_B``,
     every episode run) whose variant is not among ``whole``: slices that overlap an earlier one (by start)
     are left out; a variant whose slices hold different metrics is left out."""
-    from lapsrl_mjx.slices import parse_name
+    from lapsrl_mjx.slices import concatenated, parse_name
 
     found: dict[str, dict] = {}
     for d in map(Path, dirs):
@@ -117,21 +117,18 @@ def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
                 found.setdefault(parsed[0], {}).setdefault(parsed[1:], (f.parent, summary))
     out = {}
     for variant, ranges in found.items():
-        parts, ids, summaries, kept, end = [], [], [], [], 0
-        for (a, b), (folder, summary) in sorted(ranges.items()):
-            if a < end:
-                continue
-            with np.load(folder / "metrics.npz") as z:
-                parts.append({k: z[k] for k in z.files})
-            ids.append(np.arange(a, b))
-            summaries.append(summary)
-            kept.append((a, b))
-            end = b
-        if any(p.keys() != parts[0].keys() for p in parts):
+        kept, end = [], 0
+        for a, b in sorted(ranges):
+            if a >= end:
+                kept.append((a, b))
+                end = b
+        try:
+            metrics = concatenated([ranges[r][0] for r in kept])
+        except ValueError:
             continue
-        metrics = {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}
+        summaries = [ranges[r][1] for r in kept]
+        ids = np.concatenate([np.arange(a, b) for a, b in kept])
         first = summaries[0]
-        ids = np.concatenate(ids)
         out[variant] = Partial(first["experiment"], metrics, ids, first["seeds"], summaries, kept)
     return out
 
