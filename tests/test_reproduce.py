@@ -365,18 +365,27 @@ def test_report_shows_a_variant_present_only_as_seed_slices(tmp_path):
     oracle = {"icem": {"return": oracle_ret, "init_qpos": qpos, "init_qvel": -qpos}}
     _write_sweep(tmp_path, "reacher_oracle", "reacher_oracle", {"icem": {}}, oracle, E, S)
 
-    def write_slice(a, b, done=E):
+    def write_slice(a, b, done=E, variant="learns", group=None):
         m = {"return": np.full((b - a, E), -5.0), "init_qpos": qpos[a:b], "init_qvel": -qpos[a:b]}
-        summary = {**_summary("learns", 1.0), "experiment": "reacher", "seeds": S, "episodes": E}
-        summary["episodes_done"] = done
-        results.write_variant(tmp_path / "reacher" / f"learns.seeds_{a}_{b}", m, summary)
+        summary = {**_summary(variant, 1.0), "experiment": "reacher", "seeds": S, "episodes": E}
+        summary.update(episodes_done=done, group=group)
+        results.write_variant(tmp_path / "reacher" / f"{variant}.seeds_{a}_{b}", m, summary)
 
     write_slice(2, 4)
     write_slice(3, 5)  # overlaps seeds 2-3: left out
     write_slice(6, 7)
     write_slice(7, 8, done=E - 1)  # unfinished: left out
+    for v in ("g1", "g2"):  # one program ran both variants on seeds 0-1
+        write_slice(0, 2, variant=v, group=["g1", "g2"])
     run_cli("report", tmp_path, check=True)
     md = (tmp_path / "REPORT.md").read_text()
+    # the wall-time table: a row a slice; the grouped slice once, its chunk times counted once
+    walls = [line for line in md.splitlines() if line.startswith("| reacher (partial) |")]
+    assert [c.split("|")[3:6] for c in walls] == [
+        [" 0.750 ", " n/a ", " g1 + g2 (one program) (seeds 0-1 of 8, seed slice) "],
+        [" 0.750 ", " n/a ", " learns (seeds 2-3 of 8, seed slice) "],
+        [" 0.750 ", " n/a ", " learns (seeds 6 of 8, seed slice) "],
+    ], walls
     row = next(line for line in md.splitlines() if line.startswith("| LaPSRL: learns (seeds 2-3, 6 of 8) |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:3] == ["3", "10"]  # three seeds, ten episodes

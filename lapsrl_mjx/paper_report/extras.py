@@ -168,10 +168,19 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
         c = calls.get(s.entry.name, [])
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
         rows.append([s.entry.name, total, chunks, float(s.sweep.get("wall_time_s") or float("nan")), var])
-    for s in sweeps:  # variants present only as seed slices: their slices' chunks
+    for s in sweeps:  # variants present only as seed slices: a row a slice, a group's slice once
+        seen = set()
         for v, p in s.partial.items():
-            chunks = sum(t for summ in p.summaries for t in summ.get("chunk_times_s") or [])
-            label = f"{v} ({p.seed_text()}, seed slices)"
-            rows.append([f"{s.entry.name} (partial)", "n/a", chunks, float("nan"), label])
+            for (a, b), summ in zip(p.ranges, p.summaries, strict=True):
+                members = tuple(
+                    m for m in summ.get("group") or () if (a, b) in getattr(s.partial.get(m), "ranges", ())
+                ) or (v,)
+                if (members, a) in seen:
+                    continue
+                seen.add((members, a))
+                label = " + ".join(members) + (" (one program)" if len(members) > 1 else "")
+                label += f" (seeds {f'{a}-{b - 1}' if b - 1 > a else a} of {p.seeds}, seed slice)"
+                chunks = sum(summ.get("chunk_times_s") or [])
+                rows.append([f"{s.entry.name} (partial)", "n/a", chunks, float("nan"), label])
     head = ["sweep", "reproduce: wall time (s)", "chunks, all calls (s)", "last `run` (s)", "variants (s)"]
     return md_table(head, rows)

@@ -24,7 +24,7 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15.5, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(15.5, 5.4))
     titles = {"bandit": "(a) Gaussian bandit", "cartpole": "(b) Cartpole", "reacher": "(c) Reacher"}
     for ax, panel in zip(axes[:2], ("bandit", "cartpole"), strict=True):
         present = [s for s in sweeps if s.entry.panel == panel and s.metrics]
@@ -74,22 +74,15 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
         for s in sweeps
         if s.entry.panel == "reacher" and not s.metrics
     ]
-    if missing:
-        ax.text(  # in the lower right corner, over what the curves leave there (returns rise to the top)
-            0.98,
-            0.03,
-            "missing: " + ", ".join(missing),
-            transform=ax.transAxes,
-            fontsize=8,
-            color="gray",
-            ha="right",
-            va="bottom",
-            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8},
-        )
+    note = "missing: " + ", ".join(missing) if missing else None
     ax.set_xscale("log")
     ax.set_xlabel("episode (log scale)")
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:  # below the panel (inside, it hides curves); the note as its title
+        ax.legend(
+            fontsize=7, title=note, title_fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2
+        )
+    elif note:
+        ax.text(0.5, 0.5, note, transform=ax.transAxes, fontsize=8, color="gray", ha="center", va="center")
     for a in axes:
         a.grid(alpha=0.3)
     seeds = sorted({s.sweep["seeds"] for s in sweeps if s.sweep})
