@@ -1,0 +1,103 @@
+"""The seed slices a sweep still needs, each of at most ``--chains`` chains (variants x seeds).
+
+A sweep longer than one machine's time runs as seed slices (:mod:`lapsrl_mjx.slices`), and the variants
+of a sweep that groups them (``group = true``) run as one program when they share a slice's seeds. This
+reads which seeds of each variant ``OUT/<sweep>/`` holds finished, for the sweep's settings as they are
+now (the variant's own folder, or its finished slices: :func:`lapsrl_mjx.store.finished`), and plans the
+rest: the earliest missing seed first, the variants of one group that miss that seed together, as many
+seeds as ``--chains`` allows and the variants still miss. Each line is a ``SLICE`` value for
+``benchmarks/gpu/gpu_paper.sh`` (phase ``reacher_slice``), or ``--variants V --seed-range A:B`` for
+``lapsrl-mjx run``.
+
+    python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lapsrl_mjx import grouping, slices, store, sweeps
+
+
+def missing_seeds(sweep_dir: Path, sweep) -> dict[str, list[int]]:
+    """``{variant: seeds (sorted)}`` that ``sweep_dir`` lacks finished, for every variant of ``sweep``."""
+    out = {}
+    for name, cfg in sweep.variants.items():
+        if store.finished(sweep_dir / name, cfg, sweep):
+            out[name] = []
+            continue
+        have = set()
+        for a, b in slices.finished_slices(sweep_dir, name, cfg, sweep):
+            have.update(range(a, b))
+        out[name] = [s for s in range(sweep.seeds) if s not in have]
+    return out
+
+
+def plan(
+    missing: dict[str, list[int]], groups: list[list[str]], chains: int
+) -> list[tuple[list[str], int, int]]:
+    """Slices ``(variants, A, B)`` that run every seed of ``missing``, each at most ``chains`` chains:
+    the earliest missing seed first, with the variants of its group that miss it too (in group order,
+    as many as ``chains`` holds), over the seeds from it that all of them miss, up to ``chains // k``."""
+    if chains < 1:
+        raise ValueError(f"chains must be at least 1, got {chains}")
+    todo = {v: sorted(s) for v, s in missing.items() if s}
+    group_of = {v: g for g in groups for v in g}
+    out = []
+    while todo:
+        start = min(s[0] for s in todo.values())
+        first = next(v for g in groups for v in g if v in todo and todo[v][0] == start)
+        names = [v for v in group_of.get(first, [first]) if v in todo and todo[v][0] == start][:chains]
+        stop = start + 1
+        while stop - start < chains // len(names) and all(stop in todo[v] for v in names):
+            stop += 1
+        out.append((names, start, stop))
+        for v in names:
+            todo[v] = [s for s in todo[v] if s >= stop]
+            if not todo[v]:
+                del todo[v]
+    return out
+
+
+def _ranges(seeds: list[int]) -> str:
+    """``[5, 6, 7, 9]`` as ``"5-7, 9"``; ``"-"`` for none."""
+    runs: list[list[int]] = []
+    for s in seeds:
+        if runs and runs[-1][1] == s - 1:
+            runs[-1][1] = s
+        else:
+            runs.append([s, s])
+    return ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in runs) or "-"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sweep", help="the sweep file, e.g. sweeps/reacher.toml")
+    p.add_argument("out", help="the results folder that holds OUT/<sweep>/ (e.g. docs/results/paper)")
+    p.add_argument("--chains", type=int, default=25, help="chains a slice at most (default 25)")
+    p.add_argument("--set", action="append", default=[], help="KEY=VALUE override (as lapsrl-mjx run)")
+    args = p.parse_args(argv)
+    if args.chains < 1:
+        p.error(f"--chains must be at least 1, got {args.chains}")
+    sweep = sweeps.load(args.sweep, args.set)
+    missing = missing_seeds(Path(args.out) / sweep.name, sweep)
+    print(f"{sweep.name} ({args.sweep}, {sweep.seeds} seeds) in {args.out}:")
+    print("\n| variant | seeds finished | seeds to run |\n| --- | --- | --- |")
+    for v, left in missing.items():
+        done = [s for s in range(sweep.seeds) if s not in set(left)]
+        print(f"| {v} | {_ranges(done)} | {_ranges(left)} |")
+    groups = grouping.groups(sweep.variants) if sweep.group else [[v] for v in sweep.variants]
+    todo = plan(missing, groups, args.chains)
+    if not todo:
+        print("\nevery seed of every variant is finished")
+        return 0
+    print(f"\n{len(todo)} slice(s) of at most {args.chains} chains, in order (SLICE=...):")
+    for names, a, b in todo:
+        print(f"  {sweep.name}/{','.join(names)}:{a}:{b}   ({len(names) * (b - a)} chains)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""lapsrl_mjx/tools/slice_plan.py: which seeds a folder lacks, and the slices that run them."""
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from lapsrl_mjx import results, settings, sweeps
+from lapsrl_mjx.tools import slice_plan
+
+GROUP = [["a", "b", "c", "d"]]
+
+
+def test_the_earliest_missing_seed_first_with_its_group():
+    missing = {"a": list(range(5, 50)), **{v: list(range(6, 50)) for v in "bcd"}}
+    got = slice_plan.plan(missing, GROUP, 25)
+    assert got[:2] == [(["a"], 5, 30), (["b", "c", "d"], 6, 14)]
+    # once "a" meets the others again (seed 30), the four run as one program of 6 seeds
+    assert got[4:] == [(["a", "b", "c", "d"], 30, 36), (["a", "b", "c", "d"], 36, 42)] + [
+        (["a", "b", "c", "d"], 42, 48),
+        (["a", "b", "c", "d"], 48, 50),
+    ]
+    for v, seeds in missing.items():  # every missing seed once, no slice above 25 chains
+        ran = [s for names, a, b in got if v in names for s in range(a, b)]
+        assert ran == seeds
+    assert all(len(names) * (b - a) <= 25 for names, a, b in got)
+
+
+def test_holes_other_groups_and_fewer_chains_than_variants():
+    # "a" misses 0-1 and 4, "b" 0-3: a slice stops where one of its variants has its seed
+    got = slice_plan.plan({"a": [0, 1, 4], "b": [0, 1, 2, 3], "x": [2]}, [["a", "b"], ["x"]], 10)
+    assert got == [(["a", "b"], 0, 2), (["b"], 2, 4), (["x"], 2, 3), (["a"], 4, 5)]
+    # three variants, two chains: one seed of two of them, then the third
+    assert slice_plan.plan({v: [0] for v in "abc"}, [["a", "b", "c"]], 2) == [
+        (["a", "b"], 0, 1),
+        (["c"], 0, 1),
+    ]
+    assert slice_plan.plan({"a": [], "b": []}, [["a", "b"]], 5) == []
+    with pytest.raises(ValueError, match="at least 1"):
+        slice_plan.plan({"a": [0]}, [["a"]], 0)
+
+
+def _finished(folder, cfg, sweep, a, b, done=None):
+    summary = {
+        "config": settings.to_dict(cfg),
+        "seeds": sweep.seeds,
+        "episodes": sweep.episodes,
+        "episodes_done": sweep.episodes if done is None else done,
+        "seed": sweep.seed,
+        "seed_range": [a, b],
+    }
+    results.write_variant(folder, {"return": np.zeros((b - a, sweep.episodes))}, summary)
+
+
+def test_missing_seeds_reads_finished_slices_of_these_settings(tmp_path, capsys):
+    path = ROOT / "sweeps" / "reacher.toml"
+    sweep = sweeps.load(path)
+    d = tmp_path / "reacher"
+    cfg = sweep.variants["learns_sqrt_branch_4n"]
+    _finished(d / "learns_sqrt_branch_4n.seeds_0_5", cfg, sweep, 0, 5)
+    _finished(d / "learns_sqrt_branch_4n.seeds_10_12", cfg, sweep, 10, 12, done=3)  # unfinished: not counted
+    other = settings.update(
+        sweep.variants["paper_alpha_10000n"], fixed_steps=10
+    )  # other settings: not counted
+    _finished(d / "paper_alpha_10000n.seeds_0_6", other, sweep, 0, 6)
+    for v in ("beyond_paper_fitted_std", "paper_alpha_100000n"):
+        _finished(d / f"{v}.seeds_0_6", sweep.variants[v], sweep, 0, 6)
+    missing = slice_plan.missing_seeds(d, sweep)
+    assert missing["learns_sqrt_branch_4n"] == list(range(5, 50))
+    assert missing["paper_alpha_10000n"] == list(range(50))
+    assert missing["beyond_paper_fitted_std"] == missing["paper_alpha_100000n"] == list(range(6, 50))
+    assert slice_plan.main([str(path), str(tmp_path), "--chains", "30"]) == 0
+    out = capsys.readouterr().out
+    assert "| learns_sqrt_branch_4n | 0-4 | 5-49 |" in out and "| paper_alpha_10000n | - | 0-49 |" in out
+    # seed 0 first: paper_alpha_10000n alone; then from 5 and 6 as above
+    lines = [line.split()[0] for line in out.splitlines() if line.startswith("  reacher/")]
+    assert lines[:3] == [
+        "reacher/paper_alpha_10000n:0:30",
+        "reacher/learns_sqrt_branch_4n:5:35",
+        "reacher/beyond_paper_fitted_std,paper_alpha_100000n:6:21",
+    ]
+    # a folder with the variant whole: nothing left of it
+    _finished(d / "paper_alpha_10000n", sweep.variants["paper_alpha_10000n"], sweep, 0, 50)
+    assert slice_plan.missing_seeds(d, sweep)["paper_alpha_10000n"] == []
