@@ -32,6 +32,18 @@ def parse_name(name: str) -> tuple[str, int, int] | None:
     return (m["variant"], int(m["a"]), int(m["b"])) if m else None
 
 
+def runs_text(seeds) -> str:
+    """Seed numbers, ascending, as runs of consecutive ones: ``[0, 1, 2, 4]`` -> ``"0-2, 4"``; ``""``
+    for none."""
+    runs: list[list[int]] = []
+    for i in map(int, seeds):
+        if runs and runs[-1][1] == i - 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in runs)
+
+
 def parse_range(text: str, seeds: int) -> tuple[int, int]:
     """``"A:B"`` as ``(A, B)`` with ``0 <= A < B <= seeds``; raises :class:`SliceError`."""
     m = re.fullmatch(r"\s*(\d+)\s*:\s*(\d+)\s*", text or "")

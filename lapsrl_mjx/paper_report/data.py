@@ -81,13 +81,9 @@ class Partial:
 
     def seed_text(self) -> str:
         """``"seeds 0-4 of 50"`` (several runs of consecutive seeds: ``"seeds 0-4, 10-19 of 50"``)."""
-        ids, runs = [int(i) for i in self.seed_ids], []
-        for i in ids:
-            if runs and runs[-1][1] == i - 1:
-                runs[-1][1] = i
-            else:
-                runs.append([i, i])
-        return "seeds " + ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in runs) + f" of {self.seeds}"
+        from lapsrl_mjx.slices import runs_text
+
+        return f"seeds {runs_text(self.seed_ids)} of {self.seeds}"
 
 
 @dataclasses.dataclass

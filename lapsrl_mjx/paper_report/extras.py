@@ -11,6 +11,7 @@ from lapsrl_mjx.paper_report.data import DIMENSIONS, Sweep
 from lapsrl_mjx.paper_report.panels import md_table
 from lapsrl_mjx.paper_report.stats import data_counts, gradient_bound
 from lapsrl_mjx.results import variant_config
+from lapsrl_mjx.slices import runs_text
 
 
 def _with_dimension(sweeps: list[Sweep]):
@@ -179,7 +180,7 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
                     continue
                 seen.add((members, a))
                 label = " + ".join(members) + (" (one program)" if len(members) > 1 else "")
-                label += f" (seeds {f'{a}-{b - 1}' if b - 1 > a else a} of {p.seeds}, seed slice)"
+                label += f" (seeds {runs_text(range(a, b))} of {p.seeds}, seed slice)"
                 chunks = sum(summ.get("chunk_times_s") or [])
                 rows.append([f"{s.entry.name} (partial)", "n/a", chunks, float("nan"), label])
     head = ["sweep", "reproduce: wall time (s)", "chunks, all calls (s)", "last `run` (s)", "variants (s)"]

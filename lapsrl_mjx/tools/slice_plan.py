@@ -61,17 +61,6 @@ def plan(
     return out
 
 
-def _ranges(seeds: list[int]) -> str:
-    """``[5, 6, 7, 9]`` as ``"5-7, 9"``; ``"-"`` for none."""
-    runs: list[list[int]] = []
-    for s in seeds:
-        if runs and runs[-1][1] == s - 1:
-            runs[-1][1] = s
-        else:
-            runs.append([s, s])
-    return ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in runs) or "-"
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("sweep", help="the sweep file, e.g. sweeps/reacher.toml")
@@ -87,7 +76,7 @@ def main(argv=None) -> int:
     print("\n| variant | seeds finished | seeds to run |\n| --- | --- | --- |")
     for v, left in missing.items():
         done = [s for s in range(sweep.seeds) if s not in set(left)]
-        print(f"| {v} | {_ranges(done)} | {_ranges(left)} |")
+        print(f"| {v} | {slices.runs_text(done) or '-'} | {slices.runs_text(left) or '-'} |")
     groups = grouping.groups(sweep.variants) if sweep.group else [[v] for v in sweep.variants]
     todo = plan(missing, groups, args.chains)
     if not todo:
