@@ -78,6 +78,8 @@ def test_missing_seeds_reads_finished_slices_of_these_settings(tmp_path, capsys)
         "reacher/learns_sqrt_branch_4n:5:35",
         "reacher/beyond_paper_fitted_std,paper_alpha_100000n:6:21",
     ]
+    assert slice_plan.main([str(path), str(tmp_path), "--chains", "30", "--next"]) == 0
+    assert capsys.readouterr().out == "reacher/paper_alpha_10000n:0:30\n"
     # a folder with the variant whole: nothing left of it
     _finished(d / "paper_alpha_10000n", sweep.variants["paper_alpha_10000n"], sweep, 0, 50)
     assert slice_plan.missing_seeds(d, sweep)["paper_alpha_10000n"] == []

@@ -27,6 +27,8 @@
 #            (reacher_oracle: "episodes=100"). XLA_FLAGS set before the script reach its runs (the record's
 #            first Reacher LaPSRL slice ran with XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL).
 #            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
+#            SLICE=next: the first of the slices `python3 -m lapsrl_mjx.tools.slice_plan` plans for the
+#            Reacher sweep from the record docs/results/paper, of at most CHAINS (default 25) chains.
 #            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
 #            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
@@ -350,7 +352,15 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
                   # overrides, the plan's `full` ones (reacher_oracle: episodes=100), for every slice named.
                   # Several slices run side by side on the card, one process each with an equal share of its
                   # memory; whether that beats one after another shows in the episode times of their logs
-                  # (results/gpu/slice_*.log) against a slice alone. Not in the default list
+                  # (results/gpu/slice_*.log) against a slice alone. SLICE=next: the first slice that
+                  # `tools.slice_plan --next` plans for the Reacher sweep from the record, of at most
+                  # CHAINS (default 25) chains. Not in the default list
+    if [ "$SLICE" = next ]; then
+      SLICE=$(python3 -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper \
+        --chains "${CHAINS:-25}" --next)
+      [ -n "$SLICE" ] || { echo "phase $phase: every seed of the Reacher sweep is in the record"; continue; }
+      echo "phase $phase: SLICE=next is $SLICE"
+    fi
     k=$(wc -w <<< "$SLICE"); pids=(); sums=(); names=()
     for one in $SLICE; do
       spec=${one%%:*}; r=${one#*:}; sw=reacher; v=$spec

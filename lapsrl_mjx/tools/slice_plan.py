@@ -6,8 +6,8 @@ reads which seeds of each variant ``OUT/<sweep>/`` holds finished, for the sweep
 now (the variant's own folder, or its finished slices: :func:`lapsrl_mjx.store.finished`), and plans the
 rest: the earliest missing seed first, the variants of one group that miss that seed together, as many
 seeds as ``--chains`` allows and the variants still miss. Each line is a ``SLICE`` value for
-``benchmarks/gpu/gpu_paper.sh`` (phase ``reacher_slice``), or ``--variants V --seed-range A:B`` for
-``lapsrl-mjx run``.
+``benchmarks/gpu/gpu_paper.sh`` (phase ``reacher_slice``; ``SLICE=next`` there takes the first, from
+``--next``), or ``--variants V --seed-range A:B`` for ``lapsrl-mjx run``.
 
     python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25
 """
@@ -67,18 +67,25 @@ def main(argv=None) -> int:
     p.add_argument("out", help="the results folder that holds OUT/<sweep>/ (e.g. docs/results/paper)")
     p.add_argument("--chains", type=int, default=25, help="chains a slice at most (default 25)")
     p.add_argument("--set", action="append", default=[], help="KEY=VALUE override (as lapsrl-mjx run)")
+    p.add_argument(
+        "--next", action="store_true", help="print only the first slice's SLICE value (none: all done)"
+    )
     args = p.parse_args(argv)
     if args.chains < 1:
         p.error(f"--chains must be at least 1, got {args.chains}")
     sweep = sweeps.load(args.sweep, args.set)
     missing = missing_seeds(Path(args.out) / sweep.name, sweep)
+    groups = grouping.groups(sweep.variants) if sweep.group else [[v] for v in sweep.variants]
+    todo = plan(missing, groups, args.chains)
+    if args.next:
+        for names, a, b in todo[:1]:
+            print(f"{sweep.name}/{','.join(names)}:{a}:{b}")
+        return 0
     print(f"{sweep.name} ({args.sweep}, {sweep.seeds} seeds) in {args.out}:")
     print("\n| variant | seeds finished | seeds to run |\n| --- | --- | --- |")
     for v, left in missing.items():
         done = [s for s in range(sweep.seeds) if s not in set(left)]
         print(f"| {v} | {slices.runs_text(done) or '-'} | {slices.runs_text(left) or '-'} |")
-    groups = grouping.groups(sweep.variants) if sweep.group else [[v] for v in sweep.variants]
-    todo = plan(missing, groups, args.chains)
     if not todo:
         print("\nevery seed of every variant is finished")
         return 0
