@@ -394,6 +394,20 @@ def test_report_shows_a_variant_present_only_as_seed_slices(tmp_path):
     assert "no variant has every seed yet" in md and "panel (c) shows the finished ones" in md
 
 
+def _reacher_claim(root, lapsrl: dict, td3, ppo) -> str:
+    """The Reacher claim's cell of REPORT.md for LaPSRL variants ``{name: returns [S, E]}`` and TD3's and
+    PPO's episode returns ``[S, 300, 1]``, with no oracle."""
+    S, E = next(iter(lapsrl.values())).shape
+    variants = {v: {"agent": "lapsrl"} for v in lapsrl}
+    _write_sweep(root, "reacher", "reacher", variants, {v: {"return": r} for v, r in lapsrl.items()}, E, S)
+    for name, r in (("reacher_td3", td3), ("reacher_ppo", ppo)):
+        m = {"a": {"episode_return": r, "episode_done": np.ones(r.shape, bool)}}
+        _write_sweep(root, name, name, {"a": {"agent": name[8:]}}, m, r.shape[1], S)
+    run_cli("report", root, check=True)
+    md = (root / "REPORT.md").read_text()
+    return next(line for line in md.splitlines() if line.startswith("| reacher |"))
+
+
 def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
     # LaPSRL's 10 episodes against TD3 and PPO over the same episodes (the last tenth: episode 10)
     S = 3
@@ -403,19 +417,29 @@ def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
     td3[:, 9, 0] = [-20.0, -21.0, -19.0]
     ppo = np.full((S, 300, 1), -30.0)
     ppo[:, 9, 0] = [-4.1, -3.9, -4.0]  # as good as LaPSRL at episode 10
-    _write_sweep(
-        tmp_path, "reacher", "reacher", {"learns": {"agent": "lapsrl"}}, {"learns": {"return": lap}}, 10, S
-    )
-    for name, r in (("reacher_td3", td3), ("reacher_ppo", ppo)):
-        m = {"a": {"episode_return": r, "episode_done": np.ones((S, 300, 1), bool)}}
-        _write_sweep(tmp_path, name, name, {"a": {"agent": name[8:]}}, m, 300, S)
-    run_cli("report", tmp_path, check=True)
-    md = (tmp_path / "REPORT.md").read_text()
-    claim = next(line for line in md.splitlines() if line.startswith("| reacher |"))
+    claim = _reacher_claim(tmp_path, {"learns": lap}, td3, ppo)
     assert "at the same data (episodes 10-10): LaPSRL returns -4" in claim, claim
     assert "TD3 -20.000 (+27.2 s.e.: agrees)" in claim  # 16 / hypot(0.115, 0.577)
     assert "PPO -4.000 (+0.0 s.e.: differs)" in claim
     assert "ours, highest final return: TD3" in claim  # no oracle: returns, not regrets
+
+
+def test_reacher_claim_judges_each_lapsrl_variant(tmp_path):
+    # two LaPSRL variants: one above TD3 at the same data, one below it; the best one's verdict first,
+    # then each variant's against both baselines (agrees only if above both)
+    S = 3
+    good, poor = np.full((S, 10), -6.0), np.full((S, 10), -6.0)
+    good[:, -1] = [-4.0, -4.2, -3.8]
+    poor[:, -1] = [-25.0, -26.0, -24.0]
+    td3, ppo = np.full((S, 300, 1), -2.0), np.full((S, 300, 1), -2.0)
+    td3[:, 9, 0], ppo[:, 9, 0] = [-21.0, -20.0, -19.0], [-31.0, -30.0, -29.0]
+    claim = _reacher_claim(tmp_path, {"good": good, "poor": poor}, td3, ppo)
+    assert "at the same data (episodes 10-10): LaPSRL: good returns -4" in claim, claim
+    each = claim.split("each LaPSRL variant at the same data: ")[1]
+    # good: 16 / hypot(0.115, 0.577) = +27.2 over TD3, 26 / 0.589 = +44.2 over PPO;
+    # poor: -5 / hypot(0.577, 0.577) = -6.1 and +6.1
+    assert each.startswith("LaPSRL: good -4.000 (TD3 +27.2 s.e., PPO +44.2 s.e.: agrees); "), each
+    assert "LaPSRL: poor -25.000 (TD3 -6.1 s.e., PPO +6.1 s.e.: differs)" in each, each
 
 
 def test_record_keeps_finished_sweeps_and_reproduce_from_it_runs_only_the_rest(tmp_path, capsys):

@@ -243,18 +243,34 @@ def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
 def _reacher_verdict(equal: dict, kinds: dict[str, str], short: int, ks: int) -> list[str]:
     """The paper's claim that TD3 and PPO learn less in the same time, judged at the same data: the best
     LaPSRL variant's return over the shortest run's last tenth against each baseline's over the same
-    episodes, "agrees" if it is higher by more than 2 combined standard errors."""
+    episodes, "agrees" if it is higher by more than 2 combined standard errors; with several LaPSRL
+    variants, then each of them (best first), "agrees" if it is so against every baseline."""
     lap = [k for k, e in kinds.items() if e == "reacher"]
     others = [k for k, e in kinds.items() if e != "reacher"]
     if not lap or not others:
         return []
-    best = max(lap, key=lambda k: equal[k][0])
-    parts = []
-    for o in others:
-        z = _z(equal[best][0], equal[best][1], equal[o][0], equal[o][1])
-        word = "agrees" if z > 2 else "differs"
-        parts.append(f"{o} {_fmt(equal[o][0])} ({z:+.1f} s.e.: {word})")
-    return [
+    lap.sort(key=lambda k: -equal[k][0])
+
+    def z(k, o):
+        return _z(equal[k][0], equal[k][1], equal[o][0], equal[o][1])
+
+    best = lap[0]
+    parts = [f"{o} {_fmt(equal[o][0])} ({z(best, o):+.1f} s.e.: {_word(z(best, o))})" for o in others]
+    out = [
         f"at the same data (episodes {short - ks + 1}-{short}): {best} returns {_fmt(equal[best][0])}; "
         + "; ".join(parts)
     ]
+    if len(lap) > 1:
+        each = [
+            f"{k} {_fmt(equal[k][0])} ("
+            + ", ".join(f"{o} {z(k, o):+.1f} s.e." for o in others)
+            + f": {'agrees' if all(z(k, o) > 2 for o in others) else 'differs'})"
+            for k in lap
+        ]
+        out.append("each LaPSRL variant at the same data: " + "; ".join(each))
+    return out
+
+
+def _word(z: float) -> str:
+    """The verdict on a claim that one return is higher: "agrees" beyond 2 combined standard errors."""
+    return "agrees" if z > 2 else "differs"
