@@ -1,5 +1,7 @@
 """lapsrl_mjx/tools/slice_plan.py: which seeds a folder lacks, and the slices that run them."""
 
+import json
+
 import numpy as np
 import pytest
 from conftest import ROOT
@@ -83,3 +85,27 @@ def test_missing_seeds_reads_finished_slices_of_these_settings(tmp_path, capsys)
     # a folder with the variant whole: nothing left of it
     _finished(d / "paper_alpha_10000n", sweep.variants["paper_alpha_10000n"], sweep, 0, 50)
     assert slice_plan.missing_seeds(d, sweep)["paper_alpha_10000n"] == []
+
+
+def test_step_time_is_linear_in_the_chains_and_the_estimate_uses_the_sweep_s_steps(tmp_path, capsys):
+    rows = [{"chains": 10, "us_per_step": 50.0}, {"chains": 5, "us_per_step": 40.0}]
+    rows.append({"chains": 50, "us_per_step": 130.0})
+    assert slice_plan.step_time(rows, 5) == pytest.approx(40.0)
+    assert slice_plan.step_time(rows, 30) == pytest.approx(90.0)  # between 10 (50) and 50 (130): 2 us a chain
+    assert slice_plan.step_time(rows, 1) == pytest.approx(32.0)  # below: the line through 5 and 10
+    assert slice_plan.step_time(rows, 60) == pytest.approx(150.0)  # above: the line through 10 and 50
+    with pytest.raises(ValueError, match="fewer than two"):
+        slice_plan.step_time(rows[:1], 5)
+    f = tmp_path / "rows.json"
+    f.write_text(json.dumps({"device": "card", "rows": rows}))
+    path = ROOT / "sweeps" / "reacher.toml"
+    # an empty folder: the first slice is the four variants' seeds 0-6 (28 chains, 86 us a step):
+    # 99 samplings x 150,000 steps x 86 us = 1,277.1 s
+    assert slice_plan.main([str(path), str(tmp_path), "--chains", "30", "--rows", str(f)]) == 0
+    first = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("  reacher/"))
+    assert first.endswith(":0:7   (28 chains; sampler about 1,277 s at 86.0 us a step, card)"), first
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"rows": rows[:1]}))  # one chain count: no line to read a time off
+    with pytest.raises(SystemExit):
+        slice_plan.main([str(path), str(tmp_path), "--rows", str(bad)])
+    assert "fewer than two chain counts" in capsys.readouterr().err

@@ -7,18 +7,27 @@ now (the variant's own folder, or its finished slices: :func:`lapsrl_mjx.store.f
 rest: the earliest missing seed first, the variants of one group that miss that seed together, as many
 seeds as ``--chains`` allows and the variants still miss. Each line is a ``SLICE`` value for
 ``benchmarks/gpu/gpu_paper.sh`` (phase ``reacher_slice``; ``SLICE=next`` there takes the first, from
-``--next``), or ``--variants V --seed-range A:B`` for ``lapsrl-mjx run``.
+``--next``), or ``--variants V --seed-range A:B`` for ``lapsrl-mjx run``. With ``--rows`` (a
+``benchmarks/studies/mlp_chain.py --out`` file with rows at several chain counts) each slice also gets
+its sampler's time: ``episodes - 1`` samplings of the sweep's ``fixed_steps`` SARAH-LD steps at the step
+time interpolated linearly in the chains (:mod:`lapsrl_mjx.tools.sampler_time`'s estimate; a slice's
+planning and env steps add a few percent).
 
-    python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25
+    python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25 \
+        --rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from lapsrl_mjx import grouping, slices, store, sweeps
+from lapsrl_mjx.tools import sampler_time
 
 
 def missing_seeds(sweep_dir: Path, sweep) -> dict[str, list[int]]:
@@ -61,6 +70,17 @@ def plan(
     return out
 
 
+def step_time(rows: list[dict], chains: int) -> float:
+    """us a SARAH-LD step of ``chains`` chains, linear in the chains through the benchmark ``rows``
+    (``chains``, ``us_per_step``; beyond their range, the line through the two nearest)."""
+    pts = sorted({int(r["chains"]): float(r["us_per_step"]) for r in rows if "chains" in r}.items())
+    if len(pts) < 2:
+        raise ValueError("the rows give step times at fewer than two chain counts")
+    x, y = np.array([c for c, _ in pts], float), np.array([t for _, t in pts])
+    i = int(np.clip(np.searchsorted(x, chains), 1, len(x) - 1))
+    return float(y[i - 1] + (y[i] - y[i - 1]) * (chains - x[i - 1]) / (x[i] - x[i - 1]))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("sweep", help="the sweep file, e.g. sweeps/reacher.toml")
@@ -70,10 +90,23 @@ def main(argv=None) -> int:
     p.add_argument(
         "--next", action="store_true", help="print only the first slice's SLICE value (none: all done)"
     )
+    p.add_argument("--rows", default=None, help="an mlp_chain.py --out file: each slice's sampler time")
     args = p.parse_args(argv)
     if args.chains < 1:
         p.error(f"--chains must be at least 1, got {args.chains}")
     sweep = sweeps.load(args.sweep, args.set)
+    timing = None
+    if args.rows:
+        steps = getattr(getattr(next(iter(sweep.variants.values())), "schedule", None), "fixed_steps", None)
+        if not isinstance(steps, int):
+            p.error("--rows: the sweep's schedule has no fixed number of steps (fixed_steps)")
+        try:
+            doc = json.loads(Path(args.rows).read_text())
+            rows, device = doc["rows"], sampler_time.device_name(doc)
+            step_time(rows, 1)
+        except (OSError, KeyError, TypeError, ValueError) as err:
+            p.error(f"--rows {args.rows}: {err}")
+        timing = (rows, device, steps)
     missing = missing_seeds(Path(args.out) / sweep.name, sweep)
     groups = grouping.groups(sweep.variants) if sweep.group else [[v] for v in sweep.variants]
     todo = plan(missing, groups, args.chains)
@@ -91,7 +124,14 @@ def main(argv=None) -> int:
         return 0
     print(f"\n{len(todo)} slice(s) of at most {args.chains} chains, in order (SLICE=...):")
     for names, a, b in todo:
-        print(f"  {sweep.name}/{','.join(names)}:{a}:{b}   ({len(names) * (b - a)} chains)")
+        n = len(names) * (b - a)
+        note = f"{n} chains"
+        if timing is not None:
+            rows, device, steps = timing
+            us = step_time(rows, n)
+            s = sampler_time.estimate(us, sweep.episodes - 1, steps)
+            note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, {device}"
+        print(f"  {sweep.name}/{','.join(names)}:{a}:{b}   ({note})")
     return 0
 
 
