@@ -161,13 +161,20 @@ def _run_machine(record: dict) -> str:
     return _machine(record["device"]) + "".join(f", {k} = {v}" for k, v in env.items())
 
 
+def _slices_on(parts) -> str:
+    """``[((A, B), machine), ...]`` as ``"seeds 0-4 on M; seeds 5-9 on N"``."""
+    from lapsrl_mjx.slices import runs_text
+
+    return "; ".join(f"seeds {runs_text(range(a, b))} on {m}" for (a, b), m in parts)
+
+
 def _variant_machine(summary: dict) -> str:
     """The machine of a variant; of each seed slice, where one merged from slices ran on several (or
     with environments built differently)."""
     parts = [(r["seed_range"], _run_machine(r)) for r in summary.get("slices") or [] if r.get("device")]
     if len({m for _, m in parts}) < 2:
         return _run_machine(summary)
-    return "; ".join(f"seeds {a}-{b - 1} on {m}" for (a, b), m in parts)
+    return _slices_on(parts)
 
 
 def machines_section(sweeps: list) -> list[str]:
@@ -186,11 +193,8 @@ def machines_section(sweeps: list) -> list[str]:
         ran += [(s.entry.name, summ) for summ in s.summaries.values()]
     for s in sweeps:  # variants present only as seed slices: each slice's machine
         for v, p in s.partial.items():
-            parts = [
-                f"seeds {a}-{b - 1} on {_run_machine(r)}"
-                for (a, b), r in zip(p.ranges, p.summaries, strict=True)
-            ]
-            lines.append(f"- {s.entry.name}/{v} (seed slices): " + "; ".join(parts))
+            parts = [(r, _run_machine(summ)) for r, summ in zip(p.ranges, p.summaries, strict=True)]
+            lines.append(f"- {s.entry.name}/{v} (seed slices): " + _slices_on(parts))
             ran += [(s.entry.name, summ) for summ in p.summaries]
     versions = {}
     for name, summ in ran:

@@ -70,6 +70,11 @@ def plan(
     return out
 
 
+def spec(sweep: str, names: list[str], a: int, b: int) -> str:
+    """A slice as ``gpu_paper.sh``'s ``SLICE`` names it: ``SWEEP/V1,V2:A:B``."""
+    return f"{sweep}/{','.join(names)}:{a}:{b}"
+
+
 def step_time(rows: list[dict], chains: int) -> float:
     """us a SARAH-LD step of ``chains`` chains, linear in the chains through the benchmark ``rows``
     (``chains``, ``us_per_step``; beyond their range, the line through the two nearest)."""
@@ -112,7 +117,7 @@ def main(argv=None) -> int:
     todo = plan(missing, groups, args.chains)
     if args.next:
         for names, a, b in todo[:1]:
-            print(f"{sweep.name}/{','.join(names)}:{a}:{b}")
+            print(spec(sweep.name, names, a, b))
         return 0
     print(f"{sweep.name} ({args.sweep}, {sweep.seeds} seeds) in {args.out}:")
     print("\n| variant | seeds finished | seeds to run |\n| --- | --- | --- |")
@@ -131,7 +136,7 @@ def main(argv=None) -> int:
             us = step_time(rows, n)
             s = sampler_time.estimate(us, sweep.episodes - 1, steps)
             note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, {device}"
-        print(f"  {sweep.name}/{','.join(names)}:{a}:{b}   ({note})")
+        print(f"  {spec(sweep.name, names, a, b)}   ({note})")
     return 0
 
 
