@@ -130,17 +130,24 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
       --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
   precision)  # the Reacher model's matrix products, XLA's default and TF32 tensor cores ("tf32") against float32
               # ("highest"): 50 seeds x 5 episodes of the variant that learns with each (PRECISIONS: which),
-              # then compare_runs (the share of equal entries) and the per-episode returns. Not in the
-              # default list
+              # then compare_runs (the share of equal entries) and episode_table's paired differences per
+              # episode (return, training NLL, model error); then the sweep's SARAH-LD loop at 25, 50 and
+              # 200 chains with the three. Not in the default list
     for p in ${PRECISIONS:-default highest tf32}; do
       timeout $(cap 240) python3 -m lapsrl_mjx run sweeps/reacher.toml --variants learns_sqrt_branch_4n \
         --set episodes=5 --set chunk=5 --set model.precision=$p --quiet --no-checkpoints \
         --out "results/gpu/precision_$p" || break
     done
+    m=reacher/learns_sqrt_branch_4n/metrics.npz
     for p in default tf32; do  # each against float32
       [ -d results/gpu/precision_$p ] && python3 -m lapsrl_mjx.tools.compare_runs results/gpu/precision_$p/reacher \
-        results/gpu/precision_highest/reacher | tee -a results/gpu/precision_compare.txt
+        results/gpu/precision_highest/reacher | tee -a results/gpu/precision_compare.txt \
+      && python3 -m lapsrl_mjx.tools.episode_table results/gpu/precision_$p/$m --minus results/gpu/precision_highest/$m \
+        --metrics return train_nll model_error --episodes 1 2 3 4 5 | tee -a results/gpu/precision_compare.txt
     done
+    timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
+      --repeats 2 --fused 0 --chains 25 50 200 --grad manual_difference --per-chain --draws block \
+      --precision default highest tf32 --out results/gpu/mlp_chain_precision_sweep.json | grep '^|'
     [ -s results/gpu/precision_compare.txt ] && done_ $phase ;;
   prng)  # the sampler's Gaussian noise: 50 SARAH-LD chains with JAX's default Threefry lowering, with its CUDA
           # kernel (jax_threefry_gpu_kernel_lowering: the same bits, so equal checksums) and with the RBG

@@ -25,8 +25,9 @@ ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
 }
 
 
-# Matrix-product precision by name. "default" leaves the algorithm to XLA (float32 on the CPU); "highest"
-# is float32 everywhere. The others name a dot algorithm (float32 in and out, float32 accumulation):
+# Matrix-product precision by name. "default" leaves the algorithm to XLA (float32 on the CPU; on an H200
+# the sampler's hand-written gradient then runs on TF32, docs/performance.md); "highest" is float32
+# everywhere. The others name a dot algorithm (float32 in and out, float32 accumulation):
 # "tf32" one pass on TF32 tensor cores (inputs rounded to a 10-bit mantissa) on a GPU, float32 on the
 # CPU, which has no TF32 (XLA:CPU refuses the algorithm); "bf16_3x" three bfloat16 passes (about
 # float32's accuracy); "bf16" one bfloat16 pass (inputs rounded to an 8-bit mantissa). XLA:CPU takes the
