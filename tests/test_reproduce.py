@@ -421,7 +421,9 @@ def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
     assert "at the same data (episodes 10-10): LaPSRL returns -4" in claim, claim
     assert "TD3 -20.000 (+27.2 s.e.: agrees)" in claim  # 16 / hypot(0.115, 0.577)
     assert "PPO -4.000 (+0.0 s.e.: differs)" in claim
-    assert "ours, highest final return: TD3" in claim  # no oracle: returns, not regrets
+    # no oracle: returns, not regrets, the highest first (TD3's -2 at the end, then LaPSRL's, then PPO's)
+    assert "ours, highest final return first: TD3 -2.000 after 300 episodes; LaPSRL -4.000" in claim, claim
+    assert claim.index("LaPSRL -4.000 after 10") < claim.index("PPO -30.000 after 300")
 
 
 def test_reacher_claim_judges_each_lapsrl_variant(tmp_path):

@@ -228,14 +228,12 @@ def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
         lines += ["No Reacher agent results (LaPSRL, TD3, PPO) yet.", ""]
     claims = []
     if rows:
-        if oracle is not None:
-            best = min(rows, key=lambda r: r[6] if np.isfinite(r[6]) else -r[4])
-            head, col = "ours, lowest final regret: ", 6
+        if oracle is not None:  # the regret: the oracle's mean return minus the agent's
+            head, col, sign = "ours, lowest final regret first: ", 6, 1.0
         else:  # no oracle level: the final returns
-            best, head, col = max(rows, key=lambda r: r[4]), "ours, highest final return: ", 4
-        claims.append(
-            head + f"{best[0]}; " + "; ".join(f"{r[0]} {_fmt(r[col])} after {r[2]} episodes" for r in rows)
-        )
+            head, col, sign = "ours, highest final return first: ", 4, -1.0
+        ranked = sorted(rows, key=lambda r: (not np.isfinite(r[col]), sign * r[col]))  # non-finite last
+        claims.append(head + "; ".join(f"{r[0]} {_fmt(r[col])} after {r[2]} episodes" for r in ranked))
         claims += _reacher_verdict(equal, {label: e for label, e, *_ in agent_variants(sweeps)}, short, ks)
     return lines, claims
 
