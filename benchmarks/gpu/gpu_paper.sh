@@ -139,6 +139,7 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
         --out "results/gpu/precision_$p" || break
     done
     m=reacher/learns_sqrt_branch_4n/metrics.npz
+    rm -f results/gpu/precision_compare.txt  # the comparisons of every run present, written afresh
     for p in default tf32; do  # each against float32
       [ -d results/gpu/precision_$p ] && python3 -m lapsrl_mjx.tools.compare_runs results/gpu/precision_$p/reacher \
         results/gpu/precision_highest/reacher | tee -a results/gpu/precision_compare.txt \
