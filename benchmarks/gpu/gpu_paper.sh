@@ -99,9 +99,11 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
     timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
       --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
       --out results/gpu/bench_cartpole_shared_m.json && done_ $phase ;;
-  unroll)  # minibatch steps per iteration of the nested loop: SARAH-LD on the MLP (sampler_settings.ACCELERATOR_UNROLL)
-    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
-      --fused 0 --unroll 1 4 8 16 --repeats 2 --out results/gpu/mlp_chain_unroll.json && done_ $phase ;;
+  unroll)  # minibatch steps per iteration of the nested loop (sampler_settings.ACCELERATOR_UNROLL), in the
+           # sweep's step: the hand-written minibatch difference, one buffer per chain, a block's draws at once
+    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 25 50 --n 5000 --steps 2000 --grad-block 500 \
+      --fused 0 --unroll 1 4 8 16 --repeats 2 --grad manual_difference --per-chain --draws block \
+      --out results/gpu/mlp_chain_unroll.json | grep '^|' && done_ $phase ;;
   cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
            # MLP with and without (each with unroll 1 and 8); the checksum column says whether the chains are the same
     timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
@@ -121,13 +123,12 @@ for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll r
     timeout $(cap 150) python3 benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
       --out results/gpu/kernel_profile.json > results/gpu/kernel_profile.txt 2>&1
     grep -v "^[WEI]0000" results/gpu/kernel_profile.txt | tail -45; [ -s results/gpu/kernel_profile.json ] && done_ $phase ;;
-  chains_scaling)  # 10 to 200 chains (the unrolled loop of the paper alphas): what a run of part of the seeds
-                  # costs, and the sweep's four variants as one program (100 chains in a 25-seed slice, 200 in
-                  # all 50 seeds) against four programs of 25 or 50. Not in the default list
-    # with jax.grad and with the hand-written gradient the sweep takes on a GPU (what a seed slice costs now)
-    timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 200 --n 5000 --steps 3000 --grad-block 500 \
-      --fused 0 --unroll 8 --repeats 2 --grad autodiff manual --precision default \
-      --out results/gpu/mlp_chain_scaling.json && done_ $phase ;;
+  chains_scaling)  # 10 to 200 chains in the sweep's step (the hand-written minibatch difference, one buffer per
+                  # chain, a block's draws at once): what a seed slice costs, and three or four variants as one
+                  # program (150 and 200 chains at 50 seeds) against one of 50. Not in the default list
+    timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 150 200 --n 5000 --steps 2000 \
+      --grad-block 500 --fused 0 --unroll 8 --repeats 2 --grad manual_difference --per-chain --draws block \
+      --out results/gpu/mlp_chain_scaling.json | grep '^|' && done_ $phase ;;
   precision)  # the Reacher model's matrix products, XLA's default and TF32 tensor cores ("tf32") against float32
               # ("highest"): 50 seeds x 5 episodes of the variant that learns with each (PRECISIONS: which),
               # then compare_runs (the share of equal entries) and episode_table's paired differences per
@@ -209,19 +210,12 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
     timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
       --precision default --out results/gpu/mlp_chain_pair.json
     [ -s results/gpu/bench_reacher_group.json ] && done_ $phase ;;
-  step_precision)  # the wide layers' dot algorithm (models/mlp.PRECISIONS): XLA's default, float32, TF32 tensor
-                   # cores, three or one bfloat16 passes, in the SARAH-LD loop at 50 and 200 chains with the
-                   # hand-written gradient (and jax.grad's at 50), then the sweep's four-variant episode with
-                   # TF32 (phase step_manual's bench with --set model.precision=tf32). Not in the default list
-    st="--n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2 --fused 0"
-    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py $st --chains 50 200 --grad manual \
-      --precision default highest tf32 bf16_3x bf16 --out results/gpu/mlp_chain_precision.json | grep '^|'
-    timeout $(cap 80) python3 benchmarks/studies/mlp_chain.py $st --chains 50 --grad autodiff \
-      --precision default tf32 bf16 --out results/gpu/mlp_chain_precision_autodiff.json | grep '^|'
-    timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-      --set max_steps=15000 --set model.precision=tf32 --out results/gpu/bench_reacher_group_tf32.json | tail -4
-    [ -s results/gpu/mlp_chain_precision.json ] && done_ $phase ;;
+  step_precision)  # the wide layers' dot algorithm (models/mlp.PRECISIONS) in the sweep's step at 50 and 200
+                   # chains: XLA's default (TF32 on these cards) against three or one bfloat16 passes (phase
+                   # precision has float32 and TF32, and their effect on the chain). Not in the default list
+    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
+      --repeats 2 --fused 0 --chains 50 200 --grad manual_difference --per-chain --draws block \
+      --precision default bf16_3x bf16 --out results/gpu/mlp_chain_precision_bf16.json | grep '^|' && done_ $phase ;;
   step_draws)  # the SARAH-LD loop of 50 and 200 chains (each chain its own buffer, as in the group's episode)
                # with the hand-written gradient (sampler.kernel "manual") and with the minibatch difference
                # formed inside its pass ("manual_difference"), XLA's default precision and TF32, an unrolled
