@@ -92,7 +92,8 @@ class SamplerSettings:
 WHOLE_SUM_WORK = 2**24
 GRADIENT_BLOCKS = 10
 # Minibatch steps per iteration of the epoch's loop on an accelerator: 8 took 14-16% off a step for 1
-# and 50 chains on an H200; on the CPU, with no launches to save, 1 (8 was 13% slower on the bandit).
+# and 50 chains on an H200 (against 1; 16 gained at most 1.4% more, the same chains: docs/performance.md);
+# on the CPU, with no launches to save, 1 (8 was 13% slower on the bandit).
 ACCELERATOR_UNROLL = 8
 
 
