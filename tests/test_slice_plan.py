@@ -103,9 +103,41 @@ def test_step_time_is_linear_in_the_chains_and_the_estimate_uses_the_sweep_s_ste
     # 99 samplings x 150,000 steps x 86 us = 1,277.1 s
     assert slice_plan.main([str(path), str(tmp_path), "--chains", "30", "--rows", str(f)]) == 0
     first = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("  reacher/"))
-    assert first.endswith(":0:7   (28 chains; sampler about 1,277 s at 86.0 us a step, card)"), first
+    # its device time: 1.17 x 1,277.1 + 100 s
+    assert first.endswith(
+        ":0:7   (28 chains; sampler about 1,277 s at 86.0 us a step, device about 1,594 s, card)"
+    )
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"rows": rows[:1]}))  # one chain count: no line to read a time off
     with pytest.raises(SystemExit):
         slice_plan.main([str(path), str(tmp_path), "--rows", str(bad)])
     assert "fewer than two chain counts" in capsys.readouterr().err
+
+
+def test_seconds_pick_the_most_chains_whose_first_slice_fits(tmp_path, capsys):
+    rows = [{"chains": 5, "us_per_step": 40.0}, {"chains": 10, "us_per_step": 50.0}]
+    f = tmp_path / "rows.json"
+    f.write_text(json.dumps({"device": "card", "rows": rows + [{"chains": 50, "us_per_step": 130.0}]}))
+    path, out = str(ROOT / "sweeps" / "reacher.toml"), str(tmp_path)
+    # 28 chains (seeds 0-6 of the four variants) take about 1,594 s; 24 (seeds 0-5, 78 us a step):
+    # 99 x 150,000 x 78 us = 1,158.3 s of sampler, 1.17 x 1,158.3 + 100 = 1,455 s
+    args = [path, out, "--chains", "30", "--rows", str(f)]
+    assert slice_plan.main([*args, "--seconds", "1594", "--next"]) == 0
+    assert capsys.readouterr().out.endswith(":0:6\n")
+    assert slice_plan.main([*args, "--seconds", "1595", "--next"]) == 0
+    assert capsys.readouterr().out.endswith(":0:7\n")
+    assert slice_plan.main([*args, "--seconds", "1500"]) == 0
+    listing = capsys.readouterr().out
+    assert "of at most 27 chains (the first within 1,500 s of device time)" in listing
+    assert "(24 chains; sampler about 1,158 s at 78.0 us a step, device about 1,455 s, card)" in listing
+    # one chain (32 us, the line through 5 and 10 chains): 475.2 s of sampler, about 656 s of device time
+    assert slice_plan.main([*args, "--seconds", "600", "--next"]) == 1
+    captured = capsys.readouterr()
+    assert (
+        captured.out == ""
+        and "no slice fits 600 s of device time: one chain's takes about 656 s" in captured.err
+    )
+    for bad in ([path, out, "--seconds", "1500"], [*args, "--seconds", "0"]):  # no rows; no time
+        with pytest.raises(SystemExit):
+            slice_plan.main(bad)
+        assert "--seconds needs --rows and a positive number" in capsys.readouterr().err

@@ -10,11 +10,14 @@ seeds as ``--chains`` allows and the variants still miss. Each line is a ``SLICE
 ``--next``), or ``--variants V --seed-range A:B`` for ``lapsrl-mjx run``. With ``--rows`` (a
 ``benchmarks/studies/mlp_chain.py --out`` file with rows at several chain counts) each slice also gets
 its sampler's time: ``episodes - 1`` samplings of the sweep's ``fixed_steps`` SARAH-LD steps at the step
-time interpolated linearly in the chains (:mod:`lapsrl_mjx.tools.sampler_time`'s estimate; a slice's
-planning and env steps add a few percent).
+time interpolated linearly in the chains (:mod:`lapsrl_mjx.tools.sampler_time`'s estimate), and the
+device time its calls take: the sampler's time x ``WALL_PER_SAMPLER`` (the planning, the env steps, the
+compiling and the calls' restarts) plus ``START_SECONDS`` (a machine's start and the transfers). With
+``--seconds S`` the slices are of the most chains (up to ``--chains``) whose first slice fits ``S``
+seconds of device time: the slice to run when that much is left.
 
     python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25 \
-        --rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json
+        --rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json [--seconds 1500 --next]
 """
 
 from __future__ import annotations
@@ -28,6 +31,11 @@ import numpy as np
 
 from lapsrl_mjx import grouping, slices, store, sweeps
 from lapsrl_mjx.tools import sampler_time
+
+# The record's slices on one H100 (docs/performance.md, "Seed slices of the Reacher LaPSRL sweep"): the
+# calls' wall time over the sampler's estimate, 741 s against 636 (5 chains), 1,073 s against 934 (18).
+WALL_PER_SAMPLER = 1.17
+START_SECONDS = 100  # a machine's start and the calls' transfers (about 86 s on one H200)
 
 
 def missing_seeds(sweep_dir: Path, sweep) -> dict[str, list[int]]:
@@ -86,6 +94,28 @@ def step_time(rows: list[dict], chains: int) -> float:
     return float(y[i - 1] + (y[i] - y[i - 1]) * (chains - x[i - 1]) / (x[i] - x[i - 1]))
 
 
+def device_seconds(sampler_seconds: float) -> float:
+    """The device time a slice's calls take for ``sampler_seconds`` of its sampler's estimate."""
+    return WALL_PER_SAMPLER * sampler_seconds + START_SECONDS
+
+
+def slice_seconds(timing, sweep, n: int) -> tuple[float, float]:
+    """``(us a step, the sampler's seconds)`` of a slice of ``n`` chains, from ``timing``."""
+    rows, _, steps = timing
+    us = step_time(rows, n)
+    return us, sampler_time.estimate(us, sweep.episodes - 1, steps)
+
+
+def chains_within(missing, groups, timing, sweep, chains: int, seconds: float) -> int | None:
+    """The most chains, up to ``chains``, whose first planned slice fits ``seconds`` of device time
+    (``None``: not even one chain's)."""
+    for c in range(chains, 0, -1):
+        names, a, b = plan(missing, groups, c)[0]
+        if device_seconds(slice_seconds(timing, sweep, len(names) * (b - a))[1]) <= seconds:
+            return c
+    return None
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("sweep", help="the sweep file, e.g. sweeps/reacher.toml")
@@ -96,9 +126,14 @@ def main(argv=None) -> int:
         "--next", action="store_true", help="print only the first slice's SLICE value (none: all done)"
     )
     p.add_argument("--rows", default=None, help="an mlp_chain.py --out file: each slice's sampler time")
+    p.add_argument(
+        "--seconds", type=float, default=None, help="device time left: slices whose first fits it (--rows)"
+    )
     args = p.parse_args(argv)
     if args.chains < 1:
         p.error(f"--chains must be at least 1, got {args.chains}")
+    if args.seconds is not None and (args.rows is None or not args.seconds > 0):
+        p.error("--seconds needs --rows and a positive number of seconds")
     sweep = sweeps.load(args.sweep, args.set)
     timing = None
     if args.rows:
@@ -114,7 +149,18 @@ def main(argv=None) -> int:
         timing = (rows, device, steps)
     missing = missing_seeds(Path(args.out) / sweep.name, sweep)
     groups = grouping.groups(sweep.variants) if sweep.group else [[v] for v in sweep.variants]
-    todo = plan(missing, groups, args.chains)
+    chains = args.chains
+    if args.seconds is not None and any(missing.values()):
+        fits = chains_within(missing, groups, timing, sweep, chains, args.seconds)
+        if fits is None:
+            print(
+                f"slice_plan: no slice fits {args.seconds:,.0f} s of device time: one chain's takes about "
+                f"{device_seconds(slice_seconds(timing, sweep, 1)[1]):,.0f} s",
+                file=sys.stderr,
+            )
+            return 1
+        chains = fits
+    todo = plan(missing, groups, chains)
     if args.next:
         for names, a, b in todo[:1]:
             print(spec(sweep.name, names, a, b))
@@ -127,15 +173,15 @@ def main(argv=None) -> int:
     if not todo:
         print("\nevery seed of every variant is finished")
         return 0
-    print(f"\n{len(todo)} slice(s) of at most {args.chains} chains, in order (SLICE=...):")
+    within = "" if args.seconds is None else f" (the first within {args.seconds:,.0f} s of device time)"
+    print(f"\n{len(todo)} slice(s) of at most {chains} chains{within}, in order (SLICE=...):")
     for names, a, b in todo:
         n = len(names) * (b - a)
         note = f"{n} chains"
         if timing is not None:
-            rows, device, steps = timing
-            us = step_time(rows, n)
-            s = sampler_time.estimate(us, sweep.episodes - 1, steps)
-            note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, {device}"
+            us, s = slice_seconds(timing, sweep, n)
+            note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, device about "
+            note += f"{device_seconds(s):,.0f} s, {timing[1]}"
         print(f"  {spec(sweep.name, names, a, b)}   ({note})")
     return 0
 
