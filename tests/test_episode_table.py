@@ -84,5 +84,30 @@ def test_paired_difference_takes_the_spread_out_of_the_seeds(tmp_path, capsys):
     with pytest.raises(SystemExit, match="holds 3 seeds"):
         episode_table.main([str(a), "--seeds", "4"])
     np.savez(b, **{"return": RET[:2]})
-    with pytest.raises(SystemExit, match="do not pair"):
+    with pytest.raises(SystemExit, match="b.npz holds seeds 0-1; the table's are 0-2"):
         episode_table.main([str(a), "--minus", str(b)])
+
+
+def test_seed_slices_read_as_one_run_against_the_oracles_same_seeds(tmp_path, capsys):
+    # seeds 0-1 and 2-4 of a variant as two slices; the oracle holds seeds 0-5, seed s beaten by s
+    ret = np.arange(20.0).reshape(5, 4) - 30.0
+    oracle = np.concatenate([ret, ret[:1] - 99.0]) + np.arange(6.0)[:, None]
+    for a, b in ((0, 2), (2, 5)):
+        (tmp_path / f"v.seeds_{a}_{b}").mkdir()
+        np.savez(tmp_path / f"v.seeds_{a}_{b}" / "metrics.npz", **{"return": ret[a:b]})
+    np.savez(tmp_path / "oracle.npz", **{"return": oracle})
+    first, second = (str(tmp_path / f"v.seeds_{r}" / "metrics.npz") for r in ("0_2", "2_5"))
+    episode_table.main([first, second, "--episodes", "4", "--oracle-run", str(tmp_path / "oracle.npz")])
+    out = capsys.readouterr().out
+    assert "5 seeds, 4 episodes" in out and f"| return | {ret[:, 3].mean():.4g} (" in out
+    assert "| regret vs oracle, same state | 2 (" in out  # mean of 0..4
+    # the second slice alone is seeds 2-4: paired with the oracle's seeds 2-4, regret 3
+    episode_table.main([second, "--episodes", "4", "--oracle-run", str(tmp_path / "oracle.npz")])
+    out = capsys.readouterr().out
+    assert "3 seeds (2-4)" in out and "| regret vs oracle, same state | 3 (" in out
+    with pytest.raises(SystemExit, match="starts at seed 0; the slice before it stops at 4"):
+        episode_table.main([second, first])
+    with pytest.raises(SystemExit, match="holds seeds 2-4; the table's are 0-1"):
+        episode_table.main([first, "--minus", second])
+    with pytest.raises(SystemExit, match="several files must be seed slices"):
+        episode_table.main([first, str(tmp_path / "oracle.npz")])

@@ -19,6 +19,15 @@ before the mean and standard error: the s.e. of a difference between two setting
 the seeds share. ``--seeds N`` keeps the first N seeds (seed i has the same key and initial states
 whatever the seed count; its floats may differ, lapsrl_mjx/runner.py).
 
+Several files are a variant's seed slices (``V.seeds_A_B/metrics.npz``, lapsrl_mjx/slices.py), each
+starting where the one before stops: the table is over their seeds together, concatenated in order. A
+slice's seeds are paired with the same seeds of ``--minus`` and ``--oracle-run`` (a whole run's, or a
+slice's holding them), so the record's slices read against its 50-seed oracle:
+
+    python -m lapsrl_mjx.tools.episode_table docs/results/paper/reacher/V.seeds_0_5/metrics.npz \
+        docs/results/paper/reacher/V.seeds_5_41/metrics.npz --episodes 100 --block 10 \
+        --oracle-run docs/results/paper/reacher_oracle/icem/metrics.npz
+
 A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/architecture.md,
 "Iterations and per-episode metrics") is read as its per-episode ``return`` curve, the report's.
 """
@@ -31,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from lapsrl_mjx.experiments.reacher_rl import per_episode
+from lapsrl_mjx.slices import parse_name
 from lapsrl_mjx.stats import mean_se
 
 
@@ -40,6 +50,47 @@ def by_episode(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     if "return" not in metrics and {"episode_return", "episode_done"} <= metrics.keys():
         return {"return": per_episode(metrics)}
     return metrics
+
+
+def first_seed(path: Path) -> int:
+    """The first seed a metrics file holds: ``A`` for a seed slice's (its folder ``V.seeds_A_B``), else 0."""
+    parsed = parse_name(Path(path).parent.name)
+    return 0 if parsed is None else parsed[1]
+
+
+def joined(runs: list[tuple[Path, dict[str, np.ndarray]]]) -> tuple[dict[str, np.ndarray], int]:
+    """One run's metrics and its first seed from ``[(path, metrics)]``: one file as it is, or a variant's
+    seed slices, each starting where the one before stops, concatenated over seeds."""
+    if len(runs) == 1:
+        return runs[0][1], first_seed(runs[0][0])
+    parsed = [parse_name(path.parent.name) for path, _ in runs]
+    if None in parsed:
+        bad = runs[parsed.index(None)][0]
+        raise SystemExit(f"{bad}: several files must be seed slices, V.seeds_A_B/metrics.npz")
+    if len({v for v, _, _ in parsed}) > 1:
+        raise SystemExit(f"slices of different variants: {sorted({v for v, _, _ in parsed})}")
+    for (path, m), (_, a, b) in zip(runs, parsed, strict=True):
+        have = next(iter(m.values())).shape[0]
+        if have != b - a:
+            raise SystemExit(f"{path}: {have} seeds, not the {b - a} of seeds {a}-{b - 1}")
+    for (_, _, b), (path, _), (_, a, _) in zip(parsed, runs[1:], parsed[1:], strict=False):
+        if a != b:
+            raise SystemExit(f"{path} starts at seed {a}; the slice before it stops at {b - 1}")
+    keys = runs[0][1].keys()
+    if any(m.keys() != keys for _, m in runs):
+        raise SystemExit("the slices hold different metrics")
+    return {k: np.concatenate([m[k] for _, m in runs], axis=0) for k in keys}, parsed[0][1]
+
+
+def aligned(metrics: dict[str, np.ndarray], start: int, first: int, seeds: int, what) -> dict:
+    """Seeds ``first .. first + seeds - 1`` of a run whose first seed is ``start``."""
+    have = next(iter(metrics.values())).shape[0]
+    lo = first - start
+    if lo < 0 or lo + seeds > have:
+        raise SystemExit(
+            f"{what} holds seeds {start}-{start + have - 1}; the table's are {first}-{first + seeds - 1}"
+        )
+    return {k: v[lo : lo + seeds] for k, v in metrics.items()}
 
 
 def episodes_done(metrics: dict[str, np.ndarray]) -> int:
@@ -104,7 +155,9 @@ def paired_difference(
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("metrics", type=Path, help="a variant's metrics.npz")
+    ap.add_argument(
+        "metrics", type=Path, nargs="+", help="a variant's metrics.npz, or its seed slices' in order"
+    )
     ap.add_argument(
         "--metrics", dest="names", nargs="+", default=["return"], help="metrics of shape (seeds, episodes)"
     )
@@ -126,29 +179,34 @@ def main(argv=None) -> None:
 
     def load(path):
         with np.load(path) as z:
-            m = by_episode({k: z[k] for k in z.files})
-        if args.seeds is not None:
-            have = next(iter(m.values())).shape[0]
-            if not 1 <= args.seeds <= have:
-                raise SystemExit(f"--seeds {args.seeds}: {path} holds {have} seeds")
-            m = {k: v[: args.seeds] for k, v in m.items()}
-        return m
+            return by_episode({k: z[k] for k in z.files})
 
-    metrics = load(args.metrics)
+    metrics, first = joined([(path, load(path)) for path in args.metrics])
+    if args.seeds is not None:
+        have = next(iter(metrics.values())).shape[0]
+        if not 1 <= args.seeds <= have:
+            raise SystemExit(f"--seeds {args.seeds}: the run holds {have} seeds")
+        metrics = {k: v[: args.seeds] for k, v in metrics.items()}
+    seeds = next(iter(metrics.values())).shape[0]
+
+    def paired(path):
+        return aligned(load(path), first_seed(path), first, seeds, path)
+
     if args.minus is not None:
-        metrics = paired_difference(metrics, load(args.minus), args.names)
+        metrics = paired_difference(metrics, paired(args.minus), args.names)
     done = episodes_done(metrics)
     if done == 0:
-        raise SystemExit(f"{args.metrics}: no completed episode")
+        raise SystemExit(f"{' + '.join(map(str, args.metrics))}: no completed episode")
     episodes = args.episodes or sorted({1, *range(10, done + 1, 10), done})
     bad = [e for e in episodes if not 1 <= e <= done]
     if bad:
         raise SystemExit(f"episodes {bad} outside 1-{done}, the episodes in the file")
     if args.block < 1:
         raise SystemExit(f"--block must be at least 1, not {args.block}")
-    seeds = next(iter(metrics.values())).shape[0]
-    what = f"{args.metrics} minus {args.minus}" if args.minus is not None else str(args.metrics)
-    print(f"{what}: {seeds} seeds, {done} episodes completed; mean (s.e.) over seeds\n")
+    run = " + ".join(map(str, args.metrics))
+    what = f"{run} minus {args.minus}" if args.minus is not None else run
+    seed_text = f"{seeds} seeds" if first == 0 else f"{seeds} seeds ({first}-{first + seeds - 1})"
+    print(f"{what}: {seed_text}, {done} episodes completed; mean (s.e.) over seeds\n")
     head = [
         f"episode {e}" if args.block == 1 else f"episodes {max(e - args.block, 0) + 1}-{e}" for e in episodes
     ]
@@ -156,8 +214,7 @@ def main(argv=None) -> None:
     print("| --- |" + " --- |" * len(episodes))
     oracle_run = None
     if args.oracle_run is not None:
-        with np.load(args.oracle_run) as z:
-            oracle_run = z["return"]
+        oracle_run = paired(args.oracle_run)["return"]
     for name, cells in episode_table(metrics, args.names, episodes, args.oracle_mean, args.block, oracle_run):
         print(f"| {name} | " + " | ".join(f"{m:.4g} ({s:.2g})" for m, s in cells) + " |")
 
