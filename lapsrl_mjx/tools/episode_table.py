@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from lapsrl_mjx.experiments.reacher_rl import per_episode
-from lapsrl_mjx.slices import parse_name
+from lapsrl_mjx.slices import concatenated, parse_name
 from lapsrl_mjx.stats import mean_se
 
 
@@ -58,28 +58,31 @@ def first_seed(path: Path) -> int:
     return 0 if parsed is None else parsed[1]
 
 
-def joined(runs: list[tuple[Path, dict[str, np.ndarray]]]) -> tuple[dict[str, np.ndarray], int]:
-    """One run's metrics and its first seed from ``[(path, metrics)]``: one file as it is, or a variant's
-    seed slices, each starting where the one before stops, concatenated over seeds."""
-    if len(runs) == 1:
-        return runs[0][1], first_seed(runs[0][0])
-    parsed = [parse_name(path.parent.name) for path, _ in runs]
+def joined(paths: list[Path], load) -> tuple[dict[str, np.ndarray], int]:
+    """One run's metrics and its first seed: one file as ``load`` reads it, or a variant's seed slices
+    (``V.seeds_A_B/metrics.npz``), each starting where the one before stops, concatenated over seeds
+    (:func:`lapsrl_mjx.slices.concatenated`)."""
+    if len(paths) == 1:
+        return load(paths[0]), first_seed(paths[0])
+    parsed = [parse_name(path.parent.name) if path.name == "metrics.npz" else None for path in paths]
     if None in parsed:
-        bad = runs[parsed.index(None)][0]
-        raise SystemExit(f"{bad}: several files must be seed slices, V.seeds_A_B/metrics.npz")
+        raise SystemExit(
+            f"{paths[parsed.index(None)]}: several files must be seed slices, V.seeds_A_B/metrics.npz"
+        )
     if len({v for v, _, _ in parsed}) > 1:
         raise SystemExit(f"slices of different variants: {sorted({v for v, _, _ in parsed})}")
-    for (path, m), (_, a, b) in zip(runs, parsed, strict=True):
-        have = next(iter(m.values())).shape[0]
-        if have != b - a:
-            raise SystemExit(f"{path}: {have} seeds, not the {b - a} of seeds {a}-{b - 1}")
-    for (_, _, b), (path, _), (_, a, _) in zip(parsed, runs[1:], parsed[1:], strict=False):
+    for (_, _, b), path, (_, a, _) in zip(parsed, paths[1:], parsed[1:], strict=False):
         if a != b:
             raise SystemExit(f"{path} starts at seed {a}; the slice before it stops at {b - 1}")
-    keys = runs[0][1].keys()
-    if any(m.keys() != keys for _, m in runs):
-        raise SystemExit("the slices hold different metrics")
-    return {k: np.concatenate([m[k] for _, m in runs], axis=0) for k in keys}, parsed[0][1]
+    try:
+        metrics = by_episode(concatenated([path.parent for path in paths]))
+    except ValueError as err:
+        raise SystemExit(str(err)) from None
+    first, stop = parsed[0][1], parsed[-1][2]
+    have = next(iter(metrics.values())).shape[0]
+    if have != stop - first:
+        raise SystemExit(f"the slices hold {have} seeds, not the {stop - first} of seeds {first}-{stop - 1}")
+    return metrics, first
 
 
 def aligned(metrics: dict[str, np.ndarray], start: int, first: int, seeds: int, what) -> dict:
@@ -181,7 +184,7 @@ def main(argv=None) -> None:
         with np.load(path) as z:
             return by_episode({k: z[k] for k in z.files})
 
-    metrics, first = joined([(path, load(path)) for path in args.metrics])
+    metrics, first = joined(args.metrics, load)
     if args.seeds is not None:
         have = next(iter(metrics.values())).shape[0]
         if not 1 <= args.seeds <= have:
