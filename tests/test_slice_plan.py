@@ -41,6 +41,20 @@ def test_holes_other_groups_and_fewer_chains_than_variants():
         slice_plan.plan({"a": [0]}, [["a"]], 0)
 
 
+def test_a_variant_behind_its_group_joins_it_from_the_latest_seed_down():
+    # "a" misses 41-49, the others 18-49: from seed 18 up, "a" meets them only at 41 and runs alone
+    # (four slices); from 49 down the four run as one program first (three)
+    missing = {"a": list(range(41, 50)), **{v: list(range(18, 50)) for v in "bcd"}}
+    assert len(slice_plan.upward(missing, GROUP, 38)) == 4
+    got = slice_plan.plan(missing, GROUP, 38)
+    assert got == [(["a", "b", "c", "d"], 41, 50), (["b", "c", "d"], 29, 41), (["b", "c", "d"], 18, 29)]
+    for v, seeds in missing.items():
+        assert sorted(s for names, a, b in got if v in names for s in range(a, b)) == seeds
+    # a tie (three slices either way) keeps the upward plan, earliest seeds first
+    tie = {"a": [0, 1, 2], "b": [1, 2]}
+    assert slice_plan.plan(tie, [["a", "b"]], 2) == [(["a"], 0, 2), (["b"], 1, 3), (["a"], 2, 3)]
+
+
 def _finished(folder, cfg, sweep, a, b, done=None):
     summary = {
         "config": settings.to_dict(cfg),
@@ -114,7 +128,7 @@ def test_step_time_is_linear_in_the_chains_and_the_estimate_uses_the_sweep_s_ste
     assert "fewer than two chain counts" in capsys.readouterr().err
 
 
-def test_seconds_pick_the_most_chains_whose_first_slice_fits(tmp_path, capsys):
+def test_seconds_pick_the_most_chains_whose_slices_each_fit(tmp_path, capsys):
     rows = [{"chains": 5, "us_per_step": 40.0}, {"chains": 10, "us_per_step": 50.0}]
     f = tmp_path / "rows.json"
     f.write_text(json.dumps({"device": "card", "rows": rows + [{"chains": 50, "us_per_step": 130.0}]}))
@@ -128,7 +142,7 @@ def test_seconds_pick_the_most_chains_whose_first_slice_fits(tmp_path, capsys):
     assert capsys.readouterr().out.endswith(":0:7\n")
     assert slice_plan.main([*args, "--seconds", "1500"]) == 0
     listing = capsys.readouterr().out
-    assert "of at most 27 chains (the first within 1,500 s of device time)" in listing
+    assert "of at most 27 chains (each within 1,500 s of device time)" in listing
     assert "(24 chains; sampler about 1,158 s at 78.0 us a step, device about 1,455 s, card)" in listing
     # one chain (32 us, the line through 5 and 10 chains): 475.2 s of sampler, about 656 s of device time
     assert slice_plan.main([*args, "--seconds", "600", "--next"]) == 1
@@ -141,3 +155,33 @@ def test_seconds_pick_the_most_chains_whose_first_slice_fits(tmp_path, capsys):
         with pytest.raises(SystemExit):
             slice_plan.main(bad)
         assert "--seconds needs --rows and a positive number" in capsys.readouterr().err
+
+
+def test_seconds_bound_every_slice_not_only_the_first(tmp_path, capsys):
+    rows = [{"chains": 5, "us_per_step": 40.0}, {"chains": 10, "us_per_step": 50.0}]
+    f = tmp_path / "rows.json"
+    f.write_text(json.dumps({"device": "card", "rows": rows + [{"chains": 50, "us_per_step": 130.0}]}))
+    path = ROOT / "sweeps" / "reacher.toml"
+    sweep = sweeps.load(path)
+    d = tmp_path / "reacher"
+    _finished(d / "learns_sqrt_branch_4n.seeds_0_41", sweep.variants["learns_sqrt_branch_4n"], sweep, 0, 41)
+    others = [v for v in sweep.variants if v != "learns_sqrt_branch_4n"]
+    for v in others:
+        _finished(d / f"{v}.seeds_0_18", sweep.variants[v], sweep, 0, 18)
+    # 36 chains: 102 us a step, 99 x 150,000 x 102 us = 1,514.7 s of sampler, about 1,872 s of device
+    # time; 39 chains (108 us) about 1,976. At 50 chains the first slice (the four variants' seeds 41-49,
+    # 36 chains) would fit 1,900 s, the next (seeds 25-40 of three, 48 chains) would not
+    args = [str(path), str(tmp_path), "--chains", "50", "--rows", str(f), "--seconds", "1900"]
+    assert slice_plan.main(args) == 0
+    listing = capsys.readouterr().out
+    assert "3 slice(s) of at most 38 chains (each within 1,900 s of device time)" in listing
+    lines = [line.split()[0] for line in listing.splitlines() if line.startswith("  reacher/")]
+    group = ",".join(others)
+    assert lines == [
+        f"reacher/learns_sqrt_branch_4n,{group}:41:50",
+        f"reacher/{group}:29:41",
+        f"reacher/{group}:18:29",
+    ]
+    assert "(36 chains; sampler about 1,515 s at 102.0 us a step, device about 1,872 s, card)" in listing
+    assert slice_plan.main([*args, "--next"]) == 0
+    assert capsys.readouterr().out == f"reacher/learns_sqrt_branch_4n,{group}:41:50\n"

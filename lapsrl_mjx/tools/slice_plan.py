@@ -4,8 +4,9 @@ A sweep longer than one machine's time runs as seed slices (:mod:`lapsrl_mjx.sli
 of a sweep that groups them (``group = true``) run as one program when they share a slice's seeds. This
 reads which seeds of each variant ``OUT/<sweep>/`` holds finished, for the sweep's settings as they are
 now (the variant's own folder, or its finished slices: :func:`lapsrl_mjx.store.finished`), and plans the
-rest: the earliest missing seed first, the variants of one group that miss that seed together, as many
-seeds as ``--chains`` allows and the variants still miss. Each line is a ``SLICE`` value for
+rest in as few slices as it finds (:func:`plan`): from the earliest missing seed up or from the latest
+down, the variants of one group that miss a seed together, as many seeds as ``--chains`` allows and the
+variants still miss. Each line is a ``SLICE`` value for
 ``benchmarks/gpu/gpu_paper.sh`` (phase ``reacher_slice``; ``SLICE=next`` there takes the first, from
 ``--next``), or ``--variants V --seed-range A:B`` for ``lapsrl-mjx run``. With ``--rows`` (a
 ``benchmarks/studies/mlp_chain.py --out`` file with rows at several chain counts) each slice also gets
@@ -13,8 +14,8 @@ its sampler's time: ``episodes - 1`` samplings of the sweep's ``fixed_steps`` SA
 time interpolated linearly in the chains (:mod:`lapsrl_mjx.tools.sampler_time`'s estimate), and the
 device time its calls take: the sampler's time x ``WALL_PER_SAMPLER`` (the planning, the env steps, the
 compiling and the calls' restarts) plus ``START_SECONDS`` (a machine's start and the transfers). With
-``--seconds S`` the slices are of the most chains (up to ``--chains``) whose first slice fits ``S``
-seconds of device time: the slice to run when that much is left.
+``--seconds S`` the slices are of the most chains (up to ``--chains``) for which each slice fits ``S``
+seconds of device time: a plan of sessions with that much each, the first of them to run now.
 
     python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25 \
         --rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json [--seconds 1500 --next]
@@ -55,11 +56,26 @@ def missing_seeds(sweep_dir: Path, sweep) -> dict[str, list[int]]:
 def plan(
     missing: dict[str, list[int]], groups: list[list[str]], chains: int
 ) -> list[tuple[list[str], int, int]]:
-    """Slices ``(variants, A, B)`` that run every seed of ``missing``, each at most ``chains`` chains:
-    the earliest missing seed first, with the variants of its group that miss it too (in group order,
-    as many as ``chains`` holds), over the seeds from it that all of them miss, up to ``chains // k``."""
+    """Slices ``(variants, A, B)`` that run every seed of ``missing``, each at most ``chains`` chains,
+    as few as the two greedy orders find: from the earliest missing seed up (:func:`upward`), or from
+    the latest down (the same on the seeds mirrored, its slices in the order found), which groups the
+    variants whose missing seeds end together but start apart (one variant of a group behind the others);
+    the upward plan where both have as many slices."""
     if chains < 1:
         raise ValueError(f"chains must be at least 1, got {chains}")
+    up = upward(missing, groups, chains)
+    top = max((s for seeds in missing.values() for s in seeds), default=0)
+    mirrored = {v: [top - s for s in seeds] for v, seeds in missing.items()}
+    down = [(names, top + 1 - b, top + 1 - a) for names, a, b in upward(mirrored, groups, chains)]
+    return down if len(down) < len(up) else up
+
+
+def upward(
+    missing: dict[str, list[int]], groups: list[list[str]], chains: int
+) -> list[tuple[list[str], int, int]]:
+    """The greedy plan from the earliest missing seed up: that seed first, with the variants of its
+    group that miss it too (in group order, as many as ``chains`` holds), over the seeds from it that
+    all of them miss, up to ``chains // k``."""
     todo = {v: sorted(s) for v, s in missing.items() if s}
     group_of = {v: g for g in groups for v in g}
     out = []
@@ -107,11 +123,11 @@ def slice_seconds(timing, sweep, n: int) -> tuple[float, float]:
 
 
 def chains_within(missing, groups, timing, sweep, chains: int, seconds: float) -> int | None:
-    """The most chains, up to ``chains``, whose first planned slice fits ``seconds`` of device time
-    (``None``: not even one chain's)."""
+    """The most chains, up to ``chains``, whose planned slices each fit ``seconds`` of device time, a
+    plan of sessions with that much each (``None``: not even one chain's slice fits)."""
     for c in range(chains, 0, -1):
-        names, a, b = plan(missing, groups, c)[0]
-        if device_seconds(slice_seconds(timing, sweep, len(names) * (b - a))[1]) <= seconds:
+        largest = max(len(names) * (b - a) for names, a, b in plan(missing, groups, c))
+        if device_seconds(slice_seconds(timing, sweep, largest)[1]) <= seconds:
             return c
     return None
 
@@ -127,7 +143,7 @@ def main(argv=None) -> int:
     )
     p.add_argument("--rows", default=None, help="an mlp_chain.py --out file: each slice's sampler time")
     p.add_argument(
-        "--seconds", type=float, default=None, help="device time left: slices whose first fits it (--rows)"
+        "--seconds", type=float, default=None, help="device time a session: slices that each fit it (--rows)"
     )
     args = p.parse_args(argv)
     if args.chains < 1:
@@ -173,7 +189,7 @@ def main(argv=None) -> int:
     if not todo:
         print("\nevery seed of every variant is finished")
         return 0
-    within = "" if args.seconds is None else f" (the first within {args.seconds:,.0f} s of device time)"
+    within = "" if args.seconds is None else f" (each within {args.seconds:,.0f} s of device time)"
     print(f"\n{len(todo)} slice(s) of at most {chains} chains{within}, in order (SLICE=...):")
     for names, a, b in todo:
         n = len(names) * (b - a)
