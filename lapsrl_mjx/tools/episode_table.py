@@ -79,7 +79,7 @@ def joined(paths: list[Path], load) -> tuple[dict[str, np.ndarray], int]:
     except ValueError as err:
         raise SystemExit(str(err)) from None
     first, stop = parsed[0][1], parsed[-1][2]
-    have = next(iter(metrics.values())).shape[0]
+    have = seed_count(metrics)
     if have != stop - first:
         raise SystemExit(f"the slices hold {have} seeds, not the {stop - first} of seeds {first}-{stop - 1}")
     return metrics, first
@@ -87,13 +87,18 @@ def joined(paths: list[Path], load) -> tuple[dict[str, np.ndarray], int]:
 
 def aligned(metrics: dict[str, np.ndarray], start: int, first: int, seeds: int, what) -> dict:
     """Seeds ``first .. first + seeds - 1`` of a run whose first seed is ``start``."""
-    have = next(iter(metrics.values())).shape[0]
+    have = seed_count(metrics)
     lo = first - start
     if lo < 0 or lo + seeds > have:
         raise SystemExit(
             f"{what} holds seeds {start}-{start + have - 1}; the table's are {first}-{first + seeds - 1}"
         )
     return {k: v[lo : lo + seeds] for k, v in metrics.items()}
+
+
+def seed_count(metrics: dict[str, np.ndarray]) -> int:
+    """Seeds in the file: the first axis of its arrays."""
+    return int(next(iter(metrics.values())).shape[0])
 
 
 def episodes_done(metrics: dict[str, np.ndarray]) -> int:
@@ -186,11 +191,11 @@ def main(argv=None) -> None:
 
     metrics, first = joined(args.metrics, load)
     if args.seeds is not None:
-        have = next(iter(metrics.values())).shape[0]
+        have = seed_count(metrics)
         if not 1 <= args.seeds <= have:
             raise SystemExit(f"--seeds {args.seeds}: the run holds {have} seeds")
         metrics = {k: v[: args.seeds] for k, v in metrics.items()}
-    seeds = next(iter(metrics.values())).shape[0]
+    seeds = seed_count(metrics)
 
     def paired(path):
         return aligned(load(path), first_seed(path), first, seeds, path)
