@@ -139,6 +139,8 @@ def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
                 "chunk_time_s": float(sum(rec.get("chunk_times_s") or [])),
                 "device": rec.get("device"),
                 **({"environment": rec["environment"]} if rec.get("environment") else {}),
+                # the variants its one program ran (their chunk times are this slice's, counted once)
+                **({"group": rec["group"]} if rec.get("group") else {}),
             }
             for r, rec in zip(tiles, records, strict=True)
         ],

@@ -157,6 +157,41 @@ def test_run_writes_each_variant_of_a_group_as_its_own(tmp_path):
     assert json.loads((out / "g" / "sweep.json").read_text()).get("group", False) == group
 
 
+def test_slices_of_a_group_merge_with_their_group_and_count_once(tmp_path):
+    import json
+
+    from lapsrl_mjx import results
+    from lapsrl_mjx.paper_report.data import Sweep
+    from lapsrl_mjx.paper_report.extras import program_runs
+
+    sweep = tmp_path / "g.toml"
+    text = (ROOT / "sweeps/bandit.toml").read_text().replace("seed = 0\n", "seed = 0\ngroup = true\n", 1)
+    text = text.replace(  # a variant that differs from lapsrl_gaussian in a traced number alone
+        '[variants.lapsrl_bimodal]\nagent = "lapsrl"\n',
+        '[variants.lapsrl_big]\nagent = "lapsrl"\nschedule.alpha_per_n = 1.0\n\n[variants.lapsrl_bimodal]\n',
+    )
+    sweep.write_text(text)
+    out = tmp_path / "out"
+    for rng in ("0:1", "1:2"):
+        run_cli(
+            "run",
+            sweep,
+            *("--set", "episodes=2", "--set", "max_steps=100", "--seeds", "2", "--seed-range", rng),
+            *("--variants", "lapsrl_gaussian,lapsrl_big", "--out", out, "--no-checkpoints", "--quiet"),
+            check=True,
+        )
+    pair = ["lapsrl_gaussian", "lapsrl_big"]
+    summaries = {v: json.loads((out / "g" / v / "summary.json").read_text()) for v in pair}
+    for s in summaries.values():  # merged from both slices, each slice's record names its program
+        assert [(r["seed_range"], r.get("group")) for r in s["slices"]] == [([0, 1], pair), ([1, 2], pair)]
+    # the two slices are two programs' runs, not four: each counted once with both variants
+    sweep_json, metrics, summaries = results.read(out / "g")
+    runs = program_runs(Sweep(None, out / "g", sweep_json, metrics, summaries))
+    assert sorted(runs) == [(tuple(pair), (0, 1)), (tuple(pair), (1, 2))], runs
+    first = summaries["lapsrl_gaussian"]["slices"][0]["chunk_time_s"]
+    assert runs[(tuple(pair), (0, 1))] == first
+
+
 def test_bench_times_the_group_against_the_variant_alone():
     from lapsrl_mjx import bench
 

@@ -394,6 +394,51 @@ def test_report_shows_a_variant_present_only_as_seed_slices(tmp_path):
     assert "no variant has every seed yet" in md and "panel (c) shows the finished ones" in md
 
 
+def test_report_counts_a_program_of_whole_and_sliced_variants_once(tmp_path):
+    # learns_sqrt_branch_4n merged from two slices, its seeds 2-3 run as one program with paper_alpha_10000n,
+    # present only as that slice; the sweep file's two other variants have not run
+    S, E = 4, 10
+    whole, part = "learns_sqrt_branch_4n", "paper_alpha_10000n"
+    cfg = {"likelihood_std": 0.5, "schedule": {"alpha_per_n": 4.0}}
+    _write_sweep(
+        tmp_path, "reacher", "reacher", {whole: cfg}, {whole: {"return": np.full((S, E), -4.0)}}, E, S
+    )
+    group = [whole, part]
+    f = tmp_path / "reacher" / whole / "summary.json"
+    slices_ = [{"seed_range": [0, 2], "chunk_time_s": 2.0}, {"seed_range": [2, 4], "chunk_time_s": 3.0}]
+    slices_[1]["group"] = group
+    results.write_json(
+        f, json.loads(f.read_text()) | {"slices": slices_, "chunk_times_s": [1.0, 1.0, 1.5, 1.5]}
+    )
+    summary = {**_summary(part, 1.0), "experiment": "reacher", "seeds": S, "episodes": E, "episodes_done": E}
+    summary |= {
+        "group": group,
+        "chunk_times_s": [1.5, 1.5],
+        "config": {**cfg, "schedule": {"alpha_per_n": 1e4}},
+    }
+    results.write_variant(
+        tmp_path / "reacher" / f"{part}.seeds_2_4", {"return": np.full((2, E), -11.0)}, summary
+    )
+    run_cli("report", tmp_path, check=True)
+    md = (tmp_path / "REPORT.md").read_text()
+    rows = {line.split("|")[1].strip(): line.split("|")[3:6] for line in md.splitlines() if "| n/a |" in line}
+    # the sweep's row: only the slice its variant ran alone; the shared slice once, in its own row
+    assert rows["reacher"][0].strip() == "2.000", rows
+    assert rows["reacher (partial)"] == [
+        " 3.000 ",
+        " n/a ",
+        f" {whole} + {part} (one program) (seeds 2-3 of 4, seed slice) ",
+    ]
+    assert f"({whole}'s seeds 2-3) is counted in that slice's row" in md, md
+    # the sliced variant is named with its seeds, not as "not run"; the two others are
+    assert f"- in seed slices: **reacher**: {part}: seeds 2-3 of 4 (" in md, md
+    assert f"{part}: not run" not in md and "beyond_paper_fitted_std: not run" in md, md
+    assert "reacher (present, unfinished)" in md
+    # its settings are listed beside the whole variant's
+    assert f"- `{part}`: `schedule.alpha_per_n = 10000.0` (seeds 2-3 of 4, seed slices)" in md, md
+    assert f"- `{whole}`: `schedule.alpha_per_n = 4.0`" in md, md
+
+
 def _reacher_claim(root, lapsrl: dict, td3, ppo) -> str:
     """The Reacher claim's cell of REPORT.md for LaPSRL variants ``{name: returns [S, E]}`` and TD3's and
     PPO's episode returns ``[S, 300, 1]``, with no oracle."""

@@ -34,6 +34,7 @@ from lapsrl_mjx.paper_report.data import (
     find_sweeps,
     load_sweeps,
     mean_se,
+    sliced,
     unfinished,
 )
 from lapsrl_mjx.paper_report.extras import (
@@ -93,7 +94,8 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
             "",
         ]
     short = {s.entry.name: unfinished(s) for s in sweeps if s.metrics}
-    state = {n: "present, unfinished" if v else "present" for n, v in short.items()}
+    in_slices = {s.entry.name: sliced(s) for s in sweeps if s.metrics}
+    state = {n: "present, unfinished" if v or in_slices[n] else "present" for n, v in short.items()}
     lines += [
         "Sweeps: " + ", ".join(f"{s.entry.name} ({state.get(s.entry.name, 'MISSING')})" for s in sweeps),
         "",
@@ -112,6 +114,12 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
             lines.append(
                 f"- unfinished: **{name}**: " + "; ".join(notes) + " (its tables and curves cover the "
                 "episodes run; `lapsrl-mjx reproduce --resume` continues)"
+            )
+    for name, notes in in_slices.items():
+        if notes:
+            lines.append(
+                f"- in seed slices: **{name}**: " + "; ".join(notes) + " (panel (c) and its tables show "
+                "these seeds, named in the labels; `lapsrl-mjx run --seed-range A:B` runs the others)"
             )
     lines += ["", "## Panels", ""]
     claims: dict[str, list[str]] = {}

@@ -162,13 +162,16 @@ def file_variants(path) -> list[str]:
 def unfinished(s: Sweep) -> list[str]:
     """The variants of a present sweep that are not complete: ``"V: N of E episodes"`` for one a time limit
     stopped, ``"V: not run"`` for one without results: of the sweep file's variants and those ``sweep.json``
-    lists, or only of those the plan entry asks for."""
+    lists, or only of those the plan entry asks for. A variant present as seed slices (``s.partial``) is
+    not among them: :func:`sliced` names it."""
     if not s.sweep:
         return []
     wanted = list(s.entry.variants or dict.fromkeys([*file_variants(s.entry.file), *s.sweep["variants"]]))
     out = []
     for name in wanted:
         summary = (s.summaries or {}).get(name)
+        if summary is None and name in s.partial:
+            continue
         if summary is None:
             out.append(f"{name}: not run")
             continue
@@ -176,6 +179,11 @@ def unfinished(s: Sweep) -> list[str]:
         if total is not None and (done := episodes_done(summary)) < total:
             out.append(f"{name}: {done} of {total} episodes")
     return out
+
+
+def sliced(s: Sweep) -> list[str]:
+    """``"V: seeds 0-17, 41-49 of 50"`` for each variant of a sweep present only as finished seed slices."""
+    return [f"{name}: {p.seed_text()}" for name, p in s.partial.items()]
 
 
 def panel_curves(s: Sweep):

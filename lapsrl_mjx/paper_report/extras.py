@@ -113,8 +113,11 @@ def accuracy_section(sweeps: list[Sweep]) -> list[str]:
 
 
 def settings_section(s: Sweep) -> list[str]:
-    """REPORT.md lines: a sweep's settings shared by every variant, then each variant's own."""
-    variants = {n: settings.leaves(v) for n, v in s.sweep["variants"].items()}  # parts as dotted names
+    """REPORT.md lines: a sweep's settings shared by every variant, then each variant's own (also of the
+    variants present only as seed slices, from their summaries' configs)."""
+    configs = dict(s.sweep["variants"])
+    configs |= {n: p.summaries[0]["config"] for n, p in s.partial.items() if p.summaries[0].get("config")}
+    variants = {n: settings.leaves(v) for n, v in configs.items()}  # parts as dotted names
     keys = sorted({k for v in variants.values() for k in v})
     shared = {
         k: variants[next(iter(variants))].get(k)
@@ -137,51 +140,103 @@ def settings_section(s: Sweep) -> list[str]:
             f"- `{name}`: "
             + (", ".join(f"`{k} = {json.dumps(x)}`" for k, x in diff.items()) or "(shared only)")
             + (f"; ran in chunks of {chunk} episodes" if chunk != s.sweep["chunk"] else "")
+            + (f" ({s.partial[name].seed_text()}, seed slices)" if name in s.partial else "")
         )
     return lines + [""]
 
 
+def program_runs(s: Sweep) -> dict[tuple, float]:
+    """``{(members, seeds): chunk seconds}`` of every run of one program in a sweep, each once: a whole
+    variant's run (``seeds`` ``None``; its members the variants of its summary's ``group`` that are whole),
+    each seed slice of a variant merged from slices and of a variant present only as slices (``seeds``
+    ``(A, B)``; its members the variants of the slice's ``group`` that have that slice). Variants that ran
+    as one program share their chunk times, so a run counted per variant would count them again."""
+    whole = s.summaries or {}
+    ranges = {v: {tuple(r["seed_range"]) for r in summ.get("slices") or ()} for v, summ in whole.items()}
+    ranges |= {v: set(p.ranges) for v, p in s.partial.items()}
+    sliced = [
+        (v, tuple(r["seed_range"]), r.get("group"), r.get("chunk_time_s") or 0.0)
+        for v, summ in whole.items()
+        for r in summ.get("slices") or ()
+    ]
+    sliced += [
+        (v, ab, summ.get("group"), sum(summ.get("chunk_times_s") or []))
+        for v, p in s.partial.items()
+        for ab, summ in zip(p.ranges, p.summaries, strict=True)
+    ]
+    runs: dict[tuple, float] = {}
+    for v, summ in whole.items():
+        if not summ.get("slices"):
+            members = tuple(m for m in summ.get("group") or () if m in whole) or (v,)
+            runs.setdefault((members, None), sum(summ.get("chunk_times_s") or []))
+    for v, ab, group, chunks in sliced:
+        members = tuple(m for m in group or () if ab in ranges.get(m, ())) or (v,)
+        runs.setdefault((members, ab), chunks)
+    return runs
+
+
+def _program(members) -> str:
+    return " + ".join(members) + (" (one program)" if len(members) > 1 else "")
+
+
 def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
-    """REPORT.md lines: each sweep's wall time over the reproduce calls (``ledgers``) and its chunk times."""
+    """REPORT.md lines: each sweep's wall time over the reproduce calls (``ledgers``) and its chunk times;
+    a row of its own for each seed slice of a variant present only as slices (and the variants its program
+    ran beside it), so that every program's chunk times are counted once (:func:`program_runs`)."""
     calls = {}
     for led in ledgers:
         for name, rec in led.get("sweeps", {}).items():
             calls.setdefault(name, []).extend(rec.get("calls", []))
-    rows = []
+    rows, shared = [], []
+    runs = {s.entry.name: program_runs(s) for s in sweeps}
     for s in sweeps:
         if not s.summaries:
             continue
-        # variants that ran as one program (summary.json's "group") share their wall and chunk times:
-        # one entry for the group, counted once
-        entries, seen, chunks = [], set(), 0.0
+        # variants that ran as one program (summary.json's "group") share their wall time: one entry each
+        entries, seen = [], set()
         for n, v in s.summaries.items():
             members = tuple(m for m in v.get("group") or () if m in s.summaries) or (n,)
             if members in seen:
                 continue
             seen.add(members)
-            label = " + ".join(members) + (" (one program)" if len(members) > 1 else "")
             resumed = f" (from ep. {v['resumed_from']})" if v.get("resumed_from") else ""
-            entries.append(f"{label} {v['wall_time_s']:.1f}{resumed}")
-            # the chunk times its checkpoints carried through all the calls that ran it (compile and
-            # start-up left out), also those of calls made outside this folder's ledger
-            chunks += sum(v.get("chunk_times_s") or [])
-        var = "; ".join(entries)
+            entries.append(f"{_program(members)} {v['wall_time_s']:.1f}{resumed}")
+        # the chunk times its checkpoints carried through all the calls that ran it (compile and start-up
+        # left out), also those of calls made outside this folder's ledger
+        chunks = sum(t for (m, _), t in runs[s.entry.name].items() if set(m) <= set(s.summaries))
         c = calls.get(s.entry.name, [])
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
-        rows.append([s.entry.name, total, chunks, float(s.sweep.get("wall_time_s") or float("nan")), var])
-    for s in sweeps:  # variants present only as seed slices: a row a slice, a group's slice once
-        seen = set()
+        rows.append(
+            [
+                s.entry.name,
+                total,
+                chunks,
+                float(s.sweep.get("wall_time_s") or float("nan")),
+                "; ".join(entries),
+            ]
+        )
+    for s in sweeps:  # seed slices with variants present only as slices: a row a program's slice
+        done = set()
         for v, p in s.partial.items():
-            for (a, b), summ in zip(p.ranges, p.summaries, strict=True):
-                members = tuple(
-                    m for m in summ.get("group") or () if (a, b) in getattr(s.partial.get(m), "ranges", ())
-                ) or (v,)
-                if (members, a) in seen:
+            for a, b in p.ranges:
+                key, chunks = next(
+                    (k, t) for k, t in runs[s.entry.name].items() if k[1] == (a, b) and v in k[0]
+                )
+                if key in done:
                     continue
-                seen.add((members, a))
-                label = " + ".join(members) + (" (one program)" if len(members) > 1 else "")
-                label += f" (seeds {runs_text(range(a, b))} of {p.seeds}, seed slice)"
-                chunks = sum(summ.get("chunk_times_s") or [])
+                done.add(key)
+                label = f"{_program(key[0])} (seeds {runs_text(range(a, b))} of {p.seeds}, seed slice)"
                 rows.append([f"{s.entry.name} (partial)", "n/a", chunks, float("nan"), label])
+                shared += [
+                    f"{m}'s seeds {runs_text(range(a, b))}" for m in key[0] if m in (s.summaries or {})
+                ]
     head = ["sweep", "reproduce: wall time (s)", "chunks, all calls (s)", "last `run` (s)", "variants (s)"]
-    return md_table(head, rows)
+    lines = md_table(head, rows)
+    if shared:
+        lines += [
+            "A whole variant's seed slice that ran as one program with variants still in slices ("
+            + ", ".join(shared)
+            + ") is counted in that slice's row, not in its sweep's.",
+            "",
+        ]
+    return lines
