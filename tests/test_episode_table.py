@@ -107,6 +107,15 @@ def test_seed_slices_read_as_one_run_against_the_oracles_same_seeds(tmp_path, ca
     assert "3 seeds (2-4)" in out and "| regret vs oracle, same state | 3 (" in out
     with pytest.raises(SystemExit, match="starts at seed 0; the slice before it stops at 4"):
         episode_table.main([second, first])
+    # seeds 0-1 and 4 (a gap where seeds 2-3 are still to run): each row with the oracle's same seed
+    (tmp_path / "v.seeds_4_5").mkdir()
+    np.savez(tmp_path / "v.seeds_4_5" / "metrics.npz", **{"return": ret[4:5]})
+    gap = [first, str(tmp_path / "v.seeds_4_5" / "metrics.npz"), "--episodes", "4"]
+    episode_table.main([*gap, "--oracle-run", str(tmp_path / "oracle.npz")])
+    out = capsys.readouterr().out
+    assert "3 seeds (0-1, 4)" in out and "| regret vs oracle, same state | 1.667 (" in out  # mean of 0, 1, 4
+    with pytest.raises(SystemExit, match="holds seeds 2-4; the table's are 0-1, 4"):
+        episode_table.main([*gap, "--minus", second])
     with pytest.raises(SystemExit, match="holds seeds 2-4; the table's are 0-1"):
         episode_table.main([first, "--minus", second])
     with pytest.raises(SystemExit, match="several files must be seed slices"):

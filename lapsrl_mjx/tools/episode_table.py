@@ -19,10 +19,10 @@ before the mean and standard error: the s.e. of a difference between two setting
 the seeds share. ``--seeds N`` keeps the first N seeds (seed i has the same key and initial states
 whatever the seed count; its floats may differ, lapsrl_mjx/runner.py).
 
-Several files are a variant's seed slices (``V.seeds_A_B/metrics.npz``, lapsrl_mjx/slices.py), each
-starting where the one before stops: the table is over their seeds together, concatenated in order. A
-slice's seeds are paired with the same seeds of ``--minus`` and ``--oracle-run`` (a whole run's, or a
-slice's holding them), so the record's slices read against its 50-seed oracle:
+Several files are a variant's seed slices (``V.seeds_A_B/metrics.npz``, lapsrl_mjx/slices.py) in seed
+order, without overlap (with gaps where seeds are still to run): the table is over their seeds together,
+concatenated in order. A slice's seeds are paired with the same seeds of ``--minus`` and ``--oracle-run``
+(a whole run's, or a slice's holding them), so the record's slices read against its 50-seed oracle:
 
     python -m lapsrl_mjx.tools.episode_table docs/results/paper/reacher/V.seeds_0_5/metrics.npz \
         docs/results/paper/reacher/V.seeds_5_41/metrics.npz --episodes 100 --block 10 \
@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from lapsrl_mjx.experiments.reacher_rl import per_episode
-from lapsrl_mjx.slices import concatenated, parse_name
+from lapsrl_mjx.slices import concatenated, parse_name, runs_text
 from lapsrl_mjx.stats import mean_se
 
 
@@ -58,12 +58,13 @@ def first_seed(path: Path) -> int:
     return 0 if parsed is None else parsed[1]
 
 
-def joined(paths: list[Path], load) -> tuple[dict[str, np.ndarray], int]:
-    """One run's metrics and its first seed: one file as ``load`` reads it, or a variant's seed slices
-    (``V.seeds_A_B/metrics.npz``), each starting where the one before stops, concatenated over seeds
+def joined(paths: list[Path], load) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """One run's metrics and the seed of each of its rows: one file as ``load`` reads it, or a variant's
+    seed slices (``V.seeds_A_B/metrics.npz``) in seed order without overlap, concatenated over seeds
     (:func:`lapsrl_mjx.slices.concatenated`)."""
     if len(paths) == 1:
-        return load(paths[0]), first_seed(paths[0])
+        metrics, first = load(paths[0]), first_seed(paths[0])
+        return metrics, np.arange(first, first + seed_count(metrics))
     parsed = [parse_name(path.parent.name) if path.name == "metrics.npz" else None for path in paths]
     if None in parsed:
         raise SystemExit(
@@ -72,28 +73,28 @@ def joined(paths: list[Path], load) -> tuple[dict[str, np.ndarray], int]:
     if len({v for v, _, _ in parsed}) > 1:
         raise SystemExit(f"slices of different variants: {sorted({v for v, _, _ in parsed})}")
     for (_, _, b), path, (_, a, _) in zip(parsed, paths[1:], parsed[1:], strict=False):
-        if a != b:
-            raise SystemExit(f"{path} starts at seed {a}; the slice before it stops at {b - 1}")
+        if a < b:
+            raise SystemExit(
+                f"{path} starts at seed {a}; the slice before it stops at {b - 1} (slices go in seed order)"
+            )
     try:
         metrics = by_episode(concatenated([path.parent for path in paths]))
     except ValueError as err:
         raise SystemExit(str(err)) from None
-    first, stop = parsed[0][1], parsed[-1][2]
+    ids = np.concatenate([np.arange(a, b) for _, a, b in parsed])
     have = seed_count(metrics)
-    if have != stop - first:
-        raise SystemExit(f"the slices hold {have} seeds, not the {stop - first} of seeds {first}-{stop - 1}")
-    return metrics, first
+    if have != len(ids):
+        raise SystemExit(f"the slices hold {have} seeds, not the {len(ids)} of seeds {runs_text(ids)}")
+    return metrics, ids
 
 
-def aligned(metrics: dict[str, np.ndarray], start: int, first: int, seeds: int, what) -> dict:
-    """Seeds ``first .. first + seeds - 1`` of a run whose first seed is ``start``."""
+def aligned(metrics: dict[str, np.ndarray], start: int, ids: np.ndarray, what) -> dict:
+    """Seeds ``ids`` of a run whose first seed is ``start``."""
     have = seed_count(metrics)
-    lo = first - start
-    if lo < 0 or lo + seeds > have:
-        raise SystemExit(
-            f"{what} holds seeds {start}-{start + have - 1}; the table's are {first}-{first + seeds - 1}"
-        )
-    return {k: v[lo : lo + seeds] for k, v in metrics.items()}
+    rows = np.asarray(ids) - start
+    if rows.min() < 0 or rows.max() >= have:
+        raise SystemExit(f"{what} holds seeds {start}-{start + have - 1}; the table's are {runs_text(ids)}")
+    return {k: v[rows] for k, v in metrics.items()}
 
 
 def seed_count(metrics: dict[str, np.ndarray]) -> int:
@@ -189,16 +190,15 @@ def main(argv=None) -> None:
         with np.load(path) as z:
             return by_episode({k: z[k] for k in z.files})
 
-    metrics, first = joined(args.metrics, load)
+    metrics, ids = joined(args.metrics, load)
     if args.seeds is not None:
         have = seed_count(metrics)
         if not 1 <= args.seeds <= have:
             raise SystemExit(f"--seeds {args.seeds}: the run holds {have} seeds")
-        metrics = {k: v[: args.seeds] for k, v in metrics.items()}
-    seeds = seed_count(metrics)
+        metrics, ids = {k: v[: args.seeds] for k, v in metrics.items()}, ids[: args.seeds]
 
     def paired(path):
-        return aligned(load(path), first_seed(path), first, seeds, path)
+        return aligned(load(path), first_seed(path), ids, path)
 
     if args.minus is not None:
         metrics = paired_difference(metrics, paired(args.minus), args.names)
@@ -213,7 +213,8 @@ def main(argv=None) -> None:
         raise SystemExit(f"--block must be at least 1, not {args.block}")
     run = " + ".join(map(str, args.metrics))
     what = f"{run} minus {args.minus}" if args.minus is not None else run
-    seed_text = f"{seeds} seeds" if first == 0 else f"{seeds} seeds ({first}-{first + seeds - 1})"
+    whole = ids[0] == 0 and ids[-1] == len(ids) - 1
+    seed_text = f"{len(ids)} seeds" if whole else f"{len(ids)} seeds ({runs_text(ids)})"
     print(f"{what}: {seed_text}, {done} episodes completed; mean (s.e.) over seeds\n")
     head = [
         f"episode {e}" if args.block == 1 else f"episodes {max(e - args.block, 0) + 1}-{e}" for e in episodes
