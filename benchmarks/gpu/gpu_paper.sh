@@ -28,7 +28,9 @@
 #            first Reacher LaPSRL slice ran with XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL).
 #            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
 #            SLICE=next: the first of the slices `python3 -m lapsrl_mjx.tools.slice_plan` plans for the
-#            Reacher sweep from the record docs/results/paper, of at most CHAINS (default 25) chains.
+#            Reacher sweep from the record docs/results/paper, of at most CHAINS (default 25) chains;
+#            with SLICE_SECONDS=S also each within S seconds of GPU time (`slice_plan --seconds S`, the
+#            H100 rows with command buffers): the value of a session's first call, for every call of it.
 #            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
 #            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
@@ -356,10 +358,15 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
                   # memory; whether that beats one after another shows in the episode times of their logs
                   # (results/gpu/slice_*.log) against a slice alone. SLICE=next: the first slice that
                   # `tools.slice_plan --next` plans for the Reacher sweep from the record, of at most
-                  # CHAINS (default 25) chains. Not in the default list
+                  # CHAINS (default 25) chains, each within SLICE_SECONDS of GPU time where that is set.
+                  # Not in the default list
     if [ "$SLICE" = next ]; then
+      budget=()
+      [ -n "${SLICE_SECONDS:-}" ] && budget=(--rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json \
+        --seconds "$SLICE_SECONDS")
       SLICE=$(python3 -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper \
-        --chains "${CHAINS:-25}" --next)
+        --chains "${CHAINS:-25}" "${budget[@]}" --next) \
+        || { echo "phase $phase: no slice planned (slice_plan failed)"; continue; }
       [ -n "$SLICE" ] || { echo "phase $phase: every seed of the Reacher sweep is in the record"; continue; }
       echo "phase $phase: SLICE=next is $SLICE"
     fi
