@@ -154,12 +154,12 @@ def program_runs(s: Sweep) -> dict[tuple, float]:
     whole = s.summaries or {}
     ranges = {v: {tuple(r["seed_range"]) for r in summ.get("slices") or ()} for v, summ in whole.items()}
     ranges |= {v: set(p.ranges) for v, p in s.partial.items()}
-    sliced = [
+    slice_runs = [
         (v, tuple(r["seed_range"]), r.get("group"), r.get("chunk_time_s") or 0.0)
         for v, summ in whole.items()
         for r in summ.get("slices") or ()
     ]
-    sliced += [
+    slice_runs += [
         (v, ab, summ.get("group"), sum(summ.get("chunk_times_s") or []))
         for v, p in s.partial.items()
         for ab, summ in zip(p.ranges, p.summaries, strict=True)
@@ -169,7 +169,7 @@ def program_runs(s: Sweep) -> dict[tuple, float]:
         if not summ.get("slices"):
             members = tuple(m for m in summ.get("group") or () if m in whole) or (v,)
             runs.setdefault((members, None), sum(summ.get("chunk_times_s") or []))
-    for v, ab, group, chunks in sliced:
+    for v, ab, group, chunks in slice_runs:
         members = tuple(m for m in group or () if ab in ranges.get(m, ())) or (v,)
         runs.setdefault((members, ab), chunks)
     return runs
