@@ -66,7 +66,7 @@ def _copy_folder(src: Path, dst: Path, files) -> None:
 def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
     """Copy what ``src`` finished of ``sweep`` and ``dst`` lacks: the whole sweep when it is complete in
     ``src``, else each finished variant and each finished seed slice (merged in ``dst`` once its slices
-    cover every seed); returns the folders copied."""
+    cover every seed); returns the folders copied or merged."""
     from lapsrl_mjx import slices, store
 
     if store.sweep_complete(dst, sweep):
@@ -92,7 +92,8 @@ def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
             if rng not in have:
                 _copy_folder(folder, dst / folder.name, FILES)
                 copied.append(folder.name)
-        slices.merge(dst, name, cfg, sweep)
+        if slices.merge(dst, name, cfg, sweep):
+            copied.append(name)
     if any(store.variant_done(dst, n, c, sweep) for n, c in sweep.variants.items()):
         store.add_finished(dst, sweep)
     return copied

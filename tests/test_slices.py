@@ -1,6 +1,7 @@
 """Seed slices (``run --seed-range``): the slices of a variant are its seeds, merged into one result."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -93,6 +94,9 @@ quick = ["seeds=3", "episodes=4", "chunk=2", "max_steps=50"]
     assert summary["seeds"] == 3 and len(summary["slices"]) == 2 and status() == "done"
     assert list(json.loads((rec / "bandit" / "sweep.json").read_text())["variants"]) == ["lapsrl_gaussian"]
     assert record.transfer(b, rec, quick=True, plan_path=plan) == []
+    shutil.rmtree(rec / "bandit" / "lapsrl_gaussian")  # its slices stay: merging them alone is a transfer
+    assert record.transfer(b, rec, quick=True, plan_path=plan) == ["bandit"]
+    assert json.loads((rec / "bandit" / "lapsrl_gaussian" / "summary.json").read_text())["seeds"] == 3
 
 
 def test_bad_seed_range_is_one_line(tmp_path):
