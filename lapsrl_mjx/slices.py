@@ -58,13 +58,28 @@ def parse_range(text: str, seeds: int) -> tuple[int, int]:
 def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], Path]:
     """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` that ran every episode of this
     config, seed count and base seed (``store.finished``)."""
+    return {
+        ab: d for ab, (d, done) in _slices(sweep_dir, variant, cfg, sweep).items() if done == sweep.episodes
+    }
+
+
+def unfinished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], int]:
+    """``{(A, B): episodes done}`` of the variant's slices in ``sweep_dir`` of this config, seed count
+    and base seed that a time limit stopped before their last episode (``--resume`` continues them)."""
+    return {
+        ab: done for ab, (_, done) in _slices(sweep_dir, variant, cfg, sweep).items() if done < sweep.episodes
+    }
+
+
+def _slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], tuple[Path, int]]:
     from lapsrl_mjx import store
 
     found = {}
     for d in sorted(Path(sweep_dir).glob(f"{variant}.seeds_*_*")):
         m = parse_name(d.name)
-        if m and m[0] == variant and store.finished(d, cfg, sweep):
-            found[m[1:]] = d
+        done = store.episodes_of(d, cfg, sweep) if m and m[0] == variant else None
+        if done is not None:
+            found[m[1:]] = (d, done)
     return found
 
 

@@ -31,19 +31,27 @@ def finished(folder: Path, cfg, sweep) -> bool:
     """Whether ``folder`` (a variant's or a seed slice's) holds the finished results of this config: its
     summary.json has the same config, seeds, episodes and base seed, and every episode done (a run
     stopped by its time limit writes a partial result, which is not finished)."""
+    done = episodes_of(folder, cfg, sweep)
+    return done is not None and done == sweep.episodes
+
+
+def episodes_of(folder: Path, cfg, sweep) -> int | None:
+    """The episodes ``folder`` holds of this config (its summary.json's ``episodes_done``: all of them
+    when finished, fewer for a run its time limit stopped), or ``None`` where it holds no result of the
+    same config, seeds, episodes and base seed."""
     if not (folder / "metrics.npz").exists() or not (folder / "summary.json").exists():
-        return False
+        return None
     done = json.loads((folder / "summary.json").read_text())
-    same = all(done.get(k) == getattr(sweep, k) for k in ("seeds", "episodes", "seed"))
-    whole = "episodes" in done and results.episodes_done(done) == done["episodes"]  # not a partial result
+    if "episodes" not in done or any(done.get(k) != getattr(sweep, k) for k in ("seeds", "episodes", "seed")):
+        return None
     # the settings it ran with, read as the config is now (settings.build, lenient): settings the package
     # no longer has were options of the same chain and are left out, settings added since take their
     # default (the behaviour before they existed), flat names of older folders find their parts
     try:
         have = settings.build(type(cfg), done.get("config") or {}, lenient=True)
     except (TypeError, ValueError):
-        return False
-    return same and whole and settings.to_dict(have) == settings.to_dict(cfg)
+        return None
+    return results.episodes_done(done) if settings.to_dict(have) == settings.to_dict(cfg) else None
 
 
 def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:

@@ -55,6 +55,14 @@ def test_a_variant_behind_its_group_joins_it_from_the_latest_seed_down():
     assert slice_plan.plan(tie, [["a", "b"]], 2) == [(["a"], 0, 2), (["b"], 1, 3), (["a"], 2, 3)]
 
 
+def _rows(tmp_path):
+    """Step times at 5, 10 and 50 chains (40, 50, 130 us: 2 us a chain from 10 to 50), device "card"."""
+    rows = [{"chains": 5, "us_per_step": 40.0}, {"chains": 10, "us_per_step": 50.0}]
+    f = tmp_path / "rows.json"
+    f.write_text(json.dumps({"device": "card", "rows": rows + [{"chains": 50, "us_per_step": 130.0}]}))
+    return f
+
+
 def _finished(folder, cfg, sweep, a, b, done=None):
     summary = {
         "config": settings.to_dict(cfg),
@@ -129,9 +137,7 @@ def test_step_time_is_linear_in_the_chains_and_the_estimate_uses_the_sweep_s_ste
 
 
 def test_seconds_pick_the_most_chains_whose_slices_each_fit(tmp_path, capsys):
-    rows = [{"chains": 5, "us_per_step": 40.0}, {"chains": 10, "us_per_step": 50.0}]
-    f = tmp_path / "rows.json"
-    f.write_text(json.dumps({"device": "card", "rows": rows + [{"chains": 50, "us_per_step": 130.0}]}))
+    f = _rows(tmp_path)
     path, out = str(ROOT / "sweeps" / "reacher.toml"), str(tmp_path)
     # 28 chains (seeds 0-6 of the four variants) take about 1,594 s; 24 (seeds 0-5, 78 us a step):
     # 99 x 150,000 x 78 us = 1,158.3 s of sampler, 1.17 x 1,158.3 + 100 = 1,455 s
@@ -158,9 +164,7 @@ def test_seconds_pick_the_most_chains_whose_slices_each_fit(tmp_path, capsys):
 
 
 def test_seconds_bound_every_slice_not_only_the_first(tmp_path, capsys):
-    rows = [{"chains": 5, "us_per_step": 40.0}, {"chains": 10, "us_per_step": 50.0}]
-    f = tmp_path / "rows.json"
-    f.write_text(json.dumps({"device": "card", "rows": rows + [{"chains": 50, "us_per_step": 130.0}]}))
+    f = _rows(tmp_path)
     path = ROOT / "sweeps" / "reacher.toml"
     sweep = sweeps.load(path)
     d = tmp_path / "reacher"
@@ -185,3 +189,71 @@ def test_seconds_bound_every_slice_not_only_the_first(tmp_path, capsys):
     assert "(36 chains; sampler about 1,515 s at 102.0 us a step, device about 1,872 s, card)" in listing
     assert slice_plan.main([*args, "--next"]) == 0
     assert capsys.readouterr().out == f"reacher/learns_sqrt_branch_4n,{group}:41:50\n"
+
+
+def test_state_slices_stopped_early_run_first_and_its_finished_ones_count(tmp_path, capsys):
+    f = _rows(tmp_path)
+    path = ROOT / "sweeps" / "reacher.toml"
+    sweep = sweeps.load(path)
+    learns, *others = sweep.variants
+    fitted, a4, a5 = others
+    rec, state = tmp_path / "record", tmp_path / "state"
+    _finished(rec / "reacher" / learns, sweep.variants[learns], sweep, 0, 50)
+    for v in others:
+        _finished(rec / "reacher" / f"{v}.seeds_0_25", sweep.variants[v], sweep, 0, 25)
+        _finished(state / "reacher" / f"{v}.seeds_25_29", sweep.variants[v], sweep, 25, 29, done=99)
+    _finished(state / "reacher" / f"{fitted}.seeds_29_31", sweep.variants[fitted], sweep, 29, 31)  # finished
+    _finished(state / "reacher" / f"{a4}.seeds_29_31", sweep.variants[a4], sweep, 29, 31, done=60)
+    other = settings.update(
+        sweep.variants[a5], fixed_steps=10
+    )  # other settings: neither finished nor resumed
+    _finished(state / "reacher" / f"{a5}.seeds_29_31", other, sweep, 29, 31, done=60)
+    groups = [[learns, *others]]
+    ready, resume = slice_plan.in_progress(state / "reacher", sweep, groups)
+    assert ready == {learns: [], fitted: [29, 30], a4: [], a5: []}
+    assert resume == [(others, 25, 29, 99), ([a4], 29, 31, 60)]
+    args = [str(path), str(rec), "--chains", "50", "--rows", str(f), "--state", str(state)]
+    assert slice_plan.main(args) == 0
+    out = capsys.readouterr().out
+    assert f"| {fitted} | 0-24, 29-30 | 25-28, 31-49 |" in out and f"| {a5} | 0-24 | 25-49 |" in out
+    assert f"  {fitted}: seeds 29-30" in out
+    # 12 chains (54 us a step) at episode 99 of 100: one sampling, 150,000 x 54 us = 8.1 s, and 1.17 x 8.1
+    # + 50 s on a started machine; 2 chains (34 us, the line through 5 and 10) at episode 60: 40 samplings,
+    # 204 s, 1.17 x 204 + 50
+    lines = [line for line in out.splitlines() if line.startswith("  reacher/")]
+    group = ",".join(others)
+    assert lines[0] == (
+        f"  reacher/{group}:25:29   (12 chains, at episode 99 of 100; sampler about 8 s at 54.0 us a step, "
+        "device about 59 s on a machine already started, card)"
+    )
+    assert lines[1].startswith(f"  reacher/{a4}:29:31   (2 chains, at episode 60 of 100; sampler about 204 s")
+    assert lines[1].endswith("device about 289 s on a machine already started, card)")
+    # the rest, not the seeds in the state: a5 misses 29-49, the other two 31-49 (as one program)
+    assert [line.split()[0] for line in lines[2:]] == [f"reacher/{a5}:29:50", f"reacher/{fitted},{a4}:31:50"]
+    assert slice_plan.main([*args, "--next"]) == 0
+    assert capsys.readouterr().out == f"reacher/{group}:25:29\n"
+    # with --seconds the first session resumes them first: 2,000 - 59.5 - 288.7 = 1,652 s for the rest
+    assert slice_plan.main([*args, "--seconds", "2000"]) == 0
+    out = capsys.readouterr().out
+    assert "(each within 1,652 s of device time: 2,000 less the resumed slices)" in out
+    planned = [
+        line for line in out.splitlines() if line.startswith("  reacher/") and "at episode" not in line
+    ]
+    assert all(
+        float(line.split("device about ")[1].split(" s")[0].replace(",", "")) <= 1652 for line in planned
+    )
+    # 38 chains of the two others (106 us a step) would take 1,942 s: 28 (86 us), 1,594 s
+    assert "3 slice(s) of at most 29 chains" in out and ":31:45   (28 chains;" in out
+    # without the state the record lacks seeds 25-49 of the three; 2,000 s hold 39 chains (108 us), 1,976 s
+    assert slice_plan.main([*args[:-2], "--seconds", "2000"]) == 0
+    out = capsys.readouterr().out
+    assert "2 slice(s) of at most 41 chains (each within 2,000 s of device time)" in out
+    assert f"reacher/{group}:25:38   (39 chains;" in out
+    # seeds 25-28 of `fitted` finished in the record (another run): its stopped slice is not resumed
+    _finished(rec / "reacher" / f"{fitted}.seeds_25_29", sweep.variants[fitted], sweep, 25, 29)
+    assert slice_plan.main(args) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  reacher/")]
+    assert lines[0].startswith(f"  reacher/{a4},{a5}:25:29   (8 chains, at episode 99 of 100;")
+    with pytest.raises(SystemExit):
+        slice_plan.main([*args[:-1], str(tmp_path / "none")])
+    assert "no such folder" in capsys.readouterr().err

@@ -31,6 +31,8 @@
 #            Reacher sweep from the record docs/results/paper, of at most CHAINS (default 25) chains;
 #            with SLICE_SECONDS=S also each within S seconds of GPU time (`slice_plan --seconds S`, the
 #            H100 rows with command buffers): the value of a session's first call, for every call of it.
+#            With results/paper/reacher on the machine (a carried state) the plan reads it too
+#            (`slice_plan --state`): a slice a time limit stopped there is resumed first, then the next.
 #            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
 #            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
 #            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
@@ -361,11 +363,12 @@ print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'
                   # CHAINS (default 25) chains, each within SLICE_SECONDS of GPU time where that is set.
                   # Not in the default list
     if [ "$SLICE" = next ]; then
-      budget=()
-      [ -n "${SLICE_SECONDS:-}" ] && budget=(--rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json \
+      plan_args=()  # not `budget`: that is the call's deadline (left)
+      [ -n "${SLICE_SECONDS:-}" ] && plan_args=(--rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json \
         --seconds "$SLICE_SECONDS")
+      [ -d results/paper/reacher ] && plan_args+=(--state results/paper)  # a slice stopped early: it first
       SLICE=$(python3 -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper \
-        --chains "${CHAINS:-25}" "${budget[@]}" --next) \
+        --chains "${CHAINS:-25}" "${plan_args[@]}" --next) \
         || { echo "phase $phase: no slice planned (slice_plan failed)"; continue; }
       [ -n "$SLICE" ] || { echo "phase $phase: every seed of the Reacher sweep is in the record"; continue; }
       echo "phase $phase: SLICE=next is $SLICE"

@@ -17,6 +17,13 @@ compiling and the calls' restarts) plus ``START_SECONDS`` (a machine's start and
 ``--seconds S`` the slices are of the most chains (up to ``--chains``) for which each slice fits ``S``
 seconds of device time: a plan of sessions with that much each, the first of them to run now.
 
+With ``--state DIR`` (a results folder of runs still in progress, e.g. the ``results/paper`` of a GPU
+call's state, unpacked) the slices there count too: those it finished (not yet in ``OUT``: ``lapsrl-mjx
+record`` them) as finished, and those a time limit stopped (:func:`lapsrl_mjx.slices.unfinished_slices`)
+as the first to run, resumed from their checkpoints (carry the state), the variants of one group that
+stopped at the same seeds and episode as one slice, with the sampler's time for their episodes left.
+With ``--seconds`` the slices planned after them fit what those leave of the first session.
+
     python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25 \
         --rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json [--seconds 1500 --next]
 """
@@ -37,6 +44,9 @@ from lapsrl_mjx.tools import sampler_time
 # calls' wall time over the sampler's estimate, 741 s against 636 (5 chains), 1,073 s against 934 (18).
 WALL_PER_SAMPLER = 1.17
 START_SECONDS = 100  # a machine's start and the calls' transfers (about 86 s on one H200)
+# A stopped slice resumed on a machine already started: its call's imports, compiling (about 12 s from
+# the compilation cache) and packing, 24 and 51 s beside the chunks in docs/results/gpu/log_paper_43-44.
+RESUME_SECONDS = 50
 
 
 def missing_seeds(sweep_dir: Path, sweep) -> dict[str, list[int]]:
@@ -51,6 +61,28 @@ def missing_seeds(sweep_dir: Path, sweep) -> dict[str, list[int]]:
             have.update(range(a, b))
         out[name] = [s for s in range(sweep.seeds) if s not in have]
     return out
+
+
+def in_progress(
+    state_dir: Path, sweep, groups: list[list[str]]
+) -> tuple[dict[str, list[int]], list[tuple[list[str], int, int, int]]]:
+    """What ``state_dir`` (a results folder of runs in progress) holds of ``sweep``: ``({variant: seeds
+    of its finished slices}, [(variants, A, B, episodes done)])``, the second its slices that a time
+    limit stopped, the variants of one group that stopped at the same seeds and episode together (in
+    group order), by their first seed."""
+    done, stopped = {}, {}
+    for name, cfg in sweep.variants.items():
+        done[name] = sorted(
+            s for a, b in slices.finished_slices(state_dir, name, cfg, sweep) for s in range(a, b)
+        )
+        for (a, b), e in slices.unfinished_slices(state_dir, name, cfg, sweep).items():
+            stopped[name, a, b] = e
+    resume = []
+    for group in groups:
+        for key in sorted({(a, b, e) for (v, a, b), e in stopped.items() if v in group}):
+            a, b, e = key
+            resume.append(([v for v in group if stopped.get((v, a, b)) == e], a, b, e))
+    return done, sorted(resume, key=lambda r: (r[1], r[2]))
 
 
 def plan(
@@ -115,11 +147,17 @@ def device_seconds(sampler_seconds: float) -> float:
     return WALL_PER_SAMPLER * sampler_seconds + START_SECONDS
 
 
-def slice_seconds(timing, sweep, n: int) -> tuple[float, float]:
-    """``(us a step, the sampler's seconds)`` of a slice of ``n`` chains, from ``timing``."""
+def slice_seconds(timing, sweep, n: int, done: int = 0) -> tuple[float, float]:
+    """``(us a step, the sampler's seconds)`` of a slice of ``n`` chains with ``done`` of its episodes
+    run (the first episode samples nothing), from ``timing``."""
     rows, _, steps = timing
     us = step_time(rows, n)
-    return us, sampler_time.estimate(us, sweep.episodes - 1, steps)
+    return us, sampler_time.estimate(us, sweep.episodes - max(done, 1), steps)
+
+
+def resume_seconds(sampler_seconds: float) -> float:
+    """The device time a stopped slice's resumed call takes, on a machine already started."""
+    return WALL_PER_SAMPLER * sampler_seconds + RESUME_SECONDS
 
 
 def chains_within(missing, groups, timing, sweep, chains: int, seconds: float) -> int | None:
@@ -130,6 +168,22 @@ def chains_within(missing, groups, timing, sweep, chains: int, seconds: float) -
         if device_seconds(slice_seconds(timing, sweep, largest)[1]) <= seconds:
             return c
     return None
+
+
+def line(sweep, timing, names: list[str], a: int, b: int, done: int | None = None) -> str:
+    """A slice's line of the listing: its ``SLICE`` value, chains and, with ``timing``, its sampler's
+    and device time; ``done``: the episodes it ran before a time limit stopped it (resumed)."""
+    n = len(names) * (b - a)
+    note = f"{n} chains" + ("" if done is None else f", at episode {done} of {sweep.episodes}")
+    if timing is not None:
+        us, s = slice_seconds(timing, sweep, n, done or 0)
+        took = (
+            f"{device_seconds(s):,.0f} s"
+            if done is None
+            else f"{resume_seconds(s):,.0f} s on a machine already started"
+        )
+        note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, device about {took}, {timing[1]}"
+    return f"  {spec(sweep.name, names, a, b)}   ({note})"
 
 
 def main(argv=None) -> int:
@@ -144,6 +198,11 @@ def main(argv=None) -> int:
     p.add_argument("--rows", default=None, help="an mlp_chain.py --out file: each slice's sampler time")
     p.add_argument(
         "--seconds", type=float, default=None, help="device time a session: slices that each fit it (--rows)"
+    )
+    p.add_argument(
+        "--state",
+        default=None,
+        help="a results folder of runs in progress (holding <sweep>/): its slices stopped early run first",
     )
     args = p.parse_args(argv)
     if args.chains < 1:
@@ -165,12 +224,29 @@ def main(argv=None) -> int:
         timing = (rows, device, steps)
     missing = missing_seeds(Path(args.out) / sweep.name, sweep)
     groups = grouping.groups(sweep.variants) if sweep.group else [[v] for v in sweep.variants]
-    chains = args.chains
-    if args.seconds is not None and any(missing.values()):
-        fits = chains_within(missing, groups, timing, sweep, chains, args.seconds)
+    resume, ready = [], {}
+    if args.state is not None:
+        if not Path(args.state).is_dir():
+            p.error(f"--state {args.state}: no such folder")
+        ready, resume = in_progress(Path(args.state) / sweep.name, sweep, groups)
+        # a stopped slice of seeds the record holds finished is not run again
+        resume = [([v for v in n if {*range(a, b)} <= {*missing[v]}], a, b, e) for n, a, b, e in resume]
+        resume = [r for r in resume if r[0]]
+        taken = {(v, s) for names, a, b, _ in resume for v in names for s in range(a, b)}
+        missing = {
+            v: [s for s in seeds if s not in set(ready[v]) and (v, s) not in taken]
+            for v, seeds in missing.items()
+        }
+    chains, seconds = args.chains, args.seconds
+    if seconds is not None and resume:  # the first session resumes them, the machine already started
+        seconds -= sum(
+            resume_seconds(slice_seconds(timing, sweep, len(v) * (b - a), e)[1]) for v, a, b, e in resume
+        )
+    if seconds is not None and any(missing.values()):
+        fits = chains_within(missing, groups, timing, sweep, chains, seconds) if seconds > 0 else None
         if fits is None:
             print(
-                f"slice_plan: no slice fits {args.seconds:,.0f} s of device time: one chain's takes about "
+                f"slice_plan: no slice fits {seconds:,.0f} s of device time: one chain's takes about "
                 f"{device_seconds(slice_seconds(timing, sweep, 1)[1]):,.0f} s",
                 file=sys.stderr,
             )
@@ -178,27 +254,36 @@ def main(argv=None) -> int:
         chains = fits
     todo = plan(missing, groups, chains)
     if args.next:
-        for names, a, b in todo[:1]:
+        for names, a, b in [r[:3] for r in resume][:1] or todo[:1]:
             print(spec(sweep.name, names, a, b))
         return 0
     print(f"{sweep.name} ({args.sweep}, {sweep.seeds} seeds) in {args.out}:")
     print("\n| variant | seeds finished | seeds to run |\n| --- | --- | --- |")
     for v, left in missing.items():
+        left = sorted({*left, *(s for names, a, b, _ in resume if v in names for s in range(a, b))})
         done = [s for s in range(sweep.seeds) if s not in set(left)]
         print(f"| {v} | {slices.runs_text(done) or '-'} | {slices.runs_text(left) or '-'} |")
+    if any(ready.values()):
+        print(f"\nfinished in {args.state}, not yet in {args.out} (lapsrl-mjx record them):")
+        for v, seeds in ready.items():
+            if seeds:
+                print(f"  {v}: seeds {slices.runs_text(seeds)}")
+    if resume:
+        print(f"\nstopped by a time limit in {args.state}: resume first, with its checkpoints (SLICE=...):")
+        for names, a, b, e in resume:
+            print(line(sweep, timing, names, a, b, e))
     if not todo:
-        print("\nevery seed of every variant is finished")
+        if not resume:
+            print("\nevery seed of every variant is finished")
         return 0
-    within = "" if args.seconds is None else f" (each within {args.seconds:,.0f} s of device time)"
+    within = "" if seconds is None else f" (each within {seconds:,.0f} s of device time)"
+    if seconds is not None and resume:
+        within = (
+            f" (each within {seconds:,.0f} s of device time: {args.seconds:,.0f} less the resumed slices)"
+        )
     print(f"\n{len(todo)} slice(s) of at most {chains} chains{within}, in order (SLICE=...):")
     for names, a, b in todo:
-        n = len(names) * (b - a)
-        note = f"{n} chains"
-        if timing is not None:
-            us, s = slice_seconds(timing, sweep, n)
-            note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, device about "
-            note += f"{device_seconds(s):,.0f} s, {timing[1]}"
-        print(f"  {spec(sweep.name, names, a, b)}   ({note})")
+        print(line(sweep, timing, names, a, b))
     return 0
 
 
