@@ -44,8 +44,9 @@ from lapsrl_mjx.tools import sampler_time
 # calls' wall time over the sampler's estimate, 741 s against 636 (5 chains), 1,073 s against 934 (18).
 WALL_PER_SAMPLER = 1.17
 START_SECONDS = 100  # a machine's start and the calls' transfers (about 86 s on one H200)
-# A stopped slice resumed on a machine already started: its call's imports, compiling (about 12 s from
-# the compilation cache) and packing, 24 and 51 s beside the chunks in docs/results/gpu/log_paper_43-44.
+# A stopped slice resumed on a machine already started: its call's own time beside its chunks, the
+# imports, the compiling (12.2 s from the compilation cache in the last call of the record's slice of
+# seeds 18-24: tools.run_times) and the packing of the state.
 RESUME_SECONDS = 50
 
 
