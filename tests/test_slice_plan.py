@@ -204,9 +204,8 @@ def test_state_slices_stopped_early_run_first_and_its_finished_ones_count(tmp_pa
         _finished(state / "reacher" / f"{v}.seeds_25_29", sweep.variants[v], sweep, 25, 29, done=99)
     _finished(state / "reacher" / f"{fitted}.seeds_29_31", sweep.variants[fitted], sweep, 29, 31)  # finished
     _finished(state / "reacher" / f"{a4}.seeds_29_31", sweep.variants[a4], sweep, 29, 31, done=60)
-    other = settings.update(
-        sweep.variants[a5], fixed_steps=10
-    )  # other settings: neither finished nor resumed
+    # other settings: neither finished nor resumed
+    other = settings.update(sweep.variants[a5], fixed_steps=10)
     _finished(state / "reacher" / f"{a5}.seeds_29_31", other, sweep, 29, 31, done=60)
     groups = [[learns, *others]]
     ready, resume = slice_plan.in_progress(state / "reacher", sweep, groups)

@@ -233,11 +233,9 @@ def main(argv=None) -> int:
         # a stopped slice of seeds the record holds finished is not run again
         resume = [([v for v in n if {*range(a, b)} <= {*missing[v]}], a, b, e) for n, a, b, e in resume]
         resume = [r for r in resume if r[0]]
-        taken = {(v, s) for names, a, b, _ in resume for v in names for s in range(a, b)}
-        missing = {
-            v: [s for s in seeds if s not in set(ready[v]) and (v, s) not in taken]
-            for v, seeds in missing.items()
-        }
+    lacking = {v: sorted(set(seeds) - set(ready.get(v, ()))) for v, seeds in missing.items()}  # the table's
+    taken = {(v, s) for names, a, b, _ in resume for v in names for s in range(a, b)}
+    missing = {v: [s for s in seeds if (v, s) not in taken] for v, seeds in lacking.items()}
     chains, seconds = args.chains, args.seconds
     if seconds is not None and resume:  # the first session resumes them, the machine already started
         seconds -= sum(
@@ -260,8 +258,7 @@ def main(argv=None) -> int:
         return 0
     print(f"{sweep.name} ({args.sweep}, {sweep.seeds} seeds) in {args.out}:")
     print("\n| variant | seeds finished | seeds to run |\n| --- | --- | --- |")
-    for v, left in missing.items():
-        left = sorted({*left, *(s for names, a, b, _ in resume if v in names for s in range(a, b))})
+    for v, left in lacking.items():
         done = [s for s in range(sweep.seeds) if s not in set(left)]
         print(f"| {v} | {slices.runs_text(done) or '-'} | {slices.runs_text(left) or '-'} |")
     if any(ready.values()):
