@@ -251,8 +251,15 @@ def test_state_slices_stopped_early_run_first_and_its_finished_ones_count(tmp_pa
     # seeds 25-28 of `fitted` finished in the record (another run): its stopped slice is not resumed
     _finished(rec / "reacher" / f"{fitted}.seeds_25_29", sweep.variants[fitted], sweep, 25, 29)
     assert slice_plan.main(args) == 0
-    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  reacher/")]
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if line.startswith("  reacher/")]
     assert lines[0].startswith(f"  reacher/{a4},{a5}:25:29   (8 chains, at episode 99 of 100;")
+    # the state's finished seeds 29-30 of `fitted` recorded: no longer listed as not yet in the record
+    assert f"  {fitted}: seeds 29-30" in out
+    _finished(rec / "reacher" / f"{fitted}.seeds_29_31", sweep.variants[fitted], sweep, 29, 31)
+    assert slice_plan.main(args) == 0
+    out = capsys.readouterr().out
+    assert "not yet in" not in out and f"| {fitted} | 0-30 | 31-49 |" in out
     with pytest.raises(SystemExit):
         slice_plan.main([*args[:-1], str(tmp_path / "none")])
     assert "no such folder" in capsys.readouterr().err

@@ -230,9 +230,10 @@ def main(argv=None) -> int:
         if not Path(args.state).is_dir():
             p.error(f"--state {args.state}: no such folder")
         ready, resume = in_progress(Path(args.state) / sweep.name, sweep, groups)
-        # a stopped slice of seeds the record holds finished is not run again
+        # a stopped slice of seeds the record holds finished is not run again, nor its finished ones listed
         resume = [([v for v in n if {*range(a, b)} <= {*missing[v]}], a, b, e) for n, a, b, e in resume]
         resume = [r for r in resume if r[0]]
+        ready = {v: [s for s in seeds if s in set(missing.get(v, ()))] for v, seeds in ready.items()}
     lacking = {v: sorted(set(seeds) - set(ready.get(v, ()))) for v, seeds in missing.items()}  # the table's
     taken = {(v, s) for names, a, b, _ in resume for v in names for s in range(a, b)}
     missing = {v: [s for s in seeds if (v, s) not in taken] for v, seeds in lacking.items()}
