@@ -559,3 +559,29 @@ def test_wall_times_count_a_group_of_variants_once(tmp_path):
     row = next(line for line in lines if line.startswith("| bandit | n/a |"))  # the wall-time table
     assert "a + b (one program) 1.5; c 1.5 |" in row, row
     assert "| n/a | 1.500 |" in row, row  # chunk times 0.75 for the group and 0.75 for c, not 2.25
+
+
+def test_wall_times_name_variants_merged_from_the_same_programs_once(tmp_path):
+    # g1 and g2 merged from two slices that each ran both as one program (the second also with `alone`),
+    # `alone` merged from slices it ran alone but for that second one: one entry for g1 and g2, their wall
+    # time the sum of their slices' last calls, named as such
+    from lapsrl_mjx import paper_report
+
+    S, E = 4, 10
+    names = ("g1", "g2", "alone")
+    m = {"regret": np.ones((S, E)), "grad_evals": np.zeros((S, E), np.int32)}
+    _write_sweep(tmp_path, "bandit", "bandit", {n: {} for n in names}, {n: m for n in names}, E, S)
+    pair, three = ["g1", "g2"], ["g1", "g2", "alone"]
+    groups = {"g1": (pair, three), "g2": (pair, three), "alone": (None, three)}
+    for n, (first, second) in groups.items():
+        slices_ = [{"seed_range": [0, 2], "wall_time_s": 2.0}, {"seed_range": [2, 4], "wall_time_s": 3.5}]
+        for r, g in zip(slices_, (first, second), strict=True):
+            r.update({"chunk_time_s": 1.0} | ({"group": g} if g else {}))
+        f = tmp_path / "bandit" / n / "summary.json"
+        results.write_json(f, json.loads(f.read_text()) | {"slices": slices_, "wall_time_s": 5.5})
+    paper_report.make(tmp_path, tmp_path)
+    lines = (tmp_path / "REPORT.md").read_text().splitlines()
+    row = next(line for line in lines if line.startswith("| bandit | n/a |"))  # the wall-time table
+    slices_text = "5.5 (the last calls of 2 seed slices)"
+    assert f"| g1 + g2 (one program) {slices_text}; alone {slices_text} |" in row, row
+    assert "| n/a | 3.000 |" in row, row  # the g1 + g2 slice, the three's slice, alone's own slice: once each

@@ -175,6 +175,18 @@ def program_runs(s: Sweep) -> dict[tuple, float]:
     return runs
 
 
+def _members(name: str, summary: dict, whole: dict) -> tuple:
+    """The whole variants that ran as one program with ``name``: its summary's ``group``; for a variant
+    merged from seed slices, those that ran beside it in every slice (the members every slice's group
+    shares), so that variants merged from the same programs' slices share one wall-time entry."""
+    if summary.get("slices"):
+        shared = set(whole)
+        for r in summary["slices"]:
+            shared &= set(r.get("group") or (name,))
+        return tuple(m for m in whole if m in shared) or (name,)
+    return tuple(m for m in summary.get("group") or () if m in whole) or (name,)
+
+
 def _program(members) -> str:
     return " + ".join(members) + (" (one program)" if len(members) > 1 else "")
 
@@ -195,12 +207,13 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
         # variants that ran as one program (summary.json's "group") share their wall time: one entry each
         entries, seen = [], set()
         for n, v in s.summaries.items():
-            members = tuple(m for m in v.get("group") or () if m in s.summaries) or (n,)
+            members = _members(n, v, s.summaries)
             if members in seen:
                 continue
             seen.add(members)
             resumed = f" (from ep. {v['resumed_from']})" if v.get("resumed_from") else ""
-            entries.append(f"{_program(members)} {v['wall_time_s']:.1f}{resumed}")
+            merged = f" (the last calls of {len(v['slices'])} seed slices)" if v.get("slices") else ""
+            entries.append(f"{_program(members)} {v['wall_time_s']:.1f}{resumed}{merged}")
         # the chunk times its checkpoints carried through all the calls that ran it (compile and start-up
         # left out), also those of calls made outside this folder's ledger
         chunks = sum(t for (m, _), t in runs[s.entry.name].items() if set(m) <= set(s.summaries))
