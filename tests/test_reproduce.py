@@ -585,3 +585,10 @@ def test_wall_times_name_variants_merged_from_the_same_programs_once(tmp_path):
     slices_text = "5.5 (the last calls of 2 seed slices)"
     assert f"| g1 + g2 (one program) {slices_text}; alone {slices_text} |" in row, row
     assert "| n/a | 3.000 |" in row, row  # the g1 + g2 slice, the three's slice, alone's own slice: once each
+    # b also ran a slice alone (so a's seeds there ran in another program): neither is listed with the other
+    from lapsrl_mjx.paper_report.extras import _members
+
+    pair_ = {"group": ["a", "b"]}
+    got = _members({"a": {"slices": [pair_, pair_]}, "b": {"slices": [pair_, {}]}, "c": {"group": ["c"]}})
+    assert got == {"a": ("a",), "b": ("b",), "c": ("c",)}
+    assert _members({"a": {"group": ["a", "b"]}, "b": {"group": ["a", "b"]}})["b"] == ("a", "b")

@@ -175,16 +175,22 @@ def program_runs(s: Sweep) -> dict[tuple, float]:
     return runs
 
 
-def _members(name: str, summary: dict, whole: dict) -> tuple:
-    """The whole variants that ran as one program with ``name``: its summary's ``group``; for a variant
-    merged from seed slices, those that ran beside it in every slice (the members every slice's group
-    shares), so that variants merged from the same programs' slices share one wall-time entry."""
-    if summary.get("slices"):
-        shared = set(whole)
-        for r in summary["slices"]:
-            shared &= set(r.get("group") or (name,))
-        return tuple(m for m in whole if m in shared) or (name,)
-    return tuple(m for m in summary.get("group") or () if m in whole) or (name,)
+def _members(summaries: dict) -> dict[str, tuple]:
+    """``{variant: the whole variants that ran as one program with it}``: its summary's ``group``; for a
+    variant merged from seed slices, those that ran beside it in every slice (the members every slice's
+    group shares), so that variants merged from the same programs' slices share one wall-time entry. A
+    member whose own set differs (it also ran elsewhere) is left out of it."""
+
+    def own(name, summary):
+        if summary.get("slices"):
+            shared = set(summaries)
+            for r in summary["slices"]:
+                shared &= set(r.get("group") or (name,))
+            return shared | {name}
+        return {m for m in summary.get("group") or () if m in summaries} | {name}
+
+    sets = {n: own(n, v) for n, v in summaries.items()}
+    return {n: tuple(m for m in summaries if m in sets[n] and sets[m] == sets[n]) for n in summaries}
 
 
 def _program(members) -> str:
@@ -205,9 +211,9 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
         if not s.summaries:
             continue
         # variants that ran as one program (summary.json's "group") share their wall time: one entry each
-        entries, seen = [], set()
+        entries, seen, programs = [], set(), _members(s.summaries)
         for n, v in s.summaries.items():
-            members = _members(n, v, s.summaries)
+            members = programs[n]
             if members in seen:
                 continue
             seen.add(members)
