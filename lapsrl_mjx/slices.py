@@ -59,19 +59,14 @@ def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int
     """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` that ran every episode of this
     config, seed count and base seed (``store.finished``)."""
     return {
-        ab: d for ab, (d, done) in _slices(sweep_dir, variant, cfg, sweep).items() if done == sweep.episodes
+        ab: d for ab, (d, done) in progress(sweep_dir, variant, cfg, sweep).items() if done == sweep.episodes
     }
 
 
-def unfinished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], int]:
-    """``{(A, B): episodes done}`` of the variant's slices in ``sweep_dir`` of this config, seed count
-    and base seed that a time limit stopped before their last episode (``--resume`` continues them)."""
-    return {
-        ab: done for ab, (_, done) in _slices(sweep_dir, variant, cfg, sweep).items() if done < sweep.episodes
-    }
-
-
-def _slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], tuple[Path, int]]:
+def progress(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], tuple[Path, int]]:
+    """``{(A, B): (folder, episodes done)}`` of the variant's slices in ``sweep_dir`` of this config, seed
+    count and base seed, finished or stopped by a time limit before their last episode (``--resume``
+    continues those)."""
     from lapsrl_mjx import store
 
     found = {}

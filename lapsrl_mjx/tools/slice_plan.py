@@ -19,7 +19,7 @@ seconds of device time: a plan of sessions with that much each, the first of the
 
 With ``--state DIR`` (a results folder of runs still in progress, e.g. the ``results/paper`` of a GPU
 call's state, unpacked) the slices there count too: those it finished (not yet in ``OUT``: ``lapsrl-mjx
-record`` them) as finished, and those a time limit stopped (:func:`lapsrl_mjx.slices.unfinished_slices`)
+record`` them) as finished, and those a time limit stopped (:func:`lapsrl_mjx.slices.progress`)
 as the first to run, resumed from their checkpoints (carry the state), the variants of one group that
 stopped at the same seeds and episode as one slice, with the sampler's time for their episodes left.
 With ``--seconds`` the slices planned after them fit what those leave of the first session.
@@ -73,11 +73,9 @@ def in_progress(
     group order), by their first seed."""
     done, stopped = {}, {}
     for name, cfg in sweep.variants.items():
-        done[name] = sorted(
-            s for a, b in slices.finished_slices(state_dir, name, cfg, sweep) for s in range(a, b)
-        )
-        for (a, b), e in slices.unfinished_slices(state_dir, name, cfg, sweep).items():
-            stopped[name, a, b] = e
+        runs = {ab: e for ab, (_, e) in slices.progress(state_dir, name, cfg, sweep).items()}
+        done[name] = sorted(s for (a, b), e in runs.items() if e == sweep.episodes for s in range(a, b))
+        stopped |= {(name, a, b): e for (a, b), e in runs.items() if e < sweep.episodes}
     resume = []
     for group in groups:
         for key in sorted({(a, b, e) for (v, a, b), e in stopped.items() if v in group}):
@@ -231,9 +229,10 @@ def main(argv=None) -> int:
             p.error(f"--state {args.state}: no such folder")
         ready, resume = in_progress(Path(args.state) / sweep.name, sweep, groups)
         # a stopped slice of seeds the record holds finished is not run again, nor its finished ones listed
-        resume = [([v for v in n if {*range(a, b)} <= {*missing[v]}], a, b, e) for n, a, b, e in resume]
+        lacks = {v: set(seeds) for v, seeds in missing.items()}
+        resume = [([v for v in n if {*range(a, b)} <= lacks[v]], a, b, e) for n, a, b, e in resume]
         resume = [r for r in resume if r[0]]
-        ready = {v: [s for s in seeds if s in set(missing.get(v, ()))] for v, seeds in ready.items()}
+        ready = {v: [s for s in seeds if s in lacks[v]] for v, seeds in ready.items()}
     lacking = {v: sorted(set(seeds) - set(ready.get(v, ()))) for v, seeds in missing.items()}  # the table's
     taken = {(v, s) for names, a, b, _ in resume for v in names for s in range(a, b)}
     missing = {v: [s for s in seeds if (v, s) not in taken] for v, seeds in lacking.items()}
@@ -275,11 +274,10 @@ def main(argv=None) -> int:
         if not resume:
             print("\nevery seed of every variant is finished")
         return 0
-    within = "" if seconds is None else f" (each within {seconds:,.0f} s of device time)"
-    if seconds is not None and resume:
-        within = (
-            f" (each within {seconds:,.0f} s of device time: {args.seconds:,.0f} less the resumed slices)"
-        )
+    within = ""
+    if seconds is not None:
+        less = f": {args.seconds:,.0f} less the resumed slices" if resume else ""
+        within = f" (each within {seconds:,.0f} s of device time{less})"
     print(f"\n{len(todo)} slice(s) of at most {chains} chains{within}, in order (SLICE=...):")
     for names, a, b in todo:
         print(line(sweep, timing, names, a, b))
