@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from lapsrl_mjx import programs, settings
+from lapsrl_mjx import programs, results, settings
 from lapsrl_mjx.checkpointing import CheckpointMismatch, Checkpoints  # noqa: F401 -- what run_* raise
 from lapsrl_mjx.experiments.base import Experiment
 from lapsrl_mjx.grouping import group_chunk_function, groups, stack_carries, traced_numbers
@@ -57,6 +57,9 @@ class VariantResult:
     chunk_times_s: list[float]  # every chunk's, those before a resume read from the checkpoint
     resumed_from: int  # episodes already done when the run started
     group: tuple[str, ...] = ()  # the variants whose chunks ran as one program with it (none: alone)
+    # every call that ran chunks of it, this one last: episodes from-to, machine, wall and compile time
+    # (a run resumed from a checkpoint written before calls were kept lists only the later calls)
+    calls: list[dict] = dataclasses.field(default_factory=list)
 
 
 # The fingerprint's schema: raised whenever what a checkpointed carry means changes (a config field added
@@ -226,6 +229,7 @@ class _Run:
     metrics_parts: list
     chunk_times: list[float]
     seeds: int
+    calls: list[dict]  # the earlier calls', read from the checkpoint (see VariantResult.calls)
 
 
 def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) -> _Run:
@@ -248,6 +252,7 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
     ckpt = Checkpoints(ckpt_dir) if ckpt_dir is not None else None
     done, metrics_parts, carry = 0, [], None
     chunk_times: list[float] = []  # every chunk's: those restored from the checkpoint, then this run's
+    calls: list[dict] = []
     if ckpt is not None:
         latest = ckpt.latest()
         if latest is not None:
@@ -258,9 +263,10 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
                 step, carry, metrics, saved_meta = good
                 metrics_parts, done = [metrics], step
                 chunk_times = [float(t) for t in saved_meta.get("chunk_times_s", [])]
+                calls = list(saved_meta.get("calls", []))
     if carry is None:
         carry = init(indices)
-    return _Run(fp, sharding, abstract, ckpt, carry, done, metrics_parts, chunk_times, seeds)
+    return _Run(fp, sharding, abstract, ckpt, carry, done, metrics_parts, chunk_times, seeds, calls)
 
 
 def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chunks, deadline, names=()):
@@ -277,6 +283,18 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
     else:
         sharding, carry = runs[0].sharding, runs[0].carry
     done, resumed_from = runs[0].done, runs[0].done
+    machine = results.device_info()
+
+    def this_call():  # this call's entry in every run's list of calls, up to the chunks run so far
+        wall = time.perf_counter() - t_start
+        return {
+            "from": resumed_from,
+            "to": done,
+            "device": machine,
+            "wall_time_s": wall,
+            "compile_time_s": compile_time,
+        }
+
     compiled: dict[int, Any] = {}
     compile_time = 0.0
     chunks_run = 0
@@ -314,6 +332,7 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
                 run.metrics_parts = [so_far]
                 # a copy of the list: orbax may write the JSON after this loop has appended to it
                 meta = {"fingerprint": run.fp, "episodes_done": done, "chunk_times_s": list(run.chunk_times)}
+                meta["calls"] = run.calls + [this_call()]
                 run.ckpt.save(done, c, so_far, meta)
             if prog is not None:
                 prog(done, episodes)
@@ -330,7 +349,8 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
         keys_m = run.metrics_parts[0].keys() if run.metrics_parts else {}
         metrics = {k: np.concatenate([p[k] for p in run.metrics_parts], axis=1)[: run.seeds] for k in keys_m}
         wall = time.perf_counter() - t_start
-        out.append(VariantResult(metrics, wall, compile_time, run.chunk_times, resumed_from, group))
+        calls = run.calls + ([this_call()] if done > resumed_from else [])
+        out.append(VariantResult(metrics, wall, compile_time, run.chunk_times, resumed_from, group, calls))
     return out
 
 

@@ -148,6 +148,7 @@ def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
                 "wall_time_s": rec["wall_time_s"],
                 "chunk_time_s": float(sum(rec.get("chunk_times_s") or [])),
                 "device": rec.get("device"),
+                **({"calls": rec["calls"]} if rec.get("calls") else {}),
                 **({"environment": rec["environment"]} if rec.get("environment") else {}),
                 # the variants its one program ran (their chunk times are this slice's, counted once)
                 **({"group": rec["group"]} if rec.get("group") else {}),

@@ -153,6 +153,7 @@ def variant_record(sweep, name: str, res) -> dict:
         "wall_time_s": res.wall_time_s,
         "compile_time_s": res.compile_time_s,
         "chunk_times_s": res.chunk_times_s,
+        "calls": res.calls,
         "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
         "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
         "nonfinite_samples": int(res.metrics["nonfinite"].sum()) if "nonfinite" in res.metrics else None,

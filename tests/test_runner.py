@@ -41,6 +41,26 @@ def test_resume_in_process_is_bit_identical(tmp_path):
         np.testing.assert_array_equal(resumed.metrics[k], ref[k], err_msg=k)
 
 
+def test_a_run_lists_each_call_s_episodes_and_machine_across_resumes(tmp_path):
+    from lapsrl_mjx import checkpointing, results
+
+    part = _run(tmp_path, stop_after_chunks=1)
+    resumed = _run(tmp_path, resume=True)
+    here = results.device_info()
+    assert [(c["from"], c["to"]) for c in part.calls] == [(0, 2)]
+    assert [(c["from"], c["to"]) for c in resumed.calls] == [(0, 2), (2, 6)]
+    assert all(c["device"] == here and c["wall_time_s"] > 0 for c in resumed.calls)
+    # the first call's entry read back from its checkpoint (its wall time as it was when that was saved)
+    first = resumed.calls[0]
+    assert {**first, "wall_time_s": 0} == {**part.calls[0], "wall_time_s": 0}
+    assert 0 < first["wall_time_s"] <= part.calls[0]["wall_time_s"]
+    saved = checkpointing.Checkpoints(tmp_path)
+    assert [(c["from"], c["to"]) for c in saved.read_meta(6)["calls"]] == [(0, 2), (2, 6)]
+    saved.close()
+    # a resume with nothing left to run adds no call
+    assert [(c["from"], c["to"]) for c in _run(tmp_path, resume=True).calls] == [(0, 2), (2, 6)]
+
+
 def test_existing_checkpoint_needs_resume_and_matching_config(tmp_path):
     _run(tmp_path, stop_after_chunks=1)
     with pytest.raises(runner.CheckpointMismatch, match="--resume"):

@@ -56,6 +56,8 @@ def test_slices_merge_into_the_run_of_all_seeds(tmp_path):
     merged = json.loads((sweep / "lapsrl_gaussian" / "summary.json").read_text())
     assert merged["seeds"] == 3 and [s["seed_range"] for s in merged["slices"]] == [[0, 1], [1, 3]]
     assert len(merged["chunk_times_s"]) == 4  # two chunks per slice
+    # each slice keeps its calls (episodes and machine), which the report reads
+    assert [[(c["from"], c["to"]) for c in s["calls"]] for s in merged["slices"]] == [[(0, 4)], [(0, 4)]]
     assert list(json.loads((sweep / "sweep.json").read_text())["variants"]) == ["lapsrl_gaussian"]
     # the slices are the same seeds as the whole run: seed i's key does not depend on the slice
     a = np.load(whole / "bandit" / "lapsrl_gaussian" / "metrics.npz")
@@ -134,3 +136,38 @@ def test_the_report_names_each_slice_s_machine_where_they_differ():
     )
     same = machines_section([sweep("H100", "H100", envs=["sparse", "sparse"])])[0]
     assert same == "- oracle: 1 x H100 (gpu), host vm, mjx_jacobian = sparse"
+
+
+def test_the_report_names_each_call_s_machine_where_the_calls_of_a_run_differ():
+    from types import SimpleNamespace
+
+    from lapsrl_mjx.paper_report import machines_section
+
+    def dev(kind):
+        return {"device_count": 1, "device_kind": kind, "platform": "gpu", "host": "vm"}
+
+    def calls(*spans):  # (from, to, kind) of each call
+        return [{"from": a, "to": b, "device": dev(k), "wall_time_s": 1.0} for a, b, k in spans]
+
+    def line(summ):
+        one = SimpleNamespace(entry=SimpleNamespace(name="r"), summaries={"v": summ}, partial={})
+        return machines_section([one])[0]
+
+    h100, h200 = "1 x H100 (gpu), host vm", "1 x H200 (gpu), host vm"
+    mixed = calls((0, 20, "H100"), (20, 81, "H200"), (81, 100, "H200"))
+    whole = {"device": dev("H200"), "versions": {}, "calls": mixed}
+    assert line(whole) == f"- r: {h100} (episodes 1-20), then {h200} (episodes 21-100)"
+    # one machine throughout, or a history that starts after episode 0 (an older checkpoint): the last call's
+    assert line({**whole, "calls": calls((0, 20, "H200"), (20, 100, "H200"))}) == f"- r: {h200}"
+    assert line({**whole, "calls": calls((20, 81, "H100"), (81, 100, "H200"))}) == f"- r: {h200}"
+    # seed slices: each slice's own calls
+    sl = [
+        {"seed_range": [0, 25], "device": dev("H200"), "calls": mixed},
+        {"seed_range": [25, 50], "device": dev("H100"), "calls": calls((0, 100, "H100"))},
+    ]
+    merged = {"device": dev("H100"), "versions": {}, "slices": sl}
+    assert line(merged) == (
+        f"- r: seeds 0-24 on {h100} (episodes 1-20), then {h200} (episodes 21-100); seeds 25-49 on {h100}"
+    )
+    both = {**merged, "slices": [sl[0], {**sl[0], "seed_range": [25, 50]}]}
+    assert line(both) == f"- r: {h100} (episodes 1-20), then {h200} (episodes 21-100)"

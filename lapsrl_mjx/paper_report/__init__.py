@@ -164,9 +164,21 @@ def _machine(d: dict) -> str:
 
 
 def _run_machine(record: dict) -> str:
-    """A run's machine, with what its summary records of its environment's build (``environment``)."""
-    env = record.get("environment") or {}
-    return _machine(record["device"]) + "".join(f", {k} = {v}" for k, v in env.items())
+    """A run's machine, with what its summary records of its environment's build (``environment``); the
+    machine of each call's episodes where the calls that resumed it ran on different ones (its ``calls``
+    from episode 0 on: a run resumed from an older checkpoint names only its last call's machine)."""
+    env = "".join(f", {k} = {v}" for k, v in (record.get("environment") or {}).items())
+    spans: list[list] = []  # [machine, first episode, last episode] of consecutive calls on one machine
+    calls = record.get("calls") or []
+    for c in calls if calls and calls[0]["from"] == 0 else ():
+        m = _machine(c["device"])
+        if spans and spans[-1][0] == m:
+            spans[-1][2] = c["to"]
+        else:
+            spans.append([m, c["from"] + 1, c["to"]])
+    if len(spans) < 2:
+        return _machine(record["device"]) + env
+    return ", then ".join(f"{m} (episodes {a}-{b})" for m, a, b in spans) + env
 
 
 def _slices_on(parts) -> str:
@@ -181,7 +193,7 @@ def _variant_machine(summary: dict) -> str:
     with environments built differently)."""
     parts = [(r["seed_range"], _run_machine(r)) for r in summary.get("slices") or [] if r.get("device")]
     if len({m for _, m in parts}) < 2:
-        return _run_machine(summary)
+        return parts[0][1] if parts else _run_machine(summary)
     return _slices_on(parts)
 
 
