@@ -50,3 +50,39 @@ def test_a_run_without_chunks_is_refused(tmp_path, capsys):
     assert (
         "| s/v | ? | 4 | 6 | 3 | 1.0-3.0 | 6.0 | 5.0 | 11.0 | 4 seed-episodes/s |" in capsys.readouterr().out
     )
+
+
+def test_episodes_take_the_chunks_of_those_episodes_only(capsys):
+    one = _summary(chunk=1, chunk_times_s=[2.0, 3.0, 1.0, 4.0, 5.0, 6.0])
+    r = run_times.run_times(one, (1, 4))
+    # episodes 2-4: chunks 3 + 1 + 4 = 8 s for 4 seeds x 3 episodes
+    assert r["chunks_total_s"] == pytest.approx(8.0) and r["iterations"] == 3 and r["chunks"] == 3
+    assert r["rate"] == pytest.approx(4 * 3 / 8.0) and r["run"] == "s/v episodes 2-4"
+    with pytest.raises(ValueError, match="not within the run's 6 episodes"):
+        run_times.run_times(one, (4, 7))
+    with pytest.raises(ValueError, match="chunks of one episode"):
+        run_times.run_times(_summary(chunk=2), (0, 2))
+
+
+def test_a_bad_episode_range_is_a_usage_error(tmp_path, capsys):
+    path = tmp_path / "summary.json"
+    path.write_text(json.dumps(_summary(chunk=1, chunk_times_s=[1.0] * 6)))
+    with pytest.raises(SystemExit) as e:
+        run_times.main([str(path), "--episodes", "3"])
+    assert e.value.code == 2 and "two whole numbers" in capsys.readouterr().err
+    run_times.main([str(path), "--episodes", "0:2"])
+    assert "| s/v episodes 1-2 | ? | 4 | 2 | 2 | 1.0-1.0 | 2.0 |" in capsys.readouterr().out
+
+
+def test_the_device_is_each_call_s_card_where_calls_are_kept():
+    def call(a, b, kind):
+        return {"from": a, "to": b, "device": {"device_kind": kind}}
+
+    ones = dict(chunk=1, chunk_times_s=[1.0] * 6, device={"device_kind": "H200"}, resumed_from=2)
+    kept = _summary(**ones, calls=[call(0, 2, "H100"), call(2, 6, "H200")])
+    assert run_times.run_times(kept)["device"] == "H100 / H200"
+    assert run_times.run_times(kept, (0, 2))["device"] == "H100"
+    assert run_times.run_times(kept, (1, 4))["device"] == "H100 / H200"
+    # resumed, its earlier calls not kept: the last call's card, said so
+    assert run_times.run_times(_summary(**ones), (0, 2))["device"] == "H200 (last call)"
+    assert run_times.run_times(_summary(**ones | {"resumed_from": 0}))["device"] == "H200"

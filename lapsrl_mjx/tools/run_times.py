@@ -1,9 +1,12 @@
 """Wall times of finished runs from their ``summary.json``: chunks, compile and the aggregate rate.
 
 Reads the runner's ``summary.json`` of one variant or more (``chunk_times_s`` lists every chunk of the
-run, over all the calls that resumed it; ``wall_time_s`` and ``compile_time_s`` are the last call's).
+run, over all the calls that resumed it; ``wall_time_s`` and ``compile_time_s`` are the last call's, and
+the device is the card of each call where the summary lists its ``calls``, else the last call's).
 The aggregate rate is seeds x work / the sum of the chunk times, compile left out: env steps per second
 where the summary gives ``env steps per seed`` (TD3, PPO), seed-episodes per second otherwise.
+``--episodes A:B`` takes only the chunks of episodes A+1..B, of a run whose chunks are one episode each
+(the Reacher LaPSRL sweep's): the part of a run that one machine ran, say.
 
     python -m lapsrl_mjx.tools.run_times docs/results/reacher_td3/td3_summary.json \
         docs/results/reacher_ppo/ppo_summary.json
@@ -18,18 +21,30 @@ from pathlib import Path
 from lapsrl_mjx import results
 
 
-def run_times(summary: dict) -> dict:
-    """The row of one run: its chunks, their time range and sum, and the aggregate rate over that sum."""
+def run_times(summary: dict, episodes: tuple[int, int] | None = None) -> dict:
+    """The row of one run: its chunks, their time range and sum, and the aggregate rate over that sum; with
+    ``episodes`` (A, B) those of episodes A+1..B only (chunks of one episode each)."""
     chunks = [float(t) for t in summary.get("chunk_times_s") or []]
     if not chunks:
         raise ValueError("the summary lists no chunk times (a run that completed no chunk)")
+    done, part = results.episodes_done(summary), ""
+    if episodes is not None:
+        a, b = episodes
+        if summary.get("chunk", 1) != 1 or len(chunks) != done:
+            raise ValueError(
+                f"--episodes needs chunks of one episode ({len(chunks)} chunks, {done} episodes)"
+            )
+        if not 0 <= a < b <= done:
+            raise ValueError(f"--episodes {a}:{b} is not within the run's {done} episodes")
+        chunks, done, part = chunks[a:b], b - a, f" episodes {a + 1}-{b}"
     span = summary.get("seed_range")  # a seed slice (lapsrl_mjx/slices.py) ran seeds A..B-1 of the sweep's
     seeds, total = (span[1] - span[0] if span else int(summary["seeds"])), sum(chunks)
     steps = (summary.get("summary") or {}).get("env steps per seed")
-    done = results.episodes_done(summary)
     work, unit = (float(steps), "env steps/s") if steps is not None else (float(done), "seed-episodes/s")
     return {
-        "run": f"{summary['sweep']}/{summary['variant']}" + (f" seeds {span[0]}:{span[1]}" if span else ""),
+        "run": f"{summary['sweep']}/{summary['variant']}"
+        + (f" seeds {span[0]}:{span[1]}" if span else "")
+        + part,
         "seeds": seeds,
         "iterations": done,
         "chunks": len(chunks),
@@ -39,8 +54,20 @@ def run_times(summary: dict) -> dict:
         "wall_s_last_call": float(summary.get("wall_time_s") or 0.0),
         "rate": seeds * work / total,
         "unit": unit,
-        "device": (summary.get("device") or {}).get("device_kind", "?"),
+        "device": _device(summary, episodes or (0, done)),
     }
+
+
+def _device(summary: dict, episodes: tuple[int, int]) -> str:
+    """The card of the calls that ran those episodes (``calls``, kept from episode 0 on); of a run resumed
+    without them, the last call's card, said so."""
+    calls = summary.get("calls") or []
+    kind = (summary.get("device") or {}).get("device_kind", "?")
+    if calls and calls[0]["from"] == 0:
+        a, b = episodes
+        kinds = [c["device"].get("device_kind", "?") for c in calls if c["from"] < b and c["to"] > a]
+        return " / ".join(dict.fromkeys(kinds)) or kind
+    return f"{kind} (last call)" if summary.get("resumed_from") else kind
 
 
 def _rate(x: float) -> str:
@@ -50,7 +77,16 @@ def _rate(x: float) -> str:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("summaries", nargs="+", type=Path, help="summary.json files of finished runs")
+    ap.add_argument(
+        "--episodes", metavar="A:B", help="only the chunks of episodes A+1..B (one-episode chunks)"
+    )
     args = ap.parse_args(argv)
+    try:
+        episodes = tuple(int(x) for x in args.episodes.split(":")) if args.episodes else None
+        if episodes is not None and len(episodes) != 2:
+            raise ValueError
+    except ValueError:
+        ap.error(f"--episodes takes A:B, two whole numbers (not {args.episodes!r})")
     print(
         "| run | device | seeds | iterations | chunks | chunk time (s) | sum of chunks (s) "
         "| compile, last call (s) | wall, last call (s) | aggregate rate |"
@@ -58,7 +94,7 @@ def main(argv=None) -> None:
     print("| --- |" + " --- |" * 9)
     for path in args.summaries:
         try:
-            r = run_times(json.loads(path.read_text()))
+            r = run_times(json.loads(path.read_text()), episodes)
         except (OSError, ValueError, KeyError) as e:
             raise SystemExit(f"{path}: {e}") from None
         lo, hi = r["chunk_s"]
