@@ -55,7 +55,7 @@ def test_contract(name, tmp_path):
         seed_range=None,
     )
     res = SimpleNamespace(
-        metrics=ref, group=(), resumed_from=0, wall_time_s=0.0, compile_time_s=0.0, chunk_times_s=[]
+        metrics=ref, group=(), resumed_from=0, wall_time_s=0.0, compile_time_s=0.0, chunk_times_s=[], calls=[]
     )
     mjx = name.startswith("reacher")  # every Reacher experiment's TINY runs the MJX Reacher
     want = {"mjx_jacobian": reacher_common.JACOBIAN} if mjx else None
