@@ -18,8 +18,23 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 # benchmarks/studies/program_cost.py --experiments bandit cartpole reacher --repeats 1` (CPU (Xeon), jax
 # 0.10.2) printed compiles of 4.1 s against 6.9 s for the bandit's TINY chunk, 7.7 against 10.9 s for
 # Cartpole's, 65.9 against 67.3 s for the MJX Reacher's. The tests check what the programs compute, which
-# both emitters must get right; a user's own XLA_FLAGS replace this.
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+# both emitters must get right; a user's own XLA_FLAGS replace this. Only where this XLA knows the flag:
+# an unknown flag in XLA_FLAGS aborts the process (jax 0.11.2's XLA no longer has it). The probe runs once
+# per session: the test processes xdist starts inherit its outcome through the environment.
+_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters=false"
+
+
+def _xla_accepts(flags: str) -> bool:
+    """Whether a process with these XLA_FLAGS starts jax's CPU backend (an unknown flag aborts it)."""
+    env = {**os.environ, "XLA_FLAGS": flags, "JAX_PLATFORMS": "cpu"}
+    probe = [sys.executable, "-c", "import jax; jax.devices()"]
+    return subprocess.run(probe, env=env, capture_output=True, timeout=300).returncode == 0
+
+
+if "XLA_FLAGS" not in os.environ and not os.environ.get("LAPSRL_TEST_XLA_PROBED"):
+    os.environ["LAPSRL_TEST_XLA_PROBED"] = "1"
+    if _xla_accepts(_EMITTERS_FLAG):
+        os.environ["XLA_FLAGS"] = _EMITTERS_FLAG
 # two test processes (pyproject.toml: pytest -n 2) on a GPU machine must not each take 75% of its memory
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 

@@ -223,7 +223,11 @@ def test_the_reacher_sized_chain_lowers_to_triton_for_a_gpu(precision, design):
         )
         return theta
 
-    traced = jax.jit(jax.vmap(one)).trace(jax.random.split(jax.random.key(1), 3))
-    text = traced.lower(lowering_platforms=("cuda",)).as_text()
+    # the card lowered for, named: newer jax asks which GPU (its compute capability) where none is present
+    card = jax.sharding.AbstractDevice(device_kind="NVIDIA H100 80GB HBM3", num_cores=132, platform="gpu")
+    keys = jax.random.split(jax.random.key(1), 3)
+    with jax.sharding.use_abstract_mesh(jax.sharding.AbstractMesh((1,), ("card",), abstract_device=card)):
+        traced = jax.jit(jax.vmap(one)).trace(keys)
+        text = traced.lower(lowering_platforms=("cuda",)).as_text()
     assert text.count("xla.gpu.triton") == 1 and "sarah_ld_minibatch_steps" in text
     assert "grid_x = 3" in text  # one program per chain
