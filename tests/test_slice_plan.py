@@ -127,7 +127,7 @@ def test_step_time_is_linear_in_the_chains_and_the_estimate_uses_the_sweep_s_ste
     first = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("  reacher/"))
     # its device time: 1.17 x 1,277.1 + 100 s
     assert first.endswith(
-        ":0:7   (28 chains; sampler about 1,277 s at 86.0 us a step, device about 1,594 s, card)"
+        ":0:7   (28 chains; sampler about 1,277 s at 86.0 us a step, GPU time about 1,594 s, card)"
     )
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"rows": rows[:1]}))  # one chain count: no line to read a time off
@@ -148,14 +148,14 @@ def test_seconds_pick_the_most_chains_whose_slices_each_fit(tmp_path, capsys):
     assert capsys.readouterr().out.endswith(":0:7\n")
     assert slice_plan.main([*args, "--seconds", "1500"]) == 0
     listing = capsys.readouterr().out
-    assert "of at most 27 chains (each within 1,500 s of device time)" in listing
-    assert "(24 chains; sampler about 1,158 s at 78.0 us a step, device about 1,455 s, card)" in listing
-    # one chain (32 us, the line through 5 and 10 chains): 475.2 s of sampler, about 656 s of device time
+    assert "of at most 27 chains (each within 1,500 s of GPU time)" in listing
+    assert "(24 chains; sampler about 1,158 s at 78.0 us a step, GPU time about 1,455 s, card)" in listing
+    # one chain (32 us, the line through 5 and 10 chains): 475.2 s of sampler, about 656 s of GPU time
     assert slice_plan.main([*args, "--seconds", "600", "--next"]) == 1
     captured = capsys.readouterr()
     assert (
         captured.out == ""
-        and "no slice fits 600 s of device time: one chain's takes about 656 s" in captured.err
+        and "no slice fits 600 s of GPU time: one chain's takes about 656 s" in captured.err
     )
     for bad in ([path, out, "--seconds", "1500"], [*args, "--seconds", "0"]):  # no rows; no time
         with pytest.raises(SystemExit):
@@ -178,7 +178,7 @@ def test_seconds_bound_every_slice_not_only_the_first(tmp_path, capsys):
     args = [str(path), str(tmp_path), "--chains", "50", "--rows", str(f), "--seconds", "1900"]
     assert slice_plan.main(args) == 0
     listing = capsys.readouterr().out
-    assert "3 slice(s) of at most 38 chains (each within 1,900 s of device time)" in listing
+    assert "3 slice(s) of at most 38 chains (each within 1,900 s of GPU time)" in listing
     lines = [line.split()[0] for line in listing.splitlines() if line.startswith("  reacher/")]
     group = ",".join(others)
     assert lines == [
@@ -186,7 +186,7 @@ def test_seconds_bound_every_slice_not_only_the_first(tmp_path, capsys):
         f"reacher/{group}:29:41",
         f"reacher/{group}:18:29",
     ]
-    assert "(36 chains; sampler about 1,515 s at 102.0 us a step, device about 1,872 s, card)" in listing
+    assert "(36 chains; sampler about 1,515 s at 102.0 us a step, GPU time about 1,872 s, card)" in listing
     assert slice_plan.main([*args, "--next"]) == 0
     assert capsys.readouterr().out == f"reacher/learns_sqrt_branch_4n,{group}:41:50\n"
 
@@ -223,10 +223,10 @@ def test_state_slices_stopped_early_run_first_and_its_finished_ones_count(tmp_pa
     group = ",".join(others)
     assert lines[0] == (
         f"  reacher/{group}:25:29   (12 chains, at episode 99 of 100; sampler about 8 s at 54.0 us a step, "
-        "device about 59 s on a machine already started, card)"
+        "GPU time about 59 s on a machine already started, card)"
     )
     assert lines[1].startswith(f"  reacher/{a4}:29:31   (2 chains, at episode 60 of 100; sampler about 204 s")
-    assert lines[1].endswith("device about 289 s on a machine already started, card)")
+    assert lines[1].endswith("GPU time about 289 s on a machine already started, card)")
     # the rest, not the seeds in the state: a5 misses 29-49, the other two 31-49 (as one program)
     assert [line.split()[0] for line in lines[2:]] == [f"reacher/{a5}:29:50", f"reacher/{fitted},{a4}:31:50"]
     assert slice_plan.main([*args, "--next"]) == 0
@@ -234,19 +234,19 @@ def test_state_slices_stopped_early_run_first_and_its_finished_ones_count(tmp_pa
     # with --seconds the first session resumes them first: 2,000 - 59.5 - 288.7 = 1,652 s for the rest
     assert slice_plan.main([*args, "--seconds", "2000"]) == 0
     out = capsys.readouterr().out
-    assert "(each within 1,652 s of device time: 2,000 less the resumed slices)" in out
+    assert "(each within 1,652 s of GPU time: 2,000 less the resumed slices)" in out
     planned = [
         line for line in out.splitlines() if line.startswith("  reacher/") and "at episode" not in line
     ]
     assert all(
-        float(line.split("device about ")[1].split(" s")[0].replace(",", "")) <= 1652 for line in planned
+        float(line.split("GPU time about ")[1].split(" s")[0].replace(",", "")) <= 1652 for line in planned
     )
     # 38 chains of the two others (106 us a step) would take 1,942 s: 28 (86 us), 1,594 s
     assert "3 slice(s) of at most 29 chains" in out and ":31:45   (28 chains;" in out
     # without the state the record lacks seeds 25-49 of the three; 2,000 s hold 39 chains (108 us), 1,976 s
     assert slice_plan.main([*args[:-2], "--seconds", "2000"]) == 0
     out = capsys.readouterr().out
-    assert "2 slice(s) of at most 41 chains (each within 2,000 s of device time)" in out
+    assert "2 slice(s) of at most 41 chains (each within 2,000 s of GPU time)" in out
     assert f"reacher/{group}:25:38   (39 chains;" in out
     # seeds 25-28 of `fitted` finished in the record (another run): its stopped slice is not resumed
     _finished(rec / "reacher" / f"{fitted}.seeds_25_29", sweep.variants[fitted], sweep, 25, 29)

@@ -12,10 +12,10 @@ variants still miss. Each line is a ``SLICE`` value for
 ``benchmarks/studies/mlp_chain.py --out`` file with rows at several chain counts) each slice also gets
 its sampler's time: ``episodes - 1`` samplings of the sweep's ``fixed_steps`` SARAH-LD steps at the step
 time interpolated linearly in the chains (:mod:`lapsrl_mjx.tools.sampler_time`'s estimate), and the
-device time its calls take: the sampler's time x ``WALL_PER_SAMPLER`` (the planning, the env steps, the
+GPU time its calls take: the sampler's time x ``WALL_PER_SAMPLER`` (the planning, the env steps, the
 compiling and the calls' restarts) plus ``START_SECONDS`` (a machine's start and the transfers). With
 ``--seconds S`` the slices are of the most chains (up to ``--chains``) for which each slice fits ``S``
-seconds of device time: a plan of sessions with that much each, the first of them to run now.
+seconds of GPU time: a plan of sessions with that much each, the first of them to run now.
 
 With ``--state DIR`` (a results folder of runs still in progress, e.g. the ``results/paper`` of a GPU
 call's state, unpacked) the slices there count too: those it finished (not yet in ``OUT``: ``lapsrl-mjx
@@ -142,7 +142,7 @@ def step_time(rows: list[dict], chains: int) -> float:
 
 
 def device_seconds(sampler_seconds: float) -> float:
-    """The device time a slice's calls take for ``sampler_seconds`` of its sampler's estimate."""
+    """The GPU time a slice's calls take for ``sampler_seconds`` of its sampler's estimate."""
     return WALL_PER_SAMPLER * sampler_seconds + START_SECONDS
 
 
@@ -155,12 +155,12 @@ def slice_seconds(timing, sweep, n: int, done: int = 0) -> tuple[float, float]:
 
 
 def resume_seconds(sampler_seconds: float) -> float:
-    """The device time a stopped slice's resumed call takes, on a machine already started."""
+    """The GPU time a stopped slice's resumed call takes, on a machine already started."""
     return WALL_PER_SAMPLER * sampler_seconds + RESUME_SECONDS
 
 
 def chains_within(missing, groups, timing, sweep, chains: int, seconds: float) -> int | None:
-    """The most chains, up to ``chains``, whose planned slices each fit ``seconds`` of device time, a
+    """The most chains, up to ``chains``, whose planned slices each fit ``seconds`` of GPU time, a
     plan of sessions with that much each (``None``: not even one chain's slice fits)."""
     for c in range(chains, 0, -1):
         largest = max(len(names) * (b - a) for names, a, b in plan(missing, groups, c))
@@ -171,7 +171,7 @@ def chains_within(missing, groups, timing, sweep, chains: int, seconds: float) -
 
 def line(sweep, timing, names: list[str], a: int, b: int, done: int | None = None) -> str:
     """A slice's line of the listing: its ``SLICE`` value, chains and, with ``timing``, its sampler's
-    and device time; ``done``: the episodes it ran before a time limit stopped it (resumed)."""
+    and GPU time; ``done``: the episodes it ran before a time limit stopped it (resumed)."""
     n = len(names) * (b - a)
     note = f"{n} chains" + ("" if done is None else f", at episode {done} of {sweep.episodes}")
     if timing is not None:
@@ -181,7 +181,7 @@ def line(sweep, timing, names: list[str], a: int, b: int, done: int | None = Non
             if done is None
             else f"{resume_seconds(s):,.0f} s on a machine already started"
         )
-        note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, device about {took}, {timing[1]}"
+        note += f"; sampler about {s:,.0f} s at {us:.1f} us a step, GPU time about {took}, {timing[1]}"
     return f"  {spec(sweep.name, names, a, b)}   ({note})"
 
 
@@ -196,7 +196,7 @@ def main(argv=None) -> int:
     )
     p.add_argument("--rows", default=None, help="an mlp_chain.py --out file: each slice's sampler time")
     p.add_argument(
-        "--seconds", type=float, default=None, help="device time a session: slices that each fit it (--rows)"
+        "--seconds", type=float, default=None, help="GPU time a session: slices that each fit it (--rows)"
     )
     p.add_argument(
         "--state",
@@ -245,7 +245,7 @@ def main(argv=None) -> int:
         fits = chains_within(missing, groups, timing, sweep, chains, seconds) if seconds > 0 else None
         if fits is None:
             print(
-                f"slice_plan: no slice fits {seconds:,.0f} s of device time: one chain's takes about "
+                f"slice_plan: no slice fits {seconds:,.0f} s of GPU time: one chain's takes about "
                 f"{device_seconds(slice_seconds(timing, sweep, 1)[1]):,.0f} s",
                 file=sys.stderr,
             )
@@ -277,7 +277,7 @@ def main(argv=None) -> int:
     within = ""
     if seconds is not None:
         less = f": {args.seconds:,.0f} less the resumed slices" if resume else ""
-        within = f" (each within {seconds:,.0f} s of device time{less})"
+        within = f" (each within {seconds:,.0f} s of GPU time{less})"
     print(f"\n{len(todo)} slice(s) of at most {chains} chains{within}, in order (SLICE=...):")
     for names, a, b in todo:
         print(line(sweep, timing, names, a, b))
