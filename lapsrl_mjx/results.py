@@ -76,6 +76,14 @@ def episodes_done(summary: dict) -> int:
     return int(summary.get("episodes_done", summary["episodes"]))
 
 
+def calls(summary: dict) -> list[dict]:
+    """The calls that ran a run (``summary.json``'s ``calls``: episodes from-to, machine, wall and compile
+    time) where they cover it from episode 0; none for a run resumed from a checkpoint written before
+    calls were kept, or from before the field existed."""
+    kept = summary.get("calls") or []
+    return kept if kept and kept[0]["from"] == 0 else []
+
+
 def _json_default(o):
     if dataclasses.is_dataclass(o):
         return dataclasses.asdict(o)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from lapsrl_mjx import results
 from lapsrl_mjx.paper_report.data import (
     FIGURE,
     Sweep,
@@ -169,8 +170,7 @@ def _run_machine(record: dict) -> str:
     from episode 0 on: a run resumed from an older checkpoint names only its last call's machine)."""
     env = "".join(f", {k} = {v}" for k, v in (record.get("environment") or {}).items())
     spans: list[list] = []  # [machine, first episode, last episode] of consecutive calls on one machine
-    calls = record.get("calls") or []
-    for c in calls if calls and calls[0]["from"] == 0 else ():
+    for c in results.calls(record):
         m = _machine(c["device"])
         if spans and spans[-1][0] == m:
             spans[-1][2] = c["to"]

@@ -61,9 +61,9 @@ def run_times(summary: dict, episodes: tuple[int, int] | None = None) -> dict:
 def _device(summary: dict, episodes: tuple[int, int]) -> str:
     """The card of the calls that ran those episodes (``calls``, kept from episode 0 on); of a run resumed
     without them, the last call's card, said so."""
-    calls = summary.get("calls") or []
+    calls = results.calls(summary)
     kind = (summary.get("device") or {}).get("device_kind", "?")
-    if calls and calls[0]["from"] == 0:
+    if calls:
         a, b = episodes
         kinds = [c["device"].get("device_kind", "?") for c in calls if c["from"] < b and c["to"] > a]
         return " / ".join(dict.fromkeys(kinds)) or kind
