@@ -103,6 +103,8 @@ class Pendulum:
     max_steps: int = 200
     obs_dim: int = 3
     action_dim: int = 1
+    action_low: tuple[float, ...] = (-2.0,)  # Gymnasium's action space (= PendulumParams.max_torque)
+    action_high: tuple[float, ...] = (2.0,)
 
     def default_params(self) -> PendulumParams:
         return PendulumParams()

@@ -148,6 +148,9 @@ class Reacher:
         self._target_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, "target")
         self.init_qpos = jnp.asarray(mj_model.qpos0, jnp.float32)  # [0, 0, 0.1, -0.1] (slide refs)
         self.dt = FRAME_SKIP * mj_model.opt.timestep
+        # the action box: the motors' control range (MuJoCo clamps to it; Gymnasium's action space)
+        self.action_low = tuple(float(x) for x in mj_model.actuator_ctrlrange[:, 0])
+        self.action_high = tuple(float(x) for x in mj_model.actuator_ctrlrange[:, 1])
 
     @staticmethod
     def default_params() -> ReacherParams:

@@ -1,9 +1,9 @@
 """The Reacher oracle: iCEM planning in the true MJX dynamics (paper section "Continuous MDPs").
 
-Each episode resets MJX Reacher-v5 from ``reacher_common.reset_key(seed_key, episode)`` (the key
+Each episode resets MJX Reacher-v5 from ``keys.reset_key(seed_key, episode)`` (the key
 every Reacher agent of the same base seed uses, so they meet the same initial states) and runs
 ``episode_length`` steps; every step iCEM (``planners/icem.py``, the paper's 8 iterations, 48
-trajectories, 5 elites, deterministic rollouts; settings ``reacher_common.ICEMSettings``) plans from
+trajectories, 5 elites, deterministic rollouts; settings ``icem.ICEMSettings``) plans from
 the simulator's own state with the simulator's own dynamics and reward and the first action is
 executed. Its return is the reference return of that initial state: later,
 per-episode regret = oracle return - agent return on the same initial states, so the initial
@@ -29,9 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from lapsrl_mjx import settings
-from lapsrl_mjx.experiments import reacher_common
+from lapsrl_mjx.experiments import keys, reacher_common
 from lapsrl_mjx.experiments.base import Experiment, Panel
-from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.planners import icem
 from lapsrl_mjx.stats import summary_se
 
@@ -46,7 +45,7 @@ class Config:
 
     episodes: int = field(default=3, metadata=settings.POSITIVE)
     episode_length: int = field(default=reacher_common.EPISODE_LENGTH, metadata={"range": (1, 1000)})
-    planner: ICEMSettings = field(default_factory=ICEMSettings)
+    planner: icem.ICEMSettings = field(default_factory=icem.ICEMSettings)
 
     def __post_init__(self):
         settings.check(self)
@@ -65,7 +64,7 @@ class Carry(NamedTuple):
 
 def init(key: jax.Array, cfg: Config) -> Carry:
     del cfg
-    return Carry(key, reacher_common.carried_key(key), jnp.zeros((), jnp.int32))
+    return Carry(key, keys.carried_key(key), jnp.zeros((), jnp.int32))
 
 
 def rollouts(key: jax.Array, state, cfg: Config):
@@ -79,8 +78,9 @@ def rollouts(key: jax.Array, state, cfg: Config):
     """
     env = environment()
     params = env.default_params()
-    planner_cfg = cfg.planner.config()
+    planner_cfg = cfg.planner.config(env.action_low, env.action_high)
     step_both = jax.vmap(env.step, in_axes=(0, 0, None))
+    low, high = jnp.asarray(env.action_low), jnp.asarray(env.action_high)
 
     def reward(s, a, s_next):
         return env.reward(s, a, s_next, params)
@@ -90,7 +90,7 @@ def rollouts(key: jax.Array, state, cfg: Config):
         k_plan, k_rand = jax.random.split(k)
         # PLAN in the simulator itself, from the oracle's state
         action, planner, info = icem.plan(k_plan, planner, oracle, env.dynamics, reward, planner_cfg)
-        random_action = jax.random.uniform(k_rand, (2,), minval=-1.0, maxval=1.0)
+        random_action = jax.random.uniform(k_rand, (2,), minval=low, maxval=high)
         # ACT: both policies, one batched env step
         states = jax.tree.map(lambda a, b: jnp.stack([a, b]), oracle, rand)
         out = step_both(states, jnp.stack([action, random_action]), params)
@@ -116,7 +116,7 @@ def _one_episode(
     ``k_run``: its metrics."""
     env = environment()
     # RESET from the shared per-episode key: every Reacher agent of this seed meets this state
-    state0, _ = env.reset(reacher_common.reset_key(seed_key, index), env.default_params())
+    state0, _ = env.reset(keys.reset_key(seed_key, index), env.default_params())
     # ORACLE and RANDOM from the same initial state
     rewards, random_rewards, planned, final = rollouts(k_run, state0, cfg)
     return {

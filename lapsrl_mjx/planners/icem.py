@@ -32,13 +32,15 @@ as a static argument); ``dynamics`` and ``reward`` are any jittable functions of
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import field
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from lapsrl_mjx import settings
 from lapsrl_mjx.planners.colored_noise import powerlaw_psd_gaussian
 
 Dynamics = Callable[[Any, jax.Array], Any]
@@ -126,6 +128,56 @@ class ICEMConfig:
     def evaluations_per_step(self) -> int:
         """Dynamics calls per planning step that the padded implementation actually makes."""
         return self.iterations * (self.population + self.num_reused) * self.horizon
+
+
+@dataclasses.dataclass(frozen=True)
+class ICEMSettings:
+    """iCEM's settings as a config part (``[planner]`` in sweep files), without the action space, which
+    the environment gives (:meth:`config`).
+
+    The paper fixes iterations (8), population (48) and elites (5); horizon 20, beta 2 and init_std
+    0.1 (the reference iCEM's 0.5 makes the executed first actions noisy: the Reacher's gear 200 needs
+    only small controls) are ours, chosen on CPU runs recorded in docs/experiments.md.
+    """
+
+    horizon: int = field(default=20, metadata={"range": (2, 200)})
+    iterations: int = field(default=8, metadata={"range": (1, 100)})
+    population: int = field(default=48, metadata={"range": (4, 10_000)})
+    elites: int = field(default=5, metadata={"range": (2, 1000)})
+    gamma: float = field(default=1.25, metadata={"range": (1.0, None)})
+    beta: float = field(default=2.0, metadata={"range": (0.0, None)})
+    keep_fraction: float = field(default=0.3, metadata={"range": (0.0, 1.0)})
+    alpha: float = field(default=0.1, metadata={"range": (0.0, 0.999)})  # iCEM momentum (not the LSI alpha)
+    init_std: float = field(default=0.1, metadata={"range": (1e-6, None)})
+
+    def __post_init__(self):
+        settings.check(self)
+
+    def validate(self) -> str | None:
+        if self.elites > self.population:
+            return f"elites ({self.elites}) must not exceed population ({self.population})"
+        return None
+
+    def config(self, action_low: Sequence[float], action_high: Sequence[float]) -> ICEMConfig:
+        """The planner's static config for the box ``[action_low, action_high]`` (one bound per action
+        dimension: its length is the action dimension)."""
+        low, high = tuple(float(x) for x in action_low), tuple(float(x) for x in action_high)
+        if len(low) != len(high) or not low:
+            raise ValueError(f"action bounds of different or zero lengths: {low}, {high}")
+        return ICEMConfig(
+            action_dim=len(low),
+            horizon=self.horizon,
+            iterations=self.iterations,
+            population=self.population,
+            elites=self.elites,
+            gamma=self.gamma,
+            beta=self.beta,
+            keep_fraction=self.keep_fraction,
+            alpha=self.alpha,
+            init_std=self.init_std,
+            action_low=low,
+            action_high=high,
+        )
 
 
 class ICEMState(NamedTuple):
