@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from lapsrl_mjx import experiments, runner, settings, store
-from lapsrl_mjx.experiments import reacher_common
 
 
 def _tiny(name):
@@ -57,8 +56,8 @@ def test_contract(name, tmp_path):
     res = SimpleNamespace(
         metrics=ref, group=(), resumed_from=0, wall_time_s=0.0, compile_time_s=0.0, chunk_times_s=[], calls=[]
     )
-    mjx = name.startswith("reacher")  # every Reacher experiment's TINY runs the MJX Reacher
-    want = {"mjx_jacobian": reacher_common.JACOBIAN} if mjx else None
+    # what the experiment says of how its environment was built (the MJX Reacher's mass-matrix layout)
+    want = (exp.environment(cfg) or None) if exp.environment is not None else None
     assert store.variant_record(sweep, "v", res).get("environment") == want, name
     part = run(ckpt_dir=tmp_path / "ck", stop_after_chunks=1)
     assert part.metrics[next(iter(ref))].shape[1] == 1

@@ -16,7 +16,7 @@ def _reference(flats, unravel, x, y, w, std, activation):
     def total(flat):
         theta = unravel(flat)
         ll = jax.vmap(
-            lambda xr, yr: dynamics.log_likelihood(theta, {"x": xr, "y": yr}, std, "delta", activation)
+            lambda xr, yr: dynamics.log_likelihood(theta, {"x": xr, "y": yr}, std, activation)
         )
         return jnp.sum(w * ll(x, y))
 
@@ -115,7 +115,7 @@ def _chains(keys, steps, n, manual, grad_block=None, difference=False, thin=None
     def one(key):
         theta, info = sarah_ld.sample(
             key,
-            lambda th, r: dynamics.log_likelihood(th, r, STD, "delta", "tanh"),
+            lambda th, r: dynamics.log_likelihood(th, r, STD, "tanh"),
             lambda th: priors.log_prior(prior, th),
             data,
             n,
@@ -173,6 +173,7 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     # moves it far beyond that. The setting needs an activation the hand-written gradient knows
     from programs import assert_moved, assert_same_function
 
+    from lapsrl_mjx.agents import model_based
     from lapsrl_mjx.data import buffer
     from lapsrl_mjx.experiments import bandit, reacher
     from lapsrl_mjx.settings import build, update, with_unchecked
@@ -191,7 +192,7 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     def samples(kernel, key):
         def one(std):
             c = with_unchecked(update(cfg, **{"sampler.kernel": kernel}), {"likelihood_std": std})
-            theta, info = reacher.posterior_sample(key, carry, c)
+            theta, info, _ = model_based.posterior_sample(key, carry, c, reacher.spec(c))
             return ravel_pytree(theta)[0], info["langevin_steps"]
 
         return jax.jit(jax.vmap(one))(stds)
@@ -216,7 +217,7 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     want_on = ["xla", "manual_difference", "manual_difference"]
     assert [auto.sampler.kernel_on(b) for b in ("cpu", "gpu", "tpu")] == want_on
     want_auto = {} if jax.default_backend() == "cpu" else {"loglik_grad", "loglik_grad_difference"}
-    assert set(reacher.kernel_options(auto)) == set(want_auto)
+    assert set(model_based.kernel_options(auto, reacher.spec(auto))) == set(want_auto)
 
 
 def test_named_dot_algorithms_reach_the_wide_layers():

@@ -11,7 +11,8 @@ import pytest
 from conftest import ROOT
 
 from lapsrl_mjx import experiments, mesh, programs, runner, sweeps
-from lapsrl_mjx.experiments import reacher, reacher_common, reacher_report
+from lapsrl_mjx.experiments import keys as episode_keys
+from lapsrl_mjx.experiments import reacher, reacher_report
 from lapsrl_mjx.experiments import reacher_oracle as ro
 from lapsrl_mjx.settings import build
 
@@ -86,9 +87,9 @@ def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):
     np.testing.assert_allclose(regret, -ref.metrics["return"])  # the stub's return is 0
     # the helper itself: one key per (seed, episode), not a function of anything else
     keys = mesh.seed_keys(3, SEEDS)
-    k0 = reacher_common.reset_key(keys[1], 2)
+    k0 = episode_keys.reset_key(keys[1], 2)
     assert not np.array_equal(
-        jax.random.key_data(k0), jax.random.key_data(reacher_common.reset_key(keys[1], 1))
+        jax.random.key_data(k0), jax.random.key_data(episode_keys.reset_key(keys[1], 1))
     )
     other = dict(ref.metrics, init_qpos=ref.metrics["init_qpos"] + 0.01)
     with pytest.raises(ValueError, match="init_qpos"):

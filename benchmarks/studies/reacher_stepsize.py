@@ -44,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from lapsrl_mjx.envs import reacher_model
 from lapsrl_mjx.models import dynamics, mlp, priors
 from lapsrl_mjx.samplers import sarah_ld
 from lapsrl_mjx.samplers.schedule import Schedule
@@ -79,29 +80,31 @@ def random_episodes(key, episodes: int, length: int = 50):
 
 def to_rows(ep, param, sc):
     q, qv, a = ep
-    rows = dynamics.rows_from_transitions(q[:, :-1], qv[:, :-1], a, q[:, 1:], qv[:, 1:], param, sc)
+    rows = reacher_model.rows_from_transitions(q[:, :-1], qv[:, :-1], a, q[:, 1:], qv[:, 1:], param, sc)
     return jax.tree.map(lambda x: x.reshape(-1, x.shape[-1]), rows)
 
 
 def evaluate(theta, train_rows, test_ep, param, act, sc):
     """(training NLL per datum, one-step fingertip error, 50-step open-loop fingertip error), metres."""
     n = train_rows["x"].shape[0]
-    nll = float(dynamics.mean_nll(theta, train_rows, n, STD, param, act))
+    nll = float(dynamics.mean_nll(theta, train_rows, n, STD, act))
     q, qv, a = test_ep
-    q1, _ = dynamics.predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
-    one = float(jnp.mean(jnp.linalg.norm(dynamics.fingertip(q1) - dynamics.fingertip(q[:, 1:]), axis=-1)))
-    roll = jax.vmap(lambda q0, v0, aa, qt: dynamics.rollout_error(theta, q0, v0, aa, qt, param, act, sc))
+    q1, _ = reacher_model.predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
+    one = float(
+        jnp.mean(jnp.linalg.norm(reacher_model.fingertip(q1) - reacher_model.fingertip(q[:, 1:]), axis=-1))
+    )
+    roll = jax.vmap(lambda q0, v0, aa, qt: reacher_model.rollout_error(theta, q0, v0, aa, qt, param, act, sc))
     multi = roll(q[:, 0], qv[:, 0], a, q[:, 1:])
     return nll, one, float(jnp.mean(multi))
 
 
 def adam_fit(key, rows, param, act, steps=3000, lr=1e-3):
-    theta = mlp.init(key, (dynamics.IN_DIM, *HIDDEN, dynamics.out_dim(param)), "torch")
+    theta = mlp.init(key, (reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim(param)), "torch")
     opt = optax.adam(lr)
     n = rows["x"].shape[0]
 
     def loss(th):
-        return dynamics.mean_nll(th, rows, n, STD, param, act)
+        return dynamics.mean_nll(th, rows, n, STD, act)
 
     @jax.jit
     def run(theta):
@@ -127,14 +130,18 @@ SAMPLER_VARIANTS = {
 
 
 def part_a(rows_by_n):
-    d = dynamics.num_params("delta", HIDDEN)
+    d = dynamics.num_params((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim("delta")))
     print(f"d = {d} (2x128 MLP, 8 inputs, 4 outputs); 150,000 steps; eps = Algorithm 2's 1/l (l = n/50 + 1)")
     print(
         "| variant (alpha) | n | eta | binding branch | steps x eta | RMS drift/step | noise/step "
         "| drift/noise | RMS weight | ulp/2 | drift < ulp/2 |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like("delta", HIDDEN))
+    theta0 = priors.sample_prior(
+        jax.random.key(1),
+        PRIOR,
+        dynamics.init_like((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim("delta"))),
+    )
     flat0, _ = jax.flatten_util.ravel_pytree(theta0)
     rms_w = float(jnp.sqrt(jnp.mean(flat0**2)))
     half_ulp = float(np.spacing(np.float32(rms_w))) / 2
@@ -149,7 +156,7 @@ def part_a(rows_by_n):
             branch = "sqrt(n)" if abs(eta - first) < 1e-3 * first else "eps/d"
 
             def F(th, rows=rows, n=n):
-                return dynamics.mean_nll(th, rows, n, STD, "delta", "tanh") - priors.log_prior(PRIOR, th) / n
+                return dynamics.mean_nll(th, rows, n, STD, "tanh") - priors.log_prior(PRIOR, th) / n
 
             g, _ = jax.flatten_util.ravel_pytree(jax.grad(F)(theta0))
             drift = eta * float(jnp.sqrt(jnp.mean(g**2)))
@@ -173,14 +180,14 @@ def part_adam(train_ep, test_ep):
         ("absolute", "raw", "tanh"),
     ]
     for param, units, act in combos:
-        sc = dynamics.SCALES if units == "normalised" else dynamics.UNIT
+        sc = reacher_model.SCALES if units == "normalised" else reacher_model.UNIT
         rows = to_rows(train_ep, param, sc)
         theta = adam_fit(jax.random.key(0), rows, param, act)
         nll, one, multi = evaluate(theta, rows, test_ep, param, act, sc)
         print(f"| {param} | {units} | {act} | {nll:.4f} | {one:.5f} | {multi:.4f} |")
 
 
-TARGETS = ("dq0 / 0.1", "dq1 / 0.1", "dqvel0 / 2", "dqvel1 / 2")  # the delta targets (dynamics.SCALES)
+TARGETS = ("dq0 / 0.1", "dq1 / 0.1", "dqvel0 / 2", "dqvel1 / 2")  # the delta targets (reacher_model.SCALES)
 
 
 def nll_residual(nll: float, k: int = 4, std: float = STD) -> float:
@@ -190,7 +197,7 @@ def nll_residual(nll: float, k: int = 4, std: float = STD) -> float:
 
 
 def part_noise(train_ep, test_ep, nlls):
-    param, act, sc = "delta", "tanh", dynamics.SCALES
+    param, act, sc = "delta", "tanh", reacher_model.SCALES
     rows, test = to_rows(train_ep, param, sc), to_rows(test_ep, param, sc)
     theta = adam_fit(jax.random.key(0), rows, param, act)
 
@@ -208,7 +215,7 @@ def part_noise(train_ep, test_ep, nlls):
     for name, a, b in [*zip(TARGETS, tr, te, strict=True), ("all (RMS)", np.sqrt(np.mean(tr**2)), fit)]:
         print(f"| {name} | {a:.4f} | {b:.4f} | {STD / b:.1f} |")
     print()
-    nll_fit, nll_half = (float(dynamics.mean_nll(theta, test, nt, std, param, act)) for std in (fit, STD))
+    nll_fit, nll_half = (float(dynamics.mean_nll(theta, test, nt, std, act)) for std in (fit, STD))
     print(
         f"held-out maximum-likelihood std (one for all targets): {fit:.4f}; held-out NLL/datum "
         f"{nll_fit:.3f} at it, {nll_half:.3f} at 0.5; information ratio (0.5 / std)^2 = "
@@ -220,12 +227,16 @@ def part_noise(train_ep, test_ep, nlls):
 
 
 def part_sampler(train_ep, test_ep, steps, names):
-    param, act, sc = "delta", "tanh", dynamics.SCALES
+    param, act, sc = "delta", "tanh", reacher_model.SCALES
     rows = to_rows(train_ep, param, sc)
     n = rows["x"].shape[0]
-    d = dynamics.num_params(param, HIDDEN)
+    d = dynamics.num_params((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim(param)))
     ep = n // 50 + 1
-    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(param, HIDDEN))
+    theta0 = priors.sample_prior(
+        jax.random.key(1),
+        PRIOR,
+        dynamics.init_like((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim(param))),
+    )
     nll0, one0, multi0 = evaluate(theta0, rows, test_ep, param, act, sc)
     print(f"n = {n} training transitions, d = {d}, {steps} SARAH-LD steps from a prior draw, tanh, delta")
     print(
@@ -239,7 +250,7 @@ def part_sampler(train_ep, test_ep, steps, names):
     print(f"| Adam floor | - | - | {nll:.4f} | {one:.5f} | {multi:.4f} | True | - |")
 
     def ll(th, x):
-        return dynamics.log_likelihood(th, x, STD, param, act)
+        return dynamics.log_likelihood(th, x, STD, act)
 
     def lp(th):
         return priors.log_prior(PRIOR, th)
@@ -290,7 +301,7 @@ def main():
     test_ep = tuple(x[100 : 100 + args.test_episodes] for x in eps)
     train_ep = tuple(x[100 + args.test_episodes : total] for x in eps)
     if args.part == "a":
-        rows = to_rows(tuple(x[:100] for x in eps), "delta", dynamics.SCALES)
+        rows = to_rows(tuple(x[:100] for x in eps), "delta", reacher_model.SCALES)
         part_a({n: jax.tree.map(lambda x, n=n: x[:n], rows) for n in (50, 500, 5000)})
     elif args.part == "adam":
         part_adam(train_ep, test_ep)
