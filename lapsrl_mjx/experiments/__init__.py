@@ -10,6 +10,8 @@ from lapsrl_mjx.experiments.base import Experiment
 _MODULES = {
     "bandit": "lapsrl_mjx.experiments.bandit",
     "cartpole": "lapsrl_mjx.experiments.cartpole",
+    "pendulum": "lapsrl_mjx.experiments.pendulum",
+    "pendulum_oracle": "lapsrl_mjx.experiments.pendulum_oracle",
     "reacher": "lapsrl_mjx.experiments.reacher",
     "reacher_oracle": "lapsrl_mjx.experiments.reacher_oracle",
     "reacher_ppo": "lapsrl_mjx.experiments.reacher_ppo",
