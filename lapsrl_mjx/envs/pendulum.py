@@ -23,7 +23,7 @@ action    range                   meaning
 ``[1]``   ``[-2, 2]`` (clipped)   torque on the joint, newton metres
 ========  ======================  ===============================================
 
-The episode never terminates; ``Step.truncated`` is set on the step that reaches ``max_steps``.
+The episode never terminates; ``Step.truncated`` is set on the step that reaches ``params.max_steps``.
 Resets draw ``theta`` uniformly in ``[-pi, pi]`` and ``theta_dot`` in ``[-1, 1]``, as Gymnasium does.
 """
 
@@ -50,6 +50,7 @@ class PendulumParams(NamedTuple):
     max_torque: float | jax.Array = 2.0
     reset_theta: float | jax.Array = math.pi
     reset_theta_dot: float | jax.Array = 1.0
+    max_steps: int | jax.Array = 200  # the TimeLimit of gymnasium.make("Pendulum-v1")
 
 
 class PendulumState(NamedTuple):
@@ -94,13 +95,8 @@ def dynamics(state_vector: jax.Array, action: jax.Array, params: PendulumParams)
 
 @dataclasses.dataclass(frozen=True)
 class Pendulum:
-    """Pendulum-v1 swing-up (stateless; static settings only).
+    """Pendulum-v1 swing-up (stateless: everything that changes is in the state, constants in the params)."""
 
-    Attributes:
-        max_steps: time limit; ``Step.truncated`` is set on the step that reaches it.
-    """
-
-    max_steps: int = 200
     obs_dim: int = 3
     action_dim: int = 1
     action_low: tuple[float, ...] = (-2.0,)  # Gymnasium's action space (= PendulumParams.max_torque)
@@ -124,5 +120,5 @@ class Pendulum:
             obs=observation(vector),
             reward=reward(state.vector, action, params),
             terminated=jnp.zeros((), bool),
-            truncated=t >= self.max_steps,
+            truncated=t >= params.max_steps,
         )

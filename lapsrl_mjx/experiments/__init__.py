@@ -12,6 +12,7 @@ _MODULES = {
     "cartpole": "lapsrl_mjx.experiments.cartpole",
     "pendulum": "lapsrl_mjx.experiments.pendulum",
     "pendulum_oracle": "lapsrl_mjx.experiments.pendulum_oracle",
+    "pendulum_td3": "lapsrl_mjx.experiments.pendulum_td3",
     "reacher": "lapsrl_mjx.experiments.reacher",
     "reacher_oracle": "lapsrl_mjx.experiments.reacher_oracle",
     "reacher_ppo": "lapsrl_mjx.experiments.reacher_ppo",

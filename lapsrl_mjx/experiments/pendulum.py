@@ -31,7 +31,7 @@ from lapsrl_mjx.samplers.sampler_settings import SamplerSettings
 from lapsrl_mjx.samplers.schedule import Schedule
 from lapsrl_mjx.stats import summary_se
 
-EPISODE_LENGTH = 200  # Pendulum-v1's time limit
+EPISODE_LENGTH = int(pendulum.PendulumParams().max_steps)  # Pendulum-v1's time limit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +49,7 @@ class Config(model_based.Config):
 
 @functools.lru_cache(maxsize=1)
 def environment() -> pendulum.Pendulum:
-    return pendulum.Pendulum(max_steps=EPISODE_LENGTH)
+    return pendulum.Pendulum()
 
 
 def spec(cfg: Config) -> dynamics.ModelSpec:

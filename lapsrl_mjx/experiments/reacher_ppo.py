@@ -47,7 +47,7 @@ class Config(ppo.Config):
     """
 
     episodes: int = field(default=2, metadata={"range": (1, None)})
-    env: str = field(default="reacher", metadata={"choices": reacher_rl.ENVS})
+    env: str = field(default="reacher", metadata={"choices": ("reacher", "point_mass")})
     oracle_mean_return: float = field(
         default=reacher_common.ORACLE_MEAN_RETURN, metadata={"legacy": "oracle_return"}
     )
@@ -76,7 +76,6 @@ class Carry(NamedTuple):
 
 def init(key: jax.Array, cfg: Config) -> Carry:
     env = reacher_rl.environment(cfg.env)
-    reacher_rl.episode_length(env)
     key, k_agent, k_reset = jax.random.split(key, 3)
     env_state, raw = env.reset(k_reset, env.default_params())
     obs_rms = ppo.rms_update(ppo.rms_init((env.obs_dim,)), raw[None])

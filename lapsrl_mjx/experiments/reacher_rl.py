@@ -1,4 +1,4 @@
-"""Pieces shared by the Reacher TD3 and PPO baselines: envs, the oracle reference, per-episode curves.
+"""Pieces shared by the TD3 and PPO baselines: envs, the oracle reference, per-episode curves.
 
 Runner contract (docs/architecture.md, "Iterations and per-episode metrics"): the runner's unit
 ``episode(carry, cfg)`` is one training *iteration* (TD3: one Reacher episode of 50 env steps and
@@ -21,8 +21,11 @@ import numpy as np
 from lapsrl_mjx.experiments.base import Panel
 from lapsrl_mjx.stats import summary_se
 
-ENVS = ("reacher", "point_mass")
+ENVS = ("reacher", "point_mass", "pendulum")
 EPISODE_LENGTH = 50  # Reacher-v5's time limit (and the point mass's)
+# each env's episode length and action box (both fixed by the env, not settings of a run)
+EPISODE_LENGTHS = {"reacher": EPISODE_LENGTH, "point_mass": EPISODE_LENGTH, "pendulum": 200}
+ACTION_BOXES = {"reacher": (-1.0, 1.0), "point_mass": (-1.0, 1.0), "pendulum": (-2.0, 2.0)}
 SUMMARY_WINDOW = 100  # episodes averaged for the summary's final figures
 
 
@@ -42,6 +45,10 @@ def environment(name: str):
         from lapsrl_mjx.envs.point_mass import PointMass
 
         return PointMass()
+    if name == "pendulum":
+        from lapsrl_mjx.envs.pendulum import Pendulum
+
+        return Pendulum()
     raise ValueError(f"unknown env {name!r}; known: {', '.join(ENVS)}")
 
 
@@ -54,10 +61,8 @@ def environment_record(cfg) -> dict:
 
 
 def episode_length(env) -> int:
-    length = int(env.default_params().max_steps)
-    if length != EPISODE_LENGTH:
-        raise ValueError(f"an env with episodes of {length} steps, not {EPISODE_LENGTH}")
-    return length
+    """The env's time limit (its params' ``max_steps``)."""
+    return int(env.default_params().max_steps)
 
 
 def per_episode(metrics: dict[str, np.ndarray]) -> np.ndarray:

@@ -37,7 +37,8 @@ class Config(td3.Config):
 
     Attributes:
         episodes: Reacher episodes per seed (the runner fills it; 50 env steps each).
-        env: ``"reacher"`` (MJX Reacher-v5) or ``"point_mass"`` (the tests' tiny task).
+        env: ``"reacher"`` (MJX Reacher-v5), ``"pendulum"`` (Pendulum-v1, ``experiments/pendulum_td3.py``)
+            or ``"point_mass"`` (the tests' tiny task).
         oracle_mean_return: the reference of the regret (``reacher_common.ORACLE_MEAN_RETURN``).
     """
 
@@ -46,16 +47,19 @@ class Config(td3.Config):
     oracle_mean_return: float = field(
         default=reacher_common.ORACLE_MEAN_RETURN, metadata={"legacy": "oracle_return"}
     )
-    # both envs' action box: fixed by the env, not a setting of the run
+    # the env's action box: fixed by the env (reacher_rl.ACTION_BOXES), not a setting of the run
     action_low: float = field(default=-1.0, init=False)
     action_high: float = field(default=1.0, init=False)
 
     def __post_init__(self):
+        if self.env in reacher_rl.ACTION_BOXES:  # else the choice check below says so
+            low, high = reacher_rl.ACTION_BOXES[self.env]
+            object.__setattr__(self, "action_low", low)
+            object.__setattr__(self, "action_high", high)
         super().__post_init__()
-        if reacher_rl.EPISODE_LENGTH % self.policy_delay:
-            raise ValueError(
-                f"policy_delay {self.policy_delay} must divide the episode length {reacher_rl.EPISODE_LENGTH}"
-            )
+        length = reacher_rl.EPISODE_LENGTHS.get(self.env, reacher_rl.EPISODE_LENGTH)
+        if length % self.policy_delay:
+            raise ValueError(f"policy_delay {self.policy_delay} must divide the episode length {length}")
 
 
 class Carry(NamedTuple):
@@ -109,7 +113,7 @@ def train_step(key, agent, buf, env_state, obs, gstep, policy_step: bool, cfg: C
 
 def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict[str, jax.Array]]:
     env = reacher_rl.environment(cfg.env)
-    length = reacher_rl.episode_length(env)  # == EPISODE_LENGTH, a multiple of policy_delay
+    length = reacher_rl.episode_length(env)  # a multiple of policy_delay (Config checks it)
     d = cfg.policy_delay
     key, k_reset, k_run = jax.random.split(carry.key, 3)
     env_state, obs = env.reset(k_reset, env.default_params())
