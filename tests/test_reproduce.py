@@ -136,6 +136,18 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     assert "REPORT.md" in proc.stderr
 
 
+def machine_rows(md: str) -> list[list[str]]:
+    """The cells of each row of REPORT.md's table of machines (under "## Machine, versions and wall time")."""
+    lines = md.split("## Machine, versions and wall time")[1].strip().splitlines()
+    assert lines[0].startswith("| sweep / variant | seeds | episodes | machine | platform | host |"), lines[0]
+    rows = []
+    for line in lines[2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip("|").split("|")])
+    return rows
+
+
 def _entry(name, variants, quick):
     """One ``[[sweeps]]`` entry of a plan: the sweep file ``sweeps/<name>.toml``, its panel ``name``."""
     return f"""
@@ -264,7 +276,9 @@ def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_sever
     _write_sweep(tmp_path, "bandit", "bandit", {"psrl": {}, "lapsrl": {}}, {"psrl": m, "lapsrl": m}, E, S)
     paper_report.make(tmp_path, tmp_path)
     md = (tmp_path / "REPORT.md").read_text()
-    assert "- bandit: 1 x cpu (cpu), host test" in md and "Versions: python" in md, md
+    # the machines are a table: one row for a sweep whose variants all ran on one machine
+    assert machine_rows(md) == [["bandit", "all", "all", "1 x cpu", "cpu", "test", "-", "-"]], md
+    assert "Versions: python" in md, md
     f = tmp_path / "bandit" / "lapsrl" / "summary.json"
     gpu = {"device_count": 1, "device_kind": "NVIDIA H100", "platform": "gpu", "host": "vm"}
     s = json.loads(f.read_text())
@@ -275,9 +289,12 @@ def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_sever
     lapsrl_line = next(line for line in md.splitlines() if line.startswith("- `lapsrl`:"))
     assert lapsrl_line.endswith("; ran in chunks of 5 episodes"), lapsrl_line
     assert "ran in chunks" not in next(line for line in md.splitlines() if line.startswith("- `psrl`:"))
-    assert "- bandit/psrl: 1 x cpu (cpu), host test" in md, md
-    assert "- bandit/lapsrl: 1 x NVIDIA H100 (gpu), host vm" in md, md
-    assert "- bandit: 1 x" not in md and md.count("jax 9.9.9") == 1, md
+    # a row a variant where they ran on different machines
+    assert machine_rows(md) == [
+        ["bandit/psrl", "all", "all", "1 x cpu", "cpu", "test", "-", "-"],
+        ["bandit/lapsrl", "all", "all", "1 x NVIDIA H100", "gpu", "vm", "-", "-"],
+    ], md
+    assert md.count("jax 9.9.9") == 1, md
 
 
 def test_reacher_panel_gives_every_agent_its_own_colour(tmp_path, monkeypatch):
@@ -440,17 +457,33 @@ def test_report_counts_a_program_of_whole_and_sliced_variants_once(tmp_path):
 
 
 def _reacher_claim(root, lapsrl: dict, td3, ppo) -> str:
-    """The Reacher claim's cell of REPORT.md for LaPSRL variants ``{name: returns [S, E]}`` and TD3's and
-    PPO's episode returns ``[S, 300, 1]``, with no oracle."""
-    S, E = next(iter(lapsrl.values())).shape
+    """The Reacher claim's cell of REPORT.md for LaPSRL variants ``{name: returns [S, E]}`` (or ``{name:
+    metrics}``) and TD3's and PPO's episode returns ``[S, 300, 1]``, with no oracle."""
+    lapsrl = {v: m if isinstance(m, dict) else {"return": m} for v, m in lapsrl.items()}
+    S, E = next(iter(lapsrl.values()))["return"].shape
     variants = {v: {"agent": "lapsrl"} for v in lapsrl}
-    _write_sweep(root, "reacher", "reacher", variants, {v: {"return": r} for v, r in lapsrl.items()}, E, S)
+    _write_sweep(root, "reacher", "reacher", variants, lapsrl, E, S)
     for name, r in (("reacher_td3", td3), ("reacher_ppo", ppo)):
         m = {"a": {"episode_return": r, "episode_done": np.ones(r.shape, bool)}}
         _write_sweep(root, name, name, {"a": {"agent": name[8:]}}, m, r.shape[1], S)
     run_cli("report", root, check=True)
     md = (root / "REPORT.md").read_text()
     return next(line for line in md.splitlines() if line.startswith("| reacher |"))
+
+
+def _variant_rows(root) -> dict[str, list[str]]:
+    """``{LaPSRL variant: cells}`` of REPORT.md's table of each LaPSRL variant's comparisons."""
+    md = (root / "REPORT.md").read_text()
+    table = md.split("### (c) Reacher: each LaPSRL variant")[1].strip().splitlines()
+    assert table[0].startswith("| LaPSRL variant | model learns | (1) oracle at the same states"), table[0]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table[2:] if line.startswith("|")]
+    return {r[0]: r[1:] for r in rows}
+
+
+def _model_error(S, E, learns: bool, rng) -> np.ndarray:
+    """A one-step model error ``[S, E]``: from a prior draw's 0.045 m down to 1 mm, or staying there."""
+    level = 0.001 + 0.044 * np.exp(-np.arange(E) / 2.0) if learns else np.full(E, 0.045)
+    return level * rng.lognormal(0.0, 0.1, (S, E))
 
 
 def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
@@ -472,21 +505,113 @@ def test_reacher_claim_is_judged_at_the_same_data(tmp_path):
 
 
 def test_reacher_claim_judges_each_lapsrl_variant(tmp_path):
-    # two LaPSRL variants: one above TD3 at the same data, one below it; the best one's verdict first,
-    # then each variant's against both baselines (agrees only if above both)
-    S = 3
+    # two LaPSRL variants whose models learn: one above TD3 at the same data, one below it; the best one's
+    # verdict in the claims' cell, then each variant's three comparisons in a table of their own
+    S, rng = 3, np.random.default_rng(0)
     good, poor = np.full((S, 10), -6.0), np.full((S, 10), -6.0)
     good[:, -1] = [-4.0, -4.2, -3.8]
     poor[:, -1] = [-25.0, -26.0, -24.0]
     td3, ppo = np.full((S, 300, 1), -2.0), np.full((S, 300, 1), -2.0)
     td3[:, 9, 0], ppo[:, 9, 0] = [-21.0, -20.0, -19.0], [-31.0, -30.0, -29.0]
-    claim = _reacher_claim(tmp_path, {"good": good, "poor": poor}, td3, ppo)
+    lap = {
+        v: {"return": r, "model_error": _model_error(S, 10, True, rng)}
+        for v, r in (("good", good), ("poor", poor))
+    }
+    claim = _reacher_claim(tmp_path, lap, td3, ppo)
     assert "at the same data (episodes 10-10): LaPSRL: good returns -4" in claim, claim
-    each = claim.split("each LaPSRL variant at the same data: ")[1]
+    assert (
+        "which comparison carries the claim: LaPSRL against TD3 and PPO at equal data (episodes 10-10)"
+        in claim
+    )
+    assert claim.endswith("LaPSRL: good: agrees; LaPSRL: poor: differs |"), claim
+    rows = _variant_rows(tmp_path)
     # good: 16 / hypot(0.115, 0.577) = +27.2 over TD3, 26 / 0.589 = +44.2 over PPO;
-    # poor: -5 / hypot(0.577, 0.577) = -6.1 and +6.1
-    assert each.startswith("LaPSRL: good -4.000 (TD3 +27.2 s.e., PPO +44.2 s.e.: agrees); "), each
-    assert "LaPSRL: poor -25.000 (TD3 -6.1 s.e., PPO +6.1 s.e.: differs)" in each, each
+    # poor: -5 / hypot(0.577, 0.577) = -6.1 and +6.1. At their own end (episodes 271-300: -2 for both
+    # baselines, no spread) LaPSRL's last tenth (episode 10) is lower: -2 / 0.115 = -17.3 s.e.
+    assert rows["LaPSRL: good"][0].startswith("yes: ")
+    assert rows["LaPSRL: good"][1:] == [
+        "n/a",  # no oracle
+        "-4.000 (TD3 +27.2 s.e., PPO +44.2 s.e.)",
+        "-4.000 (TD3 -2.000: -17.3 s.e., lower; PPO -2.000: -17.3 s.e., lower)",
+        "agrees",
+    ], rows
+    assert (
+        rows["LaPSRL: poor"][2] == "-25.000 (TD3 -6.1 s.e., PPO +6.1 s.e.)"
+        and rows["LaPSRL: poor"][4] == "differs"
+    )
+    md = (tmp_path / "REPORT.md").read_text()
+    assert "(3) TD3 and PPO at their own end (last 10%: TD3 episodes 271-300, PPO episodes 271-300)" in md
+
+
+def test_a_lapsrl_variant_whose_model_does_not_learn_gets_no_claim(tmp_path):
+    # the paper-literal Reacher case: a variant whose chains stay at their prior draw (its model error flat)
+    # and whose returns still beat TD3's and PPO's at the same data, better even than the variant that learns
+    S, E, rng = 5, 20, np.random.default_rng(1)
+    ret = {v: np.full((S, E), -6.0) for v in ("learns", "flat")}
+    ret["learns"][:, -2:] = rng.normal(-4.0, 0.1, (S, 2))
+    ret["flat"][:, -2:] = rng.normal(-3.0, 0.1, (S, 2))
+    lap = {
+        v: {"return": r, "model_error": _model_error(S, E, v == "learns", rng), "train_nll": np.ones((S, E))}
+        for v, r in ret.items()
+    }
+    td3, ppo = np.full((S, 300, 1), -2.0), np.full((S, 300, 1), -2.0)
+    td3[:, 18:20, 0], ppo[:, 18:20, 0] = rng.normal(-20, 1, (S, 2)), rng.normal(-30, 1, (S, 2))
+    claim = _reacher_claim(tmp_path, lap, td3, ppo)
+    # the claims' cell: the best variant at the same data is the one that learns; the other is named as not
+    # learning, never as agreeing
+    assert not any("flat" in part and "agrees" in part for part in claim.split(";")), claim
+    assert "at the same data (episodes 19-20): LaPSRL: learns returns -3.9" in claim, claim
+    assert "LaPSRL: flat: does not learn: no claim" in claim, claim
+    assert "(its model does not learn)" in claim.split("LaPSRL: flat")[1].split(";")[0], claim
+    rows = _variant_rows(tmp_path)
+    flat = rows["LaPSRL: flat"]
+    assert flat[0].startswith("no: 0.04") and flat[4] == "does not learn: no claim", flat
+    assert flat[2].startswith("-3.0") and "agrees" not in " ".join(flat), flat  # its figures stay, no verdict
+    assert rows["LaPSRL: learns"][0].startswith("yes: 0.0") and rows["LaPSRL: learns"][4] == "agrees", rows
+    md = (tmp_path / "REPORT.md").read_text()
+    reacher_row = next(line for line in md.splitlines() if line.startswith("| LaPSRL: flat |"))
+    assert reacher_row.endswith(" | no: " + flat[0][4:] + " | 1.00 -> 1.00 |"), reacher_row
+    # no variant learns: no claim at all
+    lap["learns"]["model_error"] = _model_error(S, E, False, rng)
+    claim = _reacher_claim(tmp_path, lap, td3, ppo)
+    assert "at the same data (episodes 19-20): no LaPSRL variant whose model learns: no claim" in claim, claim
+    assert "agrees" not in claim, claim
+
+
+def test_learning_test_passes_a_model_that_learns_and_fails_one_that_does_not():
+    from lapsrl_mjx.paper_report.stats import learning_test
+
+    rng = np.random.default_rng(2)
+    S, E = 50, 100
+    noise = rng.lognormal(0.0, 0.2, (S, E))
+    learns = (0.001 + 0.044 * np.exp(-np.arange(E) / 10.0)) * noise
+    t = learning_test(learns)
+    assert t["learns"] is True and t["k"] == 10 and t["seeds"] == S, t
+    assert t["first"] == pytest.approx(learns[:, :10].mean()) and t["last"] == pytest.approx(
+        learns[:, -10:].mean()
+    )
+    assert t["fall"] > 0.9 and t["z"] < -10, t
+    # a prior draw: the error stays where it started
+    flat = learning_test(0.045 * noise)
+    assert flat["learns"] is False and abs(flat["fall"]) < 0.1 and abs(flat["z"]) < 3, flat
+    # a fall that 50 seeds find significant but that is small: a drift, not learning
+    drift = 0.045 * np.linspace(1.0, 0.9, E) * rng.lognormal(0.0, 0.01, (S, E))
+    d = learning_test(drift)
+    assert d["z"] < -10 and d["fall"] < 0.5 and d["learns"] is False, d
+    # a large mean fall that the seeds do not agree on: not significant
+    split = np.ones((2, 10))
+    split[:, -1] = [0.0, 0.8]  # differences -1 and -0.2: mean -0.6, s.e. 0.4 (z -1.5); fall 60%
+    s2 = learning_test(split)
+    assert s2["fall"] == pytest.approx(0.6) and s2["z"] == pytest.approx(-1.5) and s2["learns"] is False, s2
+    assert learning_test(split, z=1.0)["learns"] is True
+    # not testable: one seed, or too few episodes for a first and a last tenth apart
+    assert learning_test(learns[:1])["learns"] is None
+    assert learning_test(learns[:, :1])["learns"] is None
+    # a seed with no finite value in a part is left out
+    holes = learns.copy()
+    holes[0, :10] = np.nan
+    h = learning_test(holes)
+    assert h["seeds"] == S - 1 and h["learns"] is True, h
 
 
 def test_record_keeps_finished_sweeps_and_reproduce_from_it_runs_only_the_rest(tmp_path, capsys):

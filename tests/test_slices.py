@@ -107,6 +107,13 @@ def test_bad_seed_range_is_one_line(tmp_path):
     assert proc.stderr.strip().count("\n") == 0
 
 
+def _machine_rows(lines: list[str]) -> list[list[str]]:
+    """The cells of the rows of ``machines_section``'s table, without the header."""
+    table = [line for line in lines if line.startswith("|")]
+    assert table[0].startswith("| sweep / variant | seeds | episodes | machine |"), table
+    return [[c.strip() for c in line.strip("|").split("|")] for line in table[2:]]
+
+
 def test_the_report_names_each_slice_s_machine_where_they_differ():
     from types import SimpleNamespace
 
@@ -121,21 +128,28 @@ def test_the_report_names_each_slice_s_machine_where_they_differ():
             if env:
                 sl["environment"] = {"mjx_jacobian": env}
         summ = {"device": dev(kinds[-1]), "versions": {"jax": "0.11.2"}, "slices": slices_}
+        summ |= {"seeds": 25 * len(kinds), "episodes_done": 100}
         if envs and envs[-1]:
             summ["environment"] = {"mjx_jacobian": envs[-1]}
         return SimpleNamespace(entry=SimpleNamespace(name="oracle"), summaries={"icem": summ}, partial={})
 
-    two = machines_section([sweep("H200", "H100")])
-    assert two[0] == "- oracle: seeds 0-24 on 1 x H200 (gpu), host vm; seeds 25-49 on 1 x H100 (gpu), host vm"
-    assert machines_section([sweep("H100", "H100")])[0] == "- oracle: 1 x H100 (gpu), host vm"
+    def rows(*kinds, envs=None):
+        return _machine_rows(machines_section([sweep(*kinds, envs=envs)]))
+
+    h100, h200 = ["1 x H100", "gpu", "vm"], ["1 x H200", "gpu", "vm"]
+    # the machines are a table: a row a seed slice where they ran on different machines, else one row
+    assert rows("H200", "H100") == [
+        ["oracle", "0-24", "1-100", *h200, "-", "-"],
+        ["oracle", "25-49", "1-100", *h100, "-", "-"],
+    ]
+    assert rows("H100", "H100") == [["oracle", "0-49", "1-100", *h100, "-", "-"]]
     # one card, two layouts (a slice from before summaries recorded it, one after): each slice's own
-    mixed = machines_section([sweep("H100", "H100", envs=[None, "sparse"])])[0]
-    assert mixed == (
-        "- oracle: seeds 0-24 on 1 x H100 (gpu), host vm; "
-        "seeds 25-49 on 1 x H100 (gpu), host vm, mjx_jacobian = sparse"
-    )
-    same = machines_section([sweep("H100", "H100", envs=["sparse", "sparse"])])[0]
-    assert same == "- oracle: 1 x H100 (gpu), host vm, mjx_jacobian = sparse"
+    assert rows("H100", "H100", envs=[None, "sparse"]) == [
+        ["oracle", "0-24", "1-100", *h100, "-", "-"],
+        ["oracle", "25-49", "1-100", *h100, "-", "mjx_jacobian = sparse"],
+    ]
+    same = rows("H100", "H100", envs=["sparse", "sparse"])
+    assert same == [["oracle", "0-49", "1-100", *h100, "-", "mjx_jacobian = sparse"]]
 
 
 def test_the_report_names_each_call_s_machine_where_the_calls_of_a_run_differ():
@@ -143,31 +157,38 @@ def test_the_report_names_each_call_s_machine_where_the_calls_of_a_run_differ():
 
     from lapsrl_mjx.paper_report import machines_section
 
-    def dev(kind):
-        return {"device_count": 1, "device_kind": kind, "platform": "gpu", "host": "vm"}
+    def dev(kind, flags=None):
+        return {"device_count": 1, "device_kind": kind, "platform": "gpu", "host": "vm", "xla_flags": flags}
 
     def calls(*spans):  # (from, to, kind) of each call
         return [{"from": a, "to": b, "device": dev(k), "wall_time_s": 1.0} for a, b, k in spans]
 
-    def line(summ):
-        one = SimpleNamespace(entry=SimpleNamespace(name="r"), summaries={"v": summ}, partial={})
-        return machines_section([one])[0]
+    def section(summ):
+        return machines_section(
+            [SimpleNamespace(entry=SimpleNamespace(name="r"), summaries={"v": summ}, partial={})]
+        )
 
-    h100, h200 = "1 x H100 (gpu), host vm", "1 x H200 (gpu), host vm"
+    def rows(summ):
+        return [r[1:] for r in _machine_rows(section(summ))]
+
+    h100, h200 = ["1 x H100", "gpu", "vm", "-", "-"], ["1 x H200", "gpu", "vm", "-", "-"]
     mixed = calls((0, 20, "H100"), (20, 81, "H200"), (81, 100, "H200"))
     whole = {"device": dev("H200"), "versions": {}, "calls": mixed}
-    assert line(whole) == f"- r: {h100} (episodes 1-20), then {h200} (episodes 21-100)"
+    # a row a span of calls on one machine, with its episodes
+    assert rows(whole) == [["all", "1-20", *h100], ["all", "21-100", *h200]]
     # one machine throughout, or a history that starts after episode 0 (an older checkpoint): the last call's
-    assert line({**whole, "calls": calls((0, 20, "H200"), (20, 100, "H200"))}) == f"- r: {h200}"
-    assert line({**whole, "calls": calls((20, 81, "H100"), (81, 100, "H200"))}) == f"- r: {h200}"
+    assert rows({**whole, "calls": calls((0, 20, "H200"), (20, 100, "H200"))}) == [["all", "all", *h200]]
+    assert rows({**whole, "calls": calls((20, 81, "H100"), (81, 100, "H200"))}) == [["all", "all", *h200]]
     # seed slices: each slice's own calls
     sl = [
         {"seed_range": [0, 25], "device": dev("H200"), "calls": mixed},
         {"seed_range": [25, 50], "device": dev("H100"), "calls": calls((0, 100, "H100"))},
     ]
-    merged = {"device": dev("H100"), "versions": {}, "slices": sl}
-    assert line(merged) == (
-        f"- r: seeds 0-24 on {h100} (episodes 1-20), then {h200} (episodes 21-100); seeds 25-49 on {h100}"
-    )
+    merged = {"device": dev("H100"), "versions": {}, "slices": sl, "seeds": 50, "episodes_done": 100}
+    assert rows(merged) == [["0-24", "1-20", *h100], ["0-24", "21-100", *h200], ["25-49", "1-100", *h100]]
     both = {**merged, "slices": [sl[0], {**sl[0], "seed_range": [25, 50]}]}
-    assert line(both) == f"- r: {h100} (episodes 1-20), then {h200} (episodes 21-100)"
+    assert rows(both) == [["0-49", "1-20", *h100], ["0-49", "21-100", *h200]]
+    # XLA flags in a column of their own, a "|" in them escaped so that the table keeps its columns
+    assert section({"device": dev("H200", "--a=1|2"), "versions": {}})[2] == (
+        "| r | all | all | 1 x H200 | gpu | vm | --a=1\\|2 | - |"
+    )

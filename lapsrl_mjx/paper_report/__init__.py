@@ -17,6 +17,11 @@ Contract for the Reacher agents' results (LaPSRL, TD3, PPO): their experiment's 
 finished episode, as ``[seeds, episodes]`` (:func:`episode_returns`); TD3 and PPO, whose runner unit is a
 training iteration, derive it from their iterations' ``episode_return`` and ``episode_done``.
 
+The paper's claims beside ours (``panels.py``, ``reacher.py``): for the Reacher, each LaPSRL variant against
+the oracle at the same initial states and against TD3 and PPO at equal data (the comparison that carries the
+paper's claim) and at their own end; a variant whose model does not learn (:func:`learning_test` on its
+one-step model error) gets no claim. The machine of every run is a table (``machines.py``).
+
 Beyond the paper: a fitted regret exponent for the bandit (:func:`fit_exponent`), the sampler's gradient
 evaluations per episode against the paper's gradient-complexity bound (:func:`gradient_bound`) and, where
 the experiment records it, a sampler-accuracy diagnostic against the exact posterior (``posterior_z2``).
@@ -27,7 +32,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from lapsrl_mjx import results
 from lapsrl_mjx.paper_report.data import (
     FIGURE,
     Sweep,
@@ -45,8 +49,10 @@ from lapsrl_mjx.paper_report.extras import (
     wall_times_section,
 )
 from lapsrl_mjx.paper_report.figure import draw_figure
-from lapsrl_mjx.paper_report.panels import bandit_section, cartpole_section, reacher_section
-from lapsrl_mjx.paper_report.stats import fit_exponent, gradient_bound
+from lapsrl_mjx.paper_report.machines import machines_section
+from lapsrl_mjx.paper_report.panels import bandit_section, cartpole_section
+from lapsrl_mjx.paper_report.reacher import reacher_section
+from lapsrl_mjx.paper_report.stats import fit_exponent, gradient_bound, learning_test
 
 __all__ = [
     "Sweep",
@@ -54,6 +60,8 @@ __all__ = [
     "find_sweeps",
     "fit_exponent",
     "gradient_bound",
+    "learning_test",
+    "machines_section",
     "make",
     "mean_se",
     "unfinished",
@@ -131,7 +139,7 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
         elif s.metrics and s.entry.panel == "cartpole":
             sec, claims["cartpole"] = cartpole_section(s)
             lines += sec
-    sec, claims["reacher"] = reacher_section(sweeps)
+    sec, claims["reacher"], reacher_claims = reacher_section(sweeps)
     lines += sec
     paper = {
         "bandit": "Both LaPSRL variants (Gaussian and bimodal priors) perform similarly to exact PSRL and "
@@ -145,7 +153,8 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
     for p in ("bandit", "cartpole", "reacher"):
         ours = "<br>".join(claims.get(p) or ["not run (sweeps missing)"])
         lines.append(f"| {p} | {paper[p]} | {ours} |")
-    lines += ["", "## Beyond the paper", ""]
+    lines += [""] + reacher_claims
+    lines += ["## Beyond the paper", ""]
     lines += gradient_section(sweeps) + accuracy_section(sweeps)
     lines += ["## Settings of every variant", ""]
     for s in sweeps:
@@ -157,71 +166,3 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
     md = out / "REPORT.md"
     md.write_text("\n".join(lines) + "\n")
     return written + [md]
-
-
-def _machine(d: dict) -> str:
-    flags = f", XLA_FLAGS {d['xla_flags']}" if d.get("xla_flags") else ""
-    return f"{d['device_count']} x {d['device_kind']} ({d['platform']}), host {d['host']}{flags}"
-
-
-def _run_machine(record: dict) -> str:
-    """A run's machine, with what its summary records of its environment's build (``environment``); the
-    machine of each call's episodes where the calls that resumed it ran on different ones (its ``calls``
-    from episode 0 on: a run resumed from an older checkpoint names only its last call's machine)."""
-    env = "".join(f", {k} = {v}" for k, v in (record.get("environment") or {}).items())
-    spans: list[list] = []  # [machine, first episode, last episode] of consecutive calls on one machine
-    for c in results.calls(record):
-        m = _machine(c["device"])
-        if spans and spans[-1][0] == m:
-            spans[-1][2] = c["to"]
-        else:
-            spans.append([m, c["from"] + 1, c["to"]])
-    if len(spans) < 2:
-        return _machine(record["device"]) + env
-    return ", then ".join(f"{m} (episodes {a}-{b})" for m, a, b in spans) + env
-
-
-def _slices_on(parts) -> str:
-    """``[((A, B), machine), ...]`` as ``"seeds 0-4 on M; seeds 5-9 on N"``."""
-    from lapsrl_mjx.slices import runs_text
-
-    return "; ".join(f"seeds {runs_text(range(a, b))} on {m}" for (a, b), m in parts)
-
-
-def _variant_machine(summary: dict) -> str:
-    """The machine of a variant; of each seed slice, where one merged from slices ran on several (or
-    with environments built differently)."""
-    parts = [(r["seed_range"], _run_machine(r)) for r in summary.get("slices") or [] if r.get("device")]
-    if len({m for _, m in parts}) < 2:
-        return parts[0][1] if parts else _run_machine(summary)
-    return _slices_on(parts)
-
-
-def machines_section(sweeps: list) -> list[str]:
-    """The machine of each sweep (of each variant, where a record filled by several machines holds variants
-    of one sweep that ran on different ones; of each seed slice of a variant merged from slices that ran on
-    different ones) and every set of package versions the summaries name."""
-    lines, ran = [], []  # ran: (sweep name, summary) of every run named, whole variants and seed slices
-    for s in sweeps:
-        if not s.summaries:
-            continue
-        machines = {v: _variant_machine(summ) for v, summ in s.summaries.items()}
-        if len(set(machines.values())) == 1:
-            lines.append(f"- {s.entry.name}: {next(iter(machines.values()))}")
-        else:
-            lines += [f"- {s.entry.name}/{v}: {m}" for v, m in machines.items()]
-        ran += [(s.entry.name, summ) for summ in s.summaries.values()]
-    for s in sweeps:  # variants present only as seed slices: each slice's machine
-        for v, p in s.partial.items():
-            parts = [(r, _run_machine(summ)) for r, summ in zip(p.ranges, p.summaries, strict=True)]
-            lines.append(f"- {s.entry.name}/{v} (seed slices): " + _slices_on(parts))
-            ran += [(s.entry.name, summ) for summ in p.summaries]
-    versions = {}
-    for name, summ in ran:
-        versions.setdefault(", ".join(f"{k} {x}" for k, x in summ["versions"].items()), name)
-    if len(versions) == 1:
-        lines += ["", "Versions: " + next(iter(versions)), ""]
-    elif versions:
-        lines += ["", "Versions (with the first sweep that ran on each set):", ""]
-        lines += [f"- {name}: {text}" for text, name in versions.items()] + [""]
-    return lines

@@ -1,20 +1,11 @@
-"""REPORT.md's panel sections: a table per panel and the paper's claims beside ours."""
+"""REPORT.md's panel sections of the bandit and Cartpole: a table per panel and the paper's claims beside ours
+(the Reacher's: ``reacher.py``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from lapsrl_mjx.paper_report.data import (
-    PAPER_ALPHAS,
-    Sweep,
-    agent_returns,
-    agent_variants,
-    mean_se,
-    oracle_level,
-    panel_curves,
-    same_state_regret,
-    variant_config,
-)
+from lapsrl_mjx.paper_report.data import PAPER_ALPHAS, Sweep, mean_se, panel_curves, variant_config
 from lapsrl_mjx.paper_report.stats import fit_exponent
 
 
@@ -174,101 +165,3 @@ def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
             + verdict
         )
     return lines, claims
-
-
-def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str]]:
-    """Panel (c): ``(REPORT.md lines, our claims)``: every agent's return and regret at the same data."""
-    oracle, agents = oracle_level(sweeps), agent_returns(sweeps)
-    lines = ["### (c) Reacher", ""]
-    if oracle is not None:
-        lines += [
-            f"iCEM oracle in the true dynamics: return {oracle[0]:.3f} ± {oracle[1]:.3f} (mean over seeds of",
-            f"the per-seed mean over episodes); random policy {oracle[2]:.3f}.",
-            "Regret = oracle level - return.",
-            "",
-        ]
-    same = same_state_regret(sweeps)
-    short = min((r.shape[1] for r in agents.values()), default=0)  # the least data of any agent
-    ks = max(1, short // 10)
-    rows, equal = [], {}
-    for label, r in agents.items():
-        k = max(1, r.shape[1] // 10)
-        first, last = mean_se(r[:, :k].mean(1)), mean_se(r[:, -k:].mean(1))
-        equal[label] = mean_se(r[:, short - ks : short].mean(1))  # the same episodes for every agent
-        reg = (oracle[0] - last[0]) if oracle else float("nan")
-        own = mean_se(same[label][:, -k:].mean(1)) if label in same else (float("nan"), float("nan"))
-        row = [label, r.shape[0], r.shape[1], float(first[0]), float(last[0]), float(last[1]), reg]
-        rows.append(row + [float(own[0]), float(own[1]), float(equal[label][0]), float(equal[label][1])])
-    if rows:
-        lines += md_table(
-            [
-                "agent",
-                "seeds",
-                "episodes",
-                "return, first 10%",
-                "return, last 10%",
-                "s.e.",
-                "regret, last 10%",
-                "same-state regret, last 10%",
-                "s.e.",
-                f"return, episodes {short - ks + 1}-{short}",
-                "s.e.",
-            ],
-            rows,
-        )
-        lines += [
-            "Same-state regret: the oracle's return on each seed-episode's own initial state minus the",
-            "agent's (n/a where the oracle sweep has fewer seeds or episodes than the agent, and for TD3 and",
-            "PPO, whose thousands of episodes the oracle does not run).",
-            f"Episodes {short - ks + 1}-{short}: the last tenth of the shortest agent's run, the same data",
-            "(env steps) for every agent.",
-            "",
-        ]
-    else:
-        lines += ["No Reacher agent results (LaPSRL, TD3, PPO) yet.", ""]
-    claims = []
-    if rows:
-        if oracle is not None:  # the regret: the oracle's mean return minus the agent's
-            head, col, sign = "ours, lowest final regret first: ", 6, 1.0
-        else:  # no oracle level: the final returns
-            head, col, sign = "ours, highest final return first: ", 4, -1.0
-        ranked = sorted(rows, key=lambda r: (not np.isfinite(r[col]), sign * r[col]))  # non-finite last
-        claims.append(head + "; ".join(f"{r[0]} {_fmt(r[col])} after {r[2]} episodes" for r in ranked))
-        claims += _reacher_verdict(equal, {label: e for label, e, *_ in agent_variants(sweeps)}, short, ks)
-    return lines, claims
-
-
-def _reacher_verdict(equal: dict, kinds: dict[str, str], short: int, ks: int) -> list[str]:
-    """The paper's claim that TD3 and PPO learn less in the same time, judged at the same data: the best
-    LaPSRL variant's return over the shortest run's last tenth against each baseline's over the same
-    episodes, "agrees" if it is higher by more than 2 combined standard errors; with several LaPSRL
-    variants, then each of them (best first), "agrees" if it is so against every baseline."""
-    lap = [k for k, e in kinds.items() if e == "reacher"]
-    others = [k for k, e in kinds.items() if e != "reacher"]
-    if not lap or not others:
-        return []
-    lap.sort(key=lambda k: -equal[k][0])
-
-    def z(k, o):
-        return _z(equal[k][0], equal[k][1], equal[o][0], equal[o][1])
-
-    best = lap[0]
-    parts = [f"{o} {_fmt(equal[o][0])} ({z(best, o):+.1f} s.e.: {_word(z(best, o))})" for o in others]
-    out = [
-        f"at the same data (episodes {short - ks + 1}-{short}): {best} returns {_fmt(equal[best][0])}; "
-        + "; ".join(parts)
-    ]
-    if len(lap) > 1:
-        each = [
-            f"{k} {_fmt(equal[k][0])} ("
-            + ", ".join(f"{o} {z(k, o):+.1f} s.e." for o in others)
-            + f": {'agrees' if all(z(k, o) > 2 for o in others) else 'differs'})"
-            for k in lap
-        ]
-        out.append("each LaPSRL variant at the same data: " + "; ".join(each))
-    return out
-
-
-def _word(z: float) -> str:
-    """The verdict on a claim that one return is higher: "agrees" beyond 2 combined standard errors."""
-    return "agrees" if z > 2 else "differs"

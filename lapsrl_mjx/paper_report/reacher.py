@@ -1,0 +1,299 @@
+"""REPORT.md's panel (c): the Reacher agents' table, the paper's claim beside ours, and a table of each LaPSRL
+variant's three comparisons (the oracle at the same states; TD3 and PPO at equal data and at their own end).
+
+A LaPSRL variant whose model does not learn (``stats.learning_test`` on its ``model_error``) is reported as
+such, and no claim is made for it: its returns are those of a prior draw, not of LaPSRL learning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from lapsrl_mjx.paper_report.data import (
+    Sweep,
+    agent_variants,
+    episode_returns,
+    mean_se,
+    oracle_level,
+    same_state_regret,
+)
+from lapsrl_mjx.paper_report.panels import _fmt, _z, md_table
+from lapsrl_mjx.paper_report.stats import LEARNS_MIN_FALL, LEARNS_Z, learning_test
+
+NAN2 = (float("nan"), float("nan"))
+
+
+@dataclasses.dataclass
+class Agent:
+    """One Reacher agent variant's figures: ``(mean, s.e.)`` over seeds of per-seed means."""
+
+    label: str
+    lapsrl: bool  # a LaPSRL variant (experiment "reacher"), else a baseline (TD3, PPO)
+    seeds: int
+    episodes: int
+    first: tuple  # return over the first tenth of its own episodes
+    last: tuple  # return over the last tenth of its own episodes
+    equal: tuple  # return over the last tenth of the shortest agent's run (the same data for every agent)
+    same: tuple = NAN2  # regret against the oracle on the same initial states, last tenth
+    learn: dict | None = None  # stats.learning_test of model_error (LaPSRL variants that record it)
+    nll: dict | None = None  # train_nll's first and last tenth (episodes with data)
+
+    @property
+    def fails(self) -> bool:
+        """Its model was tested and does not learn."""
+        return self.learn is not None and self.learn["learns"] is False
+
+
+def _model_tests(m: dict) -> tuple[dict | None, dict | None]:
+    """``(learning test of model_error, the same of train_nll)`` of a LaPSRL variant's metrics; the NLL's
+    first episodes without data (its value 0 on the empty buffer) left out."""
+    if "model_error" not in m:
+        return None, None
+    learn = learning_test(m["model_error"])
+    nll = None
+    if "train_nll" in m:
+        v = np.asarray(m["train_nll"], np.float64)
+        if "num_data" in m:
+            v = np.where(np.asarray(m["num_data"]) > 0, v, np.nan)
+        nll = learning_test(v)
+    return learn, nll
+
+
+def agents_of(sweeps: list[Sweep]) -> tuple[list[Agent], int, int]:
+    """``(agents, short, ks)``: every Reacher agent variant present, in plan order; ``short`` the fewest
+    episodes of any agent, ``ks`` its tenth (the equal-data window: episodes ``short - ks + 1 .. short``)."""
+    found = [(label, exp, m, episode_returns(exp, m)) for label, exp, m, _ in agent_variants(sweeps)]
+    same = same_state_regret(sweeps)
+    short = min((r.shape[1] for *_, r in found), default=0)  # the least data of any agent
+    ks = max(1, short // 10)
+    out = []
+    for label, exp, m, r in found:
+        k = max(1, r.shape[1] // 10)
+        a = Agent(
+            label,
+            exp == "reacher",
+            r.shape[0],
+            r.shape[1],
+            mean_se(r[:, :k].mean(1)),
+            mean_se(r[:, -k:].mean(1)),
+            mean_se(r[:, short - ks : short].mean(1)),
+        )
+        if label in same:
+            a.same = mean_se(same[label][:, -k:].mean(1))
+        if a.lapsrl:
+            a.learn, a.nll = _model_tests(m)
+        out.append(a)
+    return out, short, ks
+
+
+def _learn_cell(a: Agent) -> str:
+    if a.learn is None:
+        return "n/a" if not a.lapsrl else "untested (no model_error)"
+    word = {True: "yes", False: "no", None: "untested"}[a.learn["learns"]]
+    return f"{word}: {a.learn['first']:#.3g} -> {a.learn['last']:#.3g}"
+
+
+def _nll_cell(a: Agent) -> str:
+    return f"{a.nll['first']:#.3g} -> {a.nll['last']:#.3g}" if a.nll else "n/a"
+
+
+def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str], list[str]]:
+    """Panel (c): ``(REPORT.md lines, our claims, the per-variant claims table)``."""
+    oracle = oracle_level(sweeps)
+    agents, short, ks = agents_of(sweeps)
+    lines = ["### (c) Reacher", ""]
+    if oracle is not None:
+        lines += [
+            f"iCEM oracle in the true dynamics: return {oracle[0]:.3f} ± {oracle[1]:.3f} (mean over seeds of",
+            f"the per-seed mean over episodes); random policy {oracle[2]:.3f}.",
+            "Regret = oracle level - return.",
+            "",
+        ]
+    if not agents:
+        return lines + ["No Reacher agent results (LaPSRL, TD3, PPO) yet.", ""], [], []
+    window = f"episodes {short - ks + 1}-{short}"
+    rows = []
+    for a in agents:
+        reg = (oracle[0] - a.last[0]) if oracle else float("nan")
+        rows.append(
+            [a.label, a.seeds, a.episodes, float(a.first[0]), float(a.last[0]), float(a.last[1]), reg]
+            + [float(a.same[0]), float(a.same[1]), float(a.equal[0]), float(a.equal[1])]
+            + [_learn_cell(a), _nll_cell(a)]
+        )
+    lines += md_table(
+        [
+            "agent",
+            "seeds",
+            "episodes",
+            "return, first 10%",
+            "return, last 10%",
+            "s.e.",
+            "regret, last 10%",
+            "same-state regret, last 10%",
+            "s.e.",
+            f"return, {window}",
+            "s.e.",
+            "model learns: one-step error (m), first 10% -> last 10%",
+            "train NLL, first 10% -> last 10%",
+        ],
+        rows,
+    )
+    lines += [
+        "Same-state regret: the oracle's return on each seed-episode's own initial state minus the",
+        "agent's (n/a where the oracle sweep has fewer seeds or episodes than the agent, and for TD3 and",
+        "PPO, whose thousands of episodes the oracle does not run).",
+        f"Episodes {short - ks + 1}-{short}: the last tenth of the shortest agent's run, the same data",
+        "(env steps) for every agent.",
+        "Model learns: the LaPSRL sample's one-step fingertip error on each episode's own transitions (which",
+        "it was not conditioned on), mean over seeds of its mean over the first and the last tenth of the",
+        f"episodes; yes where the paired fall over seeds exceeds {LEARNS_Z:g} s.e. and is at least",
+        f"{LEARNS_MIN_FALL:.0%} of the first tenth's level (`paper_report.stats.learning_test`). Train NLL:",
+        "the sample's mean NLL per transition on the data it was conditioned on (episodes with data),",
+        "shown beside it, not tested.",
+        "",
+    ]
+    claims = _ranking(agents, oracle) + _best_at_equal_data(agents, window)
+    table = _variant_table(agents, window)
+    if table:
+        lap = [a for a in agents if a.lapsrl]
+        claims.append(
+            f"which comparison carries the claim: LaPSRL against {_names(agents)} at equal data ({window}); "
+            f"each LaPSRL variant's comparisons with the oracle at the same states, with {_names(agents)} at "
+            "equal data and at their own end, in the table below: "
+            + "; ".join(f"{a.label}: {_verdict(a, agents)}" for a in lap)
+        )
+    return lines, claims, table
+
+
+def _ranking(agents: list[Agent], oracle) -> list[str]:
+    """Every agent by its final regret (or, without an oracle, its final return), best first; a variant
+    whose model does not learn says so."""
+    if oracle is not None:  # the regret: the oracle's mean return minus the agent's
+        head, key = "ours, lowest final regret first: ", lambda a: oracle[0] - a.last[0]
+    else:  # no oracle level: the final returns
+        head, key = "ours, highest final return first: ", lambda a: a.last[0]
+    sign = 1.0 if oracle is not None else -1.0
+    ranked = sorted(agents, key=lambda a: (not np.isfinite(key(a)), sign * key(a)))  # non-finite last
+    note = lambda a: " (its model does not learn)" if a.fails else ""  # noqa: E731
+    return [
+        head
+        + "; ".join(f"{a.label} {_fmt(float(key(a)))} after {a.episodes} episodes{note(a)}" for a in ranked)
+    ]
+
+
+def _baselines(agents: list[Agent]) -> list[Agent]:
+    return [a for a in agents if not a.lapsrl]
+
+
+def _names(agents: list[Agent]) -> str:
+    """The baselines' labels: ``"TD3 and PPO"``."""
+    return " and ".join(o.label for o in _baselines(agents)) or "the baselines"
+
+
+def _zs(a: Agent, field: str, agents: list[Agent]) -> list[tuple[Agent, float]]:
+    """``[(baseline, z)]``: the variant's return against each baseline's in combined standard errors; over
+    the equal-data window (``field = "equal"``) or each over its own last tenth (``"last"``)."""
+    return [(o, _z(*getattr(a, field), *getattr(o, field))) for o in _baselines(agents)]
+
+
+def _best_at_equal_data(agents: list[Agent], window: str) -> list[str]:
+    """The best LaPSRL variant whose model is not known not to learn, against each baseline at equal
+    data: "agrees" where its return is higher by more than 2 combined standard errors."""
+    lap = [a for a in agents if a.lapsrl]
+    if not lap or not _baselines(agents):
+        return []
+    fit = sorted((a for a in lap if not a.fails), key=lambda a: -a.equal[0])
+    if not fit:
+        return [f"at the same data ({window}): no LaPSRL variant whose model learns: no claim"]
+    best = fit[0]
+    parts = [
+        f"{o.label} {_fmt(float(o.equal[0]))} ({z:+.1f} s.e.: {_word(z)})"
+        for o, z in _zs(best, "equal", agents)
+    ]
+    return [
+        f"at the same data ({window}): {best.label} returns {_fmt(float(best.equal[0]))}; " + "; ".join(parts)
+    ]
+
+
+def _verdict(a: Agent, agents: list[Agent]) -> str:
+    """A LaPSRL variant's verdict on the paper's claim, from the equal-data comparison; none for a variant
+    whose model does not learn."""
+    if a.fails:
+        return "does not learn: no claim"
+    zs = _zs(a, "equal", agents)
+    if not zs:
+        return "n/a (no TD3 or PPO results)"
+    word = "agrees" if all(z > 2 for _, z in zs) else "differs"
+    if a.learn is None or a.learn["learns"] is None:
+        word += " (model learning untested)"
+    return word
+
+
+def _side(z: float) -> str:
+    return "higher" if z > 2 else ("lower" if z < -2 else "within 2 s.e.")
+
+
+def _variant_table(agents: list[Agent], window: str) -> list[str]:
+    """The per-variant claims table: each LaPSRL variant against the oracle at the same states, against TD3
+    and PPO at equal data (the comparison that carries the paper's claim) and at their own end."""
+    lap, base = [a for a in agents if a.lapsrl], _baselines(agents)
+    if not lap:
+        return []
+    own = ", ".join(
+        f"{o.label} episodes {o.episodes - max(1, o.episodes // 10) + 1}-{o.episodes}" for o in base
+    )
+    rows = []
+    for a in lap:
+        same = f"{_fmt(float(a.same[0]))} ± {_fmt(float(a.same[1]))}" if np.isfinite(a.same[0]) else "n/a"
+        equal = (
+            f"{_fmt(float(a.equal[0]))} ("
+            + ", ".join(f"{o.label} {z:+.1f} s.e." for o, z in _zs(a, "equal", agents))
+            + ")"
+        )
+        end = (
+            f"{_fmt(float(a.last[0]))} ("
+            + "; ".join(
+                f"{o.label} {_fmt(float(o.last[0]))}: {z:+.1f} s.e., {_side(z)}"
+                for o, z in _zs(a, "last", agents)
+            )
+            + ")"
+        )
+        rows.append(
+            [
+                a.label,
+                _learn_cell(a),
+                same,
+                equal if base else "n/a",
+                end if base else "n/a",
+                _verdict(a, agents),
+            ]
+        )
+    lines = ["### (c) Reacher: each LaPSRL variant", ""]
+    lines += md_table(
+        [
+            "LaPSRL variant",
+            "model learns",
+            "(1) oracle at the same states: regret, last 10%",
+            f"(2) {_names(agents)} at equal data ({window}): return, z against each (carries the claim)",
+            f"(3) {_names(agents)} at their own end (last 10%: {own or 'none'}): return, z against each",
+            "verdict",
+        ],
+        rows,
+    )
+    return lines + [
+        "The paper's claim (LaPSRL learns very quickly; TD3 does not learn an equally good policy in a",
+        "similar time; PPO is much less data efficient) is about what each agent learns from the same",
+        "data, so (2) carries it: a variant agrees where its return over the equal-data window is above",
+        "both TD3's and PPO's over the same episodes by more than 2 combined standard errors (z). (1) says",
+        "how far its policy is from the oracle's on the same initial states; (3) how it stands against",
+        "TD3 and PPO at the end of their own, longer runs (no verdict: the paper claims nothing of it).",
+        "A variant whose model does not learn (column 'model learns') gets no claim, whatever its returns.",
+        "",
+    ]
+
+
+def _word(z: float) -> str:
+    """The verdict on a claim that one return is higher: "agrees" beyond 2 combined standard errors."""
+    return "agrees" if z > 2 else "differs"
