@@ -12,7 +12,7 @@ alone ("x alone").
 "Langevin steps" is the most SARAH-LD steps one seed took in the chunk (the loop: the sum over its
 seeds, run one after another), so "us / step" is the wall time of one step of the (vmapped) chain.
 With ``--profile TOP`` each vmapped and group program runs one more chunk under ``jax.profiler.trace``
-(``tools/kernel_trace.py``): its kernels per Langevin step (per chunk for exact agents), the time the
+(``profiling.py``): its kernels per Langevin step (per chunk for exact agents), the time the
 device is busy and the ``TOP`` largest kernels.
 """
 
@@ -26,8 +26,7 @@ import jax
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from lapsrl_mjx import grouping, mesh, runner
-from lapsrl_mjx.tools import kernel_trace
+from lapsrl_mjx import grouping, mesh, profiling, runner
 
 
 def _max_steps(metrics) -> int | None:
@@ -110,7 +109,7 @@ def bench_chunk(
     def profiled(row, fn, carry):  # one more chunk under the profiler, per Langevin step where there are any
         if profile_top:
             call = lambda: fn(carry)  # noqa: E731
-            row["profile"] = kernel_trace.profile_call(call, row["max_steps"] or 1, trace_dir, profile_top)
+            row["profile"] = profiling.profile_call(call, row["max_steps"] or 1, trace_dir, profile_top)
 
     for s in seeds_list:
         padded = mesh.padded_seed_count(s, ndev)
@@ -177,5 +176,5 @@ def format_table(rows, header: str) -> str:
         if "profile" in r:
             per = "Langevin step" if r.get("max_steps") else "chunk"
             what = f"{r['mode']}, {r['seeds']} seeds, per {per}"
-            lines.append(kernel_trace.format_profile(r["profile"], what))
+            lines.append(profiling.format_profile(r["profile"], what))
     return "\n".join(lines)

@@ -1,12 +1,12 @@
 """Where a SARAH-LD step on the Reacher model spends its time: the kernels of one profiled call.
 
 Runs the chains of ``benchmarks/studies/mlp_chain.py`` (the 2x128 tanh MLP, a 7,500-row buffer with n in use)
-once to compile, then once under ``jax.profiler.trace`` (``lapsrl_mjx.tools.kernel_trace``: on a GPU the
+once to compile, then once under ``jax.profiler.trace`` (``lapsrl_mjx.profiling``: on a GPU the
 device's kernels, on the CPU the host's XLA ops). Printed per setting: wall time per step, the share of
 the call the traced kernels span, device-busy time per step, kernels per step, and the ``--top`` kernels
 by time with their launches and time per step. With ``--hlo``, also what each of those kernels runs: its
 HLO instruction in the compiled program, the ops fused into it and their source lines
-(``lapsrl_mjx.tools.hlo_fusions``). ``--draws`` and ``--per-chain`` are ``mlp_chain.py``'s (the sweep's
+(``benchmarks.tools.hlo_fusions``). ``--draws`` and ``--per-chain`` are ``mlp_chain.py``'s (the sweep's
 step: ``--grad manual_difference --draws block --per-chain``).
 
     python benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000
@@ -23,12 +23,13 @@ import sys
 
 import jax
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:0] = [HERE, os.path.dirname(os.path.dirname(HERE))]  # mlp_chain; the repo root (benchmarks)
 import mlp_chain  # noqa: E402
 
+from benchmarks.tools import hlo_fusions  # noqa: E402
+from lapsrl_mjx.profiling import format_profile, profile_call, summarise  # noqa: E402, F401
 from lapsrl_mjx.samplers import sampler_settings  # noqa: E402
-from lapsrl_mjx.tools import hlo_fusions  # noqa: E402
-from lapsrl_mjx.tools.kernel_trace import print_profile, profile_call, summarise  # noqa: E402, F401
 
 # the Pallas kernel's setting profiled: its second design at its best on an H100 (docs/performance.md)
 PALLAS = {"block": 64, "warps": 8, "design": "memory", "rows": 32}
@@ -126,9 +127,8 @@ def main(argv=None) -> None:
                 r.update(chains=chains, n=n, grad=grad, draws=args.draws, per_chain=args.per_chain)
                 out.append(r)
                 layout = ", per chain" if args.per_chain else ""
-                print_profile(
-                    r, f"{grad} ({args.precision}, draws {args.draws}{layout}), {chains} chain(s), n = {n}"
-                )
+                what = f"{grad} ({args.precision}, draws {args.draws}{layout}), {chains} chain(s), n = {n}"
+                print(format_profile(r, what))
                 if args.hlo:
                     print_hlo(r)
     if args.out:

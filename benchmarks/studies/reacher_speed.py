@@ -12,7 +12,7 @@ Examples:
     # GPU (the issue's sizes)
     python benchmarks/studies/reacher_speed.py --batch-sizes 1 50 2400 24000 \\
         --steps 200 --out reacher_gpu.json
-    # the kernels of an env step (lapsrl_mjx.tools.kernel_trace's summary: device-busy time, kernels per step)
+    # the kernels of an env step (lapsrl_mjx.profiling's summary: device-busy time, kernels per step)
     python benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --profile --no-mujoco
     # MJX's dense mass matrix (library Cholesky calls) against its sparse one (element-wise LDL)
     python benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --jacobian dense sparse --no-mujoco
@@ -30,13 +30,13 @@ import jax
 import mujoco
 import numpy as np
 
+from lapsrl_mjx import profiling
 from lapsrl_mjx.envs.reacher import FRAME_SKIP, Reacher
-from lapsrl_mjx.tools import kernel_trace
 
 
 def bench_mjx(env: Reacher, batch: int, steps: int, repeats: int, profile: dict | None = None) -> dict:
     """Time ``steps`` env steps of ``batch`` envs; with ``profile`` (``{"trace_dir", "top"}``) also
-    profile one more call's kernels (``kernel_trace.profile_call``, under the key ``profile``)."""
+    profile one more call's kernels (``profiling.profile_call``, under the key ``profile``)."""
     params = env.default_params()
 
     @jax.jit
@@ -74,9 +74,7 @@ def bench_mjx(env: Reacher, batch: int, steps: int, repeats: int, profile: dict 
     }
     if profile is not None:
         k = jax.random.fold_in(key, repeats + 1)
-        row["profile"] = kernel_trace.profile_call(
-            lambda: run(k), steps, profile["trace_dir"], profile["top"]
-        )
+        row["profile"] = profiling.profile_call(lambda: run(k), steps, profile["trace_dir"], profile["top"])
     return row
 
 
@@ -176,7 +174,7 @@ def main() -> None:
             print(f"  done mjx batch {b} ({jacobian})", flush=True)
             if prof is not None:
                 title = f"MJX Reacher env step, batch {b}, {jacobian} mass matrix"
-                kernel_trace.print_profile(rows[-1]["profile"], title)
+                print(profiling.format_profile(rows[-1]["profile"], title))
     if not args.no_mujoco:
         model = mujoco.MjModel.from_xml_path(
             os.path.join(os.path.dirname(__file__), "..", "lapsrl_mjx", "envs", "assets", "reacher.xml")

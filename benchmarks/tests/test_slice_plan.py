@@ -1,13 +1,13 @@
-"""lapsrl_mjx/tools/slice_plan.py: which seeds a folder lacks, and the slices that run them."""
+"""benchmarks/tools/slice_plan.py: which seeds a folder lacks, and the slices that run them."""
 
 import json
 
 import numpy as np
 import pytest
-from conftest import ROOT
 
+from benchmarks.tests.conftest import ROOT
+from benchmarks.tools import slice_plan
 from lapsrl_mjx import results, settings, sweeps
-from lapsrl_mjx.tools import slice_plan
 
 GROUP = [["a", "b", "c", "d"]]
 

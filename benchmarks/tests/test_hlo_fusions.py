@@ -1,12 +1,12 @@
-"""tools/hlo_fusions: a profiled kernel's name to the HLO instruction it runs, its fused ops and their
-source lines, in a program compiled here and in the older text form GPU programs print."""
+"""benchmarks/tools/hlo_fusions.py: a profiled kernel's name to the HLO instruction it runs, its fused ops
+and their source lines, in a program compiled here and in the older text form GPU programs print."""
 
 import inspect
 
 import jax
 import jax.numpy as jnp
 
-from lapsrl_mjx.tools import hlo_fusions
+from benchmarks.tools import hlo_fusions
 
 
 def _meta(op: str, line: int) -> str:

@@ -1,10 +1,10 @@
-"""The sweep-time estimate from benchmark rows (lapsrl_mjx.tools.sampler_time) on synthetic files."""
+"""The sweep-time estimate from benchmark rows (benchmarks.tools.sampler_time) on synthetic files."""
 
 import json
 
 import pytest
 
-from lapsrl_mjx.tools import sampler_time as st
+from benchmarks.tools import sampler_time as st
 
 CHAIN_ROWS = {
     "device": "Some GPU",

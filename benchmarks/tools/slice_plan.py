@@ -11,7 +11,7 @@ variants still miss. Each line is a ``SLICE`` value for
 ``--next``), or ``--variants V --seed-range A:B`` for ``lapsrl-mjx run``. With ``--rows`` (a
 ``benchmarks/studies/mlp_chain.py --out`` file with rows at several chain counts) each slice also gets
 its sampler's time: ``episodes - 1`` samplings of the sweep's ``fixed_steps`` SARAH-LD steps at the step
-time interpolated linearly in the chains (:mod:`lapsrl_mjx.tools.sampler_time`'s estimate), and the
+time interpolated linearly in the chains (:mod:`benchmarks.tools.sampler_time`'s estimate), and the
 GPU time its calls take: the sampler's time x ``WALL_PER_SAMPLER`` (the planning, the env steps, the
 compiling and the calls' restarts) plus ``START_SECONDS`` (a machine's start and the transfers). With
 ``--seconds S`` the slices are of the most chains (up to ``--chains``) for which each slice fits ``S``
@@ -24,7 +24,7 @@ as the first to run, resumed from their checkpoints (carry the state), the varia
 stopped at the same seeds and episode as one slice, with the sampler's time for their episodes left.
 With ``--seconds`` the slices planned after them fit what those leave of the first session.
 
-    python -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25 \
+    python3 -m benchmarks.tools.slice_plan sweeps/reacher.toml docs/results/paper --chains 25 \
         --rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json [--seconds 1500 --next]
 """
 
@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.tools import sampler_time
 from lapsrl_mjx import grouping, slices, store, sweeps
-from lapsrl_mjx.tools import sampler_time
 
 # The record's slices on one H100 (docs/performance.md, "Seed slices of the Reacher LaPSRL sweep"): the
 # calls' wall time over the sampler's estimate, 741 s against 636 (5 chains), 1,073 s against 934 (18).

@@ -6,9 +6,9 @@ device's stream threads; on the CPU (no device process) the XLA ops of the host'
 call: wall time per step, the share of the call the traced kernels span (a trace whose event buffer
 filled ends early), device-busy time per step (the union of the kernels' intervals: what is left of
 the wall time is launch and host-sync latency), kernels per step and the largest kernels with their
-launches and time per step. ``benchmarks/studies/kernel_profile.py`` (a SARAH-LD step),
-``reacher_speed.py --profile`` (an MJX env step) and ``lapsrl-mjx bench --profile`` (a sweep's chunk)
-print it.
+launches and time per step. ``lapsrl-mjx bench --profile`` (a sweep's chunk, ``bench.py``) prints it,
+and so do the benchmarks ``benchmarks/studies/kernel_profile.py`` (a SARAH-LD step) and
+``reacher_speed.py --profile`` (an MJX env step).
 """
 
 from __future__ import annotations
@@ -150,8 +150,3 @@ def format_profile(r: dict, what: str) -> str:
         cells = [name, f"{k['launches_per_step']:.2f}", f"{k['us_per_step']:.2f}", f"{k['share']:.1%}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def print_profile(r: dict, what: str) -> None:
-    """Print :func:`format_profile`."""
-    print(format_profile(r, what))

@@ -10,7 +10,7 @@ another (the variants of a sweep run apart). The row's ``us_per_step`` is used a
 the sampler) divided by its Langevin steps. A ROW that is a number (``226.7@1``) is a step time in
 microseconds taken from a table whose JSON file was not kept; it shows as ``given``.
 
-    python -m lapsrl_mjx.tools.sampler_time --episodes 99 --steps 150000 \\
+    python3 -m benchmarks.tools.sampler_time --episodes 99 --steps 150000 \\
         docs/results/gpu/mlp_chain_manual_150.json:chains=200 \\
         docs/results/gpu/bench_reacher_group.json:group_size=4 \\
         docs/results/gpu/mlp_chain_manual.json:chains=50,thin=16@4
