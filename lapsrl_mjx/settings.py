@@ -36,7 +36,7 @@ POSITIVE = {"range": (1, None)}  # a positive integer
 # settings the package no longer has: what an old sweep file that sets one should do instead
 REMOVED = {
     "sampler_loop": "the sampler has one loop layout (the nested one); delete the line",
-    "fused_difference": "a benchmark option of samplers/sarah_ld.sample, not a setting; delete the line",
+    "fused_difference": "no longer the sampler's (a benchmark's; the same chain either way); delete the line",
     "agent": "this experiment has one agent; delete the line",
     "init": "this experiment has one initialisation (chained); delete the line",
     "grad_block": "the sampler chooses its gradient blocks from the capacity and the model; delete the line",

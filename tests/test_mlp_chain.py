@@ -1,6 +1,6 @@
 """benchmarks/studies/mlp_chain.py: its --per-chain layout (each chain its own buffer and n, as an
 experiment's seeds) and its --draws run the same chains as the shared, step-by-step one; --fastest-of
-names the fastest row's settings."""
+names the fastest row's settings of a gradient the sampler offers."""
 
 import importlib.util
 import json
@@ -43,7 +43,8 @@ def test_block_draws_run_the_same_chains(tmp_path):
 
 def test_fastest_sets_name_the_fastest_rows_settings(tmp_path, capsys):
     rows = [
-        {"grad": "manual", "precision": "default", "draws": "step", "chains": 200, "us_per_step": 380.0},
+        # the fastest, but not a gradient the sampler offers (sampler.kernel "manual" is removed): skipped
+        {"grad": "manual", "precision": "default", "draws": "step", "chains": 200, "us_per_step": 280.0},
         {
             "grad": "manual_difference",
             "precision": "tf32",

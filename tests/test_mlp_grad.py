@@ -167,10 +167,9 @@ def test_sarah_ld_with_the_manual_gradient_follows_the_autodiff_chain(chains):
 
 
 def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced_std():
-    # sampler.kernel = "manual" (and "manual_difference") on the Reacher: the same posterior sample as
-    # jax.grad's chain (same noise)
-    # to float32 rounding, for two likelihood stds vmapped as a variant group traces them; another key
-    # moves it far beyond that. The setting needs an activation the hand-written gradient knows
+    # sampler.kernel = "manual_difference" on the Reacher: the same posterior sample as jax.grad's chain
+    # (same noise) to float32 rounding, for two likelihood stds vmapped as a variant group traces them;
+    # another key moves it far beyond that. The setting needs an activation the hand-written gradient knows
     from programs import assert_moved, assert_same_function
 
     from lapsrl_mjx.data import buffer
@@ -196,20 +195,21 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
 
         return jax.jit(jax.vmap(one))(stds)
 
-    got, steps = samples("manual", jax.random.key(3))
-    got_diff, _ = samples("manual_difference", jax.random.key(3))
+    got, steps = samples("manual_difference", jax.random.key(3))
     want, steps_want = samples("xla", jax.random.key(3))
-    other, _ = samples("manual", jax.random.key(4))
+    other, _ = samples("manual_difference", jax.random.key(4))
     np.testing.assert_array_equal(np.asarray(steps), [60, 60])
     np.testing.assert_array_equal(np.asarray(steps), np.asarray(steps_want))
-    assert_same_function(got, want, rtol=1e-4, atol=1e-5, err_msg="manual against jax.grad")
-    assert_same_function(got_diff, want, rtol=1e-4, atol=1e-5, err_msg="manual_difference against jax.grad")
+    assert_same_function(got, want, rtol=1e-4, atol=1e-5, err_msg="manual_difference against jax.grad")
     assert_moved(other, want, rtol=1e-4, atol=1e-5, err_msg="another key")
     assert_moved(got[1], got[0], rtol=1e-4, atol=1e-5, err_msg="another std")
-    with pytest.raises(ValueError, match="sampler.kernel 'manual' is the MLP model's"):
-        build(bandit.Config, **{"sampler.kernel": "manual"})
+    with pytest.raises(ValueError, match="sampler.kernel 'manual_difference' is the MLP model's"):
+        build(bandit.Config, **{"sampler.kernel": "manual_difference"})
     with pytest.raises(ValueError, match="needs model.activation in"):
-        update(cfg, **{"sampler.kernel": "manual", "model.activation": "silu"})
+        update(cfg, **{"sampler.kernel": "manual_difference", "model.activation": "silu"})
+    for removed in ("manual", "pallas"):  # the benchmarks' (benchmarks/studies/mlp_chain.py --grad)
+        with pytest.raises(ValueError, match="must be one of 'xla', 'manual_difference', 'auto'"):
+            update(cfg, **{"sampler.kernel": removed})
     # "auto" (the sweep's): the hand-written gradient with its difference in one pass on an accelerator,
     # jax.grad's on the CPU
     auto = update(cfg, **{"sampler.kernel": "auto"})
@@ -221,8 +221,7 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
 
 def test_named_dot_algorithms_reach_the_wide_layers():
     """Each name of ``mlp.PRECISIONS`` lowers to its dot algorithm in the wide layers (``tf32`` to float32
-    on the CPU, which refuses TF32); XLA:CPU computes the bfloat16 algorithms in float32 (jax 0.10.2), so
-    here every name gives float32's gradient."""
+    on the CPU, which refuses TF32), so here every name gives float32's gradient."""
     sizes = (8, 128, 128, 4)
     flats, unravel, x, y, w = _problem(sizes, rows=50, points=2, seed=4)
 
@@ -235,15 +234,14 @@ def test_named_dot_algorithms_reach_the_wide_layers():
         return jax.jit(g)
 
     want = grad("highest")(flats)
-    marks = {"highest": "HIGHEST", "tf32": "HIGHEST", "bf16": "bf16"}
-    marks["bf16_3x"] = "num_primitive_operations = 3"
+    marks = {"highest": "HIGHEST", "tf32": "HIGHEST"}
     for name, mark in marks.items():
         text = grad(name).lower(flats).as_text()
         assert text.count(mark) >= 3, (name, mark)  # the wide layer's forward, backward and weight products
         got = grad(name)(flats)
         assert float(jnp.linalg.norm(got - want) / jnp.linalg.norm(want)) < 1e-5, name
-    assert "bf16" not in grad("highest").lower(flats).as_text()
     assert mlp.dot_precision("tf32", "gpu") == jax.lax.DotAlgorithmPreset.TF32_TF32_F32
     assert mlp.dot_precision("tf32", "cpu") == jax.lax.Precision.HIGHEST
-    with pytest.raises(ValueError, match="precision"):
-        mlp.dot_precision("half")
+    for removed in ("half", "bf16", "bf16_3x"):
+        with pytest.raises(ValueError, match="precision"):
+            mlp.dot_precision(removed)

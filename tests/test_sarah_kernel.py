@@ -41,9 +41,7 @@ def _sample_eager(key, n, steps, **kw):
     )
 
 
-_sample = jax.jit(
-    _sample_eager, static_argnames=("grad_block", "epoch_length", "fused_difference", "unroll", "draws")
-)
+_sample = jax.jit(_sample_eager, static_argnames=("grad_block", "epoch_length", "unroll", "draws"))
 
 
 def test_stepping_the_kernel_equals_sample():
@@ -90,18 +88,17 @@ def test_unrolled_epochs_equal_one_step_per_iteration_under_vmap():
 
 
 def test_block_draws_are_the_step_draws_under_vmap():
-    # an unrolled block that draws its minibatch rows (and noise) before its steps takes the same random
+    # an unrolled block that draws its minibatch rows and noise before its steps takes the same random
     # numbers as step-by-step draws: the same chains; with the unroll 3, epochs (m = 2, 4, 5, 7) with no
     # block, one or two blocks, and remainders of one or two steps
     ns = jnp.asarray([3, 10, 23, 40], jnp.int32)
     steps = jnp.asarray([64, 50, 17, 61], jnp.float32)
     keys = jax.random.split(jax.random.key(2), 4)
     a, ia = _vmapped(keys, ns, steps, unroll=3)
-    for draws in ("block_rows", "block"):
-        b, ib = _vmapped(keys, ns, steps, unroll=3, draws=draws)
-        for leaf in ("w", "b"):
-            assert_same_function(b[leaf], a[leaf], err_msg=f"{draws} {leaf}")
-        assert_same_function(ib.num_steps, ia.num_steps)
+    b, ib = _vmapped(keys, ns, steps, unroll=3, draws="block")
+    for leaf in ("w", "b"):
+        assert_same_function(b[leaf], a[leaf], err_msg=f"block {leaf}")
+    assert_same_function(ib.num_steps, ia.num_steps)
     # a block that reused one step's rows or noise for the others, or shifted them by a step, moves the
     # chain far beyond the tolerance, as another key does
     kernel = sarah_ld.build_kernel(ll, log_prior, THETA0)
@@ -111,8 +108,9 @@ def test_block_draws_are_the_step_draws_under_vmap():
     assert_moved(kernel.minibatch(key, 4, ctx)["x"], kernel.minibatch(key, 3, ctx)["x"])
     c, _ = _vmapped(jax.random.split(jax.random.key(3), 4), ns, steps, unroll=3, draws="block")
     assert_moved(c["w"], a["w"])
-    with pytest.raises(ValueError, match="draws must be one of"):
-        _sample_eager(keys[0], 3, 4, draws="epoch")
+    for bad in ("epoch", "block_rows"):  # "block_rows" (the rows by block, the noise by step): removed
+        with pytest.raises(ValueError, match="draws must be one of"):
+            _sample_eager(keys[0], 3, 4, draws=bad)
 
 
 def test_block_prefix_gradient_equals_the_masked_full_gradient():
@@ -136,12 +134,10 @@ def test_block_prefix_gradient_equals_the_masked_full_gradient():
         )
     assert not np.allclose(np.asarray(ref(dirty, 26)), np.asarray(ref(data, 26)))  # the padding matters
 
-    # whole chains with blocks, or the fused minibatch difference, stay within float32 rounding
+    # whole chains with blocks stay within float32 rounding
     a, _ = _sample(jax.random.key(1), 30, 64)
     b, _ = _sample(jax.random.key(1), 30, 64, grad_block=8)
-    c, _ = _sample(jax.random.key(1), 30, 64, fused_difference=True)
     np.testing.assert_allclose(np.asarray(a["w"]), np.asarray(b["w"]), rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(np.asarray(a["w"]), np.asarray(c["w"]), rtol=1e-4, atol=1e-5)
 
 
 def test_shared_epoch_length_sets_m():

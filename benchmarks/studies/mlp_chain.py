@@ -4,19 +4,20 @@ about 18,000 parameters), a buffer of 7,500 rows with n in use, 1 and 50 vmapped
 Every chain has the same n, so the vmapped loops run in step. Compared: full gradients over the
 whole capacity (``--grad-block 0``, one masked sum, the reference) against blocks of ``--grad-block``
 rows over the ``ceil(n / block)`` blocks that hold data; the minibatch difference's two gradients one
-after the other (``--fused 0``) or as one batch of two (``--fused 1``); the epoch loop's
-``--unroll`` (minibatch steps per loop iteration); and the likelihood's gradient by ``jax.grad``
+after the other (``--fused 0``) or as one batch of two, then subtracted (``--fused 1``); the epoch
+loop's ``--unroll`` (minibatch steps per loop iteration); and the likelihood's gradient by ``jax.grad``
 (``--grad autodiff``) against the hand-written one of ``models/mlp_grad.py`` (``--grad manual``: both
 minibatch gradients in one pass over the stacked pair, the thin layers as multiply-and-reduce;
-``--grad manual_difference``: their difference formed inside that pass), whose
-layers, like jax.grad's, run at ``--precision`` (``models/mlp.PRECISIONS``: ``highest`` float32,
-``default`` XLA's choice, ``tf32`` TF32 tensor cores, ``bf16_3x`` and ``bf16`` bfloat16 passes), and
-the Pallas kernel of ``samplers/pallas_sarah.py`` (``--grad pallas``: up to
+``--grad manual_difference``: their difference formed inside that pass, the sampler's
+``sampler.kernel = "manual_difference"``), whose layers, like jax.grad's, run at ``--precision``
+(``models/mlp.PRECISIONS``: ``highest`` float32, ``default`` XLA's choice, ``tf32`` TF32 tensor cores),
+and the Pallas kernel of ``benchmarks/kernels/pallas_sarah.py`` (``--grad pallas``: up to
 ``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
 differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
-``--draws`` says when an unrolled block of minibatch steps draws its rows and noise
-(``sampler_settings.DRAWS``: step by step, the block's rows at once, or its rows and noise at once:
-the same chains, fewer launches).
+``--fused 1``, ``--grad manual`` and ``--grad pallas`` are not the package sampler's settings: built
+here from ``sarah_ld.sample``'s arguments. ``--draws`` says when an unrolled block of minibatch steps
+draws its rows and noise (``sampler_settings.DRAWS``: step by step, or the block's rows and noise at
+once: the same chains, fewer launches).
 With ``--per-chain`` every chain has its own copy of the buffer and its own n (all equal), as the seeds
 of an experiment's vmapped episode have them: the loops' trip counts and the minibatch's gathers are
 then batched, as there. A step is timed as (wall time of ``--steps`` steps) / steps, after a
@@ -33,14 +34,19 @@ import argparse
 import json
 import os
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
-from lapsrl_mjx.models import mlp, mlp_grad, priors
-from lapsrl_mjx.samplers import pallas_sarah, sampler_settings, sarah_ld
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repo root: benchmarks.kernels
+from benchmarks.kernels import pallas_sarah  # noqa: E402
+from lapsrl_mjx.models import mlp, mlp_grad, priors  # noqa: E402
+from lapsrl_mjx.samplers import sampler_settings, sarah_ld  # noqa: E402
 
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
 GRADS = ("autodiff", "manual", "manual_difference", "pallas")
@@ -64,16 +70,24 @@ def make_chains(
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
+
+    def log_likelihood(theta, x):
+        mean = mlp.apply(theta, x["x"], precision=precision)
+        return jnp.sum(priors.normal_log_density(x["y"], mean, 0.5))
+
     manual = (
         mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin)
         if grad in ("manual", "manual_difference")
         else None
     )
-    difference = (
-        mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin, signs=(1.0, -1.0))
-        if grad == "manual_difference"
-        else None
-    )
+    if grad == "manual_difference":
+        difference = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin, signs=(1.0, -1.0))
+    elif grad == "manual":
+        difference = pair_difference(manual)
+    elif fused:
+        difference = pair_difference(autodiff_pair(log_likelihood, like))
+    else:
+        difference = None
     target = pallas_sarah.MLPTarget(sizes, "tanh", 0.5, 0.1)
     kernel = (
         pallas_sarah.sample_options(
@@ -84,10 +98,6 @@ def make_chains(
     )
     if noise == "counter" and not kernel:
         kernel = {"noise": pallas_sarah.counter_noise}
-
-    def log_likelihood(theta, x):
-        mean = mlp.apply(theta, x["x"], precision=precision)
-        return jnp.sum(priors.normal_log_density(x["y"], mean, 0.5))
 
     def log_prior(theta):
         return priors.log_prior(priors.Gaussian(0.0, 0.1), theta)
@@ -104,7 +114,6 @@ def make_chains(
             num_steps=steps,
             max_steps=steps,
             grad_block=grad_block,
-            fused_difference=fused,
             loglik_grad=manual,
             loglik_grad_difference=difference,
             unroll=unroll,
@@ -124,18 +133,43 @@ def chain_inputs(data: dict, n: int, chains: int, per_chain: bool) -> tuple[dict
     return copies, jnp.full((chains,), n, jnp.int32)
 
 
-KERNEL_OF_GRAD = {
-    "autodiff": "xla",
-    "manual": "manual",
-    "manual_difference": "manual_difference",
-    "pallas": "pallas",
-}
+def pair_difference(grads):
+    """``sarah_ld.sample``'s ``loglik_grad_difference`` from a gradient at a stack of points
+    (``grads(flats [2, d], rows, weights) -> [2, d]``): both points' gradients in one evaluation, then
+    their difference."""
+
+    def fn(flats, rows, weights):
+        g = grads(flats, rows, weights)
+        return g[0] - g[1]
+
+    return fn
+
+
+def autodiff_pair(log_likelihood, like):
+    """``jax.grad`` of ``sum_r weights_r log_likelihood(theta, rows_r)`` at a stack of flat points, as a
+    batch (``jax.vmap`` over the points)."""
+    unravel = ravel_pytree(like)[1]
+
+    def loglik_sum(flat, rows, weights):
+        theta = unravel(flat)
+        return jnp.sum(weights * jax.vmap(lambda r: log_likelihood(theta, r))(rows))
+
+    return jax.vmap(jax.grad(loglik_sum), in_axes=(0, None, None))
+
+
+# the package sampler's sampler.kernel of a --grad (the others are this benchmark's own)
+KERNEL_OF_GRAD = {"autodiff": "xla", "manual_difference": "manual_difference"}
 
 
 def fastest_sets(rows: list[dict], chains: int) -> list[str]:
-    """The ``--set`` overrides of ``lapsrl-mjx bench`` for the fastest timed row at ``chains`` chains:
-    ``sampler.kernel``, ``model.precision`` and ``sampler.draws`` (rows of ``--out``'s JSON)."""
-    timed = [r for r in rows if r.get("chains") == chains and r.get("us_per_step") is not None]
+    """The ``--set`` overrides of ``lapsrl-mjx bench`` for the fastest timed row at ``chains`` chains of
+    a gradient the sampler offers (:data:`KERNEL_OF_GRAD`): ``sampler.kernel``, ``model.precision`` and
+    ``sampler.draws`` (rows of ``--out``'s JSON)."""
+    timed = [
+        r
+        for r in rows
+        if r.get("chains") == chains and r.get("us_per_step") is not None and r.get("grad") in KERNEL_OF_GRAD
+    ]
     if not timed:
         raise ValueError(f"no timed row at {chains} chains")
     best = min(timed, key=lambda r: r["us_per_step"])
@@ -162,14 +196,16 @@ def main(argv=None) -> None:
     ap.add_argument("--n", type=int, nargs="+", default=[500, 5000])
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--grad-block", type=int, nargs="+", default=[0, 500], help="0: the whole capacity")
-    ap.add_argument("--fused", type=int, nargs="+", default=[0, 1], help="fused_difference off (0) / on (1)")
+    ap.add_argument(
+        "--fused", type=int, nargs="+", default=[0, 1], help="minibatch gradients: apart (0), one batch (1)"
+    )
     ap.add_argument("--unroll", type=int, nargs="+", default=[1], help="the nested loop's unroll (1: none)")
     ap.add_argument("--grad", nargs="+", default=["autodiff"], choices=GRADS)
     ap.add_argument(
         "--precision",
         nargs="+",
         default=["default"],
-        choices=tuple(mlp_grad.PRECISIONS),
+        choices=tuple(mlp.PRECISIONS),
         help="of the matrix products (models/mlp.PRECISIONS; the Pallas kernel takes default and highest)",
     )
     ap.add_argument(
@@ -186,7 +222,7 @@ def main(argv=None) -> None:
         nargs="+",
         default=["carries"],
         choices=pallas_sarah.DESIGNS,
-        help="the Pallas kernel's: the chain as loop carries, or in memory (samplers/pallas_rows.py)",
+        help="the Pallas kernel's (benchmarks/kernels/pallas_sarah.py): the chain as carries, or in memory",
     )
     ap.add_argument("--rows", type=int, nargs="+", default=[32], help="design memory: rows per chunk")
     ap.add_argument(
@@ -205,7 +241,7 @@ def main(argv=None) -> None:
         nargs="+",
         default=["step"],
         choices=sampler_settings.DRAWS,
-        help="an unrolled block's minibatch rows and noise: by step, the rows by block, both by block",
+        help="an unrolled block's minibatch rows and noise: by step, or by block",
     )
     ap.add_argument(
         "--fastest-of",

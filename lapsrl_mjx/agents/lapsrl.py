@@ -112,9 +112,9 @@ def langevin_sample(
             config without one (the Reacher's).
         prior_when_empty: with no data (``data.count == 0``) return a draw from the prior and take no
             Langevin step (the chain's target is then the prior itself); otherwise the chain runs.
-        kernel_options: more keyword arguments of ``sarah_ld.sample``: ``inner`` and ``noise`` (e.g.
-            ``pallas_sarah.sample_options``), or ``loglik_grad``, the model's own batched gradient of the
-            log-likelihood (e.g. ``models/mlp_grad.py``'s; without it ``jax.grad`` of ``log_likelihood``).
+        kernel_options: more keyword arguments of ``sarah_ld.sample``: ``loglik_grad`` and
+            ``loglik_grad_difference``, the model's own batched gradient of the log-likelihood (e.g.
+            ``models/mlp_grad.py``'s; without them ``jax.grad`` of ``log_likelihood``).
 
     Returns:
         ``(theta, info)`` with ``info`` as in :func:`exact_info`.

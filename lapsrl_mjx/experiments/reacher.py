@@ -52,11 +52,8 @@ from lapsrl_mjx.experiments.base import Experiment
 from lapsrl_mjx.experiments.reacher_common import ICEMSettings
 from lapsrl_mjx.models import dynamics, mlp, mlp_grad, priors
 from lapsrl_mjx.planners import icem
-from lapsrl_mjx.samplers import pallas_sarah
 from lapsrl_mjx.samplers.sampler_settings import SamplerSettings
 from lapsrl_mjx.samplers.schedule import Schedule
-
-PALLAS_BLOCK = 64  # minibatch steps per launch of the Pallas kernel: an epoch (m <= 71 at n <= 5000) in two
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,18 +88,8 @@ class Config:
 
     def validate(self) -> str | None:
         kernel = self.sampler.kernel
-        if (
-            kernel in ("manual", "manual_difference", "auto")
-            and self.model.activation not in mlp_grad.DERIVATIVES
-        ):
+        if kernel != "xla" and self.model.activation not in mlp_grad.DERIVATIVES:
             return f"sampler.kernel {kernel!r} needs model.activation in {tuple(mlp_grad.DERIVATIVES)}"
-        if kernel == "pallas":
-            if self.prior.kind != "gaussian":
-                return "sampler.kernel 'pallas' needs prior.kind 'gaussian'"
-            if self.model.activation not in pallas_sarah.ACTIVATIONS:
-                return f"sampler.kernel 'pallas' needs model.activation in {pallas_sarah.ACTIVATIONS}"
-            if self.model.precision not in pallas_sarah.PRECISIONS:
-                return f"sampler.kernel 'pallas' needs model.precision in {tuple(pallas_sarah.PRECISIONS)}"
         return None
 
     @property
@@ -158,24 +145,18 @@ def posterior_sample(key: jax.Array, carry: Carry, cfg: Config) -> tuple[mlp.Par
 
 def kernel_options(cfg: Config) -> dict:
     """``sarah_ld.sample``'s options for ``cfg.sampler.kernel`` (``"auto"`` resolved for the backend that
-    traces): none for ``"xla"``; for ``"manual"`` the
-    hand-written gradient of ``models/mlp_grad.py`` (this model and likelihood), for ``"manual_difference"``
-    also its minibatch difference in one pass; for ``"pallas"`` the
-    kernel of ``samplers/pallas_sarah.py`` on this model, likelihood and prior."""
-    kernel = cfg.sampler.kernel_on()
-    if kernel == "xla":
+    traces): none for ``"xla"``; for ``"manual_difference"`` the hand-written gradient of
+    ``models/mlp_grad.py`` (this model and likelihood) and its minibatch difference in one pass."""
+    if cfg.sampler.kernel_on() == "xla":
         return {}
     sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.out_dim(cfg.model.parametrisation))
-    if kernel in ("manual", "manual_difference"):
-        m, std = cfg.model, cfg.likelihood_std
-        out = {"loglik_grad": mlp_grad.loglik_grad_fn(sizes, std, m.activation, m.precision)}
-        if kernel == "manual_difference":
-            out["loglik_grad_difference"] = mlp_grad.loglik_grad_fn(
-                sizes, std, m.activation, m.precision, signs=(1.0, -1.0)
-            )
-        return out
-    target = pallas_sarah.MLPTarget(sizes, cfg.model.activation, cfg.likelihood_std, cfg.prior.std)
-    return pallas_sarah.sample_options(target, block=PALLAS_BLOCK, precision=cfg.model.precision)
+    m, std = cfg.model, cfg.likelihood_std
+    return {
+        "loglik_grad": mlp_grad.loglik_grad_fn(sizes, std, m.activation, m.precision),
+        "loglik_grad_difference": mlp_grad.loglik_grad_fn(
+            sizes, std, m.activation, m.precision, signs=(1.0, -1.0)
+        ),
+    }
 
 
 def keep_finite(

@@ -66,8 +66,8 @@ class ModelSettings:
         parametrisation: ``"delta"`` (the normalised change of ``(q, qvel)``) or ``"absolute"``.
         precision: of the network's matrix products, in the sampler's gradients and the planner's
             rollouts alike: ``"default"`` (XLA's choice; float32 on the CPU), ``"highest"`` (float32
-            everywhere), ``"tf32"`` (TF32 tensor cores on a GPU, float32 on the CPU), ``"bf16_3x"`` or
-            ``"bf16"`` (three or one bfloat16 passes); see ``models/mlp.PRECISIONS``.
+            everywhere) or ``"tf32"`` (TF32 tensor cores on a GPU, float32 on the CPU); see
+            ``models/mlp.PRECISIONS``.
     """
 
     hidden: int = field(default=128, metadata={"range": (1, 1024)})

@@ -27,17 +27,13 @@ ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
 
 # Matrix-product precision by name. "default" leaves the algorithm to XLA (float32 on the CPU; on an H200
 # the sampler's hand-written gradient then runs on TF32, docs/performance.md); "highest" is float32
-# everywhere. The others name a dot algorithm (float32 in and out, float32 accumulation):
-# "tf32" one pass on TF32 tensor cores (inputs rounded to a 10-bit mantissa) on a GPU, float32 on the
-# CPU, which has no TF32 (XLA:CPU refuses the algorithm); "bf16_3x" three bfloat16 passes (about
-# float32's accuracy); "bf16" one bfloat16 pass (inputs rounded to an 8-bit mantissa). XLA:CPU takes the
-# bfloat16 algorithms but computes them in float32 (jax 0.10.2): their rounding shows on a GPU only.
+# everywhere; "tf32" names a dot algorithm, one pass on TF32 tensor cores (inputs rounded to a 10-bit
+# mantissa, float32 accumulation) on a GPU, float32 on the CPU, which has no TF32 (XLA:CPU refuses the
+# algorithm). docs/results/reacher_precision_h200 holds the Reacher's runs at all three.
 PRECISIONS = {
     "default": jax.lax.Precision.DEFAULT,
     "highest": jax.lax.Precision.HIGHEST,
     "tf32": jax.lax.DotAlgorithmPreset.TF32_TF32_F32,
-    "bf16_3x": jax.lax.DotAlgorithmPreset.BF16_BF16_F32_X3,
-    "bf16": jax.lax.DotAlgorithmPreset.BF16_BF16_F32,
 }
 
 

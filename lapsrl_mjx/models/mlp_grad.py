@@ -12,7 +12,7 @@ Written out, the layers can take the shape that suits their size:
   units). On the CPU the same form is several times slower than XLA's dot (its reductions over the
   rows are not vectorised), so there every layer is a matrix product (:func:`default_thin`);
 * the wide layers (128 x 128) are batched matrix products at the stated ``precision``
-  (``mlp.PRECISIONS``: ``"highest"`` float32, ``"tf32"`` TF32 tensor cores on a GPU, ...).
+  (``mlp.PRECISIONS``: ``"highest"`` float32, ``"tf32"`` TF32 tensor cores on a GPU, ``"default"``).
 
 With ``signs`` it returns ``sum_p signs_p grad_p`` instead, SARAH's minibatch difference
 ``grad(theta_k) - grad(theta_{k-1})`` for ``signs = (1, -1)``: the sign enters the output error, which
@@ -34,7 +34,6 @@ import jax.numpy as jnp
 from lapsrl_mjx.models import mlp
 
 THIN = 16  # on a GPU, a layer with at most this many inputs or outputs is a multiply-and-reduce
-PRECISIONS = mlp.PRECISIONS
 # activation -> its derivative as a function of its output h = act(z)
 DERIVATIVES: dict[str, Callable[[jax.Array], jax.Array]] = {
     "tanh": lambda h: 1.0 - h * h,

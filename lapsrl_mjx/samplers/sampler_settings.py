@@ -17,10 +17,10 @@ import jax
 from lapsrl_mjx import settings
 
 SQRT_N, SQRT_CAPACITY = "sqrt_n", "sqrt_capacity"
-KERNELS = ("xla", "manual", "manual_difference", "pallas", "auto")  # SamplerSettings.kernel
+KERNELS = ("xla", "manual_difference", "auto")  # SamplerSettings.kernel
 # SamplerSettings.draws: when an unrolled block of the epoch's loop draws its random numbers
-STEP, BLOCK_ROWS, BLOCK = "step", "block_rows", "block"
-DRAWS = (STEP, BLOCK_ROWS, BLOCK)
+STEP, BLOCK = "step", "block"
+DRAWS = (STEP, BLOCK)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,23 +35,18 @@ class SamplerSettings:
         epoch_length: SARAH's ``m``: ``"sqrt_n"`` (the paper, per chain), ``"sqrt_capacity"`` (one
             ``m`` for every seed: vmapped chains run in lock-step) or a number.
         kernel: ``"xla"`` (the minibatch steps as XLA ops with ``jax.grad``'s gradients, the
-            reference), ``"manual"`` (the same steps with an MLP's Gaussian log-likelihood gradient written
-            out, ``models/mlp_grad.py``: both points of a minibatch difference in one pass over its rows,
-            the thin layers multiply-and-reduce on a GPU; the same chain up to float32 rounding),
-            ``"manual_difference"`` (the same, the minibatch difference formed inside the pass: each
-            layer's weight gradient one product over both points' rows) or
-            ``"pallas"`` (an epoch's minibatch steps as one Pallas kernel per chain,
-            ``samplers/pallas_sarah.py``; its own noise, so another chain). The last two are the MLP
-            model's, with a Gaussian likelihood (the Reacher's); ``"pallas"`` also needs a Gaussian prior.
-            ``"auto"``: ``"manual_difference"`` on an accelerator, where it is the fastest, ``"xla"`` on
-            the CPU, where the hand-written gradient is the slower (docs/performance.md, "The hand-written
-            gradient, the four variants as one program" and "The minibatch difference in one pass").
+            reference) or ``"manual_difference"`` (the MLP model's, with a Gaussian likelihood: the
+            Reacher's; its log-likelihood gradient written out, ``models/mlp_grad.py``, the minibatch
+            difference formed inside one pass over its rows, the thin layers multiply-and-reduce on a
+            GPU; the same chain up to float32 rounding). ``"auto"``: ``"manual_difference"`` on an
+            accelerator, where it is the fastest, ``"xla"`` on the CPU, where the hand-written gradient is
+            the slower (docs/performance.md, "The hand-written gradient, the four variants as one
+            program" and "The minibatch difference in one pass").
         draws: when the minibatch steps of an unrolled block of the epoch's loop (on an accelerator,
             :func:`epoch_unroll`) draw their minibatches and noise: ``"step"``, each step its own;
-            ``"block_rows"``, the block's minibatch rows in one draw and one gather before its steps;
-            ``"block"``, its noise too. The same random numbers, so the same chain up to float32
-            rounding; fewer kernel launches a step. Nothing changes where the loop is not unrolled (the
-            CPU) or with the Pallas kernel, which gathers its rows by launch.
+            ``"block"``, the block's minibatch rows and noise at once before its steps. The same random
+            numbers, so the same chain up to float32 rounding; fewer kernel launches a step. Nothing
+            changes where the loop is not unrolled (the CPU).
     """
 
     max_steps: int = field(default=20_000, metadata=settings.POSITIVE)

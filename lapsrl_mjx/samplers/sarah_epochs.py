@@ -2,8 +2,8 @@
 
 :func:`run` takes a :class:`sarah_state.Kernel`'s pieces and runs them as XLA while loops: the epoch's
 minibatch steps ``unroll`` at a time while that many remain (fewer loop iterations: on a GPU each copies
-its predicate to the host), then one at a time; or, with ``inner``, as one call per epoch (the Pallas
-kernel's, ``pallas_sarah.inner``). ``sarah_ld.sample`` calls it.
+its predicate to the host), then one at a time; or, with ``inner``, as one call per epoch (a
+benchmark's Pallas kernel, ``benchmarks/kernels/pallas_sarah.inner``). ``sarah_ld.sample`` calls it.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
-from lapsrl_mjx.samplers.sampler_settings import BLOCK, STEP
+from lapsrl_mjx.samplers.sampler_settings import STEP
 from lapsrl_mjx.samplers.sarah_state import Context, Kernel, State
 
 
@@ -32,9 +32,8 @@ def run(
     ``unroll`` minibatch steps run per iteration of the epoch's loop while at least that many remain,
     then the rest one per iteration: the same steps in the same order, fewer loop iterations (on a GPU
     each iteration copies its predicate to the host). ``draws`` (:data:`DRAWS`) says whether an unrolled
-    iteration draws its steps' minibatch rows (and noise) step by step or all at once before them.
-    ``inner(key, state, ctx, end)``, if given, takes an epoch's minibatch steps in its place
-    (``pallas_sarah.inner``).
+    iteration draws its steps' minibatch rows and noise step by step or all at once before them.
+    ``inner(key, state, ctx, end)``, if given, takes an epoch's minibatch steps in its place.
     """
 
     def one(s, rows=None, eps=None):
@@ -50,9 +49,9 @@ def run(
             return end, jax.lax.fori_loop(0, unroll, lambda _, t: one(t), s, unroll=True)
         steps = s.step + jnp.arange(unroll, dtype=s.step.dtype)
         rows = jax.vmap(lambda k: kernel.minibatch(key, k, ctx))(steps)  # leaves [unroll, b_cap, ...]
-        eps = jax.vmap(lambda k: kernel.noise(key, k, ctx))(steps) if draws == BLOCK else None
+        eps = jax.vmap(lambda k: kernel.noise(key, k, ctx))(steps)
         for j in range(unroll):  # the unroll itself: one step per block entry, in order
-            s = one(s, jax.tree.map(lambda r, j=j: r[j], rows), None if eps is None else eps[j])
+            s = one(s, jax.tree.map(lambda r, j=j: r[j], rows), eps[j])
         return end, s
 
     def epoch(s):

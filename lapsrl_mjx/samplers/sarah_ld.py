@@ -77,7 +77,6 @@ def build_kernel(
     *,
     batch_size: int | None = None,
     grad_block: int | None = None,
-    fused_difference: bool = False,
     loglik_grad: Callable | None = None,
     loglik_grad_difference: Callable | None = None,
     noise: Callable | None = None,
@@ -93,18 +92,16 @@ def build_kernel(
         grad_block: static block length for full gradients: sum over ``ceil(n / grad_block)`` blocks
             (a ``fori_loop``) instead of one masked sum over the whole capacity. Same value up to the
             summation order (float32 rounding); ``None``: one masked sum (the reference).
-        fused_difference: evaluate the minibatch gradients at ``theta_k`` and ``theta_{k-1}`` as one
-            batch of two (half the kernel launches on a GPU; equal up to float32 rounding) rather
-            than one after the other.
         loglik_grad: ``loglik_grad(flats [P, d], rows, weights [R]) -> [P, d]``, the gradient of
             ``sum_r weights_r log_likelihood(theta_p, rows_r)`` at ``P`` flat points at once (a model's
-            own, e.g. ``models/mlp_grad.py``); ``None``: ``jax.grad`` of ``log_likelihood``. With it the
-            minibatch difference's two gradients are always one evaluation over the shared rows.
+            own, e.g. ``models/mlp_grad.py``), for full gradients; ``None``: ``jax.grad`` of
+            ``log_likelihood``.
         loglik_grad_difference: ``fn(flats [2, d], rows, weights [R]) -> [d]``, the first point's
-            ``loglik_grad`` minus the second's in one evaluation (``models/mlp_grad.py`` with
-            ``signs=(1, -1)``); used for the minibatch difference when given.
-        noise: ``noise(key, step, shape, dtype)``, the Gaussian noise of step ``step`` (e.g.
-            ``pallas_sarah.counter_noise``, the Pallas kernel's); ``None``: ``jax.random.normal`` of
+            gradient minus the second's in one evaluation (``models/mlp_grad.py`` with
+            ``signs=(1, -1)``), for the minibatch difference; ``None``: the two gradients one after
+            the other.
+        noise: ``noise(key, step, shape, dtype)``, the Gaussian noise of step ``step`` (a benchmark's:
+            ``benchmarks/kernels/pallas_sarah.counter_noise``); ``None``: ``jax.random.normal`` of
             ``fold_in(key, 2 step)``.
 
     Returns:
@@ -120,15 +117,11 @@ def build_kernel(
 
     if loglik_grad is None:
         grad_loglik_sum = jax.grad(loglik_sum)
-
-        def grad_loglik_pair(flats, rows, weights):
-            return jax.vmap(lambda f: grad_loglik_sum(f, rows, weights))(flats)
     else:
 
         def grad_loglik_sum(flat, rows, weights):
             return loglik_grad(flat[None], rows, weights)[0]
 
-        grad_loglik_pair = loglik_grad
     grad_log_prior = jax.grad(lambda flat: log_prior(unravel(flat)))
 
     def context(data, num_data, step_size, epoch_length=None) -> Context:
@@ -195,10 +188,6 @@ def build_kernel(
             g = loglik_grad_difference(jnp.stack([new, old]), rows, ctx.batch_w)
             g_prior = (grad_log_prior(new) - grad_log_prior(old)) / ctx.gamma
             return -(g + g_prior) + state.v
-        if fused_difference or loglik_grad is not None:
-            g = grad_loglik_pair(jnp.stack([new, old]), rows, ctx.batch_w)
-            g_prior = (grad_log_prior(new) - grad_log_prior(old)) / ctx.gamma
-            return -(g[0] - g[1] + g_prior) + state.v
         g_new = grad_loglik_sum(new, rows, ctx.batch_w) + grad_log_prior(new) / ctx.gamma
         g_old = grad_loglik_sum(old, rows, ctx.batch_w) + grad_log_prior(old) / ctx.gamma
         return -(g_new - g_old) + state.v
@@ -245,7 +234,6 @@ def sample(
     batch_size: int | None = None,
     epoch_length: jax.Array | int | None = None,
     grad_block: int | None = None,
-    fused_difference: bool = False,
     loglik_grad: Callable | None = None,
     loglik_grad_difference: Callable | None = None,
     noise: Callable | None = None,
@@ -272,17 +260,17 @@ def sample(
             ``ceil(sqrt(capacity))``), as in the paper's Theorem.
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
         grad_block: block length of full gradients (see :func:`build_kernel`).
-        fused_difference: see :func:`build_kernel`.
         loglik_grad: see :func:`build_kernel`.
         loglik_grad_difference: see :func:`build_kernel`.
         noise: see :func:`build_kernel`.
         inner: ``inner(key, state, ctx, end) -> State``, the minibatch steps of an epoch up to step
-            ``end`` in place of the XLA loop (``pallas_sarah.sample_options`` gives it with its noise).
+            ``end`` in place of the XLA loop (a benchmark's Pallas kernel:
+            ``benchmarks/kernels/pallas_sarah.sample_options`` gives it with its noise).
         unroll: static count of minibatch steps per iteration of the epoch's loop (the same chain to
             float32 rounding; ``1``: one step per iteration).
-        draws: static, :data:`DRAWS`: an unrolled iteration's minibatch rows (``"block_rows"``) or rows
-            and noise (``"block"``) drawn at once before its steps, or step by step (``"step"``); the
-            same random numbers either way (see :class:`sampler_settings.SamplerSettings`).
+        draws: static, :data:`DRAWS`: an unrolled iteration's minibatch rows and noise drawn at once
+            before its steps (``"block"``) or step by step (``"step"``); the same random numbers either
+            way (see :class:`sampler_settings.SamplerSettings`).
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
@@ -297,7 +285,6 @@ def sample(
         init,
         batch_size=batch_size,
         grad_block=grad_block,
-        fused_difference=fused_difference,
         loglik_grad=loglik_grad,
         loglik_grad_difference=loglik_grad_difference,
         noise=noise,

@@ -10,8 +10,9 @@ from jax.extend.random import threefry_2x32
 from jax.flatten_util import ravel_pytree
 from programs import assert_moved, assert_same_function
 
+from benchmarks.kernels import pallas_sarah
 from lapsrl_mjx.models import dynamics, mlp, priors
-from lapsrl_mjx.samplers import pallas_sarah, sarah_ld
+from lapsrl_mjx.samplers import sarah_ld
 
 
 def test_threefry_is_jax_s_and_the_noise_is_standard_normal():
@@ -143,52 +144,6 @@ def test_bad_options_are_refused():
         pallas_sarah.inner(target, design="memory", rows=24)
     with pytest.raises(ValueError, match="layer sizes"):
         pallas_sarah.inner(target._replace(sizes=(4,)))
-
-
-def test_the_reacher_s_kernel_setting_is_its_xla_chain_with_the_kernel_s_noise():
-    from lapsrl_mjx.agents import lapsrl
-    from lapsrl_mjx.data import buffer
-    from lapsrl_mjx.experiments import bandit, reacher
-    from lapsrl_mjx.settings import build, update
-
-    cfg = build(
-        reacher.Config, episodes=3, episode_length=5, hidden=8, fixed_steps=40, max_steps=40, step_size=2e-3
-    )
-    cfg = update(cfg, likelihood_std=0.3, **{"prior.std": 0.5})
-    carry = reacher.init(jax.random.key(0), cfg)
-    rng = np.random.default_rng(1)
-    rows = {"x": jnp.asarray(rng.normal(size=(12, 8)), jnp.float32)}
-    rows["y"] = jnp.asarray(rng.normal(0, 0.3, size=(12, 4)), jnp.float32)
-    carry = carry._replace(data=buffer.add(carry.data, rows), episode=jnp.asarray(2, jnp.int32))
-    key = jax.random.key(3)
-    got, info = jax.jit(
-        lambda k, c: reacher.posterior_sample(k, c, update(cfg, **{"sampler.kernel": "pallas"}))
-    )(key, carry)
-    want, _ = jax.jit(
-        lambda k, c: lapsrl.langevin_sample(
-            k,
-            c.theta,
-            c.data,
-            c.episode + 1,
-            cfg,
-            reacher.log_likelihood(cfg),
-            prior_when_empty=True,
-            kernel_options={"noise": pallas_sarah.counter_noise},
-        )
-    )(key, carry)
-    flat = [ravel_pytree(t)[0] for t in (got, want, carry.theta)]
-    assert int(info["langevin_steps"]) == 40
-    assert_same_function(flat[0], flat[1], err_msg="the Reacher's kernel against its XLA chain")
-    assert_moved(flat[0], flat[2], err_msg="the chain moved")
-    # the other experiments' models are no MLP: the setting is refused there, in one line
-    with pytest.raises(ValueError, match="sampler.kernel 'pallas' is the MLP model's"):
-        build(bandit.Config, **{"sampler.kernel": "pallas"})
-    with pytest.raises(ValueError, match="needs prior.kind 'gaussian'"):
-        update(cfg, **{"sampler.kernel": "pallas", "prior.kind": "mixture"})
-    with pytest.raises(ValueError, match="needs model.precision in"):  # its Triton dots: default, highest
-        update(cfg, **{"sampler.kernel": "pallas", "model.precision": "tf32"})
-    with pytest.raises(ValueError, match="precision must be one of"):
-        pallas_sarah.sample_options(pallas_sarah.MLPTarget((8, 16, 4), "tanh", 0.5, 0.1), precision="bf16")
 
 
 @pytest.mark.parametrize(
