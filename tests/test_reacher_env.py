@@ -1,4 +1,4 @@
-"""MJX Reacher against Gymnasium's Reacher-v5 (C MuJoCo, float64), plus contract and Brax tests.
+"""MJX Reacher against Gymnasium's Reacher-v5 (C MuJoCo, float64), plus contract tests.
 
 Tolerances (float32 MJX vs float64 MuJoCo; measured on this CPU, see ``docs/experiments.md``,
 "Reacher env"):
@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from lapsrl_mjx.envs.reacher import XML_PATH, Reacher, ReacherState
+from lapsrl_mjx.envs.reacher import XML_PATH, Reacher
 
 T = 50  # Reacher-v5's episode length
 LIMIT = 3.0
@@ -241,28 +241,6 @@ def test_contract_jit_vmap_two_seeds(env):
     np.testing.assert_array_equal(states.t, [3, 3])
     last = step(states._replace(t=jnp.full(2, T - 1, jnp.int32)), jnp.zeros((2, 2)), params)
     assert last.truncated.all() and not last.terminated.any()
-
-
-def test_brax_wrapper_under_jit_and_training_wrappers(env):
-    from brax.envs import training
-
-    from lapsrl_mjx.envs.brax_reacher import BraxReacher
-
-    benv = BraxReacher(env)
-    assert benv.observation_size == 10 and benv.action_size == 2 and benv.backend == "mjx"
-    wrapped = training.wrap(benv, episode_length=T)  # Vmap + Episode + AutoReset, as Brax PPO does
-    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
-    assert state.obs.shape == (2, 10)
-    step = jax.jit(wrapped.step)
-    for _ in range(3):
-        state = step(state, jnp.ones((2, 2)) * 0.5)
-    assert np.all(np.isfinite(np.asarray(state.obs))) and np.all(np.isfinite(np.asarray(state.reward)))
-    np.testing.assert_allclose(
-        state.reward, state.metrics["reward_dist"] + state.metrics["reward_ctrl"], rtol=1e-6
-    )
-    np.testing.assert_allclose(state.metrics["reward_ctrl"], -0.5, rtol=1e-6)
-    np.testing.assert_array_equal(state.info["steps"], [3, 3])
-    assert isinstance(state.pipeline_state, ReacherState) and not state.done.any()
 
 
 # ----------------------------------------------------------------------------- mass-matrix layout

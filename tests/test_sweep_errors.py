@@ -182,7 +182,7 @@ def test_a_directory_given_as_the_sweep_file(tmp_path, capsys):
 def test_mjx_import_prints_nothing():
     # mujoco.mjx probes its optional Warp backend and prints "Failed to import warp" where it is absent;
     # the package's MJX envs import it without that line (and without anything else on the console)
-    code = "import lapsrl_mjx.envs.brax_reacher, lapsrl_mjx.envs.reacher, mujoco.mjx"
+    code = "import lapsrl_mjx.envs.reacher, mujoco.mjx"
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "warp" not in proc.stdout + proc.stderr, proc.stdout + proc.stderr
