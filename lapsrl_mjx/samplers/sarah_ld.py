@@ -19,8 +19,8 @@ state ``K`` times with one key gives what ``sample`` gives.
 
 Shapes are fixed: the data live in a buffer of static capacity with ``num_data`` valid rows, full
 gradients are masked sums over the buffer (or, with ``grad_block``, over the blocks that hold data),
-and the minibatch has a static cap (``ceil(sqrt(capacity))`` unless ``batch_size`` is given) with the
-first ``B`` entries weighted. Minibatch indices are drawn uniformly *with* replacement from the ``n``
+and the minibatch has a static cap (``ceil(sqrt(capacity))``) with the first ``B = min(ceil(sqrt(n)), cap)``
+entries weighted. Minibatch indices are drawn uniformly *with* replacement from the ``n``
 valid rows: an unbiased estimate like the paper's without-replacement subset, and O(B) instead of
 O(capacity) per step under a traced ``n``.
 
@@ -75,7 +75,6 @@ def build_kernel(
     log_prior: Callable[[Any], jax.Array],
     like: Any,
     *,
-    batch_size: int | None = None,
     grad_block: int | None = None,
     loglik_grad: Callable | None = None,
     loglik_grad_difference: Callable | None = None,
@@ -87,8 +86,6 @@ def build_kernel(
         log_likelihood: ``log_likelihood(theta, x) -> scalar`` for ONE datum ``x`` (a row of the data).
         log_prior: ``log_prior(theta) -> scalar``.
         like: a parameter pytree of the right structure (its values are not used).
-        batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` capped at
-            ``ceil(sqrt(capacity))``.
         grad_block: static block length for full gradients: sum over ``ceil(n / grad_block)`` blocks
             (a ``fori_loop``) instead of one masked sum over the whole capacity. Same value up to the
             summation order (float32 rounding); ``None``: one masked sum (the reference).
@@ -129,12 +126,8 @@ def build_kernel(
         n = jnp.asarray(num_data, jnp.int32)
         gamma = jnp.maximum(n, 1).astype(dtype)
         eta = jnp.asarray(step_size, dtype)
-        if batch_size is None:
-            b_cap = max(1, math.isqrt(max(capacity - 1, 0)) + 1)
-            b = jnp.minimum(_ceil_sqrt(n), b_cap)
-        else:
-            b_cap = int(batch_size)
-            b = jnp.asarray(b_cap, jnp.int32)
+        b_cap = max(1, math.isqrt(max(capacity - 1, 0)) + 1)  # ceil(sqrt(capacity)): the static cap
+        b = jnp.minimum(_ceil_sqrt(n), b_cap)
         if epoch_length is None:
             m = _ceil_sqrt(n)
         else:
@@ -231,7 +224,6 @@ def sample(
     step_size: jax.Array | float,
     num_steps: jax.Array | int,
     max_steps: int = 100_000,
-    batch_size: int | None = None,
     epoch_length: jax.Array | int | None = None,
     grad_block: int | None = None,
     loglik_grad: Callable | None = None,
@@ -256,8 +248,6 @@ def sample(
         step_size: ``eta`` (traced scalar).
         num_steps: ``K`` (traced scalar; rounded down, clipped to ``[0, max_steps]``).
         max_steps: static cap on the number of steps.
-        batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` (traced, capped at
-            ``ceil(sqrt(capacity))``), as in the paper's Theorem.
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
         grad_block: block length of full gradients (see :func:`build_kernel`).
         loglik_grad: see :func:`build_kernel`.
@@ -283,7 +273,6 @@ def sample(
         log_likelihood,
         log_prior,
         init,
-        batch_size=batch_size,
         grad_block=grad_block,
         loglik_grad=loglik_grad,
         loglik_grad_difference=loglik_grad_difference,
