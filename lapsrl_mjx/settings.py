@@ -42,6 +42,9 @@ REMOVED = {
     "grad_block": "the sampler chooses its gradient blocks from the capacity and the model; delete the line",
     "unroll": "the sampler chooses its loop's unroll for the backend; delete the line",
     "sampler_unroll": "the sampler chooses its loop's unroll for the backend; delete the line",
+    "parametrisation": "the model has one (delta targets, models/dynamics.py); delete the line",
+    "oracle_in_episode": "the same-state regret pairs the oracle sweep's results (reacher_oracle."
+    "regret_vs_oracle); delete the line",
 }
 
 

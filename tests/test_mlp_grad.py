@@ -15,9 +15,7 @@ def _reference(flats, unravel, x, y, w, std, activation):
 
     def total(flat):
         theta = unravel(flat)
-        ll = jax.vmap(
-            lambda xr, yr: dynamics.log_likelihood(theta, {"x": xr, "y": yr}, std, "delta", activation)
-        )
+        ll = jax.vmap(lambda xr, yr: dynamics.log_likelihood(theta, {"x": xr, "y": yr}, std, activation))
         return jnp.sum(w * ll(x, y))
 
     return jax.vmap(jax.grad(total))(flats)
@@ -115,7 +113,7 @@ def _chains(keys, steps, n, manual, grad_block=None, difference=False, thin=None
     def one(key):
         theta, info = sarah_ld.sample(
             key,
-            lambda th, r: dynamics.log_likelihood(th, r, STD, "delta", "tanh"),
+            lambda th, r: dynamics.log_likelihood(th, r, STD, "tanh"),
             lambda th: priors.log_prior(prior, th),
             data,
             n,

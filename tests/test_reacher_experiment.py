@@ -45,7 +45,7 @@ def test_runs_vmapped_and_resumes_bit_identically(runs):
     np.testing.assert_array_equal(m["langevin_steps"], [[0, 40, 40]] * SEEDS)
     assert not m["nonfinite"].any()
     assert np.all(np.isfinite(m["return"])) and np.all(np.isfinite(m["train_nll"][:, 1:]))
-    assert "regret" not in m and "oracle_return" not in m  # oracle_in_episode is off
+    assert "regret" not in m and "oracle_return" not in m  # the oracle sweep's (regret_vs_oracle)
     np.testing.assert_allclose(m["rewards"].sum(-1), m["return"], rtol=1e-5)
     assert not np.allclose(m["init_qpos"][0], m["init_qpos"][1])
     assert part.metrics["return"].shape == (SEEDS, 1) and resumed.resumed_from == 1

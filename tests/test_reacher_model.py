@@ -26,7 +26,7 @@ def test_log_likelihood_and_prior_match_closed_forms():
     w2, b2 = np.asarray(theta[1].w, np.float64), np.asarray(theta[1].b, np.float64)
     mean = np.tanh(x @ w1 + b1) @ w2 + b2
     want = stats.multivariate_normal(mean, 0.25 * np.eye(4)).logpdf(y)
-    got = dynamics.log_likelihood(theta, {"x": jnp.asarray(x), "y": jnp.asarray(y)}, 0.5, "delta", "tanh")
+    got = dynamics.log_likelihood(theta, {"x": jnp.asarray(x), "y": jnp.asarray(y)}, 0.5, "tanh")
     np.testing.assert_allclose(float(got), want, rtol=1e-5)
     flat = np.concatenate([w1.ravel(), b1, w2.ravel(), b2])
     want_prior = stats.norm(0.0, math.sqrt(0.1)).logpdf(flat).sum()
@@ -56,18 +56,17 @@ def test_fingertip_matches_mjx_body_positions():
     np.testing.assert_allclose(float(r), -np.linalg.norm(tip_mjx[0] - target[0]) - 0.25, rtol=1e-5)
 
 
-def test_delta_and_absolute_targets_invert_to_the_next_state():
+def test_delta_targets_invert_to_the_next_state():
     rng = np.random.default_rng(2)
     q, qv, qn, qvn = (jnp.asarray(rng.uniform(-1, 1, size=(5, 2)), jnp.float32) for _ in range(4))
     a = jnp.zeros((5, 2))
-    for param in dynamics.PARAMETRISATIONS:
-        y = dynamics.targets(q, qv, qn, qvn, param)
-        # a "network" that outputs exactly y: zero weights, bias y (one transition at a time)
-        for i in range(5):
-            net = (mlp.Dense(jnp.zeros((8, dynamics.out_dim(param))), y[i]),)
-            q1, v1 = dynamics.predict(net, q[i], qv[i], a[i], param, "tanh")
-            np.testing.assert_allclose(np.asarray(q1), np.asarray(qn[i]), atol=1e-5)
-            np.testing.assert_allclose(np.asarray(v1), np.asarray(qvn[i]), atol=1e-5)
+    y = dynamics.targets(q, qv, qn, qvn)
+    # a "network" that outputs exactly y: zero weights, bias y (one transition at a time)
+    for i in range(5):
+        net = (mlp.Dense(jnp.zeros((8, dynamics.OUT_DIM)), y[i]),)
+        q1, v1 = dynamics.predict(net, q[i], qv[i], a[i], "tanh")
+        np.testing.assert_allclose(np.asarray(q1), np.asarray(qn[i]), atol=1e-5)
+        np.testing.assert_allclose(np.asarray(v1), np.asarray(qvn[i]), atol=1e-5)
 
 
 def test_nonfinite_sample_falls_back_to_the_previous_one():
@@ -98,7 +97,7 @@ def test_short_chained_run_lowers_the_training_nll():
     carry = carry._replace(data=data)
 
     def nll(th):
-        return float(dynamics.mean_nll(th, data.data, data.count, 0.5, "delta", "tanh"))
+        return float(dynamics.mean_nll(th, data.data, data.count, 0.5, "tanh"))
 
     sample = jax.jit(lambda k, c: reacher.posterior_sample(k, c, cfg))
     first, info = sample(jax.random.key(6), carry)
@@ -120,11 +119,7 @@ def test_the_model_s_matmul_precision_reaches_the_sampler_and_the_planner():
     for precision in ("default", "highest"):
         cfg = build(reacher.Config, episodes=2, hidden=3, layers=1, **{"model.precision": precision})
         grad = jax.jit(jax.grad(reacher.log_likelihood(cfg))).lower(theta, row).as_text()
-        step = jax.jit(
-            lambda th, s, a, c=cfg: dynamics.step(
-                th, s, a, c.model.parametrisation, c.model.activation, c.model.precision
-            )
-        )
+        step = jax.jit(lambda th, s, a, c=cfg: dynamics.step(th, s, a, c.model.activation, c.model.precision))
         planned = step.lower(theta, arm, jnp.zeros(2)).as_text()
         for text in (grad, planned):
             assert ("HIGHEST" in text) == (precision == "highest")

@@ -21,13 +21,13 @@ _spec.loader.exec_module(reacher_stepsize)
 def test_nll_residual_inverts_the_likelihood():
     # rows whose targets sit a known residual from the network's output: the mean NLL at std 0.5,
     # converted back, gives the RMS residual of the rows
-    theta = dynamics.init_like("delta", (8,))
+    theta = dynamics.init_like((8,))
     theta = jax.tree.map(lambda x: 0.1 * jnp.ones_like(x), theta)
     x = jax.random.normal(jax.random.key(0), (64, dynamics.IN_DIM))
     mean = jax.vmap(lambda r: mlp.apply(theta, r, "tanh"))(x)
     res = 0.07 * jax.random.normal(jax.random.key(1), mean.shape)
     rows = {"x": x, "y": mean + res}
-    nll = float(dynamics.mean_nll(theta, rows, 64, 0.5, "delta", "tanh"))
+    nll = float(dynamics.mean_nll(theta, rows, 64, 0.5, "tanh"))
     rms = float(jnp.sqrt(jnp.mean(res**2)))
     assert reacher_stepsize.nll_residual(nll) == pytest.approx(rms, rel=1e-4)
     # a perfect fit is the NLL's constant; below it the residual is 0, not a math error

@@ -77,31 +77,66 @@ def random_episodes(key, episodes: int, length: int = 50):
     return jax.jit(jax.vmap(one))(jax.random.split(key, episodes))
 
 
+# The model's parametrisations compared in part adam: the package's (models/dynamics.py: delta targets in
+# normalised units, dynamics.SCALES) and the two it was chosen against, absolute targets
+# [cos q', sin q', qvel' / vel] and raw units (no normalisation, UNIT).
+UNIT = dynamics.Scales(1.0, 1.0, 1.0)
+
+
+def features(q, qvel, action, sc):
+    return jnp.concatenate([jnp.cos(q), jnp.sin(q), qvel / sc.vel, action], axis=-1)
+
+
+def predict(theta, q, qvel, action, param, act, sc):
+    """The next ``(q', qvel')`` of a model with targets ``param`` (``"delta"``, ``"absolute"``) in ``sc``."""
+    y = mlp.apply(theta, features(q, qvel, action, sc), act)
+    if param == "delta":
+        return q + sc.dq * y[..., :2], qvel + sc.dv * y[..., 2:]
+    return jnp.arctan2(y[..., 2:4], y[..., 0:2]), sc.vel * y[..., 4:6]
+
+
 def to_rows(ep, param, sc):
     q, qv, a = ep
-    rows = dynamics.rows_from_transitions(q[:, :-1], qv[:, :-1], a, q[:, 1:], qv[:, 1:], param, sc)
+    q0, v0, q1, v1 = q[:, :-1], qv[:, :-1], q[:, 1:], qv[:, 1:]
+    if param == "delta":
+        y = jnp.concatenate([(q1 - q0) / sc.dq, (v1 - v0) / sc.dv], axis=-1)
+    else:
+        y = jnp.concatenate([jnp.cos(q1), jnp.sin(q1), v1 / sc.vel], axis=-1)
+    rows = {"x": features(q0, v0, a, sc), "y": y}
     return jax.tree.map(lambda x: x.reshape(-1, x.shape[-1]), rows)
+
+
+def rollout_error(theta, q0, qvel0, actions, q_true, param, act, sc):
+    """Fingertip error ``[T]`` (m) of the model rolled out open loop from ``(q0, qvel0)`` under
+    ``actions [T, 2]`` against the true angles ``q_true [T, 2]`` after each step."""
+
+    def body(s, a):
+        q, qv = predict(theta, s[0], s[1], a, param, act, sc)
+        return (q, qv), q
+
+    _, q_model = jax.lax.scan(body, (q0, qvel0), actions)
+    return jnp.linalg.norm(dynamics.fingertip(q_model) - dynamics.fingertip(q_true), axis=-1)
 
 
 def evaluate(theta, train_rows, test_ep, param, act, sc):
     """(training NLL per datum, one-step fingertip error, 50-step open-loop fingertip error), metres."""
     n = train_rows["x"].shape[0]
-    nll = float(dynamics.mean_nll(theta, train_rows, n, STD, param, act))
+    nll = float(dynamics.mean_nll(theta, train_rows, n, STD, act))
     q, qv, a = test_ep
-    q1, _ = dynamics.predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
+    q1, _ = predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
     one = float(jnp.mean(jnp.linalg.norm(dynamics.fingertip(q1) - dynamics.fingertip(q[:, 1:]), axis=-1)))
-    roll = jax.vmap(lambda q0, v0, aa, qt: dynamics.rollout_error(theta, q0, v0, aa, qt, param, act, sc))
+    roll = jax.vmap(lambda q0, v0, aa, qt: rollout_error(theta, q0, v0, aa, qt, param, act, sc))
     multi = roll(q[:, 0], qv[:, 0], a, q[:, 1:])
     return nll, one, float(jnp.mean(multi))
 
 
-def adam_fit(key, rows, param, act, steps=3000, lr=1e-3):
-    theta = mlp.init(key, (dynamics.IN_DIM, *HIDDEN, dynamics.out_dim(param)), "torch")
+def adam_fit(key, rows, act, steps=3000, lr=1e-3):
+    theta = mlp.init(key, (dynamics.IN_DIM, *HIDDEN, rows["y"].shape[-1]), "torch")
     opt = optax.adam(lr)
     n = rows["x"].shape[0]
 
     def loss(th):
-        return dynamics.mean_nll(th, rows, n, STD, param, act)
+        return dynamics.mean_nll(th, rows, n, STD, act)
 
     @jax.jit
     def run(theta):
@@ -127,14 +162,14 @@ SAMPLER_VARIANTS = {
 
 
 def part_a(rows_by_n):
-    d = dynamics.num_params("delta", HIDDEN)
+    d = mlp.num_params(dynamics.init_like(HIDDEN))
     print(f"d = {d} (2x128 MLP, 8 inputs, 4 outputs); 150,000 steps; eps = Algorithm 2's 1/l (l = n/50 + 1)")
     print(
         "| variant (alpha) | n | eta | binding branch | steps x eta | RMS drift/step | noise/step "
         "| drift/noise | RMS weight | ulp/2 | drift < ulp/2 |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like("delta", HIDDEN))
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(HIDDEN))
     flat0, _ = jax.flatten_util.ravel_pytree(theta0)
     rms_w = float(jnp.sqrt(jnp.mean(flat0**2)))
     half_ulp = float(np.spacing(np.float32(rms_w))) / 2
@@ -149,7 +184,7 @@ def part_a(rows_by_n):
             branch = "sqrt(n)" if abs(eta - first) < 1e-3 * first else "eps/d"
 
             def F(th, rows=rows, n=n):
-                return dynamics.mean_nll(th, rows, n, STD, "delta", "tanh") - priors.log_prior(PRIOR, th) / n
+                return dynamics.mean_nll(th, rows, n, STD, "tanh") - priors.log_prior(PRIOR, th) / n
 
             g, _ = jax.flatten_util.ravel_pytree(jax.grad(F)(theta0))
             drift = eta * float(jnp.sqrt(jnp.mean(g**2)))
@@ -173,9 +208,9 @@ def part_adam(train_ep, test_ep):
         ("absolute", "raw", "tanh"),
     ]
     for param, units, act in combos:
-        sc = dynamics.SCALES if units == "normalised" else dynamics.UNIT
+        sc = dynamics.SCALES if units == "normalised" else UNIT
         rows = to_rows(train_ep, param, sc)
-        theta = adam_fit(jax.random.key(0), rows, param, act)
+        theta = adam_fit(jax.random.key(0), rows, act)
         nll, one, multi = evaluate(theta, rows, test_ep, param, act, sc)
         print(f"| {param} | {units} | {act} | {nll:.4f} | {one:.5f} | {multi:.4f} |")
 
@@ -192,7 +227,7 @@ def nll_residual(nll: float, k: int = 4, std: float = STD) -> float:
 def part_noise(train_ep, test_ep, nlls):
     param, act, sc = "delta", "tanh", dynamics.SCALES
     rows, test = to_rows(train_ep, param, sc), to_rows(test_ep, param, sc)
-    theta = adam_fit(jax.random.key(0), rows, param, act)
+    theta = adam_fit(jax.random.key(0), rows, act)
 
     def rms(r):
         res = r["y"] - jax.vmap(lambda x: mlp.apply(theta, x, act))(r["x"])
@@ -208,7 +243,7 @@ def part_noise(train_ep, test_ep, nlls):
     for name, a, b in [*zip(TARGETS, tr, te, strict=True), ("all (RMS)", np.sqrt(np.mean(tr**2)), fit)]:
         print(f"| {name} | {a:.4f} | {b:.4f} | {STD / b:.1f} |")
     print()
-    nll_fit, nll_half = (float(dynamics.mean_nll(theta, test, nt, std, param, act)) for std in (fit, STD))
+    nll_fit, nll_half = (float(dynamics.mean_nll(theta, test, nt, std, act)) for std in (fit, STD))
     print(
         f"held-out maximum-likelihood std (one for all targets): {fit:.4f}; held-out NLL/datum "
         f"{nll_fit:.3f} at it, {nll_half:.3f} at 0.5; information ratio (0.5 / std)^2 = "
@@ -223,9 +258,9 @@ def part_sampler(train_ep, test_ep, steps, names):
     param, act, sc = "delta", "tanh", dynamics.SCALES
     rows = to_rows(train_ep, param, sc)
     n = rows["x"].shape[0]
-    d = dynamics.num_params(param, HIDDEN)
+    d = mlp.num_params(dynamics.init_like(HIDDEN))
     ep = n // 50 + 1
-    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(param, HIDDEN))
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(HIDDEN))
     nll0, one0, multi0 = evaluate(theta0, rows, test_ep, param, act, sc)
     print(f"n = {n} training transitions, d = {d}, {steps} SARAH-LD steps from a prior draw, tanh, delta")
     print(
@@ -234,12 +269,12 @@ def part_sampler(train_ep, test_ep, steps, names):
     )
     print("|---|---|---|---|---|---|---|---|")
     print(f"| prior draw (start) | - | - | {nll0:.4g} | {one0:.4f} | {multi0:.4f} | True | - |")
-    theta_adam = adam_fit(jax.random.key(0), rows, param, act)
+    theta_adam = adam_fit(jax.random.key(0), rows, act)
     nll, one, multi = evaluate(theta_adam, rows, test_ep, param, act, sc)
     print(f"| Adam floor | - | - | {nll:.4f} | {one:.5f} | {multi:.4f} | True | - |")
 
     def ll(th, x):
-        return dynamics.log_likelihood(th, x, STD, param, act)
+        return dynamics.log_likelihood(th, x, STD, act)
 
     def lp(th):
         return priors.log_prior(PRIOR, th)

@@ -81,7 +81,7 @@ def _chain_fn(pallas: bool, block: int, n: int, activation: str, design: str = "
     def one(key, steps):
         theta, info = sarah_ld.sample(
             key,
-            lambda th, r: dynamics.log_likelihood(th, r, STD, "delta", activation),
+            lambda th, r: dynamics.log_likelihood(th, r, STD, activation),
             lambda th: priors.log_prior(prior, th),
             data,
             n,
@@ -166,7 +166,7 @@ def test_the_reacher_sized_chain_lowers_to_triton_for_a_gpu(precision, design):
     def one(key):
         theta, _ = sarah_ld.sample(
             key,
-            lambda th, r: dynamics.log_likelihood(th, r, 0.5, "delta", "tanh"),
+            lambda th, r: dynamics.log_likelihood(th, r, 0.5, "tanh"),
             lambda th: priors.log_prior(priors.Gaussian(0.0, 0.3), th),
             data,
             jnp.int32(300),

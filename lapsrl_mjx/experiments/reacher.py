@@ -21,16 +21,13 @@ Per seed and episode:
 Regret against the oracle on the same initial state: the oracle's return is the ``return`` of the
 ``reacher_oracle`` sweep with the same base seed and seed count (the reset key is shared, and
 ``init_qpos``/``init_qvel`` are recorded here and there to check it);
-``reacher_oracle.regret_vs_oracle`` pairs the two result files. With ``oracle_in_episode = true`` the
-oracle is also run inside each episode (in the true dynamics, from the same state: costly, for small
-runs) and ``regret`` is recorded directly. The oracle's mean return over the initial-state
-distribution, ``oracle_mean_return``, is the reference every agent of the figure shares.
+``reacher_oracle.regret_vs_oracle`` pairs the two result files. The oracle's mean return over the
+initial-state distribution, ``oracle_mean_return``, is the reference every agent of the figure shares.
 
 Metrics per episode: ``return``, ``rewards [T]``, ``final_distance``, ``planned_return``,
 ``init_qpos [4]``, ``init_qvel [4]``, ``num_data`` (transitions the sample was conditioned on),
 ``train_nll`` (mean NLL of the sample on those), ``model_error`` (one-step fingertip error of the sample
-on this episode's transitions, m), ``nonfinite``, ``grad_evals``, ``langevin_steps``, ``step_size``,
-and ``oracle_return`` / ``regret`` (only with ``oracle_in_episode``).
+on this episode's transitions, m), ``nonfinite``, ``grad_evals``, ``langevin_steps``, ``step_size``.
 """
 
 from __future__ import annotations
@@ -68,7 +65,6 @@ class Config:
         episodes: episodes per seed (the runner fills it from the sweep file).
         episode_length: MJX steps per episode (Reacher-v5's limit: 50).
         likelihood_std: the transition likelihood's noise (traced: variants that differ in it group).
-        oracle_in_episode: also run the oracle inside each episode (costly; small runs).
         oracle_mean_return: the regret's reference (:data:`reacher_common.ORACLE_MEAN_RETURN`).
     """
 
@@ -80,7 +76,6 @@ class Config:
     sampler: SamplerSettings = field(default_factory=lambda: SamplerSettings(max_steps=150_000))
     model: dynamics.ModelSettings = field(default_factory=dynamics.ModelSettings)
     planner: ICEMSettings = field(default_factory=ICEMSettings)
-    oracle_in_episode: bool = False
     oracle_mean_return: float = reacher_common.ORACLE_MEAN_RETURN
 
     def __post_init__(self):
@@ -108,18 +103,15 @@ class Carry(NamedTuple):
 def init(key: jax.Array, cfg: Config) -> Carry:
     k_carry = reacher_common.carried_key(key)
     k_carry, k_theta = jax.random.split(k_carry)
-    template = dynamics.init_like(cfg.model.parametrisation, cfg.model.sizes)
-    theta = priors.sample_prior(k_theta, cfg.prior.record(), template)
-    k = dynamics.out_dim(cfg.model.parametrisation)
-    row = {"x": jnp.zeros((dynamics.IN_DIM,), jnp.float32), "y": jnp.zeros((k,), jnp.float32)}
+    theta = priors.sample_prior(k_theta, cfg.prior.record(), dynamics.init_like(cfg.model.sizes))
+    row = {"x": jnp.zeros((dynamics.IN_DIM,), jnp.float32), "y": jnp.zeros((dynamics.OUT_DIM,), jnp.float32)}
     return Carry(key, k_carry, theta, buffer.init(row, cfg.capacity), jnp.zeros((), jnp.int32))
 
 
 def log_likelihood(cfg: Config):
     def ll(theta, row):
-        m = cfg.model
         return dynamics.log_likelihood(
-            theta, row, cfg.likelihood_std, m.parametrisation, m.activation, m.precision
+            theta, row, cfg.likelihood_std, cfg.model.activation, cfg.model.precision
         )
 
     return ll
@@ -149,7 +141,7 @@ def kernel_options(cfg: Config) -> dict:
     ``models/mlp_grad.py`` (this model and likelihood) and its minibatch difference in one pass."""
     if cfg.sampler.kernel_on() == "xla":
         return {}
-    sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.out_dim(cfg.model.parametrisation))
+    sizes = (dynamics.IN_DIM, *cfg.model.sizes, dynamics.OUT_DIM)
     m, std = cfg.model, cfg.likelihood_std
     return {
         "loglik_grad": mlp_grad.loglik_grad_fn(sizes, std, m.activation, m.precision),
@@ -185,21 +177,14 @@ def act(key: jax.Array, theta: mlp.Params, state0, cfg: Config):
     planner_cfg = cfg.planner.config()
 
     def model(s, a):
-        return dynamics.step(
-            theta, s, a, cfg.model.parametrisation, cfg.model.activation, cfg.model.precision
-        )
+        return dynamics.step(theta, s, a, cfg.model.activation, cfg.model.precision)
 
     def body(carry, k):
         state, planner = carry
         action, planner, info = icem.plan(k, planner, _arm(state), model, dynamics.reward, planner_cfg)
         out = env.step(state, action, params)
         row = dynamics.rows_from_transitions(
-            state.qpos[:2],
-            state.qvel[:2],
-            action,
-            out.state.qpos[:2],
-            out.state.qvel[:2],
-            cfg.model.parametrisation,
+            state.qpos[:2], state.qvel[:2], action, out.state.qpos[:2], out.state.qvel[:2]
         )
         return (out.state, planner), (row, out.reward, info["planned_return"])
 
@@ -214,43 +199,28 @@ def one_step_error(theta: mlp.Params, rows: dict, cfg: Config) -> jax.Array:
     x = rows["x"]
     qvel = x[:, 4:6] * sc.vel
     q = jnp.arctan2(x[:, 2:4], x[:, 0:2])
-    m = cfg.model
-    q_model, _ = dynamics.predict(
-        theta, q, qvel, x[:, 6:8], m.parametrisation, m.activation, precision=m.precision
-    )
-    if cfg.model.parametrisation == "delta":
-        q_true = q + sc.dq * rows["y"][:, :2]
-    else:
-        q_true = jnp.arctan2(rows["y"][:, 2:4], rows["y"][:, 0:2])
+    q_model, _ = dynamics.predict(theta, q, qvel, x[:, 6:8], cfg.model.activation, cfg.model.precision)
+    q_true = q + sc.dq * rows["y"][:, :2]
     err = dynamics.fingertip(q_model) - dynamics.fingertip(q_true)
     return jnp.mean(jnp.linalg.norm(err, axis=-1))
 
 
 def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     env = reacher_common.environment()
-    key, k_sample, k_act, k_oracle = jax.random.split(carry.key, 4)
+    # four keys, the last unused (an in-episode oracle's, once): the streams the record's runs drew
+    key, k_sample, k_act, _ = jax.random.split(carry.key, 4)
     state0, _ = env.reset(reacher_common.reset_key(carry.seed_key, carry.episode), env.default_params())
     # SAMPLE (chained); a non-finite sample is replaced by the previous one
     theta, info = posterior_sample(k_sample, carry, cfg)
 
     def nll(th):
-        d = carry.data
-        m = cfg.model
-        return dynamics.mean_nll(
-            th, d.data, d.count, cfg.likelihood_std, m.parametrisation, m.activation, m.precision
-        )
+        d, m = carry.data, cfg.model
+        return dynamics.mean_nll(th, d.data, d.count, cfg.likelihood_std, m.activation, m.precision)
 
     theta, finite = keep_finite(theta, carry.theta, nll(theta))
     train_nll = nll(theta)  # 0 on the empty buffer of episode 1
     # PLAN in the sampled model with the true reward, ACT in MJX
     rows, rewards, planned, final = act(k_act, theta, state0, cfg)
-    if cfg.oracle_in_episode:
-        from lapsrl_mjx.experiments import reacher_oracle
-
-        oracle_rewards, _, _, _ = reacher_oracle.rollouts(k_oracle, state0, cfg)
-        oracle_return = oracle_rewards.sum()
-    else:
-        oracle_return = jnp.asarray(jnp.nan, jnp.float32)
     # UPDATE the data
     data = buffer.add(carry.data, rows)
     metrics = {
@@ -266,9 +236,6 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
         **info,
         "nonfinite": info["nonfinite"] | ~finite,
     }
-    if cfg.oracle_in_episode:  # else regret comes from the oracle sweep (reacher_oracle.regret_vs_oracle)
-        metrics["oracle_return"] = oracle_return
-        metrics["regret"] = oracle_return - rewards.sum()
     return Carry(carry.seed_key, key, theta, data, carry.episode + 1), metrics
 
 

@@ -1,6 +1,6 @@
 """The Reacher LaPSRL experiment's panels and summary (``experiments/reacher.py``'s report): return,
-regret against the oracle's mean return (and the same-state oracle's, when the episode ran it), the
-model's one-step error and the sample's training NLL, per episode."""
+regret against the oracle's mean return, the model's one-step error and the sample's training NLL, per
+episode (the same-state regret pairs two sweeps: ``reacher_oracle.regret_vs_oracle``)."""
 
 from __future__ import annotations
 
@@ -15,18 +15,7 @@ from lapsrl_mjx.stats import summary_se
 def panels(metrics: dict[str, np.ndarray], cfg: Any) -> list[Panel]:
     ret = metrics["return"].astype(np.float64)
     x = np.arange(ret.shape[1]) + 1
-    out = []
-    if "regret" in metrics and np.all(np.isfinite(metrics["regret"])):
-        out.append(
-            Panel(
-                "Reacher (Fig. 1c): regret per episode",
-                "oracle - agent return",
-                "episode",
-                metrics["regret"].astype(np.float64),
-                x,
-            )
-        )
-    out += [
+    return [
         Panel("Reacher: episode return", "return", "episode", ret, x),
         Panel(
             "Regret vs the oracle's mean return",
@@ -50,13 +39,12 @@ def panels(metrics: dict[str, np.ndarray], cfg: Any) -> list[Panel]:
             x,
         ),
     ]
-    return out
 
 
 def summary(metrics: dict[str, np.ndarray], cfg: Any) -> dict[str, float]:
     ret = metrics["return"].astype(np.float64)
     last = ret[:, -min(10, ret.shape[1]) :].mean(1)  # per seed
-    out = {
+    return {
         "return (all episodes)": float(ret.mean()),
         "s.e.": summary_se(ret.mean(1)),
         "return (last 10 episodes)": float(last.mean()),
@@ -67,8 +55,3 @@ def summary(metrics: dict[str, np.ndarray], cfg: Any) -> dict[str, float]:
         "step size (last episode)": float(metrics["step_size"][:, -1].mean()),
         "grad evals / episode": float(metrics["grad_evals"].mean()),
     }
-    if "regret" in metrics and np.all(np.isfinite(metrics["regret"])):
-        reg = metrics["regret"].astype(np.float64)
-        out["regret vs same-state oracle (all)"] = float(reg.mean())
-        out["regret s.e."] = summary_se(reg.mean(1))
-    return out
