@@ -164,4 +164,3 @@ def init_like(hidden: tuple[int, ...]) -> mlp.Params:
     """A zero network of the model's shape (the template for prior draws)."""
     net = mlp.init(jax.random.key(0), (IN_DIM, *hidden, OUT_DIM), "normal", std=0.0)
     return jax.tree.map(jnp.zeros_like, net)
-
