@@ -36,12 +36,15 @@ POSITIVE = {"range": (1, None)}  # a positive integer
 # settings the package no longer has: what an old sweep file that sets one should do instead
 REMOVED = {
     "sampler_loop": "the sampler has one loop layout (the nested one); delete the line",
-    "fused_difference": "a benchmark option of samplers/sarah_ld.sample, not a setting; delete the line",
+    "fused_difference": "no longer the sampler's (a benchmark's; the same chain either way); delete the line",
     "agent": "this experiment has one agent; delete the line",
     "init": "this experiment has one initialisation (chained); delete the line",
     "grad_block": "the sampler chooses its gradient blocks from the capacity and the model; delete the line",
     "unroll": "the sampler chooses its loop's unroll for the backend; delete the line",
     "sampler_unroll": "the sampler chooses its loop's unroll for the backend; delete the line",
+    "parametrisation": "the model has one (delta targets, models/dynamics.py); delete the line",
+    "oracle_in_episode": "the same-state regret pairs the oracle sweep's results (reacher_oracle."
+    "regret_vs_oracle); delete the line",
 }
 
 
