@@ -13,14 +13,13 @@ from lapsrl_mjx.planners import icem
 from lapsrl_mjx.settings import build
 
 
-@pytest.mark.parametrize("param", ["delta", "absolute"])
-def test_pendulum_targets_invert_to_the_next_state(param):
+def test_pendulum_targets_invert_to_the_next_state():
     rng = np.random.default_rng(0)
     s = jnp.asarray(rng.uniform([-3, -8], [3, 8], size=(20, 2)), jnp.float32)
     s_next = jnp.asarray(rng.uniform([-3, -8], [3, 8], size=(20, 2)), jnp.float32)
-    y = jax.vmap(lambda a, b: pendulum_model.targets(a, jnp.zeros(1), b, param))(s, s_next)
-    assert y.shape == (20, pendulum_model.out_dim(param))
-    back = jax.vmap(lambda a, t: pendulum_model.from_prediction(a, t, param))(s, y)
+    y = jax.vmap(lambda a, b: pendulum_model.targets(a, jnp.zeros(1), b))(s, s_next)
+    assert y.shape == (20, pendulum_model.OUT_DIM)
+    back = jax.vmap(lambda a, t: pendulum_model.next_state(a, jnp.zeros(1), t))(s, y)
     np.testing.assert_allclose(np.asarray(back), np.asarray(s_next), atol=2e-5)
 
 

@@ -59,18 +59,17 @@ def test_fingertip_matches_mjx_body_positions():
     np.testing.assert_allclose(float(r), -np.linalg.norm(tip_mjx[0] - target[0]) - 0.25, rtol=1e-5)
 
 
-def test_delta_and_absolute_targets_invert_to_the_next_state():
+def test_delta_targets_invert_to_the_next_state():
     rng = np.random.default_rng(2)
     q, qv, qn, qvn = (jnp.asarray(rng.uniform(-1, 1, size=(5, 2)), jnp.float32) for _ in range(4))
     a = jnp.zeros((5, 2))
-    for param in dynamics.PARAMETRISATIONS:
-        y = reacher_model.targets(q, qv, qn, qvn, param)
-        # a "network" that outputs exactly y: zero weights, bias y (one transition at a time)
-        for i in range(5):
-            net = (mlp.Dense(jnp.zeros((8, reacher_model.out_dim(param))), y[i]),)
-            q1, v1 = reacher_model.predict(net, q[i], qv[i], a[i], param, "tanh")
-            np.testing.assert_allclose(np.asarray(q1), np.asarray(qn[i]), atol=1e-5)
-            np.testing.assert_allclose(np.asarray(v1), np.asarray(qvn[i]), atol=1e-5)
+    y = reacher_model.targets(q, qv, qn, qvn)
+    # a "network" that outputs exactly y: zero weights, bias y (one transition at a time)
+    for i in range(5):
+        net = (mlp.Dense(jnp.zeros((8, reacher_model.OUT_DIM)), y[i]),)
+        q1, v1 = reacher_model.predict(net, q[i], qv[i], a[i], "tanh")
+        np.testing.assert_allclose(np.asarray(q1), np.asarray(qn[i]), atol=1e-5)
+        np.testing.assert_allclose(np.asarray(v1), np.asarray(qvn[i]), atol=1e-5)
 
 
 def test_nonfinite_sample_falls_back_to_the_previous_one():

@@ -22,7 +22,7 @@ _spec.loader.exec_module(reacher_stepsize)
 def test_nll_residual_inverts_the_likelihood():
     # rows whose targets sit a known residual from the network's output: the mean NLL at std 0.5,
     # converted back, gives the RMS residual of the rows
-    theta = dynamics.init_like((reacher_model.IN_DIM, 8, 4))
+    theta = dynamics.init_like((reacher_model.IN_DIM, 8, reacher_model.OUT_DIM))
     theta = jax.tree.map(lambda x: 0.1 * jnp.ones_like(x), theta)
     x = jax.random.normal(jax.random.key(0), (64, reacher_model.IN_DIM))
     mean = jax.vmap(lambda r: mlp.apply(theta, r, "tanh"))(x)

@@ -52,6 +52,7 @@ from lapsrl_mjx.samplers.schedule import Schedule
 STD = 0.5  # the paper's likelihood std
 PRIOR = priors.Gaussian(0.0, math.sqrt(0.1))  # N(0, 0.1), 0.1 read as a variance
 HIDDEN = (128, 128)
+SIZES = (reacher_model.IN_DIM, *HIDDEN, reacher_model.OUT_DIM)  # the package's network
 
 
 def random_episodes(key, episodes: int, length: int = 50):
@@ -78,10 +79,45 @@ def random_episodes(key, episodes: int, length: int = 50):
     return jax.jit(jax.vmap(one))(jax.random.split(key, episodes))
 
 
+# The model's parametrisations compared in part adam: the package's (models/dynamics.py: delta targets in
+# normalised units, reacher_model.SCALES) and the two it was chosen against, absolute targets
+# [cos q', sin q', qvel' / vel] and raw units (no normalisation, UNIT).
+UNIT = reacher_model.Scales(1.0, 1.0, 1.0)
+
+
+def features(q, qvel, action, sc):
+    return jnp.concatenate([jnp.cos(q), jnp.sin(q), qvel / sc.vel, action], axis=-1)
+
+
+def predict(theta, q, qvel, action, param, act, sc):
+    """The next ``(q', qvel')`` of a model with targets ``param`` (``"delta"``, ``"absolute"``) in ``sc``."""
+    y = mlp.apply(theta, features(q, qvel, action, sc), act)
+    if param == "delta":
+        return q + sc.dq * y[..., :2], qvel + sc.dv * y[..., 2:]
+    return jnp.arctan2(y[..., 2:4], y[..., 0:2]), sc.vel * y[..., 4:6]
+
+
 def to_rows(ep, param, sc):
     q, qv, a = ep
-    rows = reacher_model.rows_from_transitions(q[:, :-1], qv[:, :-1], a, q[:, 1:], qv[:, 1:], param, sc)
+    q0, v0, q1, v1 = q[:, :-1], qv[:, :-1], q[:, 1:], qv[:, 1:]
+    if param == "delta":
+        y = jnp.concatenate([(q1 - q0) / sc.dq, (v1 - v0) / sc.dv], axis=-1)
+    else:
+        y = jnp.concatenate([jnp.cos(q1), jnp.sin(q1), v1 / sc.vel], axis=-1)
+    rows = {"x": features(q0, v0, a, sc), "y": y}
     return jax.tree.map(lambda x: x.reshape(-1, x.shape[-1]), rows)
+
+
+def rollout_error(theta, q0, qvel0, actions, q_true, param, act, sc):
+    """Fingertip error ``[T]`` (m) of the model rolled out open loop from ``(q0, qvel0)`` under
+    ``actions [T, 2]`` against the true angles ``q_true [T, 2]`` after each step."""
+
+    def body(s, a):
+        q, qv = predict(theta, s[0], s[1], a, param, act, sc)
+        return (q, qv), q
+
+    _, q_model = jax.lax.scan(body, (q0, qvel0), actions)
+    return jnp.linalg.norm(reacher_model.fingertip(q_model) - reacher_model.fingertip(q_true), axis=-1)
 
 
 def evaluate(theta, train_rows, test_ep, param, act, sc):
@@ -89,17 +125,17 @@ def evaluate(theta, train_rows, test_ep, param, act, sc):
     n = train_rows["x"].shape[0]
     nll = float(dynamics.mean_nll(theta, train_rows, n, STD, act))
     q, qv, a = test_ep
-    q1, _ = reacher_model.predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
+    q1, _ = predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
     one = float(
         jnp.mean(jnp.linalg.norm(reacher_model.fingertip(q1) - reacher_model.fingertip(q[:, 1:]), axis=-1))
     )
-    roll = jax.vmap(lambda q0, v0, aa, qt: reacher_model.rollout_error(theta, q0, v0, aa, qt, param, act, sc))
+    roll = jax.vmap(lambda q0, v0, aa, qt: rollout_error(theta, q0, v0, aa, qt, param, act, sc))
     multi = roll(q[:, 0], qv[:, 0], a, q[:, 1:])
     return nll, one, float(jnp.mean(multi))
 
 
-def adam_fit(key, rows, param, act, steps=3000, lr=1e-3):
-    theta = mlp.init(key, (reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim(param)), "torch")
+def adam_fit(key, rows, act, steps=3000, lr=1e-3):
+    theta = mlp.init(key, (reacher_model.IN_DIM, *HIDDEN, rows["y"].shape[-1]), "torch")
     opt = optax.adam(lr)
     n = rows["x"].shape[0]
 
@@ -130,18 +166,14 @@ SAMPLER_VARIANTS = {
 
 
 def part_a(rows_by_n):
-    d = dynamics.num_params((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim("delta")))
+    d = mlp.num_params(dynamics.init_like(SIZES))
     print(f"d = {d} (2x128 MLP, 8 inputs, 4 outputs); 150,000 steps; eps = Algorithm 2's 1/l (l = n/50 + 1)")
     print(
         "| variant (alpha) | n | eta | binding branch | steps x eta | RMS drift/step | noise/step "
         "| drift/noise | RMS weight | ulp/2 | drift < ulp/2 |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    theta0 = priors.sample_prior(
-        jax.random.key(1),
-        PRIOR,
-        dynamics.init_like((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim("delta"))),
-    )
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(SIZES))
     flat0, _ = jax.flatten_util.ravel_pytree(theta0)
     rms_w = float(jnp.sqrt(jnp.mean(flat0**2)))
     half_ulp = float(np.spacing(np.float32(rms_w))) / 2
@@ -180,9 +212,9 @@ def part_adam(train_ep, test_ep):
         ("absolute", "raw", "tanh"),
     ]
     for param, units, act in combos:
-        sc = reacher_model.SCALES if units == "normalised" else reacher_model.UNIT
+        sc = reacher_model.SCALES if units == "normalised" else UNIT
         rows = to_rows(train_ep, param, sc)
-        theta = adam_fit(jax.random.key(0), rows, param, act)
+        theta = adam_fit(jax.random.key(0), rows, act)
         nll, one, multi = evaluate(theta, rows, test_ep, param, act, sc)
         print(f"| {param} | {units} | {act} | {nll:.4f} | {one:.5f} | {multi:.4f} |")
 
@@ -199,7 +231,7 @@ def nll_residual(nll: float, k: int = 4, std: float = STD) -> float:
 def part_noise(train_ep, test_ep, nlls):
     param, act, sc = "delta", "tanh", reacher_model.SCALES
     rows, test = to_rows(train_ep, param, sc), to_rows(test_ep, param, sc)
-    theta = adam_fit(jax.random.key(0), rows, param, act)
+    theta = adam_fit(jax.random.key(0), rows, act)
 
     def rms(r):
         res = r["y"] - jax.vmap(lambda x: mlp.apply(theta, x, act))(r["x"])
@@ -230,13 +262,9 @@ def part_sampler(train_ep, test_ep, steps, names):
     param, act, sc = "delta", "tanh", reacher_model.SCALES
     rows = to_rows(train_ep, param, sc)
     n = rows["x"].shape[0]
-    d = dynamics.num_params((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim(param)))
+    d = mlp.num_params(dynamics.init_like(SIZES))
     ep = n // 50 + 1
-    theta0 = priors.sample_prior(
-        jax.random.key(1),
-        PRIOR,
-        dynamics.init_like((reacher_model.IN_DIM, *HIDDEN, reacher_model.out_dim(param))),
-    )
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(SIZES))
     nll0, one0, multi0 = evaluate(theta0, rows, test_ep, param, act, sc)
     print(f"n = {n} training transitions, d = {d}, {steps} SARAH-LD steps from a prior draw, tanh, delta")
     print(
@@ -245,7 +273,7 @@ def part_sampler(train_ep, test_ep, steps, names):
     )
     print("|---|---|---|---|---|---|---|---|")
     print(f"| prior draw (start) | - | - | {nll0:.4g} | {one0:.4f} | {multi0:.4f} | True | - |")
-    theta_adam = adam_fit(jax.random.key(0), rows, param, act)
+    theta_adam = adam_fit(jax.random.key(0), rows, act)
     nll, one, multi = evaluate(theta_adam, rows, test_ep, param, act, sc)
     print(f"| Adam floor | - | - | {nll:.4f} | {one:.5f} | {multi:.4f} | True | - |")
 

@@ -115,12 +115,17 @@ def log_likelihood(cfg: Config) -> Callable[[mlp.Params, dict], jax.Array]:
 
 def kernel_options(cfg: Config, spec: ModelSpec) -> dict:
     """``sarah_ld.sample``'s options for ``cfg.sampler.kernel`` (``"auto"`` resolved for the backend that
-    traces): none for XLA's gradients, else the hand-written gradient of ``models/mlp_grad.py``."""
+    traces): none for XLA's gradients, else the hand-written gradient of ``models/mlp_grad.py`` and its
+    minibatch difference in one pass (``"manual_difference"``)."""
     if cfg.sampler.kernel_on() == "xla":
         return {}
-    m = cfg.model
-    grad = mlp_grad.loglik_grad_fn(spec.sizes(m), cfg.likelihood_std, m.activation, m.precision)
-    return {"loglik_grad": grad}
+    sizes, std, m = spec.sizes(cfg.model), cfg.likelihood_std, cfg.model
+    return {
+        "loglik_grad": mlp_grad.loglik_grad_fn(sizes, std, m.activation, m.precision),
+        "loglik_grad_difference": mlp_grad.loglik_grad_fn(
+            sizes, std, m.activation, m.precision, signs=(1.0, -1.0)
+        ),
+    }
 
 
 def keep_finite(

@@ -53,7 +53,7 @@ def environment() -> pendulum.Pendulum:
 
 
 def spec(cfg: Config) -> dynamics.ModelSpec:
-    return pendulum_model.spec(cfg.model.parametrisation, environment())
+    return pendulum_model.spec(environment())
 
 
 def init(key: jax.Array, cfg: Config) -> model_based.Carry:

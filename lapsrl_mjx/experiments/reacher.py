@@ -9,14 +9,11 @@ the paper's defaults (likelihood std 0.5, prior N(0, 0.1), alpha = 10000 n, 150,
 Each episode resets MJX Reacher-v5 from ``keys.reset_key(seed_key, episode)``: the same initial state
 the oracle sweep (``reacher_oracle``) meets in that seed and episode. Regret against the oracle on the
 same initial state: ``reacher_oracle.regret_vs_oracle`` pairs the two result files (``init_qpos`` /
-``init_qvel`` are recorded here and there to check it). With ``oracle_in_episode = true`` the oracle is
-also run inside each episode (in the true dynamics, from the same state: costly, for small runs) and
-``regret`` is recorded directly. The oracle's mean return over the initial-state distribution,
-``oracle_mean_return``, is the reference every agent of the figure shares.
+``init_qvel`` are recorded here and there to check it). The oracle's mean return over the initial-state
+distribution, ``oracle_mean_return``, is the reference every agent of the figure shares.
 
 Metrics per episode: the agent's (``agents/model_based.py``; ``model_error`` is the one-step fingertip
-error, m), ``final_distance``, ``init_qpos [4]``, ``init_qvel [4]``, and ``oracle_return`` / ``regret``
-(only with ``oracle_in_episode``).
+error, m), ``final_distance``, ``init_qpos [4]``, ``init_qvel [4]``.
 """
 
 from __future__ import annotations
@@ -42,19 +39,17 @@ class Config(model_based.Config):
     (alpha = 10000 n, 150,000 steps every sampling); the sampler's cap is the same.
 
     Attributes:
-        oracle_in_episode: also run the oracle inside each episode (costly; small runs).
         oracle_mean_return: the regret's reference (:data:`reacher_common.ORACLE_MEAN_RETURN`).
     """
 
     episode_length: int = field(default=reacher_common.EPISODE_LENGTH, metadata={"range": (1, 1000)})
-    oracle_in_episode: bool = False
     oracle_mean_return: float = reacher_common.ORACLE_MEAN_RETURN
 
 
 def spec(cfg: Config) -> model_based.ModelSpec:
     """The arm's model spec, within the MJX Reacher's action box."""
     env = reacher_common.environment()
-    return reacher_model.spec(cfg.model.parametrisation, env.action_low, env.action_high)
+    return reacher_model.spec(env.action_low, env.action_high)
 
 
 def init(key: jax.Array, cfg: Config) -> model_based.Carry:
@@ -64,19 +59,12 @@ def init(key: jax.Array, cfg: Config) -> model_based.Carry:
 def episode(carry: model_based.Carry, cfg: Config) -> tuple[model_based.Carry, dict]:
     env = reacher_common.environment()
     state0, _ = env.reset(keys.reset_key(carry.seed_key, carry.episode), env.default_params())
-    carry, metrics, final, k_oracle = model_based.episode(carry, cfg, spec(cfg), env, state0)
-    metrics |= {
+    carry, metrics, final, _ = model_based.episode(carry, cfg, spec(cfg), env, state0)
+    return carry, metrics | {
         "final_distance": jnp.linalg.norm(final.tip_minus_target),
         "init_qpos": state0.qpos,
         "init_qvel": state0.qvel,
     }
-    if cfg.oracle_in_episode:  # else regret comes from the oracle sweep (reacher_oracle.regret_vs_oracle)
-        from lapsrl_mjx.experiments import reacher_oracle
-
-        oracle_rewards, _, _, _ = reacher_oracle.rollouts(k_oracle, state0, cfg)
-        metrics["oracle_return"] = oracle_rewards.sum()
-        metrics["regret"] = metrics["oracle_return"] - metrics["return"]
-    return carry, metrics
 
 
 EXPERIMENT = Experiment(

@@ -1,12 +1,11 @@
 """An MLP transition model with a Gaussian likelihood: the model of model-based LaPSRL.
 
 The network maps an environment's features ``x`` of a state and action (``[in_dim]``) to a target ``y``
-(``[out_dim]``): with ``parametrisation="delta"`` a normalised change of the modelled state, with
-``"absolute"`` the normalised next state. What ``x`` and ``y`` are, and how a prediction becomes the next
-state, the environment says (a :class:`ModelSpec`; the Reacher's in ``envs/reacher_model.py``,
-the Pendulum's in ``envs/pendulum_model.py``). The likelihood of one transition is Gaussian with one
-standard deviation on every entry of ``y``; the prior over weights and biases is elementwise
-(``models/priors.py``).
+(``[out_dim]``), the normalised change of the modelled state. What ``x`` and ``y`` are, and how a
+prediction becomes the next state, the environment says (a :class:`ModelSpec`; the Reacher's in
+``envs/reacher_model.py``, the Pendulum's in ``envs/pendulum_model.py``). The likelihood of one
+transition is Gaussian with one standard deviation on every entry of ``y``; the prior over weights and
+biases is elementwise (``models/priors.py``).
 """
 
 from __future__ import annotations
@@ -23,8 +22,6 @@ import jax.numpy as jnp
 from lapsrl_mjx import settings
 from lapsrl_mjx.models import mlp
 
-PARAMETRISATIONS = ("delta", "absolute")
-
 
 @dataclasses.dataclass(frozen=True)
 class ModelSettings:
@@ -34,18 +31,15 @@ class ModelSettings:
         hidden: units per hidden layer.
         layers: hidden layers.
         activation: between layers (``models/mlp.py``'s activations).
-        parametrisation: ``"delta"`` (the target is the normalised change of the modelled state) or
-            ``"absolute"`` (the normalised next state); the environment's spec builds both.
         precision: of the network's matrix products, in the sampler's gradients and the planner's
             rollouts alike: ``"default"`` (XLA's choice; float32 on the CPU), ``"highest"`` (float32
-            everywhere), ``"tf32"`` (TF32 tensor cores on a GPU, float32 on the CPU), ``"bf16_3x"`` or
-            ``"bf16"`` (three or one bfloat16 passes); see ``models/mlp.PRECISIONS``.
+            everywhere) or ``"tf32"`` (TF32 tensor cores on a GPU, float32 on the CPU); see
+            ``models/mlp.PRECISIONS``.
     """
 
     hidden: int = field(default=128, metadata={"range": (1, 1024)})
     layers: int = field(default=2, metadata={"range": (1, 4)})
     activation: str = field(default="tanh", metadata={"choices": tuple(mlp.ACTIVATIONS)})
-    parametrisation: str = field(default="delta", metadata={"choices": PARAMETRISATIONS})
     precision: str = field(default="default", metadata={"choices": tuple(mlp.PRECISIONS)})
 
     def __post_init__(self):

@@ -19,8 +19,8 @@ state ``K`` times with one key gives what ``sample`` gives.
 
 Shapes are fixed: the data live in a buffer of static capacity with ``num_data`` valid rows, full
 gradients are masked sums over the buffer (or, with ``grad_block``, over the blocks that hold data),
-and the minibatch has a static cap (``ceil(sqrt(capacity))`` unless ``batch_size`` is given) with the
-first ``B`` entries weighted. Minibatch indices are drawn uniformly *with* replacement from the ``n``
+and the minibatch has a static cap (``ceil(sqrt(capacity))``) with the first ``B = min(ceil(sqrt(n)), cap)``
+entries weighted. Minibatch indices are drawn uniformly *with* replacement from the ``n``
 valid rows: an unbiased estimate like the paper's without-replacement subset, and O(B) instead of
 O(capacity) per step under a traced ``n``.
 
@@ -75,9 +75,7 @@ def build_kernel(
     log_prior: Callable[[Any], jax.Array],
     like: Any,
     *,
-    batch_size: int | None = None,
     grad_block: int | None = None,
-    fused_difference: bool = False,
     loglik_grad: Callable | None = None,
     loglik_grad_difference: Callable | None = None,
     noise: Callable | None = None,
@@ -88,23 +86,19 @@ def build_kernel(
         log_likelihood: ``log_likelihood(theta, x) -> scalar`` for ONE datum ``x`` (a row of the data).
         log_prior: ``log_prior(theta) -> scalar``.
         like: a parameter pytree of the right structure (its values are not used).
-        batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` capped at
-            ``ceil(sqrt(capacity))``.
         grad_block: static block length for full gradients: sum over ``ceil(n / grad_block)`` blocks
             (a ``fori_loop``) instead of one masked sum over the whole capacity. Same value up to the
             summation order (float32 rounding); ``None``: one masked sum (the reference).
-        fused_difference: evaluate the minibatch gradients at ``theta_k`` and ``theta_{k-1}`` as one
-            batch of two (half the kernel launches on a GPU; equal up to float32 rounding) rather
-            than one after the other.
         loglik_grad: ``loglik_grad(flats [P, d], rows, weights [R]) -> [P, d]``, the gradient of
             ``sum_r weights_r log_likelihood(theta_p, rows_r)`` at ``P`` flat points at once (a model's
-            own, e.g. ``models/mlp_grad.py``); ``None``: ``jax.grad`` of ``log_likelihood``. With it the
-            minibatch difference's two gradients are always one evaluation over the shared rows.
+            own, e.g. ``models/mlp_grad.py``), for full gradients; ``None``: ``jax.grad`` of
+            ``log_likelihood``.
         loglik_grad_difference: ``fn(flats [2, d], rows, weights [R]) -> [d]``, the first point's
-            ``loglik_grad`` minus the second's in one evaluation (``models/mlp_grad.py`` with
-            ``signs=(1, -1)``); used for the minibatch difference when given.
-        noise: ``noise(key, step, shape, dtype)``, the Gaussian noise of step ``step`` (e.g.
-            ``pallas_sarah.counter_noise``, the Pallas kernel's); ``None``: ``jax.random.normal`` of
+            gradient minus the second's in one evaluation (``models/mlp_grad.py`` with
+            ``signs=(1, -1)``), for the minibatch difference; ``None``: the two gradients one after
+            the other.
+        noise: ``noise(key, step, shape, dtype)``, the Gaussian noise of step ``step`` (a benchmark's:
+            ``benchmarks/kernels/pallas_sarah.counter_noise``); ``None``: ``jax.random.normal`` of
             ``fold_in(key, 2 step)``.
 
     Returns:
@@ -120,15 +114,11 @@ def build_kernel(
 
     if loglik_grad is None:
         grad_loglik_sum = jax.grad(loglik_sum)
-
-        def grad_loglik_pair(flats, rows, weights):
-            return jax.vmap(lambda f: grad_loglik_sum(f, rows, weights))(flats)
     else:
 
         def grad_loglik_sum(flat, rows, weights):
             return loglik_grad(flat[None], rows, weights)[0]
 
-        grad_loglik_pair = loglik_grad
     grad_log_prior = jax.grad(lambda flat: log_prior(unravel(flat)))
 
     def context(data, num_data, step_size, epoch_length=None) -> Context:
@@ -136,12 +126,8 @@ def build_kernel(
         n = jnp.asarray(num_data, jnp.int32)
         gamma = jnp.maximum(n, 1).astype(dtype)
         eta = jnp.asarray(step_size, dtype)
-        if batch_size is None:
-            b_cap = max(1, math.isqrt(max(capacity - 1, 0)) + 1)
-            b = jnp.minimum(_ceil_sqrt(n), b_cap)
-        else:
-            b_cap = int(batch_size)
-            b = jnp.asarray(b_cap, jnp.int32)
+        b_cap = max(1, math.isqrt(max(capacity - 1, 0)) + 1)  # ceil(sqrt(capacity)): the static cap
+        b = jnp.minimum(_ceil_sqrt(n), b_cap)
         if epoch_length is None:
             m = _ceil_sqrt(n)
         else:
@@ -195,10 +181,6 @@ def build_kernel(
             g = loglik_grad_difference(jnp.stack([new, old]), rows, ctx.batch_w)
             g_prior = (grad_log_prior(new) - grad_log_prior(old)) / ctx.gamma
             return -(g + g_prior) + state.v
-        if fused_difference or loglik_grad is not None:
-            g = grad_loglik_pair(jnp.stack([new, old]), rows, ctx.batch_w)
-            g_prior = (grad_log_prior(new) - grad_log_prior(old)) / ctx.gamma
-            return -(g[0] - g[1] + g_prior) + state.v
         g_new = grad_loglik_sum(new, rows, ctx.batch_w) + grad_log_prior(new) / ctx.gamma
         g_old = grad_loglik_sum(old, rows, ctx.batch_w) + grad_log_prior(old) / ctx.gamma
         return -(g_new - g_old) + state.v
@@ -242,10 +224,8 @@ def sample(
     step_size: jax.Array | float,
     num_steps: jax.Array | int,
     max_steps: int = 100_000,
-    batch_size: int | None = None,
     epoch_length: jax.Array | int | None = None,
     grad_block: int | None = None,
-    fused_difference: bool = False,
     loglik_grad: Callable | None = None,
     loglik_grad_difference: Callable | None = None,
     noise: Callable | None = None,
@@ -268,21 +248,19 @@ def sample(
         step_size: ``eta`` (traced scalar).
         num_steps: ``K`` (traced scalar; rounded down, clipped to ``[0, max_steps]``).
         max_steps: static cap on the number of steps.
-        batch_size: static minibatch size ``B``; default ``ceil(sqrt(n))`` (traced, capped at
-            ``ceil(sqrt(capacity))``), as in the paper's Theorem.
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
         grad_block: block length of full gradients (see :func:`build_kernel`).
-        fused_difference: see :func:`build_kernel`.
         loglik_grad: see :func:`build_kernel`.
         loglik_grad_difference: see :func:`build_kernel`.
         noise: see :func:`build_kernel`.
         inner: ``inner(key, state, ctx, end) -> State``, the minibatch steps of an epoch up to step
-            ``end`` in place of the XLA loop (``pallas_sarah.sample_options`` gives it with its noise).
+            ``end`` in place of the XLA loop (a benchmark's Pallas kernel:
+            ``benchmarks/kernels/pallas_sarah.sample_options`` gives it with its noise).
         unroll: static count of minibatch steps per iteration of the epoch's loop (the same chain to
             float32 rounding; ``1``: one step per iteration).
-        draws: static, :data:`DRAWS`: an unrolled iteration's minibatch rows (``"block_rows"``) or rows
-            and noise (``"block"``) drawn at once before its steps, or step by step (``"step"``); the
-            same random numbers either way (see :class:`sampler_settings.SamplerSettings`).
+        draws: static, :data:`DRAWS`: an unrolled iteration's minibatch rows and noise drawn at once
+            before its steps (``"block"``) or step by step (``"step"``); the same random numbers either
+            way (see :class:`sampler_settings.SamplerSettings`).
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.
@@ -295,9 +273,7 @@ def sample(
         log_likelihood,
         log_prior,
         init,
-        batch_size=batch_size,
         grad_block=grad_block,
-        fused_difference=fused_difference,
         loglik_grad=loglik_grad,
         loglik_grad_difference=loglik_grad_difference,
         noise=noise,
