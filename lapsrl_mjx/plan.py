@@ -11,7 +11,9 @@ import dataclasses
 import tomllib
 from pathlib import Path
 
-PANELS = ("bandit", "cartpole", "reacher")
+PAPER_PANELS = ("bandit", "cartpole", "reacher")  # Fig. 1's
+PANELS = (*PAPER_PANELS, "pendulum")  # the Pendulum: beyond the paper, its own figure and section
+AGENT_PANELS = ("reacher", "pendulum")  # panels of agents against an oracle: each sweep has a role
 ROLES = ("oracle", "agents")
 DEFAULT_PLAN = "sweeps/paper.toml"
 LEDGER = "reproduce.json"  # a reproduce folder's ledger: every call of every sweep
@@ -28,9 +30,9 @@ class Entry:
     Attributes:
         name: its results folder name.
         file: the sweep file (may not exist yet).
-        panel: ``"bandit"``, ``"cartpole"`` or ``"reacher"``.
-        role: Reacher only: ``"oracle"`` or ``"agents"`` (empty otherwise).
-        label: legend prefix (Reacher agents).
+        panel: ``"bandit"``, ``"cartpole"``, ``"reacher"`` or ``"pendulum"`` (beyond the paper).
+        role: Reacher and Pendulum only: ``"oracle"`` or ``"agents"`` (empty otherwise).
+        label: legend prefix (agents).
         full: ``--set`` overrides of the full reproduction only (a setting that changes the cost, not the
             run, e.g. TD3's buffer capacity at least its env steps).
         quick: ``--set`` overrides of quick mode.
@@ -75,8 +77,8 @@ def load_plan(path: str | Path | None = None) -> list[Entry]:
         if item["panel"] not in PANELS:
             raise PlanError(f"{where}: panel: must be one of {', '.join(PANELS)}, got {item['panel']!r}")
         role = item.get("role", "")
-        if item["panel"] == "reacher" and role not in ROLES:
-            raise PlanError(f"{where}: role: a Reacher sweep needs role 'oracle' or 'agents'")
+        if item["panel"] in AGENT_PANELS and role not in ROLES:
+            raise PlanError(f"{where}: role: a {item['panel']} sweep needs role 'oracle' or 'agents'")
         for key in ("full", "quick"):
             sets = item.get(key, [])
             if not isinstance(sets, list) or not all(isinstance(q, str) and "=" in q for q in sets):

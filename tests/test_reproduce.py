@@ -717,3 +717,64 @@ def test_wall_times_name_variants_merged_from_the_same_programs_once(tmp_path):
     got = _members({"a": {"slices": [pair_, pair_]}, "b": {"slices": [pair_, {}]}, "c": {"group": ["c"]}})
     assert got == {"a": ("a",), "b": ("b",), "c": ("c",)}
     assert _members({"a": {"group": ["a", "b"]}, "b": {"group": ["a", "b"]}})["b"] == ("a", "b")
+
+
+def test_report_gives_the_pendulum_a_section_and_figure_of_its_own(tmp_path, monkeypatch):
+    # beyond the paper: the Pendulum's oracle, LaPSRL and TD3 in a section and a figure of their own, by
+    # the Reacher's code (the agent and the oracle pair on `init_state`); Fig. 1 keeps the paper's panels
+    from lapsrl_mjx import report
+
+    S, E, rng = 4, 10, np.random.default_rng(2)
+    state = rng.normal(size=(S, 12, 2))
+    oracle_ret = np.full((S, 12), -140.0)
+    oracle_ret[:, E - 1] = [-140.0, -150.0, -160.0, -150.0]  # level (11 x -140 - 150) / 12 = -140.833
+    lap_ret = np.full((S, E), -600.0)
+    lap_ret[:, -1] = [-150.0, -170.0, -170.0, -160.0]  # same-state regrets in episode 10: 10, 20, 10, 10
+    lap = {"return": lap_ret, "init_state": state[:, :E], "model_error": _model_error(S, E, True, rng)}
+    _write_sweep(tmp_path, "pendulum", "pendulum", {"lapsrl": {}}, {"lapsrl": lap}, E, S)
+    oracle = {"icem": {"return": oracle_ret, "init_state": state}}
+    _write_sweep(tmp_path, "pendulum_oracle", "pendulum_oracle", {"icem": {}}, oracle, 12, S)
+    td3 = np.full((S, 40, 1), -1200.0)
+    td3[:, 30:, 0] = -155.0
+    m = {"td3": {"episode_return": td3, "episode_done": np.ones(td3.shape, bool)}}
+    _write_sweep(tmp_path, "pendulum_td3", "pendulum_td3", {"td3": {"learning_starts": 5000}}, m, 40, S)
+    figs, save = {}, report.save_figure
+
+    def keep(fig, stem):
+        figs[stem.name] = fig
+        return save(fig, stem)
+
+    monkeypatch.setattr(report, "save_figure", keep)
+    paper_report.make(tmp_path, tmp_path)
+    assert (tmp_path / "pendulum.png").stat().st_size > 0 and (tmp_path / "pendulum.pdf").exists()
+    assert not figs["paper_fig1"].axes[2].get_lines()  # no Reacher results: panel (c) stays empty
+    lines = {line.get_label(): line.get_ydata() for line in figs["pendulum"].axes[0].get_lines()}
+    assert lines["LaPSRL (10 episodes)"][-1] == pytest.approx(-162.5) and "TD3 (40 episodes)" in lines
+    assert lines["iCEM oracle (return -140.83)"][0] == pytest.approx(-140.833, abs=1e-3)  # returns
+    md = (tmp_path / "REPORT.md").read_text()
+    assert "| reacher | " in md and "not run (sweeps missing)" in md.split("| reacher | ")[1].splitlines()[0]
+    sec = md.split("## Beyond the paper: Pendulum-v1")[1].split("\n## ")[0]
+    assert "![Pendulum-v1](pendulum.png)" in sec and "random policy" not in sec, sec
+    assert "TD3 acts at random for its first 5,000 env steps" in sec, sec
+    table, variant = sec.split("### Pendulum-v1: each LaPSRL variant")
+    rows = {
+        r[0]: r[1:]
+        for r in ([c.strip() for c in x.strip("|").split("|")] for x in table.splitlines() if x[:2] == "| ")
+    }
+    # seeds, episodes, return first and last 10%, its s.e., regret against the oracle's level, same-state
+    # regret (mean of 10, 20, 10, 10) and its s.e.
+    assert rows["LaPSRL"][:8] == ["4", "10", "-600.000", "-162.500", "4.787", "21.667", "12.500", "2.500"], (
+        rows
+    )
+    assert rows["LaPSRL"][10].startswith("yes: ") and rows["TD3"][6] == "n/a", rows
+    assert "one-step error (rad)" in sec and "one-step angle error" in sec
+    assert "at the same data (episodes 10-10): LaPSRL returns -162.500; TD3 -1200.000" in sec, sec
+    assert "(2) TD3 at equal data (episodes 10-10)" in variant, variant
+    assert next(x for x in variant.splitlines() if x.startswith("| LaPSRL |")).endswith("| agrees |"), variant
+    # an oracle of other initial states: no same-state regret, the rest of the row stays
+    oracle["icem"]["init_state"] = state + 1.0
+    _write_sweep(tmp_path, "pendulum_oracle", "pendulum_oracle", {"icem": {}}, oracle, 12, S)
+    paper_report.make(tmp_path, tmp_path)
+    sec = (tmp_path / "REPORT.md").read_text().split("## Beyond the paper: Pendulum-v1")[1]
+    row = next(x for x in sec.splitlines() if x.startswith("| LaPSRL |"))
+    assert [c.strip() for c in row.strip("|").split("|")][6:8] == ["21.667", "n/a"], row

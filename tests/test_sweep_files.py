@@ -24,3 +24,17 @@ def test_every_plan_entry_loads_with_its_overrides(mode):
         sets = list(entry.full if mode == "full" else entry.quick)
         sweep = sweeps.load(ROOT / "sweeps" / entry.file.name, sets, list(entry.variants) or None)
         assert 1 <= sweep.chunk <= sweep.episodes, (entry.name, sweep.chunk, sweep.episodes)
+
+
+def test_the_plan_keeps_fig1_the_paper_s_and_puts_the_pendulum_beyond_it(tmp_path):
+    entries = plan.load_plan(ROOT / plan.DEFAULT_PLAN)
+    beyond = {e.name: (e.panel, e.role, e.label) for e in entries if e.panel not in plan.PAPER_PANELS}
+    assert beyond == {
+        "pendulum_oracle": ("pendulum", "oracle", ""),
+        "pendulum": ("pendulum", "agents", "LaPSRL"),
+        "pendulum_td3": ("pendulum", "agents", "TD3"),
+    }
+    bad = tmp_path / "paper.toml"
+    bad.write_text('[[sweeps]]\nname = "p"\nfile = "p.toml"\npanel = "pendulum"\n')  # no role
+    with pytest.raises(plan.PlanError, match="a pendulum sweep needs role 'oracle' or 'agents'"):
+        plan.load_plan(bad)

@@ -194,14 +194,18 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 
 def regret_vs_oracle(
-    metrics: dict[str, np.ndarray], oracle: dict[str, np.ndarray], seeds: np.ndarray | None = None
+    metrics: dict[str, np.ndarray],
+    oracle: dict[str, np.ndarray],
+    seeds: np.ndarray | None = None,
+    states: tuple[str, ...] = ("init_qpos", "init_qvel"),
 ) -> np.ndarray:
     """Per-episode regret ``[seeds, episodes]`` = oracle return - agent return on the same initial states.
 
     ``oracle`` is a ``reacher_oracle`` result (``metrics.npz``) of the same base seed with at least as
-    many seeds and episodes. ``seeds``: the index in the whole run of each of the agent's rows (a seed
-    slice's, ``lapsrl_mjx/slices.py``); default ``0 .. S-1``. Raises ``ValueError`` if the initial states
-    differ.
+    many seeds and episodes (or another oracle's, e.g. ``pendulum_oracle``'s, with its ``states``: the
+    metrics of each episode's initial state). ``seeds``: the index in the whole run of each of the agent's
+    rows (a seed slice's, ``lapsrl_mjx/slices.py``); default ``0 .. S-1``. Raises ``ValueError`` if the
+    initial states differ.
     """
     s, e = metrics["return"].shape
     rows = np.arange(s) if seeds is None else np.asarray(seeds, np.int64)
@@ -212,7 +216,7 @@ def regret_vs_oracle(
             f"oracle has {oracle['return'].shape} seeds x episodes, agent needs seeds up to {rows.max()}"
             f" and {e} episodes"
         )
-    for k in ("init_qpos", "init_qvel"):
+    for k in states:
         if not np.allclose(oracle[k][rows, :e], metrics[k], atol=1e-6):
             raise ValueError(f"{k} differ: the oracle ran other initial states (base seed?)")
     return oracle["return"][rows, :e] - metrics["return"]

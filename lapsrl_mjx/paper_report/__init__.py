@@ -22,9 +22,11 @@ the oracle at the same initial states and against TD3 and PPO at equal data (the
 paper's claim) and at their own end; a variant whose model does not learn (:func:`learning_test` on its
 one-step model error) gets no claim. The machine of every run is a table (``machines.py``).
 
-Beyond the paper: a fitted regret exponent for the bandit (:func:`fit_exponent`), the sampler's gradient
-evaluations per episode against the paper's gradient-complexity bound (:func:`gradient_bound`) and, where
-the experiment records it, a sampler-accuracy diagnostic against the exact posterior (``posterior_z2``).
+Beyond the paper: Gymnasium's Pendulum-v1 in JAX (``panel = "pendulum"``: the Reacher's roles and section,
+its own figure ``pendulum.png``; not in Fig. 1), a fitted regret exponent for the bandit
+(:func:`fit_exponent`), the sampler's gradient evaluations per episode against the paper's
+gradient-complexity bound (:func:`gradient_bound`) and, where the experiment records it, a sampler-accuracy
+diagnostic against the exact posterior (``posterior_z2``).
 """
 
 from __future__ import annotations
@@ -48,10 +50,10 @@ from lapsrl_mjx.paper_report.extras import (
     settings_section,
     wall_times_section,
 )
-from lapsrl_mjx.paper_report.figure import draw_figure
+from lapsrl_mjx.paper_report.figure import draw_figure, draw_pendulum
 from lapsrl_mjx.paper_report.machines import machines_section
 from lapsrl_mjx.paper_report.panels import bandit_section, cartpole_section
-from lapsrl_mjx.paper_report.reacher import reacher_section
+from lapsrl_mjx.paper_report.reacher import agents_section, pendulum_section
 from lapsrl_mjx.paper_report.stats import fit_exponent, gradient_bound, learning_test
 
 __all__ = [
@@ -79,10 +81,11 @@ def seed_slices(dirs: list[Path], name: str) -> list[str]:
 
 
 def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Path]:
-    """Draw the three-panel figure and write ``REPORT.md`` in ``out`` from the sweeps found in ``dirs``.
+    """Draw the three-panel figure (and the Pendulum's) and write ``REPORT.md`` in ``out`` from the sweeps
+    found in ``dirs``.
 
     Returns:
-        The written paths (PNG, PDF, REPORT.md).
+        The written paths (PNG, PDF, the Pendulum's PNG and PDF where it has results, REPORT.md).
     """
     from lapsrl_mjx.plan import LEDGER, load_plan
 
@@ -93,6 +96,7 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = draw_figure(sweeps, out)
+    pendulum = draw_pendulum(sweeps, out)
     ledgers = [json.loads((d / LEDGER).read_text()) for d in dirs if (d / LEDGER).exists()]
     missing = [s.entry for s in sweeps if not s.metrics]
     lines = ["# Fig. 1 of the paper, reproduced", ""]
@@ -139,7 +143,7 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
         elif s.metrics and s.entry.panel == "cartpole":
             sec, claims["cartpole"] = cartpole_section(s)
             lines += sec
-    sec, claims["reacher"], reacher_claims = reacher_section(sweeps)
+    sec, claims["reacher"], reacher_claims = agents_section(sweeps, "reacher")
     lines += sec
     paper = {
         "bandit": "Both LaPSRL variants (Gaussian and bimodal priors) perform similarly to exact PSRL and "
@@ -154,6 +158,7 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
         ours = "<br>".join(claims.get(p) or ["not run (sweeps missing)"])
         lines.append(f"| {p} | {paper[p]} | {ours} |")
     lines += [""] + reacher_claims
+    lines += pendulum_section(sweeps, bool(pendulum))
     lines += ["## Beyond the paper", ""]
     lines += gradient_section(sweeps) + accuracy_section(sweeps)
     lines += ["## Settings of every variant", ""]
@@ -165,4 +170,4 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
     lines += wall_times_section(sweeps, ledgers)
     md = out / "REPORT.md"
     md.write_text("\n".join(lines) + "\n")
-    return written + [md]
+    return written + pendulum + [md]

@@ -1,4 +1,5 @@
-"""Reading the sweeps of the paper's figure: their folders, results, curves and Reacher agents' returns."""
+"""Reading the sweeps of the paper's figure: their folders, results, curves and agents' returns (the Reacher's
+and, beyond the paper, the Pendulum's: :data:`AGENT_PANELS`)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,46 @@ from lapsrl_mjx.stats import mean_se
 DIMENSIONS = {"bandit": 2, "cartpole": 20}
 FIGURE = "paper_fig1"
 PAPER_ALPHAS = (100.0, 1000.0, 10000.0)  # Cartpole: the paper's alpha / n
-LOG_BINS = 60  # Reacher panel: curves longer than this many episodes are means over log-spaced bins
+LOG_BINS = 60  # agents' panels: curves longer than this many episodes are means over log-spaced bins
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentPanel:
+    """A panel of agents against an oracle (``plan.AGENT_PANELS``): what differs between the Reacher's and
+    the Pendulum's."""
+
+    heading: str  # its section in REPORT.md
+    lapsrl: str  # the experiment of its LaPSRL agent (the variants the learning test and the claims judge)
+    states: tuple[str, ...]  # the metrics of each episode's initial state: an agent's and the oracle's pair
+    error: str  # what the LaPSRL model's ``model_error`` measures, and its unit
+    unit: str
+    claim: tuple[str, str]  # the claim its LaPSRL variants are judged on (two lines of REPORT.md)
+
+
+AGENT_PANELS = {
+    "reacher": AgentPanel(
+        "(c) Reacher",
+        "reacher",
+        ("init_qpos", "init_qvel"),
+        "fingertip error",
+        "m",
+        (
+            "The paper's claim (LaPSRL learns very quickly; TD3 does not learn an equally good policy in a",
+            "similar time; PPO is much less data efficient) is about what each agent learns from the same",
+        ),
+    ),
+    "pendulum": AgentPanel(
+        "Pendulum-v1",
+        "pendulum",
+        ("init_state",),
+        "angle error",
+        "rad",
+        (
+            "The paper's Reacher claim, carried to the Pendulum (LaPSRL learns very quickly; TD3 does not",
+            "learn an equally good policy in a similar time), is about what each agent learns from the same",
+        ),
+    ),
+}
 
 
 def find_sweeps(dirs: list[Path]) -> dict[str, Path]:
@@ -41,7 +81,7 @@ def _read(folder: Path) -> tuple[dict, dict, dict]:
 
 
 def episode_returns(experiment: str, metrics: dict[str, np.ndarray]) -> np.ndarray:
-    """Per-episode returns ``[seeds, episodes]`` of a Reacher agent: its experiment's per-episode view
+    """Per-episode returns ``[seeds, episodes]`` of an agent: its experiment's per-episode view
     (``Experiment.per_episode``, the one metrics contract)."""
     from lapsrl_mjx import experiments
 
@@ -93,7 +133,7 @@ class Sweep:
     sweep: dict | None = None
     metrics: dict | None = None
     summaries: dict | None = None
-    partial: dict = dataclasses.field(default_factory=dict)  # {variant: Partial} (Reacher agents)
+    partial: dict = dataclasses.field(default_factory=dict)  # {variant: Partial} (agents)
 
 
 def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
@@ -131,7 +171,7 @@ def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
 
 def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
     """One :class:`Sweep` per plan entry, in order: its results where ``found`` has its folder, else empty;
-    for the Reacher agents, also the variants (of those the entry names, if it names any) that ``dirs`` hold
+    for the agents, also the variants (of those the entry names, if it names any) that ``dirs`` hold
     only as finished seed slices (:func:`partial_variants`)."""
     out = []
     for e in plan:
@@ -141,7 +181,7 @@ def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
             sweep, metrics, summaries = _read(folder)
             if metrics:
                 s = Sweep(e, folder, sweep, metrics, summaries)
-        if e.panel == "reacher" and e.role == "agents":
+        if e.role == "agents":
             found_partial = partial_variants(list(dirs), e.name, set(s.metrics or ()))
             s.partial = {v: p for v, p in found_partial.items() if not e.variants or v in e.variants}
         out.append(s)
@@ -198,18 +238,18 @@ def panel_curves(s: Sweep):
     return out
 
 
-def _oracle_metrics(sweeps: list[Sweep]) -> dict | None:
-    """The metrics of the Reacher oracle sweep's first variant, or ``None``."""
+def _oracle_metrics(sweeps: list[Sweep], panel: str) -> dict | None:
+    """The metrics of the ``panel`` oracle sweep's first variant, or ``None``."""
     for s in sweeps:
-        if s.entry.panel == "reacher" and s.entry.role == "oracle" and s.metrics:
+        if s.entry.panel == panel and s.entry.role == "oracle" and s.metrics:
             return next(iter(s.metrics.values()))
     return None
 
 
-def oracle_level(sweeps: list[Sweep]):
-    """``(level, s.e., random level)`` of the oracle sweep's first variant (mean over seeds of the
-    per-seed mean return), or ``None``."""
-    m = _oracle_metrics(sweeps)
+def oracle_level(sweeps: list[Sweep], panel: str):
+    """``(level, s.e., random level)`` of the ``panel`` oracle sweep's first variant (mean over seeds of the
+    per-seed mean return; the random level ``nan`` where it records none), or ``None``."""
+    m = _oracle_metrics(sweeps, panel)
     if m is None:
         return None
     mean, se = mean_se(np.asarray(m["return"], np.float64).mean(1))
@@ -217,12 +257,12 @@ def oracle_level(sweeps: list[Sweep]):
     return float(mean), float(se), rnd
 
 
-def agent_variants(sweeps: list[Sweep]):
-    """``(label, experiment, metrics, seed_ids)`` of every Reacher agent variant present, in plan order:
+def agent_variants(sweeps: list[Sweep], panel: str):
+    """``(label, experiment, metrics, seed_ids)`` of every ``panel`` agent variant present, in plan order:
     each sweep's whole variants (``seed_ids`` ``None``: seeds ``0 .. S-1``), then those present only as seed
     slices, their seeds in the label."""
     for s in sweeps:
-        if s.entry.panel != "reacher" or s.entry.role != "agents":
+        if s.entry.panel != panel or s.entry.role != "agents":
             continue
         whole, prefix = s.metrics or {}, s.entry.label or s.entry.name
         many = len(whole) + len(s.partial) > 1
@@ -232,28 +272,29 @@ def agent_variants(sweeps: list[Sweep]):
             yield f"{prefix}: {name} ({p.seed_text()})", p.experiment, p.metrics, p.seed_ids
 
 
-def agent_returns(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
-    """``{label: returns [seeds, episodes]}`` of every Reacher agent variant present."""
-    return {label: episode_returns(exp, m) for label, exp, m, _ in agent_variants(sweeps)}
+def agent_returns(sweeps: list[Sweep], panel: str) -> dict[str, np.ndarray]:
+    """``{label: returns [seeds, episodes]}`` of every ``panel`` agent variant present."""
+    return {label: episode_returns(exp, m) for label, exp, m, _ in agent_variants(sweeps, panel)}
 
 
-def same_state_regret(sweeps: list[Sweep]) -> dict[str, np.ndarray]:
+def same_state_regret(sweeps: list[Sweep], panel: str) -> dict[str, np.ndarray]:
     """``{label: regret [seeds, episodes]}`` against the oracle on each seed-episode's own initial state,
-    for the Reacher agents that record their initial states (LaPSRL) when the oracle sweep ran the same
+    for the ``panel`` agents that record their initial states (LaPSRL; the metrics of its
+    ``AgentPanel.states``) when the oracle sweep ran the same
     seeds (a seed slice's seeds among them) and at least as many episodes
     (``experiments.reacher_oracle.regret_vs_oracle``; other initial states
     than the agent's, e.g. another base seed, leave the agent out)."""
     from lapsrl_mjx.experiments.reacher_oracle import regret_vs_oracle
 
-    oracle = _oracle_metrics(sweeps)
+    oracle, states = _oracle_metrics(sweeps, panel), AGENT_PANELS[panel].states
     out: dict[str, np.ndarray] = {}
-    if oracle is None or "init_qpos" not in oracle:
+    if oracle is None or not set(states) <= set(oracle):
         return out
-    for label, _, m, seed_ids in agent_variants(sweeps):
-        if "init_qpos" not in m or m["return"].ndim != 2:
+    for label, _, m, seed_ids in agent_variants(sweeps, panel):
+        if not set(states) <= set(m) or m["return"].ndim != 2:
             continue
         try:
-            out[label] = regret_vs_oracle(m, oracle, seed_ids)
+            out[label] = regret_vs_oracle(m, oracle, seed_ids, states)
         except ValueError:  # too few oracle seeds or episodes, or other initial states
             continue
     return out

@@ -1,4 +1,5 @@
-"""The three-panel figure (``paper_fig1.png`` / ``.pdf``)."""
+"""The three-panel figure (``paper_fig1.png`` / ``.pdf``) and, beyond the paper, the Pendulum's
+(``pendulum.png`` / ``.pdf``)."""
 
 from __future__ import annotations
 
@@ -15,16 +16,64 @@ from lapsrl_mjx.paper_report.data import (
     oracle_level,
     panel_curves,
 )
+from lapsrl_mjx.plan import PAPER_PANELS
 
 
-def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
-    """Draw the three panels into ``folder/paper_fig1.png`` and ``.pdf``; returns the written paths."""
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15.5, 5.4))
+    return plt
+
+
+def _seeds(sweeps: list[Sweep]) -> str:
+    return "/".join(map(str, sorted({s.sweep["seeds"] for s in sweeps if s.sweep}))) or "?"
+
+
+def agents_axes(ax, sweeps: list[Sweep], panel: str, regret: bool) -> None:
+    """The ``panel`` agents on ``ax``: each one's return per episode (``regret``: the oracle's level minus
+    it) on a log episode axis, the oracle's level with its s.e. and the random policy's where recorded."""
+    oracle, agents = oracle_level(sweeps, panel), agent_returns(sweeps, panel)
+    y_of = (lambda v: oracle[0] - v) if oracle and regret else (lambda v: v)  # noqa: E731
+    # a log episode axis: LaPSRL's 100 episodes take half the width, TD3's and PPO's thousands the rest,
+    # every agent a whole curve (long ones as means over log-spaced bins)
+    cycle = _pyplot().rcParams["axes.prop_cycle"].by_key()["color"]  # one colour per agent
+    for i, (label, r) in enumerate(agents.items()):
+        color = cycle[i % len(cycle)]
+        x, y = log_binned(y_of(r))
+        mean, se = mean_se(y)
+        ax.plot(x, mean, color=color, label=f"{label} ({r.shape[1]} episodes)")
+        ax.fill_between(x, mean - se, mean + se, color=color, alpha=0.25, linewidth=0)
+    if oracle is not None:
+        at = y_of(oracle[0])
+        ax.axhspan(at - oracle[1], at + oracle[1], color="k", alpha=0.15, linewidth=0)
+        ax.axhline(at, color="k", lw=1, label=f"iCEM oracle (return {oracle[0]:.2f})")
+        if np.isfinite(oracle[2]):
+            ax.axhline(y_of(oracle[2]), color="gray", ls="--", lw=1, label="random policy")
+    regrets = oracle is not None and regret
+    ax.set_ylabel("average regret per episode (oracle - return)" if regrets else "episode return")
+    missing = [
+        s.entry.name + (" (seed slices only)" if s.partial else "")
+        for s in sweeps
+        if s.entry.panel == panel and not s.metrics
+    ]
+    note = "missing: " + ", ".join(missing) if missing else None
+    ax.set_xscale("log")
+    ax.set_xlabel("episode (log scale)")
+    if ax.get_legend_handles_labels()[0]:  # below the panel (inside, it hides curves); the note as its title
+        ax.legend(
+            fontsize=7, title=note, title_fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2
+        )
+    elif note:
+        ax.text(0.5, 0.5, note, transform=ax.transAxes, fontsize=8, color="gray", ha="center", va="center")
+
+
+def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
+    """Draw the three panels into ``folder/paper_fig1.png`` and ``.pdf``; returns the written paths."""
+    sweeps = [s for s in sweeps if s.entry.panel in PAPER_PANELS]
+    fig, axes = _pyplot().subplots(1, 3, figsize=(15.5, 5.4))
     titles = {"bandit": "(a) Gaussian bandit", "cartpole": "(b) Cartpole", "reacher": "(c) Reacher"}
     for ax, panel in zip(axes[:2], ("bandit", "cartpole"), strict=True):
         present = [s for s in sweeps if s.entry.panel == panel and s.metrics]
@@ -48,51 +97,31 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
         ax.set_xlabel(next(iter(curves.values()))[2])
         ax.set_ylabel(next(iter(curves.values()))[3])
         ax.legend(fontsize=7)
-    ax = axes[2]
-    ax.set_title(titles["reacher"])
-    oracle, agents = oracle_level(sweeps), agent_returns(sweeps)
-    level = oracle[0] if oracle else None
-    # a log episode axis: LaPSRL's 100 episodes take half the width, TD3's and PPO's thousands the rest,
-    # every agent a whole curve (long ones as means over log-spaced bins)
-    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]  # one colour per agent
-    for i, (label, r) in enumerate(agents.items()):
-        color = cycle[i % len(cycle)]
-        x, y = log_binned((level - r) if level is not None else r)
-        mean, se = mean_se(y)
-        ax.plot(x, mean, color=color, label=f"{label} ({r.shape[1]} episodes)")
-        ax.fill_between(x, mean - se, mean + se, color=color, alpha=0.25, linewidth=0)
-    if oracle is not None:
-        ax.axhspan(-oracle[1], oracle[1], color="k", alpha=0.15, linewidth=0)
-        ax.axhline(0.0, color="k", lw=1, label=f"iCEM oracle (return {oracle[0]:.2f})")
-        if np.isfinite(oracle[2]):
-            ax.axhline(oracle[0] - oracle[2], color="gray", ls="--", lw=1, label="random policy")
-        ax.set_ylabel("average regret per episode (oracle - return)")
-    else:
-        ax.set_ylabel("episode return")
-    missing = [
-        s.entry.name + (" (seed slices only)" if s.partial else "")
-        for s in sweeps
-        if s.entry.panel == "reacher" and not s.metrics
-    ]
-    note = "missing: " + ", ".join(missing) if missing else None
-    ax.set_xscale("log")
-    ax.set_xlabel("episode (log scale)")
-    if ax.get_legend_handles_labels()[0]:  # below the panel (inside, it hides curves); the note as its title
-        ax.legend(
-            fontsize=7, title=note, title_fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2
-        )
-    elif note:
-        ax.text(0.5, 0.5, note, transform=ax.transAxes, fontsize=8, color="gray", ha="center", va="center")
+    axes[2].set_title(titles["reacher"])
+    agents_axes(axes[2], sweeps, "reacher", regret=True)
     for a in axes:
         a.grid(alpha=0.3)
-    seeds = sorted({s.sweep["seeds"] for s in sweeps if s.sweep})
     sliced = "; a seed slice's curve: over its seeds" if any(s.partial for s in sweeps) else ""
     fig.suptitle(
-        f"Fig. 1 reproduced: mean over {'/'.join(map(str, seeds)) or '?'} seeds{sliced}, bands = ±1 standard"
-        " error",
-        fontsize=10,
+        f"Fig. 1 reproduced: mean over {_seeds(sweeps)} seeds{sliced}, bands = ±1 standard error", fontsize=10
     )
     fig.tight_layout()
     from lapsrl_mjx import report
 
     return report.save_figure(fig, folder / FIGURE)
+
+
+def draw_pendulum(sweeps: list[Sweep], folder: Path) -> list[Path]:
+    """Beyond the paper: the Pendulum agents' returns per episode and the oracle's level into
+    ``folder/pendulum.png`` and ``.pdf``; returns the written paths (none without Pendulum results)."""
+    sweeps = [s for s in sweeps if s.entry.panel == "pendulum"]
+    if not any(s.metrics for s in sweeps):
+        return []
+    fig, ax = _pyplot().subplots(figsize=(7.5, 5.8))
+    ax.set_title(f"Pendulum-v1 swing-up (beyond the paper): mean over {_seeds(sweeps)} seeds, ±1 s.e.")
+    agents_axes(ax, sweeps, "pendulum", regret=False)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    from lapsrl_mjx import report
+
+    return report.save_figure(fig, folder / "pendulum")

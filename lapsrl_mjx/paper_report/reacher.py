@@ -1,5 +1,6 @@
 """REPORT.md's panel (c): the Reacher agents' table, the paper's claim beside ours, and a table of each LaPSRL
-variant's three comparisons (the oracle at the same states; TD3 and PPO at equal data and at their own end).
+variant's three comparisons (the oracle at the same states; TD3 and PPO at equal data and at their own end);
+the same of the Pendulum's agents, beyond the paper (``data.AGENT_PANELS``: what differs).
 
 A LaPSRL variant whose model does not learn (``stats.learning_test`` on its ``model_error``) is reported as
 such, and no claim is made for it: its returns are those of a prior draw, not of LaPSRL learning.
@@ -12,6 +13,7 @@ import dataclasses
 import numpy as np
 
 from lapsrl_mjx.paper_report.data import (
+    AGENT_PANELS,
     Sweep,
     agent_variants,
     episode_returns,
@@ -27,10 +29,10 @@ NAN2 = (float("nan"), float("nan"))
 
 @dataclasses.dataclass
 class Agent:
-    """One Reacher agent variant's figures: ``(mean, s.e.)`` over seeds of per-seed means."""
+    """One agent variant's figures: ``(mean, s.e.)`` over seeds of per-seed means."""
 
     label: str
-    lapsrl: bool  # a LaPSRL variant (experiment "reacher"), else a baseline (TD3, PPO)
+    lapsrl: bool  # a LaPSRL variant (experiment "reacher", "pendulum"), else a baseline (TD3, PPO)
     seeds: int
     episodes: int
     first: tuple  # return over the first tenth of its own episodes
@@ -61,11 +63,11 @@ def _model_tests(m: dict) -> tuple[dict | None, dict | None]:
     return learn, nll
 
 
-def agents_of(sweeps: list[Sweep]) -> tuple[list[Agent], int, int]:
-    """``(agents, short, ks)``: every Reacher agent variant present, in plan order; ``short`` the fewest
+def agents_of(sweeps: list[Sweep], panel: str) -> tuple[list[Agent], int, int]:
+    """``(agents, short, ks)``: every ``panel`` agent variant present, in plan order; ``short`` the fewest
     episodes of any agent, ``ks`` its tenth (the equal-data window: episodes ``short - ks + 1 .. short``)."""
-    found = [(label, exp, m, episode_returns(exp, m)) for label, exp, m, _ in agent_variants(sweeps)]
-    same = same_state_regret(sweeps)
+    found = [(label, exp, m, episode_returns(exp, m)) for label, exp, m, _ in agent_variants(sweeps, panel)]
+    same = same_state_regret(sweeps, panel)
     short = min((r.shape[1] for *_, r in found), default=0)  # the least data of any agent
     ks = max(1, short // 10)
     out = []
@@ -73,7 +75,7 @@ def agents_of(sweeps: list[Sweep]) -> tuple[list[Agent], int, int]:
         k = max(1, r.shape[1] // 10)
         a = Agent(
             label,
-            exp == "reacher",
+            exp == AGENT_PANELS[panel].lapsrl,
             r.shape[0],
             r.shape[1],
             mean_se(r[:, :k].mean(1)),
@@ -99,20 +101,22 @@ def _nll_cell(a: Agent) -> str:
     return f"{a.nll['first']:#.3g} -> {a.nll['last']:#.3g}" if a.nll else "n/a"
 
 
-def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str], list[str]]:
-    """Panel (c): ``(REPORT.md lines, our claims, the per-variant claims table)``."""
-    oracle = oracle_level(sweeps)
-    agents, short, ks = agents_of(sweeps)
-    lines = ["### (c) Reacher", ""]
+def agents_section(sweeps: list[Sweep], panel: str) -> tuple[list[str], list[str], list[str]]:
+    """Panel (c) (``panel = "reacher"``) or the Pendulum's (``"pendulum"``): ``(REPORT.md lines, our
+    claims, the per-variant claims table)``."""
+    spec, oracle = AGENT_PANELS[panel], oracle_level(sweeps, panel)
+    agents, short, ks = agents_of(sweeps, panel)
+    lines = [f"### {spec.heading}", ""]
     if oracle is not None:
+        rnd = f"; random policy {oracle[2]:.3f}." if np.isfinite(oracle[2]) else "."
         lines += [
             f"iCEM oracle in the true dynamics: return {oracle[0]:.3f} ± {oracle[1]:.3f} (mean over seeds of",
-            f"the per-seed mean over episodes); random policy {oracle[2]:.3f}.",
+            f"the per-seed mean over episodes){rnd}",
             "Regret = oracle level - return.",
             "",
         ]
     if not agents:
-        return lines + ["No Reacher agent results (LaPSRL, TD3, PPO) yet.", ""], [], []
+        return lines + ["No agent results (LaPSRL and its baselines) yet.", ""], [], []
     window = f"episodes {short - ks + 1}-{short}"
     rows = []
     for a in agents:
@@ -135,18 +139,18 @@ def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str], list[str
             "s.e.",
             f"return, {window}",
             "s.e.",
-            "model learns: one-step error (m), first 10% -> last 10%",
+            f"model learns: one-step error ({spec.unit}), first 10% -> last 10%",
             "train NLL, first 10% -> last 10%",
         ],
         rows,
     )
     lines += [
         "Same-state regret: the oracle's return on each seed-episode's own initial state minus the",
-        "agent's (n/a where the oracle sweep has fewer seeds or episodes than the agent, and for TD3 and",
-        "PPO, whose thousands of episodes the oracle does not run).",
+        "agent's (n/a where the oracle sweep has fewer seeds or episodes than the agent, and for the",
+        f"baselines ({_names(agents)}), whose longer runs the oracle does not run).",
         f"Episodes {short - ks + 1}-{short}: the last tenth of the shortest agent's run, the same data",
         "(env steps) for every agent.",
-        "Model learns: the LaPSRL sample's one-step fingertip error on each episode's own transitions (which",
+        f"Model learns: the LaPSRL sample's one-step {spec.error} on each episode's own transitions (which",
         "it was not conditioned on), mean over seeds of its mean over the first and the last tenth of the",
         f"episodes; yes where the paired fall over seeds exceeds {LEARNS_Z:g} s.e. and is at least",
         f"{LEARNS_MIN_FALL:.0%} of the first tenth's level (`paper_report.stats.learning_test`). Train NLL:",
@@ -155,7 +159,7 @@ def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str], list[str
         "",
     ]
     claims = _ranking(agents, oracle) + _best_at_equal_data(agents, window)
-    table = _variant_table(agents, window)
+    table = _variant_table(agents, window, spec)
     if table:
         lap = [a for a in agents if a.lapsrl]
         claims.append(
@@ -165,6 +169,28 @@ def reacher_section(sweeps: list[Sweep]) -> tuple[list[str], list[str], list[str
             + "; ".join(f"{a.label}: {_verdict(a, agents)}" for a in lap)
         )
     return lines, claims, table
+
+
+def pendulum_section(sweeps: list[Sweep], figure: bool) -> list[str]:
+    """REPORT.md's section beyond the paper: the Pendulum's agents (:func:`agents_section`), their claims
+    as a list, and its figure (``figure``: ``pendulum.png`` was drawn)."""
+    sec, ours, table = agents_section(sweeps, "pendulum")
+    lines = [
+        "## Beyond the paper: Pendulum-v1",
+        "",
+        "Gymnasium's Pendulum-v1 swing-up in JAX: the Reacher's model-based LaPSRL agent, the iCEM oracle in",
+        "the true dynamics on the agents' initial states and TD3 (`sweeps/pendulum*.toml`); not in Fig. 1.",
+    ]
+    lines += [  # a baseline's random start (CleanRL's TD3): what it has at equal data
+        f"{s.entry.label} acts at random for its first {v['learning_starts']:,} env steps (its "
+        "`learning_starts`): the equal-data window falls within them when LaPSRL's run is shorter."
+        for s in sweeps
+        if s.entry.panel == "pendulum" and s.sweep
+        for v in s.sweep["variants"].values()
+        if "learning_starts" in v
+    ] + [""]
+    lines += ["![Pendulum-v1](pendulum.png) ([PDF](pendulum.pdf))", ""] if figure else []
+    return lines + sec + [f"- {c}" for c in ours] + [""] * bool(ours) + table
 
 
 def _ranking(agents: list[Agent], oracle) -> list[str]:
@@ -224,7 +250,7 @@ def _verdict(a: Agent, agents: list[Agent]) -> str:
         return "does not learn: no claim"
     zs = _zs(a, "equal", agents)
     if not zs:
-        return "n/a (no TD3 or PPO results)"
+        return "n/a (no baseline results)"
     word = "agrees" if all(z > 2 for _, z in zs) else "differs"
     if a.learn is None or a.learn["learns"] is None:
         word += " (model learning untested)"
@@ -235,7 +261,7 @@ def _side(z: float) -> str:
     return "higher" if z > 2 else ("lower" if z < -2 else "within 2 s.e.")
 
 
-def _variant_table(agents: list[Agent], window: str) -> list[str]:
+def _variant_table(agents: list[Agent], window: str, spec) -> list[str]:
     """The per-variant claims table: each LaPSRL variant against the oracle at the same states, against TD3
     and PPO at equal data (the comparison that carries the paper's claim) and at their own end."""
     lap, base = [a for a in agents if a.lapsrl], _baselines(agents)
@@ -270,7 +296,7 @@ def _variant_table(agents: list[Agent], window: str) -> list[str]:
                 _verdict(a, agents),
             ]
         )
-    lines = ["### (c) Reacher: each LaPSRL variant", ""]
+    lines = [f"### {spec.heading}: each LaPSRL variant", ""]
     lines += md_table(
         [
             "LaPSRL variant",
@@ -282,13 +308,14 @@ def _variant_table(agents: list[Agent], window: str) -> list[str]:
         ],
         rows,
     )
+    each = ("both " if len(base) > 1 else "") + " and ".join(f"{o.label}'s" for o in base)
     return lines + [
-        "The paper's claim (LaPSRL learns very quickly; TD3 does not learn an equally good policy in a",
-        "similar time; PPO is much less data efficient) is about what each agent learns from the same",
+        *spec.claim,
         "data, so (2) carries it: a variant agrees where its return over the equal-data window is above",
-        "both TD3's and PPO's over the same episodes by more than 2 combined standard errors (z). (1) says",
+        f"{each} over the same episodes by more than 2 combined standard errors (z). (1) says",
         "how far its policy is from the oracle's on the same initial states; (3) how it stands against",
-        "TD3 and PPO at the end of their own, longer runs (no verdict: the paper claims nothing of it).",
+        f"{_names(agents)} at the end of their own, longer runs (no verdict: the paper claims nothing of "
+        "it).",
         "A variant whose model does not learn (column 'model learns') gets no claim, whatever its returns.",
         "",
     ]
