@@ -14,8 +14,9 @@ Agents (``agent``):
       the log term bounded by ``n``, a fresh N(0, 1) initial sample each episode (``init``), and the
       static step cap ``max_steps`` (``capped`` records when it bound).
 
-If the Riccati solve fails for a sampled model (unstabilisable, divergent, non-finite), the policy
-falls back to the zero action for that episode (``fallback`` metric); see ``planners/riccati.py``.
+If the Riccati solve fails for a sampled model (unstabilisable, divergent, non-finite, or a gain that
+float32 cannot certify as stabilising), the policy falls back to the zero action for that episode
+(``fallback`` metric); see ``planners/riccati.py``.
 
 Report: the fraction of runs that have solved the task by each episode (Fig. 1b; a run counts from its
 first 200-step episode on), the per-episode success rate, episode lengths and the sampler's gradient

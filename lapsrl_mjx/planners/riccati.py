@@ -4,7 +4,7 @@ For ``s' = A s + B a`` and stage cost ``s'Qs + a'Ra`` the optimal policy is ``a 
 
     P = Q + A'PA - A'PB (R + B'PB)^{-1} B'PA,        K = (R + B'PB)^{-1} B'PA.
 
-``solve_dare`` uses the structure-preserving doubling algorithm (SDA; Chu, Fan, Lin & Wang 2004):
+``solve_dare`` first runs the structure-preserving doubling algorithm (SDA; Chu, Fan, Lin & Wang 2004):
 with ``A_0 = A``, ``G_0 = B R^{-1} B'``, ``H_0 = Q``,
 
     W_k     = (I + G_k H_k)^{-1}
@@ -14,21 +14,54 @@ with ``A_0 = A``, ``G_0 = B R^{-1} B'``, ``H_0 = Q``,
 
 Iteration ``k`` holds the ``2^k``-step Riccati value, so convergence is quadratic for stabilisable
 ``(A, B)`` with ``Q > 0``; it runs in a ``lax.while_loop`` bounded by ``max_iters`` that stops early on
-convergence or on a non-finite iterate. Everything is jittable and vmappable (e.g. over seeds).
+convergence or on a non-finite iterate. In float32 its ``P`` can be less accurate than the problem
+allows (on systems with ``cond(P) <= 1e5``, up to 13 times the DARE's condition number times eps, and a
+residual of 1e-2 relative to ``max|P|``), so ``newton_steps`` Newton (Hewer 1971) steps refine it: with
+``K = K(P)`` and ``A_cl = A - BK``, ``P <- P + X`` where ``X`` solves the Stein equation
+``X - A_cl' X A_cl = res(P)``, ``res(P)`` the residual in the closed-loop form
+``Q + K'RK + A_cl' P A_cl - P``.
+The correction form keeps the rounding relative to the (small) correction; ``X`` comes from one LU of
+the ``n^2 x n^2`` Kronecker matrix, for the small ``n`` of the LQR models here (16 x 16 for the Cartpole).
+A step is kept only if it lowers the relative residual: where the Stein equation's condition number
+reaches ``1/eps`` float32 cannot resolve the correction and Newton stops contracting. Everything is
+jittable and vmappable (e.g. over seeds).
 
 Sampled models may be unstabilisable (e.g. ``B ~ 0`` with unstable ``A``): ``H_k`` then blows up or
 never settles. ``solve_dare`` never raises and never returns NaN: it returns ``converged=False``
 with ``P = 0`` and ``K = 0``, so the policy ``a = -K s`` is the documented safe fallback, the
-**zero action** (no push). ``converged=True`` certifies: the iteration settled (relative change
-``< tol``), all values are finite, the DARE residual is small relative to ``|P|`` and ``P`` is
-positive definite (Cholesky); with ``Q > 0`` the Lyapunov identity
-``P - A_cl' P A_cl = Q + K'RK > 0`` then implies that ``A_cl = A - BK`` is stable for the model.
+**zero action** (no push). ``converged=True`` certifies: the doubling stayed finite, so do ``P``
+and ``K``, the relative DARE residual (``dare_residual``: relative to the size of the equation's
+terms, the scale of their float32 rounding) is at most ``residual_tol``, ``P`` is positive definite
+(Cholesky) and the closed loop ``A_cl = A - BK`` of the returned ``K`` is stable for the model
+(``max|A_cl^N| < 1/n`` for ``N = 2^20``, which implies ``rho(A_cl) < 1``).
+
+In float32 some sampled models stay out of reach: a mode that ``B`` barely reaches gives gains of
+``1e3``-``1e4``, ``cond(P)`` of ``1e7``-``1e10`` and a closed loop whose eigenvalues move by ``O(1)``
+under float32 rounding of ``A - BK``; the certificate rejects those whose float32 ``K`` it cannot show
+to be stabilising (``benchmarks/studies/riccati_fallbacks.py`` counts them in the Cartpole runs).
 """
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
+
+# squarings of A_cl in the stability test: rho(A_cl) < 1 is certified up to about 1 - 1e-5
+_SQUARINGS = 20
+
+
+def _float32_products(fn):
+    """Trace ``fn``'s matrix products at full float32 precision: XLA's default on a GPU may take TF32
+    (10-bit mantissa) products, too coarse for the residuals and the certificate (a no-op on a CPU)."""
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+
+    return wrapped
 
 
 def _sym(x: jax.Array) -> jax.Array:
@@ -40,44 +73,56 @@ def _maxabs(x: jax.Array) -> jax.Array:
     return jnp.max(jnp.abs(x))
 
 
-def dare_residual(A: jax.Array, B: jax.Array, Q: jax.Array, R: jax.Array, P: jax.Array) -> jax.Array:
-    """Relative residual ``max|Q + A'PA - A'PB (R + B'PB)^{-1} B'PA - P| / max|P|``.
+def _residual(A, B, Q, R, P):
+    """``(res, size, K, A_cl)``: the DARE residual in closed-loop form ``Q + K'RK + A_cl' P A_cl - P``
+    with ``K = K(P)`` and ``A_cl = A - BK``, and ``size``, the largest entry of
+    ``|Q| + |K|'|R||K| + |A_cl|'|P||A_cl| + |P|`` (the terms' magnitude, the scale of their rounding).
 
-    Computed on ``P / max|P|`` (with ``Q``, ``R`` scaled alike) so that large ``P`` cannot overflow.
+    Equal to ``Q + A'PA - A'PB (R + B'PB)^{-1} B'PA - P`` in exact arithmetic; this form is stationary
+    in ``K``, so the rounding of ``K`` enters only to second order.
+    """
+    BtP = B.T @ P
+    K = jnp.linalg.solve(R + BtP @ B, BtP @ A)
+    A_cl = A - B @ K
+    res = _sym(Q + K.T @ R @ K + A_cl.T @ P @ A_cl - P)
+    absK, absA = jnp.abs(K), jnp.abs(A_cl)
+    size = _maxabs(jnp.abs(Q) + absK.T @ jnp.abs(R) @ absK + absA.T @ jnp.abs(P) @ absA + jnp.abs(P))
+    return res, size, K, A_cl
+
+
+@_float32_products
+def dare_residual(A: jax.Array, B: jax.Array, Q: jax.Array, R: jax.Array, P: jax.Array) -> jax.Array:
+    """Relative DARE residual: ``max|Q + K'RK + A_cl' P A_cl - P|`` over the largest entry of
+    ``|Q| + |K|'|R||K| + |A_cl|'|P||A_cl| + |P|``, with ``K = (R + B'PB)^{-1} B'PA`` and ``A_cl = A - BK``.
+
+    A backward error: the exact ``P`` rounded to float32 scores about ``1e-7`` whatever ``cond(P)``
+    (relative to ``max|P|`` alone it scores up to ``eps * |A_cl|^2``, 1e-2 for some sampled Cartpole
+    models). Computed on ``P / max|P|`` (with ``Q``, ``R`` scaled alike) so that large ``P`` cannot
+    overflow.
     """
     scale = jnp.maximum(_maxabs(P), jnp.finfo(P.dtype).tiny)
-    Ps, Qs, Rs = P / scale, Q / scale, R / scale
-    BtPA = B.T @ Ps @ A
-    rhs = Qs + A.T @ Ps @ A - BtPA.T @ jnp.linalg.solve(Rs + B.T @ Ps @ B, BtPA)
-    return _maxabs(rhs - Ps)
+    res, size, _, _ = _residual(A, B, Q / scale, R / scale, P / scale)
+    return _maxabs(res) / size
 
 
-def solve_dare(
-    A: jax.Array,
-    B: jax.Array,
-    Q: jax.Array,
-    R: jax.Array,
-    *,
-    max_iters: int = 60,
-    tol: float = 1e-6,
-    residual_tol: float = 1e-2,
-) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Stabilising DARE solution and LQR gain by doubling (SDA).
+def _stein_solve(A_cl: jax.Array, C: jax.Array) -> jax.Array:
+    """``X`` with ``X - A_cl' X A_cl = C`` (``[n, n]``), by LU of the ``n^2 x n^2`` matrix
+    ``I - A_cl' (x) A_cl'`` (row-major ``vec(A_cl' X A_cl) = (A_cl' (x) A_cl') vec(X)``)."""
+    n = A_cl.shape[0]
+    M = jnp.eye(n * n, dtype=A_cl.dtype) - jnp.kron(A_cl.T, A_cl.T)
+    return _sym(jnp.linalg.solve(M, C.reshape(n * n)).reshape(n, n))
 
-    Args:
-        A: ``[n, n]`` dynamics matrix.
-        B: ``[n, m]`` input matrix.
-        Q: ``[n, n]`` state cost, symmetric positive definite.
-        R: ``[m, m]`` input cost, symmetric positive definite.
-        max_iters: static bound on doubling steps (step ``k`` covers a ``2^k``-step horizon).
-        tol: convergence when ``max|H_{k+1} - H_k| <= tol * max|H_{k+1}|``.
-        residual_tol: accepted relative DARE residual (``dare_residual``) of the returned ``P``; in
-            float32 even the exact ``P`` of a problem with ``cond(P) ~ 1e5`` has a residual ~1e-3.
 
-    Returns:
-        ``(P, K, converged)``: ``P`` ``[n, n]``, ``K`` ``[m, n]`` (policy ``a = -K s``) and a bool
-        scalar. When ``converged`` is false, ``P`` and ``K`` are zeros (safe fallback: zero action).
-    """
+def _is_stable(A_cl: jax.Array) -> jax.Array:
+    """``max|A_cl^N| < 1/n`` for ``N = 2^_SQUARINGS`` (then ``rho(A_cl)^N <= |A_cl^N|_inf < 1``);
+    an unstable ``A_cl`` overflows to inf or NaN, which fails the test."""
+    M = jax.lax.fori_loop(0, _SQUARINGS, lambda _, M: M @ M, A_cl)
+    return A_cl.shape[0] * _maxabs(M) < 1.0
+
+
+def _doubling(A, B, Q, R, max_iters: int, tol: float):
+    """SDA (module docstring): ``(H, finite)``, ``H`` the last iterate and ``finite`` whether every
+    iterate stayed finite."""
     n = A.shape[0]
     eye = jnp.eye(n, dtype=A.dtype)
     G0 = _sym(B @ jnp.linalg.solve(R, B.T))
@@ -100,17 +145,66 @@ def solve_dare(
         return k + 1, A_new, G_new, H_new, done, finite
 
     init = (jnp.zeros((), jnp.int32), A, G0, H0, jnp.zeros((), bool), jnp.ones((), bool))
-    _, _, _, P, done, finite = jax.lax.while_loop(cond, body, init)
+    _, _, _, H, _, finite = jax.lax.while_loop(cond, body, init)
+    return H, finite
 
-    # Certificate; computed on a sanitised P so that no NaN can leak through the arithmetic.
-    P_safe = jnp.where(finite, P, eye)
-    BtPA = B.T @ P_safe @ A
-    K = jnp.linalg.solve(R + B.T @ P_safe @ B, BtPA)
-    res = dare_residual(A, B, Q, R, P_safe)  # relative; NaN/inf fail the test below
-    chol = jnp.linalg.cholesky(P_safe)
-    pos_def = jnp.all(jnp.isfinite(chol))
-    ok = done & finite & pos_def & jnp.all(jnp.isfinite(K)) & (res <= residual_tol)
-    P_out = jnp.where(ok, P_safe, jnp.zeros_like(P_safe))
+
+@_float32_products
+def solve_dare(
+    A: jax.Array,
+    B: jax.Array,
+    Q: jax.Array,
+    R: jax.Array,
+    *,
+    max_iters: int = 60,
+    tol: float = 1e-6,
+    newton_steps: int = 2,
+    residual_tol: float = 1e-3,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Stabilising DARE solution and LQR gain: doubling (SDA), then Newton refinement.
+
+    Args:
+        A: ``[n, n]`` dynamics matrix.
+        B: ``[n, m]`` input matrix.
+        Q: ``[n, n]`` state cost, symmetric positive definite.
+        R: ``[m, m]`` input cost, symmetric positive definite.
+        max_iters: static bound on doubling steps (step ``k`` covers a ``2^k``-step horizon).
+        tol: the doubling stops early once ``max|H_{k+1} - H_k| <= tol * max|H_{k+1}|``.
+        newton_steps: static number of Newton steps after the doubling (each one ``n^2 x n^2`` solve).
+        residual_tol: accepted relative DARE residual (``dare_residual``) of the returned ``P``; the
+            refined ``P`` of a stabilisable model reaches a few float32 roundings (~1e-6).
+
+    Returns:
+        ``(P, K, converged)``: ``P`` ``[n, n]``, ``K`` ``[m, n]`` (policy ``a = -K s``) and a bool
+        scalar. When ``converged`` is false, ``P`` and ``K`` are zeros (safe fallback: zero action).
+    """
+    n = A.shape[0]
+    eye = jnp.eye(n, dtype=A.dtype)
+    H, finite = _doubling(A, B, Q, R, max_iters, tol)
+
+    # From here on P / max|P| (Q and R scaled alike, K unchanged), from a sanitised iterate, so that
+    # neither overflow nor a NaN can leak through the arithmetic.
+    P = jnp.where(finite, H, eye)
+    scale = jnp.maximum(_maxabs(P), jnp.finfo(P.dtype).tiny)
+    P, Qs, Rs = P / scale, Q / scale, R / scale
+
+    def newton(_, c):
+        P, res, size, _, A_cl = c
+        P_new = _sym(P + _stein_solve(A_cl, res))
+        c_new = (P_new, *_residual(A, B, Qs, Rs, P_new))
+        # safeguard: keep the step only if it lowers the relative residual (not where float32 cannot
+        # resolve the correction, cond of the Stein equation ~ 1/eps, and Newton stops contracting)
+        better = jnp.all(jnp.isfinite(P_new)) & (_maxabs(c_new[1]) * size < _maxabs(res) * c_new[2])
+        return jax.tree.map(lambda n, o: jnp.where(better, n, o), c_new, c)
+
+    P, res, size, K, A_cl = jax.lax.fori_loop(0, newton_steps, newton, (P, *_residual(A, B, Qs, Rs, P)))
+
+    # Certificate of the returned P and K.
+    small = (_maxabs(res) <= residual_tol * size) & jnp.isfinite(size)
+    pos_def = jnp.all(jnp.isfinite(jnp.linalg.cholesky(P)))
+    finite_out = jnp.all(jnp.isfinite(P)) & jnp.all(jnp.isfinite(K))
+    ok = finite & finite_out & small & pos_def & _is_stable(A_cl)
+    P_out = jnp.where(ok, P * scale, jnp.zeros_like(P))
     K_out = jnp.where(ok, K, jnp.zeros_like(K))
     return P_out, K_out, ok
 
