@@ -49,9 +49,9 @@ def cmd_run(args) -> int:
             sweep = dataclasses.replace(sweep, seed_range=slices.parse_range(args.seed_range, sweep.seeds))
     except ValueError as err:  # SweepError, SliceError
         return _fail(str(err))
-    from lapsrl_mjx import store  # imports jax when it runs: after validation, so bad input fails fast
+    from lapsrl_mjx import sweep_run  # imports jax when it runs: after validation, so bad input fails fast
 
-    return store.run_sweep(
+    return sweep_run.run(
         sweep,
         Path(args.out),
         None if args.no_checkpoints else Path(args.checkpoints),
@@ -64,14 +64,11 @@ def cmd_run(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from lapsrl_mjx import report
+    from lapsrl_mjx import report, store
 
     dirs = [Path(d) for d in args.results_dir]
     # one folder that is not a folder of sweep folders (e.g. results/bandit): that sweep's own report
-    holds_sweeps = len(dirs) == 1 and (
-        (dirs[0] / "reproduce.json").exists() or any(dirs[0].glob("*/sweep.json"))
-    )
-    single = len(dirs) == 1 and args.out is None and not holds_sweeps
+    single = len(dirs) == 1 and args.out is None and not store.holds_sweeps(dirs[0])
     try:
         if single:
             paths = report.make_report(dirs[0])
@@ -146,7 +143,7 @@ def cmd_bench(args) -> int:
         return _fail(str(err))
     import jax
 
-    from lapsrl_mjx import bench, experiments, grouping, results
+    from lapsrl_mjx import bench, experiments, grouping, results, store
 
     exp = experiments.get(sweep.experiment)
     sweep_all = sweeps.load(_sweep_path(args.sweep), list(args.set)) if args.group else sweep
@@ -181,7 +178,7 @@ def cmd_bench(args) -> int:
     )
     print(bench.format_table(rows, header))
     if args.out:
-        results.write_json(
+        store.write_json(
             Path(args.out), {"header": header, "rows": rows, "device": dev, "versions": results.versions()}
         )
     return 0

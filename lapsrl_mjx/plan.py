@@ -1,5 +1,5 @@
 """The plan of the paper's figure, ``sweeps/paper.toml``: its sweeps in order, the panel each fills,
-their quick and full overrides (:func:`load_plan`), and the ledger file every reproduce folder keeps.
+their quick and full overrides (:func:`load_plan`).
 
 Read by ``lapsrl-mjx reproduce`` (``reproduce.py``), the record (``record.py``) and the report
 (``paper_report/``); it imports none of them.
@@ -14,7 +14,6 @@ from pathlib import Path
 PANELS = ("bandit", "cartpole", "reacher")
 ROLES = ("oracle", "agents")
 DEFAULT_PLAN = "sweeps/paper.toml"
-LEDGER = "reproduce.json"  # a reproduce folder's ledger: every call of every sweep
 
 
 class PlanError(ValueError):

@@ -16,25 +16,19 @@ settings (seeds, episodes, base seed) is replaced.
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
-FILES = ("summary.json", "metrics.npz")
+from lapsrl_mjx import store
 
 
 def _ledger(folder: Path) -> dict:
-    from lapsrl_mjx import plan
-
-    f = folder / plan.LEDGER
-    return json.loads(f.read_text()) if f.exists() else {"sweeps": {}}
+    return store.read_json(folder / store.LEDGER) or {"sweeps": {}}
 
 
 def _merge_calls(src: Path, dst: Path, names: dict[str, bool], quick: bool) -> None:
     """Add to ``dst``'s ledger the calls of ``names`` in ``src``'s it lacks (same start and argv); a sweep's
     status is "done" where ``names`` says it is complete in ``dst``, else "partial"."""
-    from lapsrl_mjx import plan
-
     have, add = _ledger(dst), _ledger(src)
     have["quick"] = quick
     for name in names:
@@ -45,10 +39,7 @@ def _merge_calls(src: Path, dst: Path, names: dict[str, bool], quick: bool) -> N
                 rec["calls"].append(c)
         rec["calls"].sort(key=lambda c: c.get("started", ""))
         rec["status"] = "done" if names[name] else "partial"
-    f = dst / plan.LEDGER
-    tmp = f.with_suffix(".tmp")
-    tmp.write_text(json.dumps(have, indent=2) + "\n")
-    tmp.replace(f)
+    store.write_json(dst / store.LEDGER, have)
 
 
 def _copy_folder(src: Path, dst: Path, files) -> None:
@@ -67,34 +58,33 @@ def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
     """Copy what ``src`` finished of ``sweep`` and ``dst`` lacks: the whole sweep when it is complete in
     ``src``, else each finished variant and each finished seed slice (merged in ``dst`` once its slices
     cover every seed); returns the folders copied or merged."""
-    from lapsrl_mjx import slices, store
+    from lapsrl_mjx import slices
 
     if store.sweep_complete(dst, sweep):
         return []
-    if (dst / "sweep.json").exists():  # a sweep of other settings (seeds, episodes, ...) is replaced
-        old = json.loads((dst / "sweep.json").read_text())
-        if any(old.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
-            shutil.rmtree(dst)
+    old = store.read_json(dst / store.SWEEP_FILE)
+    if old is not None and not store.RunIdentity.of(sweep).matches(old):  # of other settings: replaced
+        shutil.rmtree(dst)
     if store.sweep_complete(src, sweep):
-        files = ["sweep.json"] + [f"{v}/{f}" for v in sweep.variants for f in FILES]
+        files = [store.SWEEP_FILE] + [f"{v}/{f}" for v in sweep.variants for f in store.FILES]
         _copy_folder(src, dst, files)
         return list(sweep.variants)
     copied = []
     for name, cfg in sweep.variants.items():
-        if store.variant_done(dst, name, cfg, sweep):
+        if store.finished(dst / name, cfg, sweep):
             continue
-        if store.variant_done(src, name, cfg, sweep):
-            _copy_folder(src / name, dst / name, FILES)
+        if store.finished(src / name, cfg, sweep):
+            _copy_folder(src / name, dst / name, store.FILES)
             copied.append(name)
             continue
         have = slices.finished_slices(dst, name, cfg, sweep)
         for rng, folder in slices.finished_slices(src, name, cfg, sweep).items():
             if rng not in have:
-                _copy_folder(folder, dst / folder.name, FILES)
+                _copy_folder(folder, dst / folder.name, store.FILES)
                 copied.append(folder.name)
         if slices.merge(dst, name, cfg, sweep):
             copied.append(name)
-    if any(store.variant_done(dst, n, c, sweep) for n, c in sweep.variants.items()):
+    if any(store.finished(dst / n, c, sweep) for n, c in sweep.variants.items()):
         store.add_finished(dst, sweep)
     return copied
 
@@ -113,7 +103,7 @@ def transfer(
     ``--set``): whole sweeps, finished variants and finished seed slices. Returns the sweeps from which
     something was copied. Raises ``FileNotFoundError`` when ``src`` is not a folder and
     ``plan.PlanError`` for a bad plan, override or ``only`` name."""
-    from lapsrl_mjx import store, sweeps
+    from lapsrl_mjx import sweeps
     from lapsrl_mjx.plan import PlanError, load_plan, split_overrides
 
     src, dst = Path(src), Path(dst)

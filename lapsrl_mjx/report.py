@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lapsrl_mjx import experiments, results
+from lapsrl_mjx import experiments, results, store
 from lapsrl_mjx.stats import count_masked, mean_se  # noqa: F401  (mean_se: also this module's API)
 
 
@@ -28,7 +28,7 @@ def make_report(results_dir: str | Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     results_dir = Path(results_dir)
-    sweep, metrics, summaries = results.read(results_dir)
+    sweep, metrics, summaries = store.read(results_dir)
     if not metrics:
         raise FileNotFoundError(f"{results_dir} holds no finished variant (no metrics.npz)")
     exp = experiments.get(sweep["experiment"])
@@ -88,7 +88,7 @@ def make_report(results_dir: str | Path) -> list[Path]:
 
 def _stopped(summaries: dict, episodes: int) -> str:
     """``" (stopped early: V after N of E)"`` for the variants a time limit stopped, else ``""``."""
-    done = {n: results.episodes_done({"episodes": episodes, **s}) for n, s in summaries.items()}
+    done = {n: store.episodes_done({"episodes": episodes, **s}) for n, s in summaries.items()}
     short = {n: d for n, d in done.items() if d < episodes}
     if not short:
         return ""

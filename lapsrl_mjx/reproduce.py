@@ -1,7 +1,7 @@
 """``lapsrl-mjx reproduce``: every sweep of the paper's Fig. 1 in order, resumable, then one report.
 
 The list of sweeps, the panel each fills and the ``--quick`` overrides live in ``sweeps/paper.toml``
-(``plan.py``). Each sweep runs through ``store.run_sweep``, the function behind ``lapsrl-mjx run``
+(``plan.py``). Each sweep runs through ``sweep_run.run``, the function behind ``lapsrl-mjx run``
 (same code path, quick mode only adds ``--set`` overrides), into ``OUT/<sweep>/`` with checkpoints in
 ``OUT/checkpoints/<sweep>/``, so an interrupted reproduction continues with ``--resume``. A sweep whose
 file does not exist yet is reported as missing and skipped; one that fails (bad file, checkpoint
@@ -15,14 +15,14 @@ adds the calls up into the wall time of each sweep.
 from __future__ import annotations
 
 import contextlib
-import json
 import shutil
 import sys
 import threading
 import time
 from pathlib import Path
 
-from lapsrl_mjx.plan import LEDGER, Entry, PlanError, load_plan, split_overrides  # noqa: F401  (the API)
+from lapsrl_mjx import store
+from lapsrl_mjx.plan import Entry, PlanError, load_plan, split_overrides  # noqa: F401  (the API)
 
 HEARTBEAT_S = 5.0
 
@@ -35,9 +35,9 @@ class Ledger:
     """``OUT/reproduce.json``: per sweep, the calls that ran it (wall time, status)."""
 
     def __init__(self, out: Path, quick: bool):
-        self.path = out / LEDGER
+        self.path = out / store.LEDGER
         self.lock = threading.Lock()
-        self.data = json.loads(self.path.read_text()) if self.path.exists() else {"sweeps": {}}
+        self.data = store.read_json(self.path) or {"sweeps": {}}
         self.data["quick"] = quick
 
     def start(self, name: str, argv: list[str]) -> dict:
@@ -54,10 +54,7 @@ class Ledger:
 
     def write(self) -> None:
         with self.lock:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = self.path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(self.data, indent=2) + "\n")
-            tmp.replace(self.path)
+            store.write_json(self.path, self.data)
 
     def set_status(self, name: str, status: str) -> None:
         with self.lock:
@@ -116,7 +113,7 @@ def run(
         0 if every existing sweep finished; 2 for bad input; 1 if a sweep failed (the others still ran);
         3 if none failed but the time limit left some unfinished.
     """
-    from lapsrl_mjx import store, sweeps
+    from lapsrl_mjx import sweep_run, sweeps
 
     try:
         plan = load_plan(plan_path)
@@ -130,7 +127,7 @@ def run(
         print(f"lapsrl-mjx: error: {err}", file=sys.stderr)
         return 2
     out = Path(out)
-    ckpt_root = out / "checkpoints"
+    ckpt_root = out / store.CHECKPOINTS
     out.mkdir(parents=True, exist_ok=True)
     if from_dir is not None:
         from lapsrl_mjx import record
@@ -189,7 +186,7 @@ def run(
         argv += ["--quiet"] if quiet else []
         todo = list(sweep.variants)
         if resume:  # variants finished in an earlier call are kept (run merges them into sweep.json)
-            todo = [n for n, c in sweep.variants.items() if not store.variant_done(res_dir, n, c, sweep)]
+            todo = store.unfinished(res_dir, sweep)
             if not todo:  # every variant finished, but the call was cut off before sweep.json
                 store.add_finished(res_dir, sweep)
                 _log(f"{tag}: already complete in {res_dir}/ (sweep.json written): skipped")
@@ -213,7 +210,7 @@ def run(
         with _heartbeat(ledger, call):
             try:  # the variants to run, as `lapsrl-mjx run` with argv would load them
                 todo_sweep = sweeps.load(entry.file, sets, todo)
-                rc = store.run_sweep(
+                rc = sweep_run.run(
                     todo_sweep, out, ckpt_root, resume=resume, time_limit=left, quiet=quiet, report=False
                 )
             except Exception as err:  # noqa: BLE001 - report it and go on with the next sweep

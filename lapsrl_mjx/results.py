@@ -1,20 +1,12 @@
-"""Results on disk: per variant ``metrics.npz`` ([seeds, episodes, ...] arrays) and ``summary.json``.
-
-Layout::
-
-    results/<sweep>/sweep.json                 # the sweep, resolved (every variant's full config)
-    results/<sweep>/<variant>/metrics.npz      # numpy arrays, portable
-    results/<sweep>/<variant>/summary.json     # config, versions, device, wall time, gradient evals
-"""
+"""What a run's ``summary.json`` records beside its identity and timings: the package versions, the
+machine, the calls that ran it, its metrics' totals, and its config read back. Where the files live and
+when a run is finished: :mod:`lapsrl_mjx.store`."""
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.metadata
-import json
 import os
 import platform
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -64,18 +56,6 @@ def device_info() -> dict[str, Any]:
     }
 
 
-def write_variant(directory: Path, metrics: dict[str, np.ndarray], summary: dict[str, Any]) -> None:
-    directory.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(directory / "metrics.npz", **metrics)
-    (directory / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
-
-
-def episodes_done(summary: dict) -> int:
-    """The episodes a variant's ``summary.json`` holds: ``episodes_done`` (fewer than ``episodes`` where a
-    time limit stopped the run), or all of them for a summary from before that field existed."""
-    return int(summary.get("episodes_done", summary["episodes"]))
-
-
 def calls(summary: dict) -> list[dict]:
     """The calls that ran a run (``summary.json``'s ``calls``: episodes from-to, machine, wall and compile
     time) where they cover it from episode 0; none for a run resumed from a checkpoint written before
@@ -84,38 +64,16 @@ def calls(summary: dict) -> list[dict]:
     return kept if kept and kept[0]["from"] == 0 else []
 
 
-def _json_default(o):
-    if dataclasses.is_dataclass(o):
-        return dataclasses.asdict(o)
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def write_json(path: Path, obj: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(obj, indent=2, default=_json_default) + "\n")
-
-
-def read(results_dir: Path) -> tuple[dict, dict[str, dict[str, np.ndarray]], dict[str, dict]]:
-    """Read a sweep's results: ``(sweep_json, {variant: metrics}, {variant: summary})``."""
-    results_dir = Path(results_dir)
-    sweep_file = results_dir / "sweep.json"
-    if not sweep_file.exists():
-        raise FileNotFoundError(
-            f"{results_dir} holds no sweep.json: is it a results folder of 'lapsrl-mjx run'?"
-        )
-    sweep = json.loads(sweep_file.read_text())
-    metrics, summaries = {}, {}
-    for name in sweep["variants"]:
-        d = results_dir / name
-        if (d / "metrics.npz").exists():
-            with np.load(d / "metrics.npz") as z:
-                metrics[name] = {k: z[k] for k in z.files}
-            summaries[name] = json.loads((d / "summary.json").read_text())
-    return sweep, metrics, summaries
+def metrics_record(exp, metrics: dict[str, np.ndarray], cfg) -> dict[str, Any]:
+    """What a ``summary.json`` records of a run's metrics: its gradient evaluations (all of them, and per
+    seed and episode), the non-finite posterior samples and the experiment's summary row."""
+    ge = metrics.get("grad_evals")
+    return {
+        "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
+        "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
+        "nonfinite_samples": int(metrics["nonfinite"].sum()) if "nonfinite" in metrics else None,
+        "summary": exp.summary(metrics, cfg),
+    }
 
 
 def variant_config(exp, values: dict):

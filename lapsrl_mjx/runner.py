@@ -354,61 +354,40 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
     return out
 
 
-def run_sweep(
-    sweep: Any,
+def run_variants(
+    exp: Experiment,
+    cfgs: dict[str, Any],
     *,
-    ckpt_root: Path | None = None,
-    resume: bool = False,
-    progress=None,
+    ckpt_dirs: dict[str, Path | None],
+    group: bool = False,
     on_variant=None,
     deadline: float | None = None,
+    **kw,
 ) -> dict[str, VariantResult]:
-    """Run every selected variant of a loaded sweep (``sweeps.load``): one after another, or, where the
-    sweep says ``group = true``, each :func:`groups` entry of several variants as one program.
+    """Run variants of one experiment, their results kept in memory: one after another or, with
+    ``group``, each :func:`groups` entry of several variants as one program (:func:`run_group`).
 
     Args:
-        sweep: a ``sweeps.Sweep``.
-        ckpt_root: checkpoints go to ``ckpt_root / variant``; ``None`` for none.
-        resume: continue each variant from its newest checkpoint.
-        progress: ``progress(variant, episodes_done, episodes_total)`` after each chunk, or ``None``.
-        on_variant: ``on_variant(variant, cfg, result)`` as each variant finishes (e.g. to write it).
-        deadline: a ``time.perf_counter()`` value (see :func:`run_variant`); variants not started by
-            then are skipped (absent from the result); the first runs at least one chunk.
+        cfgs: ``{variant: config}``, in order.
+        ckpt_dirs: ``{variant: checkpoint folder or None}``.
+        group: run the variants that differ only in traced numbers as one program.
+        on_variant: ``on_variant(variant, result)`` as each variant finishes (e.g. to write it).
+        deadline: as :func:`run_variant`'s; variants not started by then are skipped (absent from the
+            result); the first runs at least one chunk.
+        kw: ``seeds``, ``seed_start``, ``base_seed``, ``episodes``, ``chunk``, ``resume``, ``progress``
+            (``progress(variant, episodes_done, episodes_total)``) and the rest of :func:`run_group`'s.
 
     Returns:
         ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as ``run_variant`` does.
     """
-    from lapsrl_mjx import experiments, sweeps
-
-    exp = experiments.get(sweep.experiment)
-    start, stop = sweep.seed_range or (0, sweep.seeds)
-    batches = groups(sweep.variants) if sweep.group else [[n] for n in sweep.variants]
     out = {}
-    for names in batches:
+    for names in groups(cfgs) if group else [[n] for n in cfgs]:
         if deadline is not None and out and time.perf_counter() >= deadline:
             break  # the first variant always runs at least one chunk
-        folders = {n: sweeps.folder_name(n, sweep.seed_range) for n in names}
-        common = {
-            "seeds": stop - start,
-            "seed_start": start,
-            "base_seed": sweep.seed,
-            "episodes": sweep.episodes,
-            "chunk": sweep.chunk,
-            "resume": resume,
-            "deadline": deadline,
-        }
-        ckpt = {n: None if ckpt_root is None else Path(ckpt_root) / folders[n] for n in names}
-        if len(names) == 1:
-            name = names[0]
-            prog = None if progress is None else (lambda d, t, name=name: progress(name, d, t))
-            done = {
-                name: run_variant(exp, sweep.variants[name], ckpt_dir=ckpt[name], progress=prog, **common)
-            }
-        else:
-            cfgs = {n: sweep.variants[n] for n in names}
-            done = run_group(exp, cfgs, ckpt_dirs=ckpt, progress=progress, **common)
+        dirs = {n: ckpt_dirs[n] for n in names}
+        done = run_group(exp, {n: cfgs[n] for n in names}, ckpt_dirs=dirs, deadline=deadline, **kw)
         for name, res in done.items():
             if on_variant is not None:
-                on_variant(name, sweep.variants[name], res)
-            out[name] = res
+                on_variant(name, res)
+        out.update(done)
     return out

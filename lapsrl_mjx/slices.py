@@ -13,23 +13,16 @@ whose times add the slices' up and which lists them under ``slices``.
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
 import numpy as np
 
-_NAME = re.compile(r"^(?P<variant>.+)\.seeds_(?P<a>\d+)_(?P<b>\d+)$")
+from lapsrl_mjx import results, store
 
 
 class SliceError(ValueError):
     """A bad ``--seed-range``; ``str(err)`` is one line."""
-
-
-def parse_name(name: str) -> tuple[str, int, int] | None:
-    """A slice folder's name ``V.seeds_A_B`` as ``(V, A, B)``; ``None`` for any other name."""
-    m = _NAME.match(name)
-    return (m["variant"], int(m["a"]), int(m["b"])) if m else None
 
 
 def runs_text(seeds) -> str:
@@ -56,25 +49,22 @@ def parse_range(text: str, seeds: int) -> tuple[int, int]:
 
 
 def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], Path]:
-    """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` that ran every episode of this
-    config, seed count and base seed (``store.finished``)."""
+    """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` finished for this config and the
+    sweep's identity (``store.finished``)."""
     return {
         ab: d for ab, (d, done) in progress(sweep_dir, variant, cfg, sweep).items() if done == sweep.episodes
     }
 
 
 def progress(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], tuple[Path, int]]:
-    """``{(A, B): (folder, episodes done)}`` of the variant's slices in ``sweep_dir`` of this config, seed
-    count and base seed, finished or stopped by a time limit before their last episode (``--resume``
+    """``{(A, B): (folder, episodes done)}`` of the variant's slices in ``sweep_dir`` of this config and
+    the sweep's identity, finished or stopped by a time limit before their last episode (``--resume``
     continues those)."""
-    from lapsrl_mjx import store
-
     found = {}
-    for d in sorted(Path(sweep_dir).glob(f"{variant}.seeds_*_*")):
-        m = parse_name(d.name)
-        done = store.episodes_of(d, cfg, sweep) if m and m[0] == variant else None
+    for d, (v, a, b) in store.slice_folders(sweep_dir):
+        done = store.episodes_of(d, cfg, sweep) if v == variant else None
         if done is not None:
-            found[m[1:]] = (d, done)
+            found[(a, b)] = (d, done)
     return found
 
 
@@ -102,7 +92,7 @@ def concatenated(folders) -> dict[str, np.ndarray]:
     ``ValueError`` when they hold different metrics."""
     parts = []
     for folder in folders:
-        with np.load(Path(folder) / "metrics.npz") as z:
+        with np.load(Path(folder) / store.METRICS) as z:
             parts.append({k: z[k] for k in z.files})
     if any(p.keys() != parts[0].keys() for p in parts):
         raise ValueError("the slices hold different metrics")
@@ -112,36 +102,34 @@ def concatenated(folders) -> dict[str, np.ndarray]:
 def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
     """Write ``sweep_dir/variant/`` from the finished slices when they cover every seed; returns whether
     it did (``False``: slices missing, or the variant's result is already there)."""
-    from lapsrl_mjx import experiments, results
+    from lapsrl_mjx import experiments
 
     sweep_dir = Path(sweep_dir)
-    if (sweep_dir / variant / "metrics.npz").exists():
+    if (sweep_dir / variant / store.METRICS).exists():
         return False
     have = finished_slices(sweep_dir, variant, cfg, sweep)
     tiles = cover(have, sweep.seeds)
     if tiles is None:
         return False
-    records = [json.loads((have[r] / "summary.json").read_text()) for r in tiles]
+    records = [store.read_summary(have[r]) for r in tiles]
     try:
         metrics = concatenated([have[r] for r in tiles])
     except ValueError:
         raise ValueError(f"{sweep_dir}: the slices of {variant} hold different metrics") from None
-    exp = experiments.get(sweep.experiment)
     last = records[-1]
-    ge = metrics.get("grad_evals")
     summary = {
-        **{k: last.get(k) for k in ("sweep", "experiment", "variant", "config", "episodes", "chunk", "seed")},
-        "seeds": sweep.seeds,
+        "sweep": last.get("sweep"),
+        "variant": last.get("variant"),
+        **store.RunIdentity.of(sweep)._asdict(),
+        "config": last.get("config"),
         "episodes_done": sweep.episodes,
+        "chunk": last.get("chunk"),
         "resumed_from": 0,
         "wall_time_s": float(sum(r["wall_time_s"] for r in records)),
         "compile_time_s": float(sum(r.get("compile_time_s") or 0.0 for r in records)),
         # every chunk of every slice: their sum is the GPU time of the whole variant
         "chunk_times_s": [t for r in records for t in r.get("chunk_times_s") or []],
-        "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
-        "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
-        "nonfinite_samples": int(metrics["nonfinite"].sum()) if "nonfinite" in metrics else None,
-        "summary": exp.summary(metrics, cfg),
+        **results.metrics_record(experiments.get(sweep.experiment), metrics, cfg),
         "slices": [
             {
                 "seed_range": list(r),
@@ -159,5 +147,5 @@ def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
         "device": last.get("device"),
         **({"environment": last["environment"]} if last.get("environment") else {}),
     }
-    results.write_variant(sweep_dir / variant, metrics, summary)
+    store.write_variant(sweep_dir / variant, metrics, summary)
     return True

@@ -1,106 +1,229 @@
-"""The results folder of sweeps and its checkpoints: the layout, what "finished" means, and
-:func:`run_sweep`, the one library function that runs a sweep into it (``lapsrl-mjx run`` and
-``lapsrl-mjx reproduce`` both call it).
+"""The results folder of sweeps: its layout, what "finished" means, and the one atomic write.
 
-Layout, for ``OUT`` and a checkpoint root ``CKPT``::
+Pure path and JSON logic: no jax, and nothing printed (callers print). :mod:`lapsrl_mjx.sweep_run`
+writes into it; ``reproduce``, ``record``, ``slices`` and the reports ask it what a folder holds.
 
-    OUT/<sweep>/sweep.json                       the sweep, resolved: every listed variant's config
-    OUT/<sweep>/<variant>/summary.json           a variant's record (variant_record)
-    OUT/<sweep>/<variant>/metrics.npz            its metrics, [seeds, episodes, ...]
-    OUT/<sweep>/<variant>.seeds_A_B/             a seed slice of it (slices.py), merged once they cover
-    CKPT/<sweep>/<variant or slice folder>/      orbax checkpoints (runner, checkpointing.py)
+Layout, for a results root ``OUT`` and a checkpoint root ``CKPT``::
 
-A variant is finished in ``OUT/<sweep>`` when its summary.json has the same config, seeds, episodes
-and base seed as the loaded sweep's and every episode done (:func:`variant_done`); a sweep is
-complete when sweep.json lists every selected variant and each is finished (:func:`sweep_complete`).
+    OUT/<sweep>/sweep.json                   the sweep, resolved: every listed variant's config (sweep_record)
+    OUT/<sweep>/<variant>/summary.json       a variant's record (sweep_run.variant_record)
+    OUT/<sweep>/<variant>/metrics.npz        its metrics, [seeds, episodes, ...]
+    OUT/<sweep>/<variant>.seeds_A_B/         a seed slice of it (folder_name; slices.py merges them)
+    CKPT/<sweep>/<variant or slice folder>/  orbax checkpoints (runner, checkpointing.py)
+
+A reproduce folder (``lapsrl-mjx reproduce``) is such an ``OUT`` with its ledger ``OUT/reproduce.json`` and
+``CKPT = OUT/checkpoints``.
+
+A run is identified by its experiment, seed count, episodes and base seed (:class:`RunIdentity`). A folder
+(a variant's or a seed slice's) is finished for a config when its summary.json has the sweep's identity
+and that config and every episode is done (:func:`finished`: a run its time limit stopped wrote a partial
+result); a sweep is complete when its sweep.json has the sweep's identity and lists every selected
+variant, each finished (:func:`sweep_complete`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
+import os
+import re
 import shutil
-import sys
-import time
+import threading
 from pathlib import Path
+from typing import Any, NamedTuple
 
-from lapsrl_mjx import results, settings
+import numpy as np
+
+from lapsrl_mjx import settings
+
+SWEEP_FILE = "sweep.json"
+SUMMARY = "summary.json"
+METRICS = "metrics.npz"
+FILES = (SUMMARY, METRICS)  # a variant's or a seed slice's result
+LEDGER = "reproduce.json"  # a reproduce folder's ledger: every call of every sweep (reproduce.py)
+CHECKPOINTS = "checkpoints"  # a reproduce folder's checkpoint root
+_SLICE = re.compile(r"^(?P<variant>.+)\.seeds_(?P<a>\d+)_(?P<b>\d+)$")
 
 
-def finished(folder: Path, cfg, sweep) -> bool:
-    """Whether ``folder`` (a variant's or a seed slice's) holds the finished results of this config: its
-    summary.json has the same config, seeds, episodes and base seed, and every episode done (a run
-    stopped by its time limit writes a partial result, which is not finished)."""
-    done = episodes_of(folder, cfg, sweep)
-    return done is not None and done == sweep.episodes
+class RunIdentity(NamedTuple):
+    """What a result must share with a sweep to be of it (besides each variant's config)."""
+
+    experiment: str
+    seeds: int
+    episodes: int
+    seed: int
+
+    @classmethod
+    def of(cls, sweep) -> RunIdentity:
+        """The identity of a loaded sweep (``sweeps.Sweep``)."""
+        return cls(sweep.experiment, sweep.seeds, sweep.episodes, sweep.seed)
+
+    def matches(self, record: dict) -> bool:
+        """Whether a ``summary.json`` or ``sweep.json`` record has this identity."""
+        return all(record.get(k) == v for k, v in self._asdict().items())
+
+
+def folder_name(variant: str, seed_range: tuple[int, int] | None) -> str:
+    """A variant's results and checkpoint folder: its name, or for seeds ``A..B-1`` of it (a slice)
+    ``VARIANT.seeds_A_B``."""
+    return variant if seed_range is None else f"{variant}.seeds_{seed_range[0]}_{seed_range[1]}"
+
+
+def parse_name(name: str) -> tuple[str, int, int] | None:
+    """A slice folder's name ``V.seeds_A_B`` as ``(V, A, B)``; ``None`` for any other name."""
+    m = _SLICE.match(name)
+    return (m["variant"], int(m["a"]), int(m["b"])) if m else None
+
+
+def slice_folders(sweep_dir: Path) -> list[tuple[Path, tuple[str, int, int]]]:
+    """``(folder, (V, A, B))`` of every seed slice folder in ``sweep_dir``, by name."""
+    found = ((d, parse_name(d.name)) for d in sorted(Path(sweep_dir).glob("*.seeds_*_*")))
+    return [(d, parsed) for d, parsed in found if parsed is not None]
+
+
+def has_result(folder: Path) -> bool:
+    """Whether ``folder`` holds a result (both its files; finished or not)."""
+    return all((Path(folder) / f).exists() for f in FILES)
+
+
+def read_json(path: Path, default: Any = None) -> Any:
+    """The JSON in ``path``, or ``default`` where there is no such file."""
+    path = Path(path)
+    return json.loads(path.read_text()) if path.exists() else default
+
+
+def read_summary(folder: Path) -> dict:
+    """A variant's or slice's ``summary.json``."""
+    return json.loads((Path(folder) / SUMMARY).read_text())
+
+
+def episodes_done(summary: dict) -> int:
+    """The episodes a ``summary.json`` holds: ``episodes_done`` (fewer than ``episodes`` where a time limit
+    stopped the run), or all of them for a summary from before that field existed."""
+    return int(summary.get("episodes_done", summary["episodes"]))
+
+
+def ran_all(summary: dict) -> bool:
+    """Whether a ``summary.json`` holds every episode of its run (whatever sweep it is of)."""
+    return "episodes" in summary and episodes_done(summary) >= summary["episodes"]
 
 
 def episodes_of(folder: Path, cfg, sweep) -> int | None:
-    """The episodes ``folder`` holds of this config (its summary.json's ``episodes_done``: all of them
-    when finished, fewer for a run its time limit stopped), or ``None`` where it holds no result of the
-    same config, seeds, episodes and base seed."""
-    if not (folder / "metrics.npz").exists() or not (folder / "summary.json").exists():
+    """The episodes ``folder`` holds of this config (all of them when finished, fewer for a run its time
+    limit stopped), or ``None`` where it holds no result of the sweep's identity and this config."""
+    if not has_result(folder):
         return None
-    done = json.loads((folder / "summary.json").read_text())
-    if "episodes" not in done or any(done.get(k) != getattr(sweep, k) for k in ("seeds", "episodes", "seed")):
+    record = read_summary(folder)
+    if not RunIdentity.of(sweep).matches(record):
         return None
     # the settings it ran with, read as the config is now (settings.build, lenient): settings the package
     # no longer has were options of the same chain and are left out, settings added since take their
     # default (the behaviour before they existed), flat names of older folders find their parts
     try:
-        have = settings.build(type(cfg), done.get("config") or {}, lenient=True)
+        have = settings.build(type(cfg), record.get("config") or {}, lenient=True)
     except (TypeError, ValueError):
         return None
-    return results.episodes_done(done) if settings.to_dict(have) == settings.to_dict(cfg) else None
+    return episodes_done(record) if settings.to_dict(have) == settings.to_dict(cfg) else None
 
 
-def variant_done(results_dir: Path, name: str, cfg, sweep) -> bool:
-    """Whether ``results_dir/name`` holds the variant's finished results (:func:`finished`)."""
-    return finished(results_dir / name, cfg, sweep)
+def finished(folder: Path, cfg, sweep) -> bool:
+    """Whether ``folder`` (a variant's or a seed slice's) holds the finished results of this config."""
+    return episodes_of(folder, cfg, sweep) == sweep.episodes
 
 
-def sweep_complete(results_dir: Path, sweep) -> bool:
-    """Whether ``results_dir`` holds every selected variant of ``sweep`` (a loaded Sweep), sweep.json too."""
-    f = results_dir / "sweep.json"
-    if not f.exists():
-        return False
-    record = json.loads(f.read_text())
-    if any(record.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
-        return False
-    return all(n in record.get("variants", {}) for n in sweep.variants) and all(
-        variant_done(results_dir, n, c, sweep) for n, c in sweep.variants.items()
+def unfinished(sweep_dir: Path, sweep) -> list[str]:
+    """The selected variants of ``sweep`` not finished in ``sweep_dir``, in order."""
+    return [n for n, c in sweep.variants.items() if not finished(Path(sweep_dir) / n, c, sweep)]
+
+
+def sweep_complete(sweep_dir: Path, sweep) -> bool:
+    """Whether ``sweep_dir`` holds every selected variant of ``sweep`` finished, and a sweep.json of the
+    sweep's identity that lists them."""
+    record = read_json(Path(sweep_dir) / SWEEP_FILE)
+    return (
+        record is not None
+        and RunIdentity.of(sweep).matches(record)
+        and all(n in record.get("variants", {}) for n in sweep.variants)
+        and not unfinished(sweep_dir, sweep)
     )
 
 
-def add_finished(results_dir: Path, sweep) -> None:
+def holds_sweeps(folder: Path) -> bool:
+    """Whether ``folder`` is a reproduce folder or a folder of sweep folders (not one sweep's)."""
+    folder = Path(folder)
+    return (folder / LEDGER).exists() or any(folder.glob(f"*/{SWEEP_FILE}"))
+
+
+def sweep_folders(folder: Path) -> list[Path]:
+    """``folder`` where it is a sweep's results folder (holds sweep.json), else its subfolders that are."""
+    folder = Path(folder)
+    if (folder / SWEEP_FILE).exists():
+        return [folder]
+    return sorted(p for p in folder.iterdir() if (p / SWEEP_FILE).exists())
+
+
+def sweep_record(sweep, variants: dict, wall_time_s: float | None) -> dict:
+    """The ``sweep.json`` record of ``sweep`` listing ``variants`` (``{variant: config as a dict}``)."""
+    return {
+        "name": sweep.name,
+        "path": sweep.path,
+        "experiment": sweep.experiment,
+        "description": sweep.description,
+        "seeds": sweep.seeds,
+        "episodes": sweep.episodes,
+        "chunk": sweep.chunk,
+        "seed": sweep.seed,
+        **({"group": True} if sweep.group else {}),
+        "variants": variants,
+        "wall_time_s": wall_time_s,
+    }
+
+
+def _in_file_order(variants: dict, sweep) -> dict:
+    rank = {n: i for i, n in enumerate(sweep.declared)}
+    return dict(sorted(variants.items(), key=lambda kv: rank.get(kv[0], len(rank))))
+
+
+def list_run(sweep_dir: Path, sweep, names, wall_time_s: float) -> None:
+    """Write sweep.json after a run of the variants ``names`` of ``sweep`` (their results in ``sweep_dir``):
+    the run's record, listing them beside the variants an earlier run of the same identity listed (e.g.
+    one started with ``--variants``) whose metrics are there, in the sweep file's order. Under a lock: runs
+    of other variants may finish at the same time."""
+    sweep_dir = Path(sweep_dir)
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    new = {n: settings.to_dict(sweep.variants[n]) for n in names}
+    with locked(sweep_dir / ".sweep.lock"):
+        old = read_json(sweep_dir / SWEEP_FILE)
+        if old is not None and RunIdentity.of(sweep).matches(old):
+            kept = {k: v for k, v in old.get("variants", {}).items() if (sweep_dir / k / METRICS).exists()}
+            new = {**kept, **new}
+        write_json(sweep_dir / SWEEP_FILE, sweep_record(sweep, _in_file_order(new, sweep), wall_time_s))
+
+
+def add_finished(sweep_dir: Path, sweep) -> None:
     """List in sweep.json the variants finished in earlier calls that it lacks, writing it if there is none
     (a call cut off before the sweep's end writes no sweep.json, and the next call runs only the
-    unfinished variants, or none)."""
-    f = results_dir / "sweep.json"
-    keys = ("name", "path", "experiment", "description", "seeds", "episodes", "chunk", "seed")
-    fresh = {k: getattr(sweep, k) for k in keys} | {"variants": {}, "wall_time_s": None}
-    record = json.loads(f.read_text()) if f.exists() else fresh
-    if any(record.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
+    unfinished variants, or none); a sweep.json of another identity is left as it is."""
+    sweep_dir = Path(sweep_dir)
+    record = read_json(sweep_dir / SWEEP_FILE) or sweep_record(sweep, {}, None)
+    if not RunIdentity.of(sweep).matches(record):
         return
     have = dict(record.get("variants", {}))
     for n, c in sweep.variants.items():
-        if n not in have and variant_done(results_dir, n, c, sweep):
-            have[n] = json.loads((results_dir / n / "summary.json").read_text())["config"]
-    rank = {n: i for i, n in enumerate(sweep.declared)}
-    record["variants"] = dict(sorted(have.items(), key=lambda kv: rank.get(kv[0], len(rank))))
+        if n not in have and finished(sweep_dir / n, c, sweep):
+            have[n] = read_summary(sweep_dir / n)["config"]
+    record["variants"] = _in_file_order(have, sweep)
     if record.get("wall_time_s") is None:  # written here: the variants' own wall times, added up
-        walls = [json.loads((results_dir / n / "summary.json").read_text())["wall_time_s"] for n in have]
-        record["wall_time_s"] = float(sum(walls))
-    tmp = f.with_suffix(".tmp")
-    tmp.write_text(json.dumps(record, indent=2) + "\n")
-    tmp.replace(f)
+        record["wall_time_s"] = float(sum(read_summary(sweep_dir / n)["wall_time_s"] for n in have))
+    write_json(sweep_dir / SWEEP_FILE, record)
 
 
-def prune(ckpt_dir: Path, results_dir: Path, sweep) -> None:
-    """Delete the checkpoints of every variant of ``sweep`` whose results in ``results_dir`` are finished."""
+def prune(ckpt_dir: Path, sweep_dir: Path, sweep) -> None:
+    """Delete the checkpoints of every variant of ``sweep`` whose results in ``sweep_dir`` are finished."""
     for n, c in sweep.variants.items():
-        if variant_done(results_dir, n, c, sweep):
-            shutil.rmtree(ckpt_dir / n, ignore_errors=True)
+        if finished(Path(sweep_dir) / n, c, sweep):
+            shutil.rmtree(Path(ckpt_dir) / n, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -116,194 +239,56 @@ def locked(path: Path):
         yield
 
 
-def merge_variants(path: Path, record: dict) -> dict:
-    """Variants already in ``path`` from an earlier run of the same sweep (same experiment, seeds,
-    episodes and base seed, e.g. one started with ``--variants``) stay listed beside the new ones."""
-    if not path.exists():
-        return record["variants"]
-    old = json.loads(path.read_text())
-    same = all(old.get(k) == record[k] for k in ("experiment", "seeds", "episodes", "seed"))
-    if not same:
-        return record["variants"]
-    kept = {k: v for k, v in old.get("variants", {}).items() if (path.parent / k / "metrics.npz").exists()}
-    return {**kept, **record["variants"]}
+def _json_default(o):
+    if dataclasses.is_dataclass(o):
+        return dataclasses.asdict(o)
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
 
 
-def variant_record(sweep, name: str, res) -> dict:
-    """The ``summary.json`` record of one finished variant (its config, timings, the experiment's
-    summary row, versions and device)."""
-    from lapsrl_mjx import experiments
-
-    exp = experiments.get(sweep.experiment)
-    cfg = sweep.variants[name]
-    ge = res.metrics.get("grad_evals")
-    return {
-        "sweep": sweep.name,
-        "experiment": sweep.experiment,
-        "variant": name,
-        "config": settings.to_dict(cfg),
-        "seeds": sweep.seeds,
-        "episodes": sweep.episodes,
-        "episodes_done": int(next(iter(res.metrics.values())).shape[1]) if res.metrics else 0,
-        "chunk": sweep.chunk,
-        "seed": sweep.seed,
-        **({"seed_range": list(sweep.seed_range)} if sweep.seed_range else {}),
-        **({"group": list(res.group)} if res.group else {}),
-        "resumed_from": res.resumed_from,
-        "wall_time_s": res.wall_time_s,
-        "compile_time_s": res.compile_time_s,
-        "chunk_times_s": res.chunk_times_s,
-        "calls": res.calls,
-        "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
-        "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
-        "nonfinite_samples": int(res.metrics["nonfinite"].sum()) if "nonfinite" in res.metrics else None,
-        "summary": exp.summary(res.metrics, cfg),
-        "versions": results.versions(),
-        "device": results.device_info(),
-        **({"environment": env} if (env := exp.environment and exp.environment(cfg)) else {}),
-    }
-
-
-def sweep_record(sweep, wall_time_s: float) -> dict:
-    """The ``sweep.json`` record of a run: the sweep's settings and every selected variant's config."""
-    return {
-        "name": sweep.name,
-        "path": sweep.path,
-        "experiment": sweep.experiment,
-        "description": sweep.description,
-        "seeds": sweep.seeds,
-        "episodes": sweep.episodes,
-        "chunk": sweep.chunk,
-        "seed": sweep.seed,
-        **({"group": True} if sweep.group else {}),
-        "variants": {name: settings.to_dict(cfg) for name, cfg in sweep.variants.items()},
-        "wall_time_s": wall_time_s,
-    }
-
-
-def _say(msg: str) -> None:
-    print(msg, file=sys.stderr)
-
-
-def run_sweep(
-    sweep,
-    out: Path,
-    checkpoints: Path | None,
-    *,
-    resume: bool = False,
-    fresh: bool = False,
-    time_limit: float | None = None,
-    quiet: bool = False,
-    report: bool = True,
-) -> int:
-    """Run a loaded sweep (``sweeps.load``; its ``variants`` are those to run, a seed slice where
-    ``seed_range`` is set) into ``out/<sweep>/``, checkpoints under ``checkpoints/<sweep>/``.
-
-    Each variant's results are written as it finishes (partial where ``time_limit`` stopped it);
-    slices that now cover every seed are merged; sweep.json lists the finished variants beside those
-    of earlier runs; with ``report`` the sweep's figure and summary are drawn. Progress goes to
-    stderr: a bar, or with ``quiet`` one line per chunk.
-
-    Args:
-        sweep: a ``sweeps.Sweep``.
-        out: the results root.
-        checkpoints: the checkpoint root, or ``None`` for no checkpoints.
-        resume: continue each variant from its newest checkpoint.
-        fresh: delete the variants' checkpoints first.
-        time_limit: seconds from now: stop after the chunk that ends past it (checkpoint kept).
-        quiet: no progress bar.
-        report: draw the sweep's report when done.
-
-    Returns:
-        0, or 2 where a checkpoint of another configuration (or one without ``resume``) is in the way.
-    """
-    from lapsrl_mjx import mesh, runner  # imports jax
-
-    mesh.maybe_initialize_distributed()
-    import jax
-
-    from lapsrl_mjx import results, slices, sweeps
-
-    t0 = time.perf_counter()
-    out_dir = Path(out) / sweep.name
-    ckpt_root = None if checkpoints is None else Path(checkpoints) / sweep.name
-    folders = {  # the variant's results and checkpoints, or its slice's
-        n: sweeps.folder_name(n, sweep.seed_range) for n in sweep.variants
-    }
-    if fresh and ckpt_root is not None:
-        for name in sweep.variants:
-            shutil.rmtree(ckpt_root / folders[name], ignore_errors=True)
-    is_main = jax.process_index() == 0
-    _say(
-        f"{sweep.name}: experiment {sweep.experiment}, {len(sweep.variants)} variant(s), "
-        f"{sweep.seeds} seeds"
-        + (f" (this run: {sweep.seed_range[0]}..{sweep.seed_range[1] - 1})" if sweep.seed_range else "")
-        + f", {sweep.episodes} episodes in chunks of {sweep.chunk}, on {len(jax.devices())} x "
-        f"{jax.devices()[0].device_kind}"
-    )
-    bar = None
-    if not quiet and is_main:
-        from tqdm import tqdm
-
-        bar = tqdm(total=sweep.episodes * len(sweep.variants), unit="ep", file=sys.stderr, dynamic_ncols=True)
-    last: dict[str, int] = {}
-
-    def progress(name, done, total):
-        if bar is not None:
-            bar.set_description(name)
-            bar.update(done - last.get(name, 0))
-        elif is_main:  # quiet: one line per chunk, for logs
-            _say(f"{name}: {done}/{total} episodes, {time.perf_counter() - t0:.1f} s")
-        last[name] = done
-
-    def finished(name, cfg, res):
-        if bar is not None and res.resumed_from:
-            bar.write(f"{name}: resumed at episode {res.resumed_from}")
-        done = next(iter(res.metrics.values())).shape[1] if res.metrics else 0
-        if done < sweep.episodes and is_main:
-            _say(f"{name}: stopped at {done}/{sweep.episodes} episodes (time limit); --resume continues")
-        if is_main:
-            record = variant_record(sweep, name, res)
-            results.write_variant(out_dir / folders[name], res.metrics, record)
-
+def _atomic(path: Path, write) -> None:
+    """Call ``write(file)`` on a new file beside ``path`` (named for this process and thread), then move it
+    onto ``path``: a reader, or a call cut off mid-write, sees the old file or the new one whole."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     try:
-        deadline = None if time_limit is None else t0 + time_limit
-        runner.run_sweep(
-            sweep,
-            ckpt_root=ckpt_root,
-            resume=resume,
-            progress=progress,
-            on_variant=finished,
-            deadline=deadline,
-        )
-    except runner.CheckpointMismatch as err:
-        _say(f"lapsrl-mjx: error: {err}")
-        return 2
+        with open(tmp, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
     finally:
-        if bar is not None:
-            bar.close()
-    if not is_main:
-        return 0
-    record = sweep_record(sweep, time.perf_counter() - t0)
-    if sweep.seed_range:  # only the variants whose slices now cover every seed enter sweep.json
-        whole = [n for n, c in sweep.variants.items() if slices.merge(out_dir, n, c, sweep)]
-        for n in whole:
-            _say(f"{n}: slices cover all {sweep.seeds} seeds, merged into {out_dir / n}/")
-        record["variants"] = {n: v for n, v in record["variants"].items() if n in whole}
-        if not whole:
-            _say(f"results: {out_dir}/ (slice {sweep.seed_range[0]}:{sweep.seed_range[1]})")
-            return 0
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with locked(out_dir / ".sweep.lock"):  # runs of other variants may finish at the same time
-        merged = merge_variants(out_dir / "sweep.json", record)
-        rank = {name: i for i, name in enumerate(sweep.declared)}  # the sweep file's order
-        record["variants"] = dict(sorted(merged.items(), key=lambda kv: rank.get(kv[0], len(rank))))
-        results.write_json(out_dir / "sweep.json", record)
-    _say(f"results: {out_dir}/")
-    if report:
-        from lapsrl_mjx import report as sweep_report
+        tmp.unlink(missing_ok=True)
 
-        for path in sweep_report.make_report(out_dir):
-            _say(f"wrote {path}")
-        print((out_dir / "summary.md").read_text())
-    return 0
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON to ``path`` (atomically; numpy values and dataclasses as JSON)."""
+    text = json.dumps(obj, indent=2, default=_json_default) + "\n"
+    _atomic(path, lambda f: f.write(text.encode()))
+
+
+def write_variant(folder: Path, metrics: dict[str, np.ndarray], summary: dict) -> None:
+    """Write a variant's or slice's result: ``metrics.npz``, then ``summary.json`` (each atomically)."""
+    _atomic(Path(folder) / METRICS, lambda f: np.savez_compressed(f, **metrics))
+    write_json(Path(folder) / SUMMARY, summary)
+
+
+def read(sweep_dir: Path) -> tuple[dict, dict[str, dict[str, np.ndarray]], dict[str, dict]]:
+    """Read a sweep's results: ``(sweep_json, {variant: metrics}, {variant: summary})`` of the variants its
+    sweep.json lists that have metrics."""
+    sweep_dir = Path(sweep_dir)
+    if not (sweep_dir / SWEEP_FILE).exists():
+        raise FileNotFoundError(
+            f"{sweep_dir} holds no {SWEEP_FILE}: is it a results folder of 'lapsrl-mjx run'?"
+        )
+    sweep = read_json(sweep_dir / SWEEP_FILE)
+    metrics, summaries = {}, {}
+    for name in sweep["variants"]:
+        d = sweep_dir / name
+        if (d / METRICS).exists():
+            with np.load(d / METRICS) as z:
+                metrics[name] = {k: z[k] for k in z.files}
+            summaries[name] = read_summary(d)
+    return sweep, metrics, summaries

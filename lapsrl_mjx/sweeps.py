@@ -213,9 +213,3 @@ def load(path: str | Path, overrides: list[str] = (), only: list[str] | None = N
         declared=declared,
         group=raw.get("group", False),
     )
-
-
-def folder_name(variant: str, seed_range: tuple[int, int] | None) -> str:
-    """A variant's results and checkpoint folder: its name, or for seeds ``A..B-1`` of it (a slice)
-    ``VARIANT.seeds_A_B``."""
-    return variant if seed_range is None else f"{variant}.seeds_{seed_range[0]}_{seed_range[1]}"

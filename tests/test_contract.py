@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from lapsrl_mjx import experiments, runner, settings, store
+from lapsrl_mjx import experiments, runner, settings, sweep_run
 from lapsrl_mjx.experiments import reacher_common
 
 
@@ -59,7 +59,7 @@ def test_contract(name, tmp_path):
     )
     mjx = name.startswith("reacher")  # every Reacher experiment's TINY runs the MJX Reacher
     want = {"mjx_jacobian": reacher_common.JACOBIAN} if mjx else None
-    assert store.variant_record(sweep, "v", res).get("environment") == want, name
+    assert sweep_run.variant_record(sweep, "v", res).get("environment") == want, name
     part = run(ckpt_dir=tmp_path / "ck", stop_after_chunks=1)
     assert part.metrics[next(iter(ref))].shape[1] == 1
     resumed = run(ckpt_dir=tmp_path / "ck", resume=True)

@@ -160,7 +160,7 @@ def test_run_writes_each_variant_of_a_group_as_its_own(tmp_path):
 def test_slices_of_a_group_merge_with_their_group_and_count_once(tmp_path):
     import json
 
-    from lapsrl_mjx import results
+    from lapsrl_mjx import store
     from lapsrl_mjx.paper_report.data import Sweep
     from lapsrl_mjx.paper_report.extras import program_runs
 
@@ -185,7 +185,7 @@ def test_slices_of_a_group_merge_with_their_group_and_count_once(tmp_path):
     for s in summaries.values():  # merged from both slices, each slice's record names its program
         assert [(r["seed_range"], r.get("group")) for r in s["slices"]] == [([0, 1], pair), ([1, 2], pair)]
     # the two slices are two programs' runs, not four: each counted once with both variants
-    sweep_json, metrics, summaries = results.read(out / "g")
+    sweep_json, metrics, summaries = store.read(out / "g")
     runs = program_runs(Sweep(None, out / "g", sweep_json, metrics, summaries))
     assert sorted(runs) == [(tuple(pair), (0, 1)), (tuple(pair), (1, 2))], runs
     first = summaries["lapsrl_gaussian"]["slices"][0]["chunk_time_s"]

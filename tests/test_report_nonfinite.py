@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from lapsrl_mjx import report, results, stats
+from lapsrl_mjx import report, stats, store
 from lapsrl_mjx.experiments import bandit
 from lapsrl_mjx.settings import build
 
@@ -36,9 +36,9 @@ def _write(tmp_path, variants):
     cfg = dataclasses.asdict(build(bandit.Config, episodes=4))
     device = {"device_count": 1, "device_kind": "cpu", "platform": "cpu"}
     for name, m in variants.items():
-        results.write_variant(out / name, m, {"wall_time_s": 1.0, "device": device, "resumed_from": 0})
+        store.write_variant(out / name, m, {"wall_time_s": 1.0, "device": device, "resumed_from": 0})
     sweep = {"name": "bandit", "experiment": "bandit", "episodes": 4, "variants": {k: cfg for k in variants}}
-    results.write_json(out / "sweep.json", sweep)
+    store.write_json(out / "sweep.json", sweep)
     return out
 
 

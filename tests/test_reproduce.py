@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, run_cli
 
-from lapsrl_mjx import paper_report, results
+from lapsrl_mjx import paper_report, results, store
 from lapsrl_mjx.settings import build
 
 
@@ -58,7 +58,7 @@ def _summary(name, wall):
 def _write_sweep(root, name, experiment, variants: dict, metrics: dict, episodes: int, seeds: int):
     d = root / name
     for v, m in metrics.items():
-        results.write_variant(d / v, m, _summary(v, 1.5))
+        store.write_variant(d / v, m, _summary(v, 1.5))
     record = {
         "name": name,
         "path": f"sweeps/{name}.toml",
@@ -70,7 +70,7 @@ def _write_sweep(root, name, experiment, variants: dict, metrics: dict, episodes
         "variants": variants,
         "wall_time_s": 3.0,
     }
-    results.write_json(d / "sweep.json", record)
+    store.write_json(d / "sweep.json", record)
 
 
 def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
@@ -104,10 +104,10 @@ def test_report_of_a_folder_with_missing_sweeps_names_them(tmp_path):
     _write_sweep(tmp_path, "reacher_td3", "reacher_td3", {"td3": {"agent": "td3"}, "td3_b": {}}, td3, 6, S)
     # the oracle stopped by a time limit after 1 of its 2 episodes
     f = tmp_path / "reacher_oracle" / "icem" / "summary.json"
-    results.write_json(f, json.loads(f.read_text()) | {"episodes": 2, "episodes_done": 1})
+    store.write_json(f, json.loads(f.read_text()) | {"episodes": 2, "episodes_done": 1})
 
     # the Reacher sweep has one finished seed slice of one variant: still missing, with the slice named
-    results.write_json(
+    store.write_json(
         tmp_path / "reacher" / "paper_alpha_10000n.seeds_0_2" / "summary.json",
         {"episodes": 3, "episodes_done": 3},
     )
@@ -268,7 +268,7 @@ def test_report_names_each_variants_machine_where_a_sweeps_variants_ran_on_sever
     f = tmp_path / "bandit" / "lapsrl" / "summary.json"
     gpu = {"device_count": 1, "device_kind": "NVIDIA H100", "platform": "gpu", "host": "vm"}
     s = json.loads(f.read_text())
-    results.write_json(f, s | {"device": gpu, "versions": s["versions"] | {"jax": "9.9.9"}, "chunk": 5})
+    store.write_json(f, s | {"device": gpu, "versions": s["versions"] | {"jax": "9.9.9"}, "chunk": 5})
     paper_report.make(tmp_path, tmp_path)
     md = (tmp_path / "REPORT.md").read_text()
     # the GPU variant ran with `--set chunk=5`: its settings line says so, PSRL's (the sweep's chunk) does not
@@ -369,7 +369,7 @@ def test_report_shows_a_variant_present_only_as_seed_slices(tmp_path):
         m = {"return": np.full((b - a, E), -5.0), "init_qpos": qpos[a:b], "init_qvel": -qpos[a:b]}
         summary = {**_summary(variant, 1.0), "experiment": "reacher", "seeds": S, "episodes": E}
         summary.update(episodes_done=done, group=group)
-        results.write_variant(tmp_path / "reacher" / f"{variant}.seeds_{a}_{b}", m, summary)
+        store.write_variant(tmp_path / "reacher" / f"{variant}.seeds_{a}_{b}", m, summary)
 
     write_slice(2, 4)
     write_slice(3, 5)  # overlaps seeds 2-3: left out
@@ -407,7 +407,7 @@ def test_report_counts_a_program_of_whole_and_sliced_variants_once(tmp_path):
     f = tmp_path / "reacher" / whole / "summary.json"
     slices_ = [{"seed_range": [0, 2], "chunk_time_s": 2.0}, {"seed_range": [2, 4], "chunk_time_s": 3.0}]
     slices_[1]["group"] = group
-    results.write_json(
+    store.write_json(
         f, json.loads(f.read_text()) | {"slices": slices_, "chunk_times_s": [1.0, 1.0, 1.5, 1.5]}
     )
     summary = {**_summary(part, 1.0), "experiment": "reacher", "seeds": S, "episodes": E, "episodes_done": E}
@@ -416,7 +416,7 @@ def test_report_counts_a_program_of_whole_and_sliced_variants_once(tmp_path):
         "chunk_times_s": [1.5, 1.5],
         "config": {**cfg, "schedule": {"alpha_per_n": 1e4}},
     }
-    results.write_variant(
+    store.write_variant(
         tmp_path / "reacher" / f"{part}.seeds_2_4", {"return": np.full((2, E), -11.0)}, summary
     )
     run_cli("report", tmp_path, check=True)
@@ -553,7 +553,7 @@ def test_wall_times_count_a_group_of_variants_once(tmp_path):
     _write_sweep(tmp_path, "bandit", "bandit", {n: {} for n in names}, {n: m for n in names}, E, S)
     for n in ("a", "b"):
         f = tmp_path / "bandit" / n / "summary.json"
-        results.write_json(f, json.loads(f.read_text()) | {"group": ["a", "b"]})
+        store.write_json(f, json.loads(f.read_text()) | {"group": ["a", "b"]})
     paper_report.make(tmp_path, tmp_path)
     lines = (tmp_path / "REPORT.md").read_text().splitlines()
     row = next(line for line in lines if line.startswith("| bandit | n/a |"))  # the wall-time table
@@ -578,7 +578,7 @@ def test_wall_times_name_variants_merged_from_the_same_programs_once(tmp_path):
         for r, g in zip(slices_, (first, second), strict=True):
             r.update({"chunk_time_s": 1.0} | ({"group": g} if g else {}))
         f = tmp_path / "bandit" / n / "summary.json"
-        results.write_json(f, json.loads(f.read_text()) | {"slices": slices_, "wall_time_s": 5.5})
+        store.write_json(f, json.loads(f.read_text()) | {"slices": slices_, "wall_time_s": 5.5})
     paper_report.make(tmp_path, tmp_path)
     lines = (tmp_path / "REPORT.md").read_text().splitlines()
     row = next(line for line in lines if line.startswith("| bandit | n/a |"))  # the wall-time table

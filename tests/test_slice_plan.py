@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from lapsrl_mjx import results, settings, sweeps
+from lapsrl_mjx import settings, store, sweeps
 from lapsrl_mjx.tools import slice_plan
 
 GROUP = [["a", "b", "c", "d"]]
@@ -72,7 +72,7 @@ def _finished(folder, cfg, sweep, a, b, done=None):
         "seed": sweep.seed,
         "seed_range": [a, b],
     }
-    results.write_variant(folder, {"return": np.zeros((b - a, sweep.episodes))}, summary)
+    store.write_variant(folder, {"return": np.zeros((b - a, sweep.episodes))}, summary)
 
 
 def test_missing_seeds_reads_finished_slices_of_these_settings(tmp_path, capsys):

@@ -63,10 +63,14 @@ __all__ = [
 def seed_slices(dirs: list[Path], name: str) -> list[str]:
     """The seed slices (``V.seeds_A_B``, ``lapsrl_mjx/slices.py``) of sweep ``name`` in ``dirs``, each with
     its episodes (``"icem.seeds_0_25 (100 of 100 episodes)"``): what a sweep has before a variant merges."""
+    from lapsrl_mjx import store
+
     out = []
-    for f in sorted({p for d in dirs for p in (d / name).glob("*.seeds_*_*/summary.json")}):
-        s = json.loads(f.read_text())
-        out.append(f"{f.parent.name} ({s.get('episodes_done', 0)} of {s.get('episodes', '?')} episodes)")
+    for f in sorted(
+        {f for d in dirs for f, _ in store.slice_folders(d / name) if (f / store.SUMMARY).exists()}
+    ):
+        s = store.read_summary(f)
+        out.append(f"{f.name} ({s.get('episodes_done', 0)} of {s.get('episodes', '?')} episodes)")
     return out
 
 
@@ -76,7 +80,8 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
     Returns:
         The written paths (PNG, PDF, REPORT.md).
     """
-    from lapsrl_mjx.plan import LEDGER, load_plan
+    from lapsrl_mjx.plan import load_plan
+    from lapsrl_mjx.store import LEDGER
 
     dirs = [Path(d) for d in (dirs if isinstance(dirs, list | tuple) else [dirs])]
     plan = load_plan(plan_path)

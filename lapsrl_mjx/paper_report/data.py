@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
-from lapsrl_mjx.results import episodes_done, variant_config
+from lapsrl_mjx import store
+from lapsrl_mjx.results import variant_config
 from lapsrl_mjx.stats import mean_se
 
 # Parameter dimension d of the posterior per experiment (bandit: the two arm means; Cartpole: A 4x4, B 4x1).
@@ -24,20 +24,9 @@ def find_sweeps(dirs: list[Path]) -> dict[str, Path]:
     for d in map(Path, dirs):
         if not d.is_dir():
             raise FileNotFoundError(f"{d}: no such folder")
-        cands = (
-            [d]
-            if (d / "sweep.json").exists()
-            else sorted(p for p in d.iterdir() if (p / "sweep.json").exists())
-        )
-        for c in cands:
-            found.setdefault(json.loads((c / "sweep.json").read_text())["name"], c)
+        for c in store.sweep_folders(d):
+            found.setdefault(store.read_json(c / store.SWEEP_FILE)["name"], c)
     return found
-
-
-def _read(folder: Path) -> tuple[dict, dict, dict]:
-    from lapsrl_mjx import results
-
-    return results.read(folder)
 
 
 def episode_returns(experiment: str, metrics: dict[str, np.ndarray]) -> np.ndarray:
@@ -100,17 +89,16 @@ def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
     """``{variant: Partial}`` of sweep ``name``'s finished seed slices in ``dirs`` (``DIR/name/V.seeds_A_B``,
     every episode run) whose variant is not among ``whole``: slices that overlap an earlier one (by start)
     are left out; a variant whose slices hold different metrics is left out."""
-    from lapsrl_mjx.slices import concatenated, parse_name
+    from lapsrl_mjx.slices import concatenated
 
     found: dict[str, dict] = {}
     for d in map(Path, dirs):
-        for f in sorted((d / name).glob("*.seeds_*_*/summary.json")):
-            parsed = parse_name(f.parent.name)
-            if parsed is None or parsed[0] in whole or not (f.parent / "metrics.npz").exists():
+        for folder, (v, a, b) in store.slice_folders(d / name):
+            if v in whole or not store.has_result(folder):
                 continue
-            summary = json.loads(f.read_text())
-            if episodes_done(summary) >= summary.get("episodes", np.inf):
-                found.setdefault(parsed[0], {}).setdefault(parsed[1:], (f.parent, summary))
+            summary = store.read_summary(folder)
+            if store.ran_all(summary):
+                found.setdefault(v, {}).setdefault((a, b), (folder, summary))
     out = {}
     for variant, ranges in found.items():
         kept, end = [], 0
@@ -138,7 +126,7 @@ def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
         folder = found.get(e.name)
         s = Sweep(e, None)
         if folder is not None:
-            sweep, metrics, summaries = _read(folder)
+            sweep, metrics, summaries = store.read(folder)
             if metrics:
                 s = Sweep(e, folder, sweep, metrics, summaries)
         if e.panel == "reacher" and e.role == "agents":
@@ -175,9 +163,8 @@ def unfinished(s: Sweep) -> list[str]:
         if summary is None:
             out.append(f"{name}: not run")
             continue
-        total = summary.get("episodes")
-        if total is not None and (done := episodes_done(summary)) < total:
-            out.append(f"{name}: {done} of {total} episodes")
+        if "episodes" in summary and not store.ran_all(summary):
+            out.append(f"{name}: {store.episodes_done(summary)} of {summary['episodes']} episodes")
     return out
 
 

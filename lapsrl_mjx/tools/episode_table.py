@@ -40,8 +40,9 @@ from pathlib import Path
 import numpy as np
 
 from lapsrl_mjx.experiments.reacher_rl import per_episode
-from lapsrl_mjx.slices import concatenated, parse_name, runs_text
+from lapsrl_mjx.slices import concatenated, runs_text
 from lapsrl_mjx.stats import mean_se
+from lapsrl_mjx.store import parse_name
 
 
 def by_episode(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

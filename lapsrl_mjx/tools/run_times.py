@@ -18,7 +18,7 @@ import argparse
 import json
 from pathlib import Path
 
-from lapsrl_mjx import results
+from lapsrl_mjx import results, store
 
 
 def run_times(summary: dict, episodes: tuple[int, int] | None = None) -> dict:
@@ -27,7 +27,7 @@ def run_times(summary: dict, episodes: tuple[int, int] | None = None) -> dict:
     chunks = [float(t) for t in summary.get("chunk_times_s") or []]
     if not chunks:
         raise ValueError("the summary lists no chunk times (a run that completed no chunk)")
-    done, part = results.episodes_done(summary), ""
+    done, part = store.episodes_done(summary), ""
     if episodes is not None:
         a, b = episodes
         if summary.get("chunk", 1) != 1 or len(chunks) != done:
