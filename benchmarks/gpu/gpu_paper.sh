@@ -1,427 +1,359 @@
 #!/usr/bin/env bash
-# GPU: the remaining benchmarks, then the Reacher experiment and its baselines, as a list of phases run in
-# order under one deadline, each call continuing where the last stopped. Run in the repo root with the
-# project's wheels in .whl/ (CleanRL's in .peerwhl/ and peers/cleanrl for the `cleanrl` phase).
-# The wheels the package imports: mujoco, mujoco-mjx, brax, jaxopt, trimesh, glfw (`reproduce --quick` ran
-# whole with flask, flask-cors, blinker, itsdangerous, websockets, pyopengl, tensorboardx and ml-collections
-# made unimportable): the others may stay behind; benchmarks/gpu/slim_wheels.py drops them and what of
-# MuJoCo the package does not use (39.1 -> 10.4 MB), leaving room for more packed state.
-#   PHASES   space-separated, in order (default: all below). A phase whose marker results/gpu/done_<phase>
-#            exists is skipped; the long runs (reacher_*, ppo, td3_run) resume from their checkpoints.
-#   BUDGET   seconds from the script's start (default 550); a run phase gets what is left minus RESERVE.
-#   REACHER_EPISODES, PAPER_EPISODES, TD3_EPISODES: episodes of those runs (default 100, 100, 6000). TD3's
-#            checkpoint (its replay buffer) is not packed: td3_run must end on a warm machine. The oracle on
-#            the agents' 100 episodes runs in phase `paper` (sweeps/paper.toml, reacher_oracle's `full`).
+# GPU work as phases run in order under one deadline, each call continuing where the last stopped: the
+# measurements that docs/performance.md quotes, and the reproduction's runs (`paper`, `reacher_slice`,
+# `paper_report`). The machine session (wheels, carried state, deadline, packing) is session.sh's; this
+# file is the table of phases, one function phase_NAME each, whose comment says what it measures or runs.
+# Run in the repo root with the project's wheels in .whl/ (CleanRL's in .peerwhl/ and peers/cleanrl for the
+# `cleanrl` phase), e.g. `PHASES=paper BUDGET=560 bash benchmarks/gpu/gpu_paper.sh`.
+#   PHASES   space-separated, in order (default: DEFAULT_PHASES). A phase whose marker results/gpu/done_<phase>
+#            exists is skipped; `paper` and `reacher_slice` resume from their checkpoints in results/paper/.
+#   BUDGET, RESERVE, SITE, OUT, JAXCACHE_MIB: session.sh (which also says how the state travels).
 #   CMDBUF=auto  after phase cmdbuf, the later phases run with XLA command buffers (+WHILE,+CONDITIONAL) when
 #            those made 50 SARAH-LD chains at least 10% faster with the same checksum (the log says which)
-#   SITE     the folder the wheels of .whl/ are installed into (default /tmp/site; one holding .installed is
-#            used as it is: an empty one with that marker runs on this machine's own packages)
-#   PAPER_ONLY  phase `paper`: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml).
-#            The single runs bandit_run, cartpole_n (Cartpole's alpha = n variant), td3_run, ppo,
-#            reacher_learns and reacher_paper are not in the default list (name them); once phase `paper`
-#            has run they are refused: their sweeps run there (it takes their results and checkpoints over).
-#   SLICE    phase `reacher_slice` (not in the default list): [SWEEP/]VARIANTS:A:B, seeds A..B-1 of a variant
-#            (a Reacher LaPSRL one by default) into results/paper, for a variant longer than one machine's
-#            time (docs/reproduce.md); VARIANTS may be several, comma-separated: one process runs them, as
-#            one program where the sweep groups them (reacher: all four); SLICE_SET: its --set overrides
-#            (reacher_oracle: "episodes=100"). XLA_FLAGS set before the script reach its runs (the record's
-#            first Reacher LaPSRL slice ran with XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL).
-#            Several slices, separated by spaces, run side by side on the card (SLICE_SET applies to each).
-#            SLICE=next: the first of the slices `python3 -m lapsrl_mjx.tools.slice_plan` plans for the
-#            Reacher sweep from the record docs/results/paper, of at most CHAINS (default 25) chains;
-#            with SLICE_SECONDS=S also each within S seconds of GPU time (`slice_plan --seconds S`, the
-#            H100 rows with command buffers): the value of a session's first call, for every call of it.
-#            With results/paper/reacher on the machine (a carried state) the plan reads it too
-#            (`slice_plan --state`): a slice a time limit stopped there is resumed first, then the next.
-#            Phase chains_scaling (not in the default list either) times 10 to 200 chains: a slice's cost.
-#            Phase prng (not in the default list) times 50 chains with three generators of the sampler's noise.
-#            Phases env_profile (the MJX Reacher env step's kernels) and env_layout (MJX's dense mass matrix
-#            against its sparse one: env steps and the oracle's iCEM planning) are not in it either, nor
-#            step_manual (the four-variant Reacher episode with the sampler's hand-written gradient,
-#            which the sweep takes on a GPU, and with jax.grad's), step_profile (its kernels; the loop
-#            with a shared buffer and one per chain), step_kernels (a step's kernels, each gradient) and
-#            step_precision (the wide layers' dot algorithm: XLA's default, float32, TF32, bfloat16),
-#            step_draws (an unrolled block's minibatch rows and noise drawn before its steps) and
-#            oracle_batch (the oracle's chunk of episodes planned at once against one episode a chunk),
-#            reacher_seeds (one Reacher episode of the variant that learns at 10, 25 and 50 seeds: what a
-#            seed slice of it costs, so that a slice that ends inside one machine's time can be chosen;
-#            then at 10 and 25 with command buffers), chains_cmdbuf (the sweep's SARAH-LD step at 1 to 50
-#            chains, without and with command buffers) and
-#            step_hlo (the kernels of the sweep's SARAH-LD step at 50 and 200 chains, each with the HLO it
-#            runs and the source lines of its ops: which lines of the step the largest kernels come from).
-# State between calls: results/ and checkpoints/ stay on a warm machine; for a cold one, the call packs
-# them into $OUT/state.tgz.part* (15 MiB pieces): copy those into .gpustate/ here and carry .gpustate.
-# What phase `paper` finished outlives both: unpack the parts and `lapsrl-mjx record <them>/results/paper
-# docs/results/paper` keeps it (sweeps, variants and seed slices, no checkpoints); phase `paper` starts
-# from that record (--from) whenever it exists.
-# JAX's persistent compilation cache (/tmp/jaxcache) travels the same way, as $OUT/jaxcache.tgz (copy it
-# into .gpustate/ too): a cold machine of the same card and image then loads the programs of the last
-# call instead of compiling them. It is packed whole when that takes at most JAXCACHE_MIB (default 8) MiB,
-# else only the programs this call compiled; neither when it would not fit beside the state.
+#   PAPER_ONLY: phase paper; SLICE, SLICE_SET, CHAINS, SLICE_SECONDS: phase reacher_slice (their comments).
 set -uo pipefail
-T0=$(date +%s)
-OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" results/gpu
-exec > >(tee -a "$OUT/log.txt") 2>&1
-budget=${BUDGET:-550}; reserve=${RESERVE:-40}
+source "$(dirname "${BASH_SOURCE[0]}")/session.sh"
 CB_FLAGS="--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"  # command buffers that hold loops too
-SITE=${SITE:-/tmp/site}  # where the wheels are installed (a folder holding .installed is used as it is)
-if [ ! -f "$SITE/.installed" ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$SITE" .whl/*.whl \
-    && touch "$SITE/.installed" || exit 1
-fi
-export PYTHONPATH=$SITE:$PWD MPLBACKEND=Agg PYTHONUNBUFFERED=1 JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
-touch /tmp/.call_start  # the cache's entries newer than this were compiled in this call
-if [ ! -d /tmp/jaxcache ] && [ -f .gpustate/jaxcache.tgz ]; then
-  tar xzf .gpustate/jaxcache.tgz -C /tmp && echo "compilation cache unpacked: $(du -sh /tmp/jaxcache | cut -f1)"
-fi
-seq_here=$(cat results/gpu/seq 2>/dev/null || echo 0)
-seq_carried=$(cat .gpustate/seq 2>/dev/null || echo 0)
-if [ "$seq_carried" -gt "$seq_here" ]; then
-  cat .gpustate/state.tgz.part* | tar xz && echo "state $seq_carried unpacked (machine had $seq_here)"
-else
-  echo "state $seq_here on the machine (carried: $seq_carried)"
-fi
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-left() { echo $(( budget - ($(date +%s) - T0) - reserve )); }
-done_() { touch "results/gpu/done_$1"; echo "phase $1 done at $(( $(date +%s) - T0 )) s"; }
-lap() { python3 -m lapsrl_mjx "$@"; }
-complete() {  # every summary.json named exists and holds all its episodes (a run its deadline stopped does not)
-  python3 -c "
-import json, sys
-sys.exit(0 if all(json.load(open(f)).get('episodes_done', 0) >= json.load(open(f))['episodes'] for f in sys.argv[1:]) else 1)" "$@" 2>/dev/null
+DEFAULT_PHASES="cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll reacher_bench td3_speed cleanrl mlp_chain
+  paper paper_report"
+
+phase_cartpole_shared_m() {  # one epoch length for every seed (m = sqrt(capacity))
+  timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
+    --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
+    --out results/gpu/bench_cartpole_shared_m.json && done_ $phase
 }
-cap() { echo $(( $1 < $(left) + reserve ? $1 : $(left) + reserve )); }  # a fixed timeout, cut to the deadline
-for phase in ${PHASES:-cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll reacher_bench td3_speed cleanrl mlp_chain paper paper_report}; do
-  [ -f "results/gpu/done_$phase" ] && { echo "phase $phase: done earlier"; continue; }
-  l=$(left); [ "$l" -gt 60 ] || { echo "phase $phase: not started ($l s left)"; continue; }
-  case $phase in bandit_run|cartpole_n|reacher_learns|reacher_paper|td3_run|ppo)  # runs that phase `paper` took over
-    [ -d results/paper/checkpoints ] && { echo "phase $phase: its sweep runs in phase paper now"; continue; } ;;
-  esac
-  echo "phase $phase: start at $(( $(date +%s) - T0 )) s, $l s left"
-  case $phase in
-  cartpole_shared_m)  # one epoch length for every seed (m = sqrt(capacity))
-    timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
-      --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
-      --out results/gpu/bench_cartpole_shared_m.json && done_ $phase ;;
-  unroll)  # minibatch steps per iteration of the nested loop (sampler_settings.ACCELERATOR_UNROLL), in the
-           # sweep's step: the hand-written minibatch difference, one buffer per chain, a block's draws at once
-    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 25 50 --n 5000 --steps 2000 --grad-block 500 \
-      --fused 0 --unroll 1 4 8 16 --repeats 2 --grad manual_difference --per-chain --draws block \
-      --out results/gpu/mlp_chain_unroll.json | grep '^|' && done_ $phase ;;
-  cmdbuf)  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
-           # MLP with and without (each with unroll 1 and 8); the checksum column says whether the chains are the same
-    timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
-      --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_off.json \
-    && XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
-      --grad-block 500 --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_on.json \
-      && done_ $phase ;;
-  cmdbuf_cartpole)  # the Cartpole bench with those command buffers (phase cartpole_shared_m is the same without)
-    XLA_FLAGS="$CB_FLAGS" timeout $(cap 150) python3 -m lapsrl_mjx bench \
-      sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 --start 10 --repeats 2 --loop-seeds 1 \
-      --loop-repeats 1 --set epoch_length=sqrt_capacity --out results/gpu/bench_cartpole_cmdbuf.json && done_ $phase ;;
-  cmdbuf_reacher)  # the Reacher bench with those command buffers (phase reacher_bench is the same without)
-    XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 -m lapsrl_mjx bench \
-      sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 \
-      --loop-repeats 1 --out results/gpu/bench_reacher_cmdbuf.json && done_ $phase ;;
-  profile)  # the kernels of a SARAH-LD step on the MLP: device-busy against wall time per step, the top kernels
-    timeout $(cap 150) python3 benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
-      --out results/gpu/kernel_profile.json > results/gpu/kernel_profile.txt 2>&1
-    grep -v "^[WEI]0000" results/gpu/kernel_profile.txt | tail -45; [ -s results/gpu/kernel_profile.json ] && done_ $phase ;;
-  chains_scaling)  # 10 to 200 chains in the sweep's step (the hand-written minibatch difference, one buffer per
-                  # chain, a block's draws at once): what a seed slice costs, and three or four variants as one
-                  # program (150 and 200 chains at 50 seeds) against one of 50. Not in the default list
-    timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 150 200 --n 5000 --steps 2000 \
-      --grad-block 500 --fused 0 --unroll 8 --repeats 2 --grad manual_difference --per-chain --draws block \
-      --out results/gpu/mlp_chain_scaling.json | grep '^|' && done_ $phase ;;
-  precision)  # the Reacher model's matrix products, XLA's default and TF32 tensor cores ("tf32") against float32
-              # ("highest"): 50 seeds x 5 episodes of the variant that learns with each (PRECISIONS: which),
-              # then compare_runs (the share of equal entries) and episode_table's paired differences per
-              # episode (return, training NLL, model error); then the sweep's SARAH-LD loop at 25, 50 and
-              # 200 chains with the three. Not in the default list
-    for p in ${PRECISIONS:-default highest tf32}; do
-      timeout $(cap 240) python3 -m lapsrl_mjx run sweeps/reacher.toml --variants learns_sqrt_branch_4n \
-        --set episodes=5 --set chunk=5 --set model.precision=$p --quiet --no-checkpoints \
-        --out "results/gpu/precision_$p" || break
-    done
-    m=reacher/learns_sqrt_branch_4n/metrics.npz
-    rm -f results/gpu/precision_compare.txt  # the comparisons of every run present, written afresh
-    for p in default tf32; do  # each against float32
-      [ -d results/gpu/precision_$p ] && python3 -m lapsrl_mjx.tools.compare_runs results/gpu/precision_$p/reacher \
-        results/gpu/precision_highest/reacher | tee -a results/gpu/precision_compare.txt \
-      && python3 -m lapsrl_mjx.tools.episode_table results/gpu/precision_$p/$m --minus results/gpu/precision_highest/$m \
-        --metrics return train_nll model_error --episodes 1 2 3 4 5 | tee -a results/gpu/precision_compare.txt
-    done
-    timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
-      --repeats 2 --fused 0 --chains 25 50 200 --grad manual_difference --per-chain --draws block \
-      --precision default highest tf32 --out results/gpu/mlp_chain_precision_sweep.json | grep '^|'
-    [ -s results/gpu/precision_compare.txt ] && done_ $phase ;;
-  prng)  # the sampler's Gaussian noise: 50 SARAH-LD chains with JAX's default Threefry lowering, with its CUDA
-          # kernel (jax_threefry_gpu_kernel_lowering: the same bits, so equal checksums) and with the RBG
-          # implementation (other bits). Not in the default list
-    for e in default JAX_THREEFRY_GPU_KERNEL_LOWERING=true JAX_DEFAULT_PRNG_IMPL=rbg; do
-      f=results/gpu/mlp_chain_prng_$(case $e in default) echo default ;; *KERNEL*) echo kernel ;; *) echo rbg ;; esac).json
-      env $([ $e = default ] || echo $e) timeout $(cap 100) python3 benchmarks/studies/mlp_chain.py --chains 50 --n 5000 \
-        --steps 3000 --grad-block 500 --fused 0 --unroll 8 --repeats 2 --out "$f" > /dev/null || break
-      python3 -c "import json, sys; r = json.load(open(sys.argv[1]))['rows'][0]
+phase_unroll() {  # minibatch steps per iteration of the nested loop (sampler_settings.ACCELERATOR_UNROLL), in the
+  # sweep's step: the hand-written minibatch difference, one buffer per chain, a block's draws at once
+  timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 25 50 --n 5000 --steps 2000 --grad-block 500 \
+    --fused 0 --unroll 1 4 8 16 --repeats 2 --grad manual_difference --per-chain --draws block \
+    --out results/gpu/mlp_chain_unroll.json | grep '^|' && done_ $phase
+}
+phase_cmdbuf() {  # XLA:GPU command buffers (CUDA graphs) that also hold while loops and conditionals: SARAH-LD on the
+  # MLP with and without (each with unroll 1 and 8); the checksum column says whether the chains are the same
+  timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 --grad-block 500 \
+    --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_off.json \
+  && XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 5000 --steps 3000 \
+    --grad-block 500 --fused 0 --unroll 1 8 --repeats 2 --out results/gpu/mlp_chain_cmdbuf_on.json \
+    && done_ $phase
+}
+phase_cmdbuf_cartpole() {  # the Cartpole bench with those command buffers (phase cartpole_shared_m is the same without)
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 150) python3 -m lapsrl_mjx bench \
+    sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 --start 10 --repeats 2 --loop-seeds 1 \
+    --loop-repeats 1 --set epoch_length=sqrt_capacity --out results/gpu/bench_cartpole_cmdbuf.json && done_ $phase
+}
+phase_cmdbuf_reacher() {  # the Reacher bench with those command buffers (phase reacher_bench is the same without)
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 -m lapsrl_mjx bench \
+    sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 \
+    --loop-repeats 1 --out results/gpu/bench_reacher_cmdbuf.json && done_ $phase
+}
+phase_profile() {  # the kernels of a SARAH-LD step on the MLP: device-busy against wall time per step, the top kernels
+  timeout $(cap 150) python3 benchmarks/studies/kernel_profile.py --chains 1 50 --n 5000 --steps 1000 --top 15 \
+    --out results/gpu/kernel_profile.json > results/gpu/kernel_profile.txt 2>&1
+  grep -v "^[WEI]0000" results/gpu/kernel_profile.txt | tail -45; [ -s results/gpu/kernel_profile.json ] && done_ $phase
+}
+phase_chains_scaling() {  # 10 to 200 chains in the sweep's step (the hand-written minibatch difference, one buffer per
+  # chain, a block's draws at once): what a seed slice costs, and three or four variants as one
+  # program (150 and 200 chains at 50 seeds) against one of 50. Not in the default list
+  timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --chains 10 25 50 100 150 200 --n 5000 --steps 2000 \
+    --grad-block 500 --fused 0 --unroll 8 --repeats 2 --grad manual_difference --per-chain --draws block \
+    --out results/gpu/mlp_chain_scaling.json | grep '^|' && done_ $phase
+}
+phase_precision() {  # the Reacher model's matrix products, XLA's default and TF32 tensor cores ("tf32") against float32
+  # ("highest"): 50 seeds x 5 episodes of the variant that learns with each (PRECISIONS: which),
+  # then compare_runs (the share of equal entries) and episode_table's paired differences per
+  # episode (return, training NLL, model error); then the sweep's SARAH-LD loop at 25, 50 and
+  # 200 chains with the three. Not in the default list
+  for p in ${PRECISIONS:-default highest tf32}; do
+    timeout $(cap 240) python3 -m lapsrl_mjx run sweeps/reacher.toml --variants learns_sqrt_branch_4n \
+      --set episodes=5 --set chunk=5 --set model.precision=$p --quiet --no-checkpoints \
+      --out "results/gpu/precision_$p" || break
+  done
+  m=reacher/learns_sqrt_branch_4n/metrics.npz
+  rm -f results/gpu/precision_compare.txt  # the comparisons of every run present, written afresh
+  for p in default tf32; do  # each against float32
+    [ -d results/gpu/precision_$p ] && python3 -m lapsrl_mjx.tools.compare_runs results/gpu/precision_$p/reacher \
+      results/gpu/precision_highest/reacher | tee -a results/gpu/precision_compare.txt \
+    && python3 -m lapsrl_mjx.tools.episode_table results/gpu/precision_$p/$m --minus results/gpu/precision_highest/$m \
+      --metrics return train_nll model_error --episodes 1 2 3 4 5 | tee -a results/gpu/precision_compare.txt
+  done
+  timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
+    --repeats 2 --fused 0 --chains 25 50 200 --grad manual_difference --per-chain --draws block \
+    --precision default highest tf32 --out results/gpu/mlp_chain_precision_sweep.json | grep '^|'
+  [ -s results/gpu/precision_compare.txt ] && done_ $phase
+}
+phase_prng() {  # the sampler's Gaussian noise: 50 SARAH-LD chains with JAX's default Threefry lowering, with its CUDA
+  # kernel (jax_threefry_gpu_kernel_lowering: the same bits, so equal checksums) and with the RBG
+  # implementation (other bits). Not in the default list
+  for e in default JAX_THREEFRY_GPU_KERNEL_LOWERING=true JAX_DEFAULT_PRNG_IMPL=rbg; do
+    f=results/gpu/mlp_chain_prng_$(case $e in default) echo default ;; *KERNEL*) echo kernel ;; *) echo rbg ;; esac).json
+    env $([ $e = default ] || echo $e) timeout $(cap 100) python3 benchmarks/studies/mlp_chain.py --chains 50 --n 5000 \
+      --steps 3000 --grad-block 500 --fused 0 --unroll 8 --repeats 2 --out "$f" > /dev/null || break
+    python3 -c "import json, sys; r = json.load(open(sys.argv[1]))['rows'][0]
 print(sys.argv[1], round(r['us_per_step'], 1), 'us/step, checksum', r['checksum'])" "$f"
-    done
-    [ "$(ls results/gpu/mlp_chain_prng_*.json | wc -l)" -eq 3 ] && done_ $phase ;;
-  step_stages)  # a SARAH-LD step on the Reacher model in stages (not in the default list), 50 and 150 chains,
-                # in order of what they decide: jax.grad against the Pallas kernel (samplers/pallas_sarah.py;
-                # both with the kernel's noise, so equal checksums are the same chains) at the sweep's
-                # precision, 4 and 16 Triton warps; one Reacher episode of the two paper variants as one
-                # program (a tenth of the sampler's steps) with the XLA step and with the kernel; the MJX
-                # Reacher env step of 50 and 2400 envs with XLA's defaults, command buffers that hold loops,
-                # and Triton GEMMs; the kernel against jax.grad in float32; models/mlp_grad.py's
-                # hand-written pair gradient (thin layers as GEMMs or
-                # multiply-and-reduce); jax.grad's two gradients one after the other or as a pair
-    st="--chains 50 150 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
-    kernel() {  # jax.grad against the kernel, at one matrix precision
-      timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad autodiff pallas --noise counter \
-        --precision $1 --block 64 --warps 4 16 --out results/gpu/mlp_chain_stages_pallas_$1.json
-    }
-    kernel default  # the sweep's precision (TF32 where the card has it); float32 after the env step
-    for k in xla pallas; do
-      timeout $(cap 120) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-        --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-        --set max_steps=15000 --set sampler.kernel=$k --out results/gpu/bench_reacher_group_$k.json
-    done
-    for f in none cmdbuf triton; do
-      flags=$(case $f in none) echo "" ;; cmdbuf) echo "$CB_FLAGS" ;; triton) echo "--xla_gpu_triton_gemm_any=true" ;; esac)
-      XLA_FLAGS="$flags" timeout $(cap 60) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 200 \
-        --repeats 3 --no-mujoco --out "results/gpu/reacher_speed_$f.json" | tail -3
-    done
-    kernel highest
-    timeout $(cap 110) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad manual --precision highest default \
-      --thin 0 16 --out results/gpu/mlp_chain_stages.json
-    timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --fused 0 1 --grad autodiff --precision default \
-      --out results/gpu/mlp_chain_stages_autodiff.json
-    [ -s results/gpu/mlp_chain_stages_pallas_default.json ] && done_ $phase ;;
-  step_rest)  # what phase step_stages left unmeasured (not in the default list), in order of what it decides:
-              # jax.grad at 100 and 200 chains (the group's chains in a 25-seed slice and in all 50
-              # seeds); one Reacher episode (a tenth of the sampler's steps) of a paper variant alone
-              # against the sweep's four variants as one program; the
-              # hand-written pair gradient at the sweep's precision, thin layers as GEMMs or
-              # multiply-and-reduce; jax.grad's two gradients one after the other or as a pair
-    st="--n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
-    timeout $(cap 80) python3 benchmarks/studies/mlp_chain.py $st --chains 100 200 --fused 0 --grad autodiff \
-      --precision default --out results/gpu/mlp_chain_100.json
-    timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+  done
+  [ "$(ls results/gpu/mlp_chain_prng_*.json | wc -l)" -eq 3 ] && done_ $phase
+}
+phase_step_stages() {  # a SARAH-LD step on the Reacher model in stages (not in the default list), 50 and 150 chains,
+  # in order of what they decide: jax.grad against the Pallas kernel (samplers/pallas_sarah.py;
+  # both with the kernel's noise, so equal checksums are the same chains) at the sweep's
+  # precision, 4 and 16 Triton warps; one Reacher episode of the two paper variants as one
+  # program (a tenth of the sampler's steps) with the XLA step and with the kernel; the MJX
+  # Reacher env step of 50 and 2400 envs with XLA's defaults, command buffers that hold loops,
+  # and Triton GEMMs; the kernel against jax.grad in float32; models/mlp_grad.py's
+  # hand-written pair gradient (thin layers as GEMMs or
+  # multiply-and-reduce); jax.grad's two gradients one after the other or as a pair
+  st="--chains 50 150 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
+  kernel() {  # jax.grad against the kernel, at one matrix precision
+    timeout $(cap 150) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad autodiff pallas --noise counter \
+      --precision $1 --block 64 --warps 4 16 --out results/gpu/mlp_chain_stages_pallas_$1.json
+  }
+  kernel default  # the sweep's precision (TF32 where the card has it); float32 after the env step
+  for k in xla pallas; do
+    timeout $(cap 120) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-      --set max_steps=15000 --out results/gpu/bench_reacher_group.json
-    timeout $(cap 90) python3 benchmarks/studies/mlp_chain.py $st --chains 50 --fused 0 --grad manual \
-      --precision default --thin 0 16 --out results/gpu/mlp_chain_manual.json
-    timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
-      --precision default --out results/gpu/mlp_chain_pair.json
-    [ -s results/gpu/bench_reacher_group.json ] && done_ $phase ;;
-  step_precision)  # the wide layers' dot algorithm (models/mlp.PRECISIONS) in the sweep's step at 50 and 200
-                   # chains: XLA's default (TF32 on these cards) against three or one bfloat16 passes (phase
-                   # precision has float32 and TF32, and their effect on the chain). Not in the default list
-    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
-      --repeats 2 --fused 0 --chains 50 200 --grad manual_difference --per-chain --draws block \
-      --precision default bf16_3x bf16 --out results/gpu/mlp_chain_precision_bf16.json | grep '^|' && done_ $phase ;;
-  step_draws)  # the SARAH-LD loop of 50 and 200 chains (each chain its own buffer, as in the group's episode)
-               # with the hand-written gradient (sampler.kernel "manual") and with the minibatch difference
-               # formed inside its pass ("manual_difference"), XLA's default precision and TF32, an unrolled
-               # block's draws step by step and at once before its steps (sampler.draws "block": the same
-               # random numbers, fewer launches); then the four-variant episode (phase step_manual's bench)
-               # with the fastest of those at 200 chains (mlp_chain.py --fastest-of). Not in the default list
-    timeout $(cap 320) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
-      --repeats 2 --fused 0 --chains 50 200 --grad manual manual_difference --precision default tf32 --per-chain \
-      --draws step block --out results/gpu/mlp_chain_draws.json | grep '^|'
-    sets=$(python3 benchmarks/studies/mlp_chain.py --fastest-of results/gpu/mlp_chain_draws.json --chains 200) \
-      && echo "the fastest at 200 chains: $sets" \
-      && timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-        --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
-        --set max_steps=15000 $sets --out results/gpu/bench_reacher_group_fastest.json | tail -4
-    [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase ;;
-  step_hlo)  # the kernels of the sweep's SARAH-LD step (the difference in one pass, block draws, one buffer
-             # per chain), 50 and 200 chains, with what each runs (kernel_profile.py --hlo). Not in the
-             # default list
-    timeout $(cap 200) python3 benchmarks/studies/kernel_profile.py --chains 50 200 --n 5000 --steps 1000 \
-      --unroll 8 --grad manual_difference --draws block --per-chain --precision default --top 16 --hlo \
-      --out results/gpu/kernel_profile_hlo.json > results/gpu/kernel_profile_hlo.txt 2>&1
-    grep -v "^[WEI]0000" results/gpu/kernel_profile_hlo.txt | tail -60
-    [ -s results/gpu/kernel_profile_hlo.json ] && done_ $phase ;;
-  chains_cmdbuf)  # the sweep's SARAH-LD step (the difference in one pass, block draws, one buffer per chain) at
-                  # 1, 10, 25 and 50 chains, without and with command buffers that hold the loops (CB_FLAGS):
-                  # what a seed slice's step costs. Not in the default list
-    st="--chains 1 10 25 50 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --fused 0 --grad manual_difference \
-      --draws block --per-chain --repeats 2"
-    timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py $st --out results/gpu/mlp_chain_slices.json | grep '^|'
-    XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py $st \
-      --out results/gpu/mlp_chain_slices_cmdbuf.json | grep '^|'
-    [ -s results/gpu/mlp_chain_slices_cmdbuf.json ] && done_ $phase ;;
-  reacher_seeds)  # one Reacher episode (episode 2, a tenth of the sampler's steps) of learns_sqrt_branch_4n at
-                  # 10, 25 and 50 seeds with the sweep's settings: a seed slice's us a Langevin step, whose
-                  # 99 x 150,000 steps (tools.sampler_time) say which slice ends inside one machine's time.
-                  # Not in the default list
-    timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n \
-      --seeds 10,25,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 --set fixed_steps=15000 \
-      --set max_steps=15000 --out results/gpu/bench_reacher_seeds.json | tail -6
-    [ -s results/gpu/bench_reacher_seeds.json ] && python3 -m lapsrl_mjx.tools.sampler_time \
-      results/gpu/bench_reacher_seeds.json:seeds=10 results/gpu/bench_reacher_seeds.json:seeds=25 \
-      results/gpu/bench_reacher_seeds.json:seeds=50
-    # the same at 10 and 25 seeds with command buffers that hold the loops (CB_FLAGS): whether a slice's
-    # step, nearer the kernels' latency floor than 50 chains, loses part of it with them
-    XLA_FLAGS="$CB_FLAGS" timeout $(cap 180) python3 -m lapsrl_mjx bench sweeps/reacher.toml \
-      --variant learns_sqrt_branch_4n --seeds 10,25 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 \
-      --set fixed_steps=15000 --set max_steps=15000 --out results/gpu/bench_reacher_seeds_cmdbuf.json | tail -4
-    [ -s results/gpu/bench_reacher_seeds_cmdbuf.json ] && done_ $phase ;;
-  oracle_batch)  # the Reacher oracle, 50 seeds: a chunk of one episode against a chunk of ten planned at once
-                 # (reacher_oracle.independent_episodes: 10 x 2,400 rollouts a planning step). Not in the
-                 # default list
-    for c in 1 10; do
-      timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher_oracle.toml --seeds 50 --chunk $c --start 0 \
-        --repeats 1 --loop-seeds 0 --set episodes=10 --out results/gpu/bench_oracle_chunk$c.json | tail -3
-    done
-    [ -s results/gpu/bench_oracle_chunk10.json ] && done_ $phase ;;
-  step_manual)  # the sweep's group program now (one flat axis of seeds x variants) on a GPU, one episode (a
-                # tenth of the sampler's steps) of the Reacher's four variants as one program against one
-                # alone: with the hand-written gradient the sweep takes there (sampler.kernel "auto"), then
-                # with jax.grad's (phase step_rest's bench ran jax.grad in the earlier two-axis group
-                # program). Not in the default list
-    # then the same programs' episode with one Langevin step: the planning and the env steps alone, whose
-    # time the 15,000-step rows spread over a tenth of the sweep's steps
-    for k in auto auto_1 xla; do
-      timeout $(cap 270) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-        --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group \
-        --set fixed_steps=$([ $k = auto_1 ] && echo 1 || echo 15000) --set max_steps=15000 \
-        --set sampler.kernel=${k%_1} --out results/gpu/bench_reacher_group_$k.json | tail -4
-    done
-    [ -s results/gpu/bench_reacher_group_auto_1.json ] && done_ $phase ;;
-  step_profile)  # the kernels of both programs of phase step_manual (lapsrl-mjx bench --profile, an episode
-                 # of 2,000 steps: the profiler's event buffer holds a short call whole), then the
-                 # SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
-                 # per chain (mlp_chain.py --per-chain: batched loops and gathers, as in the group's
-                 # episode). Not in the default list
-    timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
-      --set max_steps=2000 --profile 12 --out results/gpu/bench_reacher_group_profile.json \
-      > results/gpu/bench_reacher_group_profile.txt 2>&1
-    grep -v "^[WEI]0000" results/gpu/bench_reacher_group_profile.txt | tail -40
-    for layout in shared per_chain; do
-      timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 200 --n 5000 --steps 2000 --grad-block 500 \
-        --unroll 8 --repeats 2 --fused 0 --grad manual --precision default $([ $layout = per_chain ] && echo --per-chain) \
-        --out results/gpu/mlp_chain_$layout.json | tail -1
-    done
-    [ -s results/gpu/bench_reacher_group_profile.json ] && [ -s results/gpu/mlp_chain_per_chain.json ] && done_ $phase ;;
-  step_kernels)  # the kernels of a 50- and a 200-chain SARAH-LD step with jax.grad, the hand-written gradient
-                 # and the Pallas kernel (its second design), at the sweep's precision. Not in the default list
-    timeout $(cap 280) python3 benchmarks/studies/kernel_profile.py --chains 50 200 --n 5000 --steps 1000 --unroll 8 \
-      --grad autodiff manual pallas --precision default --top 12 --out results/gpu/kernel_profile_manual.json \
-      > results/gpu/kernel_profile_manual.txt 2>&1
-    grep -v "^[WEI]0000" results/gpu/kernel_profile_manual.txt | tail -50
-    [ -s results/gpu/kernel_profile_manual.json ] && done_ $phase ;;
-  env_profile)  # the kernels of an MJX Reacher env step, 50 and 2400 envs: kernels per step and device-busy
-                # time against wall time (not in the default list)
-    timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --repeats 2 \
-      --profile --top 12 --no-mujoco --out results/gpu/reacher_profile.json > results/gpu/reacher_profile.txt 2>&1
-    grep -v "^[WEI]0000" results/gpu/reacher_profile.txt | tail -40
-    [ -s results/gpu/reacher_profile.json ] && done_ $phase ;;
-  env_layout)  # MJX's dense mass matrix (batched Cholesky library calls) against its sparse one (element-wise
-               # LDL), the same physics: env steps of 50 and 2400 envs, the sparse step's kernels at 50 envs,
-               # and iCEM planning per env step for 50 seeds, the oracle's (not in the default list)
-    timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 200 --repeats 3 \
-      --jacobian dense sparse --no-mujoco --out results/gpu/reacher_layout.json > results/gpu/reacher_layout.txt 2>&1
-    timeout $(cap 90) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 --steps 50 --repeats 1 --profile \
-      --top 8 --jacobian sparse --no-mujoco --out results/gpu/reacher_profile_sparse.json >> results/gpu/reacher_layout.txt 2>&1
-    for j in dense sparse; do
-      timeout $(cap 150) python3 benchmarks/studies/icem_speed.py --seeds 50 --steps 5 --repeats 2 --jacobian $j \
-        --out results/gpu/icem_$j.json >> results/gpu/reacher_layout.txt 2>&1
-    done
-    grep -v "^[WEI]0000" results/gpu/reacher_layout.txt | grep -v warp | tail -50
-    [ -s results/gpu/icem_sparse.json ] && done_ $phase ;;
-  mlp_chain)  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
-    timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
-      --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase ;;
-  reacher_bench)  # one episode at n = 50: 1 vs 50 seeds
-    timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
-      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \
-      && done_ $phase ;;
-  bandit_run)  # the bandit sweep, 50 seeds x 100 episodes, every variant (Fig. 1a on the GPU)
-    lap run sweeps/bandit.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
-    complete results/bandit/{psrl,lapsrl_gaussian,lapsrl_bimodal}/summary.json && done_ $phase ;;
-  cartpole_n)  # Cartpole's variant beyond the paper, alpha = n (a chain that mixes), 50 seeds x 100 episodes
-    lap run sweeps/cartpole.toml --variants lapsrl_n --set chunk=10 --quiet --resume --time-limit "$l" \
-      --out results --checkpoints checkpoints
-    complete results/cartpole/lapsrl_n/summary.json && done_ $phase ;;
-  reacher_learns|reacher_paper)
-    if [ $phase = reacher_learns ]; then v=learns_sqrt_branch_4n; e=${REACHER_EPISODES:-100}
-    else v=paper_alpha_10000n; e=${PAPER_EPISODES:-100}; fi
-    lap run sweeps/reacher.toml --variants $v --set episodes=$e --quiet --resume --time-limit "$l" \
-      --out results --checkpoints checkpoints
-    complete "results/reacher/$v/summary.json" && done_ $phase ;;
-  reacher_slice)  # SLICE="[SWEEP/]VARIANTS:A:B ..." (SWEEP default reacher): seeds A..B-1 of those variants, into
-                  # results/paper (a run of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the
-                  # finished slices, and merges them once they cover the 50 seeds). SLICE_SET: --set
-                  # overrides, the plan's `full` ones (reacher_oracle: episodes=100), for every slice named.
-                  # Several slices run side by side on the card, one process each with an equal share of its
-                  # memory; whether that beats one after another shows in the episode times of their logs
-                  # (results/gpu/slice_*.log) against a slice alone. SLICE=next: the first slice that
-                  # `tools.slice_plan --next` plans for the Reacher sweep from the record, of at most
-                  # CHAINS (default 25) chains, each within SLICE_SECONDS of GPU time where that is set.
-                  # Not in the default list
-    if [ "$SLICE" = next ]; then
-      plan_args=()  # not `budget`: that is the call's deadline (left)
-      [ -n "${SLICE_SECONDS:-}" ] && plan_args=(--rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json \
-        --seconds "$SLICE_SECONDS")
-      [ -d results/paper/reacher ] && plan_args+=(--state results/paper)  # a slice stopped early: it first
-      SLICE=$(python3 -m lapsrl_mjx.tools.slice_plan sweeps/reacher.toml docs/results/paper \
-        --chains "${CHAINS:-25}" "${plan_args[@]}" --next) \
-        || { echo "phase $phase: no slice planned (slice_plan failed)"; continue; }
-      [ -n "$SLICE" ] || { echo "phase $phase: every seed of the Reacher sweep is in the record"; continue; }
-      echo "phase $phase: SLICE=next is $SLICE"
-    fi
-    k=$(wc -w <<< "$SLICE"); pids=(); sums=(); names=()
-    for one in $SLICE; do
-      spec=${one%%:*}; r=${one#*:}; sw=reacher; v=$spec
-      case $spec in */*) sw=${spec%%/*}; v=${spec#*/} ;; esac
-      for one_v in ${v//,/ }; do sums+=("results/paper/$sw/$one_v.seeds_${r/:/_}/summary.json"); done
-      XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $k, 3))") \
-      lap run "sweeps/$sw.toml" --variants "$v" --seed-range "$r" --quiet --resume --no-report \
-        $(for o in ${SLICE_SET:-}; do echo --set "$o"; done) --time-limit "$l" --out results/paper \
-        --checkpoints results/paper/checkpoints > "results/gpu/slice_${sw}_${v//,/+}_${r/:/_}.log" 2>&1 &
-      pids+=($!); names+=("$sw/$v:$r")
-    done
-    for i in "${!pids[@]}"; do wait "${pids[$i]}"; echo "slice ${names[$i]}: exit $?"; done
-    tail -n 3 results/gpu/slice_*.log  # no marker: the next SLICE names other slices (a finished one returns at once)
-    complete "${sums[@]}" && echo "phase $phase: every slice of SLICE complete at $(( $(date +%s) - T0 )) s" ;;
-  ppo)
-    lap run sweeps/reacher_ppo.toml --quiet --resume --time-limit "$l" --out results --checkpoints checkpoints
-    complete results/reacher_ppo/ppo/summary.json && done_ $phase ;;
-  td3_speed)
-    timeout $(cap 200) python3 benchmarks/studies/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \
-      --set learning_starts=0 --set buffer_size=100000 --out results/gpu/td3_speed.json && done_ $phase ;;
-  cleanrl)
-    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/peersite .peerwhl/*.whl || continue
-    (cd peers/cleanrl && PYTHONPATH=/tmp/peersite:$SITE timeout $(cap 110) python3 td3_continuous_action.py \
-      --env-id Reacher-v4 --seed 1 --total-timesteps 32000 > "$OLDPWD/results/gpu/cleanrl_td3.txt" 2>&1)
-    tail -5 results/gpu/cleanrl_td3.txt; grep -q SPS results/gpu/cleanrl_td3.txt && done_ $phase ;;
-  td3_run)
-    lap run sweeps/reacher_td3.toml --quiet --resume --time-limit "$l" --set episodes="${TD3_EPISODES:-6000}" \
-      --set buffer_size="${TD3_BUFFER:-300000}" --out results --checkpoints checkpoints
-    complete results/reacher_td3/td3/summary.json && done_ $phase ;;
-  paper)  # the whole reproduction by its own command (docs/reproduce.md), resumed call after call. The 50-seed
-          # runs made above with the sweep files' settings (Reacher, TD3, PPO) move into it once: their
-          # checkpoints resume there (same fingerprint) and their chunk times count in REPORT.md
-    mkdir -p results/paper/checkpoints
-    for s in bandit cartpole reacher reacher_td3 reacher_ppo; do
-      if [ -d "results/$s" ] && [ ! -e "results/paper/$s" ]; then
-        mv "results/$s" "results/paper/$s"; [ -d "checkpoints/$s" ] && mv "checkpoints/$s" "results/paper/checkpoints/$s"
-        echo "moved results/$s (and its checkpoints) into results/paper/"
-      fi
-    done
-    # the sweeps finished on earlier machines come from the committed record (`lapsrl-mjx record`)
-    lap reproduce --resume --prune --time-limit "$l" --out results/paper --set cartpole:chunk=10 --no-report \
-      ${PAPER_ONLY:+--only "$PAPER_ONLY"} $([ -f docs/results/paper/reproduce.json ] && echo --from docs/results/paper)
-    [ $? -eq 0 ] && [ -z "${PAPER_ONLY:-}" ] && done_ $phase ;;  # a subset done is not the phase done
-  paper_report)
-    lap report results/paper && cp results/paper/REPORT.md results/paper/paper_fig1.png "$OUT/" && done_ $phase ;;
-  esac
+      --set max_steps=15000 --set sampler.kernel=$k --out results/gpu/bench_reacher_group_$k.json
+  done
+  for f in none cmdbuf triton; do
+    flags=$(case $f in none) echo "" ;; cmdbuf) echo "$CB_FLAGS" ;; triton) echo "--xla_gpu_triton_gemm_any=true" ;; esac)
+    XLA_FLAGS="$flags" timeout $(cap 60) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 200 \
+      --repeats 3 --no-mujoco --out "results/gpu/reacher_speed_$f.json" | tail -3
+  done
+  kernel highest
+  timeout $(cap 110) python3 benchmarks/studies/mlp_chain.py $st --fused 0 --grad manual --precision highest default \
+    --thin 0 16 --out results/gpu/mlp_chain_stages.json
+  timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --fused 0 1 --grad autodiff --precision default \
+    --out results/gpu/mlp_chain_stages_autodiff.json
+  [ -s results/gpu/mlp_chain_stages_pallas_default.json ] && done_ $phase
+}
+phase_step_rest() {  # what phase step_stages left unmeasured (not in the default list), in order of what it decides:
+  # jax.grad at 100 and 200 chains (the group's chains in a 25-seed slice and in all 50
+  # seeds); one Reacher episode (a tenth of the sampler's steps) of a paper variant alone
+  # against the sweep's four variants as one program; the
+  # hand-written pair gradient at the sweep's precision, thin layers as GEMMs or
+  # multiply-and-reduce; jax.grad's two gradients one after the other or as a pair
+  st="--n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
+  timeout $(cap 80) python3 benchmarks/studies/mlp_chain.py $st --chains 100 200 --fused 0 --grad autodiff \
+    --precision default --out results/gpu/mlp_chain_100.json
+  timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+    --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+    --set max_steps=15000 --out results/gpu/bench_reacher_group.json
+  timeout $(cap 90) python3 benchmarks/studies/mlp_chain.py $st --chains 50 --fused 0 --grad manual \
+    --precision default --thin 0 16 --out results/gpu/mlp_chain_manual.json
+  timeout $(cap 70) python3 benchmarks/studies/mlp_chain.py $st --chains 50 150 --fused 0 1 --grad autodiff \
+    --precision default --out results/gpu/mlp_chain_pair.json
+  [ -s results/gpu/bench_reacher_group.json ] && done_ $phase
+}
+phase_step_precision() {  # the wide layers' dot algorithm (models/mlp.PRECISIONS) in the sweep's step at 50 and 200
+  # chains: XLA's default (TF32 on these cards) against three or one bfloat16 passes (phase
+  # precision has float32 and TF32, and their effect on the chain). Not in the default list
+  timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
+    --repeats 2 --fused 0 --chains 50 200 --grad manual_difference --per-chain --draws block \
+    --precision default bf16_3x bf16 --out results/gpu/mlp_chain_precision_bf16.json | grep '^|' && done_ $phase
+}
+phase_step_draws() {  # the SARAH-LD loop of 50 and 200 chains (each chain its own buffer, as in the group's episode)
+  # with the hand-written gradient (sampler.kernel "manual") and with the minibatch difference
+  # formed inside its pass ("manual_difference"), XLA's default precision and TF32, an unrolled
+  # block's draws step by step and at once before its steps (sampler.draws "block": the same
+  # random numbers, fewer launches); then the four-variant episode (phase step_manual's bench)
+  # with the fastest of those at 200 chains (mlp_chain.py --fastest-of). Not in the default list
+  timeout $(cap 320) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 --grad-block 500 --unroll 8 \
+    --repeats 2 --fused 0 --chains 50 200 --grad manual manual_difference --precision default tf32 --per-chain \
+    --draws step block --out results/gpu/mlp_chain_draws.json | grep '^|'
+  sets=$(python3 benchmarks/studies/mlp_chain.py --fastest-of results/gpu/mlp_chain_draws.json --chains 200) \
+    && echo "the fastest at 200 chains: $sets" \
+    && timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
+      --set max_steps=15000 $sets --out results/gpu/bench_reacher_group_fastest.json | tail -4
+  [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase
+}
+phase_step_hlo() {  # the kernels of the sweep's SARAH-LD step (the difference in one pass, block draws, one buffer
+  # per chain), 50 and 200 chains, with what each runs (kernel_profile.py --hlo). Not in the
+  # default list
+  timeout $(cap 200) python3 benchmarks/studies/kernel_profile.py --chains 50 200 --n 5000 --steps 1000 \
+    --unroll 8 --grad manual_difference --draws block --per-chain --precision default --top 16 --hlo \
+    --out results/gpu/kernel_profile_hlo.json > results/gpu/kernel_profile_hlo.txt 2>&1
+  grep -v "^[WEI]0000" results/gpu/kernel_profile_hlo.txt | tail -60
+  [ -s results/gpu/kernel_profile_hlo.json ] && done_ $phase
+}
+phase_chains_cmdbuf() {  # the sweep's SARAH-LD step (the difference in one pass, block draws, one buffer per chain) at
+  # 1, 10, 25 and 50 chains, without and with command buffers that hold the loops (CB_FLAGS):
+  # what a seed slice's step costs. Not in the default list
+  st="--chains 1 10 25 50 --n 5000 --steps 2000 --grad-block 500 --unroll 8 --fused 0 --grad manual_difference \
+    --draws block --per-chain --repeats 2"
+  timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py $st --out results/gpu/mlp_chain_slices.json | grep '^|'
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py $st \
+    --out results/gpu/mlp_chain_slices_cmdbuf.json | grep '^|'
+  [ -s results/gpu/mlp_chain_slices_cmdbuf.json ] && done_ $phase
+}
+phase_reacher_seeds() {  # one Reacher episode (episode 2, a tenth of the sampler's steps) of learns_sqrt_branch_4n at
+  # 10, 25 and 50 seeds with the sweep's settings: a seed slice's us a Langevin step, whose
+  # 99 x 150,000 steps (tools.sampler_time) say which slice ends inside one machine's time.
+  # Not in the default list
+  timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n \
+    --seeds 10,25,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 --set fixed_steps=15000 \
+    --set max_steps=15000 --out results/gpu/bench_reacher_seeds.json | tail -6
+  [ -s results/gpu/bench_reacher_seeds.json ] && python3 -m benchmarks.tools.sampler_time \
+    results/gpu/bench_reacher_seeds.json:seeds=10 results/gpu/bench_reacher_seeds.json:seeds=25 \
+    results/gpu/bench_reacher_seeds.json:seeds=50
+  # the same at 10 and 25 seeds with command buffers that hold the loops (CB_FLAGS): whether a slice's
+  # step, nearer the kernels' latency floor than 50 chains, loses part of it with them
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 180) python3 -m lapsrl_mjx bench sweeps/reacher.toml \
+    --variant learns_sqrt_branch_4n --seeds 10,25 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 \
+    --set fixed_steps=15000 --set max_steps=15000 --out results/gpu/bench_reacher_seeds_cmdbuf.json | tail -4
+  [ -s results/gpu/bench_reacher_seeds_cmdbuf.json ] && done_ $phase
+}
+phase_oracle_batch() {  # the Reacher oracle, 50 seeds: a chunk of one episode against a chunk of ten planned at once
+  # (reacher_oracle.independent_episodes: 10 x 2,400 rollouts a planning step). Not in the
+  # default list
+  for c in 1 10; do
+    timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher_oracle.toml --seeds 50 --chunk $c --start 0 \
+      --repeats 1 --loop-seeds 0 --set episodes=10 --out results/gpu/bench_oracle_chunk$c.json | tail -3
+  done
+  [ -s results/gpu/bench_oracle_chunk10.json ] && done_ $phase
+}
+phase_step_manual() {  # the sweep's group program now (one flat axis of seeds x variants) on a GPU, one episode (a
+  # tenth of the sampler's steps) of the Reacher's four variants as one program against one
+  # alone: with the hand-written gradient the sweep takes there (sampler.kernel "auto"), then
+  # with jax.grad's (phase step_rest's bench ran jax.grad in the earlier two-axis group
+  # program). Not in the default list
+  # then the same programs' episode with one Langevin step: the planning and the env steps alone, whose
+  # time the 15,000-step rows spread over a tenth of the sweep's steps
+  for k in auto auto_1 xla; do
+    timeout $(cap 270) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+      --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group \
+      --set fixed_steps=$([ $k = auto_1 ] && echo 1 || echo 15000) --set max_steps=15000 \
+      --set sampler.kernel=${k%_1} --out results/gpu/bench_reacher_group_$k.json | tail -4
+  done
+  [ -s results/gpu/bench_reacher_group_auto_1.json ] && done_ $phase
+}
+phase_step_profile() {  # the kernels of both programs of phase step_manual (lapsrl-mjx bench --profile, an episode
+  # of 2,000 steps: the profiler's event buffer holds a short call whole), then the
+  # SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
+  # per chain (mlp_chain.py --per-chain: batched loops and gathers, as in the group's
+  # episode). Not in the default list
+  timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+    --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
+    --set max_steps=2000 --profile 12 --out results/gpu/bench_reacher_group_profile.json \
+    > results/gpu/bench_reacher_group_profile.txt 2>&1
+  grep -v "^[WEI]0000" results/gpu/bench_reacher_group_profile.txt | tail -40
+  for layout in shared per_chain; do
+    timeout $(cap 120) python3 benchmarks/studies/mlp_chain.py --chains 200 --n 5000 --steps 2000 --grad-block 500 \
+      --unroll 8 --repeats 2 --fused 0 --grad manual --precision default $([ $layout = per_chain ] && echo --per-chain) \
+      --out results/gpu/mlp_chain_$layout.json | tail -1
+  done
+  [ -s results/gpu/bench_reacher_group_profile.json ] && [ -s results/gpu/mlp_chain_per_chain.json ] && done_ $phase
+}
+phase_step_kernels() {  # the kernels of a 50- and a 200-chain SARAH-LD step with jax.grad, the hand-written gradient
+  # and the Pallas kernel (its second design), at the sweep's precision. Not in the default list
+  timeout $(cap 280) python3 benchmarks/studies/kernel_profile.py --chains 50 200 --n 5000 --steps 1000 --unroll 8 \
+    --grad autodiff manual pallas --precision default --top 12 --out results/gpu/kernel_profile_manual.json \
+    > results/gpu/kernel_profile_manual.txt 2>&1
+  grep -v "^[WEI]0000" results/gpu/kernel_profile_manual.txt | tail -50
+  [ -s results/gpu/kernel_profile_manual.json ] && done_ $phase
+}
+phase_env_profile() {  # the kernels of an MJX Reacher env step, 50 and 2400 envs: kernels per step and device-busy
+  # time against wall time (not in the default list)
+  timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --repeats 2 \
+    --profile --top 12 --no-mujoco --out results/gpu/reacher_profile.json > results/gpu/reacher_profile.txt 2>&1
+  grep -v "^[WEI]0000" results/gpu/reacher_profile.txt | tail -40
+  [ -s results/gpu/reacher_profile.json ] && done_ $phase
+}
+phase_env_layout() {  # MJX's dense mass matrix (batched Cholesky library calls) against its sparse one (element-wise
+  # LDL), the same physics: env steps of 50 and 2400 envs, the sparse step's kernels at 50 envs,
+  # and iCEM planning per env step for 50 seeds, the oracle's (not in the default list)
+  timeout $(cap 150) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 200 --repeats 3 \
+    --jacobian dense sparse --no-mujoco --out results/gpu/reacher_layout.json > results/gpu/reacher_layout.txt 2>&1
+  timeout $(cap 90) python3 benchmarks/studies/reacher_speed.py --batch-sizes 50 --steps 50 --repeats 1 --profile \
+    --top 8 --jacobian sparse --no-mujoco --out results/gpu/reacher_profile_sparse.json >> results/gpu/reacher_layout.txt 2>&1
+  for j in dense sparse; do
+    timeout $(cap 150) python3 benchmarks/studies/icem_speed.py --seeds 50 --steps 5 --repeats 2 --jacobian $j \
+      --out results/gpu/icem_$j.json >> results/gpu/reacher_layout.txt 2>&1
+  done
+  grep -v "^[WEI]0000" results/gpu/reacher_layout.txt | grep -v warp | tail -50
+  [ -s results/gpu/icem_sparse.json ] && done_ $phase
+}
+phase_mlp_chain() {  # us per SARAH-LD step on the Reacher model, 1 and 50 chains, n = 500 and 5000
+  timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
+    --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase
+}
+phase_reacher_bench() {  # one episode at n = 50: 1 vs 50 seeds
+  timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
+    --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \
+    && done_ $phase
+}
+phase_reacher_slice() {  # SLICE="[SWEEP/]VARIANTS:A:B ..." (SWEEP default reacher): seeds A..B-1 of those variants,
+  # into results/paper (a run of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the finished
+  # slices, and merges them once they cover the 50 seeds), for a variant longer than one machine's time
+  # (docs/reproduce.md). VARIANTS may be several, comma-separated: one process runs them, as one program
+  # where the sweep groups them (reacher: all four). SLICE_SET: --set overrides, the plan's `full` ones
+  # (reacher_oracle: "episodes=100"), for every slice named. XLA_FLAGS set before the script reach its runs
+  # (the record's first Reacher LaPSRL slice ran with XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL).
+  # Several slices, separated by spaces, run side by side on the card, one process each with an equal share
+  # of its memory; whether that beats one after another shows in the episode times of their logs
+  # (results/gpu/slice_*.log) against a slice alone. SLICE=next: the first of the slices that
+  # `python3 -m benchmarks.tools.slice_plan --next` plans for the Reacher sweep from the record
+  # docs/results/paper, of at most CHAINS (default 25) chains; with SLICE_SECONDS=S also each within S
+  # seconds of GPU time (`slice_plan --seconds S`, the H100 rows with command buffers): the value of a
+  # session's first call, for every call of it. With results/paper/reacher on the machine (a carried state)
+  # the plan reads it too (`slice_plan --state`): a slice a time limit stopped there is resumed first, then
+  # the next. No marker: the next SLICE names other slices (a finished one returns at once). Not in the
+  # default list
+  [ -n "${SLICE:-}" ] || { echo "phase $phase: SLICE is not set"; return; }
+  if [ "$SLICE" = next ]; then
+    plan_args=()  # not `budget`: that is the call's deadline (left)
+    [ -n "${SLICE_SECONDS:-}" ] && plan_args=(--rows docs/results/gpu/mlp_chain_slices_cmdbuf_h100.json \
+      --seconds "$SLICE_SECONDS")
+    [ -d results/paper/reacher ] && plan_args+=(--state results/paper)  # a slice stopped early: it first
+    SLICE=$(python3 -m benchmarks.tools.slice_plan sweeps/reacher.toml docs/results/paper \
+      --chains "${CHAINS:-25}" "${plan_args[@]}" --next) \
+      || { echo "phase $phase: no slice planned (slice_plan failed)"; return; }
+    [ -n "$SLICE" ] || { echo "phase $phase: every seed of the Reacher sweep is in the record"; return; }
+    echo "phase $phase: SLICE=next is $SLICE"
+  fi
+  k=$(wc -w <<< "$SLICE"); pids=(); names=(); each=()
+  for one in $SLICE; do
+    spec=${one%%:*}; r=${one#*:}; sw=reacher; v=$spec
+    case $spec in */*) sw=${spec%%/*}; v=${spec#*/} ;; esac
+    for one_v in ${v//,/ }; do each+=("$sw:$one_v:$r"); done
+    XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $k, 3))") \
+    lap run "sweeps/$sw.toml" --variants "$v" --seed-range "$r" --quiet --resume --no-report \
+      $(for o in ${SLICE_SET:-}; do echo --set "$o"; done) --time-limit "$l" --out results/paper \
+      --checkpoints results/paper/checkpoints > "results/gpu/slice_${sw}_${v//,/+}_${r/:/_}.log" 2>&1 &
+    pids+=($!); names+=("$sw/$v:$r")
+  done
+  for i in "${!pids[@]}"; do wait "${pids[$i]}"; echo "slice ${names[$i]}: exit $?"; done
+  tail -n 3 results/gpu/slice_*.log
+  # each variant's slice folder holds all its episodes (lapsrl_mjx.store: the folder, and what that means)
+  python3 -c "import sys; from pathlib import Path; from lapsrl_mjx import store
+d = [Path('results/paper', sw, store.folder_name(v, (int(a), int(b)))) for sw, v, a, b in (s.split(':') for s in sys.argv[1:])]
+sys.exit(not all(store.has_result(f) and store.ran_all(store.read_summary(f)) for f in d))" "${each[@]}" \
+    && echo "phase $phase: every slice of SLICE complete at $(( $(date +%s) - T0 )) s"
+}
+phase_td3_speed() {
+  timeout $(cap 200) python3 benchmarks/studies/rl_speed.py sweeps/reacher_td3.toml --seeds 1 50 --chunk 20 \
+    --set learning_starts=0 --set buffer_size=100000 --out results/gpu/td3_speed.json && done_ $phase
+}
+phase_cleanrl() {
+  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/peersite .peerwhl/*.whl || return
+  (cd peers/cleanrl && PYTHONPATH=/tmp/peersite:$SITE timeout $(cap 110) python3 td3_continuous_action.py \
+    --env-id Reacher-v4 --seed 1 --total-timesteps 32000 > "$OLDPWD/results/gpu/cleanrl_td3.txt" 2>&1)
+  tail -5 results/gpu/cleanrl_td3.txt; grep -q SPS results/gpu/cleanrl_td3.txt && done_ $phase
+}
+phase_paper() {  # the whole reproduction by its own command (docs/reproduce.md), resumed call after call:
+  # results/paper/ and its checkpoints (results/paper/checkpoints/) continue where the last call stopped,
+  # and the sweeps finished on earlier machines come from the committed record (`lapsrl-mjx record`).
+  # PAPER_ONLY: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml)
+  lap reproduce --resume --prune --time-limit "$l" --out results/paper --set cartpole:chunk=10 --no-report \
+    ${PAPER_ONLY:+--only "$PAPER_ONLY"} $([ -f docs/results/paper/reproduce.json ] && echo --from docs/results/paper)
+  [ $? -eq 0 ] && [ -z "${PAPER_ONLY:-}" ] && done_ $phase  # a subset done is not the phase done
+}
+phase_paper_report() {  # Fig. 1 and REPORT.md of results/paper, copied into $OUT
+  lap report results/paper && cp results/paper/REPORT.md results/paper/paper_fig1.png "$OUT/" && done_ $phase
+}
+
+after_phase() {  # CMDBUF=auto: once phase cmdbuf is done, command buffers from here where they paid
   if [ "${CMDBUF:-}" = auto ] && [ -z "${XLA_FLAGS:-}" ] && [ -f results/gpu/done_cmdbuf ]; then
-    # the later phases run with command buffers when they made 50 chains faster and left the chains the same
-    python3 - <<'EOF' && export XLA_FLAGS="$CB_FLAGS"
+    python3 - <<'PY' && export XLA_FLAGS="$CB_FLAGS"
 import json, sys
 rows = [json.load(open(f"results/gpu/mlp_chain_cmdbuf_{s}.json"))["rows"] for s in ("off", "on")]
 pick = lambda rs: next(r for r in rs if r["chains"] == 50 and r["unroll"] == 1)
@@ -430,32 +362,11 @@ ok = on["us_per_step"] < 0.9 * off["us_per_step"] and on["checksum"] == off["che
 print(f"command buffers: {off['us_per_step']:.1f} -> {on['us_per_step']:.1f} us/step at 50 chains, "
       f"checksums {'equal' if on['checksum'] == off['checksum'] else 'differ'}: {'on' if ok else 'off'} from here")
 sys.exit(0 if ok else 1)
-EOF
+PY
     CMDBUF=checked
   fi
-done
-# keep the newest checkpoint of each variant only, then pack results/ and checkpoints/ for a cold machine
-for d in checkpoints/*/*/ results/paper/checkpoints/*/*/; do
-  ls -d "$d"[0-9]* 2>/dev/null | sort -V | head -n -1 | xargs -r rm -rf
-done
-echo $(( seq_here > seq_carried ? seq_here + 1 : seq_carried + 1 )) > results/gpu/seq
-tar cz --exclude=checkpoints/reacher_td3 --exclude=results/paper/checkpoints/reacher_td3 $(ls -d results checkpoints 2>/dev/null) | split -b 15M - "$OUT/state.tgz.part"
-cp results/gpu/seq "$OUT/seq"
-# the next call carries this beside the repo and its wheels (about 21 MB with slim_wheels.py's wheels, 49
-# with the full set) under a 64 MiB limit: room is what they leave, less 1 MiB
-packed=$(cat "$OUT"/state.tgz.part* | wc -c)
-rest=$(du -sb --exclude=./results --exclude=./checkpoints --exclude=./.gpustate --exclude=./.git . | cut -f1)
-room=$(( (63 << 20) - rest ))
-echo "state packed: $(( packed >> 10 )) KiB; room beside the repo and wheels ($(( rest >> 20 )) MiB): $(( room >> 20 )) MiB"
-[ "$packed" -gt "$room" ] && echo "WARNING: state packed to $(( packed >> 20 )) MiB: with the repo and wheels it does not fit the next call's carry"
-if [ -d /tmp/jaxcache ]; then  # the compilation cache, only where state and cache fit that room
-  tar czf /tmp/jaxcache.tgz -C /tmp jaxcache; cached=$(wc -c < /tmp/jaxcache.tgz); what=whole
-  if [ "$cached" -gt $(( ${JAXCACHE_MIB:-8} << 20 )) ]; then
-    (cd /tmp && find jaxcache -type f -newer /tmp/.call_start | tar czf /tmp/jaxcache.tgz -T -)
-    cached=$(wc -c < /tmp/jaxcache.tgz); what="this call's programs"
-  fi
-  if [ $(( packed + cached )) -le "$room" ]; then cp /tmp/jaxcache.tgz "$OUT/"
-    echo "compilation cache packed ($what): $(( cached >> 10 )) KiB of $(du -sk /tmp/jaxcache | cut -f1) KiB"
-  else echo "compilation cache not packed: $(( cached >> 10 )) KiB beside $(( packed >> 20 )) MiB of state"; fi
-fi
-ls -la "$OUT"; du -sh $(ls -d results checkpoints 2>/dev/null); echo "total: $(( $(date +%s) - T0 )) s"
+}
+
+session_begin
+session_phases ${PHASES:-$DEFAULT_PHASES}
+session_end
