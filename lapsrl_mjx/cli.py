@@ -108,14 +108,14 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_record(args) -> int:
-    from lapsrl_mjx import record, reproduce
+    from lapsrl_mjx import plan, record
 
     only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
     try:
         copied = record.transfer(
             args.src, args.dst, quick=args.quick, overrides=list(args.set), only=only, plan_path=args.plan
         )
-    except (FileNotFoundError, reproduce.PlanError) as err:
+    except (FileNotFoundError, plan.PlanError) as err:
         return _fail(str(err))
     if copied:
         print(f"record: {', '.join(copied)} copied into {args.dst}/", file=sys.stderr)

@@ -2,7 +2,7 @@
 their quick and full overrides (:func:`load_plan`).
 
 Read by ``lapsrl-mjx reproduce`` (``reproduce.py``), the record (``record.py``) and the report
-(``paper_report/``); it imports none of them.
+(``paper_report/``); it imports none of them (``sweeps`` only when an entry loads its sweep).
 """
 
 from __future__ import annotations
@@ -44,6 +44,13 @@ class Entry:
     full: tuple[str, ...] = ()
     quick: tuple[str, ...] = ()
     variants: tuple[str, ...] = ()
+
+    def load(self, sets: list[str], variants: list[str] | None = None):
+        """Its sweep (``sweeps.load``) with the ``--set`` items ``sets``, of ``variants`` or the entry's
+        (default: all). Raises ``sweeps.SweepError``."""
+        from lapsrl_mjx import sweeps
+
+        return sweeps.load(self.file, sets, list(variants or self.variants) or None)
 
 
 def default_plan_path() -> Path:
@@ -98,6 +105,25 @@ def load_plan(path: str | Path | None = None) -> list[Entry]:
     if not entries:
         raise PlanError(f"{path}: no [[sweeps]] entries")
     return entries
+
+
+def select(
+    path: str | Path | None = None, *, quick: bool = False, overrides=(), only=None
+) -> list[tuple[Entry, list[str]]]:
+    """The plan's sweeps in order (those named in ``only``, if given), each with its ``--set`` items: the
+    entry's quick or full ones, then those of ``overrides`` (reproduce's ``--set``) for it. Raises
+    :class:`PlanError` for a bad plan, override or name."""
+    entries = load_plan(path)
+    names = [e.name for e in entries]
+    unknown = [n for n in only or () if n not in names]
+    if unknown:
+        raise PlanError(f"--only: no sweep {unknown[0]!r} in the plan (have: {', '.join(names)})")
+    per_sweep = split_overrides(list(overrides), names)
+    return [
+        (e, [*(e.quick if quick else e.full), *per_sweep[e.name]])
+        for e in entries
+        if not only or e.name in only
+    ]
 
 
 def split_overrides(items: list[str], names: list[str]) -> dict[str, list[str]]:

@@ -22,26 +22,6 @@ from pathlib import Path
 from lapsrl_mjx import store
 
 
-def _ledger(folder: Path) -> dict:
-    return store.read_json(folder / store.LEDGER) or {"sweeps": {}}
-
-
-def _merge_calls(src: Path, dst: Path, names: dict[str, bool], quick: bool) -> None:
-    """Add to ``dst``'s ledger the calls of ``names`` in ``src``'s it lacks (same start and argv); a sweep's
-    status is "done" where ``names`` says it is complete in ``dst``, else "partial"."""
-    have, add = _ledger(dst), _ledger(src)
-    have["quick"] = quick
-    for name in names:
-        rec = have["sweeps"].setdefault(name, {"calls": []})
-        seen = {(c.get("started"), tuple(c.get("argv", []))) for c in rec["calls"]}
-        for c in add["sweeps"].get(name, {}).get("calls", []):
-            if (c.get("started"), tuple(c.get("argv", []))) not in seen:
-                rec["calls"].append(c)
-        rec["calls"].sort(key=lambda c: c.get("started", ""))
-        rec["status"] = "done" if names[name] else "partial"
-    store.write_json(dst / store.LEDGER, have)
-
-
 def _copy_folder(src: Path, dst: Path, files) -> None:
     """Replace ``dst`` by ``src``'s ``files`` (written aside, then moved into place)."""
     tmp = dst.with_name(dst.name + ".partial")
@@ -103,29 +83,24 @@ def transfer(
     ``--set``): whole sweeps, finished variants and finished seed slices. Returns the sweeps from which
     something was copied. Raises ``FileNotFoundError`` when ``src`` is not a folder and
     ``plan.PlanError`` for a bad plan, override or ``only`` name."""
-    from lapsrl_mjx import sweeps
-    from lapsrl_mjx.plan import PlanError, load_plan, split_overrides
+    from lapsrl_mjx import plan, sweeps
 
     src, dst = Path(src), Path(dst)
     if not src.is_dir():
         raise FileNotFoundError(f"{src}: no such folder")
-    entries = load_plan(plan_path)
-    names = [e.name for e in entries]
-    unknown = [n for n in only or [] if n not in names]
-    if unknown:
-        raise PlanError(f"no sweep {unknown[0]!r} in the plan (have: {', '.join(names)})")
-    per_sweep = split_overrides(list(overrides), names)
     copied = {}  # sweep name: complete in dst
-    for entry in entries:
-        if (only and entry.name not in only) or not entry.file.exists():
+    for entry, sets in plan.select(plan_path, quick=quick, overrides=overrides, only=only):
+        if not entry.file.exists():
             continue
-        sets = list(entry.quick if quick else entry.full) + per_sweep[entry.name]
         try:
-            sweep = sweeps.load(entry.file, sets, list(entry.variants) or None)
+            sweep = entry.load(sets)
         except sweeps.SweepError:
             continue  # reproduce reports a bad sweep file; here it has nothing to copy
         if (src / sweep.name).is_dir() and _transfer_sweep(src / sweep.name, dst / sweep.name, sweep):
             copied[entry.name] = store.sweep_complete(dst / sweep.name, sweep)
-    if copied:
-        _merge_calls(src, dst, copied, quick)
+    if copied:  # a sweep is "done" where it is complete in dst, else "partial"
+        have, add = store.Ledger(dst, quick), store.Ledger(src, quick)
+        for name, complete in copied.items():
+            have.add_calls(add, name, "done" if complete else "partial")
+        have.write()
     return list(copied)

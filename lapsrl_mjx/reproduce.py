@@ -21,8 +21,7 @@ import threading
 import time
 from pathlib import Path
 
-from lapsrl_mjx import store
-from lapsrl_mjx.plan import Entry, PlanError, load_plan, split_overrides  # noqa: F401  (the API)
+from lapsrl_mjx import plan, store
 
 HEARTBEAT_S = 5.0
 
@@ -31,39 +30,8 @@ def _log(msg: str) -> None:
     print(f"reproduce: {msg}", file=sys.stderr, flush=True)
 
 
-class Ledger:
-    """``OUT/reproduce.json``: per sweep, the calls that ran it (wall time, status)."""
-
-    def __init__(self, out: Path, quick: bool):
-        self.path = out / store.LEDGER
-        self.lock = threading.Lock()
-        self.data = store.read_json(self.path) or {"sweeps": {}}
-        self.data["quick"] = quick
-
-    def start(self, name: str, argv: list[str]) -> dict:
-        call = {
-            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "argv": argv,
-            "wall_time_s": 0.0,
-        }
-        call["status"] = "running"
-        with self.lock:
-            self.data["sweeps"].setdefault(name, {"calls": []})["calls"].append(call)
-        self.write()
-        return call
-
-    def write(self) -> None:
-        with self.lock:
-            store.write_json(self.path, self.data)
-
-    def set_status(self, name: str, status: str) -> None:
-        with self.lock:
-            self.data["sweeps"].setdefault(name, {"calls": []})["status"] = status
-        self.write()
-
-
 @contextlib.contextmanager
-def _heartbeat(ledger: Ledger, call: dict):
+def _heartbeat(ledger: store.Ledger, call: dict):
     """Update ``call['wall_time_s']`` in the ledger every few seconds while the body runs."""
     t0 = time.perf_counter()
     stop = threading.Event()
@@ -116,14 +84,8 @@ def run(
     from lapsrl_mjx import sweep_run, sweeps
 
     try:
-        plan = load_plan(plan_path)
-        names = [e.name for e in plan]
-        if only:
-            unknown = [n for n in only if n not in names]
-            if unknown:
-                raise PlanError(f"--only: no sweep {unknown[0]!r} in the plan (have: {', '.join(names)})")
-        per_sweep = split_overrides(list(overrides), names)
-    except PlanError as err:
+        selected = plan.select(plan_path, quick=quick, overrides=overrides, only=only)
+    except plan.PlanError as err:
         print(f"lapsrl-mjx: error: {err}", file=sys.stderr)
         return 2
     out = Path(out)
@@ -136,70 +98,53 @@ def run(
             copied = record.transfer(
                 from_dir, out, quick=quick, overrides=overrides, only=only, plan_path=plan_path
             )
-        except (FileNotFoundError, PlanError) as err:
+        except (FileNotFoundError, plan.PlanError) as err:
             print(f"lapsrl-mjx: error: --from: {err}", file=sys.stderr)
             return 2
         _log(f"from {from_dir}/: {', '.join(copied) if copied else 'no sweep that ' + str(out) + '/ lacks'}")
-    ledger = Ledger(out, quick)
-    failed, unfinished = [], []
+    ledger = store.Ledger(out, quick)
     t_all = clock()
-    selected = [e for e in plan if not only or e.name in only]
-    _log(f"{len(selected)} sweep(s) into {out}/ ({'quick' if quick else 'full'} settings)")
-    for i, entry in enumerate(selected, 1):
-        tag = f"[{i}/{len(selected)}] {entry.name}"
+
+    def one(tag: str, entry: plan.Entry, sets: list[str]) -> str:
+        """Run one sweep of the plan (or find it complete); returns its status in the ledger."""
         if not entry.file.exists():
             _log(f"{tag}: MISSING sweep file {entry.file}: skipped")
-            ledger.set_status(entry.name, "missing")
-            continue
-        sets = list(entry.quick if quick else entry.full) + per_sweep[entry.name]
+            return "missing"
         try:
-            sweep = sweeps.load(entry.file, sets, list(entry.variants) or None)
+            sweep = entry.load(sets)
         except sweeps.SweepError as err:
             _log(f"{tag}: FAILED, bad input: {err}")
-            ledger.set_status(entry.name, "failed")
-            failed.append(entry.name)
-            continue
-        res_dir = out / sweep.name
-        ck = ckpt_root / sweep.name
-        if resume and store.sweep_complete(res_dir, sweep):
-            _log(f"{tag}: already complete in {res_dir}/: skipped")
+            return "failed"
+        res_dir, ck = out / sweep.name, ckpt_root / sweep.name
+
+        def complete(how: str) -> str:
+            _log(f"{tag}: already complete in {res_dir}/{how}: skipped")
             if prune:  # e.g. a sweep that --from brought in beside checkpoints of an earlier call
                 store.prune(ck, res_dir, sweep)
-            ledger.set_status(entry.name, "done")
-            continue
+            return "done"
+
+        if resume and store.sweep_complete(res_dir, sweep):
+            return complete("")
         left = None if time_limit is None else time_limit - (clock() - t_all)
         if left is not None and left <= 0:
             _log(f"{tag}: not started (time limit); --resume continues")
-            ledger.set_status(entry.name, "not started (time limit)")
-            unfinished.append(entry.name)
-            continue
+            return "not started (time limit)"
         if fresh:
             shutil.rmtree(ck, ignore_errors=True)
         elif not resume and ck.exists() and any(ck.iterdir()):
             _log(f"{tag}: FAILED: {ck}/ holds checkpoints; pass --resume to continue or --fresh to restart")
-            ledger.set_status(entry.name, "failed")
-            failed.append(entry.name)
-            continue
+            return "failed"
+        # variants finished in an earlier call are kept (run merges them into sweep.json)
+        todo = store.unfinished(res_dir, sweep) if resume else list(sweep.variants)
+        if not todo:  # every variant finished, but the call was cut off before sweep.json
+            store.add_finished(res_dir, sweep)
+            return complete(" (sweep.json written)")
         # the ledger keeps each call as the command that does the same by hand
         argv = ["run", str(entry.file), "--out", str(out), "--checkpoints", str(ckpt_root), "--no-report"]
-        argv += ["--resume"] if resume else []
-        argv += ["--quiet"] if quiet else []
-        todo = list(sweep.variants)
-        if resume:  # variants finished in an earlier call are kept (run merges them into sweep.json)
-            todo = store.unfinished(res_dir, sweep)
-            if not todo:  # every variant finished, but the call was cut off before sweep.json
-                store.add_finished(res_dir, sweep)
-                _log(f"{tag}: already complete in {res_dir}/ (sweep.json written): skipped")
-                if prune:
-                    store.prune(ck, res_dir, sweep)
-                ledger.set_status(entry.name, "done")
-                continue
-        if todo != list(sweep.declared):
-            argv += ["--variants", ",".join(todo)]
-        for s in sets:
-            argv += ["--set", s]
-        if left is not None:
-            argv += ["--time-limit", f"{max(left, 1e-3):.3f}"]  # left > 0 here
+        argv += (["--resume"] if resume else []) + (["--quiet"] if quiet else [])
+        argv += ["--variants", ",".join(todo)] if todo != list(sweep.declared) else []
+        argv += [a for s in sets for a in ("--set", s)]
+        argv += ["--time-limit", f"{max(left, 1e-3):.3f}"] if left is not None else []  # left > 0 here
         kept = [n for n in sweep.variants if n not in todo]
         _log(
             f"{tag}: start: {sweep.experiment}, {len(todo)} variant(s), {sweep.seeds} seeds, "
@@ -209,31 +154,41 @@ def run(
         ledger.set_status(entry.name, "running")
         with _heartbeat(ledger, call):
             try:  # the variants to run, as `lapsrl-mjx run` with argv would load them
-                todo_sweep = sweeps.load(entry.file, sets, todo)
                 rc = sweep_run.run(
-                    todo_sweep, out, ckpt_root, resume=resume, time_limit=left, quiet=quiet, report=False
+                    entry.load(sets, todo),
+                    out,
+                    ckpt_root,
+                    resume=resume,
+                    time_limit=left,
+                    quiet=quiet,
+                    report=False,
                 )
             except Exception as err:  # noqa: BLE001 - report it and go on with the next sweep
                 _log(f"{tag}: error: {type(err).__name__}: {err}")
                 rc = 1
-        stopped = False
         if rc == 0:
             store.add_finished(res_dir, sweep)
-            stopped = not store.sweep_complete(res_dir, sweep)  # its time limit came first
         if prune:
             store.prune(ck, res_dir, sweep)
         if rc != 0:
-            call["status"], word = f"failed (exit {rc})", f"FAILED (exit {rc})"
-            ledger.set_status(entry.name, "failed")
-            failed.append(entry.name)
-        elif stopped:
-            call["status"], word = "stopped (time limit)", "stopped at the time limit (--resume continues)"
-            ledger.set_status(entry.name, call["status"])
-            unfinished.append(entry.name)
+            call["status"], word, status = f"failed (exit {rc})", f"FAILED (exit {rc})", "failed"
+        elif not store.sweep_complete(res_dir, sweep):  # its time limit came first
+            call["status"] = status = "stopped (time limit)"
+            word = "stopped at the time limit (--resume continues)"
         else:
-            call["status"], word = "done", "end"
-            ledger.set_status(entry.name, "done")
+            call["status"], word, status = "done", "end", "done"
         _log(f"{tag}: {word}: {call['wall_time_s']:.1f} s")
+        return status
+
+    _log(f"{len(selected)} sweep(s) into {out}/ ({'quick' if quick else 'full'} settings)")
+    failed, unfinished = [], []
+    for i, (entry, sets) in enumerate(selected, 1):
+        status = one(f"[{i}/{len(selected)}] {entry.name}", entry, sets)
+        ledger.set_status(entry.name, status)
+        if status == "failed":
+            failed.append(entry.name)
+        elif status.endswith("(time limit)"):
+            unfinished.append(entry.name)
     _log(f"all sweeps: {clock() - t_all:.1f} s")
     if report:
         from lapsrl_mjx import paper_report

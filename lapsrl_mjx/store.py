@@ -30,6 +30,7 @@ import os
 import re
 import shutil
 import threading
+import time
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -237,6 +238,51 @@ def locked(path: Path):
     with open(path, "w") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
         yield
+
+
+class Ledger:
+    """A reproduce folder's ``reproduce.json``: per sweep, the calls that ran it (start, argv, wall time,
+    status) and its status; ``quick`` for a folder of quick settings. Thread-safe."""
+
+    def __init__(self, folder: Path, quick: bool):
+        self.path = Path(folder) / LEDGER
+        self.lock = threading.Lock()
+        self.data = read_json(self.path) or {"sweeps": {}}
+        self.data["quick"] = quick
+
+    def sweep(self, name: str) -> dict:
+        """A sweep's entry, ``{"calls": [...], "status": ...}`` (made empty where there is none)."""
+        return self.data["sweeps"].setdefault(name, {"calls": []})
+
+    def start(self, name: str, argv: list[str]) -> dict:
+        """A new call of sweep ``name`` (written), returned to update its wall time and status."""
+        call = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "argv": argv}
+        call |= {"wall_time_s": 0.0, "status": "running"}
+        with self.lock:
+            self.sweep(name)["calls"].append(call)
+        self.write()
+        return call
+
+    def add_calls(self, other: Ledger, name: str, status: str) -> None:
+        """Add the calls of sweep ``name`` in ``other`` that this one lacks (same start and argv), in order
+        of their start, and set the sweep's status (not written)."""
+        rec = self.sweep(name)
+        seen = {(c.get("started"), tuple(c.get("argv", []))) for c in rec["calls"]}
+        for c in other.data["sweeps"].get(name, {}).get("calls", []):
+            if (c.get("started"), tuple(c.get("argv", []))) not in seen:
+                rec["calls"].append(c)
+        rec["calls"].sort(key=lambda c: c.get("started", ""))
+        rec["status"] = status
+
+    def set_status(self, name: str, status: str) -> None:
+        """Set sweep ``name``'s status and write."""
+        with self.lock:
+            self.sweep(name)["status"] = status
+        self.write()
+
+    def write(self) -> None:
+        with self.lock:
+            write_json(self.path, self.data)
 
 
 def _json_default(o):
