@@ -1,16 +1,9 @@
-"""The ``lapsrl-mjx`` command.
+"""The ``lapsrl-mjx`` command: each subcommand (``cli_parser.py``: its options and the examples of
+``lapsrl-mjx --help``) is a thin shell over one library function (``sweep_run.run``, ``report``,
+``reproduce.run``, ``record.transfer``, ``bench``).
 
-    lapsrl-mjx run sweeps/bandit.toml                 # every variant, 50 seeds: results, figure, checkpoints
-    lapsrl-mjx run sweeps/bandit.toml --seeds 5 --set episodes=20 --set psrl.prior.std=2.0
-    lapsrl-mjx run sweeps/bandit.toml --resume        # continue from the newest checkpoints
-    lapsrl-mjx report results/bandit                  # figure (PNG, PDF) and summary.md
-    lapsrl-mjx reproduce --quick                      # every sweep of the paper's Fig. 1, then REPORT.md
-    lapsrl-mjx report results/paper                   # Fig. 1 (three panels) and REPORT.md, several sweeps
-    lapsrl-mjx record results/paper docs/results/paper  # keep the finished sweeps (no checkpoints)
-    lapsrl-mjx bench sweeps/bandit.toml               # chunk wall time vs number of seeds
-    lapsrl-mjx list                                   # experiments and sweep files
-
-Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 other errors.
+Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 other errors; 3 a
+reproduction its --time-limit left unfinished (reproduce --resume continues).
 """
 
 from __future__ import annotations

@@ -114,47 +114,19 @@ def chunk_function(exp: Experiment, cfg: Any, length: int):
     return chunk
 
 
-def run_variant(
-    exp: Experiment,
-    cfg: Any,
-    *,
-    seeds: int,
-    base_seed: int,
-    episodes: int,
-    chunk: int,
-    ckpt_dir: Path | None,
-    resume: bool = False,
-    progress=None,
-    stop_after_chunks: int | None = None,
-    deadline: float | None = None,
-    devices=None,
-    seed_start: int = 0,
-) -> VariantResult:
-    """Run one variant for ``seeds`` seeds and ``episodes`` episodes; see the module docstring.
+def run_variant(exp: Experiment, cfg: Any, *, ckpt_dir: Path | None, progress=None, **kw) -> VariantResult:
+    """Run one variant alone (:func:`run_group` of it alone); see the module docstring.
 
     Args:
-        exp: the experiment.
-        cfg: the variant's config (its ``episodes`` field must equal ``episodes``).
-        seeds: number of seeds.
-        base_seed: the sweep's base seed.
-        episodes: episodes per seed.
-        chunk: episodes per compiled call and per checkpoint.
-        ckpt_dir: checkpoint folder for this variant, or ``None`` for no checkpoints.
-        resume: continue from the newest checkpoint (start from episode 0 if there is none; error if it does
-            not match this configuration).
-        progress: callable ``progress(episodes_done, episodes_total)`` after each chunk, or ``None``.
-        stop_after_chunks: stop (as if interrupted) after this many chunks; for tests.
-        deadline: a ``time.perf_counter()`` value: stop after the first chunk that ends past it (its
-            checkpoint saved, so ``resume`` continues); the result then holds the episodes done.
-        devices: devices for the seed mesh (default: all).
-        seed_start: run seeds ``seed_start .. seed_start + seeds - 1`` (a slice, :mod:`lapsrl_mjx.slices`).
+        ckpt_dir: its checkpoint folder, or ``None`` for no checkpoints.
+        progress: ``progress(episodes_done, episodes_total)`` after each chunk, or ``None``.
+        kw: ``seeds``, ``base_seed``, ``episodes``, ``chunk`` and the others of :func:`run_group`.
 
     Returns:
         A :class:`VariantResult`; metrics are ``[seeds, episodes, ...]`` numpy arrays.
     """
-    t_start = time.perf_counter()
-    run = _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start)
-    return _advance(exp, [cfg], [run], episodes, chunk, t_start, [progress], stop_after_chunks, deadline)[0]
+    prog = None if progress is None else (lambda _, done, total: progress(done, total))
+    return run_group(exp, {"": cfg}, ckpt_dirs={"": ckpt_dir}, progress=prog, **kw)[""]
 
 
 def run_group(
@@ -173,18 +145,30 @@ def run_group(
     devices=None,
     seed_start: int = 0,
 ) -> dict[str, VariantResult]:
-    """Run variants that differ only in traced numbers (one :func:`groups` entry) as one program.
+    """Run variants that differ only in traced numbers (one :func:`groups` entry, or one variant) as one
+    program, for ``seeds`` seeds and ``episodes`` episodes.
 
-    Each variant keeps its own fingerprint, checkpoints and results, as :func:`run_variant` gives them;
-    its floats equal a separate run's to float32 rounding (another program: XLA promises no equal
-    bits). Variants already finished are restored, not run; the others run together when their
-    checkpoints stand at the same episode, else one after another.
+    Each variant keeps its own fingerprint, checkpoints and results, as it would alone; its floats equal
+    a separate run's to float32 rounding (another program: XLA promises no equal bits). Variants already
+    finished are restored, not run; the others run together when their checkpoints stand at the same
+    episode, else one after another.
 
     Args:
-        cfgs: ``{variant: config}``, the group's variants in order.
-        ckpt_dirs: ``{variant: checkpoint folder or None}``.
+        exp: the experiment.
+        cfgs: ``{variant: config}``, in order (each config's ``episodes`` field must equal ``episodes``).
+        seeds: number of seeds.
+        base_seed: the sweep's base seed.
+        episodes: episodes per seed.
+        chunk: episodes per compiled call and per checkpoint.
+        ckpt_dirs: ``{variant: checkpoint folder, or None for no checkpoints}``.
+        resume: continue from the newest checkpoint (start from episode 0 if there is none; error if it does
+            not match this configuration).
         progress: ``progress(variant, episodes_done, episodes_total)`` after each chunk, or ``None``.
-        Others: as :func:`run_variant`.
+        stop_after_chunks: stop (as if interrupted) after this many chunks; for tests.
+        deadline: a ``time.perf_counter()`` value: stop after the first chunk that ends past it (its
+            checkpoint saved, so ``resume`` continues); the result then holds the episodes done.
+        devices: devices for the seed mesh (default: all).
+        seed_start: run seeds ``seed_start .. seed_start + seeds - 1`` (a slice, :mod:`lapsrl_mjx.slices`).
 
     Returns:
         ``{variant: VariantResult}``; the grouped ones name the group in ``group``.
@@ -372,13 +356,13 @@ def run_variants(
         ckpt_dirs: ``{variant: checkpoint folder or None}``.
         group: run the variants that differ only in traced numbers as one program.
         on_variant: ``on_variant(variant, result)`` as each variant finishes (e.g. to write it).
-        deadline: as :func:`run_variant`'s; variants not started by then are skipped (absent from the
+        deadline: as :func:`run_group`'s; variants not started by then are skipped (absent from the
             result); the first runs at least one chunk.
         kw: ``seeds``, ``seed_start``, ``base_seed``, ``episodes``, ``chunk``, ``resume``, ``progress``
             (``progress(variant, episodes_done, episodes_total)``) and the rest of :func:`run_group`'s.
 
     Returns:
-        ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as ``run_variant`` does.
+        ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as :func:`run_group` does.
     """
     out = {}
     for names in groups(cfgs) if group else [[n] for n in cfgs]:

@@ -116,14 +116,10 @@ def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
         metrics = concatenated([have[r] for r in tiles])
     except ValueError:
         raise ValueError(f"{sweep_dir}: the slices of {variant} hold different metrics") from None
-    last = records[-1]
-    summary = {
-        "sweep": last.get("sweep"),
-        "variant": last.get("variant"),
-        **store.RunIdentity.of(sweep)._asdict(),
-        "config": last.get("config"),
+    # the last slice's record, as one run of every seed: its times those of all the slices, each listed
+    last = {k: v for k, v in records[-1].items() if k not in ("seed_range", "group", "calls")}
+    summary = last | {
         "episodes_done": sweep.episodes,
-        "chunk": last.get("chunk"),
         "resumed_from": 0,
         "wall_time_s": float(sum(r["wall_time_s"] for r in records)),
         "compile_time_s": float(sum(r.get("compile_time_s") or 0.0 for r in records)),
@@ -143,9 +139,6 @@ def merge(sweep_dir: Path, variant: str, cfg, sweep) -> bool:
             }
             for r, rec in zip(tiles, records, strict=True)
         ],
-        "versions": last.get("versions"),
-        "device": last.get("device"),
-        **({"environment": last["environment"]} if last.get("environment") else {}),
     }
     store.write_variant(sweep_dir / variant, metrics, summary)
     return True

@@ -169,12 +169,9 @@ def sweep_record(sweep, variants: dict, wall_time_s: float | None) -> dict:
     return {
         "name": sweep.name,
         "path": sweep.path,
-        "experiment": sweep.experiment,
+        **RunIdentity.of(sweep)._asdict(),
         "description": sweep.description,
-        "seeds": sweep.seeds,
-        "episodes": sweep.episodes,
         "chunk": sweep.chunk,
-        "seed": sweep.seed,
         **({"group": True} if sweep.group else {}),
         "variants": variants,
         "wall_time_s": wall_time_s,

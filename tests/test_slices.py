@@ -55,6 +55,7 @@ def test_slices_merge_into_the_run_of_all_seeds(tmp_path):
     assert second.returncode == 0 and "merged into" in second.stderr, second.stderr
     merged = json.loads((sweep / "lapsrl_gaussian" / "summary.json").read_text())
     assert merged["seeds"] == 3 and [s["seed_range"] for s in merged["slices"]] == [[0, 1], [1, 3]]
+    assert "seed_range" not in merged and "calls" not in merged  # a whole run's: those are its slices'
     assert len(merged["chunk_times_s"]) == 4  # two chunks per slice
     # each slice keeps its calls (episodes and machine), which the report reads
     assert [[(c["from"], c["to"]) for c in s["calls"]] for s in merged["slices"]] == [[(0, 4)], [(0, 4)]]

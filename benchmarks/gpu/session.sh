@@ -63,19 +63,18 @@ session_phases() {  # run phase_NAME for each NAME given, in order: those with a
 }
 
 session_end() {  # keep the newest checkpoint of each variant only, then pack results/ for a cold machine
-  for d in checkpoints/*/*/ results/paper/checkpoints/*/*/; do
+  for d in results/paper/checkpoints/*/*/; do
     ls -d "$d"[0-9]* 2>/dev/null | sort -V | head -n -1 | xargs -r rm -rf
   done
   echo $(( seq_here > seq_carried ? seq_here + 1 : seq_carried + 1 )) > results/gpu/seq
   # TD3's checkpoint holds its replay buffer: too large to carry (a TD3 run ends on a warm machine)
-  tar cz --exclude=checkpoints/reacher_td3 --exclude=results/paper/checkpoints/reacher_td3 \
-    $(ls -d results checkpoints 2>/dev/null) | split -b 15M - "$OUT/state.tgz.part"
+  tar cz --exclude=results/paper/checkpoints/reacher_td3 results | split -b 15M - "$OUT/state.tgz.part"
   cp results/gpu/seq "$OUT/seq"
   # the next call carries this beside the repo and its wheels (about 21 MB with slim_wheels.py's wheels, 49
   # with the full set) under a 64 MiB limit: room is what they leave, less 1 MiB
   local packed rest room cached what
   packed=$(cat "$OUT"/state.tgz.part* | wc -c)
-  rest=$(du -sb --exclude=./results --exclude=./checkpoints --exclude=./.gpustate --exclude=./.git . | cut -f1)
+  rest=$(du -sb --exclude=./results --exclude=./.gpustate --exclude=./.git . | cut -f1)
   room=$(( (63 << 20) - rest ))
   echo "state packed: $(( packed >> 10 )) KiB; room beside the repo and wheels ($(( rest >> 20 )) MiB): $(( room >> 20 )) MiB"
   [ "$packed" -gt "$room" ] && echo "WARNING: state packed to $(( packed >> 20 )) MiB: with the repo and wheels it does not fit the next call's carry"
@@ -89,5 +88,5 @@ session_end() {  # keep the newest checkpoint of each variant only, then pack re
       echo "compilation cache packed ($what): $(( cached >> 10 )) KiB of $(du -sk /tmp/jaxcache | cut -f1) KiB"
     else echo "compilation cache not packed: $(( cached >> 10 )) KiB beside $(( packed >> 20 )) MiB of state"; fi
   fi
-  ls -la "$OUT"; du -sh $(ls -d results checkpoints 2>/dev/null); echo "total: $(( $(date +%s) - T0 )) s"
+  ls -la "$OUT"; du -sh results; echo "total: $(( $(date +%s) - T0 )) s"
 }
