@@ -66,6 +66,7 @@ def _rows(tmp_path):
 def _finished(folder, cfg, sweep, a, b, done=None):
     summary = {
         "config": settings.to_dict(cfg),
+        "experiment": sweep.experiment,
         "seeds": sweep.seeds,
         "episodes": sweep.episodes,
         "episodes_done": sweep.episodes if done is None else done,
