@@ -115,7 +115,7 @@ def chunk_function(exp: Experiment, cfg: Any, length: int):
 
 
 def run_variant(exp: Experiment, cfg: Any, *, ckpt_dir: Path | None, progress=None, **kw) -> VariantResult:
-    """Run one variant alone (:func:`run_group` of it alone); see the module docstring.
+    """Run one variant (:func:`run_group` of it alone); see the module docstring.
 
     Args:
         ckpt_dir: its checkpoint folder, or ``None`` for no checkpoints.
