@@ -1,16 +1,9 @@
-"""The ``lapsrl-mjx`` command.
+"""The ``lapsrl-mjx`` command: each subcommand (``cli_parser.py``: its options and the examples of
+``lapsrl-mjx --help``) is a thin shell over one library function (``sweep_run.run``, ``report``,
+``reproduce.run``, ``record.transfer``, ``bench``).
 
-    lapsrl-mjx run sweeps/bandit.toml                 # every variant, 50 seeds: results, figure, checkpoints
-    lapsrl-mjx run sweeps/bandit.toml --seeds 5 --set episodes=20 --set psrl.prior.std=2.0
-    lapsrl-mjx run sweeps/bandit.toml --resume        # continue from the newest checkpoints
-    lapsrl-mjx report results/bandit                  # figure (PNG, PDF) and summary.md
-    lapsrl-mjx reproduce --quick                      # every sweep of the paper's Fig. 1, then REPORT.md
-    lapsrl-mjx report results/paper                   # Fig. 1 (three panels) and REPORT.md, several sweeps
-    lapsrl-mjx record results/paper docs/results/paper  # keep the finished sweeps (no checkpoints)
-    lapsrl-mjx bench sweeps/bandit.toml               # chunk wall time vs number of seeds
-    lapsrl-mjx list                                   # experiments and sweep files
-
-Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 other errors.
+Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 other errors; 3 a
+reproduction its --time-limit left unfinished (reproduce --resume continues).
 """
 
 from __future__ import annotations
@@ -49,9 +42,9 @@ def cmd_run(args) -> int:
             sweep = dataclasses.replace(sweep, seed_range=slices.parse_range(args.seed_range, sweep.seeds))
     except ValueError as err:  # SweepError, SliceError
         return _fail(str(err))
-    from lapsrl_mjx import store  # imports jax when it runs: after validation, so bad input fails fast
+    from lapsrl_mjx import sweep_run  # imports jax when it runs: after validation, so bad input fails fast
 
-    return store.run_sweep(
+    return sweep_run.run(
         sweep,
         Path(args.out),
         None if args.no_checkpoints else Path(args.checkpoints),
@@ -64,14 +57,11 @@ def cmd_run(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from lapsrl_mjx import report
+    from lapsrl_mjx import report, store
 
     dirs = [Path(d) for d in args.results_dir]
     # one folder that is not a folder of sweep folders (e.g. results/bandit): that sweep's own report
-    holds_sweeps = len(dirs) == 1 and (
-        (dirs[0] / "reproduce.json").exists() or any(dirs[0].glob("*/sweep.json"))
-    )
-    single = len(dirs) == 1 and args.out is None and not holds_sweeps
+    single = len(dirs) == 1 and args.out is None and not store.holds_sweeps(dirs[0])
     try:
         if single:
             paths = report.make_report(dirs[0])
@@ -111,14 +101,14 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_record(args) -> int:
-    from lapsrl_mjx import record, reproduce
+    from lapsrl_mjx import plan, record
 
     only = [v.strip() for v in args.only.split(",") if v.strip()] if args.only else None
     try:
         copied = record.transfer(
             args.src, args.dst, quick=args.quick, overrides=list(args.set), only=only, plan_path=args.plan
         )
-    except (FileNotFoundError, reproduce.PlanError) as err:
+    except (FileNotFoundError, plan.PlanError) as err:
         return _fail(str(err))
     if copied:
         print(f"record: {', '.join(copied)} copied into {args.dst}/", file=sys.stderr)
@@ -146,7 +136,7 @@ def cmd_bench(args) -> int:
         return _fail(str(err))
     import jax
 
-    from lapsrl_mjx import bench, experiments, grouping, results
+    from lapsrl_mjx import bench, experiments, grouping, results, store
 
     exp = experiments.get(sweep.experiment)
     sweep_all = sweeps.load(_sweep_path(args.sweep), list(args.set)) if args.group else sweep
@@ -181,7 +171,7 @@ def cmd_bench(args) -> int:
     )
     print(bench.format_table(rows, header))
     if args.out:
-        results.write_json(
+        store.write_json(
             Path(args.out), {"header": header, "rows": rows, "device": dev, "versions": results.versions()}
         )
     return 0
