@@ -16,39 +16,10 @@ settings (seeds, episodes, base seed) is replaced.
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
-FILES = ("summary.json", "metrics.npz")
-
-
-def _ledger(folder: Path) -> dict:
-    from lapsrl_mjx import plan
-
-    f = folder / plan.LEDGER
-    return json.loads(f.read_text()) if f.exists() else {"sweeps": {}}
-
-
-def _merge_calls(src: Path, dst: Path, names: dict[str, bool], quick: bool) -> None:
-    """Add to ``dst``'s ledger the calls of ``names`` in ``src``'s it lacks (same start and argv); a sweep's
-    status is "done" where ``names`` says it is complete in ``dst``, else "partial"."""
-    from lapsrl_mjx import plan
-
-    have, add = _ledger(dst), _ledger(src)
-    have["quick"] = quick
-    for name in names:
-        rec = have["sweeps"].setdefault(name, {"calls": []})
-        seen = {(c.get("started"), tuple(c.get("argv", []))) for c in rec["calls"]}
-        for c in add["sweeps"].get(name, {}).get("calls", []):
-            if (c.get("started"), tuple(c.get("argv", []))) not in seen:
-                rec["calls"].append(c)
-        rec["calls"].sort(key=lambda c: c.get("started", ""))
-        rec["status"] = "done" if names[name] else "partial"
-    f = dst / plan.LEDGER
-    tmp = f.with_suffix(".tmp")
-    tmp.write_text(json.dumps(have, indent=2) + "\n")
-    tmp.replace(f)
+from lapsrl_mjx import store
 
 
 def _copy_folder(src: Path, dst: Path, files) -> None:
@@ -67,34 +38,33 @@ def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
     """Copy what ``src`` finished of ``sweep`` and ``dst`` lacks: the whole sweep when it is complete in
     ``src``, else each finished variant and each finished seed slice (merged in ``dst`` once its slices
     cover every seed); returns the folders copied or merged."""
-    from lapsrl_mjx import slices, store
+    from lapsrl_mjx import slices
 
     if store.sweep_complete(dst, sweep):
         return []
-    if (dst / "sweep.json").exists():  # a sweep of other settings (seeds, episodes, ...) is replaced
-        old = json.loads((dst / "sweep.json").read_text())
-        if any(old.get(k) != getattr(sweep, k) for k in ("experiment", "seeds", "episodes", "seed")):
-            shutil.rmtree(dst)
+    old = store.read_json(dst / store.SWEEP_FILE)
+    if old is not None and not store.RunIdentity.of(sweep).matches(old):  # of other settings: replaced
+        shutil.rmtree(dst)
     if store.sweep_complete(src, sweep):
-        files = ["sweep.json"] + [f"{v}/{f}" for v in sweep.variants for f in FILES]
+        files = [store.SWEEP_FILE] + [f"{v}/{f}" for v in sweep.variants for f in store.FILES]
         _copy_folder(src, dst, files)
         return list(sweep.variants)
     copied = []
     for name, cfg in sweep.variants.items():
-        if store.variant_done(dst, name, cfg, sweep):
+        if store.finished(dst / name, cfg, sweep):
             continue
-        if store.variant_done(src, name, cfg, sweep):
-            _copy_folder(src / name, dst / name, FILES)
+        if store.finished(src / name, cfg, sweep):
+            _copy_folder(src / name, dst / name, store.FILES)
             copied.append(name)
             continue
         have = slices.finished_slices(dst, name, cfg, sweep)
         for rng, folder in slices.finished_slices(src, name, cfg, sweep).items():
             if rng not in have:
-                _copy_folder(folder, dst / folder.name, FILES)
+                _copy_folder(folder, dst / folder.name, store.FILES)
                 copied.append(folder.name)
         if slices.merge(dst, name, cfg, sweep):
             copied.append(name)
-    if any(store.variant_done(dst, n, c, sweep) for n, c in sweep.variants.items()):
+    if any(store.finished(dst / n, c, sweep) for n, c in sweep.variants.items()):
         store.add_finished(dst, sweep)
     return copied
 
@@ -113,29 +83,24 @@ def transfer(
     ``--set``): whole sweeps, finished variants and finished seed slices. Returns the sweeps from which
     something was copied. Raises ``FileNotFoundError`` when ``src`` is not a folder and
     ``plan.PlanError`` for a bad plan, override or ``only`` name."""
-    from lapsrl_mjx import store, sweeps
-    from lapsrl_mjx.plan import PlanError, load_plan, split_overrides
+    from lapsrl_mjx import plan, sweeps
 
     src, dst = Path(src), Path(dst)
     if not src.is_dir():
         raise FileNotFoundError(f"{src}: no such folder")
-    entries = load_plan(plan_path)
-    names = [e.name for e in entries]
-    unknown = [n for n in only or [] if n not in names]
-    if unknown:
-        raise PlanError(f"no sweep {unknown[0]!r} in the plan (have: {', '.join(names)})")
-    per_sweep = split_overrides(list(overrides), names)
     copied = {}  # sweep name: complete in dst
-    for entry in entries:
-        if (only and entry.name not in only) or not entry.file.exists():
+    for entry, sets in plan.select(plan_path, quick=quick, overrides=overrides, only=only):
+        if not entry.file.exists():
             continue
-        sets = list(entry.quick if quick else entry.full) + per_sweep[entry.name]
         try:
-            sweep = sweeps.load(entry.file, sets, list(entry.variants) or None)
+            sweep = entry.load(sets)
         except sweeps.SweepError:
             continue  # reproduce reports a bad sweep file; here it has nothing to copy
         if (src / sweep.name).is_dir() and _transfer_sweep(src / sweep.name, dst / sweep.name, sweep):
             copied[entry.name] = store.sweep_complete(dst / sweep.name, sweep)
-    if copied:
-        _merge_calls(src, dst, copied, quick)
+    if copied:  # a sweep is "done" where it is complete in dst, else "partial"
+        have, add = store.Ledger(dst, quick), store.Ledger(src, quick)
+        for name, complete in copied.items():
+            have.add_calls(add, name, "done" if complete else "partial")
+        have.write()
     return list(copied)

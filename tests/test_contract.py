@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from lapsrl_mjx import experiments, runner, settings, store
+from lapsrl_mjx import experiments, runner, settings, sweep_run
 
 
 def _tiny(name):
@@ -58,7 +58,7 @@ def test_contract(name, tmp_path):
     )
     # what the experiment says of how its environment was built (the MJX Reacher's mass-matrix layout)
     want = (exp.environment(cfg) or None) if exp.environment is not None else None
-    assert store.variant_record(sweep, "v", res).get("environment") == want, name
+    assert sweep_run.variant_record(sweep, "v", res).get("environment") == want, name
     part = run(ckpt_dir=tmp_path / "ck", stop_after_chunks=1)
     assert part.metrics[next(iter(ref))].shape[1] == 1
     resumed = run(ckpt_dir=tmp_path / "ck", resume=True)

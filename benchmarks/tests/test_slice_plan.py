@@ -7,7 +7,7 @@ import pytest
 
 from benchmarks.tests.conftest import ROOT
 from benchmarks.tools import slice_plan
-from lapsrl_mjx import results, settings, sweeps
+from lapsrl_mjx import settings, store, sweeps
 
 GROUP = [["a", "b", "c", "d"]]
 
@@ -66,13 +66,14 @@ def _rows(tmp_path):
 def _finished(folder, cfg, sweep, a, b, done=None):
     summary = {
         "config": settings.to_dict(cfg),
+        "experiment": sweep.experiment,
         "seeds": sweep.seeds,
         "episodes": sweep.episodes,
         "episodes_done": sweep.episodes if done is None else done,
         "seed": sweep.seed,
         "seed_range": [a, b],
     }
-    results.write_variant(folder, {"return": np.zeros((b - a, sweep.episodes))}, summary)
+    store.write_variant(folder, {"return": np.zeros((b - a, sweep.episodes))}, summary)
 
 
 def test_missing_seeds_reads_finished_slices_of_these_settings(tmp_path, capsys):
