@@ -170,6 +170,7 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     # another key moves it far beyond that. The setting needs an activation the hand-written gradient knows
     from programs import assert_moved, assert_same_function
 
+    from lapsrl_mjx.agents import model_based
     from lapsrl_mjx.data import buffer
     from lapsrl_mjx.experiments import bandit, reacher
     from lapsrl_mjx.settings import build, update, with_unchecked
@@ -188,7 +189,7 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     def samples(kernel, key):
         def one(std):
             c = with_unchecked(update(cfg, **{"sampler.kernel": kernel}), {"likelihood_std": std})
-            theta, info = reacher.posterior_sample(key, carry, c)
+            theta, info, _ = model_based.posterior_sample(key, carry, c, reacher.spec(c))
             return ravel_pytree(theta)[0], info["langevin_steps"]
 
         return jax.jit(jax.vmap(one))(stds)
@@ -214,7 +215,7 @@ def test_the_reacher_s_manual_kernel_setting_is_its_xla_chain_also_with_a_traced
     want_on = ["xla", "manual_difference", "manual_difference"]
     assert [auto.sampler.kernel_on(b) for b in ("cpu", "gpu", "tpu")] == want_on
     want_auto = {} if jax.default_backend() == "cpu" else {"loglik_grad", "loglik_grad_difference"}
-    assert set(reacher.kernel_options(auto)) == set(want_auto)
+    assert set(model_based.kernel_options(auto, reacher.spec(auto))) == set(want_auto)
 
 
 def test_named_dot_algorithms_reach_the_wide_layers():

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
+from lapsrl_mjx.envs import reacher_model
 from lapsrl_mjx.models import dynamics, mlp
 
 _path = ROOT / "benchmarks" / "studies" / "reacher_stepsize.py"
@@ -21,9 +22,9 @@ _spec.loader.exec_module(reacher_stepsize)
 def test_nll_residual_inverts_the_likelihood():
     # rows whose targets sit a known residual from the network's output: the mean NLL at std 0.5,
     # converted back, gives the RMS residual of the rows
-    theta = dynamics.init_like((8,))
+    theta = dynamics.init_like((reacher_model.IN_DIM, 8, reacher_model.OUT_DIM))
     theta = jax.tree.map(lambda x: 0.1 * jnp.ones_like(x), theta)
-    x = jax.random.normal(jax.random.key(0), (64, dynamics.IN_DIM))
+    x = jax.random.normal(jax.random.key(0), (64, reacher_model.IN_DIM))
     mean = jax.vmap(lambda r: mlp.apply(theta, r, "tanh"))(x)
     res = 0.07 * jax.random.normal(jax.random.key(1), mean.shape)
     rows = {"x": x, "y": mean + res}
