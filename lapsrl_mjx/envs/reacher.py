@@ -45,7 +45,7 @@ Solver: the joint1 limit is the model's only active constraint (the target slide
 starts from the unconstrained acceleration; with one active constraint a single Newton step from
 there reaches the converged solution (measured: per-step agreement with Gymnasium at the float32
 floor, 2e-6, also on steps that hit the limit; with the warm start on, iterations=1 is off by
-3e-3 rad/s there). See ``docs/experiments.md`` ("Reacher env").
+3e-3 rad/s there). See ``docs/experiments.md`` ("Reacher: the environment and the oracle").
 """
 
 from __future__ import annotations

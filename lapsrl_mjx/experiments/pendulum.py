@@ -37,7 +37,7 @@ EPISODE_LENGTH = int(pendulum.PendulumParams().max_steps)  # Pendulum-v1's time 
 @dataclasses.dataclass(frozen=True)
 class Config(model_based.Config):
     """One LaPSRL Pendulum variant: the agent's settings with this experiment's defaults
-    (docs/experiments.md, "Pendulum": each choice and its reason)."""
+    (docs/experiments.md, "Pendulum-v1": each choice and its reason)."""
 
     episodes: int = field(default=30, metadata={"range": (1, None)})
     episode_length: int = field(default=EPISODE_LENGTH, metadata={"range": (1, 1000)})

@@ -1,6 +1,6 @@
 """Pieces shared by the TD3 and PPO baselines: envs, the oracle reference, per-episode curves.
 
-Runner contract (docs/architecture.md, "Iterations and per-episode metrics"): the runner's unit
+Runner contract (docs/api.md, "The experiment contract": ``per_episode``): the runner's unit
 ``episode(carry, cfg)`` is one training *iteration* (TD3: one Reacher episode of 50 env steps and
 their updates; PPO: one rollout of ``num_steps`` env steps and its update). Every iteration emits
 ``episode_return [K]`` and ``episode_done [K]``: the returns of the episodes that ended inside it,

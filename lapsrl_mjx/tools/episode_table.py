@@ -28,8 +28,8 @@ concatenated in order. A slice's seeds are paired with the same seeds of ``--min
         docs/results/paper/reacher/V.seeds_5_41/metrics.npz --episodes 100 --block 10 \
         --oracle-run docs/results/paper/reacher_oracle/icem/metrics.npz
 
-A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/architecture.md,
-"Iterations and per-episode metrics") is read as its per-episode ``return`` curve, the report's.
+A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/api.md, "The
+experiment contract": ``per_episode``) is read as its per-episode ``return`` curve, the report's.
 """
 
 from __future__ import annotations
