@@ -101,8 +101,10 @@ def test_sweep_file_loads_and_bad_values_are_refused():
     assert sweep.experiment == "reacher" and sweep.seeds == 50 and sweep.episodes >= 100
     assert set(sweep.variants) >= {"paper_alpha_10000n", "paper_alpha_100000n"}
     for name, cfg in sweep.variants.items():
-        p = cfg.planner.config()
-        assert (p.iterations, p.population, p.num_elites) == (8, 48, 5)
+        spec = reacher.spec(cfg)  # the action box is the MJX Reacher's: Reacher-v5's [-1, 1] per motor
+        assert (spec.action_low, spec.action_high) == ((-1.0, -1.0), (1.0, 1.0))
+        p = cfg.planner.config(spec.action_low, spec.action_high)
+        assert (p.iterations, p.population, p.num_elites, p.action_dim) == (8, 48, 5, 2)
         assert (cfg.model.hidden, cfg.model.layers, cfg.schedule.fixed_steps) == (128, 2, 150_000)
         # the paper's likelihood std, but in the variant beyond the paper (fitted to the residuals)
         assert cfg.likelihood_std == (0.08 if name == "beyond_paper_fitted_std" else 0.5), name

@@ -22,8 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_sweep_file_loads_and_holds_the_paper_settings():
     sweep = sweeps.load(ROOT / "sweeps" / "reacher_oracle.toml")
     assert sweep.experiment == "reacher_oracle" and sweep.seeds == 50
+    env = ro.environment()
     for cfg in sweep.variants.values():
-        planner = cfg.planner.config()
+        planner = cfg.planner.config(env.action_low, env.action_high)
         assert (planner.iterations, planner.population, planner.num_elites) == (8, 48, 5)
         assert cfg.episode_length == 50
 
