@@ -11,22 +11,19 @@ variants that differ only in traced numbers) as the one program ``run`` gives it
 alone ("x alone").
 "Langevin steps" is the most SARAH-LD steps one seed took in the chunk (the loop: the sum over its
 seeds, run one after another), so "us / step" is the wall time of one step of the (vmapped) chain.
-With ``--profile TOP`` each vmapped and group program runs one more chunk under ``jax.profiler.trace``
-(``profiling.py``): its kernels per Langevin step (per chunk for exact agents), the time the
-device is busy and the ``TOP`` largest kernels.
+``benchmarks/tools/bench_profile.py`` adds the kernels of each program (``on_program``).
 """
 
 from __future__ import annotations
 
 import statistics
-import tempfile
 import time
 
 import jax
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from lapsrl_mjx import grouping, mesh, profiling, runner
+from lapsrl_mjx import grouping, mesh, runner
 
 
 def _max_steps(metrics) -> int | None:
@@ -69,8 +66,10 @@ def bench_chunk(
     start: int = 0,
     loop_repeats: int | None = None,
     group: list | None = None,
-    profile_top: int = 0,
+    on_program=None,
 ):
+    """The rows of the table (module docstring); ``on_program(row, fn, carry)`` is called on each vmapped
+    and group row with its compiled chunk and carry (``fn(carry)`` runs one more chunk)."""
     seeds_mesh = mesh.seed_mesh()
     sharding = NamedSharding(seeds_mesh, PartitionSpec(mesh.SEED_AXIS))
     ndev = seeds_mesh.devices.size
@@ -104,26 +103,20 @@ def bench_chunk(
             carry = jax.block_until_ready(advance(carry, numbers)[0])
         return (lambda c: fn(c, numbers)), carry, ct
 
-    trace_dir = tempfile.mkdtemp(prefix="lapsrl_bench_trace_") if profile_top else None
-
-    def profiled(row, fn, carry):  # one more chunk under the profiler, per Langevin step where there are any
-        if profile_top:
-            call = lambda: fn(carry)  # noqa: E731
-            row["profile"] = profiling.profile_call(call, row["max_steps"] or 1, trace_dir, profile_top)
-
+    on_program = on_program or (lambda row, fn, carry: None)
     for s in seeds_list:
         padded = mesh.padded_seed_count(s, ndev)
         fn, carry, ct = compiled_for(padded)
         chunk_s, steps = _timed(fn, carry, repeats)
         rows.append({"mode": "vmap", "seeds": s, "chunk_s": chunk_s, "compile_s": ct, "max_steps": steps})
-        profiled(rows[-1], fn, carry)
+        on_program(rows[-1], fn, carry)
         if group is not None and len(group) > 1:
             gfn, gcarry, gct = group_compiled_for(padded)
             g_s, g_steps = _timed(gfn, gcarry, repeats)
             mode = f"group of {len(group)} ({g_s / chunk_s:.2f}x alone)"
             rows.append({"mode": mode, "seeds": s, "chunk_s": g_s, "compile_s": gct, "max_steps": g_steps})
             rows[-1]["group_size"] = len(group)
-            profiled(rows[-1], gfn, gcarry)
+            on_program(rows[-1], gfn, gcarry)
     if loop_seeds > 0:  # 0: no loop baseline (a program whose single-seed chunk costs what 50 seeds do)
         # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
         # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
@@ -172,9 +165,4 @@ def format_table(rows, header: str) -> str:
             f"| {r['mode']} | {r['seeds']} | {r['chunk_s']:.4f} | {r['ratio_to_1_seed']:.2f} | "
             f"{r['seed_episodes_per_s']:.1f} | {r['compile_s']:.1f} | {steps} | {us} |"
         )
-    for r in rows:
-        if "profile" in r:
-            per = "Langevin step" if r.get("max_steps") else "chunk"
-            what = f"{r['mode']}, {r['seeds']} seeds, per {per}"
-            lines.append(profiling.format_profile(r["profile"], what))
     return "\n".join(lines)

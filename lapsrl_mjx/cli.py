@@ -117,7 +117,8 @@ def cmd_record(args) -> int:
     return 0
 
 
-def cmd_bench(args) -> int:
+def cmd_bench(args, on_program=None) -> int:
+    """``lapsrl-mjx bench``; ``on_program`` as ``bench.bench_chunk``'s (benchmarks/tools/bench_profile.py)."""
     from lapsrl_mjx import sweeps
 
     try:
@@ -126,8 +127,6 @@ def cmd_bench(args) -> int:
         return _fail(f"--seeds: expected comma-separated seed counts, got {args.seeds!r}")
     if not seeds_list or min(seeds_list) < 1:
         return _fail(f"--seeds: expected seed counts of at least 1, got {args.seeds!r}")
-    if args.profile < 0:
-        return _fail(f"--profile: expected a number of kernels (0: off), got {args.profile}")
     if args.loop_seeds < 0:
         return _fail(f"--loop-seeds: expected a seed count (0: no loop baseline), got {args.loop_seeds}")
     try:
@@ -162,7 +161,7 @@ def cmd_bench(args) -> int:
         )
         if args.group
         else None,
-        profile_top=args.profile,
+        on_program=on_program,
     )
     dev = results.device_info()
     header = (

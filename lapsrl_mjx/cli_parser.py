@@ -174,13 +174,6 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--group", action="store_true", help="also time the variant's group (one program) against it alone"
     )
-    b.add_argument(
-        "--profile",
-        type=int,
-        default=0,
-        metavar="TOP",
-        help="profile one more chunk of each vmapped and group program: its TOP largest kernels (0: off)",
-    )
     b.add_argument("--out", help="write the rows as JSON here")
 
     sub.add_parser("list", help="registered experiments and sweep files")

@@ -29,23 +29,13 @@ def test_bench_rows_and_ratios():
     assert "| Langevin steps | us / step |" in table and table.count("\n| vmap |") == 2
 
 
-def test_bench_profiles_each_vmapped_program(tmp_path):
-    # --profile: one more chunk of each vmapped program under the profiler, per Langevin step; the
-    # Python loop is not profiled
+def test_bench_without_loop_baseline():
+    # no loop baseline with loop_seeds=0: the vmapped rows alone
     sweep = sweeps.load(
         ROOT / "sweeps/bandit.toml", overrides=["episodes=3", "max_steps=30"], only=["lapsrl_gaussian"]
     )
     exp = experiments.get(sweep.experiment)
-    cfg = sweep.variants["lapsrl_gaussian"]
     rows = bench.bench_chunk(
-        exp, cfg, seeds_list=[2], loop_seeds=1, chunk=1, repeats=1, start=1, loop_repeats=1, profile_top=2
+        exp, sweep.variants["lapsrl_gaussian"], seeds_list=[2], loop_seeds=0, chunk=1, repeats=1, start=1
     )
-    assert [("profile" in r) for r in rows] == [True, False]
-    prof = rows[0]["profile"]
-    assert prof["source"] == "host" and 1 <= len(prof["top"]) <= 2
-    assert prof["kernels_per_step"] > 0 and prof["busy_us_per_step"] > 0
-    table = bench.format_table(rows, "h")
-    assert "vmap, 2 seeds, per Langevin step:" in table and table.count("| kernel | launches") == 1
-    # no loop baseline with loop_seeds=0: the vmapped rows alone
-    rows = bench.bench_chunk(exp, cfg, seeds_list=[2], loop_seeds=0, chunk=1, repeats=1, start=1)
     assert [r["mode"] for r in rows] == ["vmap"] and rows[0]["ratio_to_1_seed"] == 1.0

@@ -226,13 +226,13 @@ phase_step_manual() {  # the sweep's group program now (one flat axis of seeds x
   done
   [ -s results/gpu/bench_reacher_group_auto_1.json ] && done_ $phase
 }
-phase_step_profile() {  # the kernels of both programs of phase step_manual (lapsrl-mjx bench --profile, an episode
+phase_step_profile() {  # the kernels of both programs of phase step_manual (benchmarks.tools.bench_profile, an episode
   # of 2,000 steps: the profiler's event buffer holds a short call whole), then the
   # SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
   # per chain (mlp_chain.py --per-chain: batched loops and gathers, as in the group's
   # episode). Not in the default list
-  timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-    --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
+  timeout $(cap 240) python3 -m benchmarks.tools.bench_profile sweeps/reacher.toml --variant paper_alpha_10000n \
+    --seeds 50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
     --set max_steps=2000 --profile 12 --out results/gpu/bench_reacher_group_profile.json \
     > results/gpu/bench_reacher_group_profile.txt 2>&1
   grep -v "^[WEI]0000" results/gpu/bench_reacher_group_profile.txt | tail -40

@@ -1,7 +1,7 @@
 """Where a SARAH-LD step on the Reacher model spends its time: the kernels of one profiled call.
 
 Runs the chains of ``benchmarks/studies/mlp_chain.py`` (the 2x128 tanh MLP, a 7,500-row buffer with n in use)
-once to compile, then once under ``jax.profiler.trace`` (``lapsrl_mjx.profiling``: on a GPU the
+once to compile, then once under ``jax.profiler.trace`` (``benchmarks.tools.profiling``: on a GPU the
 device's kernels, on the CPU the host's XLA ops). Printed per setting: wall time per step, the share of
 the call the traced kernels span, device-busy time per step, kernels per step, and the ``--top`` kernels
 by time with their launches and time per step. With ``--hlo``, also what each of those kernels runs: its
@@ -28,7 +28,7 @@ sys.path[:0] = [HERE, os.path.dirname(os.path.dirname(HERE))]  # mlp_chain; the 
 import mlp_chain  # noqa: E402
 
 from benchmarks.tools import hlo_fusions  # noqa: E402
-from lapsrl_mjx.profiling import format_profile, profile_call, summarise  # noqa: E402, F401
+from benchmarks.tools.profiling import format_profile, profile_call, summarise  # noqa: E402, F401
 from lapsrl_mjx.samplers import sampler_settings  # noqa: E402
 
 # the Pallas kernel's setting profiled: its second design at its best on an H100 (docs/performance.md)

@@ -12,7 +12,7 @@ Examples:
     # GPU (the sizes)
     python benchmarks/studies/reacher_speed.py --batch-sizes 1 50 2400 24000 \\
         --steps 200 --out reacher_gpu.json
-    # the kernels of an env step (lapsrl_mjx.profiling's summary: device-busy time, kernels per step)
+    # the kernels of an env step (benchmarks/tools/profiling.py's summary: device-busy time, kernels per step)
     python benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --steps 50 --profile --no-mujoco
     # MJX's dense mass matrix (library Cholesky calls) against its sparse one (element-wise LDL)
     python benchmarks/studies/reacher_speed.py --batch-sizes 50 2400 --jacobian dense sparse --no-mujoco
@@ -24,14 +24,16 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 
 import jax
 import mujoco
 import numpy as np
 
-from lapsrl_mjx import profiling
-from lapsrl_mjx.envs.reacher import FRAME_SKIP, Reacher
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))  # repo root
+from benchmarks.tools import profiling  # noqa: E402
+from lapsrl_mjx.envs.reacher import FRAME_SKIP, Reacher  # noqa: E402
 
 
 def bench_mjx(env: Reacher, batch: int, steps: int, repeats: int, profile: dict | None = None) -> dict:

@@ -1,7 +1,7 @@
 """What a profiled kernel runs: its HLO instruction in the compiled program, the ops fused into it and
 the source lines they come from.
 
-A GPU profile (``lapsrl_mjx/profiling.py``) names each XLA kernel after the HLO instruction it runs, with
+A GPU profile (``profiling.py``) names each XLA kernel after the HLO instruction it runs, with
 the instruction's dots and dashes as underscores: the fusion ``%loop_add_fusion.8`` launches as
 ``loop_add_fusion_8``, ``%gemm_fusion_dot.5`` as ``gemm_fusion_dot_5``. :func:`parse` reads the text of a
 compiled program (``jax.jit(f).lower(...).compile().as_text()``) and :func:`describe` finds the

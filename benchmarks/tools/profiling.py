@@ -6,9 +6,9 @@ device's stream threads; on the CPU (no device process) the XLA ops of the host'
 call: wall time per step, the share of the call the traced kernels span (a trace whose event buffer
 filled ends early), device-busy time per step (the union of the kernels' intervals: what is left of
 the wall time is launch and host-sync latency), kernels per step and the largest kernels with their
-launches and time per step. ``lapsrl-mjx bench --profile`` (a sweep's chunk, ``bench.py``) prints it,
-and so do the benchmarks ``benchmarks/studies/kernel_profile.py`` (a SARAH-LD step) and
-``reacher_speed.py --profile`` (an MJX env step).
+launches and time per step. ``benchmarks/tools/bench_profile.py`` (a sweep's chunk) prints it, and so
+do ``benchmarks/studies/kernel_profile.py`` (a SARAH-LD step) and ``reacher_speed.py --profile`` (an MJX
+env step).
 """
 
 from __future__ import annotations
