@@ -7,25 +7,12 @@ For one variant of a sweep::
     repeat:  carry, metrics = jit(scan(vmap(episode), length=chunk))(carry)
              save {carry, metrics so far, meta} with orbax under checkpoints/<sweep>/<variant>/
 
-Resuming restores the newest finalised checkpoint (orbax writes a step to a temporary folder and
-renames it when complete, so a ``kill -9`` mid-save leaves the previous step as the newest) and calls
-the same chunk function, so the result is bit-identical to an uninterrupted run. A checkpoint whose
-fingerprint (schema, experiment, config, seeds, base seed, padded seed count) differs from the run's is
-refused.
-
-The seed axis is padded to a multiple of the device count; padded seeds run real but unused keys and
-are dropped from the results. Seed i's key, initial state and first prior draw do not depend on the
-seed count, but its floats may: XLA compiles each batch size on its own and may round differently,
-and a chaotic run (Reacher: sampler, planner and arm in a loop) grows a last-bit difference into
-another trajectory within a few episodes. A run resumed or repeated with the same seed count is
-bit-identical.
-
-The process keeps its last few compiled chunk programs (:mod:`lapsrl_mjx.programs`): a second run of
-the same program in one process (a resume, a test's reference and resumed runs) is neither traced nor
-compiled again. ``programs.forget()`` drops them, for a caller that replaces a function the episode calls.
-
-The seed mesh and keys are :mod:`lapsrl_mjx.mesh`'s; variants grouped into one program,
-:mod:`lapsrl_mjx.grouping`'s.
+Resuming restores the newest finalised checkpoint and calls the same chunk function, so the result is
+bit-identical to an uninterrupted run; a checkpoint of another fingerprint (:func:`fingerprint`) is refused.
+The seed axis is padded to a multiple of the device count (padded seeds are dropped from the results).
+Seed i's key, initial state and first prior draw do not depend on the seed count, but its floats may (XLA
+compiles each batch size on its own); a run repeated with the same seed count is bit-identical.
+Compiled chunk programs are kept per process (:mod:`lapsrl_mjx.programs`).
 """
 
 from __future__ import annotations
@@ -58,15 +45,10 @@ class VariantResult:
     resumed_from: int  # episodes already done when the run started
     group: tuple[str, ...] = ()  # the variants whose chunks ran as one program with it (none: alone)
     # every call that ran chunks of it, this one last: episodes from-to, machine, wall and compile time
-    # (a run resumed from a checkpoint written before calls were kept lists only the later calls)
     calls: list[dict] = dataclasses.field(default_factory=list)
 
 
-# The fingerprint's schema: raised whenever what a checkpointed carry means changes (a config field added
-# or removed, another meaning of a setting), so that a checkpoint of another schema is refused by its
-# number rather than matched field by field. 2: the whole config as it is (schema 1 left settings added
-# later out at their default); 3: the config composed of parts (settings.py), nested; 4: the gradient
-# blocks and the unroll chosen by the sampler (no longer settings), the Reacher model's precision.
+# Raised whenever what a checkpointed carry means changes, so an older checkpoint is refused by its number.
 FINGERPRINT_SCHEMA = 4
 
 
@@ -94,12 +76,8 @@ def init_function(exp: Experiment, cfg: Any):
 
 
 def chunk_function(exp: Experiment, cfg: Any, length: int):
-    """``chunk(carry) -> (carry, metrics)``: ``length`` episodes of every seed (not jitted).
-
-    The carry has a leading seed axis; metrics come back as ``[seeds, length, ...]``. The runner
-    jits this per chunk length; ``lapsrl-mjx bench`` times it. An experiment with
-    ``independent_episodes`` runs the chunk's episodes at once (``Experiment``).
-    """
+    """``chunk(carry) -> (carry, metrics)``: ``length`` episodes of every seed (not jitted); the carry has a
+    leading seed axis, metrics come back as ``[seeds, length, ...]``."""
     if exp.independent_episodes is not None:
         return jax.vmap(lambda c: exp.independent_episodes(c, cfg, length))
 
@@ -115,16 +93,8 @@ def chunk_function(exp: Experiment, cfg: Any, length: int):
 
 
 def run_variant(exp: Experiment, cfg: Any, *, ckpt_dir: Path | None, progress=None, **kw) -> VariantResult:
-    """Run one variant (:func:`run_group` of it alone); see the module docstring.
-
-    Args:
-        ckpt_dir: its checkpoint folder, or ``None`` for no checkpoints.
-        progress: ``progress(episodes_done, episodes_total)`` after each chunk, or ``None``.
-        kw: ``seeds``, ``base_seed``, ``episodes``, ``chunk`` and the others of :func:`run_group`.
-
-    Returns:
-        A :class:`VariantResult`; metrics are ``[seeds, episodes, ...]`` numpy arrays.
-    """
+    """:func:`run_group` of one variant; ``ckpt_dir`` its checkpoint folder (``None``: none), ``progress``
+    ``progress(episodes_done, episodes_total)`` or ``None``, ``kw`` the rest of :func:`run_group`'s."""
     prog = None if progress is None else (lambda _, done, total: progress(done, total))
     return run_group(exp, {"": cfg}, ckpt_dirs={"": ckpt_dir}, progress=prog, **kw)[""]
 
@@ -146,12 +116,9 @@ def run_group(
     seed_start: int = 0,
 ) -> dict[str, VariantResult]:
     """Run variants that differ only in traced numbers (one :func:`groups` entry, or one variant) as one
-    program, for ``seeds`` seeds and ``episodes`` episodes.
-
-    Each variant keeps its own fingerprint, checkpoints and results, as it would alone; its floats equal
-    a separate run's to float32 rounding (another program: XLA promises no equal bits). Variants already
-    finished are restored, not run; the others run together when their checkpoints stand at the same
-    episode, else one after another.
+    program. Each keeps its own fingerprint, checkpoints and results (its floats equal a separate run's to
+    float32 rounding); finished ones are restored, the others run together when their checkpoints stand at
+    the same episode, else one after another.
 
     Args:
         exp: the experiment.
@@ -161,12 +128,10 @@ def run_group(
         episodes: episodes per seed.
         chunk: episodes per compiled call and per checkpoint.
         ckpt_dirs: ``{variant: checkpoint folder, or None for no checkpoints}``.
-        resume: continue from the newest checkpoint (start from episode 0 if there is none; error if it does
-            not match this configuration).
+        resume: continue from the newest checkpoint (if any; error if it does not match).
         progress: ``progress(variant, episodes_done, episodes_total)`` after each chunk, or ``None``.
         stop_after_chunks: stop (as if interrupted) after this many chunks; for tests.
-        deadline: a ``time.perf_counter()`` value: stop after the first chunk that ends past it (its
-            checkpoint saved, so ``resume`` continues); the result then holds the episodes done.
+        deadline: a ``time.perf_counter()`` value: stop after the first chunk that ends past it.
         devices: devices for the seed mesh (default: all).
         seed_start: run seeds ``seed_start .. seed_start + seeds - 1`` (a slice, :mod:`lapsrl_mjx.slices`).
 
@@ -348,22 +313,10 @@ def run_variants(
     deadline: float | None = None,
     **kw,
 ) -> dict[str, VariantResult]:
-    """Run variants of one experiment, their results kept in memory: one after another or, with
-    ``group``, each :func:`groups` entry of several variants as one program (:func:`run_group`).
-
-    Args:
-        cfgs: ``{variant: config}``, in order.
-        ckpt_dirs: ``{variant: checkpoint folder or None}``.
-        group: run the variants that differ only in traced numbers as one program.
-        on_variant: ``on_variant(variant, result)`` as each variant finishes (e.g. to write it).
-        deadline: as :func:`run_group`'s; variants not started by then are skipped (absent from the
-            result); the first runs at least one chunk.
-        kw: ``seeds``, ``seed_start``, ``base_seed``, ``episodes``, ``chunk``, ``resume``, ``progress``
-            (``progress(variant, episodes_done, episodes_total)``) and the rest of :func:`run_group`'s.
-
-    Returns:
-        ``{variant: VariantResult}``. Raises :class:`CheckpointMismatch` as :func:`run_group` does.
-    """
+    """Run variants one after another or, with ``group``, each :func:`groups` entry as one program
+    (:func:`run_group`, whose arguments ``kw`` passes on); ``on_variant(variant, result)`` as each finishes.
+    Variants not started by the ``deadline`` are skipped (the first runs at least one chunk).
+    Returns ``{variant: VariantResult}``."""
     out = {}
     for names in groups(cfgs) if group else [[n] for n in cfgs]:
         if deadline is not None and out and time.perf_counter() >= deadline:

@@ -1,24 +1,14 @@
 """Settings: frozen dataclasses composed of parts, their one validator, and building them from sweep tables.
 
-An experiment's config is a frozen dataclass whose fields are either leaves (numbers, words, flags) or
-parts: frozen dataclasses of their own (``prior``, ``schedule``, ``sampler``, ``model``, ``planner``),
-each declared once next to the code that uses it, with its defaults, ranges and meaning. A config
-overrides a part's defaults by giving the field a ``default_factory``. Each leaf's ``metadata`` says
+A config's fields are leaves (numbers, words, flags) or parts (frozen dataclasses of their own: ``prior``,
+``schedule``, ``sampler``, ``model``, ``planner``), each declared next to the code that uses it. A leaf's
+``metadata``: ``range`` ``(lo, hi)`` (``None``: unbounded); ``choices``; ``words`` a number field also
+takes (``"alpha/n"``); ``traced``, a number that enters the episode only through traced arithmetic, so
+variants differing only in such numbers run as one program (``grouping.groups``; a traced word enters as
+NaN, :func:`traced_value`); ``legacy``, the flat name older sweep files and results used (``prior_mean``).
 
-* ``range``: ``(lo, hi)`` for a number (``None``: unbounded);
-* ``choices``: the allowed values; ``words``: words a number field also takes (``"alpha/n"``);
-* ``traced``: a number that enters the episode only through traced arithmetic, so variants that
-  differ in such numbers alone can run as one program (``grouping.groups``); every other leaf is
-  structure (shapes, code paths). A traced setting may also take one word (``eps = "algorithm2"``):
-  in a group's program the word enters as NaN, "no number" (:func:`traced_value`), and the code that
-  reads the field picks the word's formula where it finds NaN;
-* ``legacy``: the flat name an older sweep file or results folder used for it (``prior_mean``).
-
-:func:`check` is the one validator: every config and part calls it in ``__post_init__``, so a config
-is refused the same way whether a sweep file, the command line or code built it. :func:`build` makes a
-config from sweep-file tables, which may nest parts as sub-tables (``[variants.x.schedule]``), name
-them with dots (``schedule.alpha_per_n``) or, as older files do, flat (``alpha_per_n``: the part is
-found by the name).
+:func:`check` is the one validator (every config and part calls it in ``__post_init__``). :func:`build`
+makes a config from sweep tables: parts as sub-tables, dotted names (``schedule.alpha_per_n``) or flat ones.
 """
 
 from __future__ import annotations
@@ -33,6 +23,8 @@ from typing import Any
 STRICT = {"range": (1e-12, None)}  # a positive number
 TRACED = {**STRICT, "traced": True}  # a positive number that may be traced
 POSITIVE = {"range": (1, None)}  # a positive integer
+NONNEG = {"range": (0.0, None)}  # a number >= 0
+UNIT = {"range": (0.0, 1.0)}  # a number in [0, 1]
 # settings the package no longer has: what an old sweep file that sets one should do instead
 REMOVED = {
     "sampler_loop": "the sampler has one loop layout (the nested one); delete the line",

@@ -1,25 +1,11 @@
-"""PPO (Schulman et al. 2017) with the settings and wrappers of CleanRL's ``ppo_continuous_action.py``.
+"""PPO (Schulman et al. 2017) with the settings and wrappers of CleanRL's ``ppo_continuous_action.py``
+(its ``Args`` are :class:`Config`'s defaults; docs/experiments.md lists them).
 
-Pure functions, keys first; the caller runs the env loop (``experiments/reacher_ppo.py``). What
-CleanRL does, setting by setting (its ``Args`` and ``make_env``):
-
-* actor mean ``obs -> 64 -> 64 -> action`` and critic ``obs -> 64 -> 64 -> 1`` (tanh), orthogonal
-  weights with gain ``sqrt(2)`` (last layer: 0.01 for the actor, 1 for the critic), zero biases
-  (``models/mlp.py`` scheme ``"orthogonal"``); a state-independent log-std starting at 0;
-* one Adam (eps 1e-5) over all parameters, the global gradient norm clipped at 0.5, the step size
-  annealed linearly to 0 over the run (``learning_rate(iteration)``);
-* ``num_steps = 2048`` env steps per rollout, GAE (gamma 0.99, lambda 0.95) with ``done`` the
-  termination **or the truncation**: CleanRL's PPO treats a time-limit truncation as an episode end
-  and does not bootstrap through it (unlike its TD3), and so does this module;
-* 10 epochs of 32 shuffled minibatches; advantages normalised per minibatch (PyTorch's unbiased
-  std, ``+ 1e-8``); clipped surrogate (0.2); clipped value loss ``0.5 max((V - R)^2,
-  (V_old + clip(V - V_old, -0.2, 0.2) - R)^2)``; entropy 0, value 0.5; no target KL;
-* wrappers (Gymnasium 0.29): ClipAction (the env gets ``clip(a, low, high)``, the log-probability is
-  of the unclipped sample), NormalizeObservation (running mean/var of every raw observation,
-  ``(o - mean) / sqrt(var + 1e-8)``) then a clip at 10, NormalizeReward (running variance of the
-  discounted return ``G <- gamma G (1 - terminated) + r``, reward ``r / sqrt(var + 1e-8)``) then a
-  clip at 10. The running statistics use Gymnasium's parallel update (:func:`rms_update`, initial
-  count 1e-4), in float32 here (float64 there).
+Pure functions, keys first; the caller runs the env loop (``experiments/reacher_ppo.py``). As in CleanRL,
+GAE's ``done`` is the termination **or the truncation** (no bootstrap through a time limit, unlike its
+TD3); the wrappers are Gymnasium 0.29's ClipAction (the log-probability is of the unclipped sample),
+NormalizeObservation and NormalizeReward, each followed by a clip, their running statistics in float32
+(:func:`rms_update`, Gymnasium's parallel update from a count of 1e-4).
 """
 
 from __future__ import annotations
@@ -35,42 +21,21 @@ import optax
 
 from lapsrl_mjx import settings
 from lapsrl_mjx.models import mlp
+from lapsrl_mjx.settings import NONNEG, POSITIVE, UNIT
 
-POSITIVE = {"range": (1, None)}
-UNIT = {"range": (0.0, 1.0)}
-NONNEG = {"range": (0.0, None)}
 LOG_2PI = math.log(2.0 * math.pi)
 
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    """CleanRL's continuous PPO ``Args`` and wrapper constants (defaults are its values).
-
-    Attributes:
-        hidden: width of the two hidden layers of actor and critic.
-        learning_rate: Adam's initial step size.
-        anneal_lr: anneal the step size linearly to 0 over the run's iterations.
-        adam_eps: Adam's epsilon (CleanRL: 1e-5).
-        num_steps: env steps per rollout (one env).
-        gamma: discount (GAE and NormalizeReward).
-        gae_lambda: GAE's lambda.
-        num_minibatches: minibatches per epoch (must divide ``num_steps``).
-        update_epochs: epochs per rollout.
-        norm_adv: normalise advantages per minibatch.
-        clip_coef: surrogate clip (and value clip).
-        clip_vloss: clip the value loss.
-        ent_coef: entropy coefficient.
-        vf_coef: value-loss coefficient.
-        max_grad_norm: global gradient-norm clip.
-        obs_clip: clip of the normalised observation.
-        reward_clip: clip of the normalised reward.
-        norm_epsilon: epsilon inside the normalisers' square roots (Gymnasium: 1e-8).
-    """
+    """CleanRL's continuous PPO ``Args`` (its names) and the wrappers' constants: ``obs_clip``,
+    ``reward_clip`` and ``norm_epsilon`` (inside the normalisers' square roots); ``num_steps`` is one env's
+    rollout, which ``num_minibatches`` must divide."""
 
     hidden: int = field(default=64, metadata=POSITIVE)
     learning_rate: float = field(default=3e-4, metadata=NONNEG)
     anneal_lr: bool = True
-    adam_eps: float = field(default=1e-5, metadata={"range": (0.0, 1.0)})
+    adam_eps: float = field(default=1e-5, metadata=UNIT)
     num_steps: int = field(default=2048, metadata={"range": (2, None)})
     gamma: float = field(default=0.99, metadata=UNIT)
     gae_lambda: float = field(default=0.95, metadata=UNIT)
@@ -84,7 +49,7 @@ class Config:
     max_grad_norm: float = field(default=0.5, metadata={"range": (1e-8, None)})
     obs_clip: float = field(default=10.0, metadata={"range": (1e-8, None)})
     reward_clip: float = field(default=10.0, metadata={"range": (1e-8, None)})
-    norm_epsilon: float = field(default=1e-8, metadata={"range": (0.0, 1.0)})
+    norm_epsilon: float = field(default=1e-8, metadata=UNIT)
 
     def __post_init__(self):
         settings.check(self)
@@ -189,20 +154,9 @@ def gae(
     gamma: float,
     lam: float,
 ) -> tuple[jax.Array, jax.Array]:
-    """Generalised advantage estimation in CleanRL's layout.
-
-    Args:
-        rewards: ``[T]`` reward of step ``t``.
-        values: ``[T]`` ``V(obs_t)``.
-        dones: ``[T]`` float, 1 where ``obs_t`` is the first observation of a new episode (the
-            previous step ended one).
-        next_value: ``V`` of the observation after the last step.
-        next_done: 1 if the last step ended an episode.
-        gamma, lam: discount and GAE lambda.
-
-    Returns:
-        ``(advantages [T], returns [T])`` with ``returns = advantages + values``.
-    """
+    """Generalised advantage estimation in CleanRL's layout: ``rewards``, ``values`` (``V(obs_t)``) and
+    ``dones`` ``[T]`` (1 where ``obs_t`` starts a new episode), ``next_value`` and ``next_done`` of the
+    observation after the last step. Returns ``(advantages [T], returns [T] = advantages + values)``."""
     next_nonterminal = 1.0 - jnp.append(dones[1:], next_done)
     next_values = jnp.append(values[1:], next_value)
     deltas = rewards + gamma * next_values * next_nonterminal - values
@@ -268,12 +222,8 @@ def learning_rate(iteration: jax.Array, num_iterations: int, cfg: Config) -> jax
 def update(
     key: jax.Array, state: PPOState, batch: Batch, lr: jax.Array, cfg: Config
 ) -> tuple[PPOState, dict]:
-    """``update_epochs`` epochs of ``num_minibatches`` shuffled minibatches of ``batch`` (``[T, ...]``).
-
-    Returns:
-        ``(state, info)``: the last minibatch's ``pg_loss``, ``v_loss``, ``approx_kl`` (what CleanRL
-        logs) and the mean ``clipfrac``.
-    """
+    """``update_epochs`` epochs of ``num_minibatches`` shuffled minibatches of ``batch`` (``[T, ...]``);
+    ``info``: the last minibatch's ``pg_loss``, ``v_loss`` and ``approx_kl``, and the mean ``clipfrac``."""
     t = batch.obs.shape[0]
     mb_size = t // cfg.num_minibatches
     opt = _optimizer(cfg)

@@ -1,24 +1,10 @@
-"""TD3 (Fujimoto et al. 2018) with the settings of CleanRL's ``td3_continuous_action.py``.
+"""TD3 (Fujimoto et al. 2018) with the settings of CleanRL's ``td3_continuous_action.py`` (its ``Args``
+are :class:`Config`'s defaults; docs/experiments.md lists them).
 
-Pure functions over a :class:`TD3State`, keys first; the caller owns the replay buffer
-(``data/buffer.py``'s :class:`~lapsrl_mjx.data.buffer.Ring`) and the env loop. What CleanRL does,
-setting by setting (its ``Args``):
-
-* actor ``obs -> 256 -> 256 -> action`` (ReLU, tanh output rescaled to the action box), twin critics
-  ``(obs, action) -> 256 -> 256 -> 1`` (ReLU), PyTorch ``nn.Linear`` initialisation
-  (``models/mlp.py`` scheme ``"torch"``); targets start as copies;
-* Adam 3e-4 for the actor and one Adam over both critics (PyTorch's eps 1e-8), loss
-  ``mse(Q1, y) + mse(Q2, y)``;
-* target ``y = r + gamma (1 - terminated) min_i Q_i'(s', clip(pi'(s') + clip(0.2 eps, -0.5, 0.5) scale))``,
-  where ``s'`` is the observation the step produced, also at a time-limit truncation (CleanRL stores
-  ``infos["final_observation"]`` and its buffer's ``dones`` are the terminations only): a truncated
-  step bootstraps, it is never masked. Reacher never terminates, so no target is ever masked;
-* the actor (loss ``-mean Q1(s, pi(s))`` with the critic just updated) and then all three targets
-  (Polyak ``target <- tau param + (1 - tau) target``) are updated on steps whose global env step is a
-  multiple of ``policy_delay`` (CleanRL: ``global_step % policy_frequency == 0``);
-* exploration: uniform random actions for the first ``learning_starts`` env steps, then
-  ``clip(pi(s) + N(0, (0.1 scale)^2), low, high)``; one update per env step once
-  ``global_step > learning_starts``; batch 256 drawn uniformly from a 1e6-row buffer.
+Pure functions over a :class:`TD3State`, keys first; the caller owns the replay buffer (``data/buffer.py``'s
+``Ring``) and the env loop. As in CleanRL, a transition's ``next_obs`` is the observation the step produced,
+also at a time-limit truncation, and only ``terminated`` masks the target (a truncated step bootstraps);
+the actor and the Polyak updates of all targets run on env steps that are multiples of ``policy_delay``.
 """
 
 from __future__ import annotations
@@ -33,35 +19,16 @@ import optax
 
 from lapsrl_mjx import settings
 from lapsrl_mjx.models import mlp
-
-POSITIVE = {"range": (1, None)}
-UNIT = {"range": (0.0, 1.0)}
-NONNEG = {"range": (0.0, None)}
+from lapsrl_mjx.settings import NONNEG, POSITIVE, UNIT
 
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    """CleanRL's TD3 ``Args`` (defaults are its values); refused when out of range.
-
-    Attributes:
-        hidden: width of the two hidden layers of actor and critics.
-        learning_rate: Adam's step size (actor and critics).
-        buffer_size: replay capacity in rows (oldest overwritten once full).
-        batch_size: rows per update.
-        gamma: discount.
-        tau: Polyak coefficient of the target networks.
-        exploration_noise: std of the Gaussian action noise, relative to the half action range.
-        policy_noise: std of the target policy smoothing noise (relative, as above).
-        noise_clip: clip of that noise (relative).
-        policy_delay: actor and target updates on env steps that are multiples of it (CleanRL's
-            ``policy_frequency``).
-        learning_starts: env steps of uniform random actions before learning.
-        action_low: lower bound of every action component.
-        action_high: upper bound of every action component.
-    """
+    """CleanRL's TD3 ``Args`` (its names, but ``policy_delay`` for ``policy_frequency``); the three noise
+    settings are relative to the half action range, ``buffer_size`` the replay capacity in rows."""
 
     hidden: int = field(default=256, metadata=POSITIVE)
-    learning_rate: float = field(default=3e-4, metadata={"range": (0.0, None)})
+    learning_rate: float = field(default=3e-4, metadata=NONNEG)
     buffer_size: int = field(default=1_000_000, metadata=POSITIVE)
     batch_size: int = field(default=256, metadata=POSITIVE)
     gamma: float = field(default=0.99, metadata=UNIT)
@@ -70,7 +37,7 @@ class Config:
     policy_noise: float = field(default=0.2, metadata=NONNEG)
     noise_clip: float = field(default=0.5, metadata=NONNEG)
     policy_delay: int = field(default=2, metadata=POSITIVE)
-    learning_starts: int = field(default=25_000, metadata={"range": (0, None)})
+    learning_starts: int = field(default=25_000, metadata=NONNEG)
     action_low: float = -1.0
     action_high: float = 1.0
 
@@ -91,21 +58,13 @@ class Config:
 
 
 class Transition(NamedTuple):
-    """One replay row (or a batch of them, leaves with a leading batch axis).
+    """One replay row (or a batch of them, leaves with a leading batch axis)."""
 
-    Attributes:
-        obs: ``[obs_dim]``.
-        action: ``[action_dim]``, the action executed (after clipping).
-        reward: ``[]``.
-        next_obs: ``[obs_dim]``, the observation the step produced, the final one at a truncation.
-        terminated: ``[]`` float32, 1 for a true termination only (never for a truncation).
-    """
-
-    obs: jax.Array
-    action: jax.Array
-    reward: jax.Array
-    next_obs: jax.Array
-    terminated: jax.Array
+    obs: jax.Array  # [obs_dim]
+    action: jax.Array  # [action_dim], the action executed (after clipping)
+    reward: jax.Array  # []
+    next_obs: jax.Array  # [obs_dim], the observation the step produced, the final one at a truncation
+    terminated: jax.Array  # [] float32, 1 for a true termination only (never for a truncation)
 
 
 class TD3State(NamedTuple):
@@ -154,10 +113,7 @@ def random_action(key: jax.Array, action_dim: int, cfg: Config) -> jax.Array:
 
 
 def target_values(key: jax.Array, state: TD3State, batch: Transition, cfg: Config) -> jax.Array:
-    """The clipped double-Q target with target policy smoothing: ``[B]``.
-
-    ``batch.next_obs`` is bootstrapped whatever the time limit did; only ``batch.terminated`` masks.
-    """
+    """The clipped double-Q target with target policy smoothing, ``[B]`` (only ``terminated`` masks)."""
     noise = jax.random.normal(key, batch.action.shape) * cfg.policy_noise
     noise = jnp.clip(noise, -cfg.noise_clip, cfg.noise_clip) * cfg.action_scale
     next_action = policy(state.actor_target, batch.next_obs, cfg) + noise
@@ -205,19 +161,9 @@ def actor_update(state: TD3State, batch: Transition, cfg: Config) -> tuple[TD3St
 def update(
     key: jax.Array, state: TD3State, batch: Transition, policy_step: jax.Array | bool, cfg: Config
 ) -> tuple[TD3State, dict]:
-    """A critic step, then (where ``policy_step``) an actor step and the target updates.
-
-    Args:
-        key: PRNG key (target policy smoothing noise).
-        state: the agent.
-        batch: a :class:`Transition` batch, leaves ``[B, ...]``.
-        policy_step: whether this env step is a delayed-policy step (``global_step % policy_delay
-            == 0``); a Python bool picks the branch at trace time, an array with ``lax.cond``.
-        cfg: settings.
-
-    Returns:
-        ``(state, info)`` with ``critic_loss`` and ``actor_loss`` (0 where no actor step ran).
-    """
+    """A critic step on ``batch`` (leaves ``[B, ...]``), then where ``policy_step`` (a Python bool: chosen
+    at trace time; an array: ``lax.cond``) an actor step and the target updates. Returns ``(state, info)``
+    with ``critic_loss`` and ``actor_loss`` (0 where no actor step ran)."""
     state, info = critic_update(key, state, batch, cfg)
 
     def with_actor(s):

@@ -46,11 +46,11 @@ class Config(LaPSRLConfig):
     1/2 N(0, 1/4) + 1/2 N(1, 1).
     """
 
-    episodes: int = field(default=100, metadata={"range": (1, None)})
+    episodes: int = field(default=100, metadata=settings.POSITIVE)
     arm0_mean: float = 0.0
     arm1_mean: float = 0.1
     reward_std: float = field(default=0.5, metadata=settings.STRICT)
-    pulls_per_episode: int = field(default=20, metadata={"range": (1, None)})
+    pulls_per_episode: int = field(default=20, metadata=settings.POSITIVE)
     init: str = field(default="chained", metadata={"choices": ("chained", "prior")})
     prior: priors.PriorSettings = field(default_factory=lambda: priors.PriorSettings(std1=0.5, std2=1.0))
 

@@ -50,7 +50,7 @@ from lapsrl_mjx.models import lqr, priors
 from lapsrl_mjx.planners import riccati
 from lapsrl_mjx.posteriors import blr
 from lapsrl_mjx.samplers.schedule import Schedule
-from lapsrl_mjx.settings import STRICT
+from lapsrl_mjx.settings import POSITIVE, STRICT
 from lapsrl_mjx.stats import summary_se
 
 
@@ -63,9 +63,9 @@ class Config(LaPSRLConfig):
 
     PSRL_ZERO_MEAN: ClassVar[bool] = True  # the BLR posterior has a zero prior mean
 
-    episodes: int = field(default=30, metadata={"range": (1, None)})
+    episodes: int = field(default=30, metadata=POSITIVE)
     # environment
-    horizon: int = field(default=200, metadata={"range": (1, None)})
+    horizon: int = field(default=200, metadata=POSITIVE)
     # the paper's 0.5 N(0, 1) + 0.5 N(1, 0.25) has stds 1 and 0.5 (PriorSettings' defaults)
     # planner: LQR stage cost s'Qs + r a^2 (Q diagonal)
     q_x: float = field(default=1.0, metadata=STRICT)

@@ -92,7 +92,7 @@ class PriorSettings:
     kind: str = field(default="gaussian", metadata={"choices": ("gaussian", "mixture"), "legacy": "prior"})
     mean: float = field(default=0.0, metadata={"legacy": "prior_mean"})
     std: float = field(default=1.0, metadata={**settings.STRICT, "legacy": "prior_std"})
-    weight: float = field(default=0.5, metadata={"range": (0.0, 1.0), "legacy": "mixture_weight"})
+    weight: float = field(default=0.5, metadata={**settings.UNIT, "legacy": "mixture_weight"})
     mean1: float = field(default=0.0, metadata={"legacy": "mixture_mean1"})
     std1: float = field(default=1.0, metadata={**settings.STRICT, "legacy": "mixture_std1"})
     mean2: float = field(default=1.0, metadata={"legacy": "mixture_mean2"})
