@@ -1,9 +1,5 @@
 """Orbax checkpoints of one variant's run: the runner's carry, the metrics so far and a JSON meta record.
-
-orbax writes each step to a temporary folder and renames it when complete, so a ``kill -9`` mid-save
-leaves the previous step as the newest; a step that does not read back whole (a disk filled mid-save, a
-copy cut short) is deleted and the run resumes from the newest one that does.
-"""
+orbax renames a step's folder when it is complete (a ``kill -9`` mid-save leaves the previous step)."""
 
 from __future__ import annotations
 
@@ -18,11 +14,8 @@ class CheckpointMismatch(RuntimeError):
 
 
 class Checkpoints:
-    """Thin wrapper over ``orbax.checkpoint.CheckpointManager`` for one variant.
-
-    Items: ``carry`` (the runner carry, restored with its sharding), ``history`` (metrics so far; the
-    name ``metrics`` is reserved by orbax for its own best-checkpoint metrics) and ``meta`` (JSON).
-    """
+    """``orbax.checkpoint.CheckpointManager`` of one variant: items ``carry`` (restored with its sharding),
+    ``history`` (the metrics so far; orbax reserves ``metrics``) and ``meta`` (JSON)."""
 
     def __init__(self, directory: Path, keep: int = 2):
         import orbax.checkpoint as ocp
@@ -47,10 +40,9 @@ class Checkpoints:
         return out["meta"]
 
     def check_resumable(self, latest: int, fingerprint: dict, schema: int, resume: bool) -> None:
-        """Raise :class:`CheckpointMismatch` (closing this manager) unless the run of ``fingerprint``
-        (written with fingerprint schema ``schema``) may resume from step ``latest``: the step's schema
-        and hash must be the run's and ``resume`` asked. An unreadable newest step is judged by the next
-        good one (:meth:`restore_newest_good`)."""
+        """Raise :class:`CheckpointMismatch` (closing this manager) unless the run of ``fingerprint`` may
+        resume from step ``latest``: its schema and hash, and ``resume`` asked (an unreadable step is
+        judged by the next good one)."""
         try:
             meta = self.read_meta(latest)
         except Exception:  # noqa: BLE001 -- unreadable newest step: judged by the next good one
@@ -90,13 +82,9 @@ class Checkpoints:
         return out["carry"], metrics, out["meta"]
 
     def restore_newest_good(self, abstract_carry: Any, want_hash: str) -> tuple[int, Any, dict, dict] | None:
-        """Restore the newest step that reads back whole, newest first; ``None`` if none does.
-
-        A step that fails to restore (a truncated or missing file: a disk filled mid-save, a copy cut
-        short) is deleted, so that the run writes that step again, and one warning line on stderr
-        names the unreadable step(s) and the step resumed from. A readable step of another
-        configuration (fingerprint hash other than ``want_hash``) raises :class:`CheckpointMismatch`.
-        """
+        """The newest step that reads back whole, or ``None``. Steps that fail (a disk filled mid-save, a copy
+        cut short) are deleted, with one warning line on stderr; a readable step of another fingerprint
+        hash than ``want_hash`` raises :class:`CheckpointMismatch`."""
         import shutil
         import sys
 

@@ -1,9 +1,5 @@
-"""Variants of a sweep as one program: the grouping, the stacked carries and numbers, the group's chunk.
-
-Variants whose configs agree once their traced numbers (settings with ``traced=True`` metadata) are set
-aside run as one jitted program vmapped over (variant, seed); ``runner.run_group`` drives it, each
-variant keeping its own fingerprint, checkpoints and results.
-"""
+"""Variants of a sweep as one program (``runner.run_group`` drives it): variants whose configs agree but for
+their traced numbers (``traced=True`` settings) run vmapped over (variant, seed)."""
 
 from __future__ import annotations
 
@@ -27,16 +23,10 @@ def stack_carries(carries: list, mesh: Mesh):
     return stack(carries), sharding
 
 
-def traced_fields(cfg: Any) -> tuple[str, ...]:
-    """The settings (dotted paths) whose metadata says ``traced=True``: numbers that enter the episode
-    only through traced arithmetic, so variants that differ in them alone can run as one program."""
-    return settings.traced_paths(cfg)
-
-
 def group_key(cfg: Any) -> str:
     """What variants of one program must share: the config less its traced numbers."""
     config = settings.leaves(settings.to_dict(cfg))
-    for name in traced_fields(cfg):
+    for name in settings.traced_paths(cfg):
         if settings.traced_value(cfg, name) is not None:
             del config[name]
     return json.dumps(config, sort_keys=True, default=str)
@@ -55,28 +45,16 @@ def traced_numbers(cfgs: list[Any]) -> dict[str, jax.Array]:
     field's word as NaN, :func:`settings.traced_value`)."""
     first = cfgs[0]
     get = settings.get
-    names = [n for n in traced_fields(first) if any(get(c, n) != get(first, n) for c in cfgs)]
+    names = [n for n in settings.traced_paths(first) if any(get(c, n) != get(first, n) for c in cfgs)]
     return {n: jnp.asarray([settings.traced_value(c, n) for c in cfgs], jnp.float32) for n in names}
 
 
-def with_numbers(cfg: Any, numbers: dict[str, Any]) -> Any:
-    """A copy of the frozen ``cfg`` with ``numbers`` (traced values) in place of those fields. The
-    config's validation does not run again: the numbers were each validated in their own variant."""
-    return settings.with_unchecked(cfg, numbers)
-
-
 def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: int):
-    """``chunk(carry, numbers) -> (carry, metrics)`` for a group of variants: the carry has leading
-    ``[variants, seeds]`` axes, ``numbers`` ``{field: [variants]}`` (``names``); every (variant, seed)
-    runs ``exp.episode`` with ``cfg`` and its variant's numbers (not jitted); metrics come back as
-    ``[variants, seeds, length, ...]``.
-
-    The episodes run vmapped over one flat axis of seeds x variants (seed-major, so that a seed-sharded
-    carry stays sharded in contiguous blocks), as a run of that many seeds of one variant would: the
-    same program shape as :func:`runner.chunk_function`'s. On the CPU the Reacher's group compiled in 22-23 s
-    this way against 26-34 s as a vmap of :func:`runner.chunk_function` over the variants (two batch axes),
-    its chunk as fast (docs/performance.md, "Variants in one program").
-    """
+    """``chunk(carry, numbers) -> (carry, metrics)`` for a group of variants (not jitted): the carry has
+    leading ``[variants, seeds]`` axes, ``numbers`` is ``{field: [variants]}`` (``names``), metrics come back
+    as ``[variants, seeds, length, ...]``. The episodes run vmapped over one flat seed-major axis of
+    seeds x variants (a seed-sharded carry stays in contiguous blocks), the program shape of one variant's
+    chunk (:func:`runner.chunk_function`), which compiles faster than a vmap over the variants."""
 
     def flat(x):  # [variants, seeds, ...] -> [seeds * variants, ...]
         x = jnp.swapaxes(x, 0, 1)
@@ -85,8 +63,8 @@ def group_chunk_function(exp: Experiment, cfg: Any, names: list[str], length: in
     def unflat(x, variants):  # [seeds * variants, ...] -> [variants, seeds, ...]
         return jnp.swapaxes(x.reshape(-1, variants, *x.shape[1:]), 0, 1)
 
-    def config_of(ni):  # cfg with one (variant, seed)'s traced numbers
-        return with_numbers(cfg, dict(zip(names, ni, strict=True)))
+    def config_of(ni):  # cfg with one (variant, seed)'s traced numbers, each validated in its own variant
+        return settings.with_unchecked(cfg, dict(zip(names, ni, strict=True)))
 
     def chunk(carry, numbers):
         variants, seeds = jax.tree.leaves(carry)[0].shape[:2]

@@ -1,9 +1,5 @@
-"""Seeds on devices: the seed mesh, the seeds' keys and indices, and fetching sharded results.
-
-The runner lays every carry out over a 1-d mesh named ``"seed"`` (all devices, all hosts' devices in a
-multi-host run, docs/multihost.md); a seed's key is ``fold_in(key(base_seed), i)``, so it never depends
-on how many seeds run or how they are padded to the device count.
-"""
+"""Seeds on devices: the 1-d mesh ``"seed"`` over all (hosts') devices, the seeds' keys
+``fold_in(key(base_seed), i)`` (whatever the seed count and padding), and fetching sharded results."""
 
 from __future__ import annotations
 
@@ -20,12 +16,9 @@ SEED_AXIS = "seed"
 
 
 def maybe_initialize_distributed() -> bool:
-    """Call ``jax.distributed.initialize()`` when a multi-host launch is detected.
-
-    Detected from the environment: ``JAX_COORDINATOR_ADDRESS`` (with ``JAX_NUM_PROCESSES`` and
-    ``JAX_PROCESS_ID``), or a SLURM / Open MPI / Cloud TPU launch that jax auto-detects when
-    ``LAPSRL_DISTRIBUTED=1``. Returns whether it initialised. See docs/multihost.md.
-    """
+    """Call ``jax.distributed.initialize()`` for a multi-host launch (docs/multihost.md): one set by
+    ``JAX_COORDINATOR_ADDRESS`` (with ``JAX_NUM_PROCESSES``, ``JAX_PROCESS_ID``), or one that jax detects
+    (SLURM, Open MPI, Cloud TPU) where ``LAPSRL_DISTRIBUTED=1``. Returns whether it initialised."""
     if os.environ.get("JAX_COORDINATOR_ADDRESS"):
         jax.distributed.initialize(
             coordinator_address=os.environ["JAX_COORDINATOR_ADDRESS"],

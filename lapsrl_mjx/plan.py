@@ -1,9 +1,5 @@
-"""The plan of the paper's figure, ``sweeps/paper.toml``: its sweeps in order, the panel each fills,
-their quick and full overrides (:func:`load_plan`).
-
-Read by ``lapsrl-mjx reproduce`` (``reproduce.py``), the record (``record.py``) and the report
-(``paper_report/``); it imports none of them (``sweeps`` only when an entry loads its sweep).
-"""
+"""The plan of the paper's figure, ``sweeps/paper.toml``: its sweeps in order, the panel each fills, their
+quick and full overrides (:func:`load_plan`); read by ``reproduce``, ``record`` and ``paper_report``."""
 
 from __future__ import annotations
 
@@ -22,28 +18,16 @@ class PlanError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Entry:
-    """One sweep of the paper's figure.
+    """One sweep of the paper's figure."""
 
-    Attributes:
-        name: its results folder name.
-        file: the sweep file (may not exist yet).
-        panel: ``"bandit"``, ``"cartpole"`` or ``"reacher"``.
-        role: Reacher only: ``"oracle"`` or ``"agents"`` (empty otherwise).
-        label: legend prefix (Reacher agents).
-        full: ``--set`` overrides of the full reproduction only (a setting that changes the cost, not the
-            run, e.g. TD3's buffer capacity at least its env steps).
-        quick: ``--set`` overrides of quick mode.
-        variants: run only these variants of the sweep (default: all).
-    """
-
-    name: str
-    file: Path
-    panel: str
-    role: str = ""
-    label: str = ""
-    full: tuple[str, ...] = ()
-    quick: tuple[str, ...] = ()
-    variants: tuple[str, ...] = ()
+    name: str  # its results folder
+    file: Path  # the sweep file (may not exist yet)
+    panel: str  # one of PANELS
+    role: str = ""  # Reacher only: one of ROLES
+    label: str = ""  # legend prefix (Reacher agents)
+    full: tuple[str, ...] = ()  # --set items of the full reproduction only (the cost, not the run)
+    quick: tuple[str, ...] = ()  # --set items of quick mode
+    variants: tuple[str, ...] = ()  # run only these (default: all)
 
     def load(self, sets: list[str], variants: list[str] | None = None):
         """Its sweep (``sweeps.load``) with the ``--set`` items ``sets``, of ``variants`` or the entry's
@@ -110,9 +94,8 @@ def load_plan(path: str | Path | None = None) -> list[Entry]:
 def select(
     path: str | Path | None = None, *, quick: bool = False, overrides=(), only=None
 ) -> list[tuple[Entry, list[str]]]:
-    """The plan's sweeps in order (those named in ``only``, if given), each with its ``--set`` items: the
-    entry's quick or full ones, then those of ``overrides`` (reproduce's ``--set``) for it. Raises
-    :class:`PlanError` for a bad plan, override or name."""
+    """The plan's sweeps in order (those named in ``only``), each with its ``--set`` items: the entry's quick
+    or full ones, then those of ``overrides`` for it. Raises :class:`PlanError`."""
     entries = load_plan(path)
     names = [e.name for e in entries]
     unknown = [n for n in only or () if n not in names]

@@ -1,9 +1,5 @@
-"""The compiled chunk programs this process keeps for its next runs of the same program.
-
-A second run of one program in one process (a resume, a test's reference and resumed runs) is then
-neither traced nor compiled again: XLA's persistent cache saves the compile alone, and the MJX Reacher's
-iCEM episode takes longer to trace than its cached compile.
-"""
+"""The compiled chunk programs this process keeps: a second run of one program (a resume, a test's
+reference and resumed runs) is neither traced nor compiled again (XLA's cache saves the compile alone)."""
 
 from __future__ import annotations
 
@@ -23,10 +19,9 @@ def forget() -> None:
 
 
 def compiled(key: tuple, jitted, *args) -> Any:
-    """``jitted`` lowered for ``args`` and compiled, unless this process already holds it (the tracing
-    cost: benchmarks/studies/program_cost.py, docs/performance.md). As with ``jax.jit``'s own cache, the
-    key is the program's inputs (``key``: experiment, whole config, chunk length; and the shapes, dtypes
-    and shardings of ``args``), not the code its functions call."""
+    """``jitted`` lowered for ``args`` and compiled, unless this process holds it. As ``jax.jit``'s own
+    cache, the key is the program's inputs (``key``: experiment, config, chunk length; ``args``' shapes,
+    dtypes and shardings), not the code its functions call."""
     key = (*key, _signature(*args))
     if key in _kept:
         _kept.move_to_end(key)

@@ -1,17 +1,9 @@
-"""The record of a reproduction: what it finished, copied from one reproduce folder to another.
+"""``lapsrl-mjx record SRC DST``: what a reproduction finished, copied from one reproduce folder to another.
 
-A reproduction longer than one machine's life runs over several machines; each keeps what it finished
-only if it leaves the machine. ``lapsrl-mjx record SRC DST`` copies into ``DST`` what ``SRC`` finished
-of every sweep of the plan (``sweeps/paper.toml``), for the plan's settings: a complete sweep whole (its
-``sweep.json`` and, per variant, ``summary.json`` and ``metrics.npz``), else each variant that ran all
-its episodes and each finished seed slice (:mod:`lapsrl_mjx.slices`; merged into its variant once the
-slices cover every seed); no checkpoints. It adds the calls of those sweeps in ``SRC/reproduce.json``
-to ``DST/reproduce.json``. ``DST`` is then a reproduce folder of its own: ``lapsrl-mjx report DST``
-draws Fig. 1 from it, and ``lapsrl-mjx reproduce --resume --from DST`` starts from it (the same copy,
-the other way) and runs only what it lacks.
-
-What ``DST`` already holds finished for the same settings is left as it is; a sweep it holds for other
-settings (seeds, episodes, base seed) is replaced.
+For every sweep of the plan, at the plan's settings: a complete sweep whole (``sweep.json``, each variant's
+``summary.json`` and ``metrics.npz``), else each finished variant and seed slice (merged once they cover
+every seed); no checkpoints; the sweeps' calls are added to ``DST/reproduce.json``. What ``DST`` holds
+finished is kept; a sweep it holds of another identity is replaced. ``reproduce --from DST`` copies back.
 """
 
 from __future__ import annotations
@@ -35,9 +27,7 @@ def _copy_folder(src: Path, dst: Path, files) -> None:
 
 
 def _transfer_sweep(src: Path, dst: Path, sweep) -> list[str]:
-    """Copy what ``src`` finished of ``sweep`` and ``dst`` lacks: the whole sweep when it is complete in
-    ``src``, else each finished variant and each finished seed slice (merged in ``dst`` once its slices
-    cover every seed); returns the folders copied or merged."""
+    """Copy what ``src`` finished of ``sweep`` and ``dst`` lacks; returns the folders copied or merged."""
     from lapsrl_mjx import slices
 
     if store.sweep_complete(dst, sweep):
@@ -78,11 +68,9 @@ def transfer(
     only: list[str] | None = None,
     plan_path: str | Path | None = None,
 ) -> list[str]:
-    """Copy from reproduce folder ``src`` into ``dst`` what ``src`` finished of every plan sweep and
-    ``dst`` lacks (for the full settings, or the quick ones with ``quick``; ``overrides`` as reproduce's
-    ``--set``): whole sweeps, finished variants and finished seed slices. Returns the sweeps from which
-    something was copied. Raises ``FileNotFoundError`` when ``src`` is not a folder and
-    ``plan.PlanError`` for a bad plan, override or ``only`` name."""
+    """Copy from reproduce folder ``src`` into ``dst`` what ``src`` finished of every plan sweep (the full or,
+    with ``quick``, quick settings; ``overrides`` as reproduce's ``--set``) and ``dst`` lacks. Returns the
+    sweeps copied from. Raises ``FileNotFoundError`` (no ``src``) or ``plan.PlanError``."""
     from lapsrl_mjx import plan, sweeps
 
     src, dst = Path(src), Path(dst)

@@ -1,15 +1,10 @@
-"""``lapsrl-mjx reproduce``: every sweep of the paper's Fig. 1 in order, resumable, then one report.
+"""``lapsrl-mjx reproduce``: every sweep of the paper's Fig. 1 (``sweeps/paper.toml``, ``plan.py``) in order,
+resumable, then one report.
 
-The list of sweeps, the panel each fills and the ``--quick`` overrides live in ``sweeps/paper.toml``
-(``plan.py``). Each sweep runs through ``sweep_run.run``, the function behind ``lapsrl-mjx run``
-(same code path, quick mode only adds ``--set`` overrides), into ``OUT/<sweep>/`` with checkpoints in
-``OUT/checkpoints/<sweep>/``, so an interrupted reproduction continues with ``--resume``. A sweep whose
-file does not exist yet is reported as missing and skipped; one that fails (bad file, checkpoint
-mismatch) is reported and the next runs.
-
-``OUT/reproduce.json`` is the ledger: per sweep, every call's wall time (updated every few seconds while
-it runs, so a call cut off at a deadline still counts up to its last update) and its status; the report
-adds the calls up into the wall time of each sweep.
+Each sweep runs through ``sweep_run.run`` (``lapsrl-mjx run``'s code path; quick mode only adds ``--set``
+items) into ``OUT/<sweep>/``, checkpoints in ``OUT/checkpoints/<sweep>/``. A missing sweep file is skipped,
+a failing sweep reported and the next run. The ledger ``OUT/reproduce.json`` keeps every call's status and
+wall time (updated every few seconds, so a call cut off at a deadline counts up to its last update).
 """
 
 from __future__ import annotations
@@ -67,15 +62,11 @@ def run(
     from_dir: str | Path | None = None,
     clock=time.perf_counter,
 ) -> int:
-    """Run the paper's sweeps into ``out`` and draw the report; returns an exit code.
+    """Run the paper's sweeps into ``out`` and draw the report, as ``lapsrl-mjx reproduce``'s options say.
 
-    With ``time_limit`` (seconds from the start) each sweep runs with what is left as its own
-    ``--time-limit`` (it stops after the chunk that ends past it, checkpoint kept), and the sweeps after
-    the deadline are not started; ``--resume`` continues all of them. ``clock`` (seconds) measures the
-    deadline and the total. With ``prune`` the checkpoints of every variant whose results are complete
-    are deleted (``--resume`` skips those variants), so that a folder to carry holds only what resumes.
-    With ``from_dir`` (a record, :mod:`lapsrl_mjx.record`) the sweeps it holds complete and ``out`` does
-    not are first copied into ``out``; ``--resume`` then skips them.
+    ``time_limit`` (seconds of ``clock`` from the start): each sweep gets what is left as its own, later
+    ones are not started. ``prune``: delete the checkpoints of finished variants. ``from_dir``: first copy
+    in the sweeps that record holds complete (:mod:`lapsrl_mjx.record`).
 
     Returns:
         0 if every existing sweep finished; 2 for bad input; 1 if a sweep failed (the others still ran);

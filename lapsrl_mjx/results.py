@@ -1,6 +1,5 @@
-"""What a run's ``summary.json`` records beside its identity and timings: the package versions, the
-machine, the calls that ran it, its metrics' totals, and its config read back. Where the files live and
-when a run is finished: :mod:`lapsrl_mjx.store`."""
+"""What a run's ``summary.json`` records beside its identity and timings (the package versions, the machine,
+the metrics' totals) and reading its calls and config back; the files' layout is :mod:`lapsrl_mjx.store`'s."""
 
 from __future__ import annotations
 
@@ -13,17 +12,7 @@ import numpy as np
 
 from lapsrl_mjx import settings
 
-PACKAGES = (
-    "lapsrl_mjx",
-    "jax",
-    "jaxlib",
-    "numpy",
-    "mujoco",
-    "mujoco-mjx",
-    "brax",
-    "optax",
-    "orbax-checkpoint",
-)
+PACKAGES = ("lapsrl_mjx", "jax", "jaxlib", "numpy", "mujoco", "mujoco-mjx", "optax", "orbax-checkpoint")
 
 
 def versions() -> dict[str, str]:
@@ -51,22 +40,21 @@ def device_info() -> dict[str, Any]:
         "process_count": jax.process_count(),
         "host": platform.node(),
         "cpu": platform.processor() or platform.machine(),
-        # compiler flags change speed (command buffers) and may change rounding: a run records them
+        # compiler flags change speed and may change rounding
         **({"xla_flags": os.environ["XLA_FLAGS"]} if os.environ.get("XLA_FLAGS") else {}),
     }
 
 
 def calls(summary: dict) -> list[dict]:
     """The calls that ran a run (``summary.json``'s ``calls``: episodes from-to, machine, wall and compile
-    time) where they cover it from episode 0; none for a run resumed from a checkpoint written before
-    calls were kept, or from before the field existed."""
+    time) where they cover it from episode 0, else none."""
     kept = summary.get("calls") or []
     return kept if kept and kept[0]["from"] == 0 else []
 
 
 def metrics_record(exp, metrics: dict[str, np.ndarray], cfg) -> dict[str, Any]:
-    """What a ``summary.json`` records of a run's metrics: its gradient evaluations (all of them, and per
-    seed and episode), the non-finite posterior samples and the experiment's summary row."""
+    """A ``summary.json``'s record of the metrics: gradient evaluations (in all, per seed-episode), the
+    non-finite posterior samples and the experiment's summary row."""
     ge = metrics.get("grad_evals")
     return {
         "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
@@ -77,6 +65,6 @@ def metrics_record(exp, metrics: dict[str, np.ndarray], cfg) -> dict[str, Any]:
 
 
 def variant_config(exp, values: dict):
-    """The experiment's ``Config`` from a variant's settings in ``sweep.json`` or ``summary.json``
-    (nested or, from older versions, flat; unknown keys left out: ``settings.build``)."""
+    """The experiment's ``Config`` from a variant's settings in ``sweep.json`` or ``summary.json`` (nested or
+    flat; unknown keys left out)."""
     return settings.build(exp.config, values, lenient=True)

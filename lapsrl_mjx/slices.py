@@ -1,14 +1,10 @@
 """Seed slices: a variant run for part of its seeds at a time, then merged into one result.
 
-A variant whose run is longer than one machine's life runs as slices of its seeds,
-``lapsrl-mjx run SWEEP --variants V --seed-range A:B``: seeds ``A .. B-1`` of the sweep's ``seeds``,
-each with the key it has in the whole run (``fold_in(key(seed), i)``), so the slices together are the
-same seeds, initial states and prior draws as one run of them all (their floats may differ by the
-rounding of another batch size, as for any seed count: see :mod:`lapsrl_mjx.runner`). A slice writes
-``OUT/<sweep>/<variant>.seeds_A_B/`` (and checkpoints in ``<variant>.seeds_A_B`` beside the variant's).
-When the finished slices of a variant cover ``0 .. seeds-1`` exactly, :func:`merge` writes the
-variant's own ``OUT/<sweep>/<variant>/``: the metrics concatenated over seeds in order, and a summary
-whose times add the slices' up and which lists them under ``slices``.
+``lapsrl-mjx run SWEEP --variants V --seed-range A:B`` runs seeds ``A .. B-1``, each with its key of the
+whole run, into ``OUT/<sweep>/V.seeds_A_B/`` (the same seeds, initial states and prior draws; floats to a
+batch size's rounding, :mod:`lapsrl_mjx.runner`). When finished slices tile ``0 .. seeds-1``,
+:func:`merge` writes ``OUT/<sweep>/V/``: the metrics concatenated over seeds, the times summed, the slices
+listed under ``slices``.
 """
 
 from __future__ import annotations
@@ -49,17 +45,15 @@ def parse_range(text: str, seeds: int) -> tuple[int, int]:
 
 
 def finished_slices(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], Path]:
-    """``{(A, B): folder}`` of the variant's slices in ``sweep_dir`` finished for this config and the
-    sweep's identity (``store.finished``)."""
+    """``{(A, B): folder}`` of the variant's slices finished for this config (``store.finished``)."""
     return {
         ab: d for ab, (d, done) in progress(sweep_dir, variant, cfg, sweep).items() if done == sweep.episodes
     }
 
 
 def progress(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int], tuple[Path, int]]:
-    """``{(A, B): (folder, episodes done)}`` of the variant's slices in ``sweep_dir`` of this config and
-    the sweep's identity, finished or stopped by a time limit before their last episode (``--resume``
-    continues those)."""
+    """``{(A, B): (folder, episodes done)}`` of the variant's slices of this config and the sweep's
+    identity, finished or stopped by a time limit."""
     found = {}
     for d, (v, a, b) in store.slice_folders(sweep_dir):
         done = store.episodes_of(d, cfg, sweep) if v == variant else None
@@ -69,8 +63,7 @@ def progress(sweep_dir: Path, variant: str, cfg, sweep) -> dict[tuple[int, int],
 
 
 def cover(ranges, seeds: int) -> list[tuple[int, int]] | None:
-    """Ranges among ``ranges`` that tile ``0 .. seeds`` end to end, in order (the first such tiling,
-    by the smallest starts first), or ``None``."""
+    """Ranges among ``ranges`` that tile ``0 .. seeds`` end to end, in order (the first such), or ``None``."""
     by_start: dict[int, list[int]] = {}
     for a, b in ranges:
         by_start.setdefault(a, []).append(b)

@@ -1,13 +1,8 @@
 """The one estimator of every table and figure: the mean over seeds and its standard error.
 
-Non-finite entries (a chain that diverged) are left out of both, never averaged in: the mean and
-standard error at each point are over the seeds with a finite value there (NaN where none has one),
-and :func:`count_masked` says how many entries were left out. The per-sweep report (``report.py``),
-Fig. 1 and REPORT.md (``paper_report/``) and the tools (``tools/``) all use these.
-
-The experiments' summary tables (``summary`` of each ``experiments/`` module) give one number per
-sweep with :func:`summary_se`: every entry counts, and below two seeds the standard error is NaN (not
-estimable). :func:`mean_se`'s zero below two seeds is a figure's band of no width.
+:func:`mean_se` leaves non-finite entries (a diverged chain) out of both, never averaged in (NaN where no
+seed is finite; :func:`count_masked` counts them). The experiments' summary rows use :func:`summary_se`,
+where every entry counts and below two seeds the standard error is NaN (``mean_se``'s is a zero band).
 """
 
 from __future__ import annotations

@@ -1,9 +1,5 @@
-"""The results folder of sweeps: its layout, what "finished" means, and the one atomic write.
-
-Pure path and JSON logic: no jax, and nothing printed (callers print). :mod:`lapsrl_mjx.sweep_run`
-writes into it; ``reproduce``, ``record``, ``slices`` and the reports ask it what a folder holds.
-
-Layout, for a results root ``OUT`` and a checkpoint root ``CKPT``::
+"""The results folder of sweeps: its layout, what "finished" means, and the one atomic write (no jax,
+nothing printed). Layout, for a results root ``OUT`` and a checkpoint root ``CKPT``::
 
     OUT/<sweep>/sweep.json                   the sweep, resolved: every listed variant's config (sweep_record)
     OUT/<sweep>/<variant>/summary.json       a variant's record (sweep_run.variant_record)
@@ -11,14 +7,10 @@ Layout, for a results root ``OUT`` and a checkpoint root ``CKPT``::
     OUT/<sweep>/<variant>.seeds_A_B/         a seed slice of it (folder_name; slices.py merges them)
     CKPT/<sweep>/<variant or slice folder>/  orbax checkpoints (runner, checkpointing.py)
 
-A reproduce folder (``lapsrl-mjx reproduce``) is such an ``OUT`` with its ledger ``OUT/reproduce.json`` and
-``CKPT = OUT/checkpoints``.
-
-A run is identified by its experiment, seed count, episodes and base seed (:class:`RunIdentity`). A folder
-(a variant's or a seed slice's) is finished for a config when its summary.json has the sweep's identity
-and that config and every episode is done (:func:`finished`: a run its time limit stopped wrote a partial
-result); a sweep is complete when its sweep.json has the sweep's identity and lists every selected
-variant, each finished (:func:`sweep_complete`).
+A reproduce folder is such an ``OUT`` with its ledger ``OUT/reproduce.json`` and ``CKPT = OUT/checkpoints``.
+A folder is :func:`finished` for a config when its summary.json has the sweep's :class:`RunIdentity`, that
+config and every episode (a time limit writes partial results); a sweep is complete when its sweep.json
+has the identity and lists every selected variant, each finished (:func:`sweep_complete`).
 """
 
 from __future__ import annotations
@@ -100,8 +92,7 @@ def read_summary(folder: Path) -> dict:
 
 
 def episodes_done(summary: dict) -> int:
-    """The episodes a ``summary.json`` holds: ``episodes_done`` (fewer than ``episodes`` where a time limit
-    stopped the run), or all of them for a summary from before that field existed."""
+    """The episodes a ``summary.json`` holds (all, in one written before ``episodes_done`` was kept)."""
     return int(summary.get("episodes_done", summary["episodes"]))
 
 
@@ -118,9 +109,7 @@ def episodes_of(folder: Path, cfg, sweep) -> int | None:
     record = read_summary(folder)
     if not RunIdentity.of(sweep).matches(record):
         return None
-    # the settings it ran with, read as the config is now (settings.build, lenient): settings the package
-    # no longer has were options of the same chain and are left out, settings added since take their
-    # default (the behaviour before they existed), flat names of older folders find their parts
+    # read as the config is now (lenient): settings since removed left out, those added since at their default
     try:
         have = settings.build(type(cfg), record.get("config") or {}, lenient=True)
     except (TypeError, ValueError):
@@ -184,10 +173,8 @@ def _in_file_order(variants: dict, sweep) -> dict:
 
 
 def list_run(sweep_dir: Path, sweep, names, wall_time_s: float) -> None:
-    """Write sweep.json after a run of the variants ``names`` of ``sweep`` (their results in ``sweep_dir``):
-    the run's record, listing them beside the variants an earlier run of the same identity listed (e.g.
-    one started with ``--variants``) whose metrics are there, in the sweep file's order. Under a lock: runs
-    of other variants may finish at the same time."""
+    """Write sweep.json after a run of the variants ``names``, listing them beside those an earlier run of the
+    same identity listed whose metrics are there, in the file's order (under a lock: runs may end at once)."""
     sweep_dir = Path(sweep_dir)
     sweep_dir.mkdir(parents=True, exist_ok=True)
     new = {n: settings.to_dict(sweep.variants[n]) for n in names}
@@ -200,9 +187,8 @@ def list_run(sweep_dir: Path, sweep, names, wall_time_s: float) -> None:
 
 
 def add_finished(sweep_dir: Path, sweep) -> None:
-    """List in sweep.json the variants finished in earlier calls that it lacks, writing it if there is none
-    (a call cut off before the sweep's end writes no sweep.json, and the next call runs only the
-    unfinished variants, or none); a sweep.json of another identity is left as it is."""
+    """List in sweep.json (written if there is none: a call cut off before the end writes none) the variants
+    finished in earlier calls that it lacks; a sweep.json of another identity is left as it is."""
     sweep_dir = Path(sweep_dir)
     record = read_json(sweep_dir / SWEEP_FILE) or sweep_record(sweep, {}, None)
     if not RunIdentity.of(sweep).matches(record):
@@ -238,8 +224,8 @@ def locked(path: Path):
 
 
 class Ledger:
-    """A reproduce folder's ``reproduce.json``: per sweep, the calls that ran it (start, argv, wall time,
-    status) and its status; ``quick`` for a folder of quick settings. Thread-safe."""
+    """A reproduce folder's ``reproduce.json``: per sweep, its status and the calls that ran it (start, argv,
+    wall time, status); ``quick`` for quick settings. Thread-safe."""
 
     def __init__(self, folder: Path, quick: bool):
         self.path = Path(folder) / LEDGER
@@ -261,8 +247,8 @@ class Ledger:
         return call
 
     def add_calls(self, other: Ledger, name: str, status: str) -> None:
-        """Add the calls of sweep ``name`` in ``other`` that this one lacks (same start and argv), in order
-        of their start, and set the sweep's status (not written)."""
+        """Add the calls of sweep ``name`` in ``other`` that this one lacks (by start and argv), in order of
+        their start, and set the sweep's status (not written)."""
         rec = self.sweep(name)
         seen = {(c.get("started"), tuple(c.get("argv", []))) for c in rec["calls"]}
         for c in other.data["sweeps"].get(name, {}).get("calls", []):
@@ -293,8 +279,8 @@ def _json_default(o):
 
 
 def _atomic(path: Path, write) -> None:
-    """Call ``write(file)`` on a new file beside ``path`` (named for this process and thread), then move it
-    onto ``path``: a reader, or a call cut off mid-write, sees the old file or the new one whole."""
+    """``write(file)`` to a new file beside ``path`` (per process and thread), then moved onto ``path``: a
+    reader, or a call cut off mid-write, sees the old file or the new one whole."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
@@ -319,8 +305,7 @@ def write_variant(folder: Path, metrics: dict[str, np.ndarray], summary: dict) -
 
 
 def read(sweep_dir: Path) -> tuple[dict, dict[str, dict[str, np.ndarray]], dict[str, dict]]:
-    """Read a sweep's results: ``(sweep_json, {variant: metrics}, {variant: summary})`` of the variants its
-    sweep.json lists that have metrics."""
+    """``(sweep_json, {variant: metrics}, {variant: summary})`` of the listed variants that have metrics."""
     sweep_dir = Path(sweep_dir)
     if not (sweep_dir / SWEEP_FILE).exists():
         raise FileNotFoundError(

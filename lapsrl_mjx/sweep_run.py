@@ -1,6 +1,5 @@
-"""``lapsrl-mjx run``: a loaded sweep run through the runner (``runner.run_variants``) into its results
-folder (:mod:`lapsrl_mjx.store`), progress on stderr. ``lapsrl-mjx reproduce`` runs each of its sweeps
-through :func:`run` too."""
+"""``lapsrl-mjx run`` (and each sweep of ``reproduce``): a loaded sweep through ``runner.run_variants`` into
+its results folder (:mod:`lapsrl_mjx.store`), progress on stderr."""
 
 from __future__ import annotations
 
@@ -13,8 +12,7 @@ from lapsrl_mjx import results, settings, store
 
 
 def variant_record(sweep, name: str, res) -> dict:
-    """The ``summary.json`` record of one variant's run (``res``, a ``runner.VariantResult``): its identity
-    and config, timings, the calls that ran it, the experiment's summary row, versions and device."""
+    """The ``summary.json`` record of one variant's run (``res``, a ``runner.VariantResult``)."""
     from lapsrl_mjx import experiments
 
     exp = experiments.get(sweep.experiment)
@@ -55,26 +53,12 @@ def run(
     quiet: bool = False,
     report: bool = True,
 ) -> int:
-    """Run a loaded sweep (``sweeps.load``; its ``variants`` are those to run, a seed slice where
-    ``seed_range`` is set) into ``out/<sweep>/``, checkpoints under ``checkpoints/<sweep>/``.
+    """Run a loaded ``sweeps.Sweep`` (its ``variants``, or a seed slice of them) into ``out/<sweep>/``,
+    checkpoints under ``checkpoints/<sweep>/`` (``None``: none), as ``lapsrl-mjx run``'s options say.
 
-    Each variant's results are written as it finishes (partial where ``time_limit`` stopped it);
-    slices that now cover every seed are merged; sweep.json lists the finished variants beside those
-    of earlier runs; with ``report`` the sweep's figure and summary are drawn. Progress goes to
-    stderr: a bar, or with ``quiet`` one line per chunk.
-
-    Args:
-        sweep: a ``sweeps.Sweep``.
-        out: the results root.
-        checkpoints: the checkpoint root, or ``None`` for no checkpoints.
-        resume: continue each variant from its newest checkpoint.
-        fresh: delete the variants' checkpoints first.
-        time_limit: seconds from now: stop after the chunk that ends past it (checkpoint kept).
-        quiet: no progress bar.
-        report: draw the sweep's report when done.
-
-    Returns:
-        0, or 2 where a checkpoint of another configuration (or one without ``resume``) is in the way.
+    Each variant's results are written as it finishes (partial where ``time_limit``, seconds from now,
+    stopped it); slices that now cover every seed are merged; sweep.json lists the finished variants.
+    Returns 0, or 2 where a checkpoint of another configuration (or one without ``resume``) is in the way.
     """
     from lapsrl_mjx import mesh  # imports jax
 

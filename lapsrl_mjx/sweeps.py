@@ -19,10 +19,8 @@ hyperparameter::
     [variants.psrl]           # one table per variant, overriding [config]
     agent = "psrl"
 
-A part's setting may also be written with a dot (``"schedule.eps" = 1.0``, ``--set schedule.eps=1``) or,
-as older files do, by its flat name (``eps = 1.0``; a renamed one by its old name, ``prior_std``).
-Validation is complete before anything is written: an unknown key, a wrong type or an
-out-of-range value raises :class:`SweepError` naming the file and the key.
+A part's setting may also be dotted (``"schedule.eps" = 1.0``, ``--set schedule.eps=1``) or flat (``eps``,
+or its old name, ``prior_std``). A bad key, type or value raises :class:`SweepError` before anything runs.
 """
 
 from __future__ import annotations
@@ -107,9 +105,8 @@ def _is_top_level(item: str) -> bool:
 
 
 def _override_fields(path, cls, base: dict, tables: dict, overrides: list[str]) -> None:
-    """Apply ``key=value`` overrides of settings, in order, to the flattened ``[config]`` (``base``) and
-    variant tables. Keys: a setting (``alpha_per_n``, ``schedule.alpha_per_n``), set for every
-    variant (the command line wins over the variant tables), or ``[variants.]VARIANT.setting``."""
+    """Apply ``key=value`` overrides, in order, to the flattened ``[config]`` (``base``) and variant tables:
+    a setting for every variant (winning over the variant tables) or ``[variants.]VARIANT.setting``."""
     for item in overrides:
         key, text = item.split("=", 1)
         key, value = key.strip(), parse_value(text.strip())

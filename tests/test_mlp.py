@@ -43,7 +43,6 @@ def test_apply_matches_numpy_forward_pass():
             h = np.maximum(h, 0.0)
     np.testing.assert_allclose(mlp.apply(params, x, "relu"), h, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(mlp.apply(params, x, "relu", final="tanh"), np.tanh(h), rtol=1e-5, atol=1e-6)
-    assert mlp.sizes(params) == (5, 7, 4, 2)
 
 
 @pytest.mark.parametrize("sizes,scheme", [((4,), "torch"), ((4, 0), "torch"), ((4, 2), "xavier")])

@@ -1,16 +1,11 @@
-"""Fixed-capacity data buffers (fixed shapes; masked sums or uniform draws downstream).
+"""Fixed-capacity data buffers over one storage, a pytree whose leaves have a leading axis ``capacity``.
 
-Two kinds over the same storage (a pytree whose leaves have a leading axis of length ``capacity``):
+* :class:`Buffer`, append-only (the LaPSRL agents' "all data so far"): rows ``>= count`` are padding that
+  consumers mask; rows that do not fit are dropped and counted in ``overflow``.
+* :class:`Ring`, TD3's replay buffer: the write ``position`` wraps, overwriting the oldest row; ``sample``
+  draws uniformly with replacement among the ``count`` valid rows (as Stable-Baselines3, CleanRL's).
 
-* :class:`Buffer`, append-only (``init`` / ``add`` / ``valid_mask``): rows at index ``>= count`` are
-  padding that every consumer masks; rows that do not fit are dropped and ``overflow`` counts them
-  (the LaPSRL agents' "all data so far").
-* :class:`Ring`, a replay buffer (``ring_init`` / ``ring_add`` / ``sample``): a write ``position``
-  that wraps, so once full the oldest row is overwritten; ``count = min(rows added, capacity)``.
-  ``sample`` draws rows uniformly with replacement among the ``count`` valid ones (TD3's replay, as
-  Stable-Baselines3's ``ReplayBuffer.sample`` that CleanRL uses: ``randint(0, count)``).
-
-:func:`uniform_indices` is the one uniform minibatch draw shared by replay sampling and SARAH-LD.
+:func:`uniform_indices` is the one uniform minibatch draw of replay sampling and SARAH-LD.
 """
 
 from __future__ import annotations
@@ -38,13 +33,7 @@ def capacity(buf: Buffer) -> int:
 
 
 def add(buf: Buffer, rows: Any, mask: jax.Array | None = None) -> Buffer:
-    """Append the rows of ``rows`` (leaves ``[k, ...]``) whose ``mask`` is true, in order.
-
-    Args:
-        buf: the buffer.
-        rows: pytree with leaves ``[k, ...]``.
-        mask: bool ``[k]``; all rows when ``None``.
-    """
+    """Append the rows of ``rows`` (leaves ``[k, ...]``) where ``mask`` (bool ``[k]``, or ``None``) holds."""
     k = jax.tree.leaves(rows)[0].shape[0]
     mask = jnp.ones((k,), bool) if mask is None else mask
     cap = capacity(buf)
@@ -63,11 +52,8 @@ def valid_mask(buf: Buffer) -> jax.Array:
 
 
 def uniform_indices(key: jax.Array, count: jax.Array | int, size: int) -> jax.Array:
-    """``size`` indices uniform with replacement in ``[0, max(count, 1))``: int32 ``[size]``.
-
-    Exactly ``jax.random.randint(key, (size,), 0, jnp.maximum(count, 1))``; with ``count == 0`` every
-    index is 0 (a padding row that a caller must mask or ignore).
-    """
+    """``size`` indices uniform with replacement in ``[0, max(count, 1))``, int32 ``[size]`` (all 0, a padding
+    row the caller must mask, when ``count == 0``)."""
     return jax.random.randint(key, (size,), 0, jnp.maximum(count, 1))
 
 
@@ -97,9 +83,6 @@ def ring_add(buf: Ring, row: Any) -> Ring:
 
 
 def sample(key: jax.Array, buf: Ring, batch_size: int) -> Any:
-    """``batch_size`` rows uniform with replacement among the valid ones (leaves ``[batch_size, ...]``).
-
-    Uses :func:`uniform_indices` over ``count``; the rows of an empty buffer are its zeros.
-    """
+    """``batch_size`` rows uniform with replacement among the valid ones (an empty buffer's zeros)."""
     idx = uniform_indices(key, buf.count, batch_size)
     return jax.tree.map(lambda d: jnp.take(d, idx, axis=0), buf.data)

@@ -1,10 +1,5 @@
-"""Import ``mujoco.mjx`` without its probe of the optional Warp backend on the console.
-
-``mujoco.mjx`` tries to import ``warp`` and ``mujoco_warp`` and prints ``Failed to import warp: ...``
-on stdout when they are absent (the JAX backend, the one used here, needs neither): a user reads that
-as an error. Importing this module first imports ``mujoco.mjx`` with those two lines dropped; any other
-output is passed on.
-"""
+"""Import ``mujoco.mjx`` without the ``Failed to import warp: ...`` lines its probe of the optional Warp
+backend prints on stdout (the JAX backend used here needs none; a user reads them as errors)."""
 
 import contextlib
 import io

@@ -19,18 +19,10 @@ import jax
 
 
 class Step(NamedTuple):
-    """Result of one environment step.
+    """Result of one environment step."""
 
-    Attributes:
-        state: the next environment state (a pytree).
-        obs: observation after the step, shape ``[obs_dim]``.
-        reward: scalar reward for the transition.
-        terminated: scalar bool, the MDP reached a terminal state.
-        truncated: scalar bool, the time limit was hit (and not terminated).
-    """
-
-    state: Any
-    obs: jax.Array
-    reward: jax.Array
-    terminated: jax.Array
-    truncated: jax.Array
+    state: Any  # the next environment state (a pytree)
+    obs: jax.Array  # [obs_dim], after the step
+    reward: jax.Array  # scalar
+    terminated: jax.Array  # scalar bool, the MDP reached a terminal state
+    truncated: jax.Array  # scalar bool, the time limit was hit (and not terminated)

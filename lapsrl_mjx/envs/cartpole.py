@@ -1,9 +1,8 @@
 """Cartpole with a continuous action, Gymnasium ``CartPole-v1`` physics, in JAX.
 
-The paper's Cartpole ("Continuous MDPs", appendix "Experimental details") is Gymnasium's CartPole
-with the discrete push of +-10 N replaced by a continuous action ``a`` in ``[-1, 1]`` and force
-``10 * a``. Everything else follows ``gymnasium.envs.classic_control.CartPoleEnv.step`` with the
-``"euler"`` kinematics integrator (position updated with the *old* velocity).
+The paper's Cartpole is Gymnasium's ``CartPoleEnv.step`` (``"euler"`` integrator: the position moves with
+the *old* velocity) with the discrete push of +-10 N replaced by a continuous ``a`` in ``[-1, 1]``, force
+``10 * a``.
 
 ============  ====================  ===========================================
 index         observation           termination
@@ -20,13 +19,9 @@ action    range                   meaning
 ``[1]``   ``[-1, 1]`` (clipped)   force on the cart ``force_mag * a`` newtons
 ========  ======================  ===============================================
 
-Reward is 1 for every step taken, the terminating one included (as in Gymnasium). Episodes are
-truncated after ``max_steps`` (200 in the paper) steps; ``Step.truncated`` is true only when the
-time limit is hit without termination. Stepping a terminated state is not an error: the physics
-simply continues; callers keep an "alive" mask (there is no auto-reset).
-
-Only the physical constants are stored in ``CartpoleParams``; derived quantities (total mass,
-pole mass-length) are computed inside ``dynamics`` so they never go stale.
+Reward 1 for every step, the terminating one included; ``Step.truncated`` only where the time limit
+(``max_steps``, 200 in the paper) is hit without termination. No auto-reset: a terminated state steps on
+(callers keep an "alive" mask). Derived constants (total mass) are computed in ``dynamics``, never stored.
 """
 
 from __future__ import annotations
@@ -56,28 +51,13 @@ class CartpoleParams(NamedTuple):
 
 
 class CartpoleState(NamedTuple):
-    """Environment state.
-
-    Attributes:
-        vector: ``[4]`` = (x, x_dot, theta, theta_dot).
-        t: int32 scalar, steps taken in this episode.
-    """
-
-    vector: jax.Array
-    t: jax.Array
+    vector: jax.Array  # [4] = (x, x_dot, theta, theta_dot)
+    t: jax.Array  # int32, steps taken in this episode
 
 
 def dynamics(state_vector: jax.Array, action: jax.Array, params: CartpoleParams) -> jax.Array:
-    """One Euler step of Gymnasium's cart-pole equations.
-
-    Args:
-        state_vector: ``[4]`` (x, x_dot, theta, theta_dot).
-        action: ``[1]`` or scalar; clipped to ``[-1, 1]``, force = ``force_mag * a``.
-        params: physical constants.
-
-    Returns:
-        The next state vector, ``[4]``.
-    """
+    """One Euler step of Gymnasium's cart-pole equations: ``[4]``, ``action`` ``[1]`` or scalar (clipped to
+    ``[-1, 1]``, force ``force_mag * a``) -> the next ``[4]``."""
     x, x_dot, theta, theta_dot = state_vector[0], state_vector[1], state_vector[2], state_vector[3]
     a = jnp.clip(jnp.reshape(action, ()), -1.0, 1.0)
     force = params.force_mag * a
@@ -109,11 +89,7 @@ def is_terminal(state_vector: jax.Array, params: CartpoleParams) -> jax.Array:
 
 @dataclasses.dataclass(frozen=True)
 class Cartpole:
-    """Continuous-action Cartpole (stateless; static settings only).
-
-    Attributes:
-        max_steps: time limit; ``Step.truncated`` is set on the step that reaches it.
-    """
+    """Continuous-action Cartpole (stateless; static settings only; ``max_steps`` the time limit)."""
 
     max_steps: int = 200
     obs_dim: int = 4

@@ -1,19 +1,13 @@
 """Experiment 1: the Gaussian two-armed batched bandit (paper Sec. "Experimental Analysis", Fig. 1a).
 
-Two arms with rewards N(0, 0.5^2) and N(0.1, 0.5^2) (the paper's N(0, 0.25), N(0.1, 0.25) give
-variances). Each episode the agent draws one posterior sample of both arm means, plays the arm with
-the larger sampled mean ``pulls_per_episode`` times (batched) and adds the rewards to its data.
+Arms N(0, 0.5^2) and N(0.1, 0.5^2) (the paper's N(0, 0.25), N(0.1, 0.25) give variances). Each episode
+the agent samples both arm means from its posterior (``agent``: ``psrl``, the exact conjugate posterior;
+``lapsrl``, SARAH-LD with the Algorithm 3 schedule, chained or from the prior), plays the larger
+``pulls_per_episode`` times and adds the rewards to its data.
 
-Agents (``agent``):
-    * ``psrl``: exact Thompson sampling from the conjugate Gaussian posterior (known noise).
-    * ``lapsrl``: LaPSRL (Algorithm 2): SARAH-LD (Algorithm 4) on the joint posterior of the two means,
-      with the Algorithm 3 schedule, chained (``init = "chained"``) or from the prior.
-
-Metric: expected (pseudo-)regret per episode, ``pulls * (max_a mu_a - mu_played)``; the report shows it
-cumulated over pulls. ``nonfinite`` flags an episode whose SARAH-LD sample was non-finite (the previous
-sample was played instead); the summary counts them. With the Gaussian prior, ``posterior_z2`` is the
-squared Mahalanobis distance of the played sample from the exact conjugate posterior given the same data
-(chi^2_2, mean 2, for exact draws): the sampler-accuracy diagnostic of the report.
+Metrics: ``regret``, the expected (pseudo-)regret ``pulls * (max_a mu_a - mu_played)``; ``nonfinite``, a
+non-finite SARAH-LD sample (the previous one is played); with the Gaussian prior ``posterior_z2``, the
+squared Mahalanobis distance of the played sample from the exact posterior (chi^2_2 for exact draws).
 """
 
 from __future__ import annotations
@@ -40,11 +34,8 @@ NUM_ARMS = 2
 
 @dataclasses.dataclass(frozen=True)
 class Config(LaPSRLConfig):
-    """One variant of the bandit experiment (agent, prior, schedule and sampler: ``LaPSRLConfig``).
-
-    Standard deviations throughout (not variances). The prior's mixture is the paper's
-    1/2 N(0, 1/4) + 1/2 N(1, 1).
-    """
+    """One variant of the bandit experiment (agent, prior, schedule, sampler: ``LaPSRLConfig``). Standard
+    deviations throughout; the prior's mixture is the paper's 1/2 N(0, 1/4) + 1/2 N(1, 1)."""
 
     episodes: int = field(default=100, metadata=settings.POSITIVE)
     arm0_mean: float = 0.0
@@ -75,8 +66,7 @@ def init(key: jax.Array, cfg: Config) -> Carry:
 
 def log_likelihood(cfg: Config):
     def ll(theta, x):
-        # theta . one_hot(arm) is theta[arm] exactly, with a dense gradient where indexing would give
-        # a scatter-add: the scatter made vmapped SARAH-LD steps slow on the GPU (docs/performance.md)
+        # theta[arm] with a dense gradient (indexing's scatter-add is slow vmapped on a GPU)
         mean = theta @ jax.nn.one_hot(x["arm"], NUM_ARMS, dtype=theta.dtype)
         return priors.normal_log_density(x["reward"], mean, cfg.likelihood_std)
 
@@ -117,8 +107,7 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
     metrics = {"regret": regret, "arm": arm, "theta": theta, **info}
     # sampler accuracy: distance of the played sample from the exact posterior
     if cfg.prior.kind == "gaussian":
-        # the barrier keeps XLA from fusing the posterior into this diagnostic differently in one- and
-        # many-device programs (tests/test_runner.py: a sharded run equals a one-device run)
+        # the barrier: the same fusion in one- and many-device programs (a sharded run equals one-device)
         post = jax.lax.optimization_barrier(exact_posterior(carry.data, cfg))
         metrics["posterior_z2"] = gaussian.mahalanobis2(theta, post)
     return Carry(key, theta, data, carry.episode + 1), metrics
@@ -153,5 +142,5 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 EXPERIMENT = Experiment("bandit", Config, init, episode, panels, summary)
 
-# A tiny configuration (Config overrides) for tests/test_contract.py: seconds on a CPU.
+# Config overrides for tests/test_contract.py: seconds on a CPU.
 TINY = {"episodes": 2, "agent": "lapsrl", "prior": "mixture", "pulls_per_episode": 4, "max_steps": 50}

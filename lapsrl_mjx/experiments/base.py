@@ -9,21 +9,13 @@ import numpy as np
 
 
 class Panel(NamedTuple):
-    """One panel of an experiment's report figure.
-
-    Attributes:
-        title: panel title.
-        ylabel: y-axis label.
-        xlabel: x-axis label.
-        values: ``[seeds, points]`` array; the report draws its mean and standard error.
-        x: ``[points]`` x coordinates.
-    """
+    """One panel of an experiment's report figure."""
 
     title: str
     ylabel: str
     xlabel: str
-    values: np.ndarray
-    x: np.ndarray
+    values: np.ndarray  # [seeds, points]: the report draws its mean and standard error
+    x: np.ndarray  # [points]
 
 
 def same_episodes(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -34,30 +26,22 @@ def same_episodes(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 class Experiment(NamedTuple):
     """An experiment of the paper, as the runner sees it.
 
-    The metrics contract: ``episode`` returns a flat dict of fixed-shape arrays per runner unit;
-    ``per_episode`` turns the stacked ``[seeds, units, ...]`` metrics into per-episode ones, among them
-    ``return [seeds, episodes]`` for every experiment with an episode return (the Reacher panel reads
-    it). Where the unit is the episode (every experiment but TD3's and PPO's, whose unit is a training
-    iteration) the view is the metrics themselves.
-
     Attributes:
         name: registry name (the sweep file's ``experiment``).
-        config: the frozen dataclass of one variant's hyperparameters. It must have an ``episodes``
-            field, which the runner fills from the sweep's top-level ``episodes`` (buffer capacities
-            depend on it).
+        config: the frozen dataclass of one variant's settings, with an ``episodes`` field that the runner
+            fills from the sweep's top level (buffer capacities depend on it).
         init: ``init(key, config) -> carry`` for one seed.
-        episode: ``episode(carry, config) -> (carry, metrics)`` for one seed and one episode.
+        episode: ``episode(carry, config) -> (carry, metrics)`` for one seed and one runner unit (an
+            episode; a training iteration for TD3 and PPO): a flat dict of fixed-shape arrays.
         panels: ``panels(metrics, config) -> list[Panel]`` for the report (numpy in, numpy out).
-        summary: ``summary(metrics, config) -> dict[str, float]``: one row of the summary table.
-        per_episode: ``per_episode(metrics) -> metrics`` per episode (see above).
-        environment: ``environment(config) -> dict``, how the episode's environment is built where a
-            choice outside the config decides it (the MJX Reacher's mass-matrix layout); ``summary.json``
-            records it. ``None``: nothing to record.
-        independent_episodes: ``independent_episodes(carry, config, length) -> (carry, metrics)`` for an
-            experiment whose episodes share nothing but their keys (the Reacher oracle): ``length``
-            episodes of one seed at once, metrics ``[length, ...]``, what ``length`` calls of ``episode``
-            give (to float32 rounding). The runner calls it for a chunk in place of scanning ``episode``.
-            ``None``: episodes one after another.
+        summary: ``summary(metrics, config) -> dict[str, float]``, one row of the summary table.
+        per_episode: ``[seeds, units, ...]`` metrics to per-episode ones (with ``return [seeds, episodes]``
+            where there is an episode return); the metrics themselves where the unit is the episode.
+        environment: ``environment(config) -> dict``, a choice outside the config that builds the
+            environment (the MJX Reacher's mass-matrix layout), recorded in ``summary.json``; or ``None``.
+        independent_episodes: ``(carry, config, length) -> (carry, metrics [length, ...])``, ``length``
+            episodes of one seed at once, for episodes that share nothing but their keys (the Reacher
+            oracle): the runner calls it in place of scanning ``episode``. ``None``: one after another.
     """
 
     name: str

@@ -1,34 +1,17 @@
 """Experiment 2: Cartpole with an LQR model (paper Sec. "Continuous MDPs", Fig. 1b; appendix details).
 
 Each episode the agent samples a linear model ``s' = A s + B a`` (``theta = {"A": [4, 4], "B": [4, 1]}``)
-from its posterior given every transition so far, solves the DARE for the sampled model and plays
-``a = clip(-K s, -1, 1)`` on the continuous-action Cartpole (``envs/cartpole.py``) for at most 200
-steps. Episodes end early on termination; shapes stay fixed (a ``lax.scan`` over 200 steps with an
-"alive" mask; only alive transitions enter the buffer of capacity ``episodes * 200``).
+from its posterior given every transition so far (``agent``: ``psrl``, the conjugate BLR posterior,
+``posteriors/blr.py``; ``lapsrl``, SARAH-LD on ``models/lqr.py``'s likelihood with the Algorithm 3
+schedule), solves the DARE for it and plays ``a = clip(-K s, -1, 1)`` on ``envs/cartpole.py`` for at most
+``horizon`` steps (a fixed-shape scan with an "alive" mask; only alive transitions enter the buffer). Where
+the Riccati solve fails the policy is the zero action (``fallback``, ``planners/riccati.py``).
 
-Agents (``agent``):
-    * ``psrl``: exact PSRL, a draw from the conjugate Bayesian-linear-regression posterior
-      (``posteriors/blr.py``; known noise std 0.5, N(0, 1) prior on every entry).
-    * ``lapsrl``: LaPSRL (Algorithm 2) with SARAH-LD (Algorithm 4) on the LQR likelihood
-      (``models/lqr.py``) and the Algorithm 3 schedule: ``alpha = alpha_per_n * n``, ``L = alpha / n``,
-      the log term bounded by ``n``, a fresh N(0, 1) initial sample each episode (``init``), and the
-      static step cap ``max_steps`` (``capped`` records when it bound).
-
-If the Riccati solve fails for a sampled model (unstabilisable, divergent, non-finite, or a gain that
-float32 cannot certify as stabilising), the policy falls back to the zero action for that episode
-(``fallback`` metric); see ``planners/riccati.py``.
-
-Report: the fraction of runs that have solved the task by each episode (Fig. 1b; a run counts from its
-first 200-step episode on), the per-episode success rate, episode lengths and the sampler's gradient
-evaluations; the summary adds episodes-to-first-solve (median and quartiles), fallback and cap shares.
-
-Metrics per episode: ``length`` (steps survived, <= 200), ``solved`` (200 steps without termination),
-``fallback``, ``grad_evals`` (per-datum gradient evaluations of the sampler), ``langevin_steps``,
-``requested_steps`` (before the cap), ``capped``, ``step_size``, ``nonfinite`` (the chain's sample
-was non-finite and the previous sample was played; counted in the summary) and ``num_data``
-(transitions the sample was conditioned on); with the zero-mean Gaussian prior also ``posterior_z2``,
-the squared Mahalanobis distance of the played sample from the exact BLR posterior given the same data
-(chi^2_20, mean 20, for exact draws).
+Metrics per episode: ``length``, ``solved`` (``horizon`` steps without termination), ``fallback``,
+``num_data`` and the sampler's (``grad_evals``, ``langevin_steps``, ``requested_steps``, ``capped``,
+``step_size``, ``nonfinite``); with the zero-mean Gaussian prior ``posterior_z2``, the squared Mahalanobis
+distance of the sample from the exact posterior (chi^2_20 for exact draws). Fig. 1b is the fraction of
+runs that have solved the task by each episode.
 """
 
 from __future__ import annotations
@@ -56,18 +39,14 @@ from lapsrl_mjx.stats import summary_se
 
 @dataclasses.dataclass(frozen=True)
 class Config(LaPSRLConfig):
-    """One variant of the Cartpole experiment (agent, prior and schedule fields: ``LaPSRLConfig``).
-
-    Standard deviations throughout (not variances).
-    """
+    """One variant of the Cartpole experiment (agent, prior, schedule, sampler: ``LaPSRLConfig``); standard
+    deviations throughout. The paper's 0.5 N(0, 1) + 0.5 N(1, 0.25) has stds 1 and 0.5 (the defaults)."""
 
     PSRL_ZERO_MEAN: ClassVar[bool] = True  # the BLR posterior has a zero prior mean
 
     episodes: int = field(default=30, metadata=POSITIVE)
-    # environment
     horizon: int = field(default=200, metadata=POSITIVE)
-    # the paper's 0.5 N(0, 1) + 0.5 N(1, 0.25) has stds 1 and 0.5 (PriorSettings' defaults)
-    # planner: LQR stage cost s'Qs + r a^2 (Q diagonal)
+    # LQR stage cost s'Qs + r a^2 (Q diagonal)
     q_x: float = field(default=1.0, metadata=STRICT)
     q_x_dot: float = field(default=1.0, metadata=STRICT)
     q_theta: float = field(default=10.0, metadata=STRICT)
@@ -138,13 +117,9 @@ def plan(theta: dict, cfg: Config) -> tuple[jax.Array, jax.Array]:
 
 
 def rollout(key: jax.Array, K: jax.Array, cfg: Config):
-    """ACT: play ``a = clip(-K s, -1, 1)`` for ``horizon`` steps (fixed shape, alive mask).
-
-    Returns:
-        ``(rows, alive, terminated_any)``: transitions ``{"s", "a", "s_next"}`` with leading axis
-        ``horizon``, the bool ``[horizon]`` mask of steps taken before termination, and whether the
-        episode terminated (rather than reaching the time limit).
-    """
+    """ACT: ``a = clip(-K s, -1, 1)`` for ``horizon`` steps. Returns ``(rows, alive, terminated)``: the
+    transitions ``{"s", "a", "s_next"}`` ``[horizon, ...]``, the bool ``[horizon]`` mask of the steps taken
+    before termination, and whether the episode terminated (not the time limit)."""
     env = Cartpole(max_steps=cfg.horizon)
     params = CartpoleParams()
     state, _ = env.reset(key, params)
@@ -193,8 +168,7 @@ def _first_solve(solved: np.ndarray) -> np.ndarray:
 
 
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
-    """Fig. 1b is the first panel: the fraction of runs that *have* solved the task by each episode
-    (a run counts from its first 200-step episode on); the second is the per-episode success rate."""
+    """Fig. 1b first (the fraction of runs that *have* solved by each episode), then the success rate."""
     ep = np.arange(metrics["solved"].shape[1]) + 1
     solved = metrics["solved"].astype(np.float64)
     return [
@@ -237,5 +211,5 @@ def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
 
 EXPERIMENT = Experiment("cartpole", Config, init, episode, panels, summary)
 
-# A tiny configuration (Config overrides) for tests/test_contract.py: seconds on a CPU.
+# Config overrides for tests/test_contract.py: seconds on a CPU.
 TINY = {"episodes": 2, "agent": "lapsrl", "prior": "mixture", "horizon": 8, "max_steps": 50}

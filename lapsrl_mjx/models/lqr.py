@@ -1,10 +1,7 @@
 """Linear-Gaussian (LQR) transition model for Cartpole: ``s' = A s + B a + e``, ``e ~ N(0, sigma^2 I)``.
 
-Parameters ``theta = {"A": [4, 4], "B": [4, 1]}``; the paper assumes a Gaussian error of standard
-deviation 0.5 ("Experimental details", Continuous MDPs). One datum is
-``x = {"s": [4], "a": [1], "s_next": [4]}``, a row of the experiment's transition buffer; the
-per-datum log-likelihood is what SARAH-LD's ``f_i`` needs. With a Gaussian prior on every entry the
-posterior is the Bayesian linear regression of ``posteriors/blr.py`` (used to test the sampler).
+``theta = {"A": [4, 4], "B": [4, 1]}``; the paper's error std is 0.5. One datum is ``x = {"s": [4], "a":
+[1], "s_next": [4]}``; with a Gaussian prior the posterior is ``posteriors/blr.py``'s regression.
 """
 
 from __future__ import annotations
@@ -32,19 +29,10 @@ def predict(theta: dict[str, jax.Array], s: jax.Array, a: jax.Array) -> jax.Arra
 
 
 def log_likelihood(theta: dict[str, jax.Array], x: dict[str, Any], noise_std: float = NOISE_STD) -> jax.Array:
-    """Gaussian log density of ``x["s_next"]`` under ``N(A s + B a, noise_std^2 I)`` (scalar).
-
-    Args:
-        theta: ``{"A": [4, 4], "B": [4, 1]}``.
-        x: one datum ``{"s": [4], "a": [1], "s_next": [4]}``.
-        noise_std: the assumed noise standard deviation (0.5 in the paper).
-    """
+    """Gaussian log density of ``x["s_next"]`` under ``N(A s + B a, noise_std^2 I)`` (scalar)."""
     return jnp.sum(priors.normal_log_density(x["s_next"], predict(theta, x["s"], x["a"]), noise_std))
 
 
 def to_regression(data: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
-    """Buffer rows ``{"s": [c, 4], "a": [c, 1], "s_next": [c, 4]}`` -> ``X = [s a]`` (``[c, 5]``), ``Y``.
-
-    ``Y = s_next`` (``[c, 4]``): the regression form used by ``posteriors.blr``.
-    """
+    """Buffer rows ``{"s": [c, 4], "a": [c, 1], "s_next": [c, 4]}`` -> ``(X = [s a] [c, 5], Y = s_next)``."""
     return jnp.concatenate([data["s"], data["a"]], axis=-1), data["s_next"]

@@ -25,11 +25,8 @@ ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
 }
 
 
-# Matrix-product precision by name. "default" leaves the algorithm to XLA (float32 on the CPU; on an H200
-# the sampler's hand-written gradient then runs on TF32, docs/performance.md); "highest" is float32
-# everywhere; "tf32" names a dot algorithm, one pass on TF32 tensor cores (inputs rounded to a 10-bit
-# mantissa, float32 accumulation) on a GPU, float32 on the CPU, which has no TF32 (XLA:CPU refuses the
-# algorithm). docs/results/reacher_precision_h200 holds the Reacher's runs at all three.
+# Matrix-product precision by name: "default" leaves it to XLA (float32 on the CPU, TF32 may run on a GPU);
+# "highest" is float32; "tf32" one pass on TF32 tensor cores on a GPU, float32 on the CPU (which has none).
 PRECISIONS = {
     "default": jax.lax.Precision.DEFAULT,
     "highest": jax.lax.Precision.HIGHEST,
@@ -113,8 +110,7 @@ def apply(
     final: str | None = None,
     precision: str = "default",
 ) -> jax.Array:
-    """The network on ``x`` (``[in]`` or ``[..., in]``); ``activation`` between layers, ``final`` last;
-    matrix products at ``precision`` (:data:`PRECISIONS`)."""
+    """The network on ``x`` (``[in]`` or ``[..., in]``); ``activation`` between layers, ``final`` last."""
     act, prec = ACTIVATIONS[activation], dot_precision(precision)
     for layer in params[:-1]:
         x = act(jnp.matmul(x, layer.w, precision=prec) + layer.b)
@@ -124,7 +120,3 @@ def apply(
 
 def num_params(params: Params) -> int:
     return sum(int(leaf.size) for leaf in jax.tree.leaves(params))
-
-
-def sizes(params: Params) -> tuple[int, ...]:
-    return (params[0].w.shape[0], *(layer.w.shape[1] for layer in params))

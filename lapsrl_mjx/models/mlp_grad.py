@@ -1,27 +1,16 @@
 """The gradient of an MLP's Gaussian log-likelihood, written out by hand for several parameter points.
 
-SARAH-LD's minibatch step needs ``sum_i w_i grad log p(x_i | theta)`` at two points (``theta_k`` and
-``theta_{k-1}``) on the same rows. :func:`gaussian_loglik_grad` evaluates it for a stack of ``P``
-points in one forward and one backward pass, the rows shared; the result equals ``jax.grad`` of the
-per-datum log-likelihood summed over the rows up to float32 rounding (``tests/test_mlp_grad.py``).
-Written out, the layers can take the shape that suits their size:
+SARAH-LD's minibatch step needs ``sum_i w_i grad log p(x_i | theta)`` at two points (``theta_k``,
+``theta_{k-1}``) on the same rows. :func:`gaussian_loglik_grad` evaluates it for a stack of ``P`` points in
+one forward and one backward pass (equal to ``jax.grad``'s to float32 rounding). Written out, a layer with
+a thin side (at most ``thin`` inputs or outputs, :data:`THIN`) is a broadcast multiply and a reduction on a
+GPU, which XLA fuses with the activation, rather than a poor fit for the matrix units; on the CPU every
+layer is a matrix product (:func:`default_thin`). With ``signs`` it returns ``sum_p signs_p grad_p``
+(``(1, -1)``: SARAH's minibatch difference): the sign enters the output error, and each weight gradient is
+one product over the rows of every point.
 
-* on a GPU, a layer with a thin side (at most ``thin`` inputs or outputs, :data:`THIN`: the model's 8
-  inputs and 4 outputs) is a broadcast multiply and a reduction, which XLA fuses with the activation
-  around it, rather than a matrix product with a dimension of 8 or 4 (a poor fit for the matrix
-  units). On the CPU the same form is several times slower than XLA's dot (its reductions over the
-  rows are not vectorised), so there every layer is a matrix product (:func:`default_thin`);
-* the wide layers (128 x 128) are batched matrix products at the stated ``precision``
-  (``mlp.PRECISIONS``: ``"highest"`` float32, ``"tf32"`` TF32 tensor cores on a GPU, ``"default"``).
-
-With ``signs`` it returns ``sum_p signs_p grad_p`` instead, SARAH's minibatch difference
-``grad(theta_k) - grad(theta_{k-1})`` for ``signs = (1, -1)``: the sign enters the output error, which
-the backward pass carries linearly, and each layer's weight gradient is one product over the rows of
-every point (``P B`` rows) rather than one per point followed by a subtraction.
-
-Shapes: ``P`` points, ``B`` rows, layer widths ``sizes = (in, hidden..., out)``; the flat parameter
-vector orders each layer's ``w [fan_in, fan_out]`` then ``b [fan_out]``, layer by layer (the order of
-``jax.flatten_util.ravel_pytree`` on ``mlp.Params``).
+Shapes: ``P`` points, ``B`` rows, widths ``sizes = (in, hidden..., out)``; the flat vector orders each
+layer's ``w [fan_in, fan_out]`` then ``b [fan_out]`` (``ravel_pytree``'s order on ``mlp.Params``).
 """
 
 from __future__ import annotations

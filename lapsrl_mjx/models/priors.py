@@ -1,11 +1,6 @@
-"""Priors over parameter pytrees: isotropic Gaussian and Gaussian mixtures, elementwise i.i.d.
-
-Every leaf entry of the parameter pytree gets the same univariate prior, as in the paper's
-experiments (N(0, 1) on each arm mean / each entry of A and B; the bimodal priors
-0.5 N(0, 1/4) + 0.5 N(1, 1) for the bandit and 0.5 N(0, 1) + 0.5 N(1, 0.25) for Cartpole).
-
-Convention: the paper writes N(mean, variance); these records store the *standard deviation*.
-The sweep files give standard deviations too (see docs/experiments.md).
+"""Priors over parameter pytrees: Gaussian and Gaussian mixtures, the same univariate prior on every entry
+(as in the paper's experiments). The paper writes N(mean, variance); these records, and the sweep files,
+store the *standard deviation*.
 """
 
 from __future__ import annotations
@@ -41,8 +36,7 @@ Prior = Gaussian | Mixture
 
 
 def normal_log_density(x: jax.Array, mean: Any, std: Any) -> jax.Array:
-    """Elementwise log density of ``N(mean, std**2)`` at ``x`` (broadcast): the one Gaussian
-    log-density of the package (priors here, the bandit's and the LQR model's likelihoods)."""
+    """Elementwise log density of ``N(mean, std**2)`` at ``x`` (broadcast): the package's one."""
     z = (x - mean) / std
     return -0.5 * z * z - jnp.log(std) - 0.5 * math.log(2.0 * math.pi)
 
@@ -80,14 +74,8 @@ def sample_prior(key: jax.Array, prior: Prior, like: Any) -> Any:
 
 @dataclasses.dataclass(frozen=True)
 class PriorSettings:
-    """The prior of a sweep variant (a config part, ``[prior]`` in sweep files). Standard deviations.
-
-    Attributes:
-        kind: ``"gaussian"`` (N(mean, std^2)) or ``"mixture"`` (``weight`` N(mean1, std1^2) +
-            (1 - ``weight``) N(mean2, std2^2)), the same for every entry of the parameters.
-        mean, std: the Gaussian's.
-        weight, mean1, std1, mean2, std2: the mixture's (its first component has weight ``weight``).
-    """
+    """The prior of a sweep variant (a config part, ``[prior]`` in sweep files): ``kind`` ``"gaussian"``,
+    N(mean, std^2), or ``"mixture"``, ``weight`` N(mean1, std1^2) + (1 - ``weight``) N(mean2, std2^2)."""
 
     kind: str = field(default="gaussian", metadata={"choices": ("gaussian", "mixture"), "legacy": "prior"})
     mean: float = field(default=0.0, metadata={"legacy": "prior_mean"})
@@ -102,8 +90,7 @@ class PriorSettings:
         settings.check(self)
 
     def record(self) -> Prior:
-        """The prior as :class:`Gaussian` or :class:`Mixture` (what :func:`log_prior` and
-        :func:`sample_prior` take)."""
+        """The prior as :class:`Gaussian` or :class:`Mixture` (what :func:`log_prior` takes)."""
         if self.kind == "gaussian":
             return Gaussian(self.mean, self.std)
         w = self.weight

@@ -1,24 +1,13 @@
 """Gaussian noise with a power-law power spectrum, drawn on device with an FFT.
 
-The algorithm is Timmer & Koenig (1995), "On generating power law noise", as used by the
-``colorednoise`` package (``powerlaw_psd_gaussian``, version >= 2.1) that the reference iCEM
-(Pinneri et al. 2020) samples its action sequences with: draw one complex Gaussian Fourier
-coefficient per non-negative frequency with standard deviation ``f ** (-beta / 2)``, make the DC
-(and, for an even length, the Nyquist) coefficient real, transform back with an inverse real FFT
-and divide by the theoretical standard deviation so that every time step has unit variance.
-
-One deliberate difference from ``colorednoise``: its normalising ``sigma`` leaves out the DC term
-(and, since 2.1, under-counts the Nyquist term), so its output variance is above one (about 1.3 for
-``beta = 2`` and 30 steps). Here ``sigma`` is the exact standard deviation, so the marginal variance
-is 1 and iCEM's ``std`` is the samples' actual standard deviation. The spectrum's shape is the same.
-
-The spectrum follows ``S(f) ~ f ** -beta`` along the LAST axis; all other axes are independent.
-``beta = 0`` is white noise, ``1`` pink, ``2`` brown (red). Frequencies below ``fmin`` (at least the
-lowest resolvable frequency ``1 / n``) get the scale of the cutoff frequency, so the DC component
-has the scale of ``1 / n``.
-
-Everything that depends on ``beta`` and the length is computed once in numpy at trace time (both
-are static), so the traced part is two normal draws and one ``irfft`` of fixed shape.
+Timmer & Koenig (1995), as the ``colorednoise`` package (``powerlaw_psd_gaussian``, >= 2.1) that the
+reference iCEM (Pinneri et al. 2020) samples with: one complex Gaussian Fourier coefficient per
+non-negative frequency with standard deviation ``f ** (-beta / 2)``, the DC (and, for an even length, the
+Nyquist) coefficient real, an inverse real FFT, divided by the standard deviation. Unlike ``colorednoise``
+(whose ``sigma`` leaves out the DC term, a variance of about 1.3 for ``beta = 2``, 30 steps) ``sigma`` is
+exact: every step has unit variance. The spectrum ``S(f) ~ f ** -beta`` runs along the LAST axis (``beta``
+0 white, 1 pink, 2 brown); frequencies below ``fmin`` (at least ``1 / n``) take the cutoff's scale.
+``beta`` and the length are static: the traced part is two normal draws and one ``irfft``.
 """
 
 from __future__ import annotations
@@ -55,9 +44,8 @@ def spectrum_scale(beta: float, n: int, fmin: float = 0.0) -> tuple[np.ndarray, 
     if 0 < cut < len(s):
         s[:cut] = s[cut]
     scale = s ** (-beta / 2.0)
-    # Exact standard deviation of the output at every time step. After the corrections in
-    # ``powerlaw_psd_gaussian`` every coefficient has E|X_k|^2 = 2 scale_k^2; the inverse real FFT
-    # counts the positive frequencies twice (their conjugates), DC and the Nyquist term (even n) once.
+    # Exact std of every output step: each coefficient has E|X_k|^2 = 2 scale_k^2 after the corrections;
+    # the inverse real FFT counts positive frequencies twice, DC and Nyquist (even n) once.
     weight = np.full(len(scale), 2.0)
     weight[0] = 1.0
     if n % 2 == 0:
@@ -91,8 +79,7 @@ def powerlaw_psd_gaussian(
     coef_shape = shape[:-1] + (nf,)
     re = jax.random.normal(key_re, coef_shape, dtype) * scale
     im = jax.random.normal(key_im, coef_shape, dtype) * scale
-    # The DC coefficient (and the Nyquist one for even n) of a real series is real; doubling the
-    # variance of its real part keeps the power at that frequency (colorednoise 2.1's fix).
+    # DC (and Nyquist, even n) are real: doubling their real part's variance keeps the power there.
     real_only = np.zeros(nf, bool)
     real_only[0] = True
     if n % 2 == 0:

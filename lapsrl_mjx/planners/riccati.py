@@ -4,41 +4,23 @@ For ``s' = A s + B a`` and stage cost ``s'Qs + a'Ra`` the optimal policy is ``a 
 
     P = Q + A'PA - A'PB (R + B'PB)^{-1} B'PA,        K = (R + B'PB)^{-1} B'PA.
 
-``solve_dare`` first runs the structure-preserving doubling algorithm (SDA; Chu, Fan, Lin & Wang 2004):
-with ``A_0 = A``, ``G_0 = B R^{-1} B'``, ``H_0 = Q``,
+``solve_dare`` runs the structure-preserving doubling algorithm (SDA; Chu, Fan, Lin & Wang 2004): with
+``A_0 = A``, ``G_0 = B R^{-1} B'``, ``H_0 = Q``,
 
     W_k     = (I + G_k H_k)^{-1}
     A_{k+1} = A_k W_k A_k
     G_{k+1} = G_k + A_k W_k G_k A_k'
-    H_{k+1} = H_k + A_k' H_k W_k A_k          (H_k -> P)
+    H_{k+1} = H_k + A_k' H_k W_k A_k          (H_k -> P, the 2^k-step value)
 
-Iteration ``k`` holds the ``2^k``-step Riccati value, so convergence is quadratic for stabilisable
-``(A, B)`` with ``Q > 0``; it runs in a ``lax.while_loop`` bounded by ``max_iters`` that stops early on
-convergence or on a non-finite iterate. In float32 its ``P`` can be less accurate than the problem
-allows (on systems with ``cond(P) <= 1e5``, up to 13 times the DARE's condition number times eps, and a
-residual of 1e-2 relative to ``max|P|``), so ``newton_steps`` Newton (Hewer 1971) steps refine it: with
-``K = K(P)`` and ``A_cl = A - BK``, ``P <- P + X`` where ``X`` solves the Stein equation
-``X - A_cl' X A_cl = res(P)``, ``res(P)`` the residual in the closed-loop form
-``Q + K'RK + A_cl' P A_cl - P``.
-The correction form keeps the rounding relative to the (small) correction; ``X`` comes from one LU of
-the ``n^2 x n^2`` Kronecker matrix, for the small ``n`` of the LQR models here (16 x 16 for the Cartpole).
-A step is kept only if it lowers the relative residual: where the Stein equation's condition number
-reaches ``1/eps`` float32 cannot resolve the correction and Newton stops contracting. Everything is
-jittable and vmappable (e.g. over seeds).
+in a bounded ``lax.while_loop``, then ``newton_steps`` Newton (Hewer 1971) steps refine its float32 ``P``:
+``P <- P + X`` with ``X - A_cl' X A_cl = res(P)`` (a Stein equation, one LU of the ``n^2 x n^2`` Kronecker
+matrix), each kept only if it lowers the relative residual. Jittable and vmappable.
 
-Sampled models may be unstabilisable (e.g. ``B ~ 0`` with unstable ``A``): ``H_k`` then blows up or
-never settles. ``solve_dare`` never raises and never returns NaN: it returns ``converged=False``
-with ``P = 0`` and ``K = 0``, so the policy ``a = -K s`` is the documented safe fallback, the
-**zero action** (no push). ``converged=True`` certifies: the doubling stayed finite, so do ``P``
-and ``K``, the relative DARE residual (``dare_residual``: relative to the size of the equation's
-terms, the scale of their float32 rounding) is at most ``residual_tol``, ``P`` is positive definite
-(Cholesky) and the closed loop ``A_cl = A - BK`` of the returned ``K`` is stable for the model
-(``max|A_cl^N| < 1/n`` for ``N = 2^20``, which implies ``rho(A_cl) < 1``).
-
-In float32 some sampled models stay out of reach: a mode that ``B`` barely reaches gives gains of
-``1e3``-``1e4``, ``cond(P)`` of ``1e7``-``1e10`` and a closed loop whose eigenvalues move by ``O(1)``
-under float32 rounding of ``A - BK``; the certificate rejects those whose float32 ``K`` it cannot show
-to be stabilising (``benchmarks/studies/riccati_fallbacks.py`` counts them in the Cartpole runs).
+It never raises nor returns NaN: ``converged=True`` certifies that the doubling stayed finite, ``P`` and
+``K`` are finite, the relative residual (:func:`dare_residual`) is at most ``residual_tol``, ``P`` is
+positive definite and the closed loop ``A - BK`` is stable (``max|A_cl^N| < 1/n``, ``N = 2^20``);
+otherwise ``P = K = 0``, so the policy is the safe fallback, the **zero action**. Some sampled models (a
+mode ``B`` barely reaches) have gains whose float32 rounding no certificate can show to be stabilising.
 """
 
 from __future__ import annotations
@@ -74,13 +56,9 @@ def _maxabs(x: jax.Array) -> jax.Array:
 
 
 def _residual(A, B, Q, R, P):
-    """``(res, size, K, A_cl)``: the DARE residual in closed-loop form ``Q + K'RK + A_cl' P A_cl - P``
-    with ``K = K(P)`` and ``A_cl = A - BK``, and ``size``, the largest entry of
-    ``|Q| + |K|'|R||K| + |A_cl|'|P||A_cl| + |P|`` (the terms' magnitude, the scale of their rounding).
-
-    Equal to ``Q + A'PA - A'PB (R + B'PB)^{-1} B'PA - P`` in exact arithmetic; this form is stationary
-    in ``K``, so the rounding of ``K`` enters only to second order.
-    """
+    """``(res, size, K, A_cl)``: the DARE residual in closed-loop form ``Q + K'RK + A_cl' P A_cl - P`` (the
+    DARE's in exact arithmetic, stationary in ``K``) with ``K = K(P)``, ``A_cl = A - BK``, and ``size``, the
+    largest entry of ``|Q| + |K|'|R||K| + |A_cl|'|P||A_cl| + |P|`` (the scale of the terms' rounding)."""
     BtP = B.T @ P
     K = jnp.linalg.solve(R + BtP @ B, BtP @ A)
     A_cl = A - B @ K
@@ -92,14 +70,9 @@ def _residual(A, B, Q, R, P):
 
 @_float32_products
 def dare_residual(A: jax.Array, B: jax.Array, Q: jax.Array, R: jax.Array, P: jax.Array) -> jax.Array:
-    """Relative DARE residual: ``max|Q + K'RK + A_cl' P A_cl - P|`` over the largest entry of
-    ``|Q| + |K|'|R||K| + |A_cl|'|P||A_cl| + |P|``, with ``K = (R + B'PB)^{-1} B'PA`` and ``A_cl = A - BK``.
-
-    A backward error: the exact ``P`` rounded to float32 scores about ``1e-7`` whatever ``cond(P)``
-    (relative to ``max|P|`` alone it scores up to ``eps * |A_cl|^2``, 1e-2 for some sampled Cartpole
-    models). Computed on ``P / max|P|`` (with ``Q``, ``R`` scaled alike) so that large ``P`` cannot
-    overflow.
-    """
+    """Relative DARE residual ``max|res| / size`` (:func:`_residual`), computed on ``P / max|P|`` (``Q``,
+    ``R`` scaled alike) so that a large ``P`` cannot overflow: a backward error (the exact ``P`` rounded to
+    float32 scores about 1e-7 whatever ``cond(P)``)."""
     scale = jnp.maximum(_maxabs(P), jnp.finfo(P.dtype).tiny)
     res, size, _, _ = _residual(A, B, Q / scale, R / scale, P / scale)
     return _maxabs(res) / size
@@ -171,8 +144,7 @@ def solve_dare(
         max_iters: static bound on doubling steps (step ``k`` covers a ``2^k``-step horizon).
         tol: the doubling stops early once ``max|H_{k+1} - H_k| <= tol * max|H_{k+1}|``.
         newton_steps: static number of Newton steps after the doubling (each one ``n^2 x n^2`` solve).
-        residual_tol: accepted relative DARE residual (``dare_residual``) of the returned ``P``; the
-            refined ``P`` of a stabilisable model reaches a few float32 roundings (~1e-6).
+        residual_tol: accepted relative DARE residual (:func:`dare_residual`) of the returned ``P``.
 
     Returns:
         ``(P, K, converged)``: ``P`` ``[n, n]``, ``K`` ``[m, n]`` (policy ``a = -K s``) and a bool
@@ -182,8 +154,7 @@ def solve_dare(
     eye = jnp.eye(n, dtype=A.dtype)
     H, finite = _doubling(A, B, Q, R, max_iters, tol)
 
-    # From here on P / max|P| (Q and R scaled alike, K unchanged), from a sanitised iterate, so that
-    # neither overflow nor a NaN can leak through the arithmetic.
+    # From here on P / max|P| (Q and R scaled alike, K unchanged), from a sanitised iterate.
     P = jnp.where(finite, H, eye)
     scale = jnp.maximum(_maxabs(P), jnp.finfo(P.dtype).tiny)
     P, Qs, Rs = P / scale, Q / scale, R / scale
@@ -192,8 +163,7 @@ def solve_dare(
         P, res, size, _, A_cl = c
         P_new = _sym(P + _stein_solve(A_cl, res))
         c_new = (P_new, *_residual(A, B, Qs, Rs, P_new))
-        # safeguard: keep the step only if it lowers the relative residual (not where float32 cannot
-        # resolve the correction, cond of the Stein equation ~ 1/eps, and Newton stops contracting)
+        # keep the step only if it lowers the relative residual (float32 may not resolve the correction)
         better = jnp.all(jnp.isfinite(P_new)) & (_maxabs(c_new[1]) * size < _maxabs(res) * c_new[2])
         return jax.tree.map(lambda n, o: jnp.where(better, n, o), c_new, c)
 

@@ -9,8 +9,7 @@ the design ``X``, so the posterior factorises over rows with one shared precisio
     M      = (Lambda^{-1} X'Y / sigma^2)'                    (q x p; row j = posterior mean of w_j)
     Cov(w_j) = Lambda^{-1}  for every row j, rows independent (vec-cov = I_q kron Lambda^{-1})
 
-(Minka 2000, "Bayesian linear regression".) Data live in a fixed-capacity buffer: ``X`` ``[cap, p]``
-and ``Y`` ``[cap, q]`` with ``count`` valid leading rows; padding rows are masked out of the sums.
+(Minka 2000.) ``X`` ``[cap, p]`` and ``Y`` ``[cap, q]`` are a buffer's, ``count`` valid leading rows.
 """
 
 from __future__ import annotations
@@ -23,15 +22,10 @@ from jax.scipy.linalg import cho_solve, solve_triangular
 
 
 class BLRPosterior(NamedTuple):
-    """Posterior over ``W`` (``[q, p]``).
+    """Posterior over ``W`` (``[q, p]``)."""
 
-    Attributes:
-        mean: ``[q, p]`` posterior mean of ``W``.
-        precision_chol: ``[p, p]`` lower Cholesky factor ``L`` of the shared precision ``Lambda = L L'``.
-    """
-
-    mean: jax.Array
-    precision_chol: jax.Array
+    mean: jax.Array  # [q, p]
+    precision_chol: jax.Array  # [p, p], lower Cholesky factor L of the shared precision Lambda = L L'
 
     @property
     def cov(self) -> jax.Array:
@@ -47,18 +41,8 @@ def posterior(
     noise_std: float | jax.Array = 0.5,
     prior_std: float | jax.Array = 1.0,
 ) -> BLRPosterior:
-    """Conjugate posterior from the first ``count`` rows of a buffer.
-
-    Args:
-        X: ``[cap, p]`` regressors (state and action).
-        Y: ``[cap, q]`` targets (next state).
-        count: int scalar (traced), number of valid rows.
-        noise_std: known observation-noise standard deviation ``sigma``.
-        prior_std: prior standard deviation ``s0`` of every weight (zero prior mean).
-
-    Returns:
-        ``BLRPosterior`` (mean ``[q, p]`` and the Cholesky factor of the precision).
-    """
+    """Conjugate posterior from the first ``count`` (traced) rows of ``X`` ``[cap, p]``, ``Y`` ``[cap, q]``;
+    ``sigma = noise_std``, the zero-mean prior's ``s0 = prior_std``."""
     mask = (jnp.arange(X.shape[0]) < count).astype(X.dtype)[:, None]
     Xm = X * mask
     p = X.shape[1]
@@ -81,9 +65,6 @@ def split(W: jax.Array, state_dim: int) -> dict[str, jax.Array]:
 
 
 def mahalanobis2(W: jax.Array, post: BLRPosterior) -> jax.Array:
-    """``sum_j (w_j - m_j)' Lambda (w_j - m_j)`` over the rows of ``W`` (``[q, p]``): ``|(W - M) L|^2``.
-
-    For an exact draw it is chi^2 with ``q p`` degrees of freedom: the sampler-accuracy metric
-    ``posterior_z2`` of the Cartpole experiment.
-    """
+    """``sum_j (w_j - m_j)' Lambda (w_j - m_j)`` over the rows of ``W`` (``[q, p]``): chi^2 with ``q p``
+    degrees of freedom for an exact draw (Cartpole's ``posterior_z2``)."""
     return jnp.sum(jnp.square((W - post.mean) @ post.precision_chol))

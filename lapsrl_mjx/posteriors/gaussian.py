@@ -27,17 +27,8 @@ def posterior(prior_mean, prior_std, noise_std, count, total) -> Normal:
 
 
 def grouped_stats(values: jax.Array, groups: jax.Array, mask: jax.Array, num_groups: int):
-    """Per-group count and sum of ``values`` over valid rows (masked sums; fixed shapes).
-
-    Args:
-        values: ``[capacity]`` observations.
-        groups: ``[capacity]`` int group (arm) of each row.
-        mask: ``[capacity]`` bool, valid rows.
-        num_groups: static number of groups.
-
-    Returns:
-        ``(count, total)``, each ``[num_groups]``.
-    """
+    """Per-group ``(count, total)`` ``[num_groups]`` of ``values`` ``[capacity]`` over the rows ``mask``
+    keeps; ``groups`` ``[capacity]`` is each row's int group (arm), ``num_groups`` static."""
     onehot = (groups[:, None] == jnp.arange(num_groups)) & mask[:, None]
     w = onehot.astype(values.dtype)
     return w.sum(0), (w * values[:, None]).sum(0)
@@ -49,9 +40,6 @@ def sample(key: jax.Array, post: Normal) -> jax.Array:
 
 
 def mahalanobis2(theta: jax.Array, post: Normal) -> jax.Array:
-    """``(theta - m)' Lambda (theta - m)`` for the factorised posterior: ``sum ((theta - m) / s)^2``.
-
-    For an exact draw it is chi^2 with ``theta.size`` degrees of freedom (mean ``theta.size``): the
-    sampler-accuracy metric ``posterior_z2`` of the experiments.
-    """
+    """``sum ((theta - m) / s)^2``: chi^2 with ``theta.size`` degrees of freedom for an exact draw (the
+    bandit's ``posterior_z2``)."""
     return jnp.sum(jnp.square((theta - post.mean) / post.std))

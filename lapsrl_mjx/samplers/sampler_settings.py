@@ -1,9 +1,5 @@
-"""The ``sampler`` part of a config (``[sampler]`` in sweep files): how a SARAH-LD chain runs.
-
-All structure, none traced: the step cap, SARAH's epoch length, the kernel that takes the minibatch steps
-and when an unrolled block draws its random numbers; and the two performance details that are not
-settings, chosen for the buffer and the model (:func:`gradient_blocks`, :func:`epoch_unroll`).
-"""
+"""The ``sampler`` part of a config (``[sampler]`` in sweep files): how a SARAH-LD chain runs, and the two
+performance details that are not settings (:func:`gradient_blocks`, :func:`epoch_unroll`)."""
 
 from __future__ import annotations
 
@@ -27,26 +23,17 @@ DRAWS = (STEP, BLOCK)
 class SamplerSettings:
     """How the chain runs (a config part, ``[sampler]`` in sweep files); all structure, none traced.
 
-    Two performance details are not settings: :meth:`options` chooses them for the buffer and the model
-    (:func:`gradient_blocks`, :func:`epoch_unroll`); ``sample`` keeps them as arguments for benchmarks.
-
     Attributes:
         max_steps: the static cap on a chain's steps (the schedule's count is clipped to it).
-        epoch_length: SARAH's ``m``: ``"sqrt_n"`` (the paper, per chain), ``"sqrt_capacity"`` (one
-            ``m`` for every seed: vmapped chains run in lock-step) or a number.
-        kernel: ``"xla"`` (the minibatch steps as XLA ops with ``jax.grad``'s gradients, the
-            reference) or ``"manual_difference"`` (the MLP model's, with a Gaussian likelihood: the
-            Reacher's; its log-likelihood gradient written out, ``models/mlp_grad.py``, the minibatch
-            difference formed inside one pass over its rows, the thin layers multiply-and-reduce on a
-            GPU; the same chain up to float32 rounding). ``"auto"``: ``"manual_difference"`` on an
-            accelerator, where it is the fastest, ``"xla"`` on the CPU, where the hand-written gradient is
-            the slower (docs/performance.md, "The hand-written gradient, the four variants as one
-            program" and "The minibatch difference in one pass").
-        draws: when the minibatch steps of an unrolled block of the epoch's loop (on an accelerator,
-            :func:`epoch_unroll`) draw their minibatches and noise: ``"step"``, each step its own;
-            ``"block"``, the block's minibatch rows and noise at once before its steps. The same random
-            numbers, so the same chain up to float32 rounding; fewer kernel launches a step. Nothing
-            changes where the loop is not unrolled (the CPU).
+        epoch_length: SARAH's ``m``: ``"sqrt_n"`` (the paper, per chain), ``"sqrt_capacity"`` (one ``m``
+            for every seed: vmapped chains run in lock-step) or a number.
+        kernel: ``"xla"`` (``jax.grad``'s gradients, the reference), ``"manual_difference"`` (the MLP
+            model's Gaussian log-likelihood gradient written out, ``models/mlp_grad.py``, the minibatch
+            difference in one pass; the same chain to float32 rounding) or ``"auto"``: the latter on an
+            accelerator, where it is faster, ``"xla"`` on the CPU.
+        draws: ``"step"`` or ``"block"``: an unrolled block of the epoch's loop (an accelerator's,
+            :func:`epoch_unroll`) draws its minibatch rows and noise step by step or all at once before
+            its steps; the same random numbers, fewer kernel launches.
     """
 
     max_steps: int = field(default=20_000, metadata=settings.POSITIVE)
@@ -80,15 +67,11 @@ class SamplerSettings:
         }
 
 
-# A full gradient over the whole buffer is one masked sum while it is small: capacity x parameters up to
-# 2^24 (the bandit's 2 x 2,000, Cartpole's 20 x 20,000: blocks changed nothing there on an H100). Beyond
-# it (the Reacher's MLP, ~18k parameters x 5,000 rows) the sum runs over ten blocks, only those holding
-# data: early episodes pay for the rows they have, not the buffer.
+# A full gradient is one masked sum up to capacity x parameters of 2^24 (the bandit, Cartpole); beyond it
+# (the Reacher's MLP) ten blocks, only those holding data: early episodes pay for the rows they have.
 WHOLE_SUM_WORK = 2**24
 GRADIENT_BLOCKS = 10
-# Minibatch steps per iteration of the epoch's loop on an accelerator: 8 took 14-16% off a step for 1
-# and 50 chains on an H200 (against 1; 16 gained at most 1.4% more, the same chains: docs/performance.md);
-# on the CPU, with no launches to save, 1 (8 was 13% slower on the bandit).
+# Minibatch steps per iteration of the epoch's loop on an accelerator (fewer launches); 1 on the CPU.
 ACCELERATOR_UNROLL = 8
 
 

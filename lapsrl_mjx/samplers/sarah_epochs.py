@@ -1,10 +1,5 @@
-"""SARAH-LD's chain as loops: epochs (a full-gradient step, then minibatch steps) until the step count.
-
-:func:`run` takes a :class:`sarah_state.Kernel`'s pieces and runs them as XLA while loops: the epoch's
-minibatch steps ``unroll`` at a time while that many remain (fewer loop iterations: on a GPU each copies
-its predicate to the host), then one at a time; or, with ``inner``, as one call per epoch (a
-benchmark's Pallas kernel, ``benchmarks/kernels/pallas_sarah.inner``). ``sarah_ld.sample`` calls it.
-"""
+"""SARAH-LD's chain as XLA while loops (``sarah_ld.sample`` calls :func:`run`): epochs of a full-gradient
+step, then minibatch steps, until the step count."""
 
 from __future__ import annotations
 
@@ -27,13 +22,12 @@ def run(
     inner: Callable | None = None,
     draws: str = STEP,
 ) -> State:
-    """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total``.
+    """Epochs (a full-gradient step, then minibatch steps up to the epoch's end) until ``total`` steps.
 
-    ``unroll`` minibatch steps run per iteration of the epoch's loop while at least that many remain,
-    then the rest one per iteration: the same steps in the same order, fewer loop iterations (on a GPU
-    each iteration copies its predicate to the host). ``draws`` (:data:`DRAWS`) says whether an unrolled
-    iteration draws its steps' minibatch rows and noise step by step or all at once before them.
-    ``inner(key, state, ctx, end)``, if given, takes an epoch's minibatch steps in its place.
+    ``unroll`` minibatch steps run per loop iteration while that many remain, then one per iteration: the
+    same steps, fewer iterations (on a GPU each copies its predicate to the host). ``draws``
+    (:data:`DRAWS`): an unrolled iteration draws its rows and noise step by step or all at once first.
+    ``inner(key, state, ctx, end)``, if given, takes an epoch's minibatch steps instead.
     """
 
     def one(s, rows=None, eps=None):

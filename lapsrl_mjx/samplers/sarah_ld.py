@@ -10,31 +10,17 @@ Kinoshita & Suzuki (2022), in the paper's Bayesian notation. The target is the p
         v      <- (1/B) sum_{i in I} [grad f_i(theta_k) - grad f_i(theta_{k-1})] + v   (2B grads)
         theta  <- theta - eta v + sqrt(2 eta / n) eps
 
-The module exposes the kernel as BlackJAX does: :func:`init` makes a :class:`State` from a position,
-:func:`build_kernel` closes over the model and returns a :class:`Kernel` whose ``step(key, state,
-ctx)`` takes one step (a full-gradient step when ``state.step % m == 0``, else a minibatch step), and
-:func:`sample` runs a whole chain with the same pieces. ``key`` is the chain's key: step ``k`` draws
-its noise from ``fold_in(key, 2k)`` and its minibatch from ``fold_in(key, 2k + 1)``, so stepping a
-state ``K`` times with one key gives what ``sample`` gives.
+As in BlackJAX: :func:`init` makes a ``State``, :func:`build_kernel` a ``Kernel`` whose ``step(key, state,
+ctx)`` takes one step (records in ``sarah_state.py``), and :func:`sample` runs a whole chain with the same
+pieces (epoch loops in ``sarah_epochs.py``). Step ``k`` draws its noise from ``fold_in(key, 2k)`` and its
+minibatch from ``fold_in(key, 2k + 1)``.
 
-Shapes are fixed: the data live in a buffer of static capacity with ``num_data`` valid rows, full
-gradients are masked sums over the buffer (or, with ``grad_block``, over the blocks that hold data),
-and the minibatch has a static cap (``ceil(sqrt(capacity))``) with the first ``B = min(ceil(sqrt(n)), cap)``
-entries weighted. Minibatch indices are drawn uniformly *with* replacement from the ``n``
-valid rows: an unbiased estimate like the paper's without-replacement subset, and O(B) instead of
-O(capacity) per step under a traced ``n``.
-
-The number of steps is traced (it comes from the Algorithm 3 schedule) and bounded by the static
-``max_steps``. The prior's share ``log pi / n`` is the same for every datum, so its minibatch average
-is exact; it is computed once per step rather than B times. With ``n = 0`` the chain targets the
-prior (``gamma = max(n, 1)``).
-
-Its records (:class:`State`, :class:`Context`, :class:`Kernel`, :class:`Info`) are
-``samplers/sarah_state.py``'s. The chain runs as an epoch loop around a minibatch loop
-(``samplers/sarah_epochs.py``); the
-``sampler`` part of a config is ``samplers/sampler_settings.py``'s. Under ``jax.vmap`` chains of
-different ``m`` run in lock-step (each epoch as long as the longest one); ``epoch_length`` gives every
-chain one ``m``.
+Fixed shapes: the data live in a buffer of static capacity with ``n`` valid rows, full gradients are masked
+sums, the minibatch has a static cap ``ceil(sqrt(capacity))`` with its first ``B = min(ceil(sqrt(n)), cap)``
+entries weighted, its indices uniform *with* replacement among the ``n`` rows (unbiased, O(B) under a traced
+``n``). The step count is traced (Algorithm 3) and capped by the static ``max_steps``. With ``n = 0`` the
+chain targets the prior (``gamma = max(n, 1)``). Under ``jax.vmap`` chains of different ``m`` run in
+lock-step (each epoch as long as the longest).
 """
 
 from __future__ import annotations
@@ -86,20 +72,15 @@ def build_kernel(
         log_likelihood: ``log_likelihood(theta, x) -> scalar`` for ONE datum ``x`` (a row of the data).
         log_prior: ``log_prior(theta) -> scalar``.
         like: a parameter pytree of the right structure (its values are not used).
-        grad_block: static block length for full gradients: sum over ``ceil(n / grad_block)`` blocks
-            (a ``fori_loop``) instead of one masked sum over the whole capacity. Same value up to the
-            summation order (float32 rounding); ``None``: one masked sum (the reference).
-        loglik_grad: ``loglik_grad(flats [P, d], rows, weights [R]) -> [P, d]``, the gradient of
-            ``sum_r weights_r log_likelihood(theta_p, rows_r)`` at ``P`` flat points at once (a model's
-            own, e.g. ``models/mlp_grad.py``), for full gradients; ``None``: ``jax.grad`` of
-            ``log_likelihood``.
-        loglik_grad_difference: ``fn(flats [2, d], rows, weights [R]) -> [d]``, the first point's
-            gradient minus the second's in one evaluation (``models/mlp_grad.py`` with
-            ``signs=(1, -1)``), for the minibatch difference; ``None``: the two gradients one after
-            the other.
-        noise: ``noise(key, step, shape, dtype)``, the Gaussian noise of step ``step`` (a benchmark's:
-            ``benchmarks/kernels/pallas_sarah.counter_noise``); ``None``: ``jax.random.normal`` of
-            ``fold_in(key, 2 step)``.
+        grad_block: static block length of full gradients: a ``fori_loop`` over the ``ceil(n / grad_block)``
+            blocks holding data (same value to float32 rounding); ``None``: one masked sum.
+        loglik_grad: ``fn(flats [P, d], rows, weights [R]) -> [P, d]``, the gradient of
+            ``sum_r weights_r log_likelihood(theta_p, rows_r)`` at ``P`` points (``models/mlp_grad.py``),
+            for full gradients; ``None``: ``jax.grad``.
+        loglik_grad_difference: ``fn(flats [2, d], rows, weights [R]) -> [d]``, the first point's gradient
+            minus the second's, for the minibatch difference; ``None``: two gradients.
+        noise: ``noise(key, step, shape, dtype)``, step ``step``'s Gaussian noise (a benchmark's);
+            ``None``: ``jax.random.normal`` of ``fold_in(key, 2 step)``.
 
     Returns:
         A :class:`Kernel`.
@@ -237,10 +218,8 @@ def sample(
 
     Args:
         key: PRNG key (typed or raw); used once, never stored.
-        log_likelihood: ``log_likelihood(theta, x) -> scalar`` for ONE datum ``x`` (a row of ``data``).
-            Prefer dense forms to indexing ``theta`` by a datum field (``theta @ one_hot(i)``, not
-            ``theta[i]``): the index's gradient is a scatter-add, which made vmapped chains 4x
-            slower on a GPU (docs/performance.md, "Bandit on the GPU").
+        log_likelihood: ``log_likelihood(theta, x) -> scalar`` for ONE datum ``x`` (a row of ``data``);
+            prefer ``theta @ one_hot(i)`` to ``theta[i]`` (a scatter-add gradient, slow vmapped on a GPU).
         log_prior: ``log_prior(theta) -> scalar`` log prior density.
         data: pytree whose leaves have leading axis ``capacity``; rows ``>= num_data`` are padding.
         num_data: int scalar (traced), ``n``, the number of valid rows.
@@ -249,18 +228,11 @@ def sample(
         num_steps: ``K`` (traced scalar; rounded down, clipped to ``[0, max_steps]``).
         max_steps: static cap on the number of steps.
         epoch_length: epoch length ``m``; default ``ceil(sqrt(n))``.
-        grad_block: block length of full gradients (see :func:`build_kernel`).
-        loglik_grad: see :func:`build_kernel`.
-        loglik_grad_difference: see :func:`build_kernel`.
-        noise: see :func:`build_kernel`.
-        inner: ``inner(key, state, ctx, end) -> State``, the minibatch steps of an epoch up to step
-            ``end`` in place of the XLA loop (a benchmark's Pallas kernel:
-            ``benchmarks/kernels/pallas_sarah.sample_options`` gives it with its noise).
-        unroll: static count of minibatch steps per iteration of the epoch's loop (the same chain to
-            float32 rounding; ``1``: one step per iteration).
-        draws: static, :data:`DRAWS`: an unrolled iteration's minibatch rows and noise drawn at once
-            before its steps (``"block"``) or step by step (``"step"``); the same random numbers either
-            way (see :class:`sampler_settings.SamplerSettings`).
+        grad_block, loglik_grad, loglik_grad_difference, noise: see :func:`build_kernel`.
+        inner: ``inner(key, state, ctx, end) -> State``, an epoch's minibatch steps up to step ``end`` in
+            place of the XLA loop (a benchmark's Pallas kernel, ``benchmarks/kernels/pallas_sarah.py``).
+        unroll: static minibatch steps per iteration of the epoch's loop (the same chain to rounding).
+        draws: static, :data:`DRAWS` (``SamplerSettings.draws``).
 
     Returns:
         ``(theta, info)``: the sample (same structure as ``init``) and an :class:`Info`.

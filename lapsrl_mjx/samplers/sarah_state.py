@@ -1,6 +1,5 @@
-"""SARAH-LD's records: the chain's :class:`State`, the per-call :class:`Context`, the :class:`Kernel` of
-pure functions ``sarah_ld.build_kernel`` returns, and the :class:`Info` of a call of ``sarah_ld.sample``
-(``samplers/sarah_ld.py`` has the algorithm and the names of these records too)."""
+"""SARAH-LD's records (``sarah_ld.py`` has the algorithm): the chain's :class:`State`, the per-call
+:class:`Context`, the :class:`Kernel` ``build_kernel`` returns and the :class:`Info` of ``sample``."""
 
 from __future__ import annotations
 
@@ -11,36 +10,21 @@ import jax
 
 
 class Info(NamedTuple):
-    """What one call of ``sarah_ld.sample`` did.
+    """What one call of ``sarah_ld.sample`` did."""
 
-    Attributes:
-        grad_evals: int32, per-datum gradient evaluations (the paper's gradient complexity):
-            ``n`` per full gradient plus ``2 B`` per inner step.
-        num_steps: Langevin steps actually taken (``min(requested, max_steps)``).
-        requested_steps: steps the caller asked for (before the cap).
-        capped: whether ``max_steps`` bound.
-    """
-
-    grad_evals: jax.Array
-    num_steps: jax.Array
-    requested_steps: jax.Array
-    capped: jax.Array
+    grad_evals: jax.Array  # int32, per-datum gradients (the complexity): n per full, 2B per inner step
+    num_steps: jax.Array  # Langevin steps taken, min(requested, max_steps)
+    requested_steps: jax.Array  # before the cap
+    capped: jax.Array  # whether max_steps bound
 
 
 class State(NamedTuple):
-    """The chain's state (flat parameter vectors ``[d]``).
+    """The chain's state (flat parameter vectors ``[d]``)."""
 
-    Attributes:
-        position: ``theta_k``.
-        previous: ``theta_{k-1}`` (the minibatch difference's second point).
-        v: SARAH's gradient estimate of the last step.
-        step: int32 ``k``, steps taken.
-    """
-
-    position: jax.Array
-    previous: jax.Array
-    v: jax.Array
-    step: jax.Array
+    position: jax.Array  # theta_k
+    previous: jax.Array  # theta_{k-1}, the minibatch difference's second point
+    v: jax.Array  # SARAH's gradient estimate of the last step
+    step: jax.Array  # int32 k, steps taken
 
 
 class Context(NamedTuple):

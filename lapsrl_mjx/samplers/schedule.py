@@ -8,10 +8,9 @@ tolerated KL error ``eps``:
 
 Algorithm 2, line 3: ``eps_l = g(H, S, A) / (l Delta_max^2)`` in episode ``l`` (1-based).
 
-The paper's practical choices (appendix "Experimental details") are expressed by
-:class:`Schedule`: ``alpha = alpha_per_n * n``; ``L = alpha / n`` (``L = "alpha/n"``) or a constant; the log
-term replaced by ``n`` (``log_term="n"``) or a constant; a fixed number of steps instead of the
-formula (Reacher: 150000); and a cap (``max_steps``, a sampler setting) applied by the sampler.
+:class:`Schedule` expresses the paper's practical choices (appendix "Experimental details"): ``alpha =
+alpha_per_n * n``, ``L = alpha / n`` or a constant, the log term replaced by ``n`` or a constant, or a
+fixed number of steps; the sampler applies the cap (``max_steps``).
 """
 
 from __future__ import annotations
@@ -60,21 +59,17 @@ def lapsrl_tolerance(episode, g, delta_max) -> jax.Array:
 @dataclasses.dataclass(frozen=True)
 class Schedule:
     """Algorithm 3's settings (a config part, ``[schedule]`` in sweep files); calling it gives a step
-    size and a number of steps.
-
-    Settings that default to one of the paper's formulas take that formula's word or a number:
+    size and a number of steps. A setting that defaults to a formula takes its word or a number.
 
     Attributes:
         alpha_per_n: ``alpha = alpha_per_n * n`` (the paper evaluates 100n, 1000n, 10000n, ...); traced.
         L: ``"alpha/n"`` (the paper's continuous experiments) or a smoothness constant.
         log_term: ``"n"`` (the paper's bound on ``log(2 KL / eps)``) or a constant.
-        eps: ``"algorithm2"`` (Algorithm 2's ``g / (l Delta_max^2)``) or a tolerated KL; traced (NaN
-            in a group's program stands for the word).
+        eps: ``"algorithm2"`` (Algorithm 2's ``g / (l Delta_max^2)``) or a tolerated KL; traced.
         g: regret order ``g(H, S, A)`` for Algorithm 2.
         delta_max: maximal regret of one episode for Algorithm 2.
         fixed_steps: ``"algorithm3"`` (the formula's step count) or a fixed number of steps.
-        step_size: ``"algorithm3"`` (the formula's) or a fixed step size (the number of steps is
-            still ``fixed_steps``'s).
+        step_size: ``"algorithm3"`` (the formula's) or a fixed step size.
     """
 
     alpha_per_n: float = field(default=1.0, metadata=settings.TRACED)
@@ -94,8 +89,7 @@ class Schedule:
         settings.check(self)
 
     def tolerance(self, episode) -> jax.Array | float:
-        """``eps`` in ``episode``: Algorithm 2's for the word, else the number; a group's traced value
-        (:func:`settings.traced_value`) takes Algorithm 2's where it is NaN."""
+        """``eps`` in ``episode``: Algorithm 2's for the word (or a group's NaN), else the number."""
         if isinstance(self.eps, str):
             return lapsrl_tolerance(episode, self.g, self.delta_max)
         if isinstance(self.eps, int | float):
