@@ -29,6 +29,19 @@ every variant), or VARIANT.FIELD for one variant. Values are TOML: 10, 1e-3, tru
 """
 
 
+def _flag(p: argparse.ArgumentParser, name: str, help: str) -> None:
+    p.add_argument(name, action="store_true", help=help)
+
+
+def _sets(p: argparse.ArgumentParser, metavar: str, help: str) -> None:
+    p.add_argument("--set", action="append", default=[], metavar=metavar, help=help)
+
+
+def _plan(p: argparse.ArgumentParser, only: str) -> None:
+    p.add_argument("--only", help=only)
+    p.add_argument("--plan", help="the paper's sweep list (default: sweeps/paper.toml)")
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``lapsrl-mjx``: its six commands and their options."""
     p = argparse.ArgumentParser(
@@ -38,6 +51,7 @@ def parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    seconds = {"type": float, "metavar": "SECONDS"}
 
     r = sub.add_parser(
         "run",
@@ -47,12 +61,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("sweep", help="a sweep file, e.g. sweeps/bandit.toml (or a name in sweeps/)")
     # a string, validated with the sweep (one-line error naming the file and the key, exit 2)
     r.add_argument("--seeds", help="number of seeds (overrides the sweep file)")
-    r.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a setting: KEY a top-level key, a setting (schedule.alpha_per_n, or its flat name "
+    _sets(
+        r,
+        "KEY=VALUE",
+        "override a setting: KEY a top-level key, a setting (schedule.alpha_per_n, or its flat name "
         "alpha_per_n) for every variant, or VARIANT.setting",
     )
     r.add_argument("--variants", help="comma-separated subset of variants to run")
@@ -62,17 +74,16 @@ def parser() -> argparse.ArgumentParser:
         help="run only seeds START..STOP-1 of the sweep's seeds, into VARIANT.seeds_START_STOP/; once the "
         "finished slices cover every seed they are merged into VARIANT/ (lapsrl_mjx/slices.py)",
     )
-    r.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
-    r.add_argument("--fresh", action="store_true", help="delete this sweep's checkpoints first")
+    _flag(r, "--resume", "continue from the newest checkpoint")
+    _flag(r, "--fresh", "delete this sweep's checkpoints first")
     r.add_argument("--out", default="results", help="results root (default: results/)")
     r.add_argument("--checkpoints", default="checkpoints", help="checkpoint root (default: checkpoints/)")
-    r.add_argument("--no-checkpoints", action="store_true", help="do not write checkpoints")
-    r.add_argument("--no-report", action="store_true", help="skip the figure and summary table")
-    r.add_argument("--quiet", action="store_true", help="no progress bar: one line per chunk (for logs)")
+    _flag(r, "--no-checkpoints", "do not write checkpoints")
+    _flag(r, "--no-report", "skip the figure and summary table")
+    _flag(r, "--quiet", "no progress bar: one line per chunk (for logs)")
     r.add_argument(
         "--time-limit",
-        type=float,
-        metavar="SECONDS",
+        **seconds,
         help="stop after the chunk that ends past SECONDS (checkpoint kept; --resume continues) and write "
         "the episodes done as a partial result; variants not started by then are skipped",
     )
@@ -95,36 +106,26 @@ def parser() -> argparse.ArgumentParser:
         description="Run the sweeps listed in sweeps/paper.toml one after the other into OUT/<sweep>/ "
         "(checkpoints in OUT/checkpoints/), skipping missing sweep files, then draw Fig. 1 and REPORT.md.",
     )
-    rp.add_argument("--quick", action="store_true", help="few seeds and episodes, short sampler budgets")
+    _flag(rp, "--quick", "few seeds and episodes, short sampler budgets")
     rp.add_argument(
         "--out", help="output folder (default: results/paper, or results/paper_quick with --quick)"
     )
-    rp.add_argument(
-        "--resume", action="store_true", help="continue from the checkpoints; skip finished sweeps"
+    _flag(rp, "--resume", "continue from the checkpoints; skip finished sweeps")
+    _flag(rp, "--fresh", "delete the checkpoints of the sweeps first")
+    _sets(
+        rp,
+        "[SWEEP:]KEY=VALUE",
+        "override for every sweep, or for one with SWEEP: (after the quick overrides)",
     )
-    rp.add_argument("--fresh", action="store_true", help="delete the checkpoints of the sweeps first")
-    rp.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="[SWEEP:]KEY=VALUE",
-        help="override for every sweep, or for one with SWEEP: (after the quick overrides)",
-    )
-    rp.add_argument("--only", help="comma-separated sweep names of sweeps/paper.toml to run")
-    rp.add_argument("--plan", help="the paper's sweep list (default: sweeps/paper.toml)")
-    rp.add_argument("--no-report", action="store_true", help="skip Fig. 1 and REPORT.md")
+    _plan(rp, "comma-separated sweep names of sweeps/paper.toml to run")
+    _flag(rp, "--no-report", "skip Fig. 1 and REPORT.md")
     rp.add_argument(
         "--time-limit",
-        type=float,
-        metavar="SECONDS",
+        **seconds,
         help="a deadline for the whole reproduction: each sweep gets what is left as its --time-limit, "
         "sweeps after it are not started (exit code 3; --resume continues)",
     )
-    rp.add_argument(
-        "--prune",
-        action="store_true",
-        help="delete the checkpoints of the variants whose results are complete (to carry a small folder)",
-    )
+    _flag(rp, "--prune", "delete the checkpoints of the variants whose results are complete (to carry less)")
     rp.add_argument(
         "--from",
         dest="from_dir",
@@ -143,37 +144,23 @@ def parser() -> argparse.ArgumentParser:
     )
     rc.add_argument("src", help="a reproduce folder, e.g. results/paper")
     rc.add_argument("dst", help="the record, e.g. docs/results/paper")
-    rc.add_argument("--quick", action="store_true", help="the sweeps of reproduce --quick")
-    rc.add_argument(
-        "--set", action="append", default=[], metavar="[SWEEP:]KEY=VALUE", help="as for reproduce"
-    )
-    rc.add_argument("--only", help="comma-separated sweep names of sweeps/paper.toml")
-    rc.add_argument("--plan", help="the paper's sweep list (default: sweeps/paper.toml)")
+    _flag(rc, "--quick", "the sweeps of reproduce --quick")
+    _sets(rc, "[SWEEP:]KEY=VALUE", "as for reproduce")
+    _plan(rc, "comma-separated sweep names of sweeps/paper.toml")
 
     b = sub.add_parser("bench", help="wall time of one chunk against the number of seeds")
     b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
     b.add_argument("--variant", help="variant to time (default: the first non-exact one)")
     b.add_argument("--seeds", default="1,10,50,200", help="comma-separated seed counts")
-    b.add_argument(
-        "--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline (0: no baseline)"
-    )
+    b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline (0: none)")
     b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
     b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
+    b.add_argument("--loop-repeats", type=int, help="timed repeats of the Python loop (default: --repeats)")
     b.add_argument(
-        "--loop-repeats",
-        type=int,
-        help="timed repeats of the Python loop (default: --repeats; each costs S_loop chunks)",
+        "--start", type=int, default=-1, help="episodes played untimed first (default: half the sweep's)"
     )
-    b.add_argument(
-        "--start",
-        type=int,
-        default=-1,
-        help="episodes played untimed before the timed chunk (default: half the sweep's episodes)",
-    )
-    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
-    b.add_argument(
-        "--group", action="store_true", help="also time the variant's group (one program) against it alone"
-    )
+    _sets(b, "KEY=VALUE", "override a setting")
+    _flag(b, "--group", "also time the variant's group (one program) against it alone")
     b.add_argument("--out", help="write the rows as JSON here")
 
     sub.add_parser("list", help="registered experiments and sweep files")

@@ -102,24 +102,16 @@ def check_value(key: str, value: Any, typ: Any, meta: dict) -> Any:
     """``value`` checked against the annotation ``typ`` and ``meta`` (ints widened to float where the
     annotation is float); raises :class:`SettingError`."""
     options = _options(typ)
-    simple = all(o in (int, float, bool, str) for o in options)
-    if not simple:
+    if not all(o in (int, float, bool, str) for o in options):
         return value
-    ok = None
-    for o in options:
-        if o is float and isinstance(value, int | float) and not isinstance(value, bool):
-            ok = float(value)
-        elif o is int and isinstance(value, int) and not isinstance(value, bool):
-            ok = value
-        elif o is bool and isinstance(value, bool):
-            ok = value
-        elif o is str and isinstance(value, str):
-            ok = value
-        if ok is not None:
-            break
-    if ok is None:
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    fits = {float: number, int: number and isinstance(value, int), bool: isinstance(value, bool)}
+    fits[str] = isinstance(value, str)
+    first = next((o for o in options if fits[o]), None)
+    if first is None:
         want = " or ".join(getattr(o, "__name__", str(o)) for o in options)
         raise SettingError(key, f"expected {want}, got {type(value).__name__} {value!r}")
+    ok = float(value) if first is float else value
     words = meta.get("words")
     if words is not None and isinstance(ok, str) and ok not in words:
         raise SettingError(key, f"must be a number or one of {', '.join(map(repr, words))}, got {ok!r}")
@@ -168,19 +160,17 @@ def paths(cls: type) -> list[str]:
 
 def _find(cls: type, key: str) -> str | None:
     """The dotted path of the part field that a flat ``key`` names (by name or legacy name), if one."""
-    found = []
-    for name, part in parts(cls).items():
-        for f in _settable(part):
-            if key in (f.name, f.metadata.get("legacy")):
-                found.append(f"{name}.{f.name}")
+    found = [
+        f"{name}.{f.name}"
+        for name, part in parts(cls).items()
+        for f in _settable(part)
+        if key in (f.name, f.metadata.get("legacy"))
+    ]
     return found[0] if len(found) == 1 else None
 
 
 def _legacy_leaf(cls: type, key: str) -> str | None:
-    for f in _settable(cls):
-        if f.metadata.get("legacy") == key:
-            return f.name
-    return None
+    return next((f.name for f in _settable(cls) if f.metadata.get("legacy") == key), None)
 
 
 def flatten(cls: type, table: dict, *, lenient: bool = False, hide: tuple[str, ...] = ()) -> dict[str, Any]:
@@ -216,16 +206,11 @@ def flatten(cls: type, table: dict, *, lenient: bool = False, hide: tuple[str, .
     return out
 
 
-def _tuples(v: Any) -> Any:
-    return tuple(v) if isinstance(v, list) else v
-
-
 def build(cls: type, values: dict | None = None, /, *, lenient: bool = False, **flat: Any) -> Any:
     """A config of class ``cls`` from settings in any form :func:`flatten` takes (its parts start from
     the class's defaults). Raises :class:`SettingError` (``lenient``: unknown keys are left out, as
     for results folders written by an older version)."""
-    dotted = flatten(cls, {**(values or {}), **flat}, lenient=lenient)
-    return _assemble(cls, dotted)
+    return _assemble(cls, flatten(cls, {**(values or {}), **flat}, lenient=lenient))
 
 
 def _split(dotted: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
@@ -236,7 +221,7 @@ def _split(dotted: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, 
         if dot:
             by_part.setdefault(head, {})[rest] = value
         else:
-            top[key] = _tuples(value)
+            top[key] = tuple(value) if isinstance(value, list) else value
     return top, by_part
 
 
@@ -260,9 +245,7 @@ def _assemble(cls: type, dotted: dict[str, Any]) -> Any:
 
 
 def _default(f: dataclasses.Field) -> Any:
-    if f.default_factory is not dataclasses.MISSING:
-        return f.default_factory()
-    return f.default
+    return f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
 
 
 def _replace(obj: Any, dotted: dict[str, Any]) -> Any:

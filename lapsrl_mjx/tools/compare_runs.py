@@ -1,11 +1,7 @@
-"""Compare two runs of one sweep, seed-episode by seed-episode: the share of equal metric entries.
-
-Two runs of the same config on different machines (CPU and GPU) or with a different chunk length
-are not bit-identical (XLA's float rounding differs); this says how far apart they drifted.
+"""Compare two runs of one sweep (e.g. a CPU and a GPU run, whose floats round apart), seed-episode by
+seed-episode: the share of equal metric entries (``--episodes E``: of the first E episodes).
 
     python -m lapsrl_mjx.tools.compare_runs results_cpu/full100/cartpole /tmp/gpu/results/cartpole
-
-With ``--episodes E`` only the first E episodes of each run are compared (runs of different lengths).
 """
 
 from __future__ import annotations
@@ -17,10 +13,7 @@ import numpy as np
 
 
 def compare(a: Path, b: Path, episodes: int | None = None) -> dict[str, dict[str, float]]:
-    """{variant: {metric: share of equal entries}} over the variants both runs hold.
-
-    Metrics are ``[seeds, episodes, ...]``; ``episodes`` keeps the first that many of each.
-    """
+    """{variant: {metric: share of equal entries}} over the variants both hold (metrics ``[seeds, ...]``)."""
     out = {}
     for va in sorted(p for p in a.iterdir() if (p / "metrics.npz").exists()):
         vb = b / va.name / "metrics.npz"

@@ -1,35 +1,15 @@
 """Per-episode table of a run: the mean and standard error over seeds of chosen metrics, at chosen episodes.
 
-Reads one variant's ``metrics.npz`` (arrays of shape (seeds, episodes, ...)); episodes are numbered
-from 1 and only those the run completed are shown. With ``--oracle-mean`` a regret row is added:
-the oracle's mean return minus the episode's return.
+Reads a variant's ``metrics.npz`` ``(seeds, episodes, ...)``, or its seed slices' (``V.seeds_A_B/``) in
+seed order, read as one run of their seeds; a TD3 or PPO file as its per-episode ``return``. Episodes are
+numbered from 1. ``--block B`` averages each seed over the B episodes ending at each column first.
+``--oracle-mean M`` adds the regret ``M - return``; ``--oracle-run`` (the oracle sweep's ``metrics.npz``
+on the same seeds, so the same initial states) the same-state regret. ``--minus OTHER.npz`` (a run of the
+same seeds) makes each row the paired difference, per seed before the mean. ``--seeds N`` keeps the first
+N seeds.
 
     python -m lapsrl_mjx.tools.episode_table results/reacher/learns_sqrt_branch_4n/metrics.npz \
         --metrics return train_nll model_error --episodes 1 2 5 10 20 --oracle-mean -3.443
-
-``--block 5`` averages each seed over the five episodes ending at each listed episode first.
-
-With ``--oracle-run`` (the oracle sweep's ``metrics.npz`` on the same seeds, base seed and episodes, so the
-same initial states) a row of the same-state regret is added: the oracle's return on each seed-episode's
-initial state minus the agent's.
-
-With ``--minus OTHER.npz`` (a run of the same seeds: the same base seed, so the same initial states and,
-for LaPSRL, the same first prior draw) each row is the paired difference, this run minus OTHER, per seed
-before the mean and standard error: the s.e. of a difference between two settings without the spread
-the seeds share. ``--seeds N`` keeps the first N seeds (seed i has the same key and initial states
-whatever the seed count; its floats may differ, lapsrl_mjx/runner.py).
-
-Several files are a variant's seed slices (``V.seeds_A_B/metrics.npz``, lapsrl_mjx/slices.py) in seed
-order, without overlap (with gaps where seeds are still to run): the table is over their seeds together,
-concatenated in order. A slice's seeds are paired with the same seeds of ``--minus`` and ``--oracle-run``
-(a whole run's, or a slice's holding them), so the record's slices read against its 50-seed oracle:
-
-    python -m lapsrl_mjx.tools.episode_table docs/results/paper/reacher/V.seeds_0_5/metrics.npz \
-        docs/results/paper/reacher/V.seeds_5_41/metrics.npz --episodes 100 --block 10 \
-        --oracle-run docs/results/paper/reacher_oracle/icem/metrics.npz
-
-A TD3 or PPO file (``episode_return`` and ``episode_done`` per iteration, docs/architecture.md,
-"Iterations and per-episode metrics") is read as its per-episode ``return`` curve, the report's.
 """
 
 from __future__ import annotations
@@ -46,8 +26,7 @@ from lapsrl_mjx.store import parse_name
 
 
 def by_episode(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The metrics per episode: an iteration-layout file (TD3, PPO) becomes its ``return`` curve
-    ``[seeds, episodes]`` of the episodes that ended, in order; any other file is returned as it is."""
+    """The metrics per episode: an iteration-layout file (TD3, PPO) as its ``return [seeds, episodes]``."""
     if "return" not in metrics and {"episode_return", "episode_done"} <= metrics.keys():
         return {"return": per_episode(metrics)}
     return metrics
@@ -60,9 +39,7 @@ def first_seed(path: Path) -> int:
 
 
 def joined(paths: list[Path], load) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """One run's metrics and the seed of each of its rows: one file as ``load`` reads it, or a variant's
-    seed slices (``V.seeds_A_B/metrics.npz``) in seed order without overlap, concatenated over seeds
-    (:func:`lapsrl_mjx.slices.concatenated`)."""
+    """One run's metrics and the seed of each row: one file as ``load`` reads it, or seed slices in order."""
     if len(paths) == 1:
         metrics, first = load(paths[0]), first_seed(paths[0])
         return metrics, np.arange(first, first + seed_count(metrics))
@@ -104,7 +81,7 @@ def seed_count(metrics: dict[str, np.ndarray]) -> int:
 
 
 def episodes_done(metrics: dict[str, np.ndarray]) -> int:
-    """Episodes in the file: a run stopped by ``--time-limit`` saves only the episodes it completed."""
+    """Episodes in the file (a run stopped by ``--time-limit`` saves those it completed)."""
     return int(next(iter(metrics.values())).shape[1])
 
 
@@ -116,9 +93,8 @@ def episode_table(
     block: int = 1,
     oracle_run: np.ndarray | None = None,
 ) -> list[tuple[str, list[tuple[float, float]]]]:
-    """[(row name, [(mean, s.e.) per column])] over seeds. Column e (1-based) is episode e, or with
-    ``block`` > 1 each seed's mean over episodes e - block + 1 .. e. Means and standard errors are
-    the report's (:func:`lapsrl_mjx.stats.mean_se`: non-finite entries left out, never averaged in)."""
+    """[(row name, [(mean, s.e.) per column])] over seeds (:func:`lapsrl_mjx.stats.mean_se`'s): column e
+    (1-based) is episode e, or each seed's mean over episodes e - block + 1 .. e."""
     rows = []
     cols = [slice(max(e - block, 0), e) for e in episodes]
     values = {}
@@ -149,8 +125,7 @@ def episode_table(
 def paired_difference(
     metrics: dict[str, np.ndarray], other: dict[str, np.ndarray], names: list[str]
 ) -> dict[str, np.ndarray]:
-    """``metrics[name] - other[name]`` per seed and episode for every name (the first episodes both hold).
-    The seed counts must agree: seed i of one run is paired with seed i of the other."""
+    """``metrics[name] - other[name]`` per seed and episode (the episodes both hold; the same seeds)."""
     out = {}
     for name in names:
         if name not in metrics or name not in other:
@@ -175,12 +150,8 @@ def main(argv=None) -> None:
         "--episodes", nargs="+", type=int, help="1-based episodes (default: every 10th and the last)"
     )
     ap.add_argument("--oracle-mean", type=float, help="add regret = this minus the episode return")
-    ap.add_argument(
-        "--oracle-run", type=Path, help="the oracle's metrics.npz on the same initial states: add its regret"
-    )
-    ap.add_argument(
-        "--block", type=int, default=1, help="average each seed over the BLOCK episodes ending at each column"
-    )
+    ap.add_argument("--oracle-run", type=Path, help="the oracle's metrics.npz on the same initial states")
+    ap.add_argument("--block", type=int, default=1, help="average over the BLOCK episodes ending at a column")
     ap.add_argument("--minus", type=Path, help="another run's metrics.npz: rows are paired differences")
     ap.add_argument("--seeds", type=int, help="keep the first SEEDS seeds")
     args = ap.parse_args(argv)
@@ -222,9 +193,7 @@ def main(argv=None) -> None:
     ]
     print("| metric | " + " | ".join(head) + " |")
     print("| --- |" + " --- |" * len(episodes))
-    oracle_run = None
-    if args.oracle_run is not None:
-        oracle_run = paired(args.oracle_run)["return"]
+    oracle_run = None if args.oracle_run is None else paired(args.oracle_run)["return"]
     for name, cells in episode_table(metrics, args.names, episodes, args.oracle_mean, args.block, oracle_run):
         print(f"| {name} | " + " | ".join(f"{m:.4g} ({s:.2g})" for m, s in cells) + " |")
 

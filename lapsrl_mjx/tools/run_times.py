@@ -1,12 +1,9 @@
 """Wall times of finished runs from their ``summary.json``: chunks, compile and the aggregate rate.
 
-Reads the runner's ``summary.json`` of one variant or more (``chunk_times_s`` lists every chunk of the
-run, over all the calls that resumed it; ``wall_time_s`` and ``compile_time_s`` are the last call's, and
-the device is the card of each call where the summary lists its ``calls``, else the last call's).
-The aggregate rate is seeds x work / the sum of the chunk times, compile left out: env steps per second
-where the summary gives ``env steps per seed`` (TD3, PPO), seed-episodes per second otherwise.
-``--episodes A:B`` takes only the chunks of episodes A+1..B, of a run whose chunks are one episode each
-(the Reacher LaPSRL sweep's): the part of a run that one machine ran, say.
+The rate is seeds x work / the sum of the chunk times (compile left out): env steps per second where the
+summary gives ``env steps per seed`` (TD3, PPO), else seed-episodes per second. Wall and compile times are
+the last call's; the device is each call's card where the summary keeps its ``calls``. ``--episodes A:B``
+takes the chunks of episodes A+1..B of a run of one-episode chunks (the part one machine ran, say).
 
     python -m lapsrl_mjx.tools.run_times docs/results/reacher_td3/td3_summary.json \
         docs/results/reacher_ppo/ppo_summary.json
@@ -22,8 +19,7 @@ from lapsrl_mjx import results, store
 
 
 def run_times(summary: dict, episodes: tuple[int, int] | None = None) -> dict:
-    """The row of one run: its chunks, their time range and sum, and the aggregate rate over that sum; with
-    ``episodes`` (A, B) those of episodes A+1..B only (chunks of one episode each)."""
+    """The row of one run (of its episodes A+1..B only, with ``episodes`` ``(A, B)``)."""
     chunks = [float(t) for t in summary.get("chunk_times_s") or []]
     if not chunks:
         raise ValueError("the summary lists no chunk times (a run that completed no chunk)")
@@ -59,8 +55,7 @@ def run_times(summary: dict, episodes: tuple[int, int] | None = None) -> dict:
 
 
 def _device(summary: dict, episodes: tuple[int, int]) -> str:
-    """The card of the calls that ran those episodes (``calls``, kept from episode 0 on); of a run resumed
-    without them, the last call's card, said so."""
+    """The card of the calls that ran those episodes; the last call's, said so, for a resumed run without."""
     calls = results.calls(summary)
     kind = (summary.get("device") or {}).get("device_kind", "?")
     if calls:
