@@ -1,17 +1,11 @@
 """``lapsrl-mjx bench SWEEP``: wall time of one chunk against the number of vmapped seeds.
 
-For each seed count S in ``--seeds`` (default 1, 10, 50, 200) it compiles the chunk function of one
-variant for S seeds, first plays ``--start`` episodes untimed (so the chunk sees a representative
-amount of data: the sampler's cost grows with it), runs the chunk once to warm up, then times
-``--repeats`` calls from the same carry and keeps the median. It also times S_loop (default 50)
-seeds run as a Python loop of
-single-seed calls. Ratios are against one seed. Compile time is excluded and reported apart.
-With ``--group``, each seed count also times the variant's whole group (``grouping.groups``: the
-variants that differ only in traced numbers) as the one program ``run`` gives it, against the variant
-alone ("x alone").
-"Langevin steps" is the most SARAH-LD steps one seed took in the chunk (the loop: the sum over its
-seeds, run one after another), so "us / step" is the wall time of one step of the (vmapped) chain.
-``benchmarks/tools/bench_profile.py`` adds the kernels of each program (``on_program``).
+For each seed count in ``--seeds`` it compiles one variant's chunk, plays ``--start`` episodes untimed (the
+sampler's cost grows with the data), warms up, then times ``--repeats`` calls from the same carry (the
+median; compile reported apart). It also times ``--loop-seeds`` seeds as a Python loop of single-seed
+calls, and with ``--group`` the variant's group as the one program ``run`` gives it ("x alone"). Ratios
+are against one seed; "Langevin steps" is the most SARAH-LD steps one seed took (the loop's: their sum),
+so "us / step" is the wall time of one step of the vmapped chain.
 """
 
 from __future__ import annotations
@@ -27,8 +21,7 @@ from lapsrl_mjx import grouping, mesh, runner
 
 
 def _max_steps(metrics) -> int | None:
-    """The most Langevin steps one seed took in a chunk (metrics [..., seeds, chunk]); None for exact
-    agents."""
+    """The most Langevin steps one seed took in a chunk (metrics [..., seeds, chunk]); None if exact."""
     if "langevin_steps" not in metrics:
         return None
     return int(np.asarray(metrics["langevin_steps"]).sum(axis=-1).max())
@@ -47,7 +40,6 @@ def _timed(fn, carry, repeats: int) -> tuple[float, int | None]:
 
 
 def _advance(exp, cfg, carry, episodes: int, sharding):
-    """Run ``episodes`` episodes (untimed) so the timed chunk sees a representative amount of data."""
     if episodes <= 0:
         return carry
     fn = jax.jit(runner.chunk_function(exp, cfg, episodes), out_shardings=sharding)
@@ -84,8 +76,7 @@ def bench_chunk(
         return fn, carry, time.perf_counter() - t0
 
     def group_compiled_for(count):
-        # the untimed episodes run as the group's own program too: one compile for the group, not one
-        # per variant (on a GPU each Reacher variant's program took a compile of its own)
+        # the untimed episodes run as the group's program too: one compile, not one per variant
         keys = jax.device_put(mesh.seed_keys(base_seed, count), sharding)
         carries = [jax.jit(runner.init_function(exp, c), out_shardings=sharding)(keys) for c in group]
         carry, stacked = grouping.stack_carries(carries, seeds_mesh)
@@ -117,9 +108,7 @@ def bench_chunk(
             rows.append({"mode": mode, "seeds": s, "chunk_s": g_s, "compile_s": gct, "max_steps": g_steps})
             rows[-1]["group_size"] = len(group)
             on_program(rows[-1], gfn, gcarry)
-    if loop_seeds > 0:  # 0: no loop baseline (a program whose single-seed chunk costs what 50 seeds do)
-        # Python loop of single seeds (one device). The untimed advance runs once, vmapped over all loop
-        # seeds; each single-seed carry is then a slice of it (per-seed computations are independent).
+    if loop_seeds > 0:  # single seeds in a Python loop (one device), each a slice of one vmapped advance
         single = jax.sharding.SingleDeviceSharding(jax.devices()[0])
         keys = mesh.seed_keys(base_seed, loop_seeds)
         batch = jax.jit(runner.init_function(exp, cfg), out_shardings=single)(keys)
@@ -134,15 +123,9 @@ def bench_chunk(
             jax.block_until_ready(outs)
             times.append(time.perf_counter() - t0)
         steps = [_max_steps(out[1]) for out in outs]  # read from the last timed pass, not a pass of its own
-        rows.append(
-            {
-                "mode": "python loop",
-                "seeds": loop_seeds,
-                "chunk_s": statistics.median(times),
-                "compile_s": 0.0,
-                "max_steps": None if None in steps else sum(steps),  # the loop runs them one after another
-            }
-        )
+        steps = None if None in steps else sum(steps)  # the loop runs them one after another
+        rows.append({"mode": "python loop", "seeds": loop_seeds, "chunk_s": statistics.median(times)})
+        rows[-1] |= {"compile_s": 0.0, "max_steps": steps}
     one = next((r["chunk_s"] for r in rows if r["mode"] == "vmap" and r["seeds"] == 1), rows[0]["chunk_s"])
     for r in rows:
         r["ratio_to_1_seed"] = r["chunk_s"] / one

@@ -48,17 +48,16 @@ class Checkpoints:
         except Exception:  # noqa: BLE001 -- unreadable newest step: judged by the next good one
             meta = {"fingerprint": fingerprint}
         saved = meta.get("fingerprint", {})
+        again = "pass --fresh to delete it and start again, or use another --checkpoints folder"
         if saved.get("schema", 1) != schema:
             msg = (
                 f"{self.dir} holds a checkpoint of fingerprint schema {saved.get('schema', 1)} (another "
-                f"version of lapsrl_mjx; this one writes schema {schema}); pass --fresh to delete it "
-                "and start again, or use another --checkpoints folder"
+                f"version of lapsrl_mjx; this one writes schema {schema}); {again}"
             )
         elif saved.get("hash") != fingerprint["hash"]:
             msg = (
                 f"{self.dir} holds a checkpoint of a different configuration "
-                f"(its hash {saved.get('hash')}, this run {fingerprint['hash']}); "
-                "pass --fresh to delete it and start again, or use another --checkpoints folder"
+                f"(its hash {saved.get('hash')}, this run {fingerprint['hash']}); {again}"
             )
         elif not resume:
             msg = (

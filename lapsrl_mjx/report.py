@@ -5,19 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from lapsrl_mjx import experiments, results, store
+from lapsrl_mjx.results import nonfinite_samples
 from lapsrl_mjx.stats import count_masked, mean_se  # noqa: F401  (mean_se: also this module's API)
-
-
-def nonfinite_samples(metrics: dict[str, np.ndarray]) -> int | None:
-    """Seed-episodes whose posterior sample was non-finite (the ``nonfinite`` metric, ``[seeds,
-    episodes]`` bool), summed over seeds and episodes; ``None`` where the experiment has no such metric."""
-    flag = metrics.get("nonfinite")
-    if flag is None:
-        return None
-    return int(np.asarray(flag).astype(bool).sum())
 
 
 def make_report(results_dir: str | Path) -> list[Path]:
@@ -49,9 +39,7 @@ def make_report(results_dir: str | Path) -> list[Path]:
                 masked_notes.append(f"{name}, panel '{p.title}': {count_masked(p.values)} non-finite values")
             line = ax.plot(p.x, mean, label=name)[0]
             ax.fill_between(p.x, mean - se, mean + se, color=line.get_color(), alpha=0.25, linewidth=0)
-        ax.set_title(p.title)
-        ax.set_xlabel(p.xlabel)
-        ax.set_ylabel(p.ylabel)
+        ax.set(title=p.title, xlabel=p.xlabel, ylabel=p.ylabel)
         ax.grid(alpha=0.3)
     seeds = next(iter(metrics.values()))[next(iter(next(iter(metrics.values()))))].shape[0]
     axes[0, 0].legend(fontsize=8)

@@ -52,6 +52,13 @@ def calls(summary: dict) -> list[dict]:
     return kept if kept and kept[0]["from"] == 0 else []
 
 
+def nonfinite_samples(metrics: dict[str, np.ndarray]) -> int | None:
+    """Seed-episodes whose posterior sample was non-finite (the ``nonfinite`` metric, ``[seeds, episodes]``);
+    ``None`` where the experiment has no such metric."""
+    flag = metrics.get("nonfinite")
+    return None if flag is None else int(np.asarray(flag).astype(bool).sum())
+
+
 def metrics_record(exp, metrics: dict[str, np.ndarray], cfg) -> dict[str, Any]:
     """A ``summary.json``'s record of the metrics: gradient evaluations (in all, per seed-episode), the
     non-finite posterior samples and the experiment's summary row."""
@@ -59,7 +66,7 @@ def metrics_record(exp, metrics: dict[str, np.ndarray], cfg) -> dict[str, Any]:
     return {
         "grad_evals_total": None if ge is None else int(ge.astype("int64").sum()),
         "grad_evals_per_seed_episode": None if ge is None else float(ge.mean()),
-        "nonfinite_samples": int(metrics["nonfinite"].sum()) if "nonfinite" in metrics else None,
+        "nonfinite_samples": nonfinite_samples(metrics),
         "summary": exp.summary(metrics, cfg),
     }
 

@@ -82,8 +82,7 @@ def chunk_function(exp: Experiment, cfg: Any, length: int):
         return jax.vmap(lambda c: exp.independent_episodes(c, cfg, length))
 
     def one_episode(carry, _):
-        carry, metrics = jax.vmap(lambda c: exp.episode(c, cfg))(carry)
-        return carry, metrics
+        return jax.vmap(lambda c: exp.episode(c, cfg))(carry)
 
     def chunk(carry):
         carry, metrics = jax.lax.scan(one_episode, carry, None, length=length)
@@ -121,11 +120,7 @@ def run_group(
     the same episode, else one after another.
 
     Args:
-        exp: the experiment.
-        cfgs: ``{variant: config}``, in order (each config's ``episodes`` field must equal ``episodes``).
-        seeds: number of seeds.
-        base_seed: the sweep's base seed.
-        episodes: episodes per seed.
+        cfgs: ``{variant: config}``, in order (each config's ``episodes`` field equal to ``episodes``).
         chunk: episodes per compiled call and per checkpoint.
         ckpt_dirs: ``{variant: checkpoint folder, or None for no checkpoints}``.
         resume: continue from the newest checkpoint (if any; error if it does not match).
@@ -171,7 +166,6 @@ class _Run:
 
     fp: dict
     sharding: NamedSharding
-    abstract: Any
     ckpt: Checkpoints | None
     carry: Any
     done: int
@@ -215,7 +209,7 @@ def _prepare(exp, cfg, seeds, base_seed, ckpt_dir, resume, devices, seed_start) 
                 calls = list(saved_meta.get("calls", []))
     if carry is None:
         carry = init(indices)
-    return _Run(fp, sharding, abstract, ckpt, carry, done, metrics_parts, chunk_times, seeds, calls)
+    return _Run(fp, sharding, ckpt, carry, done, metrics_parts, chunk_times, seeds, calls)
 
 
 def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chunks, deadline, names=()):
@@ -286,9 +280,8 @@ def _advance(exp, cfgs, runs, episodes, chunk, t_start, progress, stop_after_chu
             if prog is not None:
                 prog(done, episodes)
         chunks_run += 1
-        if stop_after_chunks is not None and chunks_run >= stop_after_chunks and done < episodes:
-            break
-        if deadline is not None and time.perf_counter() >= deadline and done < episodes:
+        stop = stop_after_chunks is not None and chunks_run >= stop_after_chunks
+        if (stop or (deadline is not None and time.perf_counter() >= deadline)) and done < episodes:
             break
     out = []
     group = tuple(names) if grouped else ()

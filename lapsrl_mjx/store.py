@@ -271,11 +271,7 @@ class Ledger:
 def _json_default(o):
     if dataclasses.is_dataclass(o):
         return dataclasses.asdict(o)
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
+    return o.tolist() if isinstance(o, np.generic | np.ndarray) else str(o)  # numpy scalars as Python's
 
 
 def _atomic(path: Path, write) -> None:

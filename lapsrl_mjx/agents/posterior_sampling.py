@@ -1,10 +1,5 @@
-"""PLAN's posterior sample, for every experiment: exact PSRL or LaPSRL by SARAH-LD (paper Algorithm 2).
-
-An experiment states its model once (``log_likelihood`` of one datum, and the exact conjugate
-posterior draw for PSRL) and calls :func:`sample`; which branch runs is the config's ``agent``. The
-check that a PSRL variant has the conjugate prior is ``LaPSRLConfig.validate`` (the sweep loader
-calls it before anything runs). Both branches return the same pytree of metrics
-(``agents.lapsrl.exact_info``), so the metrics of PSRL and LaPSRL variants line up.
+"""PLAN's posterior sample of the bandit and Cartpole: exact PSRL or LaPSRL by SARAH-LD (paper Algorithm 2),
+as the config's ``agent`` says; both return the metrics of ``agents.lapsrl.exact_info`` (so they line up).
 """
 
 from __future__ import annotations
@@ -29,21 +24,9 @@ def sample(
     exact: Callable[[jax.Array, buffer.Buffer], Any],
     prior_when_empty: bool = False,
 ) -> tuple[Any, dict[str, jax.Array]]:
-    """One posterior sample of the model parameters.
-
-    Args:
-        key: PRNG key.
-        cfg: the variant's settings (``cfg.agent`` picks the branch; static).
-        previous: the last episode's sample (LaPSRL's chained start; gives the parameter shapes).
-        data: the agent's data buffer.
-        episode: 1-based episode index.
-        log_likelihood: ``log_likelihood(theta, x)`` of one datum (LaPSRL).
-        exact: ``exact(key, data) -> theta``, a draw from the exact posterior (PSRL).
-        prior_when_empty: see ``agents.lapsrl.langevin_sample``.
-
-    Returns:
-        ``(theta, info)``, ``info`` with the keys of ``agents.lapsrl.exact_info``.
-    """
+    """One posterior sample ``(theta, info)``: ``exact(key, data)`` for PSRL, else
+    ``agents.lapsrl.langevin_sample`` from ``previous`` (the last sample) with the one-datum
+    ``log_likelihood``; ``episode`` is 1-based."""
     if cfg.agent == "psrl":
         return exact(key, data), lapsrl.exact_info()
     return lapsrl.langevin_sample(

@@ -115,17 +115,10 @@ def episode(carry: Carry, cfg: Config) -> tuple[Carry, dict]:
 
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
     pulls = (np.arange(metrics["regret"].shape[1]) + 1) * cfg.pulls_per_episode
+    regret, cost = np.cumsum(metrics["regret"], 1), metrics["grad_evals"].astype(np.float64)
     return [
-        Panel(
-            "Expected regret", "cumulative expected regret", "pulls", np.cumsum(metrics["regret"], 1), pulls
-        ),
-        Panel(
-            "Sampler cost",
-            "per-datum gradient evaluations",
-            "pulls",
-            metrics["grad_evals"].astype(np.float64),
-            pulls,
-        ),
+        Panel("Expected regret", "cumulative expected regret", "pulls", regret, pulls),
+        Panel("Sampler cost", "per-datum gradient evaluations", "pulls", cost, pulls),
     ]
 
 

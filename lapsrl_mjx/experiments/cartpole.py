@@ -170,24 +170,13 @@ def _first_solve(solved: np.ndarray) -> np.ndarray:
 def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
     """Fig. 1b first (the fraction of runs that *have* solved by each episode), then the success rate."""
     ep = np.arange(metrics["solved"].shape[1]) + 1
-    solved = metrics["solved"].astype(np.float64)
+    solved, length = metrics["solved"].astype(np.float64), metrics["length"].astype(np.float64)
+    have_solved, cost = np.maximum.accumulate(solved, 1), metrics["grad_evals"].astype(np.float64)
     return [
-        Panel(
-            "Cartpole (Fig. 1b)",
-            "fraction of runs that have solved",
-            "episode",
-            np.maximum.accumulate(solved, axis=1),
-            ep,
-        ),
+        Panel("Cartpole (Fig. 1b)", "fraction of runs that have solved", "episode", have_solved, ep),
         Panel("Solved in this episode", "fraction of runs", "episode", solved, ep),
-        Panel("Episode length", "steps before failure", "episode", metrics["length"].astype(np.float64), ep),
-        Panel(
-            "Sampler cost",
-            "per-datum gradient evaluations",
-            "episode",
-            metrics["grad_evals"].astype(np.float64),
-            ep,
-        ),
+        Panel("Episode length", "steps before failure", "episode", length, ep),
+        Panel("Sampler cost", "per-datum gradient evaluations", "episode", cost, ep),
     ]
 
 

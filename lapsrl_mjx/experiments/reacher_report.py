@@ -15,29 +15,13 @@ from lapsrl_mjx.stats import summary_se
 def panels(metrics: dict[str, np.ndarray], cfg: Any) -> list[Panel]:
     ret = metrics["return"].astype(np.float64)
     x = np.arange(ret.shape[1]) + 1
+    oracle = cfg.oracle_mean_return
+    error, nll = metrics["model_error"].astype(np.float64), metrics["train_nll"].astype(np.float64)
     return [
         Panel("Reacher: episode return", "return", "episode", ret, x),
-        Panel(
-            "Regret vs the oracle's mean return",
-            f"{cfg.oracle_mean_return:.3f} - return",
-            "episode",
-            cfg.oracle_mean_return - ret,
-            x,
-        ),
-        Panel(
-            "Model one-step error (this episode)",
-            "fingertip error (m)",
-            "episode",
-            metrics["model_error"].astype(np.float64),
-            x,
-        ),
-        Panel(
-            "Sample's training NLL",
-            "mean NLL per transition",
-            "episode",
-            metrics["train_nll"].astype(np.float64),
-            x,
-        ),
+        Panel("Regret vs the oracle's mean return", f"{oracle:.3f} - return", "episode", oracle - ret, x),
+        Panel("Model one-step error (this episode)", "fingertip error (m)", "episode", error, x),
+        Panel("Sample's training NLL", "mean NLL per transition", "episode", nll, x),
     ]
 
 

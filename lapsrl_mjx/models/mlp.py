@@ -61,19 +61,9 @@ def init(
     std: float = 1.0,
     dtype=jnp.float32,
 ) -> Params:
-    """A network with layer widths ``sizes`` (input first, output last).
-
-    Args:
-        key: PRNG key.
-        sizes: ``(in, hidden..., out)``, at least two entries.
-        scheme: ``"torch"``, ``"orthogonal"`` or ``"normal"`` (see the module docstring).
-        gains: per-layer gains for ``"orthogonal"`` (default ``sqrt(2)`` for every layer).
-        std: standard deviation for ``"normal"``.
-        dtype: parameter dtype.
-
-    Returns:
-        A tuple of ``len(sizes) - 1`` :class:`Dense` layers.
-    """
+    """A network of ``len(sizes) - 1`` :class:`Dense` layers of widths ``sizes`` ``(in, hidden..., out)``;
+    ``scheme`` as in the module docstring, with per-layer ``gains`` for ``"orthogonal"`` (default
+    ``sqrt(2)``) and ``std`` for ``"normal"``."""
     sizes = tuple(int(s) for s in sizes)
     if len(sizes) < 2 or min(sizes) < 1:
         raise ValueError(f"an MLP needs at least two positive layer sizes, got {sizes}")

@@ -146,18 +146,9 @@ def loglik_grad_fn(
     if len(sizes) < 2 or min(sizes) < 1:
         raise ValueError(f"an MLP needs at least two positive layer sizes, got {sizes}")
 
+    kw = {"sizes": sizes, "std": std, "activation": activation, "precision": precision, "thin": thin}
+
     def fn(flats, rows, weights):
-        return gaussian_loglik_grad(
-            flats,
-            rows["x"],
-            rows["y"],
-            weights,
-            sizes=sizes,
-            std=std,
-            activation=activation,
-            precision=precision,
-            thin=thin,
-            signs=signs,
-        )
+        return gaussian_loglik_grad(flats, rows["x"], rows["y"], weights, signs=signs, **kw)
 
     return fn

@@ -20,18 +20,9 @@ import numpy as np
 
 
 def spectrum_scale(beta: float, n: int, fmin: float = 0.0) -> tuple[np.ndarray, float]:
-    """Amplitude scale per rfft frequency and the normalising standard deviation.
-
-    Args:
-        beta: spectral exponent, ``S(f) ~ f ** -beta``.
-        n: number of time steps (``>= 2``).
-        fmin: low-frequency cutoff in ``[0, 0.5]`` (relative to a unit sampling rate); it is raised
-            to ``1 / n``, the lowest resolvable frequency.
-
-    Returns:
-        ``(scale, sigma)``: ``scale`` of shape ``[n // 2 + 1]`` (standard deviation of the real and
-        of the imaginary part of each Fourier coefficient before the DC / Nyquist corrections) and
-        the standard deviation of the resulting time series, by which the output is divided.
+    """``(scale [n // 2 + 1], sigma)``: the std of the real and of the imaginary part of each rfft
+    coefficient (before the DC / Nyquist corrections) for ``S(f) ~ f ** -beta`` over ``n >= 2`` steps with
+    the cutoff ``fmin`` in ``[0, 0.5]`` (raised to ``1 / n``), and the std of the series it gives.
     """
     if n < 2:
         raise ValueError(f"colored noise needs at least 2 time steps, got {n}")
@@ -57,19 +48,9 @@ def spectrum_scale(beta: float, n: int, fmin: float = 0.0) -> tuple[np.ndarray, 
 def powerlaw_psd_gaussian(
     key: jax.Array, beta: float, shape: tuple[int, ...], fmin: float = 0.0, dtype=jnp.float32
 ) -> jax.Array:
-    """Unit-variance Gaussian noise whose power spectrum along the last axis is ``~ f ** -beta``.
-
-    Args:
-        key: PRNG key.
-        beta: spectral exponent (static Python float).
-        shape: output shape; the last axis is time (static, its length ``>= 2``).
-        fmin: low-frequency cutoff, see :func:`spectrum_scale`.
-        dtype: real output dtype.
-
-    Returns:
-        Array of ``shape``; every entry has marginal distribution ``N(0, 1)`` and independent series
-        along the leading axes.
-    """
+    """Noise of ``shape`` whose entries are ``N(0, 1)``, their power spectrum along the last (time) axis
+    ``~ f ** -beta``, the leading axes independent; ``beta``, ``shape`` and ``fmin`` (:func:`spectrum_scale`)
+    are static."""
     shape = tuple(int(d) for d in shape)
     n = shape[-1]
     scale_np, sigma = spectrum_scale(float(beta), n, fmin)

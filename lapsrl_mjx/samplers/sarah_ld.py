@@ -182,16 +182,10 @@ def build_kernel(
         )
         return move(key, state, v, ctx)
 
-    return Kernel(
-        context,
-        full_gradient,
-        minibatch_gradient,
-        move,
-        step,
-        lambda s: unravel(s.position),
-        minibatch,
-        step_noise,
-    )
+    def position(state: State) -> Any:
+        return unravel(state.position)
+
+    return Kernel(context, full_gradient, minibatch_gradient, move, step, position, minibatch, step_noise)
 
 
 def sample(
