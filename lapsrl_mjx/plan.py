@@ -7,7 +7,9 @@ import dataclasses
 import tomllib
 from pathlib import Path
 
-PANELS = ("bandit", "cartpole", "reacher")
+PAPER_PANELS = ("bandit", "cartpole", "reacher")  # Fig. 1's
+PANELS = (*PAPER_PANELS, "pendulum")  # the Pendulum: beyond the paper, its own figure and section
+AGENT_PANELS = ("reacher", "pendulum")  # panels of agents against an oracle: each sweep has a role
 ROLES = ("oracle", "agents")
 DEFAULT_PLAN = "sweeps/paper.toml"
 
@@ -22,9 +24,9 @@ class Entry:
 
     name: str  # its results folder
     file: Path  # the sweep file (may not exist yet)
-    panel: str  # one of PANELS
-    role: str = ""  # Reacher only: one of ROLES
-    label: str = ""  # legend prefix (Reacher agents)
+    panel: str  # one of PANELS (pendulum: beyond the paper)
+    role: str = ""  # Reacher and Pendulum only: one of ROLES
+    label: str = ""  # legend prefix (agents)
     full: tuple[str, ...] = ()  # --set items of the full reproduction only (the cost, not the run)
     quick: tuple[str, ...] = ()  # --set items of quick mode
     variants: tuple[str, ...] = ()  # run only these (default: all)
@@ -65,8 +67,8 @@ def load_plan(path: str | Path | None = None) -> list[Entry]:
         if item["panel"] not in PANELS:
             raise PlanError(f"{where}: panel: must be one of {', '.join(PANELS)}, got {item['panel']!r}")
         role = item.get("role", "")
-        if item["panel"] == "reacher" and role not in ROLES:
-            raise PlanError(f"{where}: role: a Reacher sweep needs role 'oracle' or 'agents'")
+        if item["panel"] in AGENT_PANELS and role not in ROLES:
+            raise PlanError(f"{where}: role: a {item['panel']} sweep needs role 'oracle' or 'agents'")
         for key in ("full", "quick"):
             sets = item.get(key, [])
             if not isinstance(sets, list) or not all(isinstance(q, str) and "=" in q for q in sets):

@@ -44,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from lapsrl_mjx.envs import reacher_model
 from lapsrl_mjx.models import dynamics, mlp, priors
 from lapsrl_mjx.samplers import sarah_ld
 from lapsrl_mjx.samplers.schedule import Schedule
@@ -51,6 +52,7 @@ from lapsrl_mjx.samplers.schedule import Schedule
 STD = 0.5  # the paper's likelihood std
 PRIOR = priors.Gaussian(0.0, math.sqrt(0.1))  # N(0, 0.1), 0.1 read as a variance
 HIDDEN = (128, 128)
+SIZES = (reacher_model.IN_DIM, *HIDDEN, reacher_model.OUT_DIM)  # the package's network
 
 
 def random_episodes(key, episodes: int, length: int = 50):
@@ -78,9 +80,9 @@ def random_episodes(key, episodes: int, length: int = 50):
 
 
 # The model's parametrisations compared in part adam: the package's (models/dynamics.py: delta targets in
-# normalised units, dynamics.SCALES) and the two it was chosen against, absolute targets
+# normalised units, reacher_model.SCALES) and the two it was chosen against, absolute targets
 # [cos q', sin q', qvel' / vel] and raw units (no normalisation, UNIT).
-UNIT = dynamics.Scales(1.0, 1.0, 1.0)
+UNIT = reacher_model.Scales(1.0, 1.0, 1.0)
 
 
 def features(q, qvel, action, sc):
@@ -115,7 +117,7 @@ def rollout_error(theta, q0, qvel0, actions, q_true, param, act, sc):
         return (q, qv), q
 
     _, q_model = jax.lax.scan(body, (q0, qvel0), actions)
-    return jnp.linalg.norm(dynamics.fingertip(q_model) - dynamics.fingertip(q_true), axis=-1)
+    return jnp.linalg.norm(reacher_model.fingertip(q_model) - reacher_model.fingertip(q_true), axis=-1)
 
 
 def evaluate(theta, train_rows, test_ep, param, act, sc):
@@ -124,14 +126,16 @@ def evaluate(theta, train_rows, test_ep, param, act, sc):
     nll = float(dynamics.mean_nll(theta, train_rows, n, STD, act))
     q, qv, a = test_ep
     q1, _ = predict(theta, q[:, :-1], qv[:, :-1], a, param, act, sc)
-    one = float(jnp.mean(jnp.linalg.norm(dynamics.fingertip(q1) - dynamics.fingertip(q[:, 1:]), axis=-1)))
+    one = float(
+        jnp.mean(jnp.linalg.norm(reacher_model.fingertip(q1) - reacher_model.fingertip(q[:, 1:]), axis=-1))
+    )
     roll = jax.vmap(lambda q0, v0, aa, qt: rollout_error(theta, q0, v0, aa, qt, param, act, sc))
     multi = roll(q[:, 0], qv[:, 0], a, q[:, 1:])
     return nll, one, float(jnp.mean(multi))
 
 
 def adam_fit(key, rows, act, steps=3000, lr=1e-3):
-    theta = mlp.init(key, (dynamics.IN_DIM, *HIDDEN, rows["y"].shape[-1]), "torch")
+    theta = mlp.init(key, (reacher_model.IN_DIM, *HIDDEN, rows["y"].shape[-1]), "torch")
     opt = optax.adam(lr)
     n = rows["x"].shape[0]
 
@@ -162,14 +166,14 @@ SAMPLER_VARIANTS = {
 
 
 def part_a(rows_by_n):
-    d = mlp.num_params(dynamics.init_like(HIDDEN))
+    d = mlp.num_params(dynamics.init_like(SIZES))
     print(f"d = {d} (2x128 MLP, 8 inputs, 4 outputs); 150,000 steps; eps = Algorithm 2's 1/l (l = n/50 + 1)")
     print(
         "| variant (alpha) | n | eta | binding branch | steps x eta | RMS drift/step | noise/step "
         "| drift/noise | RMS weight | ulp/2 | drift < ulp/2 |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(HIDDEN))
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(SIZES))
     flat0, _ = jax.flatten_util.ravel_pytree(theta0)
     rms_w = float(jnp.sqrt(jnp.mean(flat0**2)))
     half_ulp = float(np.spacing(np.float32(rms_w))) / 2
@@ -208,14 +212,14 @@ def part_adam(train_ep, test_ep):
         ("absolute", "raw", "tanh"),
     ]
     for param, units, act in combos:
-        sc = dynamics.SCALES if units == "normalised" else UNIT
+        sc = reacher_model.SCALES if units == "normalised" else UNIT
         rows = to_rows(train_ep, param, sc)
         theta = adam_fit(jax.random.key(0), rows, act)
         nll, one, multi = evaluate(theta, rows, test_ep, param, act, sc)
         print(f"| {param} | {units} | {act} | {nll:.4f} | {one:.5f} | {multi:.4f} |")
 
 
-TARGETS = ("dq0 / 0.1", "dq1 / 0.1", "dqvel0 / 2", "dqvel1 / 2")  # the delta targets (dynamics.SCALES)
+TARGETS = ("dq0 / 0.1", "dq1 / 0.1", "dqvel0 / 2", "dqvel1 / 2")  # the delta targets (reacher_model.SCALES)
 
 
 def nll_residual(nll: float, k: int = 4, std: float = STD) -> float:
@@ -225,7 +229,7 @@ def nll_residual(nll: float, k: int = 4, std: float = STD) -> float:
 
 
 def part_noise(train_ep, test_ep, nlls):
-    param, act, sc = "delta", "tanh", dynamics.SCALES
+    param, act, sc = "delta", "tanh", reacher_model.SCALES
     rows, test = to_rows(train_ep, param, sc), to_rows(test_ep, param, sc)
     theta = adam_fit(jax.random.key(0), rows, act)
 
@@ -255,12 +259,12 @@ def part_noise(train_ep, test_ep, nlls):
 
 
 def part_sampler(train_ep, test_ep, steps, names):
-    param, act, sc = "delta", "tanh", dynamics.SCALES
+    param, act, sc = "delta", "tanh", reacher_model.SCALES
     rows = to_rows(train_ep, param, sc)
     n = rows["x"].shape[0]
-    d = mlp.num_params(dynamics.init_like(HIDDEN))
+    d = mlp.num_params(dynamics.init_like(SIZES))
     ep = n // 50 + 1
-    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(HIDDEN))
+    theta0 = priors.sample_prior(jax.random.key(1), PRIOR, dynamics.init_like(SIZES))
     nll0, one0, multi0 = evaluate(theta0, rows, test_ep, param, act, sc)
     print(f"n = {n} training transitions, d = {d}, {steps} SARAH-LD steps from a prior draw, tanh, delta")
     print(
@@ -325,7 +329,7 @@ def main():
     test_ep = tuple(x[100 : 100 + args.test_episodes] for x in eps)
     train_ep = tuple(x[100 + args.test_episodes : total] for x in eps)
     if args.part == "a":
-        rows = to_rows(tuple(x[:100] for x in eps), "delta", dynamics.SCALES)
+        rows = to_rows(tuple(x[:100] for x in eps), "delta", reacher_model.SCALES)
         part_a({n: jax.tree.map(lambda x, n=n: x[:n], rows) for n in (50, 500, 5000)})
     elif args.part == "adam":
         part_adam(train_ep, test_ep)
