@@ -25,11 +25,8 @@ def test_step_size_second_branch():
 
 def test_num_steps_and_log_term():
     # k = n / (alpha eta) * log(2 KL / eps): n=100, alpha=200, eta=1e-3, KL=5, eps=0.1 -> 500 * log(100)
-    lt = schedule.kl_log_term(5.0, 0.1)
-    assert float(lt) == pytest.approx(math.log(100.0), rel=1e-6)
-    k = schedule.num_steps(100, 200.0, 1e-3, lt)
+    k = schedule.num_steps(100, 200.0, 1e-3, math.log(2 * 5.0 / 0.1))
     assert float(k) == pytest.approx(500 * math.log(100.0), rel=1e-5)
-    assert float(schedule.kl_log_term(0.01, 1.0)) == 0.0  # floored at zero
 
 
 def test_lapsrl_tolerance():

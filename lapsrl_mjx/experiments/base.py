@@ -1,4 +1,4 @@
-"""The experiment record the runner consumes (see docs/architecture.md)."""
+"""The experiment record the runner consumes (docs/api.md)."""
 
 from __future__ import annotations
 

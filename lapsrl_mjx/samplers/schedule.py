@@ -45,11 +45,6 @@ def num_steps(n, alpha, eta, log_term) -> jax.Array:
     return n / (jnp.asarray(alpha, jnp.float32) * jnp.asarray(eta, jnp.float32)) * log_term
 
 
-def kl_log_term(kl, eps) -> jax.Array:
-    """The exact log term of Algorithm 3, ``log(2 KL(rho_0 || nu) / eps)``, floored at 0."""
-    return jnp.maximum(jnp.log(2.0 * jnp.asarray(kl, jnp.float32) / jnp.asarray(eps, jnp.float32)), 0.0)
-
-
 def lapsrl_tolerance(episode, g, delta_max) -> jax.Array:
     """Algorithm 2, line 3: ``eps_l = g / (l Delta_max^2)`` for the 1-based episode index ``l``."""
     ep = jnp.maximum(jnp.asarray(episode, jnp.float32), 1.0)
