@@ -1,24 +1,14 @@
 """Settings: frozen dataclasses composed of parts, their one validator, and building them from sweep tables.
 
-An experiment's config is a frozen dataclass whose fields are either leaves (numbers, words, flags) or
-parts: frozen dataclasses of their own (``prior``, ``schedule``, ``sampler``, ``model``, ``planner``),
-each declared once next to the code that uses it, with its defaults, ranges and meaning. A config
-overrides a part's defaults by giving the field a ``default_factory``. Each leaf's ``metadata`` says
+A config's fields are leaves (numbers, words, flags) or parts (frozen dataclasses of their own: ``prior``,
+``schedule``, ``sampler``, ``model``, ``planner``), each declared next to the code that uses it. A leaf's
+``metadata``: ``range`` ``(lo, hi)`` (``None``: unbounded); ``choices``; ``words`` a number field also
+takes (``"alpha/n"``); ``traced``, a number that enters the episode only through traced arithmetic, so
+variants differing only in such numbers run as one program (``grouping.groups``; a traced word enters as
+NaN, :func:`traced_value`); ``legacy``, the flat name older sweep files and results used (``prior_mean``).
 
-* ``range``: ``(lo, hi)`` for a number (``None``: unbounded);
-* ``choices``: the allowed values; ``words``: words a number field also takes (``"alpha/n"``);
-* ``traced``: a number that enters the episode only through traced arithmetic, so variants that
-  differ in such numbers alone can run as one program (``grouping.groups``); every other leaf is
-  structure (shapes, code paths). A traced setting may also take one word (``eps = "algorithm2"``):
-  in a group's program the word enters as NaN, "no number" (:func:`traced_value`), and the code that
-  reads the field picks the word's formula where it finds NaN;
-* ``legacy``: the flat name an older sweep file or results folder used for it (``prior_mean``).
-
-:func:`check` is the one validator: every config and part calls it in ``__post_init__``, so a config
-is refused the same way whether a sweep file, the command line or code built it. :func:`build` makes a
-config from sweep-file tables, which may nest parts as sub-tables (``[variants.x.schedule]``), name
-them with dots (``schedule.alpha_per_n``) or, as older files do, flat (``alpha_per_n``: the part is
-found by the name).
+:func:`check` is the one validator (every config and part calls it in ``__post_init__``). :func:`build`
+makes a config from sweep tables: parts as sub-tables, dotted names (``schedule.alpha_per_n``) or flat ones.
 """
 
 from __future__ import annotations
@@ -33,6 +23,8 @@ from typing import Any
 STRICT = {"range": (1e-12, None)}  # a positive number
 TRACED = {**STRICT, "traced": True}  # a positive number that may be traced
 POSITIVE = {"range": (1, None)}  # a positive integer
+NONNEG = {"range": (0.0, None)}  # a number >= 0
+UNIT = {"range": (0.0, 1.0)}  # a number in [0, 1]
 # settings the package no longer has: what an old sweep file that sets one should do instead
 REMOVED = {
     "sampler_loop": "the sampler has one loop layout (the nested one); delete the line",
@@ -110,24 +102,16 @@ def check_value(key: str, value: Any, typ: Any, meta: dict) -> Any:
     """``value`` checked against the annotation ``typ`` and ``meta`` (ints widened to float where the
     annotation is float); raises :class:`SettingError`."""
     options = _options(typ)
-    simple = all(o in (int, float, bool, str) for o in options)
-    if not simple:
+    if not all(o in (int, float, bool, str) for o in options):
         return value
-    ok = None
-    for o in options:
-        if o is float and isinstance(value, int | float) and not isinstance(value, bool):
-            ok = float(value)
-        elif o is int and isinstance(value, int) and not isinstance(value, bool):
-            ok = value
-        elif o is bool and isinstance(value, bool):
-            ok = value
-        elif o is str and isinstance(value, str):
-            ok = value
-        if ok is not None:
-            break
-    if ok is None:
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    fits = {float: number, int: number and isinstance(value, int), bool: isinstance(value, bool)}
+    fits[str] = isinstance(value, str)
+    first = next((o for o in options if fits[o]), None)
+    if first is None:
         want = " or ".join(getattr(o, "__name__", str(o)) for o in options)
         raise SettingError(key, f"expected {want}, got {type(value).__name__} {value!r}")
+    ok = float(value) if first is float else value
     words = meta.get("words")
     if words is not None and isinstance(ok, str) and ok not in words:
         raise SettingError(key, f"must be a number or one of {', '.join(map(repr, words))}, got {ok!r}")
@@ -176,19 +160,17 @@ def paths(cls: type) -> list[str]:
 
 def _find(cls: type, key: str) -> str | None:
     """The dotted path of the part field that a flat ``key`` names (by name or legacy name), if one."""
-    found = []
-    for name, part in parts(cls).items():
-        for f in _settable(part):
-            if key in (f.name, f.metadata.get("legacy")):
-                found.append(f"{name}.{f.name}")
+    found = [
+        f"{name}.{f.name}"
+        for name, part in parts(cls).items()
+        for f in _settable(part)
+        if key in (f.name, f.metadata.get("legacy"))
+    ]
     return found[0] if len(found) == 1 else None
 
 
 def _legacy_leaf(cls: type, key: str) -> str | None:
-    for f in _settable(cls):
-        if f.metadata.get("legacy") == key:
-            return f.name
-    return None
+    return next((f.name for f in _settable(cls) if f.metadata.get("legacy") == key), None)
 
 
 def flatten(cls: type, table: dict, *, lenient: bool = False, hide: tuple[str, ...] = ()) -> dict[str, Any]:
@@ -224,16 +206,11 @@ def flatten(cls: type, table: dict, *, lenient: bool = False, hide: tuple[str, .
     return out
 
 
-def _tuples(v: Any) -> Any:
-    return tuple(v) if isinstance(v, list) else v
-
-
 def build(cls: type, values: dict | None = None, /, *, lenient: bool = False, **flat: Any) -> Any:
     """A config of class ``cls`` from settings in any form :func:`flatten` takes (its parts start from
     the class's defaults). Raises :class:`SettingError` (``lenient``: unknown keys are left out, as
     for results folders written by an older version)."""
-    dotted = flatten(cls, {**(values or {}), **flat}, lenient=lenient)
-    return _assemble(cls, dotted)
+    return _assemble(cls, flatten(cls, {**(values or {}), **flat}, lenient=lenient))
 
 
 def _split(dotted: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
@@ -244,7 +221,7 @@ def _split(dotted: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, 
         if dot:
             by_part.setdefault(head, {})[rest] = value
         else:
-            top[key] = _tuples(value)
+            top[key] = tuple(value) if isinstance(value, list) else value
     return top, by_part
 
 
@@ -268,9 +245,7 @@ def _assemble(cls: type, dotted: dict[str, Any]) -> Any:
 
 
 def _default(f: dataclasses.Field) -> Any:
-    if f.default_factory is not dataclasses.MISSING:
-        return f.default_factory()
-    return f.default
+    return f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
 
 
 def _replace(obj: Any, dotted: dict[str, Any]) -> Any:

@@ -23,7 +23,7 @@ def test_sweep_file_holds_the_paper_settings():
     assert experiments.get("cartpole") is cp.EXPERIMENT
     v = sweep.variants
     paper = {"lapsrl_100n", "lapsrl_1000n", "lapsrl_10000n", "lapsrl_bimodal", "psrl"}
-    assert set(v) == paper | {"lapsrl_n"}  # lapsrl_n: beyond the paper (alpha = n, docs/reproduce.md)
+    assert set(v) == paper | {"lapsrl_n"}  # lapsrl_n: beyond the paper (alpha = n, docs/experiments.md)
     assert v["lapsrl_n"].schedule.alpha_per_n == 1.0 and v["lapsrl_n"].sampler.max_steps == 100_000
     assert all(v[n].sampler.max_steps == 20_000 for n in paper)
     alphas = [v[f"lapsrl_{a}n"].schedule.alpha_per_n for a in (100, 1000, 10000)]

@@ -226,13 +226,13 @@ phase_step_manual() {  # the sweep's group program now (one flat axis of seeds x
   done
   [ -s results/gpu/bench_reacher_group_auto_1.json ] && done_ $phase
 }
-phase_step_profile() {  # the kernels of both programs of phase step_manual (lapsrl-mjx bench --profile, an episode
+phase_step_profile() {  # the kernels of both programs of phase step_manual (benchmarks.tools.bench_profile, an episode
   # of 2,000 steps: the profiler's event buffer holds a short call whole), then the
   # SARAH-LD loop of 200 chains with the hand-written gradient, its buffer shared and one
   # per chain (mlp_chain.py --per-chain: batched loops and gathers, as in the group's
   # episode). Not in the default list
-  timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
-    --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
+  timeout $(cap 240) python3 -m benchmarks.tools.bench_profile sweeps/reacher.toml --variant paper_alpha_10000n \
+    --seeds 50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=2000 \
     --set max_steps=2000 --profile 12 --out results/gpu/bench_reacher_group_profile.json \
     > results/gpu/bench_reacher_group_profile.txt 2>&1
   grep -v "^[WEI]0000" results/gpu/bench_reacher_group_profile.txt | tail -40
@@ -284,7 +284,7 @@ phase_reacher_bench() {  # one episode at n = 50: 1 vs 50 seeds
 phase_reacher_slice() {  # SLICE="[SWEEP/]VARIANTS:A:B ..." (SWEEP default reacher): seeds A..B-1 of those variants,
   # into results/paper (a run of all 50 seeds outlasts a machine; `lapsrl-mjx record` keeps the finished
   # slices, and merges them once they cover the 50 seeds), for a variant longer than one machine's time
-  # (docs/reproduce.md). VARIANTS may be several, comma-separated: one process runs them, as one program
+  # (README, "Reproduce Fig. 1"). VARIANTS may be several, comma-separated: one process runs them, as one program
   # where the sweep groups them (reacher: all four). SLICE_SET: --set overrides, the plan's `full` ones
   # (reacher_oracle: "episodes=100"), for every slice named. XLA_FLAGS set before the script reach its runs
   # (the record's first Reacher LaPSRL slice ran with XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL).
@@ -339,7 +339,7 @@ phase_cleanrl() {
     --env-id Reacher-v4 --seed 1 --total-timesteps 32000 > "$OLDPWD/results/gpu/cleanrl_td3.txt" 2>&1)
   tail -5 results/gpu/cleanrl_td3.txt; grep -q SPS results/gpu/cleanrl_td3.txt && done_ $phase
 }
-phase_paper() {  # the whole reproduction by its own command (docs/reproduce.md), resumed call after call:
+phase_paper() {  # the whole reproduction by its own command (README, "Reproduce Fig. 1"), resumed call after call:
   # results/paper/ and its checkpoints (results/paper/checkpoints/) continue where the last call stopped,
   # and the sweeps finished on earlier machines come from the committed record (`lapsrl-mjx record`).
   # PAPER_ONLY: the sweeps of `lapsrl-mjx reproduce --only` (default: all of sweeps/paper.toml)
