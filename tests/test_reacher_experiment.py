@@ -12,7 +12,7 @@ from conftest import ROOT
 
 from lapsrl_mjx import experiments, mesh, programs, runner, sweeps
 from lapsrl_mjx.experiments import keys as episode_keys
-from lapsrl_mjx.experiments import reacher, reacher_report
+from lapsrl_mjx.experiments import reacher
 from lapsrl_mjx.experiments import reacher_oracle as ro
 from lapsrl_mjx.settings import build
 
@@ -52,12 +52,12 @@ def test_runs_vmapped_and_resumes_bit_identically(runs):
     assert part.metrics["return"].shape == (SEEDS, 1) and resumed.resumed_from == 1
     for k in m:
         np.testing.assert_array_equal(resumed.metrics[k], m[k], err_msg=k)
-    summary = reacher_report.summary(m, build(reacher.Config, episodes=EPISODES, **TINY))
+    summary = reacher.EXPERIMENT.summary(m, build(reacher.Config, episodes=EPISODES, **TINY))
     np.testing.assert_allclose(summary["return (all episodes)"], m["return"].mean(), rtol=1e-6)
-    assert summary["regret vs oracle mean (last 10)"] == pytest.approx(
-        summary["oracle mean return"] - summary["return (last 10 episodes)"]
+    assert summary["regret vs oracle mean (last tenth)"] == pytest.approx(
+        summary["oracle mean return"] - summary["return (last tenth)"]
     )
-    assert len(reacher_report.panels(m, build(reacher.Config, episodes=EPISODES, **TINY))) == 4
+    assert len(reacher.EXPERIMENT.panels(m, build(reacher.Config, episodes=EPISODES, **TINY))) == 4
 
 
 def test_oracle_meets_the_agents_initial_states(runs, monkeypatch, request):

@@ -90,11 +90,6 @@ def from_prediction(q, qvel, y, sc: Scales = SCALES) -> tuple[jax.Array, jax.Arr
     return q + sc.dq * y[..., :2], qvel + sc.dv * y[..., 2:]
 
 
-def rows_from_transitions(q, qvel, action, q_next, qvel_next, sc: Scales = SCALES) -> dict:
-    """Buffer rows ``{"x": [.., 8], "y": [.., 4]}`` from transitions (any leading batch shape)."""
-    return {"x": features(q, qvel, action, sc), "y": targets(q, qvel, q_next, qvel_next, sc)}
-
-
 def reward(state: ArmState, action: jax.Array, next_state: ArmState) -> jax.Array:
     """Reacher-v5's reward from the model's state: ``-||tip(q') - target|| - sum(action**2)``."""
     del state

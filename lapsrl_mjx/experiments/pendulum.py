@@ -23,15 +23,17 @@ import numpy as np
 
 from lapsrl_mjx.agents import model_based
 from lapsrl_mjx.envs import pendulum, pendulum_model
-from lapsrl_mjx.experiments import keys
+from lapsrl_mjx.experiments import keys, model_based_report
 from lapsrl_mjx.experiments.base import Experiment, Panel
 from lapsrl_mjx.models import dynamics
 from lapsrl_mjx.planners import icem
 from lapsrl_mjx.samplers.sampler_settings import SamplerSettings
 from lapsrl_mjx.samplers.schedule import Schedule
-from lapsrl_mjx.stats import summary_se
 
 EPISODE_LENGTH = int(pendulum.PendulumParams().max_steps)  # Pendulum-v1's time limit
+# the iCEM oracle's mean return over the reset distribution (sweeps/pendulum_oracle.toml, 50 seeds x 30)
+ORACLE_MEAN_RETURN = -157.26264439924557
+ERROR = "angle error (rad)"  # the model error's name and unit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,25 +69,15 @@ def episode(carry: model_based.Carry, cfg: Config) -> tuple[model_based.Carry, d
     return carry, metrics | {"init_state": state0.vector, "final_cos": jnp.cos(final.vector[0])}
 
 
-def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
-    x = np.arange(metrics["return"].shape[1]) + 1
-    return [
-        Panel("Pendulum: episode return", "return", "episode", metrics["return"].astype(np.float64), x),
-        Panel("Model one-step error", "angle error (rad)", "episode", metrics["model_error"], x),
-        Panel("Sample's training NLL", "mean NLL per transition", "episode", metrics["train_nll"], x),
-    ]
-
-
 def summary(metrics: dict[str, np.ndarray], cfg: Config) -> dict[str, float]:
-    ret = metrics["return"].astype(np.float64)
-    last = ret[:, -max(1, ret.shape[1] // 10) :].mean(1)
-    return {
-        "return (last tenth)": float(last.mean()),
-        "s.e.": summary_se(last),
-        "model error, last episode (rad)": float(metrics["model_error"][:, -1].mean()),
-        "upright at the end (share)": float((metrics["final_cos"][:, -1] > 0.95).mean()),
-        "grad evals / episode": float(metrics["grad_evals"].mean()),
+    upright = float((metrics["final_cos"][:, -1] > 0.95).mean())
+    return model_based_report.summary(metrics, ERROR, ORACLE_MEAN_RETURN) | {
+        "upright at the end (share)": upright
     }
+
+
+def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
+    return model_based_report.panels(metrics, "Pendulum", ERROR, ORACLE_MEAN_RETURN)
 
 
 EXPERIMENT = Experiment("pendulum", Config, init, episode, panels, summary)

@@ -8,14 +8,12 @@ import dataclasses
 from dataclasses import field
 
 from lapsrl_mjx.experiments import reacher_rl, reacher_td3
-
-ORACLE_MEAN_RETURN = -157.26264439924557
+from lapsrl_mjx.experiments.pendulum import ORACLE_MEAN_RETURN
 
 
 @dataclasses.dataclass(frozen=True)
 class Config(reacher_td3.Config):
     env: str = field(default="pendulum", metadata={"choices": reacher_rl.ENVS})
-    # the iCEM oracle's mean return over the reset distribution (sweeps/pendulum_oracle.toml, 50 seeds x 30)
     oracle_mean_return: float = ORACLE_MEAN_RETURN
 
 

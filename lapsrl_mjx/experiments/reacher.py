@@ -26,7 +26,7 @@ import jax.numpy as jnp
 
 from lapsrl_mjx.agents import model_based
 from lapsrl_mjx.envs import reacher_model
-from lapsrl_mjx.experiments import keys, reacher_common, reacher_report
+from lapsrl_mjx.experiments import keys, model_based_report, reacher_common
 from lapsrl_mjx.experiments.base import Experiment
 
 
@@ -67,13 +67,15 @@ def episode(carry: model_based.Carry, cfg: Config) -> tuple[model_based.Carry, d
     }
 
 
+ERROR = "fingertip error (m)"  # the model error's name and unit
+
 EXPERIMENT = Experiment(
     "reacher",
     Config,
     init,
     episode,
-    reacher_report.panels,
-    reacher_report.summary,
+    lambda m, cfg: model_based_report.panels(m, "Reacher", ERROR, cfg.oracle_mean_return),
+    lambda m, cfg: model_based_report.summary(m, ERROR, cfg.oracle_mean_return),
     environment=reacher_common.environment_record,
 )
 

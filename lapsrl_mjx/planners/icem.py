@@ -164,20 +164,7 @@ class ICEMSettings:
         low, high = tuple(float(x) for x in action_low), tuple(float(x) for x in action_high)
         if len(low) != len(high) or not low:
             raise ValueError(f"action bounds of different or zero lengths: {low}, {high}")
-        return ICEMConfig(
-            action_dim=len(low),
-            horizon=self.horizon,
-            iterations=self.iterations,
-            population=self.population,
-            elites=self.elites,
-            gamma=self.gamma,
-            beta=self.beta,
-            keep_fraction=self.keep_fraction,
-            alpha=self.alpha,
-            init_std=self.init_std,
-            action_low=low,
-            action_high=high,
-        )
+        return ICEMConfig(len(low), action_low=low, action_high=high, **dataclasses.asdict(self))
 
 
 class ICEMState(NamedTuple):
