@@ -1,6 +1,6 @@
 """The ``lapsrl-mjx`` command: each subcommand (``cli_parser.py``: its options and the examples of
 ``lapsrl-mjx --help``) is a thin shell over one library function (``sweep_run.run``, ``report``,
-``reproduce.run``, ``record.transfer``, ``bench``).
+``reproduce.run``, ``record.transfer``); the benchmark is ``python3 -m benchmarks.tools.bench``.
 
 Exit codes: 0 done; 2 bad input (sweep file, override, checkpoint mismatch); 1 other errors; 3 a
 reproduction its --time-limit left unfinished (reproduce --resume continues).
@@ -117,65 +117,6 @@ def cmd_record(args) -> int:
     return 0
 
 
-def cmd_bench(args, on_program=None) -> int:
-    """``lapsrl-mjx bench``; ``on_program`` as ``bench.bench_chunk``'s (benchmarks/tools/bench_profile.py)."""
-    from lapsrl_mjx import sweeps
-
-    try:
-        seeds_list = [int(s) for s in args.seeds.split(",") if s.strip()]
-    except ValueError:
-        return _fail(f"--seeds: expected comma-separated seed counts, got {args.seeds!r}")
-    if not seeds_list or min(seeds_list) < 1:
-        return _fail(f"--seeds: expected seed counts of at least 1, got {args.seeds!r}")
-    if args.loop_seeds < 0:
-        return _fail(f"--loop-seeds: expected a seed count (0: no loop baseline), got {args.loop_seeds}")
-    try:
-        sweep = sweeps.load(_sweep_path(args.sweep), list(args.set), [args.variant] if args.variant else None)
-    except ValueError as err:
-        return _fail(str(err))
-    import jax
-
-    from lapsrl_mjx import bench, experiments, grouping, results, store
-
-    exp = experiments.get(sweep.experiment)
-    sweep_all = sweeps.load(_sweep_path(args.sweep), list(args.set)) if args.group else sweep
-    name = args.variant or next(
-        (n for n, c in sweep.variants.items() if getattr(c, "agent", "") != "psrl"),
-        next(iter(sweep.variants)),
-    )
-    cfg = sweep.variants[name]
-    chunk = min(args.chunk, cfg.episodes)
-    start = cfg.episodes // 2 if args.start < 0 else args.start
-    start = min(start, cfg.episodes - chunk)
-    rows = bench.bench_chunk(
-        exp,
-        cfg,
-        seeds_list=seeds_list,
-        loop_seeds=args.loop_seeds,
-        chunk=chunk,
-        repeats=args.repeats,
-        loop_repeats=args.loop_repeats,
-        start=start,
-        group=next(
-            list(map(sweep_all.variants.get, g)) for g in grouping.groups(sweep_all.variants) if name in g
-        )
-        if args.group
-        else None,
-        on_program=on_program,
-    )
-    dev = results.device_info()
-    header = (
-        f"bench {sweep.name}/{name}: one chunk of {chunk} episodes after {start} on "
-        f"{dev['device_count']} x {dev['device_kind']} ({dev['platform']}), jax {jax.__version__}"
-    )
-    print(bench.format_table(rows, header))
-    if args.out:
-        store.write_json(
-            Path(args.out), {"header": header, "rows": rows, "device": dev, "versions": results.versions()}
-        )
-    return 0
-
-
 def cmd_list(args) -> int:
     import tomllib
 
@@ -207,7 +148,6 @@ def main(argv: list[str] | None = None) -> int:
         "report": cmd_report,
         "reproduce": cmd_reproduce,
         "record": cmd_record,
-        "bench": cmd_bench,
         "list": cmd_list,
     }
     return commands[args.command](args)

@@ -1,4 +1,4 @@
-"""The arguments of the ``lapsrl-mjx`` command (``cli.py`` runs what they name): its six subcommands, their
+"""The arguments of the ``lapsrl-mjx`` command (``cli.py`` runs what they name): its five subcommands, their
 options and help, and the examples of ``lapsrl-mjx --help``."""
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def _plan(p: argparse.ArgumentParser, only: str) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
-    """The argument parser of ``lapsrl-mjx``: its six commands and their options."""
+    """The argument parser of ``lapsrl-mjx``: its five commands and their options."""
     p = argparse.ArgumentParser(
         prog="lapsrl-mjx",
         description="LaPSRL experiments of the paper, vmapped over seeds on CPU or GPU.",
@@ -147,21 +147,6 @@ def parser() -> argparse.ArgumentParser:
     _flag(rc, "--quick", "the sweeps of reproduce --quick")
     _sets(rc, "[SWEEP:]KEY=VALUE", "as for reproduce")
     _plan(rc, "comma-separated sweep names of sweeps/paper.toml")
-
-    b = sub.add_parser("bench", help="wall time of one chunk against the number of seeds")
-    b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
-    b.add_argument("--variant", help="variant to time (default: the first non-exact one)")
-    b.add_argument("--seeds", default="1,10,50,200", help="comma-separated seed counts")
-    b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline (0: none)")
-    b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
-    b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
-    b.add_argument("--loop-repeats", type=int, help="timed repeats of the Python loop (default: --repeats)")
-    b.add_argument(
-        "--start", type=int, default=-1, help="episodes played untimed first (default: half the sweep's)"
-    )
-    _sets(b, "KEY=VALUE", "override a setting")
-    _flag(b, "--group", "also time the variant's group (one program) against it alone")
-    b.add_argument("--out", help="write the rows as JSON here")
 
     sub.add_parser("list", help="registered experiments and sweep files")
     return p

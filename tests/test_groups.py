@@ -1,7 +1,6 @@
 """Variants that differ only in traced numbers run as one program (grouping.groups, runner.run_group)."""
 
 import numpy as np
-import pytest
 from conftest import ROOT, run_cli
 from programs import assert_moved, assert_same_function
 
@@ -190,23 +189,3 @@ def test_slices_of_a_group_merge_with_their_group_and_count_once(tmp_path):
     assert sorted(runs) == [(tuple(pair), (0, 1)), (tuple(pair), (1, 2))], runs
     first = summaries["lapsrl_gaussian"]["slices"][0]["chunk_time_s"]
     assert runs[(tuple(pair), (0, 1))] == first
-
-
-def test_bench_times_the_group_against_the_variant_alone():
-    from lapsrl_mjx import bench
-
-    group = [settings.update(CFG, alpha_per_n=a) for a in (0.25, 1.0, 4.0)]
-    rows = bench.bench_chunk(
-        bandit.EXPERIMENT, group[0], seeds_list=[2], loop_seeds=1, chunk=1, repeats=1, start=1, group=group
-    )
-    alone, grouped = rows[0], rows[1]
-    assert (
-        alone["mode"] == "vmap" and grouped["mode"].startswith("group of 3 (") and grouped["group_size"] == 3
-    )
-    # 3 variants x 2 seeds ran in the group's chunk after one untimed episode (run as the group's own
-    # program); every chain took Langevin steps; the group's first variant is the one alone, on the same
-    # data, so the group's most steps are at least the alone's
-    assert grouped["seed_episodes_per_s"] == pytest.approx(3 * 2 / grouped["chunk_s"])
-    assert grouped["max_steps"] > 0 and alone["max_steps"] > 0
-    assert grouped["max_steps"] >= alone["max_steps"]
-    assert "group of 3" in bench.format_table(rows, "h")

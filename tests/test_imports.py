@@ -23,7 +23,6 @@ ORDER = [
         "sweeps",
         "plan",
         "slices",
-        "bench",
         "report",
         "paper_report",
         "sweep_run",

@@ -196,13 +196,6 @@ def test_seeds_not_a_number(tmp_path, capsys):
     assert "expected int" in err and not (tmp_path / "r").exists()
 
 
-@pytest.mark.parametrize("seeds", ["1,x", "0", ","])
-def test_bench_seeds_bad(seeds, capsys):
-    code = cli.main(["bench", "sweeps/bandit.toml", "--seeds", seeds])
-    err = capsys.readouterr().err.strip()
-    assert code == 2 and len(err.splitlines()) == 1 and "--seeds" in err, err
-
-
 def test_list_names_every_sweep_and_the_plan(capsys):
     assert cli.main(["list"]) == 0
     out = capsys.readouterr().out

@@ -75,7 +75,7 @@ def test_overrides_apply():
 def test_help_names_the_commands(cli):
     proc = cli("--help")
     assert proc.returncode == 0
-    for word in ("run", "report", "bench", "--resume", "--set"):
+    for word in ("run", "report", "reproduce", "record", "list", "--resume", "--set"):
         assert word in proc.stdout
 
 

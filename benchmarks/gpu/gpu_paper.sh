@@ -18,7 +18,7 @@ DEFAULT_PHASES="cartpole_shared_m cmdbuf profile cmdbuf_cartpole unroll reacher_
   paper paper_report"
 
 phase_cartpole_shared_m() {  # one epoch length for every seed (m = sqrt(capacity))
-  timeout $(cap 150) python3 -m lapsrl_mjx bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
+  timeout $(cap 150) python3 -m benchmarks.tools.bench sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 \
     --start 10 --repeats 2 --loop-seeds 1 --loop-repeats 1 --set epoch_length=sqrt_capacity \
     --out results/gpu/bench_cartpole_shared_m.json && done_ $phase
 }
@@ -37,12 +37,12 @@ phase_cmdbuf() {  # XLA:GPU command buffers (CUDA graphs) that also hold while l
     && done_ $phase
 }
 phase_cmdbuf_cartpole() {  # the Cartpole bench with those command buffers (phase cartpole_shared_m is the same without)
-  XLA_FLAGS="$CB_FLAGS" timeout $(cap 150) python3 -m lapsrl_mjx bench \
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 150) python3 -m benchmarks.tools.bench \
     sweeps/cartpole.toml --variant lapsrl_100n --seeds 1,50 --chunk 2 --start 10 --repeats 2 --loop-seeds 1 \
     --loop-repeats 1 --set epoch_length=sqrt_capacity --out results/gpu/bench_cartpole_cmdbuf.json && done_ $phase
 }
 phase_cmdbuf_reacher() {  # the Reacher bench with those command buffers (phase reacher_bench is the same without)
-  XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 -m lapsrl_mjx bench \
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 -m benchmarks.tools.bench \
     sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 1 \
     --loop-repeats 1 --out results/gpu/bench_reacher_cmdbuf.json && done_ $phase
 }
@@ -109,7 +109,7 @@ phase_step_stages() {  # a SARAH-LD step on the Reacher model in stages (not in 
   }
   kernel default  # the sweep's precision (TF32 where the card has it); float32 after the env step
   for k in xla pallas; do
-    timeout $(cap 120) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+    timeout $(cap 120) python3 -m benchmarks.tools.bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 --set sampler.kernel=$k --out results/gpu/bench_reacher_group_$k.json
   done
@@ -134,7 +134,7 @@ phase_step_rest() {  # what phase step_stages left unmeasured (not in the defaul
   st="--n 5000 --steps 2000 --grad-block 500 --unroll 8 --repeats 2"
   timeout $(cap 80) python3 benchmarks/studies/mlp_chain.py $st --chains 100 200 --fused 0 --grad autodiff \
     --precision default --out results/gpu/mlp_chain_100.json
-  timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+  timeout $(cap 300) python3 -m benchmarks.tools.bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
     --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
     --set max_steps=15000 --out results/gpu/bench_reacher_group.json
   timeout $(cap 90) python3 benchmarks/studies/mlp_chain.py $st --chains 50 --fused 0 --grad manual \
@@ -161,7 +161,7 @@ phase_step_draws() {  # the SARAH-LD loop of 50 and 200 chains (each chain its o
     --draws step block --out results/gpu/mlp_chain_draws.json | grep '^|'
   sets=$(python3 benchmarks/studies/mlp_chain.py --fastest-of results/gpu/mlp_chain_draws.json --chains 200) \
     && echo "the fastest at 200 chains: $sets" \
-    && timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+    && timeout $(cap 200) python3 -m benchmarks.tools.bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group --set fixed_steps=15000 \
       --set max_steps=15000 $sets --out results/gpu/bench_reacher_group_fastest.json | tail -4
   [ -s results/gpu/mlp_chain_draws.json ] && done_ $phase
@@ -189,7 +189,7 @@ phase_reacher_seeds() {  # one Reacher episode (episode 2, a tenth of the sample
   # 10, 25 and 50 seeds with the sweep's settings: a seed slice's us a Langevin step, whose
   # 99 x 150,000 steps (tools.sampler_time) say which slice ends inside one machine's time.
   # Not in the default list
-  timeout $(cap 300) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n \
+  timeout $(cap 300) python3 -m benchmarks.tools.bench sweeps/reacher.toml --variant learns_sqrt_branch_4n \
     --seeds 10,25,50 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 --set fixed_steps=15000 \
     --set max_steps=15000 --out results/gpu/bench_reacher_seeds.json | tail -6
   [ -s results/gpu/bench_reacher_seeds.json ] && python3 -m benchmarks.tools.sampler_time \
@@ -197,7 +197,7 @@ phase_reacher_seeds() {  # one Reacher episode (episode 2, a tenth of the sample
     results/gpu/bench_reacher_seeds.json:seeds=50
   # the same at 10 and 25 seeds with command buffers that hold the loops (CB_FLAGS): whether a slice's
   # step, nearer the kernels' latency floor than 50 chains, loses part of it with them
-  XLA_FLAGS="$CB_FLAGS" timeout $(cap 180) python3 -m lapsrl_mjx bench sweeps/reacher.toml \
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 180) python3 -m benchmarks.tools.bench sweeps/reacher.toml \
     --variant learns_sqrt_branch_4n --seeds 10,25 --chunk 1 --start 1 --repeats 1 --loop-seeds 0 \
     --set fixed_steps=15000 --set max_steps=15000 --out results/gpu/bench_reacher_seeds_cmdbuf.json | tail -4
   [ -s results/gpu/bench_reacher_seeds_cmdbuf.json ] && done_ $phase
@@ -206,7 +206,7 @@ phase_oracle_batch() {  # the Reacher oracle, 50 seeds: a chunk of one episode a
   # (reacher_oracle.independent_episodes: 10 x 2,400 rollouts a planning step). Not in the
   # default list
   for c in 1 10; do
-    timeout $(cap 200) python3 -m lapsrl_mjx bench sweeps/reacher_oracle.toml --seeds 50 --chunk $c --start 0 \
+    timeout $(cap 200) python3 -m benchmarks.tools.bench sweeps/reacher_oracle.toml --seeds 50 --chunk $c --start 0 \
       --repeats 1 --loop-seeds 0 --set episodes=10 --out results/gpu/bench_oracle_chunk$c.json | tail -3
   done
   [ -s results/gpu/bench_oracle_chunk10.json ] && done_ $phase
@@ -219,7 +219,7 @@ phase_step_manual() {  # the sweep's group program now (one flat axis of seeds x
   # then the same programs' episode with one Langevin step: the planning and the env steps alone, whose
   # time the 15,000-step rows spread over a tenth of the sweep's steps
   for k in auto auto_1 xla; do
-    timeout $(cap 270) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
+    timeout $(cap 270) python3 -m benchmarks.tools.bench sweeps/reacher.toml --variant paper_alpha_10000n --seeds 50 \
       --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --group \
       --set fixed_steps=$([ $k = auto_1 ] && echo 1 || echo 15000) --set max_steps=15000 \
       --set sampler.kernel=${k%_1} --out results/gpu/bench_reacher_group_$k.json | tail -4
@@ -277,7 +277,7 @@ phase_mlp_chain() {  # us per SARAH-LD step on the Reacher model, 1 and 50 chain
     --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase
 }
 phase_reacher_bench() {  # one episode at n = 50: 1 vs 50 seeds
-  timeout $(cap 240) python3 -m lapsrl_mjx bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
+  timeout $(cap 240) python3 -m benchmarks.tools.bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
     --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \
     && done_ $phase
 }

@@ -21,12 +21,12 @@ lap() { python3 -m lapsrl_mjx "$@"; }
 pack() { tar czf "$OUT/$1.tgz" -C results "$1" && echo "packed $1"; }
 case "$1" in
 A)
-  timeout 100 python3 -m lapsrl_mjx bench sweeps/bandit.toml --repeats 5 --out "$OUT/bench_bandit_gpu.json"
+  timeout 100 python3 -m benchmarks.tools.bench sweeps/bandit.toml --repeats 5 --out "$OUT/bench_bandit_gpu.json"
   timeout 150 python3 benchmarks/studies/reacher_speed.py --batch-sizes 1 50 2400 24000 --steps 200 --repeats 3 --threads 16 \
     --out "$OUT/reacher_speed_gpu.json"
   timeout 120 python3 benchmarks/studies/icem_speed.py --seeds 1 50 --steps 10 --repeats 3 --out "$OUT/icem_speed_gpu.json"
   timeout 120 python3 -m lapsrl_mjx run sweeps/reacher_oracle.toml --quiet --no-checkpoints && pack reacher_oracle
-  timeout 90 python3 -m lapsrl_mjx bench sweeps/cartpole.toml --seeds 1,50 --loop-seeds 2 --chunk 2 --start 10 \
+  timeout 90 python3 -m benchmarks.tools.bench sweeps/cartpole.toml --seeds 1,50 --loop-seeds 2 --chunk 2 --start 10 \
     --set epoch_length=sqrt_n --repeats 3 --out "$OUT/bench_cartpole_gpu.json"
   ;;
 B)
@@ -70,7 +70,7 @@ B)
   ;;
 bandit)
   # The bandit benchmark (chunk of 10 episodes after 50: 1, 10, 50, 200 seeds, loop of 50) and the sweep.
-  timeout "${BENCH_TIMEOUT:-240}" python3 -m lapsrl_mjx bench sweeps/bandit.toml --repeats 3 --loop-repeats 1 \
+  timeout "${BENCH_TIMEOUT:-240}" python3 -m benchmarks.tools.bench sweeps/bandit.toml --repeats 3 --loop-repeats 1 \
     --out "$OUT/bench_bandit_gpu.json"
   [ -z "${SKIP_SWEEP:-}" ] && timeout 150 python3 -m lapsrl_mjx run sweeps/bandit.toml --quiet --fresh && pack bandit
   ;;

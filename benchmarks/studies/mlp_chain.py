@@ -162,7 +162,7 @@ KERNEL_OF_GRAD = {"autodiff": "xla", "manual_difference": "manual_difference"}
 
 
 def fastest_sets(rows: list[dict], chains: int) -> list[str]:
-    """The ``--set`` overrides of ``lapsrl-mjx bench`` for the fastest timed row at ``chains`` chains of
+    """The ``--set`` overrides of ``benchmarks.tools.bench`` for the fastest timed row at ``chains`` chains of
     a gradient the sampler offers (:data:`KERNEL_OF_GRAD`): ``sampler.kernel``, ``model.precision`` and
     ``sampler.draws`` (rows of ``--out``'s JSON)."""
     timed = [

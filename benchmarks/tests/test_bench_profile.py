@@ -1,5 +1,5 @@
-"""benchmarks/tools/bench_profile.py: ``lapsrl-mjx bench`` with one more chunk of each vmapped program under
-the profiler, per Langevin step; the Python loop is not profiled."""
+"""benchmarks/tools/bench_profile.py: ``benchmarks/tools/bench.py`` with one more chunk of each vmapped
+program under the profiler, per Langevin step; the Python loop is not profiled."""
 
 import json
 

@@ -4,5 +4,6 @@
 * ``sampler_time``: a Reacher LaPSRL sweep's GPU time from measured SARAH-LD step times.
 * ``hlo_fusions``: what a profiled kernel runs (its HLO instruction, fused ops and source lines).
 * ``profiling``: the kernels of one profiled call, from ``jax.profiler.trace``'s Chrome trace.
-* ``bench_profile``: ``lapsrl-mjx bench`` with each program's kernels.
+* ``bench``: one chunk's wall time against the number of vmapped seeds.
+* ``bench_profile``: ``bench`` with each program's kernels.
 """

@@ -4,8 +4,8 @@ The sweep's cost is its sequential Langevin steps: ``episodes`` samplings (every
 which takes a prior draw) of ``steps`` SARAH-LD steps each, at the step time a benchmark measured. Each
 ROW names a benchmark's JSON file and the one row of it to take, ``FILE:KEY=VALUE,...`` (the keys of the
 file's rows: ``chains``, ``thin``, ``grad`` in ``benchmarks/studies/mlp_chain.py --out``; ``mode``,
-``seeds``, ``group_size`` in ``lapsrl-mjx bench --out``), and may end in ``@K`` for K such runs one after
-another (the variants of a sweep run apart). The row's ``us_per_step`` is used as it stands: an
+``seeds``, ``group_size`` in ``benchmarks.tools.bench --out``), and may end in ``@K`` for K such runs one
+after another (the variants of a sweep run apart). The row's ``us_per_step`` is used as it stands: an
 ``mlp_chain.py`` row is the SARAH-LD loop alone, a ``bench`` row a whole episode (planning, env steps,
 the sampler) divided by its Langevin steps. A ROW that is a number (``226.7@1``) is a step time in
 microseconds taken from a table whose JSON file was not kept; it shows as ``given``.

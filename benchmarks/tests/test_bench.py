@@ -1,9 +1,12 @@
-"""The benchmark's rows: one per seed count plus the Python-loop baseline; the step counts it reports
-are those an ordinary run of the same seeds and episodes records."""
+"""benchmarks/tools/bench.py: the benchmark's rows, one per seed count plus the Python-loop baseline (the step
+counts it reports are those an ordinary run of the same seeds and episodes records) and a group's row; bad
+--seeds is a one-line error, exit 2."""
 
+import pytest
 from conftest import ROOT
 
-from lapsrl_mjx import bench, experiments, runner, sweeps
+from benchmarks.tools import bench
+from lapsrl_mjx import experiments, runner, settings, sweeps
 
 
 def test_bench_rows_and_ratios():
@@ -39,3 +42,33 @@ def test_bench_without_loop_baseline():
         exp, sweep.variants["lapsrl_gaussian"], seeds_list=[2], loop_seeds=0, chunk=1, repeats=1, start=1
     )
     assert [r["mode"] for r in rows] == ["vmap"] and rows[0]["ratio_to_1_seed"] == 1.0
+
+
+def test_bench_times_the_group_against_the_variant_alone():
+    sweep = sweeps.load(
+        ROOT / "sweeps/bandit.toml", ["episodes=4", "max_steps=300"], only=["lapsrl_gaussian"]
+    )
+    cfg = sweep.variants["lapsrl_gaussian"]
+    group = [settings.update(cfg, alpha_per_n=a) for a in (0.25, 1.0, 4.0)]
+    exp = experiments.get(sweep.experiment)
+    rows = bench.bench_chunk(
+        exp, group[0], seeds_list=[2], loop_seeds=1, chunk=1, repeats=1, start=1, group=group
+    )
+    alone, grouped = rows[0], rows[1]
+    assert (
+        alone["mode"] == "vmap" and grouped["mode"].startswith("group of 3 (") and grouped["group_size"] == 3
+    )
+    # 3 variants x 2 seeds ran in the group's chunk after one untimed episode (run as the group's own
+    # program); every chain took Langevin steps; the group's first variant is the one alone, on the same
+    # data, so the group's most steps are at least the alone's
+    assert grouped["seed_episodes_per_s"] == pytest.approx(3 * 2 / grouped["chunk_s"])
+    assert grouped["max_steps"] > 0 and alone["max_steps"] > 0
+    assert grouped["max_steps"] >= alone["max_steps"]
+    assert "group of 3" in bench.format_table(rows, "h")
+
+
+@pytest.mark.parametrize("seeds", ["1,x", "0", ","])
+def test_bench_seeds_bad(seeds, capsys):
+    code = bench.main([str(ROOT / "sweeps/bandit.toml"), "--seeds", seeds])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "--seeds" in err, err

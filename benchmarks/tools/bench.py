@@ -1,4 +1,5 @@
-"""``lapsrl-mjx bench SWEEP``: wall time of one chunk against the number of vmapped seeds.
+"""``python3 -m benchmarks.tools.bench SWEEP [options]`` (from the repo root): wall time of one chunk against
+the number of vmapped seeds.
 
 For each seed count in ``--seeds`` it compiles one variant's chunk, plays ``--start`` episodes untimed (the
 sampler's cost grows with the data), warms up, then times ``--repeats`` calls from the same carry (the
@@ -6,18 +7,24 @@ median; compile reported apart). It also times ``--loop-seeds`` seeds as a Pytho
 calls, and with ``--group`` the variant's group as the one program ``run`` gives it ("x alone"). Ratios
 are against one seed; "Langevin steps" is the most SARAH-LD steps one seed took (the loop's: their sum),
 so "us / step" is the wall time of one step of the vmapped chain.
+
+    python3 -m benchmarks.tools.bench sweeps/cartpole.toml      # a chunk's time at 1/10/50/200 seeds
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from lapsrl_mjx import grouping, mesh, runner
+from lapsrl_mjx import experiments, grouping, mesh, results, runner, store, sweeps
+from lapsrl_mjx.cli import _sweep_path
 
 
 def _max_steps(metrics) -> int | None:
@@ -149,3 +156,95 @@ def format_table(rows, header: str) -> str:
             f"{r['seed_episodes_per_s']:.1f} | {r['compile_s']:.1f} | {steps} | {us} |"
         )
     return "\n".join(lines)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The options of ``python3 -m benchmarks.tools.bench``."""
+    b = argparse.ArgumentParser(
+        prog="python3 -m benchmarks.tools.bench",
+        description="Wall time of one chunk against the number of seeds.",
+    )
+    b.add_argument("sweep", help="a sweep file or a name in sweeps/ (e.g. bandit)")
+    b.add_argument("--variant", help="variant to time (default: the first non-exact one)")
+    b.add_argument("--seeds", default="1,10,50,200", help="comma-separated seed counts")
+    b.add_argument("--loop-seeds", type=int, default=50, help="seeds for the Python-loop baseline (0: none)")
+    b.add_argument("--chunk", type=int, default=10, help="episodes in the timed chunk")
+    b.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
+    b.add_argument("--loop-repeats", type=int, help="timed repeats of the Python loop (default: --repeats)")
+    b.add_argument(
+        "--start", type=int, default=-1, help="episodes played untimed first (default: half the sweep's)"
+    )
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting")
+    b.add_argument(
+        "--group", action="store_true", help="also time the variant's group (one program) against it alone"
+    )
+    b.add_argument("--out", help="write the rows as JSON here")
+    return b
+
+
+def _fail(msg: str) -> int:
+    print(f"bench: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def run(args, on_program=None) -> int:
+    """The command: the table of ``bench_chunk`` for ``parser()``'s ``args`` (``--out``: its rows as JSON);
+    0 done, 2 bad input. ``on_program`` as ``bench_chunk``'s (benchmarks/tools/bench_profile.py)."""
+    try:
+        seeds_list = [int(s) for s in args.seeds.split(",") if s.strip()]
+    except ValueError:
+        return _fail(f"--seeds: expected comma-separated seed counts, got {args.seeds!r}")
+    if not seeds_list or min(seeds_list) < 1:
+        return _fail(f"--seeds: expected seed counts of at least 1, got {args.seeds!r}")
+    if args.loop_seeds < 0:
+        return _fail(f"--loop-seeds: expected a seed count (0: no loop baseline), got {args.loop_seeds}")
+    try:
+        sweep = sweeps.load(_sweep_path(args.sweep), list(args.set), [args.variant] if args.variant else None)
+    except ValueError as err:
+        return _fail(str(err))
+    exp = experiments.get(sweep.experiment)
+    sweep_all = sweeps.load(_sweep_path(args.sweep), list(args.set)) if args.group else sweep
+    name = args.variant or next(
+        (n for n, c in sweep.variants.items() if getattr(c, "agent", "") != "psrl"),
+        next(iter(sweep.variants)),
+    )
+    cfg = sweep.variants[name]
+    chunk = min(args.chunk, cfg.episodes)
+    start = cfg.episodes // 2 if args.start < 0 else args.start
+    start = min(start, cfg.episodes - chunk)
+    rows = bench_chunk(
+        exp,
+        cfg,
+        seeds_list=seeds_list,
+        loop_seeds=args.loop_seeds,
+        chunk=chunk,
+        repeats=args.repeats,
+        loop_repeats=args.loop_repeats,
+        start=start,
+        group=next(
+            list(map(sweep_all.variants.get, g)) for g in grouping.groups(sweep_all.variants) if name in g
+        )
+        if args.group
+        else None,
+        on_program=on_program,
+    )
+    dev = results.device_info()
+    header = (
+        f"bench {sweep.name}/{name}: one chunk of {chunk} episodes after {start} on "
+        f"{dev['device_count']} x {dev['device_kind']} ({dev['platform']}), jax {jax.__version__}"
+    )
+    print(format_table(rows, header))
+    if args.out:
+        store.write_json(
+            Path(args.out), {"header": header, "rows": rows, "device": dev, "versions": results.versions()}
+        )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python3 -m benchmarks.tools.bench``: ``run`` on the command line's arguments."""
+    return run(parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
