@@ -10,17 +10,9 @@ import numpy as np
 def fit_exponent(
     T: np.ndarray, cum_regret: np.ndarray, *, start_fraction: float = 0.1, boot: int = 1000, seed: int = 0
 ) -> dict[str, float]:
-    """Fit ``log R(T) = a + b log T`` to the seed-mean cumulative regret, ``T >= start_fraction * T_max``.
-
-    The confidence interval is the 2.5-97.5 percentile of ``b`` over a bootstrap over seeds (resample the
-    seeds, average, refit). Points where the mean regret is 0 are left out of the fit.
-
-    Args:
-        T: ``[points]`` horizon (pulls) at each point.
-        cum_regret: ``[seeds, points]`` cumulative regret.
-        start_fraction: the fit uses ``T >= start_fraction * max(T)`` (the early transient left out).
-        boot: bootstrap resamples.
-        seed: bootstrap RNG seed.
+    """Fit ``log R(T) = a + b log T`` to the seed-mean cumulative regret ``[seeds, points]`` over
+    ``T >= start_fraction * T_max`` (points of mean 0 left out); the 95% interval of ``b`` from ``boot``
+    bootstrap resamples of the seeds.
 
     Returns:
         ``{"b", "lo", "hi", "a", "points"}``; ``b`` is ``nan`` with fewer than 3 usable points.
@@ -46,15 +38,9 @@ def fit_exponent(
 
 
 def gradient_bound(n: np.ndarray, schedule, d: int, episode: np.ndarray) -> np.ndarray:
-    """The paper's gradient complexity of one SARAH-LD sample (Theorem "Corollary 2.1 of Kinoshita and
-    Suzuki" in the appendix, which its Corollary ``corr:sample_complexity`` instantiates with gamma = n),
-    without the constants and log factors its O-tilde hides::
-
-        G(n) = (n + d sqrt(n) / eps) * gamma^2 L^2 / alpha^2,   gamma = n, alpha = alpha_per_n * n
-
-    with the variant's ``schedule`` (``samplers/schedule.Schedule``): its ``L`` (``alpha / n`` for
-    ``"alpha/n"``, so that the last factor is 1) and ``eps`` (Algorithm 2's ``g / (l Delta_max^2)`` for
-    ``"algorithm2"``).
+    """The paper's gradient complexity of one SARAH-LD sample without constants and log factors:
+    ``G(n) = (n + d sqrt(n) / eps) * n^2 L^2 / alpha^2`` with ``alpha = alpha_per_n * n`` and the
+    ``schedule``'s ``L`` (``alpha / n`` for ``"alpha/n"``) and ``eps`` (Algorithm 2's for ``"algorithm2"``).
     """
     n = np.asarray(n, np.float64)
     alpha = schedule.alpha_per_n * n
@@ -77,51 +63,28 @@ def data_counts(experiment: str, metrics: dict, cfg) -> np.ndarray:
     raise KeyError("no 'num_data' metric")
 
 
-LEARNS_FRACTION = 0.1  # the first and the last tenth of the episodes
-LEARNS_Z = 2.0  # the paired fall must exceed this many standard errors
-LEARNS_MIN_FALL = 0.5  # and be at least this share of the first tenth's mean
+LEARNS_FRACTION = 0.1
+LEARNS_Z = 2.0
+LEARNS_MIN_FALL = 0.5
 
 
-def learning_test(
-    values: np.ndarray,
-    *,
-    fraction: float = LEARNS_FRACTION,
-    z: float = LEARNS_Z,
-    min_fall: float = LEARNS_MIN_FALL,
-) -> dict:
+def learning_test(values, *, fraction=LEARNS_FRACTION, z=LEARNS_Z, min_fall=LEARNS_MIN_FALL) -> dict:
     """Does a model's error fall from the first ``fraction`` of the episodes to the last? A one-sided,
-    paired test over seeds with a floor on the size of the fall.
-
-    Each seed's mean over its first ``k = max(1, episodes * fraction)`` episodes, ``f_i``, and over its
-    last ``k``, ``l_i``; their paired differences ``d_i = l_i - f_i``. The model learns if both
-
-    * the mean difference is below zero by more than ``z`` standard errors of the mean over seeds
-      (``mean(d) < -z * s.e.(d)``): a fall that the spread over seeds does not explain (one-sided, as only
-      a fall counts; pairing removes what differs between seeds but not between episodes), and
-    * the fall is at least ``min_fall`` of the first tenth's level (``1 - mean(l) / mean(f) >= min_fall``),
-      so that a drift the test finds significant only because there are many seeds (the record's 50)
-      does not count: a model that learns the dynamics cuts its error several-fold within the run (the
-      Reacher record's two variants that learn cut their one-step error by 94% and 98% over 100
-      episodes), while one that stays at its prior draw moves by a few per cent either way (its
-      paper-literal variants by +0.5% and +1.5%, their tip distance by -4% at -1.5 s.e.). Half lies far
-      from both, so the verdict does not hang on the threshold.
-
-    It is meant for a positive error whose first episodes are the prior's (the Reacher's ``model_error``,
-    the one-step fingertip error of each episode's sample on that episode's own transitions, which it was
-    not conditioned on). Non-finite entries are left out (``lapsrl_mjx.stats.mean_se``).
+    paired test over seeds: each seed's mean over its first and last ``k = max(1, episodes * fraction)``
+    episodes, ``f_i`` and ``l_i``; it learns if ``mean(l - f) < -z * s.e.`` and the relative fall
+    ``1 - mean(l) / mean(f)`` is at least ``min_fall`` (so that a drift significant only through many seeds
+    does not count). Non-finite entries are left out.
 
     Args:
-        values: ``[seeds, episodes]`` the error per episode.
+        values: ``[seeds, episodes]`` the error per episode (positive; its first episodes the prior's).
         fraction: the share of the episodes in the first and the last part.
         z: the standard errors the mean fall must exceed.
         min_fall: the least relative fall.
 
     Returns:
-        ``{"learns", "first", "last", "fall", "z", "seeds", "k"}``: ``learns`` ``True``/``False``, or
-        ``None`` where the test cannot be made (fewer than two seeds with finite differences, fewer than
-        ``2 k`` episodes so that the two parts overlap, or a first part whose mean is not positive);
-        ``first`` and ``last`` the means over seeds of ``f_i`` and ``l_i``; ``fall`` the relative fall
-        ``1 - last / first``; ``z`` the mean difference in standard errors (negative: a fall).
+        ``{"learns", "first", "last", "fall", "z", "seeds", "k"}``: ``learns`` ``None`` where the test cannot
+        be made (fewer than two seeds, fewer than ``2 k`` episodes, or a first part whose mean is not
+        positive); ``first``/``last`` the means of ``f_i``/``l_i``; ``z`` negative for a fall.
     """
     v = np.asarray(values, np.float64)
     episodes = v.shape[1]
