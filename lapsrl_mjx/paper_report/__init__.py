@@ -1,32 +1,6 @@
-"""The paper's Fig. 1 from several sweeps' results: one figure of three panels and one ``REPORT.md``.
-
-``lapsrl-mjx report DIR...`` (several sweep folders, or the folder of ``lapsrl-mjx reproduce``) calls
-:func:`make`. The sweeps and their panels come from ``sweeps/paper.toml`` (``plan.load_plan``):
-
-* (a) bandit: cumulative expected regret against pulls, every variant of the ``bandit`` sweep;
-* (b) Cartpole: the fraction of runs that have solved the task by each episode;
-* (c) Reacher: average regret per episode, ``oracle level - return``, for every variant of the
-  ``agents`` sweeps (LaPSRL, TD3, PPO), with the iCEM oracle's level (``role = "oracle"``) at 0 and the
-  random policy's level; without an oracle the panel shows returns.
-
-Curves are the mean over seeds with a band of one standard error. A sweep of the plan that has no results
-is listed as missing in the report and in its panel; nothing fails.
-
-Contract for the Reacher agents' results (LaPSRL, TD3, PPO): their experiment's per-episode view
-(``Experiment.per_episode``, ``experiments/base.py``) holds ``return``, the undiscounted return of every
-finished episode, as ``[seeds, episodes]`` (:func:`episode_returns`); TD3 and PPO, whose runner unit is a
-training iteration, derive it from their iterations' ``episode_return`` and ``episode_done``.
-
-The paper's claims beside ours (``panels.py``, ``reacher.py``): for the Reacher, each LaPSRL variant against
-the oracle at the same initial states and against TD3 and PPO at equal data (the comparison that carries the
-paper's claim) and at their own end; a variant whose model does not learn (:func:`learning_test` on its
-one-step model error) gets no claim. The machine of every run is a table (``machines.py``).
-
-Beyond the paper: Gymnasium's Pendulum-v1 in JAX (``panel = "pendulum"``: the Reacher's roles and section,
-its own figure ``pendulum.png``; not in Fig. 1), a fitted regret exponent for the bandit
-(:func:`fit_exponent`), the sampler's gradient evaluations per episode against the paper's
-gradient-complexity bound (:func:`gradient_bound`) and, where the experiment records it, a sampler-accuracy
-diagnostic against the exact posterior (``posterior_z2``).
+"""The paper's Fig. 1 from several sweeps' results (``lapsrl-mjx report DIR...``, :func:`make`): one figure
+of three panels, the Pendulum's beyond the paper, and one ``REPORT.md``. The sweeps and their panels come
+from ``sweeps/paper.toml`` (``plan.load_plan``); a sweep without results is listed as missing.
 """
 
 from __future__ import annotations
@@ -71,8 +45,8 @@ __all__ = [
 
 
 def seed_slices(dirs: list[Path], name: str) -> list[str]:
-    """The seed slices (``V.seeds_A_B``, ``lapsrl_mjx/slices.py``) of sweep ``name`` in ``dirs``, each with
-    its episodes (``"icem.seeds_0_25 (100 of 100 episodes)"``): what a sweep has before a variant merges."""
+    """The seed slices of sweep ``name`` in ``dirs``, each with its episodes (``"icem.seeds_0_25 (100 of 100
+    episodes)"``)."""
     from lapsrl_mjx import store
 
     out = []
@@ -85,12 +59,8 @@ def seed_slices(dirs: list[Path], name: str) -> list[str]:
 
 
 def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Path]:
-    """Draw the three-panel figure (and the Pendulum's) and write ``REPORT.md`` in ``out`` from the sweeps
-    found in ``dirs``.
-
-    Returns:
-        The written paths (PNG, PDF, the Pendulum's PNG and PDF where it has results, REPORT.md).
-    """
+    """Draw the figures and write ``REPORT.md`` in ``out`` from the sweeps in ``dirs``; returns the written
+    paths."""
     from lapsrl_mjx.plan import load_plan
     from lapsrl_mjx.store import LEDGER
 
@@ -141,12 +111,10 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
             )
     lines += ["", "## Panels", ""]
     claims: dict[str, list[str]] = {}
+    sections = {"bandit": bandit_section, "cartpole": cartpole_section}
     for s in sweeps:
-        if s.metrics and s.entry.panel == "bandit":
-            sec, claims["bandit"] = bandit_section(s)
-            lines += sec
-        elif s.metrics and s.entry.panel == "cartpole":
-            sec, claims["cartpole"] = cartpole_section(s)
+        if s.metrics and s.entry.panel in sections:
+            sec, claims[s.entry.panel] = sections[s.entry.panel](s)
             lines += sec
     sec, claims["reacher"], reacher_claims = agents_section(sweeps, "reacher")
     lines += sec

@@ -1,5 +1,4 @@
-"""Reading the sweeps of the paper's figure: their folders, results, curves and agents' returns (the Reacher's
-and, beyond the paper, the Pendulum's: :data:`AGENT_PANELS`)."""
+"""Reading the sweeps of the paper's figure: their folders, results, curves and agents' returns."""
 
 from __future__ import annotations
 
@@ -12,7 +11,6 @@ from lapsrl_mjx import store
 from lapsrl_mjx.results import variant_config
 from lapsrl_mjx.stats import mean_se
 
-# Parameter dimension d of the posterior per experiment (bandit: the two arm means; Cartpole: A 4x4, B 4x1).
 DIMENSIONS = {"bandit": 2, "cartpole": 20}
 FIGURE = "paper_fig1"
 PAPER_ALPHAS = (100.0, 1000.0, 10000.0)  # Cartpole: the paper's alpha / n
@@ -21,15 +19,14 @@ LOG_BINS = 60  # agents' panels: curves longer than this many episodes are means
 
 @dataclasses.dataclass(frozen=True)
 class AgentPanel:
-    """A panel of agents against an oracle (``plan.AGENT_PANELS``): what differs between the Reacher's and
-    the Pendulum's."""
+    """A panel of agents against an oracle: what differs between the Reacher's and the Pendulum's."""
 
-    heading: str  # its section in REPORT.md
-    lapsrl: str  # the experiment of its LaPSRL agent (the variants the learning test and the claims judge)
-    states: tuple[str, ...]  # the metrics of each episode's initial state: an agent's and the oracle's pair
-    error: str  # what the LaPSRL model's ``model_error`` measures, and its unit
+    heading: str
+    lapsrl: str  # the experiment of its LaPSRL agent
+    states: tuple[str, ...]  # the metrics of each episode's initial state
+    error: str  # what ``model_error`` measures, and its unit
     unit: str
-    claim: tuple[str, str]  # the claim its LaPSRL variants are judged on (two lines of REPORT.md)
+    claim: tuple[str, str]  # two lines of REPORT.md
 
 
 AGENT_PANELS = {
@@ -70,8 +67,7 @@ def find_sweeps(dirs: list[Path]) -> dict[str, Path]:
 
 
 def episode_returns(experiment: str, metrics: dict[str, np.ndarray]) -> np.ndarray:
-    """Per-episode returns ``[seeds, episodes]`` of an agent: its experiment's per-episode view
-    (``Experiment.per_episode``, the one metrics contract)."""
+    """Per-episode returns ``[seeds, episodes]`` of an agent (``Experiment.per_episode``)."""
     from lapsrl_mjx import experiments
 
     view = experiments.get(experiment).per_episode(metrics)
@@ -83,9 +79,8 @@ def episode_returns(experiment: str, metrics: dict[str, np.ndarray]) -> np.ndarr
 
 
 def log_binned(values: np.ndarray, bins: int = LOG_BINS) -> tuple[np.ndarray, np.ndarray]:
-    """``values [seeds, E]`` per episode -> ``(x [K], v [seeds, K])``: each seed's mean over episode bins
-    of equal width on a log axis (the first bins a single episode each), ``x`` their geometric centre.
-    A curve of at most ``bins`` episodes is returned per episode."""
+    """``values [seeds, E]`` -> ``(x [K], v [seeds, K])``: means over log-spaced episode bins, ``x`` their
+    geometric centre; at most ``bins`` episodes are returned as they are."""
     v = np.asarray(values, np.float64)
     episodes = v.shape[1]
     if episodes <= bins:
@@ -98,8 +93,7 @@ def log_binned(values: np.ndarray, bins: int = LOG_BINS) -> tuple[np.ndarray, np
 
 @dataclasses.dataclass
 class Partial:
-    """A variant present only as finished seed slices (``lapsrl_mjx/slices.py``) that do not yet cover its
-    seeds: the slices' metrics concatenated over seeds in order, with each row's seed in the whole run."""
+    """A variant present only as finished seed slices: their metrics concatenated over seeds in order."""
 
     experiment: str
     metrics: dict
@@ -109,7 +103,7 @@ class Partial:
     ranges: list  # each slice's (A, B): seeds A .. B-1
 
     def seed_text(self) -> str:
-        """``"seeds 0-4 of 50"`` (several runs of consecutive seeds: ``"seeds 0-4, 10-19 of 50"``)."""
+        """``"seeds 0-4, 10-19 of 50"``."""
         from lapsrl_mjx.slices import runs_text
 
         return f"seeds {runs_text(self.seed_ids)} of {self.seeds}"
@@ -126,9 +120,8 @@ class Sweep:
 
 
 def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
-    """``{variant: Partial}`` of sweep ``name``'s finished seed slices in ``dirs`` (``DIR/name/V.seeds_A_B``,
-    every episode run) whose variant is not among ``whole``: slices that overlap an earlier one (by start)
-    are left out; a variant whose slices hold different metrics is left out."""
+    """``{variant: Partial}`` of sweep ``name``'s finished seed slices in ``dirs`` whose variant is not in
+    ``whole``; overlapping slices, and variants whose slices hold different metrics, are left out."""
     from lapsrl_mjx.slices import concatenated
 
     found: dict[str, dict] = {}
@@ -158,9 +151,8 @@ def partial_variants(dirs: list[Path], name: str, whole) -> dict[str, Partial]:
 
 
 def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
-    """One :class:`Sweep` per plan entry, in order: its results where ``found`` has its folder, else empty;
-    for the agents, also the variants (of those the entry names, if it names any) that ``dirs`` hold
-    only as finished seed slices (:func:`partial_variants`)."""
+    """One :class:`Sweep` per plan entry, in order (empty where ``found`` lacks it); for the agents, also
+    the variants that ``dirs`` hold only as finished seed slices."""
     out = []
     for e in plan:
         folder = found.get(e.name)
@@ -177,8 +169,7 @@ def load_sweeps(plan, found: dict[str, Path], dirs=()) -> list[Sweep]:
 
 
 def file_variants(path) -> list[str]:
-    """The variants a sweep file declares, in order (``sweeps.load``); none where it does not load (a
-    folder's ``sweep.json`` lists only the variants that ran, a record's those that finished)."""
+    """The variants a sweep file declares, in order; none where it does not load."""
     from lapsrl_mjx import sweeps
 
     try:
@@ -188,10 +179,8 @@ def file_variants(path) -> list[str]:
 
 
 def unfinished(s: Sweep) -> list[str]:
-    """The variants of a present sweep that are not complete: ``"V: N of E episodes"`` for one a time limit
-    stopped, ``"V: not run"`` for one without results: of the sweep file's variants and those ``sweep.json``
-    lists, or only of those the plan entry asks for. A variant present as seed slices (``s.partial``) is
-    not among them: :func:`sliced` names it."""
+    """``"V: N of E episodes"`` or ``"V: not run"`` for each incomplete variant of a present sweep (of its
+    file's and ``sweep.json``'s, or the plan entry's); those in seed slices are left to :func:`sliced`."""
     if not s.sweep:
         return []
     wanted = list(s.entry.variants or dict.fromkeys([*file_variants(s.entry.file), *s.sweep["variants"]]))
@@ -234,8 +223,8 @@ def _oracle_metrics(sweeps: list[Sweep], panel: str) -> dict | None:
 
 
 def oracle_level(sweeps: list[Sweep], panel: str):
-    """``(level, s.e., random level)`` of the ``panel`` oracle sweep's first variant (mean over seeds of the
-    per-seed mean return; the random level ``nan`` where it records none), or ``None``."""
+    """``(level, s.e., random level)`` of the ``panel`` oracle's first variant (random ``nan`` if absent), or
+    ``None``."""
     m = _oracle_metrics(sweeps, panel)
     if m is None:
         return None
@@ -245,9 +234,8 @@ def oracle_level(sweeps: list[Sweep], panel: str):
 
 
 def agent_variants(sweeps: list[Sweep], panel: str):
-    """``(label, experiment, metrics, seed_ids)`` of every ``panel`` agent variant present, in plan order:
-    each sweep's whole variants (``seed_ids`` ``None``: seeds ``0 .. S-1``), then those present only as seed
-    slices, their seeds in the label."""
+    """``(label, experiment, metrics, seed_ids)`` of every ``panel`` agent variant, in plan order: whole
+    variants (``seed_ids`` ``None``), then those only in seed slices."""
     for s in sweeps:
         if s.entry.panel != panel or s.entry.role != "agents":
             continue
@@ -265,12 +253,8 @@ def agent_returns(sweeps: list[Sweep], panel: str) -> dict[str, np.ndarray]:
 
 
 def same_state_regret(sweeps: list[Sweep], panel: str) -> dict[str, np.ndarray]:
-    """``{label: regret [seeds, episodes]}`` against the oracle on each seed-episode's own initial state,
-    for the ``panel`` agents that record their initial states (LaPSRL; the metrics of its
-    ``AgentPanel.states``) when the oracle sweep ran the same
-    seeds (a seed slice's seeds among them) and at least as many episodes
-    (``experiments.reacher_oracle.regret_vs_oracle``; other initial states
-    than the agent's, e.g. another base seed, leave the agent out)."""
+    """``{label: regret [seeds, episodes]}`` against the oracle on each seed-episode's own initial state, for
+    the agents that record their states where the oracle ran their seeds and episodes on the same states."""
     from lapsrl_mjx.experiments.reacher_oracle import regret_vs_oracle
 
     oracle, states = _oracle_metrics(sweeps, panel), AGENT_PANELS[panel].states
