@@ -15,8 +15,7 @@ from lapsrl_mjx.slices import runs_text
 
 
 def _with_dimension(sweeps: list[Sweep]):
-    """``(sweep, d, variant, metrics)`` of every variant of the sweeps whose posterior dimension d is known
-    (bandit, Cartpole)."""
+    """``(sweep, d, variant, metrics)`` of every variant whose posterior dimension d is known."""
     for s in sweeps:
         if s.metrics and s.sweep["experiment"] in DIMENSIONS:
             for name, m in s.metrics.items():
@@ -54,18 +53,9 @@ def gradient_section(sweeps: list[Sweep]) -> list[str]:
         last = np.flatnonzero(ok)[-1]
         sm = np.polyfit(np.log(nm[ok]), np.log(meas[ok]), 1)[0]
         sb = np.polyfit(np.log(nm[ok]), np.log(bound[ok]), 1)[0]
-        rows.append(
-            [
-                f"{s.entry.name}/{name}",
-                float(nm[last]),
-                float(meas[last]),
-                float(bound[last]),
-                float(meas[last] / bound[last]),
-                float(sm),
-                float(sb),
-                float(np.mean(m["capped"])) if "capped" in m else float("nan"),
-            ]
-        )
+        figures = (nm[last], meas[last], bound[last], meas[last] / bound[last], sm, sb)
+        cap = float(np.mean(m["capped"])) if "capped" in m else float("nan")
+        rows.append([f"{s.entry.name}/{name}", *map(float, figures), cap])
     if not rows:
         return lines + [
             "No bandit or Cartpole LaPSRL variant with `grad_evals` present (the Reacher's sampler runs",
@@ -113,8 +103,7 @@ def accuracy_section(sweeps: list[Sweep]) -> list[str]:
 
 
 def settings_section(s: Sweep) -> list[str]:
-    """REPORT.md lines: a sweep's settings shared by every variant, then each variant's own (also of the
-    variants present only as seed slices, from their summaries' configs)."""
+    """REPORT.md lines: a sweep's settings shared by every variant, then each variant's own."""
     configs = dict(s.sweep["variants"])
     configs |= {n: p.summaries[0]["config"] for n, p in s.partial.items() if p.summaries[0].get("config")}
     variants = {n: settings.leaves(v) for n, v in configs.items()}  # parts as dotted names
@@ -134,7 +123,6 @@ def settings_section(s: Sweep) -> list[str]:
     ]
     for name, v in variants.items():
         diff = {k: v.get(k) for k in keys if k not in shared}
-        # a variant run with `--set chunk=k` (not part of its fingerprint, same results) says so
         chunk = ((s.summaries or {}).get(name) or {}).get("chunk", s.sweep["chunk"])
         lines.append(
             f"- `{name}`: "
@@ -146,11 +134,8 @@ def settings_section(s: Sweep) -> list[str]:
 
 
 def program_runs(s: Sweep) -> dict[tuple, float]:
-    """``{(members, seeds): chunk seconds}`` of every run of one program in a sweep, each once: a whole
-    variant's run (``seeds`` ``None``; its members the variants of its summary's ``group`` that are whole),
-    each seed slice of a variant merged from slices and of a variant present only as slices (``seeds``
-    ``(A, B)``; its members the variants of the slice's ``group`` that have that slice). Variants that ran
-    as one program share their chunk times, so a run counted per variant would count them again."""
+    """``{(members, seeds): chunk seconds}`` of every program run in a sweep, each once: a whole variant's
+    (``seeds`` ``None``) and each seed slice's (``seeds`` ``(A, B)``); ``members`` the variants it ran."""
     whole = s.summaries or {}
     ranges = {v: {tuple(r["seed_range"]) for r in summ.get("slices") or ()} for v, summ in whole.items()}
     ranges |= {v: set(p.ranges) for v, p in s.partial.items()}
@@ -176,10 +161,8 @@ def program_runs(s: Sweep) -> dict[tuple, float]:
 
 
 def _members(summaries: dict) -> dict[str, tuple]:
-    """``{variant: the whole variants that ran as one program with it}``: its summary's ``group``; for a
-    variant merged from seed slices, those that ran beside it in every slice (the members every slice's
-    group shares), so that variants merged from the same programs' slices share one wall-time entry. A
-    member whose own set differs (it also ran elsewhere) is left out of it."""
+    """``{variant: the whole variants that ran as one program with it}`` (for one merged from seed slices,
+    those beside it in every slice); a member whose own set differs is left out."""
 
     def own(name, summary):
         if summary.get("slices"):
@@ -198,9 +181,8 @@ def _program(members) -> str:
 
 
 def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
-    """REPORT.md lines: each sweep's wall time over the reproduce calls (``ledgers``) and its chunk times;
-    a row of its own for each seed slice of a variant present only as slices (and the variants its program
-    ran beside it), so that every program's chunk times are counted once (:func:`program_runs`)."""
+    """REPORT.md lines: each sweep's wall time over the reproduce calls (``ledgers``) and its chunk times,
+    and a row for each seed slice of a variant present only as slices."""
     calls = {}
     for led in ledgers:
         for name, rec in led.get("sweeps", {}).items():
@@ -210,7 +192,6 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
     for s in sweeps:
         if not s.summaries:
             continue
-        # variants that ran as one program (summary.json's "group") share their wall time: one entry each
         entries, seen, programs = [], set(), _members(s.summaries)
         for n, v in s.summaries.items():
             members = programs[n]
@@ -220,20 +201,11 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
             resumed = f" (from ep. {v['resumed_from']})" if v.get("resumed_from") else ""
             merged = f" (the last calls of {len(v['slices'])} seed slices)" if v.get("slices") else ""
             entries.append(f"{_program(members)} {v['wall_time_s']:.1f}{resumed}{merged}")
-        # the chunk times its checkpoints carried through all the calls that ran it (compile and start-up
-        # left out), also those of calls made outside this folder's ledger
         chunks = sum(t for (m, _), t in runs[s.entry.name].items() if set(m) <= set(s.summaries))
         c = calls.get(s.entry.name, [])
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
-        rows.append(
-            [
-                s.entry.name,
-                total,
-                chunks,
-                float(s.sweep.get("wall_time_s") or float("nan")),
-                "; ".join(entries),
-            ]
-        )
+        last = float(s.sweep.get("wall_time_s") or float("nan"))
+        rows.append([s.entry.name, total, chunks, last, "; ".join(entries)])
     for s in sweeps:  # seed slices with variants present only as slices: a row a program's slice
         done = set()
         for v, p in s.partial.items():
