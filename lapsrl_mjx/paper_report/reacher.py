@@ -1,10 +1,5 @@
-"""REPORT.md's panel (c): the Reacher agents' table, the paper's claim beside ours, and a table of each LaPSRL
-variant's three comparisons (the oracle at the same states; TD3 and PPO at equal data and at their own end);
-the same of the Pendulum's agents, beyond the paper (``data.AGENT_PANELS``: what differs).
-
-A LaPSRL variant whose model does not learn (``stats.learning_test`` on its ``model_error``) is reported as
-such, and no claim is made for it: its returns are those of a prior draw, not of LaPSRL learning.
-"""
+"""REPORT.md's panel (c) and the Pendulum's: the agents' table, our claims, and each LaPSRL variant's
+comparisons; a variant whose model does not learn (``stats.learning_test``) gets no claim."""
 
 from __future__ import annotations
 
@@ -32,15 +27,15 @@ class Agent:
     """One agent variant's figures: ``(mean, s.e.)`` over seeds of per-seed means."""
 
     label: str
-    lapsrl: bool  # a LaPSRL variant (experiment "reacher", "pendulum"), else a baseline (TD3, PPO)
+    lapsrl: bool  # else a baseline (TD3, PPO)
     seeds: int
     episodes: int
     first: tuple  # return over the first tenth of its own episodes
-    last: tuple  # return over the last tenth of its own episodes
-    equal: tuple  # return over the last tenth of the shortest agent's run (the same data for every agent)
+    last: tuple  # ... over the last tenth
+    equal: tuple  # ... over the last tenth of the shortest agent's run
     same: tuple = NAN2  # regret against the oracle on the same initial states, last tenth
-    learn: dict | None = None  # stats.learning_test of model_error (LaPSRL variants that record it)
-    nll: dict | None = None  # train_nll's first and last tenth (episodes with data)
+    learn: dict | None = None  # stats.learning_test of model_error
+    nll: dict | None = None  # the same of train_nll
 
     @property
     def fails(self) -> bool:
@@ -49,8 +44,7 @@ class Agent:
 
 
 def _model_tests(m: dict) -> tuple[dict | None, dict | None]:
-    """``(learning test of model_error, the same of train_nll)`` of a LaPSRL variant's metrics; the NLL's
-    first episodes without data (its value 0 on the empty buffer) left out."""
+    """``(learning test of model_error, the same of train_nll over the episodes with data)``."""
     if "model_error" not in m:
         return None, None
     learn = learning_test(m["model_error"])
@@ -64,11 +58,11 @@ def _model_tests(m: dict) -> tuple[dict | None, dict | None]:
 
 
 def agents_of(sweeps: list[Sweep], panel: str) -> tuple[list[Agent], int, int]:
-    """``(agents, short, ks)``: every ``panel`` agent variant present, in plan order; ``short`` the fewest
-    episodes of any agent, ``ks`` its tenth (the equal-data window: episodes ``short - ks + 1 .. short``)."""
+    """``(agents, short, ks)``: every ``panel`` agent variant, ``short`` the fewest episodes of any, ``ks``
+    its tenth (the equal-data window)."""
     found = [(label, exp, m, episode_returns(exp, m)) for label, exp, m, _ in agent_variants(sweeps, panel)]
     same = same_state_regret(sweeps, panel)
-    short = min((r.shape[1] for *_, r in found), default=0)  # the least data of any agent
+    short = min((r.shape[1] for *_, r in found), default=0)
     ks = max(1, short // 10)
     out = []
     for label, exp, m, r in found:
@@ -102,8 +96,7 @@ def _nll_cell(a: Agent) -> str:
 
 
 def agents_section(sweeps: list[Sweep], panel: str) -> tuple[list[str], list[str], list[str]]:
-    """Panel (c) (``panel = "reacher"``) or the Pendulum's (``"pendulum"``): ``(REPORT.md lines, our
-    claims, the per-variant claims table)``."""
+    """``(REPORT.md lines, our claims, the per-variant claims table)`` of ``panel``'s agents."""
     spec, oracle = AGENT_PANELS[panel], oracle_level(sweeps, panel)
     agents, short, ks = agents_of(sweeps, panel)
     lines = [f"### {spec.heading}", ""]
@@ -172,8 +165,7 @@ def agents_section(sweeps: list[Sweep], panel: str) -> tuple[list[str], list[str
 
 
 def pendulum_section(sweeps: list[Sweep], figure: bool) -> list[str]:
-    """REPORT.md's section beyond the paper: the Pendulum's agents (:func:`agents_section`), their claims
-    as a list, and its figure (``figure``: ``pendulum.png`` was drawn)."""
+    """REPORT.md's Pendulum section (``figure``: ``pendulum.png`` was drawn)."""
     sec, ours, table = agents_section(sweeps, "pendulum")
     lines = [
         "## Beyond the paper: Pendulum-v1",
@@ -181,7 +173,7 @@ def pendulum_section(sweeps: list[Sweep], figure: bool) -> list[str]:
         "Gymnasium's Pendulum-v1 swing-up in JAX: the Reacher's model-based LaPSRL agent, the iCEM oracle in",
         "the true dynamics on the agents' initial states and TD3 (`sweeps/pendulum*.toml`); not in Fig. 1.",
     ]
-    lines += [  # a baseline's random start (CleanRL's TD3): what it has at equal data
+    lines += [
         f"{s.entry.label} acts at random for its first {v['learning_starts']:,} env steps (its "
         "`learning_starts`): the equal-data window falls within them when LaPSRL's run is shorter."
         for s in sweeps
@@ -194,11 +186,10 @@ def pendulum_section(sweeps: list[Sweep], figure: bool) -> list[str]:
 
 
 def _ranking(agents: list[Agent], oracle) -> list[str]:
-    """Every agent by its final regret (or, without an oracle, its final return), best first; a variant
-    whose model does not learn says so."""
-    if oracle is not None:  # the regret: the oracle's mean return minus the agent's
+    """Every agent by its final regret (without an oracle, its final return), best first."""
+    if oracle is not None:
         head, key = "ours, lowest final regret first: ", lambda a: oracle[0] - a.last[0]
-    else:  # no oracle level: the final returns
+    else:
         head, key = "ours, highest final return first: ", lambda a: a.last[0]
     sign = 1.0 if oracle is not None else -1.0
     ranked = sorted(agents, key=lambda a: (not np.isfinite(key(a)), sign * key(a)))  # non-finite last
@@ -219,14 +210,12 @@ def _names(agents: list[Agent]) -> str:
 
 
 def _zs(a: Agent, field: str, agents: list[Agent]) -> list[tuple[Agent, float]]:
-    """``[(baseline, z)]``: the variant's return against each baseline's in combined standard errors; over
-    the equal-data window (``field = "equal"``) or each over its own last tenth (``"last"``)."""
+    """``[(baseline, z)]``: the variant's return ``field`` (``"equal"``, ``"last"``) against each one's."""
     return [(o, _z(*getattr(a, field), *getattr(o, field))) for o in _baselines(agents)]
 
 
 def _best_at_equal_data(agents: list[Agent], window: str) -> list[str]:
-    """The best LaPSRL variant whose model is not known not to learn, against each baseline at equal
-    data: "agrees" where its return is higher by more than 2 combined standard errors."""
+    """The best LaPSRL variant not known not to learn, against each baseline at equal data."""
     lap = [a for a in agents if a.lapsrl]
     if not lap or not _baselines(agents):
         return []
@@ -244,8 +233,7 @@ def _best_at_equal_data(agents: list[Agent], window: str) -> list[str]:
 
 
 def _verdict(a: Agent, agents: list[Agent]) -> str:
-    """A LaPSRL variant's verdict on the paper's claim, from the equal-data comparison; none for a variant
-    whose model does not learn."""
+    """A LaPSRL variant's verdict on the paper's claim, from the equal-data comparison."""
     if a.fails:
         return "does not learn: no claim"
     zs = _zs(a, "equal", agents)
@@ -262,8 +250,8 @@ def _side(z: float) -> str:
 
 
 def _variant_table(agents: list[Agent], window: str, spec) -> list[str]:
-    """The per-variant claims table: each LaPSRL variant against the oracle at the same states, against TD3
-    and PPO at equal data (the comparison that carries the paper's claim) and at their own end."""
+    """The per-variant claims table: the oracle at the same states, the baselines at equal data and at their
+    own end."""
     lap, base = [a for a in agents if a.lapsrl], _baselines(agents)
     if not lap:
         return []
@@ -286,16 +274,8 @@ def _variant_table(agents: list[Agent], window: str, spec) -> list[str]:
             )
             + ")"
         )
-        rows.append(
-            [
-                a.label,
-                _learn_cell(a),
-                same,
-                equal if base else "n/a",
-                end if base else "n/a",
-                _verdict(a, agents),
-            ]
-        )
+        compared = [equal, end] if base else ["n/a", "n/a"]
+        rows.append([a.label, _learn_cell(a), same, *compared, _verdict(a, agents)])
     lines = [f"### {spec.heading}: each LaPSRL variant", ""]
     lines += md_table(
         [
@@ -322,5 +302,4 @@ def _variant_table(agents: list[Agent], window: str, spec) -> list[str]:
 
 
 def _word(z: float) -> str:
-    """The verdict on a claim that one return is higher: "agrees" beyond 2 combined standard errors."""
     return "agrees" if z > 2 else "differs"
