@@ -33,13 +33,11 @@ def _seeds(sweeps: list[Sweep]) -> str:
 
 
 def agents_axes(ax, sweeps: list[Sweep], panel: str, regret: bool) -> None:
-    """The ``panel`` agents on ``ax``: each one's return per episode (``regret``: the oracle's level minus
-    it) on a log episode axis, the oracle's level with its s.e. and the random policy's where recorded."""
+    """The ``panel`` agents' return (``regret``: oracle level minus it) per episode on ``ax``, a log axis,
+    with the oracle's and the random policy's levels."""
     oracle, agents = oracle_level(sweeps, panel), agent_returns(sweeps, panel)
     y_of = (lambda v: oracle[0] - v) if oracle and regret else (lambda v: v)  # noqa: E731
-    # a log episode axis: LaPSRL's 100 episodes take half the width, TD3's and PPO's thousands the rest,
-    # every agent a whole curve (long ones as means over log-spaced bins)
-    cycle = _pyplot().rcParams["axes.prop_cycle"].by_key()["color"]  # one colour per agent
+    cycle = _pyplot().rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (label, r) in enumerate(agents.items()):
         color = cycle[i % len(cycle)]
         x, y = log_binned(y_of(r))
@@ -79,14 +77,8 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
         present = [s for s in sweeps if s.entry.panel == panel and s.metrics]
         ax.set_title(titles[panel])
         if not present:
-            ax.text(
-                0.5,
-                0.5,
-                f"no results ({panel} sweep missing)",
-                ha="center",
-                va="center",
-                transform=ax.transAxes,
-            )
+            note = f"no results ({panel} sweep missing)"
+            ax.text(0.5, 0.5, note, ha="center", va="center", transform=ax.transAxes)
             continue
         for s in present:
             curves = panel_curves(s)
@@ -112,8 +104,7 @@ def draw_figure(sweeps: list[Sweep], folder: Path) -> list[Path]:
 
 
 def draw_pendulum(sweeps: list[Sweep], folder: Path) -> list[Path]:
-    """Beyond the paper: the Pendulum agents' returns per episode and the oracle's level into
-    ``folder/pendulum.png`` and ``.pdf``; returns the written paths (none without Pendulum results)."""
+    """The Pendulum agents' returns into ``folder/pendulum.png`` and ``.pdf``; the written paths (or none)."""
     sweeps = [s for s in sweeps if s.entry.panel == "pendulum"]
     if not any(s.metrics for s in sweeps):
         return []

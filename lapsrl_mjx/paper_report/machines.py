@@ -1,6 +1,4 @@
-"""REPORT.md's machines: a table of the machine every run ran on (one row per sweep where all its variants
-ran on one, else per variant, per seed slice of a variant whose slices ran on different ones, per span of
-calls of a run resumed on another), and every set of package versions the summaries name."""
+"""REPORT.md's machines: a table of the machine every run ran on, and every set of package versions."""
 
 from __future__ import annotations
 
@@ -16,8 +14,7 @@ def _cell(text) -> str:
 
 
 def _device(d: dict, env: dict | None) -> tuple[str, ...]:
-    """``(machine, platform, host, XLA flags, environment)`` of a summary's ``device`` and the build of its
-    environment (``environment``)."""
+    """``(machine, platform, host, XLA flags, environment)`` of a summary's ``device`` and ``environment``."""
     env_text = "; ".join(f"{k} = {v}" for k, v in (env or {}).items())
     machine = f"{d['device_count']} x {d['device_kind']}"
     return tuple(_cell(x) for x in (machine, d["platform"], d["host"], d.get("xla_flags"), env_text))
@@ -28,12 +25,9 @@ def _all(summary: dict, key: str, fmt) -> str:
 
 
 def _run_rows(record: dict, seeds: str, episodes: str) -> list[tuple[str, ...]]:
-    """``[(seeds, episodes, machine, platform, host, flags, environment)]`` of one run: a row for each span
-    of consecutive calls on one machine where the calls that resumed it ran on different ones (its ``calls``
-    from episode 0 on); else one row, its summary's machine (a run resumed from an older checkpoint names
-    only its last call's)."""
+    """``[(seeds, episodes, machine, ...)]`` of one run: a row per span of calls on one machine."""
     env = record.get("environment")
-    spans: list[list] = []  # [machine, first episode, last episode] of consecutive calls on one machine
+    spans: list[list] = []  # [machine, first episode, last episode]
     for c in results.calls(record):
         m = _device(c["device"], env)
         if spans and spans[-1][0] == m:
@@ -46,8 +40,7 @@ def _run_rows(record: dict, seeds: str, episodes: str) -> list[tuple[str, ...]]:
 
 
 def _variant_rows(summary: dict) -> list[tuple[str, ...]]:
-    """The rows of a variant: of each seed slice where one merged from slices ran on several machines (or
-    with environments built differently), else of its run (its first slice's machine, for all its seeds)."""
+    """The rows of a variant: of each seed slice where its slices ran on different machines, else its run."""
     seeds = _all(summary, "seeds", lambda s: runs_text(range(s)))
     episodes = _all(summary, "episodes_done", lambda e: f"1-{e}")
     parts = [
@@ -63,10 +56,9 @@ def _variant_rows(summary: dict) -> list[tuple[str, ...]]:
 
 
 def machines_section(sweeps: list) -> list[str]:
-    """REPORT.md lines: the table of machines (:func:`_variant_rows` of every variant, one row for a sweep
-    whose variants all ran alike; each seed slice of a variant present only as slices) and the package
-    versions."""
-    rows, ran = [], []  # ran: (sweep name, summary) of every run named, whole variants and seed slices
+    """REPORT.md lines: the table of machines (one row for a sweep whose variants all ran alike) and the
+    package versions."""
+    rows, ran = [], []  # ran: (sweep name, summary) of every run named
     for s in sweeps:
         if not s.summaries:
             continue
@@ -76,7 +68,7 @@ def machines_section(sweeps: list) -> list[str]:
         else:
             rows += [[f"{s.entry.name}/{v}", *row] for v, rs in per.items() for row in rs]
         ran += [(s.entry.name, summ) for summ in s.summaries.values()]
-    for s in sweeps:  # variants present only as seed slices: each slice's machine
+    for s in sweeps:
         for v, p in s.partial.items():
             for (a, b), summ in zip(p.ranges, p.summaries, strict=True):
                 episodes = _all(summ, "episodes_done", lambda e: f"1-{e}")
