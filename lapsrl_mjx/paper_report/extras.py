@@ -63,16 +63,8 @@ def gradient_section(sweeps: list[Sweep]) -> list[str]:
             "",
         ]
     return lines + md_table(
-        [
-            "variant",
-            "n (last episode)",
-            "measured",
-            "bound G(n)",
-            "measured / bound",
-            "slope measured",
-            "slope bound",
-            "cap bound (share)",
-        ],
+        ["variant", "n (last episode)", "measured", "bound G(n)", "measured / bound"]
+        + ["slope measured", "slope bound", "cap bound (share)"],
         rows,
     )
 

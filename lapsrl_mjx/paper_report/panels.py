@@ -42,14 +42,8 @@ def bandit_section(s: Sweep) -> tuple[list[str], list[str]]:
     T = int(next(iter(curves.values()))[0][-1])
     lines = [f"### (a) Gaussian bandit (`{s.folder}`)", ""]
     lines += md_table(
-        [
-            "variant",
-            f"cumulative regret at T = {T}",
-            "s.e.",
-            "regret exponent b",
-            "95% CI of b",
-            "grad evals / episode",
-        ],
+        ["variant", f"cumulative regret at T = {T}", "s.e.", "regret exponent b", "95% CI of b"]
+        + ["grad evals / episode"],
         rows,
     )
     lines += [
@@ -108,17 +102,8 @@ def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
     E = s.sweep["episodes"]
     lines = [f"### (b) Cartpole (`{s.folder}`)", ""]
     lines += md_table(
-        [
-            "variant",
-            "alpha / n",
-            f"have solved by episode {E}",
-            "s.e.",
-            "first solve (median)",
-            "q25-q75",
-            f"solved in episode {E}",
-            "grad evals / episode",
-            "cap bound",
-        ],
+        ["variant", "alpha / n", f"have solved by episode {E}", "s.e.", "first solve (median)"]
+        + ["q25-q75", f"solved in episode {E}", "grad evals / episode", "cap bound"],
         rows,
     )
     claims = []

@@ -120,21 +120,10 @@ def agents_section(sweeps: list[Sweep], panel: str) -> tuple[list[str], list[str
             + [_learn_cell(a), _nll_cell(a)]
         )
     lines += md_table(
-        [
-            "agent",
-            "seeds",
-            "episodes",
-            "return, first 10%",
-            "return, last 10%",
-            "s.e.",
-            "regret, last 10%",
-            "same-state regret, last 10%",
-            "s.e.",
-            f"return, {window}",
-            "s.e.",
-            f"model learns: one-step error ({spec.unit}), first 10% -> last 10%",
-            "train NLL, first 10% -> last 10%",
-        ],
+        ["agent", "seeds", "episodes", "return, first 10%", "return, last 10%", "s.e."]
+        + ["regret, last 10%", "same-state regret, last 10%", "s.e.", f"return, {window}", "s.e."]
+        + [f"model learns: one-step error ({spec.unit}), first 10% -> last 10%"]
+        + ["train NLL, first 10% -> last 10%"],
         rows,
     )
     lines += [
@@ -278,14 +267,10 @@ def _variant_table(agents: list[Agent], window: str, spec) -> list[str]:
         rows.append([a.label, _learn_cell(a), same, *compared, _verdict(a, agents)])
     lines = [f"### {spec.heading}: each LaPSRL variant", ""]
     lines += md_table(
-        [
-            "LaPSRL variant",
-            "model learns",
-            "(1) oracle at the same states: regret, last 10%",
-            f"(2) {_names(agents)} at equal data ({window}): return, z against each (carries the claim)",
-            f"(3) {_names(agents)} at their own end (last 10%: {own or 'none'}): return, z against each",
-            "verdict",
-        ],
+        ["LaPSRL variant", "model learns", "(1) oracle at the same states: regret, last 10%"]
+        + [f"(2) {_names(agents)} at equal data ({window}): return, z against each (carries the claim)"]
+        + [f"(3) {_names(agents)} at their own end (last 10%: {own or 'none'}): return, z against each"]
+        + ["verdict"],
         rows,
     )
     each = ("both " if len(base) > 1 else "") + " and ".join(f"{o.label}'s" for o in base)
