@@ -198,7 +198,7 @@ def wall_times_section(sweeps: list[Sweep], ledgers: list[dict]) -> list[str]:
         total = f"{sum(x.get('wall_time_s', 0.0) for x in c):.1f} over {len(c)} call(s)" if c else "n/a"
         last = float(s.sweep.get("wall_time_s") or float("nan"))
         rows.append([s.entry.name, total, chunks, last, "; ".join(entries)])
-    for s in sweeps:  # seed slices with variants present only as slices: a row a program's slice
+    for s in sweeps:
         done = set()
         for v, p in s.partial.items():
             for a, b in p.ranges:

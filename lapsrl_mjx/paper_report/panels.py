@@ -1,5 +1,4 @@
-"""REPORT.md's panel sections of the bandit and Cartpole: a table per panel and the paper's claims beside ours
-(the Reacher's: ``reacher.py``)."""
+"""REPORT.md's bandit and Cartpole sections: a table per panel and our claims."""
 
 from __future__ import annotations
 
@@ -65,11 +64,8 @@ def bandit_section(s: Sweep) -> tuple[list[str], list[str]]:
             claims.append(f"{r[0]}: {r[1]:.2f} ± {r[2]:.2f} against PSRL {pm:.2f} ± {pse:.2f}, {verdict}")
     for name, f in fits.items():
         if np.isfinite(f["lo"]):
-            where = (
-                "contains 0.5"
-                if f["lo"] <= 0.5 <= f["hi"]
-                else ("below 0.5" if f["hi"] < 0.5 else "above 0.5")
-            )
+            where = "below 0.5" if f["hi"] < 0.5 else "above 0.5"
+            where = "contains 0.5" if f["lo"] <= 0.5 <= f["hi"] else where
             claims.append(f"{name}: exponent {f['b']:.2f} [{f['lo']:.2f}, {f['hi']:.2f}], {where}")
     return lines, claims
 
@@ -86,19 +82,10 @@ def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
         cum = np.maximum.accumulate(m["solved"].astype(np.float64), axis=1)[:, -1]
         cm, cse = mean_se(cum)
         med[name] = (sm["episodes to first solve (median)"], sm["ever solved (share)"])
-        rows.append(
-            [
-                name,
-                "-" if cfg.agent == "psrl" else cfg.schedule.alpha_per_n,
-                float(cm),
-                float(cse),
-                sm["episodes to first solve (median)"],
-                f"{_fmt(sm['episodes to first solve (q25)'])}-{_fmt(sm['episodes to first solve (q75)'])}",
-                sm["solved at last episode"],
-                sm["grad evals / episode"],
-                sm["cap bound (share)"],
-            ]
-        )
+        alpha = "-" if cfg.agent == "psrl" else cfg.schedule.alpha_per_n
+        q = f"{_fmt(sm['episodes to first solve (q25)'])}-{_fmt(sm['episodes to first solve (q75)'])}"
+        rows.append([name, alpha, float(cm), float(cse), sm["episodes to first solve (median)"], q])
+        rows[-1] += [sm["solved at last episode"], sm["grad evals / episode"], sm["cap bound (share)"]]
     E = s.sweep["episodes"]
     lines = [f"### (b) Cartpole (`{s.folder}`)", ""]
     lines += md_table(
@@ -123,7 +110,6 @@ def cartpole_section(s: Sweep) -> tuple[list[str], list[str]]:
     psrl = next((n for n in med if s.sweep["variants"][n].get("agent") == "psrl"), None)
     if psrl is not None and lap:
         pm = med[psrl][0]
-        # a variant that solved is faster than a PSRL that never did
         faster = [n for n, (m, _) in lap.items() if np.isfinite(m) and (not np.isfinite(pm) or m < pm)]
         claims.append(
             f"LaPSRL faster than PSRL: median first solve PSRL {_fmt(pm)} episodes, LaPSRL "
