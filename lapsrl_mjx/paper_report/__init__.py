@@ -89,9 +89,7 @@ def make(dirs, out: str | Path, plan_path: str | Path | None = None) -> list[Pat
         "",
     ]
     for e in missing:
-        why = (
-            "its sweep file does not exist yet" if not e.file.exists() else "no results in the given folders"
-        )
+        why = "no results in the given folders" if e.file.exists() else "its sweep file does not exist yet"
         if parts := seed_slices(dirs, e.name):
             why = "no variant has every seed yet; seed slices so far: " + ", ".join(parts)
             if e.panel == "reacher" and e.role == "agents":

@@ -100,11 +100,8 @@ def settings_section(s: Sweep) -> list[str]:
     configs |= {n: p.summaries[0]["config"] for n, p in s.partial.items() if p.summaries[0].get("config")}
     variants = {n: settings.leaves(v) for n, v in configs.items()}  # parts as dotted names
     keys = sorted({k for v in variants.values() for k in v})
-    shared = {
-        k: variants[next(iter(variants))].get(k)
-        for k in keys
-        if len({json.dumps(v.get(k)) for v in variants.values()}) == 1
-    }
+    first = variants[next(iter(variants))]
+    shared = {k: first.get(k) for k in keys if len({json.dumps(v.get(k)) for v in variants.values()}) == 1}
     lines = [
         f"**{s.entry.name}** (`{s.sweep.get('path')}`, experiment `{s.sweep['experiment']}`): "
         f"{s.sweep['seeds']} seeds, {s.sweep['episodes']} episodes, chunk {s.sweep['chunk']}, "

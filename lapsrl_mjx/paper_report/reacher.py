@@ -67,15 +67,8 @@ def agents_of(sweeps: list[Sweep], panel: str) -> tuple[list[Agent], int, int]:
     out = []
     for label, exp, m, r in found:
         k = max(1, r.shape[1] // 10)
-        a = Agent(
-            label,
-            exp == AGENT_PANELS[panel].lapsrl,
-            r.shape[0],
-            r.shape[1],
-            mean_se(r[:, :k].mean(1)),
-            mean_se(r[:, -k:].mean(1)),
-            mean_se(r[:, short - ks : short].mean(1)),
-        )
+        means = [mean_se(w.mean(1)) for w in (r[:, :k], r[:, -k:], r[:, short - ks : short])]
+        a = Agent(label, exp == AGENT_PANELS[panel].lapsrl, *r.shape, *means)
         if label in same:
             a.same = mean_se(same[label][:, -k:].mean(1))
         if a.lapsrl:
