@@ -71,7 +71,7 @@ phase_precision() {  # the Reacher model's matrix products, XLA's default and TF
   m=reacher/learns_sqrt_branch_4n/metrics.npz
   rm -f results/gpu/precision_compare.txt  # the comparisons of every run present, written afresh
   for p in default tf32; do  # each against float32
-    [ -d results/gpu/precision_$p ] && python3 -m lapsrl_mjx.tools.compare_runs results/gpu/precision_$p/reacher \
+    [ -d results/gpu/precision_$p ] && python3 -m benchmarks.tools.compare_runs results/gpu/precision_$p/reacher \
       results/gpu/precision_highest/reacher | tee -a results/gpu/precision_compare.txt \
     && python3 -m lapsrl_mjx.tools.episode_table results/gpu/precision_$p/$m --minus results/gpu/precision_highest/$m \
       --metrics return train_nll model_error --episodes 1 2 3 4 5 | tee -a results/gpu/precision_compare.txt

@@ -12,16 +12,12 @@ Per episode (paper Algorithm 2 with a planner for the policy):
    known reward, within its action box; the first action is executed in the real environment.
 3. UPDATE: the episode's transitions join the buffer (capacity ``episodes * episode_length``: all of them).
 
-What is specific to an environment is a ``models/dynamics.ModelSpec``: its modelled state, features and
-targets, how a prediction becomes the next state, its reward, its action box and a model error. An experiment
-module builds one, subclasses :class:`Config` with its own defaults, and calls :func:`init` and
-:func:`episode` (``experiments/reacher.py``, ``experiments/pendulum.py``).
+An environment gives a ``models/dynamics.ModelSpec``; an experiment subclasses :class:`Config` and calls
+:func:`init` and :func:`episode` (``experiments/reacher.py``, ``experiments/pendulum.py``).
 
-Metrics per episode: ``return``, ``rewards [T]``, ``planned_return``, ``num_data`` (transitions the sample
-was conditioned on), ``train_nll`` (mean NLL of the sample on them; 0 in the first episode),
-``model_error`` (the spec's one-step error of the sample on this episode's transitions), ``nonfinite``,
-``grad_evals``, ``langevin_steps``, ``requested_steps``, ``capped``, ``step_size``; an experiment adds
-its own.
+Metrics per episode: ``return``, ``rewards [T]``, ``planned_return``, ``num_data``, ``train_nll`` (the
+sample's mean NLL on its data; 0 in the first episode), ``model_error`` (the spec's one-step error on this
+episode's transitions) and the sampler's (``agents.lapsrl.exact_info``'s keys).
 """
 
 from __future__ import annotations

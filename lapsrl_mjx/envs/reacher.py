@@ -29,23 +29,17 @@ Reward after the physics step: ``-w_dist * ||fingertip - target|| - w_ctrl * sum
 ``params.max_steps = 50`` steps.
 
 Body positions after a step (Gymnasium issue 1690): Gymnasium reads ``data.xpos`` straight after
-``mj_step`` without recomputing kinematics. With the RK4 integrator these positions belong to the
-fourth RK stage of the last substep (``qpos_start + h * k3_qvel``), not to the final ``qpos``
-(the "start of the last substep" lag of issue 1690 is the Euler case). Per joint the gap is
-``h**2 (a1 - 2 a2 + a3) / 6`` with ``a_i`` the stage accelerations: measured median 1.3e-6 m,
-up to 2e-3 m for the fingertip over a random and a limit-driving episode. This env reproduces
-Gymnasium exactly: it keeps the ``xpos`` that ``mjx.step`` leaves (MJX's RK4 has the same stage
-structure), so observation entries 8-9 and the distance reward use these lagged body positions. At reset
-the positions are consistent (Gymnasium calls ``mj_forward`` in ``set_state``; here
-``mjx.kinematics``).
+``mj_step`` without recomputing kinematics; with RK4 they belong to the fourth RK stage of the last
+substep (``qpos_start + h * k3_qvel``), not to the final ``qpos``. This env keeps the ``xpos`` that
+``mjx.step`` leaves (the same stage structure), so observation entries 8-9 and the distance reward use
+these lagged positions, exactly as Gymnasium's. At reset the positions are consistent (Gymnasium's
+``mj_forward`` in ``set_state``; here ``mjx.kinematics``).
 
 Solver: the joint1 limit is the model's only active constraint (the target slides are limited at
 +-0.27 as in Gymnasium, but the goal stays inside radius 0.2 and never moves). Defaults:
 ``opt.iterations = 1``, ``opt.ls_iterations = 1`` and the solver warm start disabled, so each solve
 starts from the unconstrained acceleration; with one active constraint a single Newton step from
-there reaches the converged solution (measured: per-step agreement with Gymnasium at the float32
-floor, 2e-6, also on steps that hit the limit; with the warm start on, iterations=1 is off by
-3e-3 rad/s there). See ``docs/experiments.md`` ("Reacher: the environment and the oracle").
+there reaches the converged solution (tests/test_reacher_env.py; docs/experiments.md).
 """
 
 from __future__ import annotations

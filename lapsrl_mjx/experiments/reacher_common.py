@@ -8,16 +8,12 @@ import functools
 
 import jax
 
-# iCEM in the true MJX dynamics, its mean return over the initial-state distribution: the "oracle return"
-# of the reacher_oracle sweep (sweeps/reacher_oracle.toml, 50 seeds x 4 episodes, docs/experiments.md),
-# written here so that a run never reads a results file
+# the oracle's mean return over the initial states (sweeps/reacher_oracle.toml, 50 seeds x 4 episodes)
 ORACLE_MEAN_RETURN = -3.442638635635376
 EPISODE_LENGTH = 50  # Reacher-v5's time limit
 
 
-# MJX's sparse mass-matrix layout: the same physics as the dense one to float32 rounding (both pass the
-# Gymnasium equality tests), 15-17% faster an env step and in iCEM's planning on an H100, 13% faster in
-# the planning on the CPU, compiled as fast (docs/performance.md)
+# MJX's sparse mass-matrix layout: the dense one's physics to float32 rounding, faster (docs/performance.md)
 JACOBIAN = "sparse"
 
 

@@ -1,16 +1,10 @@
 """The Reacher oracle: iCEM planning in the true MJX dynamics (paper section "Continuous MDPs").
 
-Each episode resets MJX Reacher-v5 from ``keys.reset_key(seed_key, episode)`` (the key
-every Reacher agent of the same base seed uses, so they meet the same initial states) and runs
-``episode_length`` steps; every step iCEM (``planners/icem.py``, the paper's 8 iterations, 48
-trajectories, 5 elites, deterministic rollouts; settings ``icem.ICEMSettings``) plans from
-the simulator's own state with the simulator's own dynamics and reward and the first action is
-executed. Its return is the reference return of that initial state: later,
-per-episode regret = oracle return - agent return on the same initial states, so the initial
-``qpos``/``qvel`` (target = ``qpos[2:]``) are recorded; ``Reacher.state_from_qpos_qvel`` rebuilds the
-state. A uniformly random policy is run from the same initial state for comparison.
-:func:`regret_vs_oracle` (:func:`load_regret` for two ``metrics.npz`` files) is that regret of an agent's
-result against this experiment's, after checking that their initial states agree.
+Each episode resets MJX Reacher-v5 from ``keys.reset_key(seed_key, episode)``, the initial state every
+Reacher agent of the same base seed meets, and iCEM (``icem.ICEMSettings``) plans every step from the
+simulator's own state with its own dynamics and reward. Its return is the reference of that initial state:
+:func:`regret_vs_oracle` pairs an agent's result with this experiment's (checking the recorded initial
+``qpos``/``qvel``). A uniformly random policy runs from the same state for comparison.
 
 Metrics per episode: ``return``, ``rewards [T]``, ``random_return``, ``planned_return`` (mean over
 steps of the return iCEM expected over its horizon), ``final_distance`` (fingertip to target after
@@ -21,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import field
-from pathlib import Path
 from typing import NamedTuple
 
 import jax
@@ -103,9 +96,7 @@ def rollouts(key: jax.Array, state, cfg: Config):
     return rewards[:, 0], rewards[:, 1], planned, final
 
 
-# Episodes of a chunk run at once in groups of at most this many (independent_episodes): 10 x 50 seeds x
-# 48 trajectories make 24,000 MJX rollouts a planning step, where the env step is launch-bound at 2,400
-# (docs/performance.md).
+# Episodes of a chunk planned at once (independent_episodes): 10 x 50 seeds x 48 sequences a rollout batch
 PARALLEL_EPISODES = 10
 
 
@@ -220,12 +211,6 @@ def regret_vs_oracle(
         if not np.allclose(oracle[k][rows, :e], metrics[k], atol=1e-6):
             raise ValueError(f"{k} differ: the oracle ran other initial states (base seed?)")
     return oracle["return"][rows, :e] - metrics["return"]
-
-
-def load_regret(agent_npz: str | Path, oracle_npz: str | Path) -> np.ndarray:
-    """:func:`regret_vs_oracle` of two ``metrics.npz`` files."""
-    with np.load(agent_npz) as a, np.load(oracle_npz) as o:
-        return regret_vs_oracle(dict(a), dict(o))
 
 
 EXPERIMENT = Experiment(

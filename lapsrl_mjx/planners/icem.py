@@ -16,14 +16,10 @@ controller (martius-lab/iCEM, ``MpcICem.get_action``) step by step:
 * the first action of the best sequence evaluated is executed; between time steps the mean is
   shifted by one step (the last entry repeated) and the std reset to ``init_std * (high - low) / 2``.
 
-Static population sizes. The per-iteration sizes are static Python ints (``ICEMConfig.
-population_sizes``), but the iterations run under one ``lax.scan`` with a FIXED candidate array of
-``population + reused`` rows: rows past ``n_i`` are still rolled out but masked to ``-inf`` before the
-elite selection, so they never count. This evaluates ``iterations * (N + K)`` sequences instead of
-``sum(n_i) + iterations * K`` (392 instead of 204 for the paper's settings), but compiles the rollout
-(the dynamics scanned over the horizon, e.g. the MJX step) once; unrolling would compile it once per
-distinct size (eight times, 10-15 s each for MJX on CPU). On a GPU a rollout of 2,450 sequences
-(50 seeds) costs about as long as one of 50 (latency-bound), so the padding is nearly free there.
+Static population sizes. The iterations run under one ``lax.scan`` with a FIXED candidate array of
+``population + reused`` rows: rows past ``n_i`` are rolled out but masked to ``-inf`` before the elite
+selection. That evaluates ``iterations * (N + K)`` sequences instead of ``sum(n_i) + iterations * K``,
+but compiles the rollout (e.g. the MJX step scanned over the horizon) once instead of once per size.
 
 The planner is written for one seed; the caller vmaps. ``config`` is static (close over it or pass it
 as a static argument); ``dynamics`` and ``reward`` are any jittable functions of a pytree state.

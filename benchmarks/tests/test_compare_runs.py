@@ -1,8 +1,8 @@
-"""lapsrl_mjx.tools.compare_runs: shares of equal seed-episode entries, over a common prefix of episodes."""
+"""benchmarks.tools.compare_runs: shares of equal seed-episode entries, over a common prefix of episodes."""
 
 import numpy as np
 
-from lapsrl_mjx.tools import compare_runs
+from benchmarks.tools import compare_runs
 
 
 def _run(root, solved):

@@ -1,7 +1,7 @@
 """Compare two runs of one sweep (e.g. a CPU and a GPU run, whose floats round apart), seed-episode by
 seed-episode: the share of equal metric entries (``--episodes E``: of the first E episodes).
 
-    python -m lapsrl_mjx.tools.compare_runs results_cpu/full100/cartpole /tmp/gpu/results/cartpole
+    python3 -m benchmarks.tools.compare_runs results/a/cartpole results/b/cartpole
 """
 
 from __future__ import annotations
