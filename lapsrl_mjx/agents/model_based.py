@@ -214,3 +214,18 @@ def episode(carry: Carry, cfg: Config, spec: ModelSpec, env: Any, env_state0: An
     }
     data = buffer.add(carry.data, rows)
     return Carry(carry.seed_key, key, theta, data, carry.episode + 1), metrics, final, k_extra
+
+
+# The smallest run of a model-based experiment (its TINY, tests/test_contract.py's): 3 episodes, a 2x8
+# network, a tiny planner, 40 SARAH-LD steps of a fixed size; each experiment adds its episode length.
+TINY = {
+    "episodes": 3,
+    "horizon": 3,
+    "iterations": 2,
+    "population": 8,
+    "elites": 2,
+    "hidden": 8,
+    "fixed_steps": 40,
+    "max_steps": 40,
+    "step_size": 1e-3,
+}

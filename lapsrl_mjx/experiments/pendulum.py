@@ -82,16 +82,5 @@ def panels(metrics: dict[str, np.ndarray], cfg: Config) -> list[Panel]:
 
 EXPERIMENT = Experiment("pendulum", Config, init, episode, panels, summary)
 
-# tests/test_contract.py's run: 3 episodes of 8 steps, a 2x8 network, a small planner, 40 Langevin steps
-TINY = {
-    "episodes": 3,
-    "episode_length": 8,
-    "horizon": 3,
-    "iterations": 2,
-    "population": 8,
-    "elites": 2,
-    "hidden": 8,
-    "fixed_steps": 40,
-    "max_steps": 40,
-    "step_size": 1e-3,
-}
+# tests/test_contract.py's run: 8-step episodes
+TINY = model_based.TINY | {"episode_length": 8}

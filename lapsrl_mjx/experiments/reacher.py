@@ -79,18 +79,5 @@ EXPERIMENT = Experiment(
     environment=reacher_common.environment_record,
 )
 
-# The contract test's smallest run (tests/test_contract.py), also tests/test_reacher_experiment.py's (the
-# same programs, so the session's compilation cache serves both): 5-step episodes, a 2x8 network, a
-# tiny planner, 40 SARAH-LD steps of a fixed size.
-TINY = {
-    "episodes": 3,
-    "episode_length": 5,
-    "horizon": 3,
-    "iterations": 2,
-    "population": 8,
-    "elites": 2,
-    "hidden": 8,
-    "fixed_steps": 40,
-    "max_steps": 40,
-    "step_size": 1e-3,
-}
+# the contract test's run, also tests/test_reacher_experiment.py's (one compile serves both): 5-step episodes
+TINY = model_based.TINY | {"episode_length": 5}
