@@ -11,7 +11,9 @@ minibatch gradients in one pass over the stacked pair, the thin layers as multip
 ``--grad manual_difference``: their difference formed inside that pass, the sampler's
 ``sampler.kernel = "manual_difference"``), whose layers, like jax.grad's, run at ``--precision``
 (``models/mlp.PRECISIONS``: ``highest`` float32, ``default`` XLA's choice, ``tf32`` TF32 tensor cores),
-and the Pallas kernel of ``benchmarks/kernels/pallas_sarah.py`` (``--grad pallas``: up to
+the CUDA kernel of ``benchmarks/kernels/cuda_sarah.py`` (``--grad cuda``: ``--block`` minibatch steps of
+every chain per launch, the XLA step's rows and noise, so its checksum is the XLA rows' up to the
+products' rounding) and the Pallas kernel of ``benchmarks/kernels/pallas_sarah.py`` (``--grad pallas``: up to
 ``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
 differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
 ``--fused 1``, ``--grad manual`` and ``--grad pallas`` are not the package sampler's settings: built
@@ -49,7 +51,7 @@ from lapsrl_mjx.models import mlp, mlp_grad, priors  # noqa: E402
 from lapsrl_mjx.samplers import sampler_settings, sarah_ld  # noqa: E402
 
 IN, OUT, HIDDEN, CAPACITY = 8, 6, 128, 7500
-GRADS = ("autodiff", "manual", "manual_difference", "pallas")
+GRADS = ("autodiff", "manual", "manual_difference", "pallas", "cuda")
 
 
 def make_chains(
@@ -96,6 +98,10 @@ def make_chains(
         if grad == "pallas"
         else {}
     )
+    if grad == "cuda":  # its rows and noise are the XLA step's: the same chain up to the products' rounding
+        from benchmarks.kernels import cuda_sarah
+
+        kernel = cuda_sarah.sample_options(target, block=block)
     if noise == "counter" and not kernel:
         kernel = {"noise": pallas_sarah.counter_noise}
 
@@ -215,7 +221,9 @@ def main(argv=None) -> None:
         default=[-1],
         help="the manual gradient's multiply-and-reduce width (0: none; -1: the backend's default)",
     )
-    ap.add_argument("--block", type=int, nargs="+", default=[32], help="the Pallas kernel's steps per launch")
+    ap.add_argument(
+        "--block", type=int, nargs="+", default=[32], help="the Pallas and CUDA kernels' steps per launch"
+    )
     ap.add_argument("--warps", type=int, nargs="+", default=[8], help="the Pallas kernel's Triton warps")
     ap.add_argument(
         "--design",
@@ -269,6 +277,7 @@ def main(argv=None) -> None:
         for t in {
             "manual": args.thin,
             "manual_difference": args.thin,
+            "cuda": args.block,
             "pallas": [
                 (b, w, d, r)
                 for b in args.block
@@ -290,6 +299,8 @@ def main(argv=None) -> None:
     for unroll, draws, block, fused, (grad, precision, thin) in configs:
         if grad == "pallas":
             thin, (kblock, warps, design, krows) = -1, thin
+        elif grad == "cuda":
+            thin, kblock, warps, design, krows = -1, thin, 0, "", 0
         else:
             thin, kblock, warps, design, krows = (mlp_grad.default_thin() if thin < 0 else thin), 0, 0, "", 0
         fn = make_chains(
@@ -369,6 +380,7 @@ def main(argv=None) -> None:
                     "autodiff": f"autodiff ({precision})",
                     "manual": f"manual ({precision}, thin {thin})",
                     "manual_difference": f"manual difference ({precision}, thin {thin})",
+                    "cuda": f"cuda (tf32, block {kblock})",
                     "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design}"
                     + (f", rows {krows})" if design == "memory" else ")"),
                 }[grad] + (", per chain" if args.per_chain else "")

@@ -1,0 +1,112 @@
+"""The CUDA kernel (``benchmarks/kernels/cuda_sarah.py``) against its contract in XLA (``reference``) on
+random inputs: relative errors of ``v`` and of the parameters' move after a block of steps, for step
+counts 0 to the block, with the Reacher's model (8 -> 128 -> 128 -> 4) and minibatch cap (71 rows);
+``--time C...``: the kernel alone, microseconds a step at C chains (25 launches of full blocks in one
+XLA loop, the best of 5).
+
+    python3 benchmarks/studies/cuda_sarah_check.py [--chains 4] [--block 8] [--time 50 200] [--out FILE.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from benchmarks.kernels import cuda_sarah  # noqa: E402
+
+SIZES, B_CAP = (8, 128, 128, 4), 71
+
+
+def random_inputs(key, chains: int, block: int, batch: int):
+    """One block's inputs for ``chains`` chains (``cuda_sarah.reference``'s form, chain axis first)."""
+    d = 8 * 128 + 128 + 128 * 128 + 128 + 128 * 4 + 4
+    ks = jax.random.split(key, 7)
+    th0 = 0.3 * jax.random.normal(ks[0], (chains, d))
+    th1 = th0 + 1e-3 * jax.random.normal(ks[1], (chains, d))
+    v = 0.1 * jax.random.normal(ks[2], (chains, d))
+    x = jax.random.normal(ks[3], (chains, block, B_CAP, SIZES[0]))
+    y = jax.random.normal(ks[4], (chains, block, B_CAP, SIZES[-1]))
+    w = jnp.broadcast_to(jnp.where(jnp.arange(B_CAP) < batch, 1.0 / batch, 0.0), (chains, B_CAP))
+    eps = jax.random.normal(ks[5], (chains, block, d))
+    scalars = jnp.broadcast_to(jnp.asarray([1e-4, 1e-3, 4.0, 0.02]), (chains, 4))
+    return th0, th1, v, x, y, w, eps, scalars
+
+
+def _launches(kernel, launches, rest, th0, th1, v):
+    """``launches`` kernel calls in one XLA loop, the state carried."""
+    return jax.lax.fori_loop(0, launches, lambda _, st: kernel(*st, *rest), (th0, th1, v))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--chains", type=int, default=4)
+    ap.add_argument("--block", type=int, default=8)
+    ap.add_argument("--batch", type=int, default=50, help="rows with weight (of the cap's 71)")
+    ap.add_argument(
+        "--time", type=int, nargs="*", default=[], help="time the kernel alone at these chain counts"
+    )
+    ap.add_argument("--out")
+    args = ap.parse_args(argv)
+    inputs = random_inputs(jax.random.key(0), args.chains, args.block, args.batch)
+    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(8, 4, cuda_sarah.padded_rows(B_CAP))))
+    ref = jax.jit(jax.vmap(functools.partial(cuda_sarah.reference, SIZES)))
+    print(f"{jax.devices()[0].device_kind}, jax {jax.__version__}")
+    print("| steps | v rel. err | move rel. err | slot 0 | slot 1 |")
+    print("| --- | --- | --- | --- | --- |")
+    rows = []
+    for count in sorted({0, 1, 2, args.block // 2 + 1, args.block, args.block + 3}):
+        counts = jnp.full((args.chains,), count, jnp.int32)
+        got = [np.asarray(a, np.float64) for a in kernel(*inputs, counts)]
+        want = [np.asarray(a, np.float64) for a in ref(*inputs, counts)]
+        th0 = np.asarray(inputs[0], np.float64)
+
+        def rel(a, b):
+            return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-30))
+
+        row = {
+            "steps": count,
+            "v": rel(got[2], want[2]),
+            "move": rel(got[0] + got[1] - 2 * th0, want[0] + want[1] - 2 * th0),
+            "slot0": rel(got[0], want[0]),
+            "slot1": rel(got[1], want[1]),
+        }
+        rows.append(row)
+        print(
+            f"| {count} | {row['v']:.2e} | {row['move']:.2e} | {row['slot0']:.2e} | {row['slot1']:.2e} |",
+            flush=True,
+        )
+    timing = []
+    if args.time:
+        print("| chains | kernel us / step (its own launches, block of", args.block, "steps) |")
+        print("| --- | --- |")
+    for chains in args.time:
+        th0, th1, v, x, y, w, eps, scalars = random_inputs(jax.random.key(1), chains, args.block, args.batch)
+        counts = jnp.full((chains,), args.block, jnp.int32)
+        launches = 25
+        loop = jax.jit(functools.partial(_launches, kernel, launches, (x, y, w, eps, scalars, counts)))
+
+        jax.block_until_ready(loop(th0, th1, v))
+        best = float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter()
+            jax.block_until_ready(loop(th0, th1, v))
+            best = min(best, time.perf_counter() - t0)
+        us = 1e6 * best / (launches * args.block)
+        timing.append({"chains": chains, "us_per_step": us})
+        print(f"| {chains} | {us:.1f} |", flush=True)
+    if args.out:
+        meta = {"device": jax.devices()[0].device_kind, "jax": jax.__version__}
+        Path(args.out).write_text(json.dumps({**meta, "rows": rows, "timing": timing}))
+
+
+if __name__ == "__main__":
+    main()
