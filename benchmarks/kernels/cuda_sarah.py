@@ -36,7 +36,7 @@ from lapsrl_mjx.samplers import sarah_ld
 
 SOURCE = Path(__file__).resolve().parent / "cuda" / "sarah_mlp.cu"
 HIDDEN = 128
-MAX_ROWS, MAX_WIDTH = 128, 16
+MAX_ROWS, MAX_IN, MAX_OUT = 128, 15, 8  # the kernel's static limits (sarah_mlp.cu)
 _LOADED: dict[tuple[int, int, int], str] = {}
 
 
@@ -50,8 +50,8 @@ def check_target(target: MLPTarget) -> tuple[int, int]:
     sizes = tuple(int(s) for s in target.sizes)
     if len(sizes) != 4 or sizes[1:3] != (HIDDEN, HIDDEN):
         raise ValueError(f"the CUDA kernel runs MLPs (in, {HIDDEN}, {HIDDEN}, out), got {sizes}")
-    if not (1 <= sizes[0] <= MAX_WIDTH and 1 <= sizes[3] <= MAX_WIDTH):
-        raise ValueError(f"the CUDA kernel takes at most {MAX_WIDTH} inputs and outputs, got {sizes}")
+    if not (1 <= sizes[0] <= MAX_IN and 1 <= sizes[3] <= MAX_OUT):
+        raise ValueError(f"the CUDA kernel takes at most {MAX_IN} inputs and {MAX_OUT} outputs, got {sizes}")
     if target.activation != "tanh":
         raise ValueError(f"the CUDA kernel's activation is tanh, got {target.activation!r}")
     return sizes[0], sizes[3]

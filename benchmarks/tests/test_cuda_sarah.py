@@ -83,6 +83,8 @@ def test_a_wrong_slot_order_is_caught():
 def test_targets_the_kernel_cannot_run_are_refused():
     with pytest.raises(ValueError, match="128"):
         cuda_sarah.check_target(MLPTarget((8, 64, 64, 4), "tanh", 0.5, 0.3))
+    with pytest.raises(ValueError, match="outputs"):
+        cuda_sarah.check_target(MLPTarget((8, 128, 128, 9), "tanh", 0.5, 0.3))
     with pytest.raises(ValueError, match="tanh"):
         cuda_sarah.check_target(MLPTarget(SIZES, "relu", 0.5, 0.3))
     with pytest.raises(ValueError, match="rows"):
