@@ -3,12 +3,14 @@ XLA's FFI: up to ``block`` consecutive steps of every chain per launch, one thre
 
 The kernel runs the step of ``sarah_ld.py`` (the model of ``models/mlp_grad.py``: Gaussian likelihood of
 std ``std``, isotropic Gaussian prior of std ``prior_std``) with the three 128-wide products on the
-tensor cores (TF32 inputs, float32 accumulation). What it needs from XLA: the minibatch rows and the
-Gaussian noise of its steps, drawn here with the XLA step's keys (``fold_in(key, 2k + 1)`` and
-``fold_in(key, 2k)``), so a chain run with :func:`sample_options` is the XLA chain up to the products'
-rounding. The chain's state is two parameter slots used in turn and ``v``, updated in place (the FFI
-call aliases them to its outputs); under ``jax.vmap`` the call takes every chain at once (the chain
-axis is the kernel's grid).
+tensor cores (TF32 inputs, float32 accumulation). What it needs from XLA: the minibatch rows of its
+steps, drawn here with the XLA step's keys (``fold_in(key, 2k + 1)``). Its Gaussian noise it draws
+itself: Philox4x32-10 of (parameter, step) under two seed words of the chain's key, four normals a
+counter (:func:`kernel_noise` is the same noise in XLA). :func:`sample_options` gives the XLA steps of
+the chain (every epoch's full-gradient step) that noise too, so the chain is the XLA chain with
+``noise=`` :func:`noise` up to the products' rounding. The chain's state is two parameter slots used in
+turn and ``v``, updated in place (the FFI call aliases them to its outputs); under ``jax.vmap`` the call
+takes every chain at once (the chain axis is the kernel's grid).
 
 :func:`reference` is the kernel's contract in XLA (the same inputs, the same outputs): CPU tests drive
 :func:`inner` with it (``benchmarks/tests/test_cuda_sarah.py``), and on a GPU the kernel is checked
@@ -19,6 +21,7 @@ headers; the library is cached under ``$LAPSRL_CUDA_CACHE`` (default ``~/.cache/
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
@@ -28,16 +31,17 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from benchmarks.kernels.pallas_sarah import MLPTarget
+from benchmarks.kernels.pallas_sarah import MLPTarget, noise_seed
 from lapsrl_mjx.data import buffer
 from lapsrl_mjx.models import mlp_grad
 from lapsrl_mjx.samplers import sarah_ld
 
 SOURCE = Path(__file__).resolve().parent / "cuda" / "sarah_mlp.cu"
 HIDDEN = 128
-MAX_ROWS, MAX_IN, MAX_OUT = 128, 15, 8  # the kernel's static limits (sarah_mlp.cu)
-_LOADED: dict[tuple[int, int, int], str] = {}
+MAX_ROWS, MAX_IN, MAX_OUT = 96, 15, 8  # the kernel's static limits (sarah_mlp.cu)
+_LOADED: dict[tuple, tuple[str, ctypes.CDLL]] = {}
 
 
 def padded_rows(b_cap: int) -> int:
@@ -57,8 +61,92 @@ def check_target(target: MLPTarget) -> tuple[int, int]:
     return sizes[0], sizes[3]
 
 
-def build(in_dim: int, out_dim: int, rows: int, cache: Path | None = None) -> Path:
-    """The kernel's shared library for these sizes (built with ``nvcc`` unless cached)."""
+_PHILOX_M = (0xD2511F53, 0xCD9E8D57)
+_PHILOX_W = (0x9E3779B9, 0xBB67AE85)
+
+
+def _mulhilo(m: int, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The high and low words of the 64-bit product ``m * x`` (uint32 ``x``), in 16-bit halves (no x64)."""
+    u16 = jnp.uint32(0xFFFF)
+    m1, m0 = jnp.uint32(m >> 16), jnp.uint32(m & 0xFFFF)
+    x1, x0 = x >> 16, x & u16
+    low, mid_a, mid_b = m0 * x0, m1 * x0, m0 * x1
+    carry = ((low >> 16) + (mid_a & u16) + (mid_b & u16)) >> 16
+    return m1 * x1 + (mid_a >> 16) + (mid_b >> 16) + carry, jnp.uint32(m) * x
+
+
+def philox(c0, c1, k0, k1, c2=0, c3=0) -> tuple[jax.Array, ...]:
+    """Philox4x32-10 of the counter ``(c0, c1, c2, c3)`` under the key ``(k0, k1)`` (uint32, broadcast;
+    the kernel's counters are ``(parameter, step, 0, 0)``)."""
+    words = (
+        jnp.asarray(np.uint32(a) if isinstance(a, int) else a).astype(jnp.uint32)
+        for a in (c0, c1, c2, c3, k0, k1)
+    )
+    c0, c1, c2, c3, k0, k1 = jnp.broadcast_arrays(*words)
+    for _ in range(10):
+        hi0, lo0 = _mulhilo(_PHILOX_M[0], c0)
+        hi1, lo1 = _mulhilo(_PHILOX_M[1], c2)
+        c0, c1, c2, c3 = hi1 ^ c1 ^ k0, lo1, hi0 ^ c3 ^ k1, lo0
+        k0, k1 = k0 + jnp.uint32(_PHILOX_W[0]), k1 + jnp.uint32(_PHILOX_W[1])
+    return c0, c1, c2, c3
+
+
+def _box_muller(a: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
+    scale = 1.0 / (1 << 24)
+    u1 = 1.0 - (a >> 8).astype(jnp.float32) * scale  # (0, 1]
+    u2 = (b >> 8).astype(jnp.float32) * scale  # [0, 1)
+    r = jnp.sqrt(-2.0 * jnp.log(u1))
+    return r * jnp.cos((2.0 * np.pi) * u2), r * jnp.sin((2.0 * np.pi) * u2)
+
+
+@functools.cache
+def noise_layout(in_dim: int, out_dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(anchor, slot)`` of every parameter: its normal is normal ``slot`` of the four that Philox of the
+    counter ``(anchor, step)`` gives. A layer's ``[in][out]`` matrix (W1 with b1 as its last row, W2, W3)
+    groups the entries ``(r, c), (r, c + 1), (r + 8, c), (r + 8, c + 1)`` (``r mod 16 < 8``, ``c`` even),
+    b2 the entries ``u, u + 1, u + 8, u + 9``, b3 has one counter an entry: the kernel's threads' tiles."""
+    anchors, slots, at = [], [], 0
+    for rows, cols in ((in_dim + 1, HIDDEN), (HIDDEN, HIDDEN), (HIDDEN, 0), (HIDDEN, out_dim)):
+        if cols == 0:  # b2, as a vector
+            u = np.arange(rows)
+            up = (u % 16) >= 8
+            anchors.append(at + ((u - 8 * up) & ~1))
+            slots.append(2 * up + (u & 1))
+            at += rows
+            continue
+        r, c = np.divmod(np.arange(rows * cols), cols)
+        up = (r % 16) >= 8
+        anchors.append(at + (r - 8 * up) * cols + (c & ~1))
+        slots.append(2 * up + (c & 1))
+        at += rows * cols
+    anchors.append(at + np.arange(out_dim))  # b3
+    slots.append(np.zeros(out_dim, np.int64))
+    return np.concatenate(anchors).astype(np.int32), np.concatenate(slots).astype(np.int32)
+
+
+def kernel_noise(in_dim: int, out_dim: int, seed: jax.Array, step: jax.Array) -> jax.Array:
+    """The kernel's normals at ``step`` for the seed words ``seed`` (uint32 ``[2]``): ``[parameters]``."""
+    anchor, slot = noise_layout(in_dim, out_dim)
+    words = philox(anchor, step, seed[0], seed[1])
+    z = jnp.stack([*_box_muller(*words[:2]), *_box_muller(*words[2:])], axis=-1)
+    return jnp.take_along_axis(z, jnp.asarray(slot)[:, None], axis=-1)[:, 0]
+
+
+def noise(target: MLPTarget) -> Callable:
+    """``sarah_ld.sample(noise=...)``: the kernel's noise in the XLA steps (the seed from the chain's key)."""
+    in_dim, out_dim = check_target(target)
+
+    def draw(key, step, shape, dtype):
+        return kernel_noise(in_dim, out_dim, noise_seed(key), step).reshape(shape).astype(dtype)
+
+    return draw
+
+
+def build(
+    in_dim: int, out_dim: int, rows: int, cache: Path | None = None, defines: tuple[str, ...] = ()
+) -> Path:
+    """The kernel's shared library for these sizes (built with ``nvcc`` unless cached); ``defines``:
+    extra macros (``SARAH_PROF``: the phase clocks of block 0, read with :func:`profile_counters`)."""
     if rows % 16 or not 16 <= rows <= MAX_ROWS:
         raise ValueError(f"rows must be a multiple of 16 in [16, {MAX_ROWS}], got {rows}")
     nvcc = shutil.which("nvcc") or "/usr/local/cuda/bin/nvcc"
@@ -75,6 +163,7 @@ def build(in_dim: int, out_dim: int, rows: int, cache: Path | None = None) -> Pa
         f"-DOUT_DIM={out_dim}",
         f"-DROWS={rows}",
         f"-I{jax.ffi.include_dir()}",
+        *(f"-D{d}" for d in defines),
     ]
     tag = hashlib.sha256(SOURCE.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
     cache = Path(cache or os.environ.get("LAPSRL_CUDA_CACHE", Path.home() / ".cache/lapsrl_mjx/cuda"))
@@ -87,41 +176,55 @@ def build(in_dim: int, out_dim: int, rows: int, cache: Path | None = None) -> Pa
     return lib
 
 
-def register(in_dim: int, out_dim: int, rows: int) -> str:
+def register(in_dim: int, out_dim: int, rows: int, defines: tuple[str, ...] = ()) -> str:
     """The FFI target's name for these sizes, built and registered with XLA once a process."""
-    sizes = (in_dim, out_dim, rows)
-    if sizes not in _LOADED:
-        lib = ctypes.cdll.LoadLibrary(str(build(*sizes)))
-        name = f"lapsrl_sarah_mlp_steps_{in_dim}_{out_dim}_{rows}"
+    key = (in_dim, out_dim, rows, tuple(defines))
+    if key not in _LOADED:
+        lib = ctypes.cdll.LoadLibrary(str(build(in_dim, out_dim, rows, defines=tuple(defines))))
+        name = "_".join(["lapsrl_sarah_mlp_steps", str(in_dim), str(out_dim), str(rows), *defines]).lower()
         jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(lib.SarahMlpSteps), platform="CUDA")
-        _LOADED[sizes] = name
-    return _LOADED[sizes]
+        _LOADED[key] = (name, lib)
+    return _LOADED[key][0]
 
 
-def cuda_steps(in_dim: int, out_dim: int, rows: int) -> Callable:
-    """``fn(th0, th1, v, x, y, w, eps, scalars, count) -> (th0, th1, v)``: the kernel (:func:`reference`'s
+def profile_counters(
+    in_dim: int, out_dim: int, rows: int, defines: tuple[str, ...] = ("SARAH_PROF",)
+) -> list[int]:
+    """The ``SARAH_PROF`` build's counters (clock cycles a phase, summed; the last: steps), reset after
+    reading; the device must be idle."""
+    lib = _LOADED[(in_dim, out_dim, rows, tuple(defines))][1]
+    out = (ctypes.c_ulonglong * 32)()
+    err = lib.sarah_prof_read(out, 1)
+    if err:
+        raise RuntimeError(f"sarah_prof_read: CUDA error {err}")
+    return list(out)
+
+
+def cuda_steps(in_dim: int, out_dim: int, rows: int, defines: tuple[str, ...] = ()) -> Callable:
+    """``fn(th0, th1, v, x, y, w, seed, scalars, count) -> (th0, th1, v)``: the kernel (:func:`reference`'s
     contract)."""
-    name = register(in_dim, out_dim, rows)
+    name = register(in_dim, out_dim, rows, defines)
 
-    def fn(th0, th1, v, x, y, w, eps, scalars, count):
+    def fn(th0, th1, v, x, y, w, seed, scalars, count):
         shape = jax.ShapeDtypeStruct(th0.shape, th0.dtype)
         call = jax.ffi.ffi_call(
             name, (shape, shape, shape), vmap_method="broadcast_all", input_output_aliases={0: 0, 1: 1, 2: 2}
         )
-        return call(th0, th1, v, x, y, w, eps, scalars, count.astype(jnp.int32))
+        return call(th0, th1, v, x, y, w, seed.astype(jnp.uint32), scalars, count.astype(jnp.int32))
 
     return fn
 
 
-def reference(sizes, th0, th1, v, x, y, w, eps, scalars, count):
+def reference(sizes, th0, th1, v, x, y, w, seed, scalars, count):
     """The kernel's contract in XLA, for one chain: ``min(count, U)`` steps from ``th0`` (the iterate)
     and ``th1`` (the previous one); step ``s`` uses rows ``x[s], y[s]`` (``[U, b_cap, in/out]``), their
-    weights ``w [b_cap]`` and noise ``eps[s]``; ``scalars = (eta, noise_scale, 1/std^2, 1/(prior_std^2
-    gamma))``. The new iterate overwrites the previous one's slot: after an odd number of steps ``th1``
-    holds the iterate."""
+    weights ``w [b_cap]`` and the noise :func:`kernel_noise` of ``seed[:2]`` at step ``seed[2] + s``
+    (uint32 ``[3]``); ``scalars = (eta, noise_scale, 1/std^2, 1/(prior_std^2 gamma))``. The new iterate
+    overwrites the previous one's slot: after an odd number of steps ``th1`` holds the iterate."""
     eta, noise_scale, inv_var, prior_pull = scalars
     std = jax.lax.rsqrt(inv_var)
-    steps = jnp.minimum(count, eps.shape[0])
+    steps = jnp.minimum(count, x.shape[0])
+    seed = jnp.asarray(seed).astype(jnp.uint32)
 
     def body(s, carry):
         cur, prv, vel = carry
@@ -130,7 +233,8 @@ def reference(sizes, th0, th1, v, x, y, w, eps, scalars, count):
             jnp.stack([cur, prv]), *rows, w, sizes=sizes, std=std, precision="highest", signs=(1.0, -1.0)
         )
         vel = vel - g + (cur - prv) * prior_pull
-        new = cur - eta * vel + noise_scale * jax.lax.dynamic_index_in_dim(eps, s, keepdims=False)
+        eps = kernel_noise(sizes[0], sizes[-1], seed[:2], seed[2] + s.astype(jnp.uint32))
+        new = cur - eta * vel + noise_scale * eps
         return new, cur, vel
 
     cur, prv, vel = jax.lax.fori_loop(0, steps, body, (th0, th1, v))
@@ -151,14 +255,12 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
             raise ValueError(f"the CUDA kernel takes minibatches of at most {MAX_ROWS} rows, got {b_cap}")
         fn = steps_fn or cuda_steps(in_dim, out_dim, padded_rows(b_cap))
         steps = state.step + jnp.arange(block, dtype=jnp.int32)
-        # the XLA step's draws: minibatch of step k from fold_in(key, 2k + 1), noise from fold_in(key, 2k)
+        # the XLA step's minibatches: step k's from fold_in(key, 2k + 1); the noise's seed words from the key
         idx = jax.vmap(lambda k: buffer.uniform_indices(jax.random.fold_in(key, 2 * k + 1), ctx.n, b_cap))(
             steps
         )
         dtype = state.position.dtype
-        eps = jax.vmap(
-            lambda k: jax.random.normal(jax.random.fold_in(key, 2 * k), state.position.shape, dtype)
-        )(steps)
+        seed = jnp.concatenate([noise_seed(key), state.step[None].astype(jnp.uint32)])
         inv_var = 1.0 / jnp.square(jnp.asarray(target.std, dtype))
         prior_pull = 1.0 / (jnp.square(jnp.asarray(target.prior_std, dtype)) * ctx.gamma)
         scalars = jnp.stack([ctx.eta, ctx.noise_scale, inv_var, prior_pull]).astype(dtype)
@@ -170,7 +272,7 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
             ctx.data["x"][idx],
             ctx.data["y"][idx],
             ctx.batch_w,
-            eps,
+            seed,
             scalars,
             count,
         )
@@ -184,5 +286,6 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
 
 
 def sample_options(target: MLPTarget, **kwargs) -> dict:
-    """``sarah_ld.sample``'s keyword arguments that run its minibatch steps in the kernel (:func:`inner`)."""
-    return {"inner": inner(target, **kwargs)}
+    """``sarah_ld.sample``'s keyword arguments that run its minibatch steps in the kernel (:func:`inner`)
+    and give its other steps the kernel's noise (:func:`noise`)."""
+    return {"inner": inner(target, **kwargs), "noise": noise(target)}

@@ -2,9 +2,12 @@
 random inputs: relative errors of ``v`` and of the parameters' move after a block of steps, for step
 counts 0 to the block, with the Reacher's model (8 -> 128 -> 128 -> 4) and minibatch cap (71 rows);
 ``--time C...``: the kernel alone, microseconds a step at C chains (25 launches of full blocks in one
-XLA loop, the best of 5).
+XLA loop, the best of 5); ``--profile C...``: where a step's time goes at C chains (the ``SARAH_PROF``
+build: block 0's clock cycles from one block barrier to the next, a phase each, summed over the timed
+launches; its extra barriers make it a little slower than the kernel).
 
-    python3 benchmarks/studies/cuda_sarah_check.py [--chains 4] [--block 8] [--time 50 200] [--out FILE.json]
+    python3 benchmarks/studies/cuda_sarah_check.py [--chains 4] [--block 8] [--time 50 200] [--profile 50]
+        [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -24,6 +27,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from benchmarks.kernels import cuda_sarah  # noqa: E402
 
 SIZES, B_CAP = (8, 128, 128, 4), 71
+STAGES = [
+    "load (W2 cp.async, the rest, the rows)",
+    "layer 1: tanh(X W1 + b1)",
+    "layer 2: tanh(H1 W2 + b2)",
+    "layer 3 and dy",
+    "grad W3, b3",
+    "dZ2 = dy W3^T (1 - H2^2)",
+    "grad W2 (H1^T dZ2), b2",
+    "dZ1 product: dZ2 W2^T",
+    "dZ1 write: (1 - H1^2)",
+    "grad W1, b1 ([X 1]^T dZ1)",
+]
+PHASES = [f"theta_k: {n}" for n in STAGES] + [f"theta_k-1: {n}" for n in STAGES]
+PHASES += ["update: W2", "update: W1, W3, biases"]
 
 
 def random_inputs(key, chains: int, block: int, batch: int):
@@ -36,14 +53,50 @@ def random_inputs(key, chains: int, block: int, batch: int):
     x = jax.random.normal(ks[3], (chains, block, B_CAP, SIZES[0]))
     y = jax.random.normal(ks[4], (chains, block, B_CAP, SIZES[-1]))
     w = jnp.broadcast_to(jnp.where(jnp.arange(B_CAP) < batch, 1.0 / batch, 0.0), (chains, B_CAP))
-    eps = jax.random.normal(ks[5], (chains, block, d))
+    seed = jax.random.bits(ks[5], (chains, 3), jnp.uint32)  # the noise's seed words and first step
     scalars = jnp.broadcast_to(jnp.asarray([1e-4, 1e-3, 4.0, 0.02]), (chains, 4))
-    return th0, th1, v, x, y, w, eps, scalars
+    return th0, th1, v, x, y, w, seed, scalars
 
 
 def _launches(kernel, launches, rest, th0, th1, v):
     """``launches`` kernel calls in one XLA loop, the state carried."""
     return jax.lax.fori_loop(0, launches, lambda _, st: kernel(*st, *rest), (th0, th1, v))
+
+
+def _time(kernel, chains: int, block: int, batch: int) -> float:
+    """Microseconds a step of ``kernel`` at ``chains`` chains, full blocks (the best of 5 loops)."""
+    th0, th1, v, x, y, w, seed, scalars = random_inputs(jax.random.key(1), chains, block, batch)
+    counts = jnp.full((chains,), block, jnp.int32)
+    launches = 25
+    loop = jax.jit(functools.partial(_launches, kernel, launches, (x, y, w, seed, scalars, counts)))
+    jax.block_until_ready(loop(th0, th1, v))
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        jax.block_until_ready(loop(th0, th1, v))
+        best = min(best, time.perf_counter() - t0)
+    return 1e6 * best / (launches * block)
+
+
+def profile(chains: int, block: int, batch: int, defines: tuple[str, ...] = ()) -> dict:
+    """The ``SARAH_PROF`` build at ``chains`` chains: its time a step and each phase's cycles a step."""
+    rows = cuda_sarah.padded_rows(B_CAP)
+    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(8, 4, rows, ("SARAH_PROF", *defines))))
+    us = _time(kernel, chains, block, batch)
+    counters = cuda_sarah.profile_counters(8, 4, rows, ("SARAH_PROF", *defines))
+    steps = counters[-1]
+    cycles = [c / steps for c in counters[: len(PHASES)]]
+    total = sum(cycles)
+    print(f"| phase ({chains} chains; {us:.1f} us a step, {total:.0f} cycles) | cycles a step | share |")
+    print("| --- | --- | --- |")
+    for name, cyc in zip(PHASES, cycles, strict=True):
+        print(f"| {name} | {cyc:.0f} | {100 * cyc / total:.1f}% |")
+    return {
+        "chains": chains,
+        "us_per_step": us,
+        "steps": steps,
+        "cycles": dict(zip(PHASES, cycles, strict=True)),
+    }
 
 
 def main(argv=None) -> None:
@@ -54,10 +107,16 @@ def main(argv=None) -> None:
     ap.add_argument(
         "--time", type=int, nargs="*", default=[], help="time the kernel alone at these chain counts"
     )
+    ap.add_argument(
+        "--profile", type=int, nargs="*", default=[], help="profile the phases at these chain counts"
+    )
+    ap.add_argument(
+        "--define", nargs="*", default=[], help="macros for the kernel's build (NAME or NAME=VALUE)"
+    )
     ap.add_argument("--out")
     args = ap.parse_args(argv)
     inputs = random_inputs(jax.random.key(0), args.chains, args.block, args.batch)
-    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(8, 4, cuda_sarah.padded_rows(B_CAP))))
+    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(8, 4, cuda_sarah.padded_rows(B_CAP), tuple(args.define))))
     ref = jax.jit(jax.vmap(functools.partial(cuda_sarah.reference, SIZES)))
     print(f"{jax.devices()[0].device_kind}, jax {jax.__version__}")
     print("| steps | v rel. err | move rel. err | slot 0 | slot 1 |")
@@ -89,23 +148,13 @@ def main(argv=None) -> None:
         print("| chains | kernel us / step (its own launches, block of", args.block, "steps) |")
         print("| --- | --- |")
     for chains in args.time:
-        th0, th1, v, x, y, w, eps, scalars = random_inputs(jax.random.key(1), chains, args.block, args.batch)
-        counts = jnp.full((chains,), args.block, jnp.int32)
-        launches = 25
-        loop = jax.jit(functools.partial(_launches, kernel, launches, (x, y, w, eps, scalars, counts)))
-
-        jax.block_until_ready(loop(th0, th1, v))
-        best = float("inf")
-        for _ in range(5):
-            t0 = time.perf_counter()
-            jax.block_until_ready(loop(th0, th1, v))
-            best = min(best, time.perf_counter() - t0)
-        us = 1e6 * best / (launches * args.block)
+        us = _time(kernel, chains, args.block, args.batch)
         timing.append({"chains": chains, "us_per_step": us})
         print(f"| {chains} | {us:.1f} |", flush=True)
+    profiles = [profile(chains, args.block, args.batch, tuple(args.define)) for chains in args.profile]
     if args.out:
-        meta = {"device": jax.devices()[0].device_kind, "jax": jax.__version__}
-        Path(args.out).write_text(json.dumps({**meta, "rows": rows, "timing": timing}))
+        meta = {"device": jax.devices()[0].device_kind, "jax": jax.__version__, "defines": args.define}
+        Path(args.out).write_text(json.dumps({**meta, "rows": rows, "timing": timing, "profiles": profiles}))
 
 
 if __name__ == "__main__":

@@ -31,8 +31,10 @@ from benchmarks.tools import hlo_fusions  # noqa: E402
 from benchmarks.tools.profiling import format_profile, profile_call, summarise  # noqa: E402, F401
 from lapsrl_mjx.samplers import sampler_settings  # noqa: E402
 
-# the Pallas kernel's setting profiled: its second design at its best on an H100 (docs/performance.md)
+# the Pallas kernel's setting profiled: its second design at its best on an H100 (docs/performance.md);
+# the CUDA kernel's: 8 steps a launch (the unroll of the sweep's loop)
 PALLAS = {"block": 64, "warps": 8, "design": "memory", "rows": 32}
+CUDA = {"block": 8}
 
 
 def profile(
@@ -49,7 +51,7 @@ def profile(
     per_chain: bool = False,
     hlo: bool = False,
 ) -> dict:
-    kernel = PALLAS if grad == "pallas" else {}
+    kernel = {"pallas": PALLAS, "cuda": CUDA}.get(grad, {})
     fn = mlp_chain.make_chains(
         steps, grad_block or None, False, unroll, grad, precision, per_chain=per_chain, draws=draws, **kernel
     )
@@ -87,8 +89,8 @@ def main(argv=None) -> None:
         default=["autodiff"],
         choices=mlp_chain.GRADS,
         help="jax.grad, the hand-written gradient (models/mlp_grad.py), with the minibatch difference "
-        "formed inside its pass, or the Pallas kernel "
-        f"({', '.join(f'{k} {v}' for k, v in PALLAS.items())})",
+        "formed inside its pass, the Pallas kernel "
+        f"({', '.join(f'{k} {v}' for k, v in PALLAS.items())}), or the CUDA kernel (block {CUDA['block']})",
     )
     ap.add_argument("--precision", default="highest", choices=("default", "highest"))
     ap.add_argument(

@@ -12,10 +12,11 @@ minibatch gradients in one pass over the stacked pair, the thin layers as multip
 ``sampler.kernel = "manual_difference"``), whose layers, like jax.grad's, run at ``--precision``
 (``models/mlp.PRECISIONS``: ``highest`` float32, ``default`` XLA's choice, ``tf32`` TF32 tensor cores),
 the CUDA kernel of ``benchmarks/kernels/cuda_sarah.py`` (``--grad cuda``: ``--block`` minibatch steps of
-every chain per launch, the XLA step's rows and noise, so its checksum is the XLA rows' up to the
-products' rounding) and the Pallas kernel of ``benchmarks/kernels/pallas_sarah.py`` (``--grad pallas``: up to
-``--block`` minibatch steps of a chain per launch, its own counter-based noise, so its checksum
-differs from the XLA rows' unless those run with ``--noise counter``, the kernel's noise in XLA).
+every chain per launch, the XLA step's rows and its own Philox noise, so its checksum is that of XLA
+rows run with ``--noise cuda``, the kernel's noise in XLA, up to the products' rounding) and the Pallas
+kernel of ``benchmarks/kernels/pallas_sarah.py`` (``--grad pallas``: up to ``--block`` minibatch steps
+of a chain per launch, its own counter-based noise, so its checksum differs from the XLA rows' unless
+those run with ``--noise counter``, the kernel's noise in XLA).
 ``--fused 1``, ``--grad manual`` and ``--grad pallas`` are not the package sampler's settings: built
 here from ``sarah_ld.sample``'s arguments. ``--draws`` says when an unrolled block of minibatch steps
 draws its rows and noise (``sampler_settings.DRAWS``: step by step, or the block's rows and noise at
@@ -98,12 +99,15 @@ def make_chains(
         if grad == "pallas"
         else {}
     )
-    if grad == "cuda":  # its rows and noise are the XLA step's: the same chain up to the products' rounding
+    if grad == "cuda" or noise == "cuda":  # its rows are the XLA step's; its noise is XLA's with --noise cuda
         from benchmarks.kernels import cuda_sarah
 
-        kernel = cuda_sarah.sample_options(target, block=block)
+        if grad == "cuda":
+            kernel = cuda_sarah.sample_options(target, block=block)
     if noise == "counter" and not kernel:
         kernel = {"noise": pallas_sarah.counter_noise}
+    if noise == "cuda" and not kernel:
+        kernel = {"noise": cuda_sarah.noise(target)}
 
     def log_prior(theta):
         return priors.log_prior(priors.Gaussian(0.0, 0.1), theta)
@@ -236,8 +240,8 @@ def main(argv=None) -> None:
     ap.add_argument(
         "--noise",
         default="default",
-        choices=("default", "counter"),
-        help="XLA rows' noise (counter: the kernel's)",
+        choices=("default", "counter", "cuda"),
+        help="XLA rows' noise (counter: the Pallas kernel's, cuda: the CUDA kernel's)",
     )
     ap.add_argument(
         "--per-chain",
@@ -367,7 +371,7 @@ def main(argv=None) -> None:
                     "warps": warps,
                     "design": design,
                     "rows": krows,
-                    "noise": "counter" if grad == "pallas" else args.noise,
+                    "noise": {"pallas": "counter", "cuda": "cuda"}.get(grad, args.noise),
                     "chains": chains,
                     "n": n_rows,
                     "per_chain": args.per_chain,

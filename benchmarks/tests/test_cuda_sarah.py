@@ -1,5 +1,7 @@
-"""The CUDA kernel's driver and contract (benchmarks/kernels/cuda_sarah.py): on the CPU, ``inner`` driven
-by the contract's XLA form runs the XLA step's chain; on a GPU (with nvcc), the kernel matches it."""
+"""The CUDA kernel's driver, noise and contract (benchmarks/kernels/cuda_sarah.py): on the CPU, the noise's
+Philox is the published one and its normals are standard and independent, and ``inner`` driven by the
+contract's XLA form runs the XLA step's chain with that noise; on a GPU (with nvcc), the kernel matches
+its contract."""
 
 import functools
 import shutil
@@ -35,7 +37,8 @@ def _chain(steps_fn=None, block=3, num_steps=23, n=60):
         opts = {
             "loglik_grad_difference": mlp_grad.loglik_grad_fn(
                 SIZES, 0.5, "tanh", "highest", signs=(1.0, -1.0)
-            )
+            ),
+            "noise": cuda_sarah.noise(TARGET),
         }
     else:
         opts = cuda_sarah.sample_options(TARGET, block=block, steps_fn=steps_fn)
@@ -52,6 +55,49 @@ def _chain(steps_fn=None, block=3, num_steps=23, n=60):
         **opts,
     )
     return np.concatenate([np.ravel(a) for a in jax.tree.leaves(theta)]), like
+
+
+def test_philox_is_the_published_philox4x32_10():
+    # Random123's known-answer vectors for philox4x32-10: (counter, key) -> output
+    m = 0xFFFFFFFF
+    cases = [
+        ((0, 0, 0, 0), (0, 0), (0x6627E8D5, 0xE169C58D, 0xBC57AC4C, 0x9B00DBD8)),
+        ((m, m, m, m), (m, m), (0x408F276D, 0x41C83B0E, 0xA20BC7C6, 0x6D5451FD)),
+        (
+            (0x243F6A88, 0x85A308D3, 0x13198A2E, 0x03707344),
+            (0xA4093822, 0x299F31D0),
+            (0xD16CFE09, 0x94FDCCEB, 0x5001E420, 0x24126EA1),
+        ),
+    ]
+    for (c0, c1, c2, c3), (k0, k1), want in cases:
+        got = cuda_sarah.philox(c0, c1, k0, k1, c2, c3)
+        assert tuple(int(w) for w in got) == want
+
+
+def test_every_parameter_draws_its_own_normal():
+    anchor, slot = cuda_sarah.noise_layout(8, 4)
+    d = 8 * 128 + 128 + 128 * 128 + 128 + 128 * 4 + 4
+    assert anchor.shape == (d,) and anchor.min() >= 0 and anchor.max() < d
+    assert len(set(zip(anchor.tolist(), slot.tolist(), strict=True))) == d  # no normal used twice
+    seed = jnp.asarray([7, 11], jnp.uint32)
+    z = np.asarray(jax.vmap(lambda k: cuda_sarah.kernel_noise(8, 4, seed, k))(jnp.arange(4)), np.float64)
+    other = np.asarray(cuda_sarah.kernel_noise(8, 4, jnp.asarray([7, 12], jnp.uint32), 0), np.float64)
+    n = z.size
+    assert abs(z.mean()) < 4 / np.sqrt(n) and abs(z.var() - 1) < 4 * np.sqrt(2 / n)
+    share = np.mean(np.abs(z) > 2)  # the normal's tails: P(|z| > 2) = 0.0455
+    assert abs(share - 0.0455) < 4 * np.sqrt(0.0455 * 0.9545 / n)
+
+    def uncorrelated(a, b):
+        assert abs(np.corrcoef(a, b)[0, 1]) < 4 / np.sqrt(len(a))
+
+    uncorrelated(z[0], z[1])  # two steps
+    uncorrelated(z[0], other)  # two seeds
+    full = np.flatnonzero(np.bincount(anchor, minlength=d) == 4)  # the counters whose four normals are used
+    grid = np.full((d, 4), np.nan)
+    grid[anchor, slot] = z[0]
+    for i in range(4):  # the four normals of a counter
+        for j in range(i + 1, 4):
+            uncorrelated(grid[full, i], grid[full, j])
 
 
 def test_inner_with_the_contract_runs_the_xla_chain():
@@ -89,6 +135,8 @@ def test_targets_the_kernel_cannot_run_are_refused():
         cuda_sarah.check_target(MLPTarget(SIZES, "relu", 0.5, 0.3))
     with pytest.raises(ValueError, match="rows"):
         cuda_sarah.build(8, 4, 72)
+    with pytest.raises(ValueError, match="rows"):  # 112 rows' activations do not fit a block's shared memory
+        cuda_sarah.build(8, 4, 112)
 
 
 @pytest.mark.skipif(

@@ -8,13 +8,16 @@
 // (sarah_ld.py's minibatch step, the prior's gradient written out). The three 128-wide products of a
 // point, and the thin first and last layers (padded to 16 inputs and 8 outputs, the biases of the first
 // as a column of ones), run on the tensor cores (mma.sync m16n8k8, TF32 inputs, float32 accumulation);
-// the activations and the update on the CUDA cores. The chain's state stays in global memory (L2 at these sizes):
-// two parameter slots used in turn (the new iterate overwrites the previous one), and v. The rows of
-// every step's minibatch, their weights and the Gaussian noise are the caller's (XLA's, drawn with the
-// keys of the XLA step). Registered with XLA as an FFI custom call (cuda_sarah.py builds and calls it).
+// the activations and the update on the CUDA cores. The operands the products share are stored in shared
+// memory rounded to TF32 (W2 stays float32: the update reads the previous iterate's from there). The
+// chain's state stays in global memory (L2 at these sizes): two parameter slots used in turn (the new
+// iterate overwrites the previous one), and v. The rows of every step's minibatch and their weights are
+// the caller's (XLA's, drawn with the keys of the XLA step); the Gaussian noise is drawn here, Philox4x32-10
+// of (parameter, step) under the chain's seed, Box-Muller, four normals a counter (cuda_sarah.py has the
+// same noise in XLA). Registered with XLA as an FFI custom call (cuda_sarah.py builds and calls it).
 //
 // Compile-time sizes: IN_DIM (at most 15), OUT_DIM (at most 8) and ROWS, the minibatch cap padded to a
-// multiple of 16 (at most 128).
+// multiple of 16 (at most 96: a block's shared memory, 227 KB on sm_90, holds the rows' activations).
 
 #include <cstdint>
 #include <cuda_runtime.h>
@@ -36,12 +39,13 @@ namespace ffi = xla::ffi;
 constexpr int IN = IN_DIM, OUT = OUT_DIM, H = 128, RP = ROWS;
 constexpr int NT = 256;   // threads: 8 warps
 constexpr int LD = 136;   // row stride (floats) of the [RP][H] activations in shared memory
-constexpr int LDW = 132;  // row stride of W2 [H][H] in shared memory
+constexpr int LDW = 132;  // row stride of W2 [H][H] and of [W1; b1] [XK][H] in shared memory
+constexpr int LDX = 24;   // row stride of the rows' inputs [RP][XK]
 constexpr int XK = 16;    // the first layer's padded inputs: IN, a column of ones (its bias), zeros
 constexpr int YK = 8;     // the last layer's padded outputs
 constexpr int OW1 = 0, OB1 = IN * H, OW2 = OB1 + H, OB2 = OW2 + H * H, OW3 = OB2 + H, OB3 = OW3 + H * OUT;
 constexpr int D = OB3 + OUT;  // parameters
-static_assert(RP % 16 == 0 && RP <= 128, "ROWS: a multiple of 16, at most 128");
+static_assert(RP % 16 == 0 && RP <= 96, "ROWS: a multiple of 16, at most 96 (shared memory)");
 static_assert(IN < XK && OUT <= YK, "IN_DIM at most 15, OUT_DIM at most 8");
 static_assert(NT == 2 * H, "two threads a hidden unit");
 
@@ -49,15 +53,17 @@ struct Smem {
   float w2[H * LDW];
   float a1[RP * LD];  // H1, then dZ1
   float a2[RP * LD];  // H2, then dZ2
-  float w1[XK * H];   // W1 [IN][H], then b1, then zeros
+  float w1[XK * LDW]; // W1 [IN][H], then b1, then zeros
   float b2[H];
   float w3[H * YK];   // W3 [H][OUT] padded with zero columns
   float b3[YK];
-  float x[RP * XK];   // the rows' inputs, a one, zeros
-  float y[RP * YK];
+  float x[2][RP * LDX];  // the rows' inputs, a one, zeros (two buffers: a step's, the next one's)
+  float y[2][RP * YK];
   float dy[RP * YK];
   float wr[RP];
 };
+
+static_assert(sizeof(Smem) <= 227 * 1024, "shared memory: at most 227 KB a block (sm_90)");
 
 __device__ __forceinline__ uint32_t tf32(float f) {
   uint32_t r;
@@ -73,11 +79,66 @@ __device__ __forceinline__ void mma_tf32(float* c, const uint32_t* a, const uint
       : "r"(a[0]), "r"(a[1]), "r"(a[2]), "r"(a[3]), "r"(b[0]), "r"(b[1]));
 }
 
+// x rounded to TF32 (to nearest, ties away), as a float: operands stored this way need no conversion in
+// the products' inner loops
+__device__ __forceinline__ float round_tf32(float x) { return __uint_as_float(tf32(x) & 0xffffe000u); }
+
+// Philox4x32-10 (Salmon et al. 2011) of the counter (c0, c1, 0, 0) under the key (k0, k1)
+__device__ __forceinline__ uint4 philox(uint32_t c0, uint32_t c1, uint32_t k0, uint32_t k1) {
+  uint32_t c2 = 0u, c3 = 0u;
+#pragma unroll
+  for (int r = 0; r < 10; ++r) {
+    const uint32_t hi0 = __umulhi(0xD2511F53u, c0), lo0 = 0xD2511F53u * c0;
+    const uint32_t hi1 = __umulhi(0xCD9E8D57u, c2), lo1 = 0xCD9E8D57u * c2;
+    c0 = hi1 ^ c1 ^ k0;
+    c1 = lo1;
+    c2 = hi0 ^ c3 ^ k1;
+    c3 = lo0;
+    k0 += 0x9E3779B9u;
+    k1 += 0xBB67AE85u;
+  }
+  return make_uint4(c0, c1, c2, c3);
+}
+
+// Two standard normals from two words (Box-Muller): u1 in (0, 1], u2 in [0, 1), 24 bits each
+__device__ __forceinline__ float2 box_muller(uint32_t a, uint32_t b) {
+  const float u1 = 1.f - (float)(a >> 8) * 5.9604645e-8f, u2 = (float)(b >> 8) * 5.9604645e-8f;
+  const float r = sqrtf(-2.f * logf(u1));
+  float sn, cs;
+  sincospif(2.f * u2, &sn, &cs);
+  return make_float2(r * cs, r * sn);
+}
+
+// The noise of a group of four parameters: the anchor's counter gives (z0, z1) to the anchor and the next
+// entry, (z2, z3) to the two entries 8 rows (of a layer's [in][out] matrix) below (cuda_sarah.py's
+// noise_layout, the same rule in XLA)
+__device__ __forceinline__ void group_noise(float (&z)[4], int anchor, uint32_t step, uint32_t k0, uint32_t k1) {
+  const uint4 w = philox((uint32_t)anchor, step, k0, k1);
+  const float2 a = box_muller(w.x, w.y), b = box_muller(w.z, w.w);
+  z[0] = a.x;
+  z[1] = a.y;
+  z[2] = b.x;
+  z[3] = b.y;
+}
+
 // tanh on the special function unit (relative error about 2^-11, the order of TF32's rounding)
 __device__ __forceinline__ float fast_tanh(float x) {
   float y;
   asm("tanh.approx.f32 %0, %1;" : "=f"(y) : "f"(x));
   return y;
+}
+
+__device__ __forceinline__ void copy4(float* dst_smem, const float* src) {
+  const unsigned addr = static_cast<unsigned>(__cvta_generic_to_shared(dst_smem));
+  asm volatile("cp.async.ca.shared.global [%0], [%1], 4;\n" ::"r"(addr), "l"(src));
+}
+
+__device__ __forceinline__ void copy_commit() { asm volatile("cp.async.commit_group;\n" ::); }
+
+// the step's rows into a buffer: the real entries (the padding, a column of ones and zeros, is set once)
+__device__ __forceinline__ void copy_rows(float* x, float* y, const float* xrow, const float* yrow, int bc, int tid) {
+  for (int e = tid; e < bc * IN; e += NT) copy4(&x[(e / IN) * LDX + e % IN], xrow + e);
+  for (int e = tid; e < bc * OUT; e += NT) copy4(&y[(e / OUT) * YK + e % OUT], yrow + e);
 }
 
 __device__ __forceinline__ void copy16(float* dst_smem, const float* src) {
@@ -87,36 +148,51 @@ __device__ __forceinline__ void copy16(float* dst_smem, const float* src) {
 
 // Two entries of a k-block: logical k = t and t + 4 are the physical k = 2t and 2t + 1 (a permutation of
 // the sum's terms, the same for both operands), one 8-byte load where k is the contiguous axis.
-template <int SK>
+// CVT: convert to TF32 here (else the operand is stored rounded, round_tf32).
+// SK: the stride of k; DK: the distance of the pair's two k (1: the permuted pair above, 4: k = t and t + 4).
+template <int SK, int DK, bool CVT>
 __device__ __forceinline__ void pair(const float* p, uint32_t& lo, uint32_t& hi) {
-  if constexpr (SK == 1) {
+  float a, b;
+  if constexpr (SK == 1 && DK == 1) {
     const float2 v = *reinterpret_cast<const float2*>(p);
-    lo = tf32(v.x);
-    hi = tf32(v.y);
+    a = v.x;
+    b = v.y;
   } else {
-    lo = tf32(p[0]);
-    hi = tf32(p[SK]);
+    a = p[0];
+    b = p[DK * SK];
   }
+  lo = CVT ? tf32(a) : __float_as_uint(a);
+  hi = CVT ? tf32(b) : __float_as_uint(b);
 }
 
 // acc[MT][NTL][4] += A[m][k] B[k][n] over k in [0, K), for the warp's MT m-tiles from row m0 and NTL
-// n-tiles from column n0; A(m, k) = A_[m * SAM + k * SAK], B(k, n) = B_[k * SBK + n * SBN].
-template <int MT, int NTL, int K, int SAM, int SAK, int SBK, int SBN>
+// n-tiles from column n0; A(m, k) = A_[m * SAM + k * SAK], B(k, n) = B_[k * SBK + n * SBN]; CA, CB: the
+// operand is float32 in memory (converted here), else stored rounded to TF32. Where neither operand has k
+// contiguous, k = t and t + 4 are loaded (no permutation: strides of 8 mod 32 floats then miss bank
+// conflicts), else the permuted pairs.
+#ifndef KUNROLL
+#define KUNROLL 2
+#endif
+#define PRAGMA(x) _Pragma(#x)
+#define PRAGMA_UNROLL(n) PRAGMA(unroll n)
+
+template <int MT, int NTL, int K, int SAM, int SAK, int SBK, int SBN, bool CA, bool CB>
 __device__ __forceinline__ void warp_gemm(float (&acc)[MT][NTL][4], const float* A_, const float* B_, int m0,
                                           int n0, int lane) {
   const int g = lane >> 2, t = lane & 3;
-#pragma unroll 2
+  constexpr int DK = (SAK == 1 || SBK == 1) ? 1 : 4;
+  PRAGMA_UNROLL(KUNROLL)
   for (int k0 = 0; k0 < K; k0 += 8) {
     uint32_t a[MT][4], b[NTL][2];
-    const int k = k0 + 2 * t;
+    const int k = k0 + (DK == 1 ? 2 * t : t);
 #pragma unroll
     for (int i = 0; i < MT; ++i) {
       const int r = m0 + 16 * i + g;
-      pair<SAK>(A_ + r * SAM + k * SAK, a[i][0], a[i][2]);
-      pair<SAK>(A_ + (r + 8) * SAM + k * SAK, a[i][1], a[i][3]);
+      pair<SAK, DK, CA>(A_ + r * SAM + k * SAK, a[i][0], a[i][2]);
+      pair<SAK, DK, CA>(A_ + (r + 8) * SAM + k * SAK, a[i][1], a[i][3]);
     }
 #pragma unroll
-    for (int j = 0; j < NTL; ++j) pair<SBK>(B_ + k * SBK + (n0 + 8 * j + g) * SBN, b[j][0], b[j][1]);
+    for (int j = 0; j < NTL; ++j) pair<SBK, DK, CB>(B_ + k * SBK + (n0 + 8 * j + g) * SBN, b[j][0], b[j][1]);
 #pragma unroll
     for (int i = 0; i < MT; ++i)
 #pragma unroll
@@ -138,10 +214,30 @@ __device__ __forceinline__ void zero(float (&acc)[MT][NTL][4]) {
 #define TILE_ROW(i, q) (16 * (i) + g + 8 * ((q) >> 1))
 #define TILE_COL(j, q) (8 * (j) + 2 * t + ((q) & 1))
 
+// -DSARAH_PROF: block 0's thread 0 adds each phase's clock cycles (from one block barrier to the next, a
+// barrier added where the kernel has none) to sarah_prof[phase]; sarah_prof_read copies them out.
+#ifdef SARAH_PROF
+constexpr int PROF_SLOTS = 32;
+__device__ unsigned long long sarah_prof[PROF_SLOTS];
+#define MARK(i)                                      \
+  do {                                               \
+    __syncthreads();                                 \
+    if (c == 0 && tid == 0) {                        \
+      const long long now = clock64();               \
+      sarah_prof[i] += (unsigned long long)(now - t_last); \
+      t_last = now;                                  \
+    }                                                \
+  } while (0)
+#else
+#define MARK(i) \
+  do {          \
+  } while (0)
+#endif
+
 __global__ void __launch_bounds__(NT, 1)
     sarah_mlp_steps(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
                     const float* __restrict__ xs, const float* __restrict__ ys, const float* __restrict__ bw,
-                    const float* __restrict__ eps, const float* __restrict__ sc, const int32_t* __restrict__ cnt,
+                    const uint32_t* __restrict__ seed, const float* __restrict__ sc, const int32_t* __restrict__ cnt,
                     int U, int BC) {
   extern __shared__ __align__(16) unsigned char smem_raw[];
   Smem& s = *reinterpret_cast<Smem*>(smem_raw);
@@ -152,20 +248,29 @@ __global__ void __launch_bounds__(NT, 1)
   vel += (size_t)c * D;
   const float eta = sc[4 * c], noise_scale = sc[4 * c + 1], inv_var = sc[4 * c + 2], prior_pull = sc[4 * c + 3];
   const int steps = min(cnt[c], U);
+#ifdef SARAH_PROF
+  long long t_last = clock64();
+  if (c == 0 && tid == 0) sarah_prof[PROF_SLOTS - 1] += steps;
+#endif
   for (int r = tid; r < RP; r += NT) s.wr[r] = r < BC ? bw[(size_t)c * BC + r] : 0.f;
-  for (int e = tid; e < XK * H; e += NT) s.w1[e] = 0.f;
+  for (int e = tid; e < XK * LDW; e += NT) s.w1[e] = 0.f;
   for (int e = tid; e < H * YK; e += NT) s.w3[e] = 0.f;
   for (int e = tid; e < YK; e += NT) s.b3[e] = 0.f;
+  for (int e = tid; e < 2 * RP * LDX; e += NT) (&s.x[0][0])[e] = (e % LDX) == IN ? 1.f : 0.f;
+  for (int e = tid; e < 2 * RP * YK; e += NT) (&s.y[0][0])[e] = 0.f;
+  __syncthreads();  // the padding is set before the rows arrive
+  if (steps > 0) copy_rows(s.x[0], s.y[0], xs + (size_t)c * U * BC * IN, ys + (size_t)c * U * BC * OUT, BC, tid);
+  copy_commit();
 
   for (int step = 0; step < steps; ++step) {
     float* cur = (step & 1) ? th1 : th0;
     float* prv = (step & 1) ? th0 : th1;
-    const float* xrow = xs + ((size_t)c * U + step) * BC * IN;
-    const float* yrow = ys + ((size_t)c * U + step) * BC * OUT;
+    const float* sx = s.x[step & 1];  // the step's rows (TF32 conversion in the products)
+    const float* sy = s.y[step & 1];
     // the gradient of the two points' difference: W2 (warp: rows 32 (warp >> 1).., columns 64 (warp & 1)..),
-    // W1 with b1 as its row IN (warp: columns 16 warp..), W3 (warp: rows 16 warp..), b2 (threads >= H),
-    // b3 (the last warp's lanes < 8)
-    float gw2[2][8][4], gw1[1][2][4], gw3[1][1][4], gb2 = 0.f, gb3 = 0.f;
+    // W1 with b1 as its row IN (warp: columns 16 warp..), W3 (warp: rows 16 warp..), b2 (lanes < 4: columns
+    // 16 warp + 8 j + 2 lane + o), b3 (the last warp's lanes < 8)
+    float gw2[2][8][4], gw1[1][2][4], gw3[1][1][4], gb2[2][2] = {{0.f, 0.f}, {0.f, 0.f}}, gb3 = 0.f;
     zero(gw2);
     zero(gw1);
     zero(gw3);
@@ -174,73 +279,80 @@ __global__ void __launch_bounds__(NT, 1)
       const float* P = p ? prv : cur;
       const float sgn = p ? -1.f : 1.f;
       __syncthreads();  // the last users of shared memory are done
-      // LOAD the point's weights and (first point) the step's rows
-      if ((reinterpret_cast<uintptr_t>(P + OW2) & 15) == 0) {
+      // LOAD the point's weights (float32, by cp.async), and at the first point prefetch the next step's
+      // rows. After the first step the iterate's weights are already here (the update wrote them).
+      if (p == 1 || step == 0) {
+        if ((reinterpret_cast<uintptr_t>(P + OW2) & 15) == 0) {
 #pragma unroll
-        for (int e = tid; e < H * H / 4; e += NT) copy16(&s.w2[(e / (H / 4)) * LDW + 4 * (e % (H / 4))], P + OW2 + 4 * e);
-      } else {  // a chain's parameters start off 16 bytes (D not a multiple of 4)
-        for (int e = tid; e < H * H; e += NT) s.w2[(e / H) * LDW + e % H] = P[OW2 + e];
+          for (int e = tid; e < H * H / 4; e += NT)
+            copy16(&s.w2[(e / (H / 4)) * LDW + 4 * (e % (H / 4))], P + OW2 + 4 * e);
+        } else {  // a chain's parameters start off 16 bytes (D not a multiple of 4)
+          for (int e = tid; e < H * H; e += NT) copy4(&s.w2[(e / H) * LDW + e % H], P + OW2 + e);
+        }
+        for (int e = tid; e < (IN + 1) * H; e += NT) copy4(&s.w1[(e / H) * LDW + e % H], P + OW1 + e);  // W1, b1
+        for (int e = tid; e < H; e += NT) copy4(&s.b2[e], P + OB2 + e);
+        for (int e = tid; e < H * OUT; e += NT) copy4(&s.w3[(e / OUT) * YK + e % OUT], P + OW3 + e);
+        if (tid < OUT) copy4(&s.b3[tid], P + OB3 + tid);
       }
-      for (int e = tid; e < (IN + 1) * H; e += NT) s.w1[e] = P[OW1 + e];  // W1, then b1 (row IN)
-      for (int e = tid; e < H; e += NT) s.b2[e] = P[OB2 + e];
-      for (int e = tid; e < H * OUT; e += NT) s.w3[(e / OUT) * YK + e % OUT] = P[OW3 + e];
-      if (tid < OUT) s.b3[tid] = P[OB3 + tid];
-      asm volatile("cp.async.wait_all;\n" ::);
+      copy_commit();
       if (p == 0) {
-        for (int e = tid; e < RP * XK; e += NT) {
-          const int r = e / XK, i = e % XK;
-          s.x[e] = i < IN ? (r < BC ? xrow[r * IN + i] : 0.f) : (i == IN ? 1.f : 0.f);
+        if (step + 1 < steps) {
+          const size_t next = (size_t)c * U + step + 1;
+          copy_rows(s.x[(step + 1) & 1], s.y[(step + 1) & 1], xs + next * BC * IN, ys + next * BC * OUT, BC, tid);
         }
-        for (int e = tid; e < RP * YK; e += NT) {
-          const int r = e / YK, j = e % YK;
-          s.y[e] = (j < OUT && r < BC) ? yrow[r * OUT + j] : 0.f;
-        }
+        copy_commit();
+        asm volatile("cp.async.wait_group 1;\n" ::);  // all but the prefetch
+      } else {
+        asm volatile("cp.async.wait_group 0;\n" ::);
       }
       __syncthreads();
+      MARK(10 * p + 0);
       // LAYER 1: H1 = tanh([X 1] [W1; b1]); warp: all rows, columns 16 warp..
       {
         float acc[RP / 16][2][4];
         zero(acc);
-        warp_gemm<RP / 16, 2, XK, XK, 1, H, 1>(acc, s.x, s.w1, 0, 16 * warp, lane);
+        warp_gemm<RP / 16, 2, XK, LDX, 1, LDW, 1, true, true>(acc, sx, s.w1, 0, 16 * warp, lane);
 #pragma unroll
         for (int i = 0; i < RP / 16; ++i)
 #pragma unroll
           for (int j = 0; j < 2; ++j)
 #pragma unroll
             for (int q = 0; q < 4; ++q)
-              s.a1[TILE_ROW(i, q) * LD + 16 * warp + TILE_COL(j, q)] = fast_tanh(acc[i][j][q]);
+              s.a1[TILE_ROW(i, q) * LD + 16 * warp + TILE_COL(j, q)] = round_tf32(fast_tanh(acc[i][j][q]));
       }
       __syncthreads();
-      // LAYER 2: H2 = tanh(H1 W2 + b2)
+      MARK(10 * p + 1);
+      // LAYER 2: H2 = tanh(H1 W2 + b2), as H2^T = W2^T H1^T (the hidden units as the products' m, the rows
+      // as n); warp: units 16 warp.., all rows
       {
-        float acc[RP / 16][2][4];
+        float acc[1][RP / 8][4];
         zero(acc);
-        warp_gemm<RP / 16, 2, H, LD, 1, LDW, 1>(acc, s.a1, s.w2, 0, 16 * warp, lane);
+        warp_gemm<1, RP / 8, H, 1, LDW, 1, LD, true, false>(acc, s.w2, s.a1, 16 * warp, 0, lane);
 #pragma unroll
-        for (int i = 0; i < RP / 16; ++i)
+        for (int j = 0; j < RP / 8; ++j)
 #pragma unroll
-          for (int j = 0; j < 2; ++j)
-#pragma unroll
-            for (int q = 0; q < 4; ++q) {
-              const int col = 16 * warp + TILE_COL(j, q);
-              s.a2[TILE_ROW(i, q) * LD + col] = fast_tanh(acc[i][j][q] + s.b2[col]);
-            }
+          for (int q = 0; q < 4; ++q) {
+            const int unit = 16 * warp + TILE_ROW(0, q);
+            s.a2[TILE_COL(j, q) * LD + unit] = round_tf32(fast_tanh(acc[0][j][q] + s.b2[unit]));
+          }
       }
       __syncthreads();
+      MARK(10 * p + 2);
       // LAYER 3 and the output error dy = sign w_r (y - mean) / std^2; warp: rows 16 warp..
       if (warp < RP / 16) {
         float acc[1][1][4];
         zero(acc);
-        warp_gemm<1, 1, H, LD, 1, YK, 1>(acc, s.a2, s.w3, 16 * warp, 0, lane);
+        warp_gemm<1, 1, H, LD, 1, YK, 1, false, true>(acc, s.a2, s.w3, 16 * warp, 0, lane);
 #pragma unroll
         for (int q = 0; q < 4; ++q) {
           const int r = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
-          s.dy[r * YK + j] = sgn * s.wr[r] * inv_var * (s.y[r * YK + j] - acc[0][0][q] - s.b3[j]);
+          s.dy[r * YK + j] = sgn * s.wr[r] * inv_var * (sy[r * YK + j] - acc[0][0][q] - s.b3[j]);
         }
       }
       __syncthreads();
+      MARK(10 * p + 3);
       // the last layer's gradients: W3 += H2^T dy (warp: rows 16 warp..), b3 (the last warp)
-      warp_gemm<1, 1, RP, 1, LD, YK, 1>(gw3, s.a2, s.dy, 16 * warp, 0, lane);
+      warp_gemm<1, 1, RP, 1, LD, YK, 1, false, true>(gw3, s.a2, s.dy, 16 * warp, 0, lane);
       if (warp == NT / 32 - 1) {
         float acc = 0.f;
         for (int r = lane >> 3; r < RP; r += 4) acc += s.dy[r * YK + (lane & 7)];
@@ -249,11 +361,14 @@ __global__ void __launch_bounds__(NT, 1)
         gb3 += acc;
       }
       __syncthreads();
-      // dZ2 = (dy W3^T) * (1 - H2^2), in place of H2
+      MARK(10 * p + 4);
+      // dZ2 = (dy W3^T) * (1 - H2^2), in place of H2; b2's gradient, its column sums (the float32 values,
+      // summed over the thread's rows, then over the lanes g of the warp)
       {
         float acc[RP / 16][2][4];
         zero(acc);
-        warp_gemm<RP / 16, 2, YK, YK, 1, 1, YK>(acc, s.dy, s.w3, 0, 16 * warp, lane);
+        warp_gemm<RP / 16, 2, YK, YK, 1, 1, YK, true, true>(acc, s.dy, s.w3, 0, 16 * warp, lane);
+        float cs[2][2] = {{0.f, 0.f}, {0.f, 0.f}};
 #pragma unroll
         for (int i = 0; i < RP / 16; ++i)
 #pragma unroll
@@ -261,43 +376,56 @@ __global__ void __launch_bounds__(NT, 1)
 #pragma unroll
             for (int q = 0; q < 4; ++q) {
               float& h2 = s.a2[TILE_ROW(i, q) * LD + 16 * warp + TILE_COL(j, q)];
-              h2 = acc[i][j][q] * (1.f - h2 * h2);
+              const float dz = acc[i][j][q] * (1.f - h2 * h2);
+              cs[j][q & 1] += dz;
+              h2 = round_tf32(dz);
             }
+#pragma unroll
+        for (int j = 0; j < 2; ++j)
+#pragma unroll
+          for (int o = 0; o < 2; ++o) {
+            float v = cs[j][o];
+            v += __shfl_xor_sync(0xffffffffu, v, 4);
+            v += __shfl_xor_sync(0xffffffffu, v, 8);
+            v += __shfl_xor_sync(0xffffffffu, v, 16);
+            gb2[j][o] += v;
+          }
       }
       __syncthreads();
-      // b2's gradient (threads >= H); W2's: gW2[k][n] += sum_r H1[r][k] dZ2[r][n]
-      if (tid >= H) {
-        float acc = 0.f;
-        for (int r = 0; r < RP; ++r) acc += s.a2[r * LD + tid - H];
-        gb2 += acc;
-      }
-      warp_gemm<2, 8, RP, 1, LD, LD, 1>(gw2, s.a1, s.a2, 32 * (warp >> 1), 64 * (warp & 1), lane);
-      // BACKWARD through W2: dZ1 = (dZ2 W2^T) * (1 - H1^2), in place of H1
+      MARK(10 * p + 5);
+      // W2's gradient: gW2[k][n] += sum_r H1[r][k] dZ2[r][n]
+      warp_gemm<2, 8, RP, 1, LD, LD, 1, false, false>(gw2, s.a1, s.a2, 32 * (warp >> 1), 64 * (warp & 1), lane);
+      MARK(10 * p + 6);
+      // BACKWARD through W2: dZ1 = (dZ2 W2^T) * (1 - H1^2), in place of H1, as dZ1^T = W2 dZ2^T; warp:
+      // units 16 warp.., all rows
       {
-        float acc[RP / 16][2][4];
+        float acc[1][RP / 8][4];
         zero(acc);
-        warp_gemm<RP / 16, 2, H, LD, 1, 1, LDW>(acc, s.a2, s.w2, 0, 16 * warp, lane);
+        warp_gemm<1, RP / 8, H, LDW, 1, 1, LD, true, false>(acc, s.w2, s.a2, 16 * warp, 0, lane);
         __syncthreads();  // every warp's reads of H1 (the W2 gradient) are done
+        MARK(10 * p + 7);
 #pragma unroll
-        for (int i = 0; i < RP / 16; ++i)
+        for (int j = 0; j < RP / 8; ++j)
 #pragma unroll
-          for (int j = 0; j < 2; ++j)
-#pragma unroll
-            for (int q = 0; q < 4; ++q) {
-              float& h1 = s.a1[TILE_ROW(i, q) * LD + 16 * warp + TILE_COL(j, q)];
-              h1 = acc[i][j][q] * (1.f - h1 * h1);
-            }
+          for (int q = 0; q < 4; ++q) {
+            float& h1 = s.a1[TILE_COL(j, q) * LD + 16 * warp + TILE_ROW(0, q)];
+            h1 = round_tf32(acc[0][j][q] * (1.f - h1 * h1));
+          }
       }
       __syncthreads();
+      MARK(10 * p + 8);
       // the first layer's gradients, b1's as the row of ones: [W1; b1] += [X 1]^T dZ1
-      warp_gemm<1, 2, RP, 1, XK, LD, 1>(gw1, s.x, s.a1, 0, 16 * warp, lane);
+      warp_gemm<1, 2, RP, 1, LDX, LD, 1, true, false>(gw1, sx, s.a1, 0, 16 * warp, lane);
+      MARK(10 * p + 9);
     }
 
     // UPDATE: every parameter once, by the thread that holds its gradient; the new iterate goes into
     // the previous one's slot.
-    const float* e_step = eps + ((size_t)c * U + step) * D;
+    const uint32_t gstep = seed[3 * c + 2] + (uint32_t)step, k0 = seed[3 * c], k1 = seed[3 * c + 1];
     // W2 in chunks of 4 tiles: all of a chunk's loads first (cur and prv alternate between the slots,
-    // so the compiler cannot move a load above an earlier store), then its arithmetic and stores
+    // so the compiler cannot move a load above an earlier store), then its arithmetic and stores. The
+    // previous iterate's W2 is read from shared memory (the second point's), the new one written there
+    // too (the next step's first point).
 #pragma unroll
     for (int i = 0; i < 2; ++i)
 #pragma unroll
@@ -310,10 +438,17 @@ __global__ void __launch_bounds__(NT, 1)
             const int k = 32 * (warp >> 1) + TILE_ROW(i, 2 * h), n = 64 * (warp & 1) + TILE_COL(j0 + j, 0);
             const int at = OW2 + k * H + n;
             th[j][h] = *reinterpret_cast<const float2*>(cur + at);
-            pr[j][h] = *reinterpret_cast<const float2*>(prv + at);
+            pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[k * LDW + n]);
             ve[j][h] = *reinterpret_cast<const float2*>(vel + at);
-            no[j][h] = *reinterpret_cast<const float2*>(e_step + at);
           }
+#pragma unroll
+        for (int j = 0; j < 4; ++j) {  // the noise, while the loads are in flight
+          float z[4];
+          group_noise(z, OW2 + (32 * (warp >> 1) + TILE_ROW(i, 0)) * H + 64 * (warp & 1) + TILE_COL(j0 + j, 0), gstep,
+                      k0, k1);
+          no[j][0] = make_float2(z[0], z[1]);
+          no[j][1] = make_float2(z[2], z[3]);
+        }
 #pragma unroll
         for (int j = 0; j < 4; ++j)
 #pragma unroll
@@ -327,10 +462,12 @@ __global__ void __launch_bounds__(NT, 1)
             nw.y = th[j][h].y - eta * v.y + noise_scale * no[j][h].y;
             *reinterpret_cast<float2*>(vel + at) = v;
             *reinterpret_cast<float2*>(prv + at) = nw;
+            *reinterpret_cast<float2*>(&s.w2[k * LDW + n]) = nw;
           }
       }
-    // the thin layers' and the biases' entries (at most 14 a thread): loads first, then stores
-    constexpr int NS = 14;
+    MARK(20);
+    // the thin layers' and the biases' entries (at most 17 a thread): loads first, then stores
+    constexpr int NS = 17;
     int at[NS];
     float gr[NS];
 #pragma unroll
@@ -347,10 +484,15 @@ __global__ void __launch_bounds__(NT, 1)
       at[8 + q] = j < OUT ? OW3 + h * OUT + j : -1;
       gr[8 + q] = gw3[0][0][q];
     }
-    at[12] = tid >= H ? OB2 + tid - H : -1;
-    gr[12] = gb2;
-    at[13] = (warp == NT / 32 - 1 && lane < OUT) ? OB3 + lane : -1;
-    gr[13] = gb3;
+#pragma unroll
+    for (int j = 0; j < 2; ++j)
+#pragma unroll
+      for (int o = 0; o < 2; ++o) {
+        at[12 + 2 * j + o] = g == 0 ? OB2 + 16 * warp + 8 * j + 2 * t + o : -1;
+        gr[12 + 2 * j + o] = gb2[j][o];
+      }
+    at[16] = (warp == NT / 32 - 1 && lane < OUT) ? OB3 + lane : -1;
+    gr[16] = gb3;
     float th[NS], pr[NS], ve[NS], no[NS];
 #pragma unroll
     for (int q = 0; q < NS; ++q)
@@ -358,23 +500,65 @@ __global__ void __launch_bounds__(NT, 1)
         th[q] = cur[at[q]];
         pr[q] = prv[at[q]];
         ve[q] = vel[at[q]];
-        no[q] = e_step[at[q]];
       }
+    {  // their noise: groups of four (W1 and b1: two, W3, b2), b3 one a lane
+      float z[4];
+#pragma unroll
+      for (int j = 0; j < 2; ++j) {
+        group_noise(z, OW1 + g * H + 16 * warp + 8 * j + 2 * t, gstep, k0, k1);
+#pragma unroll
+        for (int q = 0; q < 4; ++q) no[4 * j + q] = z[q];
+      }
+      group_noise(z, OW3 + (16 * warp + g) * OUT + 2 * t, gstep, k0, k1);
+#pragma unroll
+      for (int q = 0; q < 4; ++q) no[8 + q] = z[q];
+      group_noise(z, OB2 + 16 * warp + 2 * t, gstep, k0, k1);
+#pragma unroll
+      for (int q = 0; q < 4; ++q) no[12 + q] = z[q];
+      no[16] = 0.f;
+      if (warp == NT / 32 - 1) {
+        group_noise(z, OB3 + lane, gstep, k0, k1);
+        no[16] = z[0];
+      }
+    }
 #pragma unroll
     for (int q = 0; q < NS; ++q)
       if (at[q] >= 0) {
-        const float v = ve[q] - gr[q] + (th[q] - pr[q]) * prior_pull;
+        const float v = ve[q] - gr[q] + (th[q] - pr[q]) * prior_pull, nw = th[q] - eta * v + noise_scale * no[q];
         vel[at[q]] = v;
-        prv[at[q]] = th[q] - eta * v + noise_scale * no[q];
+        prv[at[q]] = nw;
+        // and into shared memory, the next step's first point (no other warp reads these any more)
+        const int r = q & 3;
+        if (q < 8)
+          s.w1[TILE_ROW(0, r) * LDW + 16 * warp + TILE_COL(q >> 2, r)] = nw;
+        else if (q < 12)
+          s.w3[(16 * warp + TILE_ROW(0, r)) * YK + TILE_COL(0, r)] = nw;
+        else if (q < 16)
+          s.b2[16 * warp + 8 * (r >> 1) + 2 * t + (r & 1)] = nw;
+        else
+          s.b3[lane] = nw;
       }
     __syncthreads();  // the new iterate is visible to the whole block before the next step reads it
+    MARK(21);
   }
 }
+
+#ifdef SARAH_PROF
+extern "C" int sarah_prof_read(unsigned long long* out, int reset) {
+  cudaError_t err = cudaDeviceSynchronize();
+  if (err == cudaSuccess) err = cudaMemcpyFromSymbol(out, sarah_prof, sizeof(sarah_prof));
+  if (err == cudaSuccess && reset) {
+    static const unsigned long long zeros[PROF_SLOTS] = {};
+    err = cudaMemcpyToSymbol(sarah_prof, zeros, sizeof(zeros));
+  }
+  return (int)err;
+}
+#endif
 
 static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> th0, ffi::Buffer<ffi::F32> th1,
                                     ffi::Buffer<ffi::F32> vel, ffi::Buffer<ffi::F32> xs,
                                     ffi::Buffer<ffi::F32> ys, ffi::Buffer<ffi::F32> bw,
-                                    ffi::Buffer<ffi::F32> eps, ffi::Buffer<ffi::F32> sc,
+                                    ffi::Buffer<ffi::U32> seed, ffi::Buffer<ffi::F32> sc,
                                     ffi::Buffer<ffi::S32> cnt, ffi::ResultBuffer<ffi::F32> o0,
                                     ffi::ResultBuffer<ffi::F32> o1, ffi::ResultBuffer<ffi::F32> ov) {
   const int64_t chains = cnt.element_count();
@@ -382,11 +566,11 @@ static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> t
   if (th0.element_count() != chains * D || th1.element_count() != chains * D || vel.element_count() != chains * D)
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "state: chains x parameters expected");
   const int64_t bc = bw.element_count() / chains;
-  const int64_t u = eps.element_count() / (chains * D);
-  if (bc < 1 || bc > RP || bw.element_count() != chains * bc || eps.element_count() != chains * u * D ||
+  const int64_t u = bc < 1 ? 0 : xs.element_count() / (chains * bc * IN);
+  if (bc < 1 || bc > RP || u < 1 || bw.element_count() != chains * bc || seed.element_count() != chains * 3 ||
       xs.element_count() != chains * u * bc * IN || ys.element_count() != chains * u * bc * OUT ||
       sc.element_count() != chains * 4)
-    return ffi::Error(ffi::ErrorCode::kInvalidArgument, "rows, weights, noise or scalars: unexpected sizes");
+    return ffi::Error(ffi::ErrorCode::kInvalidArgument, "rows, weights, seeds or scalars: unexpected sizes");
   if (o0->typed_data() != th0.typed_data() || o1->typed_data() != th1.typed_data() ||
       ov->typed_data() != vel.typed_data())
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "the state must be aliased to the outputs");
@@ -397,12 +581,14 @@ static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> t
   }
   sarah_mlp_steps<<<(unsigned)chains, NT, sizeof(Smem), stream>>>(
       o0->typed_data(), o1->typed_data(), ov->typed_data(), xs.typed_data(), ys.typed_data(), bw.typed_data(),
-      eps.typed_data(), sc.typed_data(), cnt.typed_data(), (int)u, (int)bc);
+      seed.typed_data(), sc.typed_data(), cnt.typed_data(), (int)u, (int)bc);
   const cudaError_t err = cudaGetLastError();
   if (err != cudaSuccess) return ffi::Error(ffi::ErrorCode::kInternal, cudaGetErrorString(err));
   return ffi::Error::Success();
 }
 
+// Command-buffer compatible: XLA can capture the call with the loop around it (a CUDA graph), so the
+// loop's launches and its condition's copy to the host go.
 XLA_FFI_DEFINE_HANDLER_SYMBOL(SarahMlpSteps, SarahMlpStepsImpl,
                               ffi::Ffi::Bind()
                                   .Ctx<ffi::PlatformStream<cudaStream_t>>()
@@ -412,9 +598,10 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(SarahMlpSteps, SarahMlpStepsImpl,
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
-                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::U32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::S32>>()
                                   .Ret<ffi::Buffer<ffi::F32>>()
                                   .Ret<ffi::Buffer<ffi::F32>>()
-                                  .Ret<ffi::Buffer<ffi::F32>>());
+                                  .Ret<ffi::Buffer<ffi::F32>>(),
+                              {ffi::Traits::kCmdBufferCompatible});  // one kernel launch: capturable in a CUDA graph
