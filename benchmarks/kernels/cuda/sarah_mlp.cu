@@ -8,8 +8,9 @@
 // (sarah_ld.py's minibatch step, the prior's gradient written out). The three 128-wide products of a
 // point, and the thin first and last layers (padded to 16 inputs and 8 outputs, the biases of the first
 // as a column of ones), run on the tensor cores (mma.sync m16n8k8, TF32 inputs, float32 accumulation);
-// the activations and the update on the CUDA cores. The operands the products share are stored in shared
-// memory rounded to TF32 (W2 stays float32: the update reads the previous iterate's from there). The
+// the activations and the update on the CUDA cores. The activations and their gradients are stored in
+// shared memory rounded to TF32, so the products' loops convert only the weights and the rows (kept
+// float32: the update reads the previous iterate's W2 from there). The
 // chain's state stays in global memory (L2 at these sizes): two parameter slots used in turn (the new
 // iterate overwrites the previous one), and v. The rows of every step's minibatch and their weights are
 // the caller's (XLA's, drawn with the keys of the XLA step); the Gaussian noise is drawn here, Philox4x32-10
