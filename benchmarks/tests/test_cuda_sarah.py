@@ -74,11 +74,18 @@ def test_philox_is_the_published_philox4x32_10():
         assert tuple(int(w) for w in got) == want
 
 
+@pytest.mark.parametrize("in_dim, out_dim", [(3, 1), (8, 4), (15, 8)])
+def test_the_noise_layout_uses_each_normal_once(in_dim, out_dim):
+    anchor, slot = cuda_sarah.noise_layout(in_dim, out_dim)
+    d = in_dim * 128 + 128 + 128 * 128 + 128 + 128 * out_dim + out_dim
+    assert anchor.shape == (d,) and anchor.min() >= 0 and anchor.max() < d
+    assert slot.min() >= 0 and slot.max() <= 3
+    assert len(set(zip(anchor.tolist(), slot.tolist(), strict=True))) == d  # no normal used twice
+
+
 def test_every_parameter_draws_its_own_normal():
     anchor, slot = cuda_sarah.noise_layout(8, 4)
     d = 8 * 128 + 128 + 128 * 128 + 128 + 128 * 4 + 4
-    assert anchor.shape == (d,) and anchor.min() >= 0 and anchor.max() < d
-    assert len(set(zip(anchor.tolist(), slot.tolist(), strict=True))) == d  # no normal used twice
     seed = jnp.asarray([7, 11], jnp.uint32)
     z = np.asarray(jax.vmap(lambda k: cuda_sarah.kernel_noise(8, 4, seed, k))(jnp.arange(4)), np.float64)
     other = np.asarray(cuda_sarah.kernel_noise(8, 4, jnp.asarray([7, 12], jnp.uint32), 0), np.float64)
