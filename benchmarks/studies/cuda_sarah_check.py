@@ -43,16 +43,17 @@ PHASES = [f"theta_k: {n}" for n in STAGES] + [f"theta_k-1: {n}" for n in STAGES]
 PHASES += ["update: W2", "update: W1, W3, biases"]
 
 
-def random_inputs(key, chains: int, block: int, batch: int):
-    """One block's inputs for ``chains`` chains (``cuda_sarah.reference``'s form, chain axis first)."""
-    d = 8 * 128 + 128 + 128 * 128 + 128 + 128 * 4 + 4
+def random_inputs(key, chains: int, block: int, batch: int, sizes=SIZES, b_cap: int = B_CAP):
+    """One block's inputs for ``chains`` chains (``cuda_sarah.reference``'s form, chain axis first), for
+    an MLP ``sizes = (in, 128, 128, out)`` and a minibatch cap ``b_cap``."""
+    d = sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
     ks = jax.random.split(key, 7)
     th0 = 0.3 * jax.random.normal(ks[0], (chains, d))
     th1 = th0 + 1e-3 * jax.random.normal(ks[1], (chains, d))
     v = 0.1 * jax.random.normal(ks[2], (chains, d))
-    x = jax.random.normal(ks[3], (chains, block, B_CAP, SIZES[0]))
-    y = jax.random.normal(ks[4], (chains, block, B_CAP, SIZES[-1]))
-    w = jnp.broadcast_to(jnp.where(jnp.arange(B_CAP) < batch, 1.0 / batch, 0.0), (chains, B_CAP))
+    x = jax.random.normal(ks[3], (chains, block, b_cap, sizes[0]))
+    y = jax.random.normal(ks[4], (chains, block, b_cap, sizes[-1]))
+    w = jnp.broadcast_to(jnp.where(jnp.arange(b_cap) < batch, 1.0 / batch, 0.0), (chains, b_cap))
     seed = jax.random.bits(ks[5], (chains, 3), jnp.uint32)  # the noise's seed words and first step
     scalars = jnp.broadcast_to(jnp.asarray([1e-4, 1e-3, 4.0, 0.02]), (chains, 4))
     return th0, th1, v, x, y, w, seed, scalars

@@ -149,12 +149,14 @@ def test_targets_the_kernel_cannot_run_are_refused():
 @pytest.mark.skipif(
     jax.default_backend() != "gpu" or shutil.which("nvcc") is None, reason="needs a GPU and nvcc"
 )
-def test_the_kernel_matches_its_contract():
-    from benchmarks.studies.cuda_sarah_check import B_CAP, random_inputs
+@pytest.mark.parametrize("in_dim, out_dim, b_cap", [(8, 4, 71), (3, 1, 16), (15, 8, 90)])
+def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap):
+    from benchmarks.studies.cuda_sarah_check import random_inputs
 
-    inputs = random_inputs(jax.random.key(0), 3, 8, 50)
-    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(8, 4, cuda_sarah.padded_rows(B_CAP))))
-    ref = jax.jit(jax.vmap(functools.partial(cuda_sarah.reference, SIZES)))
+    sizes = (in_dim, 128, 128, out_dim)
+    inputs = random_inputs(jax.random.key(0), 3, 8, min(50, b_cap), sizes, b_cap)
+    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(in_dim, out_dim, cuda_sarah.padded_rows(b_cap))))
+    ref = jax.jit(jax.vmap(functools.partial(cuda_sarah.reference, sizes)))
     for count in (0, 1, 5, 8):
         counts = jnp.full((3,), count, jnp.int32)
         got, want = kernel(*inputs, counts), ref(*inputs, counts)

@@ -129,6 +129,25 @@ __device__ __forceinline__ float fast_tanh(float x) {
   return y;
 }
 
+// Two consecutive parameters of a chain in global memory: one 8-byte access where every chain's
+// parameters start 8-byte aligned (D even), else two 4-byte ones
+__device__ __forceinline__ float2 load2(const float* p) {
+  if constexpr (D % 2 == 0) {
+    return *reinterpret_cast<const float2*>(p);
+  } else {
+    return make_float2(p[0], p[1]);
+  }
+}
+
+__device__ __forceinline__ void store2(float* p, float2 v) {
+  if constexpr (D % 2 == 0) {
+    *reinterpret_cast<float2*>(p) = v;
+  } else {
+    p[0] = v.x;
+    p[1] = v.y;
+  }
+}
+
 __device__ __forceinline__ void copy4(float* dst_smem, const float* src) {
   const unsigned addr = static_cast<unsigned>(__cvta_generic_to_shared(dst_smem));
   asm volatile("cp.async.ca.shared.global [%0], [%1], 4;\n" ::"r"(addr), "l"(src));
@@ -438,9 +457,9 @@ __global__ void __launch_bounds__(NT, 1)
           for (int h = 0; h < 2; ++h) {
             const int k = 32 * (warp >> 1) + TILE_ROW(i, 2 * h), n = 64 * (warp & 1) + TILE_COL(j0 + j, 0);
             const int at = OW2 + k * H + n;
-            th[j][h] = *reinterpret_cast<const float2*>(cur + at);
+            th[j][h] = load2(cur + at);
             pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[k * LDW + n]);
-            ve[j][h] = *reinterpret_cast<const float2*>(vel + at);
+            ve[j][h] = load2(vel + at);
           }
 #pragma unroll
         for (int j = 0; j < 4; ++j) {  // the noise, while the loads are in flight
@@ -461,8 +480,8 @@ __global__ void __launch_bounds__(NT, 1)
             v.y = ve[j][h].y - gw2[i][j0 + j][2 * h + 1] + (th[j][h].y - pr[j][h].y) * prior_pull;
             nw.x = th[j][h].x - eta * v.x + noise_scale * no[j][h].x;
             nw.y = th[j][h].y - eta * v.y + noise_scale * no[j][h].y;
-            *reinterpret_cast<float2*>(vel + at) = v;
-            *reinterpret_cast<float2*>(prv + at) = nw;
+            store2(vel + at, v);
+            store2(prv + at, nw);
             *reinterpret_cast<float2*>(&s.w2[k * LDW + n]) = nw;
           }
       }
