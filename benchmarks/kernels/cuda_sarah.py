@@ -124,12 +124,18 @@ def noise_layout(in_dim: int, out_dim: int) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(anchors).astype(np.int32), np.concatenate(slots).astype(np.int32)
 
 
+def counter_normals(anchor, slot, seed: jax.Array, step: jax.Array) -> jax.Array:
+    """Normal ``slot`` (0-3) of the four that Philox of the counter ``(anchor, step)`` under the seed words
+    ``seed`` (uint32 ``[2]``) gives, for every entry of ``anchor`` and ``slot``."""
+    words = philox(anchor, step, seed[0], seed[1])
+    z = jnp.stack([*_box_muller(*words[:2]), *_box_muller(*words[2:])], axis=-1)
+    return jnp.take_along_axis(z, jnp.asarray(slot)[..., None], axis=-1)[..., 0]
+
+
 def kernel_noise(in_dim: int, out_dim: int, seed: jax.Array, step: jax.Array) -> jax.Array:
     """The kernel's normals at ``step`` for the seed words ``seed`` (uint32 ``[2]``): ``[parameters]``."""
     anchor, slot = noise_layout(in_dim, out_dim)
-    words = philox(anchor, step, seed[0], seed[1])
-    z = jnp.stack([*_box_muller(*words[:2]), *_box_muller(*words[2:])], axis=-1)
-    return jnp.take_along_axis(z, jnp.asarray(slot)[:, None], axis=-1)[:, 0]
+    return counter_normals(anchor, slot, seed, step)
 
 
 def noise(target: MLPTarget) -> Callable:

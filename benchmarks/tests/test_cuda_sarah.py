@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from benchmarks.kernels import cuda_sarah
-from benchmarks.kernels.pallas_sarah import MLPTarget
+from benchmarks.kernels.pallas_sarah import MLPTarget, noise_seed
 from lapsrl_mjx.models import mlp, mlp_grad, priors
 from lapsrl_mjx.samplers import sarah_ld
 
@@ -105,6 +105,43 @@ def test_every_parameter_draws_its_own_normal():
     for i in range(4):  # the four normals of a counter
         for j in range(i + 1, 4):
             uncorrelated(grid[full, i], grid[full, j])
+
+
+def test_the_noise_drives_sarah_ld_to_an_exact_posterior():
+    # x_i ~ N(mu, 0.5^2), mu ~ N(0, 1): SARAH-LD's last iterates of 4000 chains with the kernel's generator
+    # (four normals a Philox counter) have the posterior's mean and variance (4 standard errors, plus the
+    # unadjusted Langevin bias h lam / 2 = 1% of the variance)
+    n, cap, chains, noise_sd = 50, 64, 4000, 0.5
+    rng = np.random.default_rng(0)
+    x = np.zeros(cap, np.float32)
+    x[:n] = rng.normal(0.3, noise_sd, n)
+    lam = 1.0 + n / noise_sd**2
+    post_mean, post_var = (x[:n].sum() / noise_sd**2) / lam, 1.0 / lam
+    eta, steps = 0.02 * n / lam, 400
+
+    def draw(key, step, shape, dtype):
+        e = np.arange(int(np.prod(shape)))
+        z = cuda_sarah.counter_normals(e - e % 4, e % 4, noise_seed(key), step)
+        return z.reshape(shape).astype(dtype)
+
+    def one(key):
+        theta, _ = sarah_ld.sample(
+            key,
+            lambda th, xi: -0.5 * ((xi - th["mu"]) / noise_sd) ** 2,
+            lambda th: priors.log_prior(priors.Gaussian(0.0, 1.0), th),
+            jnp.asarray(x),
+            n,
+            {"mu": jnp.zeros((), jnp.float32)},
+            step_size=eta,
+            num_steps=steps,
+            max_steps=steps,
+            noise=draw,
+        )
+        return theta["mu"]
+
+    mu = np.asarray(jax.jit(jax.vmap(one))(jax.random.split(jax.random.key(1), chains)), np.float64)
+    assert abs(mu.mean() - post_mean) < 4 * np.sqrt(post_var / chains) + 1e-3 * abs(post_mean)
+    assert abs(mu.var(ddof=1) - post_var) < (4 * np.sqrt(2 / (chains - 1)) + 0.015) * post_var
 
 
 def test_inner_with_the_contract_runs_the_xla_chain():
