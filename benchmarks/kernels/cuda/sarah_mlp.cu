@@ -190,18 +190,12 @@ __device__ __forceinline__ void pair(const float* p, uint32_t& lo, uint32_t& hi)
 // operand is float32 in memory (converted here), else stored rounded to TF32. Where neither operand has k
 // contiguous, k = t and t + 4 are loaded (no permutation: strides of 8 mod 32 floats then miss bank
 // conflicts), else the permuted pairs.
-#ifndef KUNROLL
-#define KUNROLL 2
-#endif
-#define PRAGMA(x) _Pragma(#x)
-#define PRAGMA_UNROLL(n) PRAGMA(unroll n)
-
 template <int MT, int NTL, int K, int SAM, int SAK, int SBK, int SBN, bool CA, bool CB>
 __device__ __forceinline__ void warp_gemm(float (&acc)[MT][NTL][4], const float* A_, const float* B_, int m0,
                                           int n0, int lane) {
   const int g = lane >> 2, t = lane & 3;
   constexpr int DK = (SAK == 1 || SBK == 1) ? 1 : 4;
-  PRAGMA_UNROLL(KUNROLL)
+#pragma unroll 2
   for (int k0 = 0; k0 < K; k0 += 8) {
     uint32_t a[MT][4], b[NTL][2];
     const int k = k0 + (DK == 1 ? 2 * t : t);
@@ -446,6 +440,9 @@ __global__ void __launch_bounds__(NT, 1)
     // so the compiler cannot move a load above an earlier store), then its arithmetic and stores. The
     // previous iterate's W2 is read from shared memory (the second point's), the new one written there
     // too (the next step's first point).
+    // the W2 entries (k, n), (k, n + 1) of the thread's tile (i, j), half h
+    auto w2_row = [&](int i, int h) { return 32 * (warp >> 1) + TILE_ROW(i, 2 * h); };
+    auto w2_col = [&](int j) { return 64 * (warp & 1) + TILE_COL(j, 0); };
 #pragma unroll
     for (int i = 0; i < 2; ++i)
 #pragma unroll
@@ -455,8 +452,7 @@ __global__ void __launch_bounds__(NT, 1)
         for (int j = 0; j < 4; ++j)
 #pragma unroll
           for (int h = 0; h < 2; ++h) {
-            const int k = 32 * (warp >> 1) + TILE_ROW(i, 2 * h), n = 64 * (warp & 1) + TILE_COL(j0 + j, 0);
-            const int at = OW2 + k * H + n;
+            const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + n;
             th[j][h] = load2(cur + at);
             pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[k * LDW + n]);
             ve[j][h] = load2(vel + at);
@@ -464,8 +460,7 @@ __global__ void __launch_bounds__(NT, 1)
 #pragma unroll
         for (int j = 0; j < 4; ++j) {  // the noise, while the loads are in flight
           float z[4];
-          group_noise(z, OW2 + (32 * (warp >> 1) + TILE_ROW(i, 0)) * H + 64 * (warp & 1) + TILE_COL(j0 + j, 0), gstep,
-                      k0, k1);
+          group_noise(z, OW2 + w2_row(i, 0) * H + w2_col(j0 + j), gstep, k0, k1);
           no[j][0] = make_float2(z[0], z[1]);
           no[j][1] = make_float2(z[2], z[3]);
         }
@@ -473,8 +468,7 @@ __global__ void __launch_bounds__(NT, 1)
         for (int j = 0; j < 4; ++j)
 #pragma unroll
           for (int h = 0; h < 2; ++h) {
-            const int k = 32 * (warp >> 1) + TILE_ROW(i, 2 * h), n = 64 * (warp & 1) + TILE_COL(j0 + j, 0);
-            const int at = OW2 + k * H + n;
+            const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + n;
             float2 v, nw;
             v.x = ve[j][h].x - gw2[i][j0 + j][2 * h] + (th[j][h].x - pr[j][h].x) * prior_pull;
             v.y = ve[j][h].y - gw2[i][j0 + j][2 * h + 1] + (th[j][h].y - pr[j][h].y) * prior_pull;
