@@ -9,8 +9,10 @@ itself: Philox4x32-10 of (parameter, step) under two seed words of the chain's k
 counter (:func:`kernel_noise` is the same noise in XLA). :func:`sample_options` gives the XLA steps of
 the chain (every epoch's full-gradient step) that noise too, so the chain is the XLA chain with
 ``noise=`` :func:`noise` up to the products' rounding. The chain's state is two parameter slots used in
-turn and ``v``, updated in place (the FFI call aliases them to its outputs); under ``jax.vmap`` the call
-takes every chain at once (the chain axis is the kernel's grid).
+turn (a launch ends with the iterate in the first) and ``v``, updated in place (the FFI call aliases
+them to its outputs); under ``jax.vmap`` the call takes every chain at once (the chain axis is the
+kernel's grid), and the launches go on while any chain has steps left, with no select of the chains'
+state (vmap's rule for a loop whose condition differs across chains).
 
 :func:`reference` is the kernel's contract in XLA (the same inputs, the same outputs): CPU tests drive
 :func:`inner` with it (``benchmarks/tests/test_cuda_sarah.py``), and on a GPU the kernel is checked
@@ -96,7 +98,8 @@ def _box_muller(a: jax.Array, b: jax.Array) -> tuple[jax.Array, jax.Array]:
     u1 = 1.0 - (a >> 8).astype(jnp.float32) * scale  # (0, 1]
     u2 = (b >> 8).astype(jnp.float32) * scale  # [0, 1)
     r = jnp.sqrt(-2.0 * jnp.log(u1))
-    return r * jnp.cos((2.0 * np.pi) * u2), r * jnp.sin((2.0 * np.pi) * u2)
+    angle = (2.0 * np.pi) * u2 - np.pi  # in [-pi, pi), as the kernel's
+    return r * jnp.cos(angle), r * jnp.sin(angle)
 
 
 @functools.cache
@@ -225,8 +228,8 @@ def reference(sizes, th0, th1, v, x, y, w, seed, scalars, count):
     """The kernel's contract in XLA, for one chain: ``min(count, U)`` steps from ``th0`` (the iterate)
     and ``th1`` (the previous one); step ``s`` uses rows ``x[s], y[s]`` (``[U, b_cap, in/out]``), their
     weights ``w [b_cap]`` and the noise :func:`kernel_noise` of ``seed[:2]`` at step ``seed[2] + s``
-    (uint32 ``[3]``); ``scalars = (eta, noise_scale, 1/std^2, 1/(prior_std^2 gamma))``. The new iterate
-    overwrites the previous one's slot: after an odd number of steps ``th1`` holds the iterate."""
+    (uint32 ``[3]``); ``scalars = (eta, noise_scale, 1/std^2, 1/(prior_std^2 gamma))``. Returns the
+    iterate and the previous one in the slots they came in (``th0``, ``th1``), and ``v``."""
     eta, noise_scale, inv_var, prior_pull = scalars
     std = jax.lax.rsqrt(inv_var)
     steps = jnp.minimum(count, x.shape[0])
@@ -243,9 +246,7 @@ def reference(sizes, th0, th1, v, x, y, w, seed, scalars, count):
         new = cur - eta * vel + noise_scale * eps
         return new, cur, vel
 
-    cur, prv, vel = jax.lax.fori_loop(0, steps, body, (th0, th1, v))
-    odd = steps % 2 == 1
-    return jnp.where(odd, prv, cur), jnp.where(odd, cur, prv), vel
+    return jax.lax.fori_loop(0, steps, body, (th0, th1, v))
 
 
 def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None) -> Callable:
@@ -282,11 +283,26 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
             scalars,
             count,
         )
-        odd = count % 2 == 1
-        return sarah_ld.State(jnp.where(odd, prev, pos), jnp.where(odd, pos, prev), v, state.step + count)
+        return sarah_ld.State(pos, prev, v, state.step + count)
 
+    @jax.custom_batching.custom_vmap
     def run(key, state, ctx, end):
         return jax.lax.while_loop(lambda s: s.step < end, lambda s: one_block(key, s, ctx, end), state)
+
+    @run.def_vmap
+    def run_chains(axis_size, in_batched, key, state, ctx, end):
+        # vmapped, a loop while any chain has steps left, without the select of every chain's state that
+        # vmap's rule for a batched condition adds: a launch leaves a chain with no steps left unchanged
+        axes = jax.tree.map(lambda b: 0 if b else None, (in_batched[0], in_batched[2], in_batched[3]))
+        state = jax.tree.map(
+            lambda a, b: a if b else jnp.broadcast_to(a, (axis_size, *a.shape)), state, in_batched[1]
+        )
+        block_all = jax.vmap(one_block, in_axes=(axes[0], 0, axes[1], axes[2]))
+        left = jax.vmap(lambda s, e: s.step < e, in_axes=(0, axes[2]))
+        state = jax.lax.while_loop(
+            lambda s: jnp.any(left(s, end)), lambda s: block_all(key, s, ctx, end), state
+        )
+        return state, jax.tree.map(lambda _: True, state)
 
     return run
 

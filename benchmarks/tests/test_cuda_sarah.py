@@ -20,7 +20,7 @@ SIZES = (8, 128, 128, 4)
 TARGET = MLPTarget(SIZES, "tanh", 0.5, 0.3)
 
 
-def _chain(steps_fn=None, block=3, num_steps=23, n=60):
+def _chain(steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None):
     like = mlp.init(jax.random.key(0), SIZES)
     rng = np.random.default_rng(0)
     data = {
@@ -43,7 +43,7 @@ def _chain(steps_fn=None, block=3, num_steps=23, n=60):
     else:
         opts = cuda_sarah.sample_options(TARGET, block=block, steps_fn=steps_fn)
     theta, info = sarah_ld.sample(
-        jax.random.key(3),
+        jax.random.key(3) if key is None else key,
         ll,
         lambda th: priors.log_prior(priors.Gaussian(0.0, 0.3), th),
         data,
@@ -51,10 +51,10 @@ def _chain(steps_fn=None, block=3, num_steps=23, n=60):
         like,
         step_size=1e-3,
         num_steps=num_steps,
-        max_steps=num_steps,
+        max_steps=max_steps or num_steps,
         **opts,
     )
-    return np.concatenate([np.ravel(a) for a in jax.tree.leaves(theta)]), like
+    return jnp.concatenate([jnp.ravel(a) for a in jax.tree.leaves(theta)]), like
 
 
 def test_philox_is_the_published_philox4x32_10():
@@ -157,6 +157,22 @@ def test_inner_block_boundaries_do_not_change_the_chain():
     a, _ = _chain(functools.partial(cuda_sarah.reference, SIZES), block=3)
     b, _ = _chain(functools.partial(cuda_sarah.reference, SIZES), block=8)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
+
+
+def test_vmapped_chains_of_different_lengths_each_run_their_own_steps():
+    # vmapped, the launches go on while any chain has steps left (no select of the chains' state): one
+    # that is done must be left as it is, so each chain equals its own run alone
+    ref = functools.partial(cuda_sarah.reference, SIZES)
+    keys, steps = jax.random.split(jax.random.key(5), 3), jnp.asarray([23, 9, 16])
+
+    def one(key, num_steps):
+        return _chain(ref, key=key, num_steps=num_steps, max_steps=23)[0]
+
+    together = np.asarray(jax.jit(jax.vmap(one))(keys, steps))
+    for c in range(3):
+        alone = np.asarray(_chain(ref, key=keys[c], num_steps=int(steps[c]))[0])
+        np.testing.assert_allclose(together[c], alone, rtol=0, atol=1e-6)
+    assert np.abs(together[1] - together[0]).max() > 1e-4  # the chains differ: not one chain three times
 
 
 def test_a_wrong_slot_order_is_caught():

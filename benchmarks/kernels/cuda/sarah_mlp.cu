@@ -12,7 +12,8 @@
 // shared memory rounded to TF32, so the products' loops convert only the weights and the rows (kept
 // float32: the update reads the previous iterate's W2 from there). The
 // chain's state stays in global memory (L2 at these sizes): two parameter slots used in turn (the new
-// iterate overwrites the previous one), and v. The rows of every step's minibatch and their weights are
+// iterate overwrites the previous one; a launch ends with the iterate in th0, the previous one in th1),
+// and v. The rows of every step's minibatch and their weights are
 // the caller's (XLA's, drawn with the keys of the XLA step); the Gaussian noise is drawn here, Philox4x32-10
 // of (parameter, step) under the chain's seed, Box-Muller, four normals a counter (cuda_sarah.py has the
 // same noise in XLA). Registered with XLA as an FFI custom call (cuda_sarah.py builds and calls it).
@@ -104,9 +105,13 @@ __device__ __forceinline__ uint4 philox(uint32_t c0, uint32_t c1, uint32_t k0, u
 // Two standard normals from two words (Box-Muller): u1 in (0, 1], u2 in [0, 1), 24 bits each
 __device__ __forceinline__ float2 box_muller(uint32_t a, uint32_t b) {
   const float u1 = 1.f - (float)(a >> 8) * 5.9604645e-8f, u2 = (float)(b >> 8) * 5.9604645e-8f;
-  const float r = sqrtf(-2.f * logf(u1));
-  float sn, cs;
-  sincospif(2.f * u2, &sn, &cs);
+  // on the special function unit: log2, sqrt, sin and cos (the angle in [-pi, pi), their accurate range)
+  float l2, r, sn, cs;
+  asm("lg2.approx.f32 %0, %1;" : "=f"(l2) : "f"(u1));
+  asm("sqrt.approx.f32 %0, %1;" : "=f"(r) : "f"(-1.3862944f * l2));  // -2 ln u1 = -2 ln 2 log2 u1
+  const float th = 6.2831855f * u2 - 3.1415927f;
+  asm("sin.approx.f32 %0, %1;" : "=f"(sn) : "f"(th));
+  asm("cos.approx.f32 %0, %1;" : "=f"(cs) : "f"(th));
   return make_float2(r * cs, r * sn);
 }
 
@@ -374,7 +379,7 @@ __global__ void __launch_bounds__(NT, 1)
         acc += __shfl_xor_sync(0xffffffffu, acc, 16);
         gb3 += acc;
       }
-      __syncthreads();
+      __syncwarp();  // dZ2 overwrites only the warp's own units of H2, the ones its gW3 read
       MARK(10 * p + 4);
       // dZ2 = (dy W3^T) * (1 - H2^2), in place of H2; b2's gradient, its column sums (the float32 values,
       // summed over the thread's rows, then over the lanes g of the warp)
@@ -426,7 +431,7 @@ __global__ void __launch_bounds__(NT, 1)
             h1 = round_tf32(acc[0][j][q] * (1.f - h1 * h1));
           }
       }
-      __syncthreads();
+      __syncwarp();  // gW1 reads only the warp's own units of dZ1
       MARK(10 * p + 8);
       // the first layer's gradients, b1's as the row of ones: [W1; b1] += [X 1]^T dZ1
       warp_gemm<1, 2, RP, 1, LDX, LD, 1, true, false>(gw1, sx, s.a1, 0, 16 * warp, lane);
@@ -434,7 +439,10 @@ __global__ void __launch_bounds__(NT, 1)
     }
 
     // UPDATE: every parameter once, by the thread that holds its gradient; the new iterate goes into
-    // the previous one's slot.
+    // the previous one's slot, except at the last step of an odd count: there the new iterate overwrites
+    // the current one and the current one the previous one, so that a launch ends with the iterate in th0.
+    const bool swap = step == steps - 1 && (step & 1) == 0;
+    float* const dst = swap ? cur : prv;
     const uint32_t gstep = seed[3 * c + 2] + (uint32_t)step, k0 = seed[3 * c], k1 = seed[3 * c + 1];
     // W2 in chunks of 4 tiles: all of a chunk's loads first (cur and prv alternate between the slots,
     // so the compiler cannot move a load above an earlier store), then its arithmetic and stores. The
@@ -475,7 +483,8 @@ __global__ void __launch_bounds__(NT, 1)
             nw.x = th[j][h].x - eta * v.x + noise_scale * no[j][h].x;
             nw.y = th[j][h].y - eta * v.y + noise_scale * no[j][h].y;
             store2(vel + at, v);
-            store2(prv + at, nw);
+            store2(dst + at, nw);
+            if (swap) store2(prv + at, th[j][h]);
             *reinterpret_cast<float2*>(&s.w2[k * LDW + n]) = nw;
           }
       }
@@ -540,7 +549,8 @@ __global__ void __launch_bounds__(NT, 1)
       if (at[q] >= 0) {
         const float v = ve[q] - gr[q] + (th[q] - pr[q]) * prior_pull, nw = th[q] - eta * v + noise_scale * no[q];
         vel[at[q]] = v;
-        prv[at[q]] = nw;
+        dst[at[q]] = nw;
+        if (swap) prv[at[q]] = th[q];
         // and into shared memory, the next step's first point (no other warp reads these any more)
         const int r = q & 3;
         if (q < 8)
