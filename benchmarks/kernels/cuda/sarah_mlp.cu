@@ -444,50 +444,61 @@ __global__ void __launch_bounds__(NT, 1)
     const bool swap = step == steps - 1 && (step & 1) == 0;
     float* const dst = swap ? cur : prv;
     const uint32_t gstep = seed[3 * c + 2] + (uint32_t)step, k0 = seed[3 * c], k1 = seed[3 * c + 1];
-    // W2 in chunks of 4 tiles: all of a chunk's loads first (cur and prv alternate between the slots,
-    // so the compiler cannot move a load above an earlier store), then its arithmetic and stores. The
-    // previous iterate's W2 is read from shared memory (the second point's), the new one written there
-    // too (the next step's first point).
+    // W2 in four chunks (i, j0) of 4 tiles, software-pipelined: chunk ch + 1's global loads are issued
+    // before chunk ch's arithmetic and stores (other entries; cur and prv alternate between the slots, so
+    // the compiler would not move a load above an earlier store), one L2 round trip exposed, not four.
+    // The previous iterate's W2 is read from shared memory (the second point's), the new one written
+    // there too (the next step's first point).
     // the W2 entries (k, n), (k, n + 1) of the thread's tile (i, j), half h
     auto w2_row = [&](int i, int h) { return 32 * (warp >> 1) + TILE_ROW(i, 2 * h); };
     auto w2_col = [&](int j) { return 64 * (warp & 1) + TILE_COL(j, 0); };
-#pragma unroll
-    for (int i = 0; i < 2; ++i)
-#pragma unroll
-      for (int j0 = 0; j0 < 8; j0 += 4) {
-        float2 th[4][2], pr[4][2], ve[4][2], no[4][2];
+    {
+      float2 th[2][4][2], ve[2][4][2];
+      auto load_chunk = [&](int ch, float2 (&tb)[4][2], float2 (&vb)[4][2]) {
+        const int i = ch >> 1, j0 = 4 * (ch & 1);
 #pragma unroll
         for (int j = 0; j < 4; ++j)
 #pragma unroll
           for (int h = 0; h < 2; ++h) {
-            const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + n;
-            th[j][h] = load2(cur + at);
-            pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[k * LDW + n]);
-            ve[j][h] = load2(vel + at);
+            const int at = OW2 + w2_row(i, h) * H + w2_col(j0 + j);
+            tb[j][h] = load2(cur + at);
+            vb[j][h] = load2(vel + at);
           }
+      };
+      load_chunk(0, th[0], ve[0]);
 #pragma unroll
-        for (int j = 0; j < 4; ++j) {  // the noise, while the loads are in flight
+      for (int ch = 0; ch < 4; ++ch) {
+        const int i = ch >> 1, j0 = 4 * (ch & 1), b = ch & 1;
+        if (ch + 1 < 4) load_chunk(ch + 1, th[b ^ 1], ve[b ^ 1]);
+        float2 pr[4][2], no[4][2];
+#pragma unroll
+        for (int j = 0; j < 4; ++j) {
           float z[4];
           group_noise(z, OW2 + w2_row(i, 0) * H + w2_col(j0 + j), gstep, k0, k1);
           no[j][0] = make_float2(z[0], z[1]);
           no[j][1] = make_float2(z[2], z[3]);
+#pragma unroll
+          for (int h = 0; h < 2; ++h)
+            pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[w2_row(i, h) * LDW + w2_col(j0 + j)]);
         }
 #pragma unroll
         for (int j = 0; j < 4; ++j)
 #pragma unroll
           for (int h = 0; h < 2; ++h) {
             const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + n;
+            const float2 t_ = th[b][j][h], v_ = ve[b][j][h];
             float2 v, nw;
-            v.x = ve[j][h].x - gw2[i][j0 + j][2 * h] + (th[j][h].x - pr[j][h].x) * prior_pull;
-            v.y = ve[j][h].y - gw2[i][j0 + j][2 * h + 1] + (th[j][h].y - pr[j][h].y) * prior_pull;
-            nw.x = th[j][h].x - eta * v.x + noise_scale * no[j][h].x;
-            nw.y = th[j][h].y - eta * v.y + noise_scale * no[j][h].y;
+            v.x = v_.x - gw2[i][j0 + j][2 * h] + (t_.x - pr[j][h].x) * prior_pull;
+            v.y = v_.y - gw2[i][j0 + j][2 * h + 1] + (t_.y - pr[j][h].y) * prior_pull;
+            nw.x = t_.x - eta * v.x + noise_scale * no[j][h].x;
+            nw.y = t_.y - eta * v.y + noise_scale * no[j][h].y;
             store2(vel + at, v);
             store2(dst + at, nw);
-            if (swap) store2(prv + at, th[j][h]);
+            if (swap) store2(prv + at, t_);
             *reinterpret_cast<float2*>(&s.w2[k * LDW + n]) = nw;
           }
       }
+    }
     MARK(20);
     // the thin layers' and the biases' entries (at most 17 a thread): loads first, then stores
     constexpr int NS = 17;
