@@ -1,0 +1,158 @@
+"""The Reacher LaPSRL sweep with the CUDA kernel in its sampler (``benchmarks/kernels/cuda_sarah.py``), and
+a run's statistics against a recorded one.
+
+``run`` is ``lapsrl-mjx run`` (the same options: seed ranges, checkpoints, resume) with every model-based
+agent's minibatch steps in the kernel, its other steps drawing the kernel's noise
+(``cuda_sarah.sample_options``); it needs a GPU and ``nvcc``, and a results and checkpoint folder of its
+own (the run's identity is the sweep's: an XLA run in the same folders would be resumed). ``compare``
+prints, for every variant the two runs share, the mean over seeds and its standard error of a metric at
+some episodes in each run, and their difference in combined standard errors (the kernel draws other
+random numbers than the XLA step: the comparison is statistical).
+
+    python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml --out results/cuda \\
+        --checkpoints checkpoints/cuda [--seed-range 0:25] [--resume]
+    python3 -m benchmarks.studies.reacher_cuda compare docs/results/paper/reacher results/cuda/reacher \\
+        [--episodes 10 50 100] [--metrics return model_error train_nll] [--out FILE.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+METRICS = ("return", "model_error", "train_nll")
+EPISODES = (10, 50, 100)
+BEYOND = 2.0  # a difference beyond this many combined standard errors is flagged
+
+
+def kernel_options(original: Callable, block: int = 8, steps_fn: Callable | None = None) -> Callable:
+    """``model_based.kernel_options`` with the CUDA kernel's options added where the sampler runs the
+    hand-written gradient (``sampler.kernel`` not ``"xla"``); ``steps_fn``: the kernel's stand-in
+    (``cuda_sarah.reference``'s form, for tests on the CPU)."""
+    from benchmarks.kernels import cuda_sarah
+    from benchmarks.kernels.pallas_sarah import MLPTarget
+
+    def options(cfg, spec) -> dict:
+        opts = original(cfg, spec)
+        if not opts:  # the XLA gradients: the kernel is not asked for
+            return opts
+        if cfg.prior.kind != "gaussian":
+            raise ValueError(f"the CUDA kernel samples under a Gaussian prior, got {cfg.prior.kind!r}")
+        target = MLPTarget(
+            tuple(spec.sizes(cfg.model)), cfg.model.activation, cfg.likelihood_std, cfg.prior.std
+        )
+        return {**opts, **cuda_sarah.sample_options(target, block=block, steps_fn=steps_fn)}
+
+    return options
+
+
+def run(argv: list[str], block: int = 8) -> int:
+    """``lapsrl-mjx run ARGV`` with the kernel in the model-based agents' sampler."""
+    from lapsrl_mjx import cli
+    from lapsrl_mjx.agents import model_based
+
+    model_based.kernel_options = kernel_options(model_based.kernel_options, block)
+    return cli.main(["run", *argv])
+
+
+def episode_stats(values: np.ndarray, episode: int) -> tuple[float, float, int]:
+    """``(mean, standard error, seeds)`` over the seeds of ``values [seeds, episodes]`` at ``episode``
+    (from 1), the seeds with a finite value."""
+    if not 1 <= episode <= values.shape[1]:
+        raise ValueError(f"episode {episode} outside the run's 1..{values.shape[1]}")
+    x = values[:, episode - 1].astype(np.float64)
+    x = x[np.isfinite(x)]
+    if x.size < 2:
+        return float("nan"), float("nan"), int(x.size)
+    return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), int(x.size)
+
+
+def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> list[dict]:
+    """One row per (variant, metric, episode) that both sweep folders hold (``<variant>/metrics.npz``)."""
+    names = sorted(
+        p.name
+        for p in record.iterdir()
+        if (p / "metrics.npz").exists() and (run_dir / p.name / "metrics.npz").exists()
+    )
+    if not names:
+        raise ValueError(f"no variant has metrics.npz in both {record} and {run_dir}")
+    rows = []
+    for name in names:
+        a, b = np.load(record / name / "metrics.npz"), np.load(run_dir / name / "metrics.npz")
+        for metric in metrics:
+            if metric not in a.files or metric not in b.files:
+                raise ValueError(
+                    f"{name}: metric {metric!r} missing (has {sorted(set(a.files) & set(b.files))})"
+                )
+            for episode in episodes:
+                (ma, sa, na), (mb, sb, nb) = (
+                    episode_stats(a[metric], episode),
+                    episode_stats(b[metric], episode),
+                )
+                z = (mb - ma) / math.hypot(sa, sb) if math.hypot(sa, sb) > 0 else float("nan")
+                rows.append(
+                    {
+                        "variant": name,
+                        "metric": metric,
+                        "episode": episode,
+                        "record": [ma, sa, na],
+                        "run": [mb, sb, nb],
+                        "z": z,
+                    }
+                )
+    return rows
+
+
+def print_rows(rows: list[dict]) -> None:
+    head = "| variant | metric | episode | record: mean (s.e., seeds) | run: mean (s.e., seeds) |"
+    print(head + " difference / s.e. |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        (ma, sa, na), (mb, sb, nb) = r["record"], r["run"]
+        print(
+            f"| {r['variant']} | {r['metric']} | {r['episode']} | {ma:.4g} ({sa:.2g}, {na}) | "
+            f"{mb:.4g} ({sb:.2g}, {nb}) | {r['z']:+.2f} |"
+        )
+    beyond = sum(abs(r["z"]) > BEYOND for r in rows if math.isfinite(r["z"]))
+    expected = len(rows) * math.erfc(BEYOND / math.sqrt(2))
+    print(
+        f"{beyond} of {len(rows)} differences beyond {BEYOND:g} combined standard errors "
+        f"(about {expected:.1f} expected by chance if the two runs sample the same distribution)"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["run"]:
+        return run(argv[1:])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True)
+    sub.add_parser("run", help="lapsrl-mjx run's arguments, with the kernel in the sampler")
+    cmp = sub.add_parser("compare", help="a run's statistics against a record's")
+    cmp.add_argument("record", type=Path, help="the recorded sweep's folder (its variants' metrics.npz)")
+    cmp.add_argument("run", type=Path, help="the other run's sweep folder")
+    cmp.add_argument("--episodes", type=int, nargs="+", default=list(EPISODES))
+    cmp.add_argument("--metrics", nargs="+", default=list(METRICS))
+    cmp.add_argument("--out", type=Path, help="write the rows as JSON here")
+    args = ap.parse_args(argv)
+    try:
+        rows = compare(args.record, args.run, args.episodes, args.metrics)
+    except ValueError as err:
+        print(f"reacher_cuda: error: {err}", file=sys.stderr)
+        return 2
+    print_rows(rows)
+    if args.out:
+        args.out.write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

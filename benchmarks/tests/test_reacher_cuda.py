@@ -1,0 +1,156 @@
+"""The Reacher sweep with the CUDA kernel (benchmarks/studies/reacher_cuda.py): the agent's sampler takes
+the kernel's steps with the variant's likelihood and prior (checked on the CPU with the kernel's contract
+in XLA in its place), and ``compare`` tells a shifted run from a resampled one."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from benchmarks.kernels import cuda_sarah
+from benchmarks.kernels.pallas_sarah import MLPTarget
+from benchmarks.studies import reacher_cuda
+from lapsrl_mjx.agents import model_based
+from lapsrl_mjx.data import buffer
+from lapsrl_mjx.experiments import reacher
+from lapsrl_mjx.settings import build
+
+SIZES = (8, 128, 128, 4)
+
+
+def _sample(monkeypatch, options, cfg):
+    monkeypatch.setattr(model_based, "kernel_options", options)
+    carry = reacher.init(jax.random.key(5), build(reacher.Config, episodes=1, episode_length=30))
+    rng = np.random.default_rng(4)
+    rows = {
+        "x": jnp.asarray(rng.uniform(-1, 1, size=(30, 8)), jnp.float32),
+        "y": jnp.asarray(0.1 * rng.normal(size=(30, 4)), jnp.float32),
+    }
+    carry = carry._replace(data=buffer.add(carry.data, rows))
+    spec = reacher.spec(cfg)
+    theta, info, _ = jax.jit(lambda k, c: model_based.posterior_sample(k, c, cfg, spec))(
+        jax.random.key(6), carry
+    )
+    assert not bool(info["nonfinite"])
+    flat = [np.ravel(a) for a in jax.tree.leaves(theta)]
+    return np.concatenate(flat), np.concatenate([np.ravel(a) for a in jax.tree.leaves(carry.theta)])
+
+
+def test_the_agent_s_sampler_takes_the_kernel_s_steps_with_the_variant_s_likelihood(monkeypatch):
+    # the fitted-std variant's numbers (likelihood std 0.08, alpha 156.25 n), a prior std of 0.05 (its pull
+    # shows in 40 steps): the kernel's steps (its XLA contract on the CPU) give the chain of the XLA steps
+    # with the kernel's noise; a kernel handed the default likelihood std (0.5) or a prior std of 1 fails
+    cfg = build(
+        reacher.Config,
+        episodes=1,
+        fixed_steps=40,
+        max_steps=40,
+        likelihood_std=0.08,
+        **{
+            "schedule.alpha_per_n": 156.25,
+            "schedule.eps": 1e6,
+            "sampler.kernel": "manual_difference",
+            "prior.std": 0.05,
+        },
+    )
+    original = model_based.kernel_options
+
+    def xla_with_the_kernel_s_noise(cfg, spec):
+        target = MLPTarget(tuple(spec.sizes(cfg.model)), "tanh", cfg.likelihood_std, cfg.prior.std)
+        return {**original(cfg, spec), "noise": cuda_sarah.noise(target)}
+
+    calls = []
+
+    def contract(*args):
+        calls.append(args[-2])  # the scalars: eta, noise scale, 1/std^2, the prior's pull
+        return cuda_sarah.reference(SIZES, *args)
+
+    xla, start = _sample(monkeypatch, xla_with_the_kernel_s_noise, cfg)
+    kernel, _ = _sample(monkeypatch, reacher_cuda.kernel_options(original, block=8, steps_fn=contract), cfg)
+    assert calls  # the kernel's stand-in ran
+    moved = np.linalg.norm(xla - start)
+    assert moved > 0.1
+    np.testing.assert_allclose(kernel, xla, rtol=0, atol=1e-5 * moved)
+
+
+def test_the_kernel_is_not_asked_for_with_xla_s_gradients_or_another_prior():
+    options = reacher_cuda.kernel_options(model_based.kernel_options, steps_fn=lambda *a: None)
+    cfg = build(reacher.Config, episodes=1, **{"sampler.kernel": "xla"})
+    assert options(cfg, reacher.spec(cfg)) == {}
+    mixture = build(
+        reacher.Config, episodes=1, **{"sampler.kernel": "manual_difference", "prior.kind": "mixture"}
+    )
+    with pytest.raises(ValueError, match="Gaussian prior"):
+        options(mixture, reacher.spec(mixture))
+
+
+def _folder(root, name, values):
+    (root / name).mkdir(parents=True)
+    np.savez(root / name / "metrics.npz", **values)
+
+
+def test_compare_flags_a_shifted_run_and_not_a_resampled_one(tmp_path):
+    rng = np.random.default_rng(0)
+
+    def draws(shift=0.0):
+        return {m: rng.normal(shift, 1.0, size=(50, 100)) for m in reacher_cuda.METRICS}
+
+    record = draws()
+    record["return"][3, 9] = np.nan  # a seed without a value at episode 10: left out there
+    _folder(tmp_path / "record", "a", record)
+    _folder(tmp_path / "same", "a", draws())
+    _folder(tmp_path / "shifted", "a", draws(shift=2.0))
+    same = reacher_cuda.compare(tmp_path / "record", tmp_path / "same")
+    shifted = reacher_cuda.compare(tmp_path / "record", tmp_path / "shifted")
+    assert len(same) == len(shifted) == 3 * 3
+    assert same[0]["record"][2] == 49 and same[0]["run"][2] == 50  # return, episode 10
+    assert sum(abs(r["z"]) > reacher_cuda.BEYOND for r in same) <= 2
+    assert all(r["z"] > 4 for r in shifted)  # a shift of 2 is 10 combined standard errors at 50 seeds
+
+
+def test_compare_refuses_runs_it_cannot_compare(tmp_path):
+    values = {m: np.zeros((5, 20)) for m in reacher_cuda.METRICS}
+    _folder(tmp_path / "record", "a", values)
+    _folder(tmp_path / "other", "b", values)
+    with pytest.raises(ValueError, match="both"):
+        reacher_cuda.compare(tmp_path / "record", tmp_path / "other")
+    _folder(tmp_path / "run", "a", values)
+    with pytest.raises(ValueError, match="episode 50"):
+        reacher_cuda.compare(tmp_path / "record", tmp_path / "run", episodes=(10, 50))
+    with pytest.raises(ValueError, match="reward"):
+        reacher_cuda.compare(tmp_path / "record", tmp_path / "run", episodes=(10,), metrics=("reward",))
+    assert reacher_cuda.main(["compare", str(tmp_path / "record"), str(tmp_path / "other")]) == 2
+
+
+def test_compare_prints_its_table(tmp_path, capsys):
+    rng = np.random.default_rng(1)
+    for run in ("record", "run"):
+        _folder(tmp_path / run, "a", {m: rng.normal(size=(8, 100)) for m in reacher_cuda.METRICS})
+    out = tmp_path / "rows.json"
+    assert (
+        reacher_cuda.main(["compare", str(tmp_path / "record"), str(tmp_path / "run"), "--out", str(out)])
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "| a | model_error | 100 |" in text and "of 9 differences beyond 2" in text
+    assert out.exists()
+
+
+def test_run_is_lapsrl_mjx_run_with_the_kernel_in_the_agent(monkeypatch):
+    from lapsrl_mjx import cli
+
+    seen = {}
+    original = model_based.kernel_options
+    monkeypatch.setattr(model_based, "kernel_options", original)  # restored after the test
+
+    def main(argv):
+        seen["argv"] = argv
+        return 0
+
+    monkeypatch.setattr(cli, "main", main)
+    argv = ["sweeps/reacher.toml", "--out", "results/cuda", "--seed-range", "0:25"]
+    assert reacher_cuda.main(["run", *argv]) == 0
+    assert seen["argv"] == ["run", *argv]
+    assert model_based.kernel_options is not original
+    cfg = build(reacher.Config, episodes=1, **{"sampler.kernel": "manual_difference"})
+    assert "inner" in model_based.kernel_options(cfg, reacher.spec(cfg))
