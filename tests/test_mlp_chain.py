@@ -64,3 +64,45 @@ def test_fastest_sets_name_the_fastest_rows_settings(tmp_path, capsys):
     assert capsys.readouterr().out.split() == [w for x in want for w in ("--set", x)]
     with pytest.raises(ValueError, match="no timed row at 100 chains"):
         mlp_chain.fastest_sets(rows, 100)
+
+
+def test_the_hand_written_full_gradient_is_the_likelihood_s_gradient(monkeypatch, tmp_path, capsys):
+    # --full-grad manual: the epochs' full gradients by models/mlp_grad.py under jax.grad's minibatch steps
+    # (as under a kernel's steps in the sweep): the sampler is handed the gradient of the chain's
+    # log-likelihood sum, and runs the chains of jax.grad's own full gradients
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    from jax.flatten_util import ravel_pytree
+
+    from lapsrl_mjx.models import mlp, priors
+
+    seen = []
+    sample = mlp_chain.sarah_ld.sample
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["loglik_grad"])
+        return sample(*args, **kwargs)
+
+    monkeypatch.setattr(mlp_chain.sarah_ld, "sample", spy)
+    extra = ["--steps", "20", "--per-chain", "--precision", "highest"]
+    own = _rows(tmp_path, "own", *extra)
+    manual = _rows(tmp_path, "manual", *extra, "--full-grad", "manual")
+    assert seen[0] is None and seen[-1] is not None
+    assert [r["full_grad"] for r in own + manual] == ["own", "manual"]
+    assert_same_function(manual[0]["checksum"], own[0]["checksum"], err_msg="hand-written full gradients")
+    assert "full gradient manual" in capsys.readouterr().out
+
+    sizes = (mlp_chain.IN, mlp_chain.HIDDEN, mlp_chain.HIDDEN, mlp_chain.OUT)
+    theta = mlp.init(jax.random.key(2), sizes, "normal", std=0.3)
+    flat, unravel = ravel_pytree(theta)
+    rows = {"x": jax.random.normal(jax.random.key(3), (9, sizes[0])), "y": jnp.zeros((9, sizes[-1]))}
+    w = jnp.linspace(0.0, 1.0, 9)
+
+    def loglik_sum(f):
+        mean = mlp.apply(unravel(f), rows["x"], precision="highest")
+        return jnp.sum(w * jnp.sum(priors.normal_log_density(rows["y"], mean, 0.5), axis=-1))
+
+    want = jax.grad(loglik_sum)(flat)
+    got = seen[-1](flat[None], rows, w)[0]
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4 * float(jnp.abs(want).max()))

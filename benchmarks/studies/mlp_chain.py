@@ -17,6 +17,9 @@ rows run with ``--noise cuda``, the kernel's noise in XLA, up to the products' r
 kernel of ``benchmarks/kernels/pallas_sarah.py`` (``--grad pallas``: up to ``--block`` minibatch steps
 of a chain per launch, its own counter-based noise, so its checksum differs from the XLA rows' unless
 those run with ``--noise counter``, the kernel's noise in XLA).
+The epochs' full gradients are the ``--grad``'s own (jax.grad's for ``autodiff``, ``pallas`` and
+``cuda``) unless ``--full-grad manual`` gives them the hand-written one, the sweep's under a kernel's
+minibatch steps.
 ``--fused 1``, ``--grad manual`` and ``--grad pallas`` are not the package sampler's settings: built
 here from ``sarah_ld.sample``'s arguments. ``--draws`` says when an unrolled block of minibatch steps
 draws its rows and noise (``sampler_settings.DRAWS``: step by step, or the block's rows and noise at
@@ -70,6 +73,7 @@ def make_chains(
     rows: int = 32,
     per_chain: bool = False,
     draws: str = "step",
+    full_grad: str = "own",
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
@@ -83,6 +87,9 @@ def make_chains(
         if grad in ("manual", "manual_difference")
         else None
     )
+    if full_grad == "manual" and manual is None:  # the sweep's full gradient under a kernel's steps
+        full_thin = mlp_grad.default_thin() if thin is None or thin < 0 else thin
+        manual = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, full_thin)
     if grad == "manual_difference":
         difference = mlp_grad.loglik_grad_fn(sizes, 0.5, "tanh", precision, thin, signs=(1.0, -1.0))
     elif grad == "manual":
@@ -256,6 +263,13 @@ def main(argv=None) -> None:
         help="an unrolled block's minibatch rows and noise: by step, or by block",
     )
     ap.add_argument(
+        "--full-grad",
+        default="own",
+        choices=("own", "manual"),
+        help="the epochs' full gradients: the --grad's own (jax.grad's for autodiff, pallas and cuda), or "
+        "the hand-written one (the sweep's under the sampler's manual_difference)",
+    )
+    ap.add_argument(
         "--fastest-of",
         metavar="JSON",
         help="print the bench overrides of the fastest row of an earlier --out at the first --chains; exit",
@@ -322,6 +336,7 @@ def main(argv=None) -> None:
             krows or 32,
             args.per_chain,
             draws,
+            args.full_grad,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
@@ -375,6 +390,7 @@ def main(argv=None) -> None:
                     "chains": chains,
                     "n": n_rows,
                     "per_chain": args.per_chain,
+                    "full_grad": args.full_grad,
                 }
                 row["us_per_step"] = us
                 row["checksum"] = checksum
@@ -388,6 +404,8 @@ def main(argv=None) -> None:
                     "pallas": f"pallas ({precision}, block {kblock}, warps {warps}, {design}"
                     + (f", rows {krows})" if design == "memory" else ")"),
                 }[grad] + (", per chain" if args.per_chain else "")
+                if args.full_grad != "own":
+                    gname += f", full gradient {args.full_grad}"
                 cells = [unroll, draws, blk, bool(fused), gname, chains, n_rows]
                 cells += [f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)
