@@ -14,6 +14,11 @@ them to its outputs); under ``jax.vmap`` the call takes every chain at once (the
 kernel's grid), and the launches go on while any chain has steps left, with no select of the chains'
 state (vmap's rule for a loop whose condition differs across chains).
 
+:func:`full_gradient` (``sarah_ld.sample(loglik_grad=...)``, ``sample_options(full=True)``) takes the
+epochs' full gradients into the kernel too: its second entry (``sarah_mlp_grad``) runs one point through
+a chain's rows in chunks of 96, skipping chunks whose rows all weigh nothing; :func:`grad_reference` is
+its contract.
+
 :func:`reference` is the kernel's contract in XLA (the same inputs, the same outputs): CPU tests drive
 :func:`inner` with it (``benchmarks/tests/test_cuda_sarah.py``), and on a GPU the kernel is checked
 against it. Building needs ``nvcc`` (the CUDA toolkit, on the machine that runs it) and jaxlib's FFI
@@ -192,6 +197,7 @@ def register(in_dim: int, out_dim: int, rows: int, defines: tuple[str, ...] = ()
         lib = ctypes.cdll.LoadLibrary(str(build(in_dim, out_dim, rows, defines=tuple(defines))))
         name = "_".join(["lapsrl_sarah_mlp_steps", str(in_dim), str(out_dim), str(rows), *defines]).lower()
         jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(lib.SarahMlpSteps), platform="CUDA")
+        jax.ffi.register_ffi_target(name + "_grad", jax.ffi.pycapsule(lib.SarahMlpGrad), platform="CUDA")
         _LOADED[key] = (name, lib)
     return _LOADED[key][0]
 
@@ -222,6 +228,40 @@ def cuda_steps(in_dim: int, out_dim: int, rows: int, defines: tuple[str, ...] = 
         return call(th0, th1, v, x, y, w, seed.astype(jnp.uint32), scalars, count.astype(jnp.int32))
 
     return fn
+
+
+def cuda_grad(in_dim: int, out_dim: int, rows: int = MAX_ROWS) -> Callable:
+    """``fn(theta, x, y, w, inv_var) -> grad``: the kernel's full gradient (:func:`grad_reference`'s
+    contract), the rows in chunks of ``rows``."""
+    name = register(in_dim, out_dim, rows) + "_grad"
+
+    def fn(theta, x, y, w, inv_var):
+        call = jax.ffi.ffi_call(
+            name, jax.ShapeDtypeStruct(theta.shape, theta.dtype), vmap_method="broadcast_all"
+        )
+        return call(theta, x, y, w, jnp.asarray(inv_var, theta.dtype).reshape(()))
+
+    return fn
+
+
+def grad_reference(sizes, theta, x, y, w, inv_var):
+    """The full gradient's contract in XLA, for one point: the gradient of ``sum_r w_r log N(y_r | f(x_r),
+    1 / inv_var)`` at ``theta`` (``[D]``; rows ``x [N, in]``, ``y [N, out]``, ``w [N]``)."""
+    std = jax.lax.rsqrt(jnp.asarray(inv_var, theta.dtype))
+    return mlp_grad.gaussian_loglik_grad(theta[None], x, y, w, sizes=sizes, std=std, precision="highest")[0]
+
+
+def full_gradient(target: MLPTarget, *, grad_fn: Callable | None = None) -> Callable:
+    """``sarah_ld.sample(loglik_grad=...)``: the epochs' full gradients in the kernel (``grad_fn``: the
+    kernel, default, or :func:`grad_reference`'s form), a launch for every chain's block of rows."""
+    in_dim, out_dim = check_target(target)
+
+    def loglik_grad(flats, rows, weights):
+        fn = grad_fn or cuda_grad(in_dim, out_dim)
+        inv_var = 1.0 / jnp.square(jnp.asarray(target.std, flats.dtype))
+        return jnp.stack([fn(f, rows["x"], rows["y"], weights.astype(flats.dtype), inv_var) for f in flats])
+
+    return loglik_grad
 
 
 def reference(sizes, th0, th1, v, x, y, w, seed, scalars, count):
@@ -307,7 +347,13 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
     return run
 
 
-def sample_options(target: MLPTarget, **kwargs) -> dict:
-    """``sarah_ld.sample``'s keyword arguments that run its minibatch steps in the kernel (:func:`inner`)
-    and give its other steps the kernel's noise (:func:`noise`)."""
-    return {"inner": inner(target, **kwargs), "noise": noise(target)}
+def sample_options(
+    target: MLPTarget, *, full: bool = False, grad_fn: Callable | None = None, **kwargs
+) -> dict:
+    """``sarah_ld.sample``'s keyword arguments that run its minibatch steps in the kernel (:func:`inner`;
+    ``kwargs``: its ``block`` and ``steps_fn``) and give its other steps the kernel's noise (:func:`noise`);
+    with ``full``, its full gradients too (:func:`full_gradient`, ``grad_fn``)."""
+    options = {"inner": inner(target, **kwargs), "noise": noise(target)}
+    if full:
+        options["loglik_grad"] = full_gradient(target, grad_fn=grad_fn)
+    return options

@@ -4,7 +4,10 @@ counts 0 to the block, with the Reacher's model (8 -> 128 -> 128 -> 4) and minib
 ``--time C...``: the kernel alone, microseconds a step at C chains (25 launches of full blocks in one
 XLA loop, the best of 5); ``--profile C...``: where a step's time goes at C chains (the ``SARAH_PROF``
 build: block 0's clock cycles from one block barrier to the next, a phase each, summed over the timed
-launches; its extra barriers make it a little slower than the kernel).
+launches; its extra barriers make it a little slower than the kernel); ``--time-grad C...``: an epoch's
+full gradient at C chains (5,000 rows a chain in the sampler's blocks of 500) by the kernel's full
+gradient (``cuda_sarah.cuda_grad``) and by the hand-written XLA gradient, microseconds and relative
+errors against the contract (``grad_reference``).
 
     python3 benchmarks/studies/cuda_sarah_check.py [--chains 4] [--block 8] [--time 50 200] [--profile 50]
         [--out FILE.json]
@@ -25,6 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from benchmarks.kernels import cuda_sarah  # noqa: E402
+from lapsrl_mjx.models import mlp_grad  # noqa: E402
 
 SIZES, B_CAP = (8, 128, 128, 4), 71
 STAGES = [
@@ -79,6 +83,51 @@ def _time(kernel, chains: int, block: int, batch: int) -> float:
     return 1e6 * best / (launches * block)
 
 
+def time_full_gradient(chains: int, n: int = 5000, block: int = 500, grad_fn=None) -> dict:
+    """An epoch's full gradient at ``chains`` chains, ``n`` rows a chain in blocks of ``block`` (the
+    sampler's): microseconds by the kernel and by the hand-written XLA gradient (the best of 5), and the
+    kernel's relative error against its contract (``grad_fn``: the kernel's stand-in)."""
+    ks = jax.random.split(jax.random.key(3), 3)
+    d = sum(a * b + b for a, b in zip(SIZES[:-1], SIZES[1:], strict=True))
+    theta = 0.3 * jax.random.normal(ks[0], (chains, d))
+    x = jax.random.normal(ks[1], (chains, n // block, block, SIZES[0]))
+    y = jax.random.normal(ks[2], (chains, n // block, block, SIZES[-1]))
+    w, inv_var = jnp.ones((chains, block)), jnp.full((chains,), 4.0)
+    manual = mlp_grad.loglik_grad_fn(SIZES, 0.5, "tanh", "default", mlp_grad.default_thin())
+    grads = {
+        "kernel": jax.vmap(grad_fn or cuda_sarah.cuda_grad(SIZES[0], SIZES[-1])),
+        "xla": jax.vmap(lambda th, xb, yb, wb, _: manual(th[None], {"x": xb, "y": yb}, wb)[0]),
+    }
+    row = {"chains": chains, "n": n, "block": block}
+    for name, grad in grads.items():
+
+        def full(th, grad=grad):
+            body = lambda j, g: g + grad(th, x[:, j], y[:, j], w, inv_var)  # noqa: E731
+            return jax.lax.fori_loop(0, n // block, body, jnp.zeros_like(th))
+
+        fn = jax.jit(full)
+        got = jax.block_until_ready(fn(theta))
+        best = float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(theta))
+            best = min(best, time.perf_counter() - t0)
+        row[f"{name}_us"] = 1e6 * best
+        row[name] = got
+    want = sum(
+        jax.vmap(functools.partial(cuda_sarah.grad_reference, SIZES))(theta, x[:, j], y[:, j], w, inv_var)
+        for j in range(n // block)
+    )
+    row["kernel_rel_err"] = float(jnp.linalg.norm(row.pop("kernel") - want) / jnp.linalg.norm(want))
+    row["xla_rel_err"] = float(jnp.linalg.norm(row.pop("xla") - want) / jnp.linalg.norm(want))
+    print(
+        f"| {chains} | {row['kernel_us']:.0f} | {row['xla_us']:.0f} | {row['kernel_rel_err']:.1e} | "
+        f"{row['xla_rel_err']:.1e} |",
+        flush=True,
+    )
+    return row
+
+
 def profile(chains: int, block: int, batch: int, defines: tuple[str, ...] = ()) -> dict:
     """The ``SARAH_PROF`` build at ``chains`` chains: its time a step and each phase's cycles a step."""
     rows = cuda_sarah.padded_rows(B_CAP)
@@ -110,6 +159,13 @@ def main(argv=None) -> None:
     )
     ap.add_argument(
         "--profile", type=int, nargs="*", default=[], help="profile the phases at these chain counts"
+    )
+    ap.add_argument(
+        "--time-grad",
+        type=int,
+        nargs="*",
+        default=[],
+        help="time an epoch's full gradient (5,000 rows in blocks of 500) at these chain counts",
     )
     ap.add_argument(
         "--define", nargs="*", default=[], help="macros for the kernel's build (NAME or NAME=VALUE)"
@@ -153,9 +209,15 @@ def main(argv=None) -> None:
         timing.append({"chains": chains, "us_per_step": us})
         print(f"| {chains} | {us:.1f} |", flush=True)
     profiles = [profile(chains, args.block, args.batch, tuple(args.define)) for chains in args.profile]
+    if args.time_grad:
+        print("| chains | full gradient: kernel (us) | XLA, by hand (us) | kernel rel. err | XLA rel. err |")
+        print("| --- | --- | --- | --- | --- |")
+    full = [time_full_gradient(chains) for chains in args.time_grad]
     if args.out:
         meta = {"device": jax.devices()[0].device_kind, "jax": jax.__version__, "defines": args.define}
-        Path(args.out).write_text(json.dumps({**meta, "rows": rows, "timing": timing, "profiles": profiles}))
+        Path(args.out).write_text(
+            json.dumps({**meta, "rows": rows, "timing": timing, "profiles": profiles, "full_gradient": full})
+        )
 
 
 if __name__ == "__main__":

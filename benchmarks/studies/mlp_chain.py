@@ -19,7 +19,7 @@ of a chain per launch, its own counter-based noise, so its checksum differs from
 those run with ``--noise counter``, the kernel's noise in XLA).
 The epochs' full gradients are the ``--grad``'s own (jax.grad's for ``autodiff``, ``pallas`` and
 ``cuda``) unless ``--full-grad manual`` gives them the hand-written one, the sweep's under a kernel's
-minibatch steps.
+minibatch steps, or ``--full-grad cuda`` the CUDA kernel's (``cuda_sarah.full_gradient``).
 ``--fused 1``, ``--grad manual`` and ``--grad pallas`` are not the package sampler's settings: built
 here from ``sarah_ld.sample``'s arguments. ``--draws`` says when an unrolled block of minibatch steps
 draws its rows and noise (``sampler_settings.DRAWS``: step by step, or the block's rows and noise at
@@ -115,6 +115,10 @@ def make_chains(
         kernel = {"noise": pallas_sarah.counter_noise}
     if noise == "cuda" and not kernel:
         kernel = {"noise": cuda_sarah.noise(target)}
+    if full_grad == "cuda":  # the epochs' full gradients in the CUDA kernel too
+        from benchmarks.kernels import cuda_sarah
+
+        manual = cuda_sarah.full_gradient(target)
 
     def log_prior(theta):
         return priors.log_prior(priors.Gaussian(0.0, 0.1), theta)
@@ -265,9 +269,9 @@ def main(argv=None) -> None:
     ap.add_argument(
         "--full-grad",
         default="own",
-        choices=("own", "manual"),
-        help="the epochs' full gradients: the --grad's own (jax.grad's for autodiff, pallas and cuda), or "
-        "the hand-written one (the sweep's under the sampler's manual_difference)",
+        choices=("own", "manual", "cuda"),
+        help="the epochs' full gradients: the --grad's own (jax.grad's for autodiff, pallas and cuda), the "
+        "hand-written one (the sweep's under the sampler's manual_difference), or the CUDA kernel's",
     )
     ap.add_argument(
         "--fastest-of",

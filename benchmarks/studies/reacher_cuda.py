@@ -10,7 +10,7 @@ some episodes in each run, and their difference in combined standard errors (the
 random numbers than the XLA step: the comparison is statistical).
 
     python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml --out results/cuda \\
-        --checkpoints checkpoints/cuda [--seed-range 0:25] [--resume]
+        --checkpoints checkpoints/cuda [--seed-range 0:25] [--resume] [--full-gradient]
     python3 -m benchmarks.studies.reacher_cuda compare docs/results/paper/reacher results/cuda/reacher \\
         [--episodes 10 50 100] [--metrics return model_error train_nll] [--out FILE.json]
 """
@@ -33,10 +33,17 @@ EPISODES = (10, 50, 100)
 BEYOND = 2.0  # a difference beyond this many combined standard errors is flagged
 
 
-def kernel_options(original: Callable, block: int = 8, steps_fn: Callable | None = None) -> Callable:
+def kernel_options(
+    original: Callable,
+    block: int = 8,
+    steps_fn: Callable | None = None,
+    full: bool = False,
+    grad_fn: Callable | None = None,
+) -> Callable:
     """``model_based.kernel_options`` with the CUDA kernel's options added where the sampler runs the
-    hand-written gradient (``sampler.kernel`` not ``"xla"``); ``steps_fn``: the kernel's stand-in
-    (``cuda_sarah.reference``'s form, for tests on the CPU)."""
+    hand-written gradient (``sampler.kernel`` not ``"xla"``); ``full``: the epochs' full gradients in the
+    kernel too; ``steps_fn``, ``grad_fn``: the kernel's stand-ins (``cuda_sarah.reference``'s and
+    ``grad_reference``'s forms, for tests on the CPU)."""
     from benchmarks.kernels import cuda_sarah
     from benchmarks.kernels.pallas_sarah import MLPTarget
 
@@ -49,17 +56,21 @@ def kernel_options(original: Callable, block: int = 8, steps_fn: Callable | None
         target = MLPTarget(
             tuple(spec.sizes(cfg.model)), cfg.model.activation, cfg.likelihood_std, cfg.prior.std
         )
-        return {**opts, **cuda_sarah.sample_options(target, block=block, steps_fn=steps_fn)}
+        cuda = cuda_sarah.sample_options(target, block=block, steps_fn=steps_fn, full=full, grad_fn=grad_fn)
+        return {**opts, **cuda}
 
     return options
 
 
 def run(argv: list[str], block: int = 8) -> int:
-    """``lapsrl-mjx run ARGV`` with the kernel in the model-based agents' sampler."""
+    """``lapsrl-mjx run ARGV`` with the kernel in the model-based agents' sampler (``--full-gradient`` in
+    ``ARGV``: the epochs' full gradients too)."""
     from lapsrl_mjx import cli
     from lapsrl_mjx.agents import model_based
 
-    model_based.kernel_options = kernel_options(model_based.kernel_options, block)
+    full = "--full-gradient" in argv
+    argv = [a for a in argv if a != "--full-gradient"]
+    model_based.kernel_options = kernel_options(model_based.kernel_options, block, full=full)
     return cli.main(["run", *argv])
 
 

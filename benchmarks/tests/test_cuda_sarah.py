@@ -20,7 +20,7 @@ SIZES = (8, 128, 128, 4)
 TARGET = MLPTarget(SIZES, "tanh", 0.5, 0.3)
 
 
-def _chain(steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None):
+def _chain(steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None, full_grad=None):
     like = mlp.init(jax.random.key(0), SIZES)
     rng = np.random.default_rng(0)
     data = {
@@ -41,7 +41,9 @@ def _chain(steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None)
             "noise": cuda_sarah.noise(TARGET),
         }
     else:
-        opts = cuda_sarah.sample_options(TARGET, block=block, steps_fn=steps_fn)
+        opts = cuda_sarah.sample_options(
+            TARGET, block=block, steps_fn=steps_fn, full=full_grad is not None, grad_fn=full_grad
+        )
     theta, info = sarah_ld.sample(
         jax.random.key(3) if key is None else key,
         ll,
@@ -186,6 +188,59 @@ def test_a_wrong_slot_order_is_caught():
     assert np.abs(bad - xla).max() > 1e-4
 
 
+def _grad_inputs(key, chains, rows, in_dim, out_dim, used):
+    d = sum(a * b + b for a, b in zip((in_dim, 128, 128), (128, 128, out_dim), strict=True))
+    ks = jax.random.split(key, 3)
+    theta = 0.3 * jax.random.normal(ks[0], (chains, d))
+    x = jax.random.normal(ks[1], (chains, rows, in_dim))
+    y = jax.random.normal(ks[2], (chains, rows, out_dim))
+    w = jnp.broadcast_to((jnp.arange(rows) < used).astype(jnp.float32), (chains, rows))
+    inv_var = jnp.asarray([4.0, 1.0, 156.25][:chains])  # std 0.5, 1, 0.08: each chain its own
+    return theta, x, y, w, inv_var
+
+
+def test_the_full_gradient_is_each_chain_s_likelihood_gradient():
+    # full_gradient with the kernel's contract in its place: under vmap every chain's gradient at its own
+    # likelihood std (traced), for one point and for two
+    theta, x, y, w, inv_var = _grad_inputs(jax.random.key(1), 3, 40, 8, 4, used=29)
+
+    def one(th, xc, yc, wc, iv):
+        target = MLPTarget(SIZES, "tanh", jax.lax.rsqrt(iv), 0.3)
+        full = cuda_sarah.full_gradient(target, grad_fn=functools.partial(cuda_sarah.grad_reference, SIZES))
+        return full(jnp.stack([th, 2.0 * th]), {"x": xc, "y": yc}, wc)
+
+    got = jax.jit(jax.vmap(one))(theta, x, y, w, inv_var)
+    assert got.shape == (3, 2, theta.shape[1])
+    for c, std in enumerate((0.5, 1.0, 0.08)):
+        fn = mlp_grad.loglik_grad_fn(SIZES, std, "tanh", "highest")
+        want = fn(jnp.stack([theta[c], 2.0 * theta[c]]), {"x": x[c], "y": y[c]}, w[c])
+        np.testing.assert_allclose(got[c], want, rtol=1e-5, atol=1e-5 * float(jnp.abs(want).max()))
+
+
+def test_the_sampler_takes_the_kernel_s_full_gradients():
+    # sample_options(full=True): the epochs' full gradients by the kernel (its contract here) run the
+    # XLA chain; a full gradient off by 5% does not
+    ref = functools.partial(cuda_sarah.grad_reference, SIZES)
+    steps = functools.partial(cuda_sarah.reference, SIZES)
+    xla, start = _chain()
+    moved = np.linalg.norm(xla - np.concatenate([np.ravel(a) for a in jax.tree.leaves(start)]))
+    full, _ = _chain(steps, full_grad=ref)
+    np.testing.assert_allclose(full, xla, rtol=0, atol=2e-5 * moved)
+    off, _ = _chain(steps, full_grad=lambda *a: 1.05 * ref(*a))
+    assert np.abs(off - xla).max() > 5 * 2e-5 * moved  # five times the tolerance above
+
+
+def test_the_full_gradient_timing_sums_the_blocks_it_times():
+    # cuda_sarah_check --time-grad, the contract in the kernel's place: both gradients summed over the
+    # blocks equal the contract's sum (float32 on the CPU)
+    from benchmarks.studies.cuda_sarah_check import time_full_gradient
+
+    ref = functools.partial(cuda_sarah.grad_reference, SIZES)
+    row = time_full_gradient(2, n=60, block=20, grad_fn=ref)
+    assert row["kernel_rel_err"] < 1e-6 and row["xla_rel_err"] < 1e-5
+    assert row["kernel_us"] > 0 and row["xla_us"] > 0
+
+
 def test_targets_the_kernel_cannot_run_are_refused():
     with pytest.raises(ValueError, match="128"):
         cuda_sarah.check_target(MLPTarget((8, 64, 64, 4), "tanh", 0.5, 0.3))
@@ -219,3 +274,19 @@ def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap):
             g, w, start = (np.asarray(a, np.float64) for a in (g, w, start))
             bound = 2e-3 * np.linalg.norm(w - start) if tol == "move" else 3e-2 * np.linalg.norm(w)
             assert np.linalg.norm(g - w) <= bound + 1e-7
+
+
+@pytest.mark.skipif(
+    jax.default_backend() != "gpu" or shutil.which("nvcc") is None, reason="needs a GPU and nvcc"
+)
+@pytest.mark.parametrize("in_dim, out_dim, rows, used", [(8, 4, 500, 300), (3, 1, 37, 37), (15, 8, 200, 1)])
+def test_the_full_gradient_kernel_matches_its_contract(in_dim, out_dim, rows, used):
+    # 500 rows: six chunks of 96, the last of 20 rows, the two past row 300 weighing nothing (skipped);
+    # 37 rows: one chunk; one row of 200 used
+    sizes = (in_dim, 128, 128, out_dim)
+    inputs = _grad_inputs(jax.random.key(2), 3, rows, in_dim, out_dim, used)
+    got = jax.jit(jax.vmap(cuda_sarah.cuda_grad(in_dim, out_dim)))(*inputs)
+    want = jax.jit(jax.vmap(functools.partial(cuda_sarah.grad_reference, sizes)))(*inputs)
+    for c in range(3):  # TF32 products: each chain's gradient to 0.5% of itself
+        g, w = np.asarray(got[c], np.float64), np.asarray(want[c], np.float64)
+        assert np.linalg.norm(g - w) <= 5e-3 * np.linalg.norm(w)

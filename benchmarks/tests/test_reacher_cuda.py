@@ -2,6 +2,8 @@
 the kernel's steps with the variant's likelihood and prior (checked on the CPU with the kernel's contract
 in XLA in its place), and ``compare`` tells a shifted run from a resampled one."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -71,6 +73,11 @@ def test_the_agent_s_sampler_takes_the_kernel_s_steps_with_the_variant_s_likelih
     moved = np.linalg.norm(xla - start)
     assert moved > 0.1
     np.testing.assert_allclose(kernel, xla, rtol=0, atol=1e-5 * moved)
+    # and with the full gradients in the kernel too (its contract: the likelihood at the variant's std)
+    grads = functools.partial(cuda_sarah.grad_reference, SIZES)
+    full = reacher_cuda.kernel_options(original, block=8, steps_fn=contract, full=True, grad_fn=grads)
+    both, _ = _sample(monkeypatch, full, cfg)
+    np.testing.assert_allclose(both, xla, rtol=0, atol=1e-5 * moved)
 
 
 def test_the_kernel_is_not_asked_for_with_xla_s_gradients_or_another_prior():
@@ -149,8 +156,12 @@ def test_run_is_lapsrl_mjx_run_with_the_kernel_in_the_agent(monkeypatch):
 
     monkeypatch.setattr(cli, "main", main)
     argv = ["sweeps/reacher.toml", "--out", "results/cuda", "--seed-range", "0:25"]
-    assert reacher_cuda.main(["run", *argv]) == 0
-    assert seen["argv"] == ["run", *argv]
-    assert model_based.kernel_options is not original
     cfg = build(reacher.Config, episodes=1, **{"sampler.kernel": "manual_difference"})
-    assert "inner" in model_based.kernel_options(cfg, reacher.spec(cfg))
+    for extra, full in (([], False), (["--full-gradient"], True)):
+        monkeypatch.setattr(model_based, "kernel_options", original)
+        assert reacher_cuda.main(["run", *argv, *extra]) == 0
+        assert seen["argv"] == ["run", *argv]  # lapsrl-mjx run's own arguments
+        options = model_based.kernel_options(cfg, reacher.spec(cfg))
+        assert "inner" in options and "noise" in options
+        # the full gradients: the kernel's with --full-gradient, else the hand-written one's
+        assert options["loglik_grad"].__qualname__.startswith("full_gradient.") == full

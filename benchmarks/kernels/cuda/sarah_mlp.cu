@@ -63,6 +63,7 @@ struct Smem {
   float y[2][RP * YK];
   float dy[RP * YK];
   float wr[RP];
+  float wr2[RP];  // the full gradient's next chunk's row weights
 };
 
 static_assert(sizeof(Smem) <= 227 * 1024, "shared memory: at most 227 KB a block (sm_90)");
@@ -253,11 +254,15 @@ __device__ unsigned long long sarah_prof[PROF_SLOTS];
   } while (0)
 #endif
 
-__global__ void __launch_bounds__(NT, 1)
-    sarah_mlp_steps(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
-                    const float* __restrict__ xs, const float* __restrict__ ys, const float* __restrict__ bw,
-                    const uint32_t* __restrict__ seed, const float* __restrict__ sc, const int32_t* __restrict__ cnt,
-                    int U, int BC) {
+// FULL = false: up to U minibatch steps of the chain (U steps' rows of BC rows each, their weights bw [BC]).
+// FULL = true: the gradient of sum_r bw_r log p(y_r | x_r, th0) over the chain's BC rows, in U = ceil(BC / RP)
+// chunks of RP rows, written to vel; sc: 1 / std^2 a chain; th1, seed and cnt are not read.
+template <bool FULL>
+__device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
+                                          const float* __restrict__ xs, const float* __restrict__ ys,
+                                          const float* __restrict__ bw, const uint32_t* __restrict__ seed,
+                                          const float* __restrict__ sc, const int32_t* __restrict__ cnt, int U,
+                                          int BC) {
   extern __shared__ __align__(16) unsigned char smem_raw[];
   Smem& s = *reinterpret_cast<Smem*>(smem_raw);
   const int c = blockIdx.x, tid = threadIdx.x, warp = tid >> 5, lane = tid & 31;
@@ -265,27 +270,44 @@ __global__ void __launch_bounds__(NT, 1)
   th0 += (size_t)c * D;
   th1 += (size_t)c * D;
   vel += (size_t)c * D;
-  const float eta = sc[4 * c], noise_scale = sc[4 * c + 1], inv_var = sc[4 * c + 2], prior_pull = sc[4 * c + 3];
-  const int steps = min(cnt[c], U);
+  const float eta = FULL ? 0.f : sc[4 * c], noise_scale = FULL ? 0.f : sc[4 * c + 1];
+  const float inv_var = FULL ? sc[c] : sc[4 * c + 2], prior_pull = FULL ? 0.f : sc[4 * c + 3];
+  const int steps = FULL ? 1 : min(cnt[c], U);
+  const int points = FULL ? U : 2;  // a step's points: theta_k and theta_k-1, or the full gradient's chunks
+  // the full gradient's chunk k: its rows (at most RP) and their weights, by cp.async (zeros past the rows)
+  auto chunk_rows = [&](int k) { return min(RP, BC - k * RP); };
+  auto copy_chunk = [&](int k, float* wdst) {
+    const size_t first = (size_t)c * BC + (size_t)k * RP;
+    const int n = chunk_rows(k);
+    copy_rows(s.x[k & 1], s.y[k & 1], xs + first * IN, ys + first * OUT, n, tid);
+    for (int r = tid; r < RP; r += NT) {
+      if (r < n)
+        copy4(&wdst[r], bw + first + r);
+      else
+        wdst[r] = 0.f;
+    }
+  };
 #ifdef SARAH_PROF
   long long t_last = clock64();
   if (c == 0 && tid == 0) sarah_prof[PROF_SLOTS - 1] += steps;
 #endif
-  for (int r = tid; r < RP; r += NT) s.wr[r] = r < BC ? bw[(size_t)c * BC + r] : 0.f;
+  if (!FULL)
+    for (int r = tid; r < RP; r += NT) s.wr[r] = r < BC ? bw[(size_t)c * BC + r] : 0.f;
   for (int e = tid; e < XK * LDW; e += NT) s.w1[e] = 0.f;
   for (int e = tid; e < H * YK; e += NT) s.w3[e] = 0.f;
   for (int e = tid; e < YK; e += NT) s.b3[e] = 0.f;
   for (int e = tid; e < 2 * RP * LDX; e += NT) (&s.x[0][0])[e] = (e % LDX) == IN ? 1.f : 0.f;
   for (int e = tid; e < 2 * RP * YK; e += NT) (&s.y[0][0])[e] = 0.f;
   __syncthreads();  // the padding is set before the rows arrive
-  if (steps > 0) copy_rows(s.x[0], s.y[0], xs + (size_t)c * U * BC * IN, ys + (size_t)c * U * BC * OUT, BC, tid);
+  if (FULL)
+    copy_chunk(0, s.wr);
+  else if (steps > 0)
+    copy_rows(s.x[0], s.y[0], xs + (size_t)c * U * BC * IN, ys + (size_t)c * U * BC * OUT, BC, tid);
   copy_commit();
 
   for (int step = 0; step < steps; ++step) {
     float* cur = (step & 1) ? th1 : th0;
     float* prv = (step & 1) ? th0 : th1;
-    const float* sx = s.x[step & 1];  // the step's rows (TF32 conversion in the products)
-    const float* sy = s.y[step & 1];
     // the gradient of the two points' difference: W2 (warp: rows 32 (warp >> 1).., columns 64 (warp & 1)..),
     // W1 with b1 as its row IN (warp: columns 16 warp..), W3 (warp: rows 16 warp..), b2 (lanes < 4: columns
     // 16 warp + 8 j + 2 lane + o), b3 (the last warp's lanes < 8)
@@ -294,13 +316,19 @@ __global__ void __launch_bounds__(NT, 1)
     zero(gw1);
     zero(gw3);
 
-    for (int p = 0; p < 2; ++p) {
-      const float* P = p ? prv : cur;
-      const float sgn = p ? -1.f : 1.f;
+    for (int p = 0; p < points; ++p) {
+      const float* P = (p && !FULL) ? prv : cur;
+      const float sgn = (p && !FULL) ? -1.f : 1.f;
+      const int pm = FULL ? 0 : p;  // the profile's phase
+      // the rows (TF32 conversion in the products): the step's, or the chunk's, and their weights
+      const float* sx = s.x[(FULL ? p : step) & 1];
+      const float* sy = s.y[(FULL ? p : step) & 1];
+      const float* wr = (FULL && (p & 1)) ? s.wr2 : s.wr;
       __syncthreads();  // the last users of shared memory are done
       // LOAD the point's weights (float32, by cp.async), and at the first point prefetch the next step's
-      // rows. After the first step the iterate's weights are already here (the update wrote them).
-      if (p == 1 || step == 0) {
+      // rows. After the first step the iterate's weights are already here (the update wrote them). The
+      // full gradient loads its point once and prefetches every next chunk.
+      if (FULL ? p == 0 : (p == 1 || step == 0)) {
         if ((reinterpret_cast<uintptr_t>(P + OW2) & 15) == 0) {
 #pragma unroll
           for (int e = tid; e < H * H / 4; e += NT)
@@ -314,8 +342,10 @@ __global__ void __launch_bounds__(NT, 1)
         if (tid < OUT) copy4(&s.b3[tid], P + OB3 + tid);
       }
       copy_commit();
-      if (p == 0) {
-        if (step + 1 < steps) {
+      if (FULL || p == 0) {
+        if (FULL && p + 1 < points) {
+          copy_chunk(p + 1, ((p + 1) & 1) ? s.wr2 : s.wr);
+        } else if (!FULL && step + 1 < steps) {
           const size_t next = (size_t)c * U + step + 1;
           copy_rows(s.x[(step + 1) & 1], s.y[(step + 1) & 1], xs + next * BC * IN, ys + next * BC * OUT, BC, tid);
         }
@@ -324,8 +354,13 @@ __global__ void __launch_bounds__(NT, 1)
       } else {
         asm volatile("cp.async.wait_group 0;\n" ::);
       }
-      __syncthreads();
-      MARK(10 * p + 0);
+      // a chunk whose rows all weigh nothing adds nothing (the full gradient's last block's tail)
+      if (FULL) {
+        if (!__syncthreads_or(tid < RP && wr[tid] != 0.f)) continue;
+      } else {
+        __syncthreads();
+      }
+      MARK(10 * pm + 0);
       // LAYER 1: H1 = tanh([X 1] [W1; b1]); warp: all rows, columns 16 warp..
       {
         float acc[RP / 16][2][4];
@@ -340,7 +375,7 @@ __global__ void __launch_bounds__(NT, 1)
               s.a1[TILE_ROW(i, q) * LD + 16 * warp + TILE_COL(j, q)] = round_tf32(fast_tanh(acc[i][j][q]));
       }
       __syncthreads();
-      MARK(10 * p + 1);
+      MARK(10 * pm + 1);
       // LAYER 2: H2 = tanh(H1 W2 + b2), as H2^T = W2^T H1^T (the hidden units as the products' m, the rows
       // as n); warp: units 16 warp.., all rows
       {
@@ -356,7 +391,7 @@ __global__ void __launch_bounds__(NT, 1)
           }
       }
       __syncthreads();
-      MARK(10 * p + 2);
+      MARK(10 * pm + 2);
       // LAYER 3 and the output error dy = sign w_r (y - mean) / std^2; warp: rows 16 warp..
       if (warp < RP / 16) {
         float acc[1][1][4];
@@ -365,11 +400,11 @@ __global__ void __launch_bounds__(NT, 1)
 #pragma unroll
         for (int q = 0; q < 4; ++q) {
           const int r = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
-          s.dy[r * YK + j] = sgn * s.wr[r] * inv_var * (sy[r * YK + j] - acc[0][0][q] - s.b3[j]);
+          s.dy[r * YK + j] = sgn * wr[r] * inv_var * (sy[r * YK + j] - acc[0][0][q] - s.b3[j]);
         }
       }
       __syncthreads();
-      MARK(10 * p + 3);
+      MARK(10 * pm + 3);
       // the last layer's gradients: W3 += H2^T dy (warp: rows 16 warp..), b3 (the last warp)
       warp_gemm<1, 1, RP, 1, LD, YK, 1, false, true>(gw3, s.a2, s.dy, 16 * warp, 0, lane);
       if (warp == NT / 32 - 1) {
@@ -380,7 +415,7 @@ __global__ void __launch_bounds__(NT, 1)
         gb3 += acc;
       }
       __syncwarp();  // dZ2 overwrites only the warp's own units of H2, the ones its gW3 read
-      MARK(10 * p + 4);
+      MARK(10 * pm + 4);
       // dZ2 = (dy W3^T) * (1 - H2^2), in place of H2; b2's gradient, its column sums (the float32 values,
       // summed over the thread's rows, then over the lanes g of the warp)
       {
@@ -411,10 +446,10 @@ __global__ void __launch_bounds__(NT, 1)
           }
       }
       __syncthreads();
-      MARK(10 * p + 5);
+      MARK(10 * pm + 5);
       // W2's gradient: gW2[k][n] += sum_r H1[r][k] dZ2[r][n]
       warp_gemm<2, 8, RP, 1, LD, LD, 1, false, false>(gw2, s.a1, s.a2, 32 * (warp >> 1), 64 * (warp & 1), lane);
-      MARK(10 * p + 6);
+      MARK(10 * pm + 6);
       // BACKWARD through W2: dZ1 = (dZ2 W2^T) * (1 - H1^2), in place of H1, as dZ1^T = W2 dZ2^T; warp:
       // units 16 warp.., all rows
       {
@@ -422,7 +457,7 @@ __global__ void __launch_bounds__(NT, 1)
         zero(acc);
         warp_gemm<1, RP / 8, H, LDW, 1, 1, LD, true, false>(acc, s.w2, s.a2, 16 * warp, 0, lane);
         __syncthreads();  // every warp's reads of H1 (the W2 gradient) are done
-        MARK(10 * p + 7);
+        MARK(10 * pm + 7);
 #pragma unroll
         for (int j = 0; j < RP / 8; ++j)
 #pragma unroll
@@ -432,150 +467,190 @@ __global__ void __launch_bounds__(NT, 1)
           }
       }
       __syncwarp();  // gW1 reads only the warp's own units of dZ1
-      MARK(10 * p + 8);
+      MARK(10 * pm + 8);
       // the first layer's gradients, b1's as the row of ones: [W1; b1] += [X 1]^T dZ1
       warp_gemm<1, 2, RP, 1, LDX, LD, 1, true, false>(gw1, sx, s.a1, 0, 16 * warp, lane);
-      MARK(10 * p + 9);
+      MARK(10 * pm + 9);
     }
 
-    // UPDATE: every parameter once, by the thread that holds its gradient; the new iterate goes into
-    // the previous one's slot, except at the last step of an odd count: there the new iterate overwrites
-    // the current one and the current one the previous one, so that a launch ends with the iterate in th0.
-    const bool swap = step == steps - 1 && (step & 1) == 0;
-    float* const dst = swap ? cur : prv;
-    const uint32_t gstep = seed[3 * c + 2] + (uint32_t)step, k0 = seed[3 * c], k1 = seed[3 * c + 1];
-    // W2 in four chunks (i, j0) of 4 tiles, software-pipelined: chunk ch + 1's global loads are issued
-    // before chunk ch's arithmetic and stores (other entries; cur and prv alternate between the slots, so
-    // the compiler would not move a load above an earlier store), one L2 round trip exposed, not four.
-    // The previous iterate's W2 is read from shared memory (the second point's), the new one written
-    // there too (the next step's first point).
-    // the W2 entries (k, n), (k, n + 1) of the thread's tile (i, j), half h
-    auto w2_row = [&](int i, int h) { return 32 * (warp >> 1) + TILE_ROW(i, 2 * h); };
-    auto w2_col = [&](int j) { return 64 * (warp & 1) + TILE_COL(j, 0); };
-    {
-      float2 th[2][4][2], ve[2][4][2];
-      auto load_chunk = [&](int ch, float2 (&tb)[4][2], float2 (&vb)[4][2]) {
-        const int i = ch >> 1, j0 = 4 * (ch & 1);
+    // the thin layers' and the biases' entries of the thread (at most 17): their index (-1: none) and
+    // gradient
+    constexpr int NS = 17;
+    auto thin_entries = [&](int (&at)[NS], float (&gr)[NS]) {
 #pragma unroll
-        for (int j = 0; j < 4; ++j)
+      for (int j = 0; j < 2; ++j)
 #pragma unroll
-          for (int h = 0; h < 2; ++h) {
-            const int at = OW2 + w2_row(i, h) * H + w2_col(j0 + j);
-            tb[j][h] = load2(cur + at);
-            vb[j][h] = load2(vel + at);
-          }
-      };
-      load_chunk(0, th[0], ve[0]);
-#pragma unroll
-      for (int ch = 0; ch < 4; ++ch) {
-        const int i = ch >> 1, j0 = 4 * (ch & 1), b = ch & 1;
-        if (ch + 1 < 4) load_chunk(ch + 1, th[b ^ 1], ve[b ^ 1]);
-        float2 pr[4][2], no[4][2];
-#pragma unroll
-        for (int j = 0; j < 4; ++j) {
-          float z[4];
-          group_noise(z, OW2 + w2_row(i, 0) * H + w2_col(j0 + j), gstep, k0, k1);
-          no[j][0] = make_float2(z[0], z[1]);
-          no[j][1] = make_float2(z[2], z[3]);
-#pragma unroll
-          for (int h = 0; h < 2; ++h)
-            pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[w2_row(i, h) * LDW + w2_col(j0 + j)]);
+        for (int q = 0; q < 4; ++q) {
+          const int i = TILE_ROW(0, q), h = 16 * warp + TILE_COL(j, q);
+          at[4 * j + q] = i <= IN ? OW1 + i * H + h : -1;  // row IN: b1 (OB1 = OW1 + IN H)
+          gr[4 * j + q] = gw1[0][j][q];
         }
 #pragma unroll
-        for (int j = 0; j < 4; ++j)
+      for (int q = 0; q < 4; ++q) {
+        const int h = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
+        at[8 + q] = j < OUT ? OW3 + h * OUT + j : -1;
+        gr[8 + q] = gw3[0][0][q];
+      }
+#pragma unroll
+      for (int j = 0; j < 2; ++j)
+#pragma unroll
+        for (int o = 0; o < 2; ++o) {
+          at[12 + 2 * j + o] = g == 0 ? OB2 + 16 * warp + 8 * j + 2 * t + o : -1;
+          gr[12 + 2 * j + o] = gb2[j][o];
+        }
+      at[16] = (warp == NT / 32 - 1 && lane < OUT) ? OB3 + lane : -1;
+      gr[16] = gb3;
+    };
+    if constexpr (FULL) {
+      // the full gradient, in the update's layout of the entries over the threads
+#pragma unroll
+      for (int i = 0; i < 2; ++i)
+#pragma unroll
+        for (int j = 0; j < 8; ++j)
 #pragma unroll
           for (int h = 0; h < 2; ++h) {
-            const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + n;
-            const float2 t_ = th[b][j][h], v_ = ve[b][j][h];
-            float2 v, nw;
-            v.x = v_.x - gw2[i][j0 + j][2 * h] + (t_.x - pr[j][h].x) * prior_pull;
-            v.y = v_.y - gw2[i][j0 + j][2 * h + 1] + (t_.y - pr[j][h].y) * prior_pull;
-            nw.x = t_.x - eta * v.x + noise_scale * no[j][h].x;
-            nw.y = t_.y - eta * v.y + noise_scale * no[j][h].y;
-            store2(vel + at, v);
-            store2(dst + at, nw);
-            if (swap) store2(prv + at, t_);
-            *reinterpret_cast<float2*>(&s.w2[k * LDW + n]) = nw;
+            const int k = 32 * (warp >> 1) + TILE_ROW(i, 2 * h), n = 64 * (warp & 1) + TILE_COL(j, 0);
+            store2(vel + OW2 + k * H + n, make_float2(gw2[i][j][2 * h], gw2[i][j][2 * h + 1]));
           }
+      int at[NS];
+      float gr[NS];
+      thin_entries(at, gr);
+#pragma unroll
+      for (int q = 0; q < NS; ++q)
+        if (at[q] >= 0) vel[at[q]] = gr[q];
+    } else {
+      // UPDATE: every parameter once, by the thread that holds its gradient; the new iterate goes into
+      // the previous one's slot, except at the last step of an odd count: there the new iterate overwrites
+      // the current one and the current one the previous one, so that a launch ends with the iterate in th0.
+      const bool swap = step == steps - 1 && (step & 1) == 0;
+      float* const dst = swap ? cur : prv;
+      const uint32_t gstep = seed[3 * c + 2] + (uint32_t)step, k0 = seed[3 * c], k1 = seed[3 * c + 1];
+      // W2 in four chunks (i, j0) of 4 tiles, software-pipelined: chunk ch + 1's global loads are issued
+      // before chunk ch's arithmetic and stores (other entries; cur and prv alternate between the slots, so
+      // the compiler would not move a load above an earlier store), one L2 round trip exposed, not four.
+      // The previous iterate's W2 is read from shared memory (the second point's), the new one written
+      // there too (the next step's first point).
+      // the W2 entries (k, n), (k, n + 1) of the thread's tile (i, j), half h
+      auto w2_row = [&](int i, int h) { return 32 * (warp >> 1) + TILE_ROW(i, 2 * h); };
+      auto w2_col = [&](int j) { return 64 * (warp & 1) + TILE_COL(j, 0); };
+      {
+        float2 th[2][4][2], ve[2][4][2];
+        auto load_chunk = [&](int ch, float2 (&tb)[4][2], float2 (&vb)[4][2]) {
+          const int i = ch >> 1, j0 = 4 * (ch & 1);
+#pragma unroll
+          for (int j = 0; j < 4; ++j)
+#pragma unroll
+            for (int h = 0; h < 2; ++h) {
+              const int at = OW2 + w2_row(i, h) * H + w2_col(j0 + j);
+              tb[j][h] = load2(cur + at);
+              vb[j][h] = load2(vel + at);
+            }
+        };
+        load_chunk(0, th[0], ve[0]);
+#pragma unroll
+        for (int ch = 0; ch < 4; ++ch) {
+          const int i = ch >> 1, j0 = 4 * (ch & 1), b = ch & 1;
+          if (ch + 1 < 4) load_chunk(ch + 1, th[b ^ 1], ve[b ^ 1]);
+          float2 pr[4][2], no[4][2];
+#pragma unroll
+          for (int j = 0; j < 4; ++j) {
+            float z[4];
+            group_noise(z, OW2 + w2_row(i, 0) * H + w2_col(j0 + j), gstep, k0, k1);
+            no[j][0] = make_float2(z[0], z[1]);
+            no[j][1] = make_float2(z[2], z[3]);
+#pragma unroll
+            for (int h = 0; h < 2; ++h)
+              pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[w2_row(i, h) * LDW + w2_col(j0 + j)]);
+          }
+#pragma unroll
+          for (int j = 0; j < 4; ++j)
+#pragma unroll
+            for (int h = 0; h < 2; ++h) {
+              const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + n;
+              const float2 t_ = th[b][j][h], v_ = ve[b][j][h];
+              float2 v, nw;
+              v.x = v_.x - gw2[i][j0 + j][2 * h] + (t_.x - pr[j][h].x) * prior_pull;
+              v.y = v_.y - gw2[i][j0 + j][2 * h + 1] + (t_.y - pr[j][h].y) * prior_pull;
+              nw.x = t_.x - eta * v.x + noise_scale * no[j][h].x;
+              nw.y = t_.y - eta * v.y + noise_scale * no[j][h].y;
+              store2(vel + at, v);
+              store2(dst + at, nw);
+              if (swap) store2(prv + at, t_);
+              *reinterpret_cast<float2*>(&s.w2[k * LDW + n]) = nw;
+            }
+        }
       }
+      MARK(20);
+      // the thin layers' and the biases' entries: loads first, then stores
+      int at[NS];
+      float gr[NS];
+      thin_entries(at, gr);
+      float th[NS], pr[NS], ve[NS], no[NS];
+#pragma unroll
+      for (int q = 0; q < NS; ++q)
+        if (at[q] >= 0) {
+          th[q] = cur[at[q]];
+          pr[q] = prv[at[q]];
+          ve[q] = vel[at[q]];
+        }
+      {  // their noise: groups of four (W1 and b1: two, W3, b2), b3 one a lane
+        float z[4];
+#pragma unroll
+        for (int j = 0; j < 2; ++j) {
+          group_noise(z, OW1 + g * H + 16 * warp + 8 * j + 2 * t, gstep, k0, k1);
+#pragma unroll
+          for (int q = 0; q < 4; ++q) no[4 * j + q] = z[q];
+        }
+        group_noise(z, OW3 + (16 * warp + g) * OUT + 2 * t, gstep, k0, k1);
+#pragma unroll
+        for (int q = 0; q < 4; ++q) no[8 + q] = z[q];
+        group_noise(z, OB2 + 16 * warp + 2 * t, gstep, k0, k1);
+#pragma unroll
+        for (int q = 0; q < 4; ++q) no[12 + q] = z[q];
+        no[16] = 0.f;
+        if (warp == NT / 32 - 1) {
+          group_noise(z, OB3 + lane, gstep, k0, k1);
+          no[16] = z[0];
+        }
+      }
+#pragma unroll
+      for (int q = 0; q < NS; ++q)
+        if (at[q] >= 0) {
+          const float v = ve[q] - gr[q] + (th[q] - pr[q]) * prior_pull, nw = th[q] - eta * v + noise_scale * no[q];
+          vel[at[q]] = v;
+          dst[at[q]] = nw;
+          if (swap) prv[at[q]] = th[q];
+          // and into shared memory, the next step's first point (no other warp reads these any more)
+          const int r = q & 3;
+          if (q < 8)
+            s.w1[TILE_ROW(0, r) * LDW + 16 * warp + TILE_COL(q >> 2, r)] = nw;
+          else if (q < 12)
+            s.w3[(16 * warp + TILE_ROW(0, r)) * YK + TILE_COL(0, r)] = nw;
+          else if (q < 16)
+            s.b2[16 * warp + 8 * (r >> 1) + 2 * t + (r & 1)] = nw;
+          else
+            s.b3[lane] = nw;
+        }
+      __syncthreads();  // the new iterate is visible to the whole block before the next step reads it
+      MARK(21);
     }
-    MARK(20);
-    // the thin layers' and the biases' entries (at most 17 a thread): loads first, then stores
-    constexpr int NS = 17;
-    int at[NS];
-    float gr[NS];
-#pragma unroll
-    for (int j = 0; j < 2; ++j)
-#pragma unroll
-      for (int q = 0; q < 4; ++q) {
-        const int i = TILE_ROW(0, q), h = 16 * warp + TILE_COL(j, q);
-        at[4 * j + q] = i <= IN ? OW1 + i * H + h : -1;  // row IN: b1 (OB1 = OW1 + IN H)
-        gr[4 * j + q] = gw1[0][j][q];
-      }
-#pragma unroll
-    for (int q = 0; q < 4; ++q) {
-      const int h = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
-      at[8 + q] = j < OUT ? OW3 + h * OUT + j : -1;
-      gr[8 + q] = gw3[0][0][q];
-    }
-#pragma unroll
-    for (int j = 0; j < 2; ++j)
-#pragma unroll
-      for (int o = 0; o < 2; ++o) {
-        at[12 + 2 * j + o] = g == 0 ? OB2 + 16 * warp + 8 * j + 2 * t + o : -1;
-        gr[12 + 2 * j + o] = gb2[j][o];
-      }
-    at[16] = (warp == NT / 32 - 1 && lane < OUT) ? OB3 + lane : -1;
-    gr[16] = gb3;
-    float th[NS], pr[NS], ve[NS], no[NS];
-#pragma unroll
-    for (int q = 0; q < NS; ++q)
-      if (at[q] >= 0) {
-        th[q] = cur[at[q]];
-        pr[q] = prv[at[q]];
-        ve[q] = vel[at[q]];
-      }
-    {  // their noise: groups of four (W1 and b1: two, W3, b2), b3 one a lane
-      float z[4];
-#pragma unroll
-      for (int j = 0; j < 2; ++j) {
-        group_noise(z, OW1 + g * H + 16 * warp + 8 * j + 2 * t, gstep, k0, k1);
-#pragma unroll
-        for (int q = 0; q < 4; ++q) no[4 * j + q] = z[q];
-      }
-      group_noise(z, OW3 + (16 * warp + g) * OUT + 2 * t, gstep, k0, k1);
-#pragma unroll
-      for (int q = 0; q < 4; ++q) no[8 + q] = z[q];
-      group_noise(z, OB2 + 16 * warp + 2 * t, gstep, k0, k1);
-#pragma unroll
-      for (int q = 0; q < 4; ++q) no[12 + q] = z[q];
-      no[16] = 0.f;
-      if (warp == NT / 32 - 1) {
-        group_noise(z, OB3 + lane, gstep, k0, k1);
-        no[16] = z[0];
-      }
-    }
-#pragma unroll
-    for (int q = 0; q < NS; ++q)
-      if (at[q] >= 0) {
-        const float v = ve[q] - gr[q] + (th[q] - pr[q]) * prior_pull, nw = th[q] - eta * v + noise_scale * no[q];
-        vel[at[q]] = v;
-        dst[at[q]] = nw;
-        if (swap) prv[at[q]] = th[q];
-        // and into shared memory, the next step's first point (no other warp reads these any more)
-        const int r = q & 3;
-        if (q < 8)
-          s.w1[TILE_ROW(0, r) * LDW + 16 * warp + TILE_COL(q >> 2, r)] = nw;
-        else if (q < 12)
-          s.w3[(16 * warp + TILE_ROW(0, r)) * YK + TILE_COL(0, r)] = nw;
-        else if (q < 16)
-          s.b2[16 * warp + 8 * (r >> 1) + 2 * t + (r & 1)] = nw;
-        else
-          s.b3[lane] = nw;
-      }
-    __syncthreads();  // the new iterate is visible to the whole block before the next step reads it
-    MARK(21);
   }
+}
+
+__global__ void __launch_bounds__(NT, 1)
+    sarah_mlp_steps(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
+                    const float* __restrict__ xs, const float* __restrict__ ys, const float* __restrict__ bw,
+                    const uint32_t* __restrict__ seed, const float* __restrict__ sc, const int32_t* __restrict__ cnt,
+                    int U, int BC) {
+  sarah_mlp<false>(th0, th1, vel, xs, ys, bw, seed, sc, cnt, U, BC);
+}
+
+// the full gradient: th [chains][D] (read only), grad [chains][D], the rows [chains][N], 1 / std^2 a chain
+__global__ void __launch_bounds__(NT, 1)
+    sarah_mlp_grad(const float* __restrict__ th, float* __restrict__ grad, const float* __restrict__ xs,
+                   const float* __restrict__ ys, const float* __restrict__ bw, const float* __restrict__ inv_var,
+                   int U, int N) {
+  sarah_mlp<true>(const_cast<float*>(th), nullptr, grad, xs, ys, bw, nullptr, inv_var, nullptr, U, N);
 }
 
 #ifdef SARAH_PROF
@@ -640,3 +715,37 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(SarahMlpSteps, SarahMlpStepsImpl,
                                   .Ret<ffi::Buffer<ffi::F32>>()
                                   .Ret<ffi::Buffer<ffi::F32>>(),
                               {ffi::Traits::kCmdBufferCompatible});  // one kernel launch: capturable in a CUDA graph
+
+static ffi::Error SarahMlpGradImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> th, ffi::Buffer<ffi::F32> xs,
+                                   ffi::Buffer<ffi::F32> ys, ffi::Buffer<ffi::F32> bw,
+                                   ffi::Buffer<ffi::F32> inv_var, ffi::ResultBuffer<ffi::F32> grad) {
+  const int64_t chains = inv_var.element_count();
+  if (chains == 0) return ffi::Error::Success();
+  const int64_t n = bw.element_count() / chains;
+  if (th.element_count() != chains * D || grad->element_count() != chains * D || n < 1 ||
+      bw.element_count() != chains * n || xs.element_count() != chains * n * IN ||
+      ys.element_count() != chains * n * OUT)
+    return ffi::Error(ffi::ErrorCode::kInvalidArgument, "point, rows, weights or 1/std^2: unexpected sizes");
+  static bool configured = false;
+  if (!configured) {
+    cudaFuncSetAttribute(sarah_mlp_grad, cudaFuncAttributeMaxDynamicSharedMemorySize, (int)sizeof(Smem));
+    configured = true;
+  }
+  sarah_mlp_grad<<<(unsigned)chains, NT, sizeof(Smem), stream>>>(
+      th.typed_data(), grad->typed_data(), xs.typed_data(), ys.typed_data(), bw.typed_data(), inv_var.typed_data(),
+      (int)((n + RP - 1) / RP), (int)n);
+  const cudaError_t err = cudaGetLastError();
+  if (err != cudaSuccess) return ffi::Error(ffi::ErrorCode::kInternal, cudaGetErrorString(err));
+  return ffi::Error::Success();
+}
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(SarahMlpGrad, SarahMlpGradImpl,
+                              ffi::Ffi::Bind()
+                                  .Ctx<ffi::PlatformStream<cudaStream_t>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Ret<ffi::Buffer<ffi::F32>>(),
+                              {ffi::Traits::kCmdBufferCompatible});
