@@ -5,9 +5,9 @@ a run's statistics against a recorded one.
 agent's minibatch steps in the kernel, its other steps drawing the kernel's noise
 (``cuda_sarah.sample_options``); it needs a GPU and ``nvcc``, and a results and checkpoint folder of its
 own (the run's identity is the sweep's: an XLA run in the same folders would be resumed). ``compare``
-prints, for every variant the two runs share, the mean over seeds and its standard error of a metric at
-some episodes in each run, and their difference in combined standard errors (the kernel draws other
-random numbers than the XLA step: the comparison is statistical).
+prints, for every variant the two runs share (the run's seed ranges joined), the mean over seeds and its
+standard error of a metric at some episodes in each run, and their difference in combined standard
+errors (the kernel draws other random numbers than the XLA step: the comparison is statistical).
 
     python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml --out results/cuda \\
         --checkpoints checkpoints/cuda [--seed-range 0:25] [--resume] [--full-gradient]
@@ -86,23 +86,37 @@ def episode_stats(values: np.ndarray, episode: int) -> tuple[float, float, int]:
     return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size)), int(x.size)
 
 
+def _run_metrics(run_dir: Path) -> dict[str, dict[str, np.ndarray]]:
+    """The run's metrics by variant: a variant's seed-range folders (``V.seeds_A_B``) joined in seed order."""
+    from lapsrl_mjx import store
+
+    parts: dict[str, list[tuple[int, Path]]] = {}
+    for folder in sorted(run_dir.iterdir()):
+        if (folder / "metrics.npz").exists():
+            sliced = store.parse_name(folder.name)
+            name, first = (sliced[0], sliced[1]) if sliced else (folder.name, 0)
+            parts.setdefault(name, []).append((first, folder))
+    joined = {}
+    for name, folders in parts.items():
+        loaded = [np.load(f / "metrics.npz") for _, f in sorted(folders)]
+        keys = set.intersection(*(set(m.files) for m in loaded))
+        joined[name] = {k: np.concatenate([m[k] for m in loaded]) for k in keys}
+    return joined
+
+
 def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> list[dict]:
-    """One row per (variant, metric, episode) that both sweep folders hold (``<variant>/metrics.npz``)."""
-    names = sorted(
-        p.name
-        for p in record.iterdir()
-        if (p / "metrics.npz").exists() and (run_dir / p.name / "metrics.npz").exists()
-    )
+    """One row per (variant, metric, episode) of the variants that the record's folder (merged results,
+    ``<variant>/metrics.npz``) and the run's (whole or in seed ranges) both hold."""
+    run = _run_metrics(run_dir)
+    names = sorted(n for n in run if (record / n / "metrics.npz").exists())
     if not names:
         raise ValueError(f"no variant has metrics.npz in both {record} and {run_dir}")
     rows = []
     for name in names:
-        a, b = np.load(record / name / "metrics.npz"), np.load(run_dir / name / "metrics.npz")
+        a, b = np.load(record / name / "metrics.npz"), run[name]
         for metric in metrics:
-            if metric not in a.files or metric not in b.files:
-                raise ValueError(
-                    f"{name}: metric {metric!r} missing (has {sorted(set(a.files) & set(b.files))})"
-                )
+            if metric not in a.files or metric not in b:
+                raise ValueError(f"{name}: metric {metric!r} missing (has {sorted(set(a.files) & set(b))})")
             for episode in episodes:
                 (ma, sa, na), (mb, sb, nb) = (
                     episode_stats(a[metric], episode),

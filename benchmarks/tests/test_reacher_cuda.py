@@ -115,6 +115,20 @@ def test_compare_flags_a_shifted_run_and_not_a_resampled_one(tmp_path):
     assert all(r["z"] > 4 for r in shifted)  # a shift of 2 is 10 combined standard errors at 50 seeds
 
 
+def test_compare_joins_a_run_s_seed_ranges(tmp_path):
+    # a run in two seed ranges (V.seeds_0_3, V.seeds_3_5) against the record's merged folder: the seeds in
+    # order, all five counted; the record's own seed-range folders are not read
+    values = {m: np.arange(5 * 12, dtype=float).reshape(5, 12) for m in reacher_cuda.METRICS}
+    _folder(tmp_path / "record", "a", values)
+    _folder(tmp_path / "record", "a.seeds_0_3", {m: v[:3] + 100.0 for m, v in values.items()})
+    _folder(tmp_path / "run", "a.seeds_3_5", {m: v[3:] for m, v in values.items()})
+    _folder(tmp_path / "run", "a.seeds_0_3", {m: v[:3] for m, v in values.items()})
+    rows = reacher_cuda.compare(tmp_path / "record", tmp_path / "run", episodes=(1, 12))
+    assert len(rows) == 3 * 2
+    for r in rows:
+        assert r["run"] == r["record"] and r["run"][2] == 5 and r["z"] == 0.0
+
+
 def test_compare_refuses_runs_it_cannot_compare(tmp_path):
     values = {m: np.zeros((5, 20)) for m in reacher_cuda.METRICS}
     _folder(tmp_path / "record", "a", values)
