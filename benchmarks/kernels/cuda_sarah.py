@@ -251,15 +251,26 @@ def grad_reference(sizes, theta, x, y, w, inv_var):
     return mlp_grad.gaussian_loglik_grad(theta[None], x, y, w, sizes=sizes, std=std, precision="highest")[0]
 
 
-def full_gradient(target: MLPTarget, *, grad_fn: Callable | None = None) -> Callable:
+def full_gradient(target: MLPTarget, *, grad_fn: Callable | None = None, splits: int = 1) -> Callable:
     """``sarah_ld.sample(loglik_grad=...)``: the epochs' full gradients in the kernel (``grad_fn``: the
-    kernel, default, or :func:`grad_reference`'s form), a launch for every chain's block of rows."""
+    kernel, default, or :func:`grad_reference`'s form), a launch for every chain's block of rows; with
+    ``splits`` > 1 a chain's rows are cut into that many parts (zero weights pad the last), a thread block
+    each, and their gradients summed (more of the card's multiprocessors at few chains)."""
     in_dim, out_dim = check_target(target)
+    if not isinstance(splits, int) or splits < 1:
+        raise ValueError(f"splits must be an integer >= 1, got {splits!r}")
 
     def loglik_grad(flats, rows, weights):
         fn = grad_fn or cuda_grad(in_dim, out_dim)
         inv_var = 1.0 / jnp.square(jnp.asarray(target.std, flats.dtype))
-        return jnp.stack([fn(f, rows["x"], rows["y"], weights.astype(flats.dtype), inv_var) for f in flats])
+        x, y, w = rows["x"], rows["y"], weights.astype(flats.dtype)
+        if splits > 1:
+            pad = -x.shape[0] % splits
+            x, y, w = (jnp.pad(a, [(0, pad)] + [(0, 0)] * (a.ndim - 1)) for a in (x, y, w))
+            x, y, w = (a.reshape(splits, -1, *a.shape[1:]) for a in (x, y, w))
+            one = jax.vmap(fn, in_axes=(None, 0, 0, 0, None))
+            return jnp.stack([one(f, x, y, w, inv_var).sum(axis=0) for f in flats])
+        return jnp.stack([fn(f, x, y, w, inv_var) for f in flats])
 
     return loglik_grad
 

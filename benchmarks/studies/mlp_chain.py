@@ -74,6 +74,7 @@ def make_chains(
     per_chain: bool = False,
     draws: str = "step",
     full_grad: str = "own",
+    full_splits: int = 1,
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
@@ -118,7 +119,7 @@ def make_chains(
     if full_grad == "cuda":  # the epochs' full gradients in the CUDA kernel too
         from benchmarks.kernels import cuda_sarah
 
-        manual = cuda_sarah.full_gradient(target)
+        manual = cuda_sarah.full_gradient(target, splits=full_splits)
 
     def log_prior(theta):
         return priors.log_prior(priors.Gaussian(0.0, 0.1), theta)
@@ -274,6 +275,12 @@ def main(argv=None) -> None:
         "hand-written one (the sweep's under the sampler's manual_difference), or the CUDA kernel's",
     )
     ap.add_argument(
+        "--full-splits",
+        type=int,
+        default=1,
+        help="--full-grad cuda: a chain's rows in this many thread blocks",
+    )
+    ap.add_argument(
         "--fastest-of",
         metavar="JSON",
         help="print the bench overrides of the fastest row of an earlier --out at the first --chains; exit",
@@ -341,6 +348,7 @@ def main(argv=None) -> None:
             args.per_chain,
             draws,
             args.full_grad,
+            args.full_splits,
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
@@ -395,6 +403,7 @@ def main(argv=None) -> None:
                     "n": n_rows,
                     "per_chain": args.per_chain,
                     "full_grad": args.full_grad,
+                    "full_splits": args.full_splits,
                 }
                 row["us_per_step"] = us
                 row["checksum"] = checksum
@@ -410,6 +419,8 @@ def main(argv=None) -> None:
                 }[grad] + (", per chain" if args.per_chain else "")
                 if args.full_grad != "own":
                     gname += f", full gradient {args.full_grad}"
+                if args.full_grad == "cuda" and args.full_splits > 1:
+                    gname += f" in {args.full_splits} parts"
                 cells = [unroll, draws, blk, bool(fused), gname, chains, n_rows]
                 cells += [f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)

@@ -217,6 +217,19 @@ def test_the_full_gradient_is_each_chain_s_likelihood_gradient():
         np.testing.assert_allclose(got[c], want, rtol=1e-5, atol=1e-5 * float(jnp.abs(want).max()))
 
 
+@pytest.mark.parametrize("splits", [2, 3])
+def test_a_chain_s_rows_cut_into_parts_give_the_same_gradient(splits):
+    # 40 rows in 2 parts of 20, or 3 of 14 (2 rows of zero weight padding the last)
+    theta, x, y, w, _ = _grad_inputs(jax.random.key(4), 1, 40, 8, 4, used=33)
+    ref = functools.partial(cuda_sarah.grad_reference, SIZES)
+    rows = {"x": x[0], "y": y[0]}
+    whole = cuda_sarah.full_gradient(TARGET, grad_fn=ref)(theta, rows, w[0])
+    parts = cuda_sarah.full_gradient(TARGET, grad_fn=ref, splits=splits)(theta, rows, w[0])
+    np.testing.assert_allclose(parts, whole, rtol=1e-5, atol=1e-5 * float(jnp.abs(whole).max()))
+    with pytest.raises(ValueError, match="splits"):
+        cuda_sarah.full_gradient(TARGET, splits=0)
+
+
 def test_the_sampler_takes_the_kernel_s_full_gradients():
     # sample_options(full=True): the epochs' full gradients by the kernel (its contract here) run the
     # XLA chain; a full gradient off by 5% does not
