@@ -177,6 +177,33 @@ def test_vmapped_chains_of_different_lengths_each_run_their_own_steps():
     assert np.abs(together[1] - together[0]).max() > 1e-4  # the chains differ: not one chain three times
 
 
+def test_the_vmapped_launches_select_no_chain_state():
+    # vmap's own rule for a loop whose condition differs across chains selects every chain's state after
+    # each launch (three selects of [chains, parameters] here, without the custom rule); the launches'
+    # loop has none: a launch itself leaves a finished chain alone
+    import re
+
+    d = sum(a * b + b for a, b in zip(SIZES[:-1], SIZES[1:], strict=True))
+
+    def launch(th0, th1, v, *rest):  # the kernel's stand-in, without a loop of its own: counts launches
+        return th0 + (rest[-1] > 0), th1, v
+
+    run = cuda_sarah.inner(TARGET, block=4, steps_fn=launch)
+    data = {"x": jnp.zeros((30, 8)), "y": jnp.zeros((30, 4))}
+    ctx = sarah_ld.Context(data, *map(jnp.asarray, (30, 30.0, 1e-3, 1e-2, 6, 6)), jnp.full((6,), 1 / 6))
+
+    def one(key, end, pos):
+        return run(key, sarah_ld.State(pos, pos, jnp.zeros(d), jnp.asarray(1, jnp.int32)), ctx, end)
+
+    args = (jax.random.split(jax.random.key(0), 3), jnp.asarray([5, 7, 9]), jnp.zeros((3, d)))
+    hlo = jax.jit(jax.vmap(one)).lower(*args).as_text()
+    assert "while" in hlo
+    assert not re.findall(rf"stablehlo.select.*tensor<3x{d}xf32>", hlo)
+    got = jax.jit(jax.vmap(one))(*args)
+    np.testing.assert_array_equal(got.step, [5, 7, 9])  # each chain ran to its own end
+    np.testing.assert_array_equal(got.position[:, 0], [1.0, 2.0, 2.0])  # launches of up to 4 steps
+
+
 def test_a_wrong_slot_order_is_caught():
     # the driver's odd/even slot choice matters: swapping the kernel's slots changes the chain
     def swapped(*args):
