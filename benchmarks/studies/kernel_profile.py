@@ -50,10 +50,20 @@ def profile(
     draws: str = "step",
     per_chain: bool = False,
     hlo: bool = False,
+    full_grad: str = "own",
 ) -> dict:
     kernel = {"pallas": PALLAS, "cuda": CUDA}.get(grad, {})
     fn = mlp_chain.make_chains(
-        steps, grad_block or None, False, unroll, grad, precision, per_chain=per_chain, draws=draws, **kernel
+        steps,
+        grad_block or None,
+        False,
+        unroll,
+        grad,
+        precision,
+        per_chain=per_chain,
+        draws=draws,
+        full_grad=full_grad,
+        **kernel,
     )
     data, n_in = mlp_chain.chain_inputs(mlp_chain.random_data(), n, chains, per_chain)
     keys = jax.random.split(jax.random.key(1), chains)
@@ -98,6 +108,9 @@ def main(argv=None) -> None:
     )
     ap.add_argument("--per-chain", action="store_true", help="one buffer and n per chain (as in a sweep)")
     ap.add_argument("--hlo", action="store_true", help="also what the top kernels run (their HLO)")
+    ap.add_argument(
+        "--full-grad", default="own", choices=("own", "manual", "cuda"), help="mlp_chain.py's --full-grad"
+    )
     ap.add_argument("--trace-dir", default="/tmp/lapsrl_kernel_profile")
     ap.add_argument("--out", help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -125,11 +138,15 @@ def main(argv=None) -> None:
                     args.draws,
                     args.per_chain,
                     args.hlo,
+                    args.full_grad,
                 )
                 r.update(chains=chains, n=n, grad=grad, draws=args.draws, per_chain=args.per_chain)
+                r["full_grad"] = args.full_grad
                 out.append(r)
                 layout = ", per chain" if args.per_chain else ""
                 what = f"{grad} ({args.precision}, draws {args.draws}{layout}), {chains} chain(s), n = {n}"
+                if args.full_grad != "own":
+                    what += f", full gradient {args.full_grad}"
                 print(format_profile(r, what))
                 if args.hlo:
                     print_hlo(r)
