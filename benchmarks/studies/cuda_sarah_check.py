@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from benchmarks.kernels import cuda_sarah  # noqa: E402
-from lapsrl_mjx.models import mlp_grad  # noqa: E402
+from lapsrl_mjx.models import dynamics, mlp_grad  # noqa: E402
 
 SIZES, B_CAP = (8, 128, 128, 4), 71
 STAGES = [
@@ -50,7 +50,7 @@ PHASES += ["update: W2", "update: W1, W3, biases"]
 def random_inputs(key, chains: int, block: int, batch: int, sizes=SIZES, b_cap: int = B_CAP):
     """One block's inputs for ``chains`` chains (``cuda_sarah.reference``'s form, chain axis first), for
     an MLP ``sizes = (in, 128, 128, out)`` and a minibatch cap ``b_cap``."""
-    d = sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+    d = dynamics.num_params(tuple(sizes))
     ks = jax.random.split(key, 7)
     th0 = 0.3 * jax.random.normal(ks[0], (chains, d))
     th1 = th0 + 1e-3 * jax.random.normal(ks[1], (chains, d))
@@ -88,7 +88,7 @@ def time_full_gradient(chains: int, n: int = 5000, block: int = 500, grad_fn=Non
     sampler's): microseconds by the kernel and by the hand-written XLA gradient (the best of 5), and the
     kernel's relative error against its contract (``grad_fn``: the kernel's stand-in)."""
     ks = jax.random.split(jax.random.key(3), 3)
-    d = sum(a * b + b for a, b in zip(SIZES[:-1], SIZES[1:], strict=True))
+    d = dynamics.num_params(SIZES)
     theta = 0.3 * jax.random.normal(ks[0], (chains, d))
     x = jax.random.normal(ks[1], (chains, n // block, block, SIZES[0]))
     y = jax.random.normal(ks[2], (chains, n // block, block, SIZES[-1]))

@@ -107,7 +107,11 @@ def make_chains(
         if grad == "pallas"
         else {}
     )
-    if grad == "cuda" or noise == "cuda":  # its rows are the XLA step's; its noise is XLA's with --noise cuda
+    if "cuda" in (
+        grad,
+        noise,
+        full_grad,
+    ):  # its rows are the XLA step's; its noise is XLA's with --noise cuda
         from benchmarks.kernels import cuda_sarah
 
         if grad == "cuda":
@@ -117,8 +121,6 @@ def make_chains(
     if noise == "cuda" and not kernel:
         kernel = {"noise": cuda_sarah.noise(target)}
     if full_grad == "cuda":  # the epochs' full gradients in the CUDA kernel too
-        from benchmarks.kernels import cuda_sarah
-
         manual = cuda_sarah.full_gradient(target, splits=full_splits)
 
     def log_prior(theta):

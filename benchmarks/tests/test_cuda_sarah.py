@@ -13,7 +13,7 @@ import pytest
 
 from benchmarks.kernels import cuda_sarah
 from benchmarks.kernels.pallas_sarah import MLPTarget, noise_seed
-from lapsrl_mjx.models import mlp, mlp_grad, priors
+from lapsrl_mjx.models import dynamics, mlp, mlp_grad, priors
 from lapsrl_mjx.samplers import sarah_ld
 
 SIZES = (8, 128, 128, 4)
@@ -183,7 +183,7 @@ def test_the_vmapped_launches_select_no_chain_state():
     # loop has none: a launch itself leaves a finished chain alone
     import re
 
-    d = sum(a * b + b for a, b in zip(SIZES[:-1], SIZES[1:], strict=True))
+    d = dynamics.num_params(SIZES)
 
     def launch(th0, th1, v, *rest):  # the kernel's stand-in, without a loop of its own: counts launches
         return th0 + (rest[-1] > 0), th1, v
@@ -216,7 +216,7 @@ def test_a_wrong_slot_order_is_caught():
 
 
 def _grad_inputs(key, chains, rows, in_dim, out_dim, used):
-    d = sum(a * b + b for a, b in zip((in_dim, 128, 128), (128, 128, out_dim), strict=True))
+    d = dynamics.num_params((in_dim, 128, 128, out_dim))
     ks = jax.random.split(key, 3)
     theta = 0.3 * jax.random.normal(ks[0], (chains, d))
     x = jax.random.normal(ks[1], (chains, rows, in_dim))

@@ -665,6 +665,20 @@ extern "C" int sarah_prof_read(unsigned long long* out, int reset) {
 }
 #endif
 
+// a launch of one block a chain with the whole Smem (the kernel's limit raised on its first launch), and its
+// error
+template <typename... P, typename... A>
+static ffi::Error launch(void (*kernel)(P...), bool& configured, int64_t chains, cudaStream_t stream, A... args) {
+  if (!configured) {
+    cudaFuncSetAttribute(kernel, cudaFuncAttributeMaxDynamicSharedMemorySize, (int)sizeof(Smem));
+    configured = true;
+  }
+  kernel<<<(unsigned)chains, NT, sizeof(Smem), stream>>>(args...);
+  const cudaError_t err = cudaGetLastError();
+  if (err != cudaSuccess) return ffi::Error(ffi::ErrorCode::kInternal, cudaGetErrorString(err));
+  return ffi::Error::Success();
+}
+
 static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> th0, ffi::Buffer<ffi::F32> th1,
                                     ffi::Buffer<ffi::F32> vel, ffi::Buffer<ffi::F32> xs,
                                     ffi::Buffer<ffi::F32> ys, ffi::Buffer<ffi::F32> bw,
@@ -685,16 +699,9 @@ static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> t
       ov->typed_data() != vel.typed_data())
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "the state must be aliased to the outputs");
   static bool configured = false;
-  if (!configured) {
-    cudaFuncSetAttribute(sarah_mlp_steps, cudaFuncAttributeMaxDynamicSharedMemorySize, (int)sizeof(Smem));
-    configured = true;
-  }
-  sarah_mlp_steps<<<(unsigned)chains, NT, sizeof(Smem), stream>>>(
-      o0->typed_data(), o1->typed_data(), ov->typed_data(), xs.typed_data(), ys.typed_data(), bw.typed_data(),
-      seed.typed_data(), sc.typed_data(), cnt.typed_data(), (int)u, (int)bc);
-  const cudaError_t err = cudaGetLastError();
-  if (err != cudaSuccess) return ffi::Error(ffi::ErrorCode::kInternal, cudaGetErrorString(err));
-  return ffi::Error::Success();
+  return launch(sarah_mlp_steps, configured, chains, stream, o0->typed_data(), o1->typed_data(), ov->typed_data(),
+                xs.typed_data(), ys.typed_data(), bw.typed_data(), seed.typed_data(), sc.typed_data(),
+                cnt.typed_data(), (int)u, (int)bc);
 }
 
 // Command-buffer compatible: XLA can capture the call with the loop around it (a CUDA graph), so the
@@ -727,16 +734,8 @@ static ffi::Error SarahMlpGradImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> th
       ys.element_count() != chains * n * OUT)
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "point, rows, weights or 1/std^2: unexpected sizes");
   static bool configured = false;
-  if (!configured) {
-    cudaFuncSetAttribute(sarah_mlp_grad, cudaFuncAttributeMaxDynamicSharedMemorySize, (int)sizeof(Smem));
-    configured = true;
-  }
-  sarah_mlp_grad<<<(unsigned)chains, NT, sizeof(Smem), stream>>>(
-      th.typed_data(), grad->typed_data(), xs.typed_data(), ys.typed_data(), bw.typed_data(), inv_var.typed_data(),
-      (int)((n + RP - 1) / RP), (int)n);
-  const cudaError_t err = cudaGetLastError();
-  if (err != cudaSuccess) return ffi::Error(ffi::ErrorCode::kInternal, cudaGetErrorString(err));
-  return ffi::Error::Success();
+  return launch(sarah_mlp_grad, configured, chains, stream, th.typed_data(), grad->typed_data(), xs.typed_data(),
+                ys.typed_data(), bw.typed_data(), inv_var.typed_data(), (int)((n + RP - 1) / RP), (int)n);
 }
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(SarahMlpGrad, SarahMlpGradImpl,
