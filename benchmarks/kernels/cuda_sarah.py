@@ -307,7 +307,7 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
     if not isinstance(block, int) or block < 1:
         raise ValueError(f"block must be an integer >= 1, got {block!r}")
 
-    def one_block(key, state: sarah_ld.State, ctx: sarah_ld.Context, end) -> sarah_ld.State:
+    def one_block(key, state: sarah_ld.State, ctx: sarah_ld.Context, end, stds) -> sarah_ld.State:
         b_cap = ctx.batch_w.shape[0]
         if b_cap > MAX_ROWS:
             raise ValueError(f"the CUDA kernel takes minibatches of at most {MAX_ROWS} rows, got {b_cap}")
@@ -319,8 +319,8 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
         )
         dtype = state.position.dtype
         seed = jnp.concatenate([noise_seed(key), state.step[None].astype(jnp.uint32)])
-        inv_var = 1.0 / jnp.square(jnp.asarray(target.std, dtype))
-        prior_pull = 1.0 / (jnp.square(jnp.asarray(target.prior_std, dtype)) * ctx.gamma)
+        inv_var = 1.0 / jnp.square(stds[0].astype(dtype))
+        prior_pull = 1.0 / (jnp.square(stds[1].astype(dtype)) * ctx.gamma)
         scalars = jnp.stack([ctx.eta, ctx.noise_scale, inv_var, prior_pull]).astype(dtype)
         count = jnp.clip(end - state.step, 0, block)
         pos, prev, v = fn(
@@ -336,26 +336,31 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
         )
         return sarah_ld.State(pos, prev, v, state.step + count)
 
+    # the stds are arguments, not constants of the loops: a custom_vmap function may not close over values
+    # that a vmap batches (a group's variants trace the likelihood std)
     @jax.custom_batching.custom_vmap
-    def run(key, state, ctx, end):
-        return jax.lax.while_loop(lambda s: s.step < end, lambda s: one_block(key, s, ctx, end), state)
+    def run(key, state, ctx, end, stds):
+        return jax.lax.while_loop(lambda s: s.step < end, lambda s: one_block(key, s, ctx, end, stds), state)
 
     @run.def_vmap
-    def run_chains(axis_size, in_batched, key, state, ctx, end):
+    def run_chains(axis_size, in_batched, key, state, ctx, end, stds):
         # vmapped, a loop while any chain has steps left, without the select of every chain's state that
         # vmap's rule for a batched condition adds: a launch leaves a chain with no steps left unchanged
-        axes = jax.tree.map(lambda b: 0 if b else None, (in_batched[0], in_batched[2], in_batched[3]))
+        axes = jax.tree.map(lambda b: 0 if b else None, tuple(in_batched[i] for i in (0, 2, 3, 4)))
         state = jax.tree.map(
             lambda a, b: a if b else jnp.broadcast_to(a, (axis_size, *a.shape)), state, in_batched[1]
         )
-        block_all = jax.vmap(one_block, in_axes=(axes[0], 0, axes[1], axes[2]))
+        block_all = jax.vmap(one_block, in_axes=(axes[0], 0, *axes[1:]))
         left = jax.vmap(lambda s, e: s.step < e, in_axes=(0, axes[2]))
         state = jax.lax.while_loop(
-            lambda s: jnp.any(left(s, end)), lambda s: block_all(key, s, ctx, end), state
+            lambda s: jnp.any(left(s, end)), lambda s: block_all(key, s, ctx, end, stds), state
         )
         return state, jax.tree.map(lambda _: True, state)
 
-    return run
+    def run_steps(key, state, ctx, end):
+        return run(key, state, ctx, end, jnp.stack([jnp.asarray(target.std), jnp.asarray(target.prior_std)]))
+
+    return run_steps
 
 
 def sample_options(

@@ -272,12 +272,14 @@ def test_the_sampler_takes_the_kernel_s_full_gradients():
 
 def test_the_full_gradient_timing_sums_the_blocks_it_times():
     # cuda_sarah_check --time-grad, the contract in the kernel's place: both gradients summed over the
-    # blocks equal the contract's sum (float32 on the CPU)
+    # blocks equal the contract's sum (the XLA gradient at the sweep's precision: float32 on the CPU, TF32
+    # products on a GPU)
     from benchmarks.studies.cuda_sarah_check import time_full_gradient
 
     ref = functools.partial(cuda_sarah.grad_reference, SIZES)
     row = time_full_gradient(2, n=60, block=20, grad_fn=ref)
-    assert row["kernel_rel_err"] < 1e-6 and row["xla_rel_err"] < 1e-5
+    xla_tol = 1e-5 if jax.default_backend() == "cpu" else 2e-3
+    assert row["kernel_rel_err"] < 1e-6 and row["xla_rel_err"] < xla_tol
     assert row["kernel_us"] > 0 and row["xla_us"] > 0
 
 

@@ -80,6 +80,48 @@ def test_the_agent_s_sampler_takes_the_kernel_s_steps_with_the_variant_s_likelih
     np.testing.assert_allclose(both, xla, rtol=0, atol=1e-5 * moved)
 
 
+def test_a_group_s_variants_trace_their_likelihood_std_through_the_kernel(monkeypatch):
+    # the sweep runs its variants as one program, the likelihood std a traced number under vmap: the kernel's
+    # loops (its stand-ins here) take it as an argument, and each variant's chain is the one it runs alone
+    from lapsrl_mjx import settings
+
+    cfg = build(
+        reacher.Config,
+        episodes=1,
+        fixed_steps=40,
+        max_steps=40,
+        **{"schedule.alpha_per_n": 156.25, "schedule.eps": 1e6, "sampler.kernel": "manual_difference"},
+    )
+    grads = functools.partial(cuda_sarah.grad_reference, SIZES)
+    steps = functools.partial(cuda_sarah.reference, SIZES)
+    options = reacher_cuda.kernel_options(
+        model_based.kernel_options, steps_fn=steps, full=True, grad_fn=grads
+    )
+    alone = [
+        _sample(monkeypatch, options, settings.with_unchecked(cfg, {"likelihood_std": s}))[0]
+        for s in (0.5, 0.08)
+    ]
+    carry = reacher.init(jax.random.key(5), build(reacher.Config, episodes=1, episode_length=30))
+    rng = np.random.default_rng(4)
+    rows = {
+        "x": jnp.asarray(rng.uniform(-1, 1, size=(30, 8)), jnp.float32),
+        "y": jnp.asarray(0.1 * rng.normal(size=(30, 4)), jnp.float32),
+    }
+    carry = carry._replace(data=buffer.add(carry.data, rows))
+    spec = reacher.spec(cfg)
+
+    def one(c, std):
+        theta, _, _ = model_based.posterior_sample(
+            jax.random.key(6), c, settings.with_unchecked(cfg, {"likelihood_std": std}), spec
+        )
+        return jnp.concatenate([jnp.ravel(a) for a in jax.tree.leaves(theta)])
+
+    both = jax.jit(jax.vmap(one))(jax.tree.map(lambda a: jnp.stack([a, a]), carry), jnp.asarray([0.5, 0.08]))
+    assert np.linalg.norm(alone[0] - alone[1]) > 0.1  # the two stds give two chains
+    for got, want in zip(np.asarray(both), alone, strict=True):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-5 * np.linalg.norm(want))
+
+
 def test_the_kernel_is_not_asked_for_with_xla_s_gradients_or_another_prior():
     options = reacher_cuda.kernel_options(model_based.kernel_options, steps_fn=lambda *a: None)
     cfg = build(reacher.Config, episodes=1, **{"sampler.kernel": "xla"})
