@@ -5,6 +5,7 @@ its contract."""
 
 import functools
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +19,19 @@ from lapsrl_mjx.samplers import sarah_ld
 
 SIZES = (8, 128, 128, 4)
 TARGET = MLPTarget(SIZES, "tanh", 0.5, 0.3)
+ON_GPU = jax.default_backend() == "gpu" and shutil.which("nvcc") is not None
+STEP_CASES = [(8, 4, 71), (3, 1, 16), (15, 8, 90)]  # in, out, minibatch cap
+GRAD_CASES = [(8, 4, 500, 300), (3, 1, 37, 37), (15, 8, 200, 1)]  # in, out, rows, rows used
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _kernels_built_at_once():
+    # on a GPU, the contract tests' builds in parallel (one nvcc each) before the first test needs one
+    if ON_GPU:
+        builds = {(i, o, cuda_sarah.padded_rows(b)) for i, o, b in STEP_CASES}
+        builds |= {(i, o, cuda_sarah.MAX_ROWS) for i, o, *_ in GRAD_CASES}
+        with ThreadPoolExecutor(len(builds)) as pool:
+            list(pool.map(lambda b: cuda_sarah.build(*b), sorted(builds)))
 
 
 def _chain(steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None, full_grad=None):
@@ -296,10 +310,8 @@ def test_targets_the_kernel_cannot_run_are_refused():
         cuda_sarah.build(8, 4, 112)
 
 
-@pytest.mark.skipif(
-    jax.default_backend() != "gpu" or shutil.which("nvcc") is None, reason="needs a GPU and nvcc"
-)
-@pytest.mark.parametrize("in_dim, out_dim, b_cap", [(8, 4, 71), (3, 1, 16), (15, 8, 90)])
+@pytest.mark.skipif(not ON_GPU, reason="needs a GPU and nvcc")
+@pytest.mark.parametrize("in_dim, out_dim, b_cap", STEP_CASES)
 def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap):
     from benchmarks.studies.cuda_sarah_check import random_inputs
 
@@ -318,10 +330,8 @@ def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap):
             assert np.linalg.norm(g - w) <= bound + 1e-7
 
 
-@pytest.mark.skipif(
-    jax.default_backend() != "gpu" or shutil.which("nvcc") is None, reason="needs a GPU and nvcc"
-)
-@pytest.mark.parametrize("in_dim, out_dim, rows, used", [(8, 4, 500, 300), (3, 1, 37, 37), (15, 8, 200, 1)])
+@pytest.mark.skipif(not ON_GPU, reason="needs a GPU and nvcc")
+@pytest.mark.parametrize("in_dim, out_dim, rows, used", GRAD_CASES)
 def test_the_full_gradient_kernel_matches_its_contract(in_dim, out_dim, rows, used):
     # 500 rows: six chunks of 96, the last of 20 rows, the two past row 300 weighing nothing (skipped);
     # 37 rows: one chunk; one row of 200 used
