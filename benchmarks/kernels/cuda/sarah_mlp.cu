@@ -50,6 +50,16 @@ constexpr int D = OB3 + OUT;  // parameters
 static_assert(RP % 16 == 0 && RP <= 96, "ROWS: a multiple of 16, at most 96 (shared memory)");
 static_assert(IN < XK && OUT <= YK, "IN_DIM at most 15, OUT_DIM at most 8");
 static_assert(NT == 2 * H, "two threads a hidden unit");
+// The warp tiles of layer 2 and of the dZ1 product (the hidden units as the products' m, the rows as n):
+// WM m-tiles (16 WM units) by RP / (8 WM) n-tiles, the warps WU along the units and NT / 32 / WU along the
+// rows. -DSARAH_TILE2: WM = 2, two m-tiles share each loaded n-tile (fewer shared-memory loads a product)
+#ifdef SARAH_TILE2
+constexpr int WM = 2;
+#else
+constexpr int WM = 1;
+#endif
+constexpr int WU = NT / 32 / WM, WN = RP / (8 * WM);
+static_assert(RP % (8 * WM) == 0, "ROWS: whole n-tiles a warp");
 
 struct Smem {
   float w2[H * LDW];
@@ -233,6 +243,9 @@ __device__ __forceinline__ void zero(float (&acc)[MT][NTL][4]) {
 // The accumulator entry q of tile (i, j): row 16 i + g (+ 8 for q >= 2), column 8 j + 2 t (+ 1 for odd q).
 #define TILE_ROW(i, q) (16 * (i) + g + 8 * ((q) >> 1))
 #define TILE_COL(j, q) (8 * (j) + 2 * t + ((q) & 1))
+// The first unit and row of the warp's tile in layer 2 and the dZ1 product
+#define WU0 (WM == 1 ? 16 * warp : 16 * WM * (warp % WU))
+#define WR0 (WM == 1 ? 0 : (warp / WU) * (RP / WM))
 
 // -DSARAH_PROF: block 0's thread 0 adds each phase's clock cycles (from one block barrier to the next, a
 // barrier added where the kernel has none) to sarah_prof[phase]; sarah_prof_read copies them out.
@@ -377,18 +390,20 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       __syncthreads();
       MARK(10 * pm + 1);
       // LAYER 2: H2 = tanh(H1 W2 + b2), as H2^T = W2^T H1^T (the hidden units as the products' m, the rows
-      // as n); warp: units 16 warp.., all rows
+      // as n); warp: units WU0.., rows WR0.. (WM = 1: units 16 warp.., all rows)
       {
-        float acc[1][RP / 8][4];
+        float acc[WM][WN][4];
         zero(acc);
-        warp_gemm<1, RP / 8, H, 1, LDW, 1, LD, true, false>(acc, s.w2, s.a1, 16 * warp, 0, lane);
+        warp_gemm<WM, WN, H, 1, LDW, 1, LD, true, false>(acc, s.w2, s.a1, WU0, WR0, lane);
 #pragma unroll
-        for (int j = 0; j < RP / 8; ++j)
+        for (int i = 0; i < WM; ++i)
 #pragma unroll
-          for (int q = 0; q < 4; ++q) {
-            const int unit = 16 * warp + TILE_ROW(0, q);
-            s.a2[TILE_COL(j, q) * LD + unit] = round_tf32(fast_tanh(acc[0][j][q] + s.b2[unit]));
-          }
+          for (int j = 0; j < WN; ++j)
+#pragma unroll
+            for (int q = 0; q < 4; ++q) {
+              const int unit = WU0 + TILE_ROW(i, q);
+              s.a2[(WR0 + TILE_COL(j, q)) * LD + unit] = round_tf32(fast_tanh(acc[i][j][q] + s.b2[unit]));
+            }
       }
       __syncthreads();
       MARK(10 * pm + 2);
@@ -451,22 +466,27 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       warp_gemm<2, 8, RP, 1, LD, LD, 1, false, false>(gw2, s.a1, s.a2, 32 * (warp >> 1), 64 * (warp & 1), lane);
       MARK(10 * pm + 6);
       // BACKWARD through W2: dZ1 = (dZ2 W2^T) * (1 - H1^2), in place of H1, as dZ1^T = W2 dZ2^T; warp:
-      // units 16 warp.., all rows
+      // units WU0.., rows WR0.. (layer 2's tiles)
       {
-        float acc[1][RP / 8][4];
+        float acc[WM][WN][4];
         zero(acc);
-        warp_gemm<1, RP / 8, H, LDW, 1, 1, LD, true, false>(acc, s.w2, s.a2, 16 * warp, 0, lane);
+        warp_gemm<WM, WN, H, LDW, 1, 1, LD, true, false>(acc, s.w2, s.a2, WU0, WR0, lane);
         __syncthreads();  // every warp's reads of H1 (the W2 gradient) are done
         MARK(10 * pm + 7);
 #pragma unroll
-        for (int j = 0; j < RP / 8; ++j)
+        for (int i = 0; i < WM; ++i)
 #pragma unroll
-          for (int q = 0; q < 4; ++q) {
-            float& h1 = s.a1[TILE_COL(j, q) * LD + 16 * warp + TILE_ROW(0, q)];
-            h1 = round_tf32(acc[0][j][q] * (1.f - h1 * h1));
-          }
+          for (int j = 0; j < WN; ++j)
+#pragma unroll
+            for (int q = 0; q < 4; ++q) {
+              float& h1 = s.a1[(WR0 + TILE_COL(j, q)) * LD + WU0 + TILE_ROW(i, q)];
+              h1 = round_tf32(acc[i][j][q] * (1.f - h1 * h1));
+            }
       }
-      __syncwarp();  // gW1 reads only the warp's own units of dZ1
+      if constexpr (WM == 1)
+        __syncwarp();  // gW1 reads only the warp's own units of dZ1
+      else
+        __syncthreads();  // gW1's units 16 warp.. come from other warps' tiles
       MARK(10 * pm + 8);
       // the first layer's gradients, b1's as the row of ones: [W1; b1] += [X 1]^T dZ1
       warp_gemm<1, 2, RP, 1, LDX, LD, 1, true, false>(gw1, sx, s.a1, 0, 16 * warp, lane);
