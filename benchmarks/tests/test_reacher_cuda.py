@@ -20,15 +20,20 @@ from lapsrl_mjx.settings import build
 SIZES = (8, 128, 128, 4)
 
 
-def _sample(monkeypatch, options, cfg):
-    monkeypatch.setattr(model_based, "kernel_options", options)
+def _carry():
+    # an agent's carry with 30 transitions in its buffer
     carry = reacher.init(jax.random.key(5), build(reacher.Config, episodes=1, episode_length=30))
     rng = np.random.default_rng(4)
     rows = {
         "x": jnp.asarray(rng.uniform(-1, 1, size=(30, 8)), jnp.float32),
         "y": jnp.asarray(0.1 * rng.normal(size=(30, 4)), jnp.float32),
     }
-    carry = carry._replace(data=buffer.add(carry.data, rows))
+    return carry._replace(data=buffer.add(carry.data, rows))
+
+
+def _sample(monkeypatch, options, cfg):
+    monkeypatch.setattr(model_based, "kernel_options", options)
+    carry = _carry()
     spec = reacher.spec(cfg)
     theta, info, _ = jax.jit(lambda k, c: model_based.posterior_sample(k, c, cfg, spec))(
         jax.random.key(6), carry
@@ -101,14 +106,7 @@ def test_a_group_s_variants_trace_their_likelihood_std_through_the_kernel(monkey
         _sample(monkeypatch, options, settings.with_unchecked(cfg, {"likelihood_std": s}))[0]
         for s in (0.5, 0.08)
     ]
-    carry = reacher.init(jax.random.key(5), build(reacher.Config, episodes=1, episode_length=30))
-    rng = np.random.default_rng(4)
-    rows = {
-        "x": jnp.asarray(rng.uniform(-1, 1, size=(30, 8)), jnp.float32),
-        "y": jnp.asarray(0.1 * rng.normal(size=(30, 4)), jnp.float32),
-    }
-    carry = carry._replace(data=buffer.add(carry.data, rows))
-    spec = reacher.spec(cfg)
+    carry, spec = _carry(), reacher.spec(cfg)
 
     def one(c, std):
         theta, _, _ = model_based.posterior_sample(
