@@ -276,6 +276,63 @@ phase_mlp_chain() {  # us per SARAH-LD step on the Reacher model, 1 and 50 chain
   timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --chains 1 50 --n 500 5000 --steps 3000 --grad-block 500 \
     --fused 0 1 --repeats 2 --out results/gpu/mlp_chain.json && done_ $phase
 }
+phase_cuda_tests() {  # the CUDA kernel's tests (benchmarks/tests: the steps and full-gradient kernels against their
+  # contracts for three model sizes, the sampler and the sweep's agent with them), none skipped. Not in
+  # the default list, nor are the other cuda_ phases (docs/performance.md, "The CUDA kernel")
+  timeout $(cap 420) python3 -m pytest -q -o addopts="" -p no:cacheprovider benchmarks/tests/test_cuda_sarah.py \
+    benchmarks/tests/test_reacher_cuda.py > results/gpu/cuda_tests.txt 2>&1
+  local rc=$?; tail -n 15 results/gpu/cuda_tests.txt
+  [ $rc -eq 0 ] && ! grep -q skipped results/gpu/cuda_tests.txt && done_ $phase
+}
+phase_cuda_ab() {  # a build of the steps kernel with the macros DEFINES (default SARAH_TILE2) against the default build:
+  # the kernel alone (cuda_sarah_check.py --time 50 132 200 --profile 50: its errors against the contract,
+  # us a step, the phases' cycles), the two builds alternated AB_ROUNDS times (default 2), a table of
+  # them in results/gpu/cuda_ab.txt; then the chain with the sweep's settings and the kernel's full
+  # gradient, 500- and 5,000-row gradient blocks, each build (mlp_chain_ab_{base,var}.json)
+  local d=${DEFINES:-SARAH_TILE2} r b
+  for r in $(seq 1 "${AB_ROUNDS:-2}"); do
+    for b in base var; do
+      timeout $(cap 150) python3 benchmarks/studies/cuda_sarah_check.py --time 50 132 200 --profile 50 \
+        $([ $b = var ] && echo --define $d) --out results/gpu/cuda_ab_${b}_$r.json \
+        > results/gpu/cuda_ab_${b}_$r.txt 2>&1 || { tail -n 5 results/gpu/cuda_ab_${b}_$r.txt; return; }
+    done
+  done
+  python3 - "$d" <<'PY' | tee results/gpu/cuda_ab.txt
+import glob, json, sys
+print(f"| build, round | v rel. err (1, 8 steps) | move rel. err (1, 8) | us a step at 50, 132, 200 chains | cycles a step (50) |")
+print("| --- | --- | --- | --- | --- |")
+for f in sorted(glob.glob("results/gpu/cuda_ab_*_*.json")):
+    j = json.load(open(f)); err = {r["steps"]: r for r in j["rows"]}
+    name = "-D" + " -D".join(j["defines"]) if j["defines"] else "default"
+    us = ", ".join(f"{t['us_per_step']:.1f}" for t in j["timing"])
+    cyc = sum(j["profiles"][0]["cycles"].values())
+    print(f"| {name}, {f.rsplit('_', 1)[1][:-5]} | {err[1]['v']:.1e}, {err[8]['v']:.1e} | "
+          f"{err[1]['move']:.1e}, {err[8]['move']:.1e} | {us} | {cyc:.0f} |")
+PY
+  for b in base var; do
+    XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
+      --grad-block 500 5000 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --block 8 --grad cuda \
+      --full-grad cuda --chains 50 200 $([ $b = var ] && echo --define $d) \
+      --out results/gpu/mlp_chain_ab_$b.json | grep '^|' || return
+  done
+  done_ $phase
+}
+phase_cuda_range() {  # RANGE=A:B: seeds A..B-1 of the Reacher sweep's four variants with the minibatch steps and the
+  # full gradients in the kernel (benchmarks.studies.reacher_cuda run --full-gradient), command buffers
+  # as the record's runs, into results/cuda/reacher/*.seeds_A_B (packed with results/), resumed call
+  # after call: its checkpoints (results/cuda_ckpt) are too large to carry and are not packed, so the calls
+  # of a range follow each other on one warm machine. No marker: the next RANGE is another range
+  [ -n "${RANGE:-}" ] || { echo "phase $phase: RANGE is not set"; return; }
+  XLA_FLAGS=${XLA_FLAGS:-$CB_FLAGS} python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml \
+    --seed-range "$RANGE" --out results/cuda --checkpoints results/cuda_ckpt --resume --time-limit "$l" \
+    --no-report --quiet --full-gradient > "results/gpu/cuda_range_${RANGE/:/_}.log" 2>&1
+  echo "phase $phase: exit $?"; tail -n 5 "results/gpu/cuda_range_${RANGE/:/_}.log"
+  python3 -c "import sys; from pathlib import Path; from lapsrl_mjx import store
+d = [f for f in sorted(Path('results/cuda/reacher').glob('*.seeds_' + sys.argv[1].replace(':', '_'))) if store.has_result(f)]
+for f in d: s = store.read_summary(f); print(f.name, s['episodes_done'], 'episodes', round(s['wall_time_s']), 's')
+sys.exit(not (len(d) == 4 and all(store.ran_all(store.read_summary(f)) for f in d)))" "$RANGE" \
+    && echo "phase $phase: seeds $RANGE complete at $(( $(date +%s) - T0 )) s"
+}
 phase_reacher_bench() {  # one episode at n = 50: 1 vs 50 seeds
   timeout $(cap 240) python3 -m benchmarks.tools.bench sweeps/reacher.toml --variant learns_sqrt_branch_4n --seeds 1,50 \
     --chunk 1 --start 1 --repeats 1 --loop-seeds 1 --loop-repeats 1 --out results/gpu/bench_reacher.json \

@@ -300,9 +300,16 @@ def reference(sizes, th0, th1, v, x, y, w, seed, scalars, count):
     return jax.lax.fori_loop(0, steps, body, (th0, th1, v))
 
 
-def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None) -> Callable:
+def inner(
+    target: MLPTarget,
+    *,
+    block: int = 8,
+    steps_fn: Callable | None = None,
+    defines: tuple[str, ...] = (),
+) -> Callable:
     """``inner(key, state, ctx, end) -> State`` (``sarah_ld.sample(inner=...)``): the minibatch steps up to
-    step ``end``, ``block`` a launch; ``steps_fn``: the kernel (default) or :func:`reference`'s form."""
+    step ``end``, ``block`` a launch; ``steps_fn``: the kernel (default, built with the macros ``defines``)
+    or :func:`reference`'s form."""
     in_dim, out_dim = check_target(target)
     if not isinstance(block, int) or block < 1:
         raise ValueError(f"block must be an integer >= 1, got {block!r}")
@@ -311,7 +318,7 @@ def inner(target: MLPTarget, *, block: int = 8, steps_fn: Callable | None = None
         b_cap = ctx.batch_w.shape[0]
         if b_cap > MAX_ROWS:
             raise ValueError(f"the CUDA kernel takes minibatches of at most {MAX_ROWS} rows, got {b_cap}")
-        fn = steps_fn or cuda_steps(in_dim, out_dim, padded_rows(b_cap))
+        fn = steps_fn or cuda_steps(in_dim, out_dim, padded_rows(b_cap), tuple(defines))
         steps = state.step + jnp.arange(block, dtype=jnp.int32)
         # the XLA step's minibatches: step k's from fold_in(key, 2k + 1); the noise's seed words from the key
         idx = jax.vmap(lambda k: buffer.uniform_indices(jax.random.fold_in(key, 2 * k + 1), ctx.n, b_cap))(
@@ -367,8 +374,8 @@ def sample_options(
     target: MLPTarget, *, full: bool = False, grad_fn: Callable | None = None, **kwargs
 ) -> dict:
     """``sarah_ld.sample``'s keyword arguments that run its minibatch steps in the kernel (:func:`inner`;
-    ``kwargs``: its ``block`` and ``steps_fn``) and give its other steps the kernel's noise (:func:`noise`);
-    with ``full``, its full gradients too (:func:`full_gradient`, ``grad_fn``)."""
+    ``kwargs``: its ``block``, ``steps_fn`` and ``defines``) and give its other steps the kernel's noise
+    (:func:`noise`); with ``full``, its full gradients too (:func:`full_gradient`, ``grad_fn``)."""
     options = {"inner": inner(target, **kwargs), "noise": noise(target)}
     if full:
         options["loglik_grad"] = full_gradient(target, grad_fn=grad_fn)

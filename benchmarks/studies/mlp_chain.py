@@ -75,6 +75,7 @@ def make_chains(
     draws: str = "step",
     full_grad: str = "own",
     full_splits: int = 1,
+    defines: tuple[str, ...] = (),
 ):
     like = mlp.init(jax.random.key(0), (IN, HIDDEN, HIDDEN, OUT))
     sizes = (IN, HIDDEN, HIDDEN, OUT)
@@ -115,7 +116,7 @@ def make_chains(
         from benchmarks.kernels import cuda_sarah
 
         if grad == "cuda":
-            kernel = cuda_sarah.sample_options(target, block=block)
+            kernel = cuda_sarah.sample_options(target, block=block, defines=defines)
     if noise == "counter" and not kernel:
         kernel = {"noise": pallas_sarah.counter_noise}
     if noise == "cuda" and not kernel:
@@ -283,6 +284,12 @@ def main(argv=None) -> None:
         help="--full-grad cuda: a chain's rows in this many thread blocks",
     )
     ap.add_argument(
+        "--define",
+        nargs="*",
+        default=[],
+        help="--grad cuda: macros for the steps kernel's build (NAME or NAME=VALUE, e.g. SARAH_TILE2)",
+    )
+    ap.add_argument(
         "--fastest-of",
         metavar="JSON",
         help="print the bench overrides of the fastest row of an earlier --out at the first --chains; exit",
@@ -351,6 +358,7 @@ def main(argv=None) -> None:
             draws,
             args.full_grad,
             args.full_splits,
+            tuple(args.define),
         )
         for chains in args.chains:
             keys = jax.random.split(jax.random.key(1), chains)
@@ -406,6 +414,7 @@ def main(argv=None) -> None:
                     "per_chain": args.per_chain,
                     "full_grad": args.full_grad,
                     "full_splits": args.full_splits,
+                    "defines": args.define,
                 }
                 row["us_per_step"] = us
                 row["checksum"] = checksum
@@ -423,6 +432,8 @@ def main(argv=None) -> None:
                     gname += f", full gradient {args.full_grad}"
                 if args.full_grad == "cuda" and args.full_splits > 1:
                     gname += f" in {args.full_splits} parts"
+                if grad == "cuda" and args.define:
+                    gname += ", -D" + " -D".join(args.define)
                 cells = [unroll, draws, blk, bool(fused), gname, chains, n_rows]
                 cells += [f"{us:.1f}", f"{checksum:.9g}"]
                 print("| " + " | ".join(map(str, cells)) + " |", flush=True)

@@ -218,6 +218,34 @@ def test_the_vmapped_launches_select_no_chain_state():
     np.testing.assert_array_equal(got.position[:, 0], [1.0, 2.0, 2.0])  # launches of up to 4 steps
 
 
+def test_the_sampler_builds_the_kernel_with_the_macros_asked_for(monkeypatch):
+    # sample_options(defines=...) (mlp_chain.py --define): the steps kernel is the build of those macros,
+    # at the minibatch cap's padded rows; the contract stands in for it, so the chain is the XLA chain
+    built = []
+
+    def steps(in_dim, out_dim, rows, defines=()):
+        built.append((in_dim, out_dim, rows, defines))
+        return functools.partial(cuda_sarah.reference, SIZES)
+
+    monkeypatch.setattr(cuda_sarah, "cuda_steps", steps)
+    opts = cuda_sarah.sample_options(TARGET, block=4, defines=("SARAH_TILE2",))
+    x = jnp.asarray(np.random.default_rng(0).normal(size=(60, 8)), jnp.float32)
+    like = mlp.init(jax.random.key(0), SIZES)
+    sarah_ld.sample(
+        jax.random.key(3),
+        lambda th, row: jnp.sum(priors.normal_log_density(0.0, mlp.apply(th, row["x"]), 0.5)),
+        lambda th: priors.log_prior(priors.Gaussian(0.0, 0.3), th),
+        {"x": x, "y": jnp.zeros((60, 4))},
+        60,
+        like,
+        step_size=1e-3,
+        num_steps=9,
+        max_steps=9,
+        **opts,
+    )
+    assert built and set(built) == {(8, 4, cuda_sarah.padded_rows(8), ("SARAH_TILE2",))}
+
+
 def test_a_wrong_slot_order_is_caught():
     # the driver's odd/even slot choice matters: swapping the kernel's slots changes the chain
     def swapped(*args):
