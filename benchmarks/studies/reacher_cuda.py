@@ -24,6 +24,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
@@ -64,7 +65,15 @@ def kernel_options(
 
 def run(argv: list[str], block: int = 8) -> int:
     """``lapsrl-mjx run ARGV`` with the kernel in the model-based agents' sampler (``--full-gradient`` in
-    ``ARGV``: the epochs' full gradients too)."""
+    ``ARGV``: the epochs' full gradients too). Refused off a GPU, where the sampler would run the XLA step
+    into the kernel run's folders."""
+    if jax.default_backend() != "gpu":
+        print(
+            f"reacher_cuda run: error: the kernel runs on a GPU, this machine's backend is "
+            f"{jax.default_backend()} (`lapsrl-mjx run` runs the XLA step here)",
+            file=sys.stderr,
+        )
+        return 2
     from lapsrl_mjx import cli
     from lapsrl_mjx.agents import model_based
 

@@ -210,6 +210,9 @@ def test_run_is_lapsrl_mjx_run_with_the_kernel_in_the_agent(monkeypatch):
 
     monkeypatch.setattr(cli, "main", main)
     argv = ["sweeps/reacher.toml", "--out", "results/cuda", "--seed-range", "0:25"]
+    monkeypatch.setattr(jax, "default_backend", lambda: "cpu")
+    assert reacher_cuda.main(["run", *argv]) == 2 and not seen  # off a GPU: refused, nothing run
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     cfg = build(reacher.Config, episodes=1, **{"sampler.kernel": "manual_difference"})
     for extra, full in (([], False), (["--full-gradient"], True)):
         monkeypatch.setattr(model_based, "kernel_options", original)
