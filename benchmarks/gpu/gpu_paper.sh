@@ -288,7 +288,7 @@ phase_cuda_ab() {  # a build of the steps kernel with the macros DEFINES (defaul
   # the kernel alone (cuda_sarah_check.py --time 50 132 200 --profile 50: its errors against the contract,
   # us a step, the phases' cycles), the two builds alternated AB_ROUNDS times (default 2), a table of
   # them in results/gpu/cuda_ab.txt; then the chain with the sweep's settings and the kernel's full
-  # gradient, 500- and 5,000-row gradient blocks, each build (mlp_chain_ab_{base,var}.json)
+  # gradient, each build (mlp_chain_ab_{base,var}.json)
   local d=${DEFINES:-SARAH_TILE2} r b
   for r in $(seq 1 "${AB_ROUNDS:-2}"); do
     for b in base var; do
@@ -311,9 +311,24 @@ for f in sorted(glob.glob("results/gpu/cuda_ab_*_*.json")):
 PY
   for b in base var; do
     XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
-      --grad-block 500 5000 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --block 8 --grad cuda \
+      --grad-block 500 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --block 8 --grad cuda \
       --full-grad cuda --chains 50 200 $([ $b = var ] && echo --define $d) \
       --out results/gpu/mlp_chain_ab_$b.json | grep '^|' || return
+  done
+  done_ $phase
+}
+phase_cuda_full_splits() {  # the chain with the kernel's full gradient of the n = 5,000 rows as one block (--grad-block
+  # 5000), a chain's rows in S parts, a thread block each, S each of FULL_SPLITS (default 1 5 10; S = 1 also
+  # with the sampler's ten 500-row blocks, a launch each). At 200 chains a 500-row launch is 200 thread
+  # blocks, two waves of the card's 132 for 1.5 of work (ten launches: 20 waves of 500 rows); 5 parts are
+  # 1,000 blocks (8 waves of 1,000 rows), 10 parts 2,000 (16 of 500); at 50 chains 2 and 4 waves against
+  # ten. Each part gets a copy of its chain's point (cuda_sarah.full_gradient's vmap over the parts)
+  local s
+  for s in ${FULL_SPLITS:-1 5 10}; do
+    XLA_FLAGS="$CB_FLAGS" timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
+      --grad-block $([ "$s" = 1 ] && echo 500) 5000 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain \
+      --block 8 --grad cuda --full-grad cuda --full-splits "$s" --chains 50 200 \
+      --out results/gpu/mlp_chain_splits_$s.json | grep '^|' || return
   done
   done_ $phase
 }
