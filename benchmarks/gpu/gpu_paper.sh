@@ -332,6 +332,12 @@ phase_cuda_full_splits() {  # the chain with the kernel's full gradient of the n
   done
   done_ $phase
 }
+phase_cuda_block() {  # the chain with the steps kernel's launches of BLOCKS steps (default 8 24 72; the sampler's
+  # epochs are 71 steps, so 72 is one launch an epoch), the kernel's full gradient, 50 and 200 chains
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
+    --grad-block 500 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --block ${BLOCKS:-8 24 72} \
+    --grad cuda --full-grad cuda --chains 50 200 --out results/gpu/mlp_chain_block.json | grep '^|' && done_ $phase
+}
 phase_cuda_range() {  # RANGE=A:B: seeds A..B-1 of the Reacher sweep's four variants with the minibatch steps and the
   # full gradients in the kernel (benchmarks.studies.reacher_cuda run --full-gradient), command buffers
   # as the record's runs, into results/cuda/reacher/*.seeds_A_B (packed with results/), resumed call
