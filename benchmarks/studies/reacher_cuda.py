@@ -7,7 +7,10 @@ agent's minibatch steps in the kernel, its other steps drawing the kernel's nois
 own (the run's identity is the sweep's: an XLA run in the same folders would be resumed). ``compare``
 prints, for every variant the two runs share (the run's seed ranges joined), the mean over seeds and its
 standard error of a metric at some episodes in each run, and their difference in combined standard
-errors (the kernel draws other random numbers than the XLA step: the comparison is statistical).
+errors (the kernel draws other random numbers than the XLA step: the comparison is statistical); and
+the mean of the seed-by-seed differences with its standard error (a seed starts both runs from the same
+states, so this difference leaves the spread between seeds out), with how many of either kind lie
+beyond 2 standard errors and how many would by chance (Student's t).
 
     python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml --out results/cuda \\
         --checkpoints checkpoints/cuda [--seed-range 0:25] [--resume] [--full-gradient]
@@ -96,7 +99,8 @@ def episode_stats(values: np.ndarray, episode: int) -> tuple[float, float, int]:
 
 
 def _run_metrics(run_dir: Path) -> dict[str, dict[str, np.ndarray]]:
-    """The run's metrics by variant: a variant's seed-range folders (``V.seeds_A_B``) joined in seed order."""
+    """The run's metrics by variant: a variant's seed-range folders (``V.seeds_A_B``) joined in seed order,
+    with their seeds' numbers under ``"seed"`` (a folder without a range: seeds from 0)."""
     from lapsrl_mjx import store
 
     parts: dict[str, list[tuple[int, Path]]] = {}
@@ -107,10 +111,37 @@ def _run_metrics(run_dir: Path) -> dict[str, dict[str, np.ndarray]]:
             parts.setdefault(name, []).append((first, folder))
     joined = {}
     for name, folders in parts.items():
-        loaded = [np.load(f / "metrics.npz") for _, f in sorted(folders)]
-        keys = set.intersection(*(set(m.files) for m in loaded))
-        joined[name] = {k: np.concatenate([m[k] for m in loaded]) for k in keys}
+        loaded = [(first, np.load(f / "metrics.npz")) for first, f in sorted(folders)]
+        keys = set.intersection(*(set(m.files) for _, m in loaded))
+        joined[name] = {k: np.concatenate([m[k] for _, m in loaded]) for k in keys}
+        joined[name]["seed"] = np.concatenate(
+            [first + np.arange(len(m[sorted(keys)[0]])) for first, m in loaded]
+        )
     return joined
+
+
+def paired_stats(record: np.ndarray, run: np.ndarray, seeds: np.ndarray, episode: int):
+    """``(mean, standard error, seeds)`` of the run's value minus the record's at ``episode`` (from 1), seed
+    by seed (the run's seed ``seeds[i]`` is its row ``i``, the record's row ``seeds[i]``; both finite): the
+    same seed starts both runs from the same states, so the difference leaves the seeds' spread out."""
+    d = run[:, episode - 1].astype(np.float64) - record[seeds, episode - 1].astype(np.float64)
+    d = d[np.isfinite(d)]
+    if d.size < 2:
+        return float("nan"), float("nan"), int(d.size)
+    return float(d.mean()), float(d.std(ddof=1) / math.sqrt(d.size)), int(d.size)
+
+
+def welch_df(sa: float, na: int, sb: float, nb: int) -> float:
+    """The Welch-Satterthwaite degrees of freedom of a difference of two means with standard errors
+    ``sa``, ``sb`` from ``na``, ``nb`` values."""
+    den = (sa**4 / (na - 1) if na > 1 else 0.0) + (sb**4 / (nb - 1) if nb > 1 else 0.0)
+    return (sa**2 + sb**2) ** 2 / den if den > 0 else float("nan")
+
+
+def _z(diff: float, se: float) -> float:
+    if se > 0:
+        return diff / se
+    return 0.0 if diff == 0 else math.copysign(math.inf, diff)
 
 
 def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> list[dict]:
@@ -123,6 +154,9 @@ def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> 
     rows = []
     for name in names:
         a, b = np.load(record / name / "metrics.npz"), run[name]
+        held = len(a[a.files[0]])
+        if b["seed"].max() >= held:
+            raise ValueError(f"{name}: the run has seed {b['seed'].max()}, the record seeds 0..{held - 1}")
         for metric in metrics:
             if metric not in a.files or metric not in b:
                 raise ValueError(f"{name}: metric {metric!r} missing (has {sorted(set(a.files) & set(b))})")
@@ -131,7 +165,7 @@ def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> 
                     episode_stats(a[metric], episode),
                     episode_stats(b[metric], episode),
                 )
-                z = (mb - ma) / math.hypot(sa, sb) if math.hypot(sa, sb) > 0 else float("nan")
+                md, sd, nd = paired_stats(a[metric], b[metric], b["seed"], episode)
                 rows.append(
                     {
                         "variant": name,
@@ -139,7 +173,11 @@ def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> 
                         "episode": episode,
                         "record": [ma, sa, na],
                         "run": [mb, sb, nb],
-                        "z": z,
+                        "z": _z(mb - ma, math.hypot(sa, sb)),
+                        "df": welch_df(sa, na, sb, nb),
+                        "paired": [md, sd, nd],
+                        "z_paired": _z(md, sd),
+                        "df_paired": float(nd - 1) if nd > 1 else float("nan"),
                     }
                 )
     return rows
@@ -147,20 +185,30 @@ def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> 
 
 def print_rows(rows: list[dict]) -> None:
     head = "| variant | metric | episode | record: mean (s.e., seeds) | run: mean (s.e., seeds) |"
-    print(head + " difference / s.e. |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print(head + " difference / s.e. | paired difference (s.e., seeds) | paired / s.e. |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
-        (ma, sa, na), (mb, sb, nb) = r["record"], r["run"]
+        (ma, sa, na), (mb, sb, nb), (md, sd, nd) = r["record"], r["run"], r["paired"]
         print(
             f"| {r['variant']} | {r['metric']} | {r['episode']} | {ma:.4g} ({sa:.2g}, {na}) | "
-            f"{mb:.4g} ({sb:.2g}, {nb}) | {r['z']:+.2f} |"
+            f"{mb:.4g} ({sb:.2g}, {nb}) | {r['z']:+.2f} | {md:.4g} ({sd:.2g}, {nd}) | {r['z_paired']:+.2f} |"
         )
-    beyond = sum(abs(r["z"]) > BEYOND for r in rows if math.isfinite(r["z"]))
-    expected = len(rows) * math.erfc(BEYOND / math.sqrt(2))
-    print(
-        f"{beyond} of {len(rows)} differences beyond {BEYOND:g} combined standard errors "
-        f"(about {expected:.1f} expected by chance if the two runs sample the same distribution)"
-    )
+    for key, what in (("z", "differences of the means"), ("z_paired", "paired differences")):
+        beyond = sum(abs(r[key]) > BEYOND for r in rows if not math.isnan(r[key]))
+        print(
+            f"{beyond} of {len(rows)} {what} beyond {BEYOND:g} standard errors (about "
+            f"{expected_beyond(rows, key):.1f} expected by chance if the runs sample the same distribution)"
+        )
+
+
+def expected_beyond(rows: list[dict], key: str = "z") -> float:
+    """How many of ``rows``' statistics ``key`` (``"z"`` or ``"z_paired"``) lie beyond ``BEYOND`` by chance
+    when the runs sample the same distribution: Student's t with each row's degrees of freedom (Welch's for
+    the difference of the means, seeds - 1 for the paired one)."""
+    from scipy import stats
+
+    dfs = [r["df" if key == "z" else "df_paired"] for r in rows]
+    return float(sum(2 * stats.t.sf(BEYOND, df) for df in dfs if not math.isnan(df)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -167,6 +167,29 @@ def test_compare_joins_a_run_s_seed_ranges(tmp_path):
     assert len(rows) == 3 * 2
     for r in rows:
         assert r["run"] == r["record"] and r["run"][2] == 5 and r["z"] == 0.0
+        assert r["paired"] == [0.0, 0.0, 5] and r["z_paired"] == 0.0  # each seed against itself
+
+
+def test_the_paired_difference_takes_each_seed_against_itself(tmp_path):
+    # each seed has its own level in both runs (the same start states); a shift of 0.3 under a spread of
+    # 10 between seeds: the difference of the means cannot see it, the seed-by-seed difference can, if the
+    # run's seeds are numbered right
+    rng = np.random.default_rng(2)
+    level = rng.normal(0.0, 10.0, size=(50, 1))
+    record = {m: level + rng.normal(0.0, 0.1, (50, 100)) for m in reacher_cuda.METRICS}
+    run = {m: level + 0.3 + rng.normal(0.0, 0.1, (50, 100)) for m in reacher_cuda.METRICS}
+    _folder(tmp_path / "record", "a", record)
+    for a, b in ((20, 30), (40, 50)):
+        _folder(tmp_path / "run", f"a.seeds_{a}_{b}", {m: v[a:b] for m, v in run.items()})
+    _folder(tmp_path / "misnumbered", "a.seeds_0_10", {m: v[20:30] for m, v in run.items()})
+    rows = reacher_cuda.compare(tmp_path / "record", tmp_path / "run")
+    wrong = reacher_cuda.compare(tmp_path / "record", tmp_path / "misnumbered")
+    for r, w in zip(rows, wrong, strict=True):
+        assert r["paired"][2] == 20 and abs(r["paired"][0] - 0.3) < 0.1
+        assert abs(r["z"]) < 2 < 5 < r["z_paired"]
+        assert abs(w["z_paired"]) < 3 and w["paired"][1] > 1.0  # the seeds' spread is back
+    # by chance, |t| > 2 with 19 degrees of freedom: 6.0% of the rows
+    assert reacher_cuda.expected_beyond(rows, "z_paired") == pytest.approx(len(rows) * 0.0600, rel=1e-3)
 
 
 def test_compare_refuses_runs_it_cannot_compare(tmp_path):
@@ -181,6 +204,9 @@ def test_compare_refuses_runs_it_cannot_compare(tmp_path):
     with pytest.raises(ValueError, match="reward"):
         reacher_cuda.compare(tmp_path / "record", tmp_path / "run", episodes=(10,), metrics=("reward",))
     assert reacher_cuda.main(["compare", str(tmp_path / "record"), str(tmp_path / "other")]) == 2
+    _folder(tmp_path / "later", "a.seeds_3_6", {m: np.zeros((3, 20)) for m in reacher_cuda.METRICS})
+    with pytest.raises(ValueError, match="seed 5"):  # the record holds seeds 0..4
+        reacher_cuda.compare(tmp_path / "record", tmp_path / "later", episodes=(10,))
 
 
 def test_compare_prints_its_table(tmp_path, capsys):
@@ -193,7 +219,8 @@ def test_compare_prints_its_table(tmp_path, capsys):
         == 0
     )
     text = capsys.readouterr().out
-    assert "| a | model_error | 100 |" in text and "of 9 differences beyond 2" in text
+    assert "| a | model_error | 100 |" in text and "of 9 differences of the means beyond 2" in text
+    assert "of 9 paired differences beyond 2" in text
     assert out.exists()
 
 
