@@ -139,6 +139,9 @@ def welch_df(sa: float, na: int, sb: float, nb: int) -> float:
 
 
 def _z(diff: float, se: float) -> float:
+    """``diff / se``; a difference without spread (``se`` 0): 0 if none, else infinite; NaN from NaN."""
+    if math.isnan(diff) or math.isnan(se):
+        return float("nan")
     if se > 0:
         return diff / se
     return 0.0 if diff == 0 else math.copysign(math.inf, diff)
