@@ -108,11 +108,8 @@ def make_chains(
         if grad == "pallas"
         else {}
     )
-    if "cuda" in (
-        grad,
-        noise,
-        full_grad,
-    ):  # its rows are the XLA step's; its noise is XLA's with --noise cuda
+    # the CUDA kernel's rows are the XLA step's; its noise is XLA's with --noise cuda
+    if "cuda" in (grad, noise, full_grad):
         from benchmarks.kernels import cuda_sarah
 
         if grad == "cuda":

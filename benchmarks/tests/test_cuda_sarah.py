@@ -34,7 +34,9 @@ def _kernels_built_at_once():
             list(pool.map(lambda b: cuda_sarah.build(*b), sorted(builds)))
 
 
-def _chain(steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None, full_grad=None):
+def _chain(
+    steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None, full_grad=None, defines=None
+):
     like = mlp.init(jax.random.key(0), SIZES)
     rng = np.random.default_rng(0)
     data = {
@@ -47,7 +49,9 @@ def _chain(steps_fn=None, block=3, num_steps=23, n=60, key=None, max_steps=None,
             priors.normal_log_density(row["y"], mlp.apply(theta, row["x"], precision="highest"), 0.5)
         )
 
-    if steps_fn is None:
+    if defines is not None:  # the kernel itself (cuda_steps), built with these macros
+        opts = cuda_sarah.sample_options(TARGET, block=block, defines=defines)
+    elif steps_fn is None:
         opts = {
             "loglik_grad_difference": mlp_grad.loglik_grad_fn(
                 SIZES, 0.5, "tanh", "highest", signs=(1.0, -1.0)
@@ -228,21 +232,7 @@ def test_the_sampler_builds_the_kernel_with_the_macros_asked_for(monkeypatch):
         return functools.partial(cuda_sarah.reference, SIZES)
 
     monkeypatch.setattr(cuda_sarah, "cuda_steps", steps)
-    opts = cuda_sarah.sample_options(TARGET, block=4, defines=("SARAH_TILE2",))
-    x = jnp.asarray(np.random.default_rng(0).normal(size=(60, 8)), jnp.float32)
-    like = mlp.init(jax.random.key(0), SIZES)
-    sarah_ld.sample(
-        jax.random.key(3),
-        lambda th, row: jnp.sum(priors.normal_log_density(0.0, mlp.apply(th, row["x"]), 0.5)),
-        lambda th: priors.log_prior(priors.Gaussian(0.0, 0.3), th),
-        {"x": x, "y": jnp.zeros((60, 4))},
-        60,
-        like,
-        step_size=1e-3,
-        num_steps=9,
-        max_steps=9,
-        **opts,
-    )
+    _chain(block=4, num_steps=9, defines=("SARAH_TILE2",))
     assert built and set(built) == {(8, 4, cuda_sarah.padded_rows(8), ("SARAH_TILE2",))}
 
 
