@@ -340,9 +340,10 @@ phase_cuda_block() {  # the chain with the steps kernel's launches of BLOCKS ste
 }
 phase_cuda_range() {  # RANGE=A:B: seeds A..B-1 of the Reacher sweep's four variants with the minibatch steps and the
   # full gradients in the kernel (benchmarks.studies.reacher_cuda run --full-gradient), command buffers
-  # as the record's runs, into results/cuda/reacher/*.seeds_A_B (packed with results/), resumed call
-  # after call: its checkpoints (results/cuda_ckpt) are too large to carry and are not packed, so the calls
-  # of a range follow each other on one warm machine. No marker: the next RANGE is another range
+  # as the record's runs, into results/cuda/reacher/*.seeds_A_B, resumed call after call from its
+  # checkpoints (results/cuda_ckpt; packed with results/, the newest of each variant: 0.31 MB a chain at
+  # most, so about 20 seeds' 80 chains fit one carry beside slim wheels). No marker: the next RANGE is
+  # another range
   [ -n "${RANGE:-}" ] || { echo "phase $phase: RANGE is not set"; return; }
   XLA_FLAGS=${XLA_FLAGS:-$CB_FLAGS} python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml \
     --seed-range "$RANGE" --out results/cuda --checkpoints results/cuda_ckpt --resume --time-limit "$l" \

@@ -63,13 +63,13 @@ session_phases() {  # run phase_NAME for each NAME given, in order: those with a
 }
 
 session_end() {  # keep the newest checkpoint of each variant only, then pack results/ for a cold machine
-  for d in results/paper/checkpoints/*/*/; do
+  for d in results/paper/checkpoints/*/*/ results/cuda_ckpt/*/*/; do
     ls -d "$d"[0-9]* 2>/dev/null | sort -V | head -n -1 | xargs -r rm -rf
   done
   echo $(( seq_here > seq_carried ? seq_here + 1 : seq_carried + 1 )) > results/gpu/seq
-  # TD3's checkpoint holds its replay buffer, the CUDA kernel range's its 4 x seeds chains: too large to carry
-  # (such a run ends on a warm machine)
-  tar cz --exclude=results/paper/checkpoints/reacher_td3 --exclude=results/cuda_ckpt results | split -b 15M - "$OUT/state.tgz.part"
+  # TD3's checkpoint holds its replay buffer: too large to carry (such a run ends on a warm machine). A Reacher
+  # LaPSRL checkpoint is 0.31 MB a chain (its data buffer 0.24, zeros where not yet filled) and travels
+  tar cz --exclude=results/paper/checkpoints/reacher_td3 results | split -b 15M - "$OUT/state.tgz.part"
   cp results/gpu/seq "$OUT/seq"
   # the next call carries this beside the repo and its wheels (about 21 MB with slim_wheels.py's wheels, 49
   # with the full set) under a 64 MiB limit: room is what they leave, less 1 MiB
