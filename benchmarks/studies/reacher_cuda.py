@@ -111,12 +111,17 @@ def _run_metrics(run_dir: Path) -> dict[str, dict[str, np.ndarray]]:
             parts.setdefault(name, []).append((first, folder))
     joined = {}
     for name, folders in parts.items():
-        loaded = [(first, np.load(f / "metrics.npz")) for first, f in sorted(folders)]
-        keys = set.intersection(*(set(m.files) for _, m in loaded))
-        joined[name] = {k: np.concatenate([m[k] for _, m in loaded]) for k in keys}
-        joined[name]["seed"] = np.concatenate(
-            [first + np.arange(len(m[sorted(keys)[0]])) for first, m in loaded]
-        )
+        loaded = [(first, f, np.load(f / "metrics.npz")) for first, f in sorted(folders)]
+        keys = sorted(set.intersection(*(set(m.files) for _, _, m in loaded)))
+        shapes = {f.name: m[keys[0]].shape[1:] for _, f, m in loaded}
+        if len(set(shapes.values())) > 1:  # a range stopped early beside a finished one
+            raise ValueError(f"{name}: its seed ranges hold different episodes: {shapes}")
+        seeds = np.concatenate([first + np.arange(len(m[keys[0]])) for first, _, m in loaded])
+        if len(np.unique(seeds)) < len(seeds):
+            twice = sorted({int(s) for s in seeds if (seeds == s).sum() > 1})
+            raise ValueError(f"{name}: seed {twice[0]} is in two of its ranges ({sorted(shapes)})")
+        joined[name] = {k: np.concatenate([m[k] for _, _, m in loaded]) for k in keys}
+        joined[name]["seed"] = seeds
     return joined
 
 

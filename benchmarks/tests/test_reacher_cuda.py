@@ -207,6 +207,13 @@ def test_compare_refuses_runs_it_cannot_compare(tmp_path):
     _folder(tmp_path / "later", "a.seeds_3_6", {m: np.zeros((3, 20)) for m in reacher_cuda.METRICS})
     with pytest.raises(ValueError, match="seed 5"):  # the record holds seeds 0..4
         reacher_cuda.compare(tmp_path / "record", tmp_path / "later", episodes=(10,))
+    _folder(tmp_path / "later", "a.seeds_2_4", {m: np.zeros((2, 20)) for m in reacher_cuda.METRICS})
+    with pytest.raises(ValueError, match="seed 3 is in two"):  # 2:4 overlaps 3:6
+        reacher_cuda.compare(tmp_path / "record", tmp_path / "later", episodes=(10,))
+    _folder(tmp_path / "early", "a.seeds_0_2", {m: np.zeros((2, 20)) for m in reacher_cuda.METRICS})
+    _folder(tmp_path / "early", "a.seeds_2_4", {m: np.zeros((2, 12)) for m in reacher_cuda.METRICS})
+    with pytest.raises(ValueError, match="different episodes"):  # a range stopped at episode 12
+        reacher_cuda.compare(tmp_path / "record", tmp_path / "early", episodes=(10,))
 
 
 def test_compare_prints_its_table(tmp_path, capsys):
