@@ -46,7 +46,8 @@ def _sample(monkeypatch, options, cfg):
 def test_the_agent_s_sampler_takes_the_kernel_s_steps_with_the_variant_s_likelihood(monkeypatch):
     # the fitted-std variant's numbers (likelihood std 0.08, alpha 156.25 n), a prior std of 0.05 (its pull
     # shows in 40 steps): the kernel's steps (its XLA contract on the CPU) give the chain of the XLA steps
-    # with the kernel's noise; a kernel handed the default likelihood std (0.5) or a prior std of 1 fails
+    # with the kernel's noise; a kernel handed the default likelihood std (0.5) or a prior std of 1 fails.
+    # The XLA steps at float32, as the contract is (a GPU's default products are TF32: 6e-5 of the move)
     cfg = build(
         reacher.Config,
         episodes=1,
@@ -58,6 +59,7 @@ def test_the_agent_s_sampler_takes_the_kernel_s_steps_with_the_variant_s_likelih
             "schedule.eps": 1e6,
             "sampler.kernel": "manual_difference",
             "prior.std": 0.05,
+            "model.precision": "highest",
         },
     )
     original = model_based.kernel_options
