@@ -343,11 +343,12 @@ phase_cuda_range() {  # RANGE=A:B: seeds A..B-1 of the Reacher sweep's four vari
   # as the record's runs, into results/cuda/reacher/*.seeds_A_B, resumed call after call from its
   # checkpoints (results/cuda_ckpt; packed with results/, the newest of each variant: 0.31 MB a chain at
   # most, so about 20 seeds' 80 chains fit one carry beside slim wheels). No marker: the next RANGE is
-  # another range
+  # another range. CUDA_ARGS: more of reacher_cuda run's options (e.g. "--full-splits 5 --block 72"; seeds
+  # 0-9 ran without: ten 500-row full-gradient launches, 8 steps a launch)
   [ -n "${RANGE:-}" ] || { echo "phase $phase: RANGE is not set"; return; }
   XLA_FLAGS=${XLA_FLAGS:-$CB_FLAGS} python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml \
     --seed-range "$RANGE" --out results/cuda --checkpoints results/cuda_ckpt --resume --time-limit "$l" \
-    --no-report --quiet --full-gradient > "results/gpu/cuda_range_${RANGE/:/_}.log" 2>&1
+    --no-report --quiet --full-gradient ${CUDA_ARGS:-} > "results/gpu/cuda_range_${RANGE/:/_}.log" 2>&1
   echo "phase $phase: exit $?"; tail -n 5 "results/gpu/cuda_range_${RANGE/:/_}.log"
   python3 -c "import sys; from pathlib import Path; from lapsrl_mjx import store
 d = [f for f in sorted(Path('results/cuda/reacher').glob('*.seeds_' + sys.argv[1].replace(':', '_'))) if store.has_result(f)]

@@ -371,12 +371,18 @@ def inner(
 
 
 def sample_options(
-    target: MLPTarget, *, full: bool = False, grad_fn: Callable | None = None, **kwargs
+    target: MLPTarget, *, full: bool = False, grad_fn: Callable | None = None, splits: int = 1, **kwargs
 ) -> dict:
     """``sarah_ld.sample``'s keyword arguments that run its minibatch steps in the kernel (:func:`inner`;
     ``kwargs``: its ``block``, ``steps_fn`` and ``defines``) and give its other steps the kernel's noise
-    (:func:`noise`); with ``full``, its full gradients too (:func:`full_gradient`, ``grad_fn``)."""
+    (:func:`noise`); with ``full``, its full gradients too (:func:`full_gradient`, ``grad_fn``), and with
+    ``splits`` > 1 each as one launch of the whole buffer in that many parts a chain (``grad_block``
+    None: at 50 chains 5 parts took the step from 60.0 to 50.5 us on an H100, docs/performance.md)."""
+    if splits != 1 and not full:
+        raise ValueError(f"splits ({splits}) cut the kernel's full gradient: give full=True")
     options = {"inner": inner(target, **kwargs), "noise": noise(target)}
     if full:
-        options["loglik_grad"] = full_gradient(target, grad_fn=grad_fn)
+        options["loglik_grad"] = full_gradient(target, grad_fn=grad_fn, splits=splits)
+        if splits > 1:
+            options["grad_block"] = None
     return options

@@ -43,10 +43,12 @@ def kernel_options(
     steps_fn: Callable | None = None,
     full: bool = False,
     grad_fn: Callable | None = None,
+    splits: int = 1,
 ) -> Callable:
     """``model_based.kernel_options`` with the CUDA kernel's options added where the sampler runs the
     hand-written gradient (``sampler.kernel`` not ``"xla"``); ``full``: the epochs' full gradients in the
-    kernel too; ``steps_fn``, ``grad_fn``: the kernel's stand-ins (``cuda_sarah.reference``'s and
+    kernel too (``splits`` > 1: each one launch of the buffer's rows in that many parts a chain);
+    ``steps_fn``, ``grad_fn``: the kernel's stand-ins (``cuda_sarah.reference``'s and
     ``grad_reference``'s forms, for tests on the CPU)."""
     from benchmarks.kernels import cuda_sarah
     from benchmarks.kernels.pallas_sarah import MLPTarget
@@ -60,16 +62,19 @@ def kernel_options(
         target = MLPTarget(
             tuple(spec.sizes(cfg.model)), cfg.model.activation, cfg.likelihood_std, cfg.prior.std
         )
-        cuda = cuda_sarah.sample_options(target, block=block, steps_fn=steps_fn, full=full, grad_fn=grad_fn)
+        cuda = cuda_sarah.sample_options(
+            target, block=block, steps_fn=steps_fn, full=full, grad_fn=grad_fn, splits=splits
+        )
         return {**opts, **cuda}
 
     return options
 
 
-def run(argv: list[str], block: int = 8) -> int:
-    """``lapsrl-mjx run ARGV`` with the kernel in the model-based agents' sampler (``--full-gradient`` in
-    ``ARGV``: the epochs' full gradients too). Refused off a GPU, where the sampler would run the XLA step
-    into the kernel run's folders."""
+def run(argv: list[str]) -> int:
+    """``lapsrl-mjx run ARGV`` with the kernel in the model-based agents' sampler; options of its own in
+    ``ARGV``: ``--full-gradient`` (the epochs' full gradients in the kernel too), ``--full-splits S`` (each
+    of those one launch of the buffer's rows in S parts a chain), ``--block B`` (B minibatch steps a launch,
+    default 8). Refused off a GPU, where the sampler would run the XLA step into the kernel run's folders."""
     if jax.default_backend() != "gpu":
         print(
             f"reacher_cuda run: error: the kernel runs on a GPU, this machine's backend is "
@@ -80,9 +85,21 @@ def run(argv: list[str], block: int = 8) -> int:
     from lapsrl_mjx import cli
     from lapsrl_mjx.agents import model_based
 
-    full = "--full-gradient" in argv
-    argv = [a for a in argv if a != "--full-gradient"]
-    model_based.kernel_options = kernel_options(model_based.kernel_options, block, full=full)
+    own = argparse.ArgumentParser(prog="reacher_cuda run", add_help=False, allow_abbrev=False)
+    own.add_argument("--full-gradient", action="store_true")
+    own.add_argument("--full-splits", type=int, default=1)
+    own.add_argument("--block", type=int, default=8)
+    mine, argv = own.parse_known_args(argv)
+    if mine.full_splits < 1 or mine.block < 1 or (mine.full_splits > 1 and not mine.full_gradient):
+        print(
+            "reacher_cuda run: error: --full-splits and --block take integers >= 1, --full-splits "
+            "with --full-gradient",
+            file=sys.stderr,
+        )
+        return 2
+    model_based.kernel_options = kernel_options(
+        model_based.kernel_options, mine.block, full=mine.full_gradient, splits=mine.full_splits
+    )
     return cli.main(["run", *argv])
 
 

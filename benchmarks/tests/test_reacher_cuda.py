@@ -85,6 +85,10 @@ def test_the_agent_s_sampler_takes_the_kernel_s_steps_with_the_variant_s_likelih
     full = reacher_cuda.kernel_options(original, block=8, steps_fn=contract, full=True, grad_fn=grads)
     both, _ = _sample(monkeypatch, full, cfg)
     np.testing.assert_allclose(both, xla, rtol=0, atol=1e-5 * moved)
+    # and with each full gradient's rows in 3 parts a chain (30 rows: 10 a part)
+    parts = reacher_cuda.kernel_options(original, steps_fn=contract, full=True, grad_fn=grads, splits=3)
+    cut, _ = _sample(monkeypatch, parts, cfg)
+    np.testing.assert_allclose(cut, xla, rtol=0, atol=1e-5 * moved)
 
 
 def test_a_group_s_variants_trace_their_likelihood_std_through_the_kernel(monkeypatch):
@@ -258,3 +262,23 @@ def test_run_is_lapsrl_mjx_run_with_the_kernel_in_the_agent(monkeypatch):
         assert "inner" in options and "noise" in options
         # the full gradients: the kernel's with --full-gradient, else the hand-written one's
         assert options["loglik_grad"].__qualname__.startswith("full_gradient.") == full
+    # --full-splits and --block: one launch of the buffer's rows in 5 parts, 72 steps a launch
+    blocks = []
+    inner = cuda_sarah.inner
+
+    def recorded(*args, **kwargs):
+        blocks.append(kwargs.get("block"))
+        return inner(*args, **kwargs)
+
+    monkeypatch.setattr(cuda_sarah, "inner", recorded)
+    monkeypatch.setattr(model_based, "kernel_options", original)
+    extra = ["--full-gradient", "--full-splits", "5", "--block", "72"]
+    assert reacher_cuda.main(["run", *argv, *extra]) == 0 and seen["argv"] == ["run", *argv]
+    options = model_based.kernel_options(cfg, reacher.spec(cfg))
+    assert options["grad_block"] is None and blocks == [72]
+    assert options["loglik_grad"].__qualname__.startswith("full_gradient.")
+    for bad in (["--full-splits", "5"], ["--full-gradient", "--block", "0"]):  # no full gradient; no steps
+        monkeypatch.setattr(model_based, "kernel_options", original)
+        assert reacher_cuda.main(["run", *argv, *bad]) == 2
+    with pytest.raises(ValueError, match="full=True"):
+        cuda_sarah.sample_options(MLPTarget(SIZES, "tanh", 0.5, 1.0), splits=5)

@@ -114,7 +114,8 @@ def langevin_sample(
             Langevin step (the chain's target is then the prior itself); otherwise the chain runs.
         kernel_options: more keyword arguments of ``sarah_ld.sample``: ``loglik_grad`` and
             ``loglik_grad_difference``, the model's own batched gradient of the log-likelihood (e.g.
-            ``models/mlp_grad.py``'s; without them ``jax.grad`` of ``log_likelihood``).
+            ``models/mlp_grad.py``'s; without them ``jax.grad`` of ``log_likelihood``); they replace the
+            sampler settings' options of the same name.
 
     Returns:
         ``(theta, info)`` with ``info`` as in :func:`exact_info`.
@@ -142,8 +143,7 @@ def langevin_sample(
         rho0,
         step_size=eta,
         num_steps=steps,
-        **cfg.sampler.options(buffer.capacity(data), dim),
-        **(kernel_options or {}),
+        **{**cfg.sampler.options(buffer.capacity(data), dim), **(kernel_options or {})},
     )
     if prior_when_empty:
         draw = rho0 if init == "prior" else priors.sample_prior(k_init, prior, previous)
