@@ -284,6 +284,13 @@ phase_cuda_tests() {  # the CUDA kernel's tests (benchmarks/tests: the steps and
   local rc=$?; tail -n 15 results/gpu/cuda_tests.txt
   [ $rc -eq 0 ] && ! grep -q skipped results/gpu/cuda_tests.txt && done_ $phase
 }
+cuda_chain() {  # cuda_chain SECONDS ARGS...: mlp_chain.py with the sweep's settings, the kernel's steps and full
+  # gradient, 50 and 200 chains, with command buffers; ARGS add the grad block, launch and build options
+  local t=$1; shift
+  XLA_FLAGS="$CB_FLAGS" timeout $(cap "$t") python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
+    --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --grad cuda --full-grad cuda --chains 50 200 "$@" \
+    | grep '^|'
+}
 phase_cuda_ab() {  # a build of the steps kernel with the macros DEFINES (default SARAH_TILE2) against the default build:
   # the kernel alone (cuda_sarah_check.py --time 50 132 200 --profile 50: its errors against the contract,
   # us a step, the phases' cycles), the two builds alternated AB_ROUNDS times (default 2), a table of
@@ -310,10 +317,8 @@ for f in sorted(glob.glob("results/gpu/cuda_ab_*_*.json")):
           f"{err[1]['move']:.1e}, {err[8]['move']:.1e} | {us} | {cyc:.0f} |")
 PY
   for b in base var; do
-    XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
-      --grad-block 500 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --block 8 --grad cuda \
-      --full-grad cuda --chains 50 200 $([ $b = var ] && echo --define $d) \
-      --out results/gpu/mlp_chain_ab_$b.json | grep '^|' || return
+    cuda_chain 240 --grad-block 500 --block 8 $([ $b = var ] && echo --define $d) \
+      --out results/gpu/mlp_chain_ab_$b.json || return
   done
   done_ $phase
 }
@@ -325,18 +330,14 @@ phase_cuda_full_splits() {  # the chain with the kernel's full gradient of the n
   # ten. Each part gets a copy of its chain's point (cuda_sarah.full_gradient's vmap over the parts)
   local s
   for s in ${FULL_SPLITS:-1 5 10}; do
-    XLA_FLAGS="$CB_FLAGS" timeout $(cap 200) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
-      --grad-block $([ "$s" = 1 ] && echo 500) 5000 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain \
-      --block 8 --grad cuda --full-grad cuda --full-splits "$s" --chains 50 200 \
-      --out results/gpu/mlp_chain_splits_$s.json | grep '^|' || return
+    cuda_chain 200 --grad-block $([ "$s" = 1 ] && echo 500) 5000 --block 8 --full-splits "$s" \
+      --out results/gpu/mlp_chain_splits_$s.json || return
   done
   done_ $phase
 }
 phase_cuda_block() {  # the chain with the steps kernel's launches of BLOCKS steps (default 8 24 72; the sampler's
   # epochs are 71 steps, so 72 is one launch an epoch), the kernel's full gradient, 50 and 200 chains
-  XLA_FLAGS="$CB_FLAGS" timeout $(cap 240) python3 benchmarks/studies/mlp_chain.py --n 5000 --steps 2000 \
-    --grad-block 500 --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --block ${BLOCKS:-8 24 72} \
-    --grad cuda --full-grad cuda --chains 50 200 --out results/gpu/mlp_chain_block.json | grep '^|' && done_ $phase
+  cuda_chain 240 --grad-block 500 --block ${BLOCKS:-8 24 72} --out results/gpu/mlp_chain_block.json && done_ $phase
 }
 phase_cuda_range() {  # RANGE=A:B: seeds A..B-1 of the Reacher sweep's four variants with the minibatch steps and the
   # full gradients in the kernel (benchmarks.studies.reacher_cuda run --full-gradient), command buffers

@@ -134,9 +134,10 @@ def _run_metrics(run_dir: Path) -> dict[str, dict[str, np.ndarray]]:
         if len(set(shapes.values())) > 1:  # a range stopped early beside a finished one
             raise ValueError(f"{name}: its seed ranges hold different episodes: {shapes}")
         seeds = np.concatenate([first + np.arange(len(m[keys[0]])) for first, _, m in loaded])
-        if len(np.unique(seeds)) < len(seeds):
-            twice = sorted({int(s) for s in seeds if (seeds == s).sum() > 1})
-            raise ValueError(f"{name}: seed {twice[0]} is in two of its ranges ({sorted(shapes)})")
+        values, counts = np.unique(seeds, return_counts=True)
+        if (counts > 1).any():
+            twice = int(values[counts > 1][0])
+            raise ValueError(f"{name}: seed {twice} is in two of its ranges ({sorted(shapes)})")
         joined[name] = {k: np.concatenate([m[k] for _, _, m in loaded]) for k in keys}
         joined[name]["seed"] = seeds
     return joined
