@@ -21,6 +21,7 @@ SIZES = (8, 128, 128, 4)
 TARGET = MLPTarget(SIZES, "tanh", 0.5, 0.3)
 ON_GPU = jax.default_backend() == "gpu" and shutil.which("nvcc") is not None
 STEP_CASES = [(8, 4, 71), (3, 1, 16), (15, 8, 90)]  # in, out, minibatch cap
+BUILDS = [(), ("SARAH_CLUSTER",)]  # the steps kernel's builds: one block a chain, a cluster of two
 GRAD_CASES = [(8, 4, 500, 300), (3, 1, 37, 37), (15, 8, 200, 1)]  # in, out, rows, rows used
 
 
@@ -28,10 +29,10 @@ GRAD_CASES = [(8, 4, 500, 300), (3, 1, 37, 37), (15, 8, 200, 1)]  # in, out, row
 def _kernels_built_at_once():
     # on a GPU, the contract tests' builds in parallel (one nvcc each) before the first test needs one
     if ON_GPU:
-        builds = {(i, o, cuda_sarah.padded_rows(b)) for i, o, b in STEP_CASES}
-        builds |= {(i, o, cuda_sarah.MAX_ROWS) for i, o, *_ in GRAD_CASES}
+        builds = {(i, o, cuda_sarah.padded_rows(b), d) for i, o, b in STEP_CASES for d in BUILDS}
+        builds |= {(i, o, cuda_sarah.MAX_ROWS, ()) for i, o, *_ in GRAD_CASES}
         with ThreadPoolExecutor(len(builds)) as pool:
-            list(pool.map(lambda b: cuda_sarah.build(*b), sorted(builds)))
+            list(pool.map(lambda b: cuda_sarah.build(*b[:3], defines=b[3]), sorted(builds)))
 
 
 def _chain(
@@ -329,13 +330,15 @@ def test_targets_the_kernel_cannot_run_are_refused():
 
 
 @pytest.mark.skipif(not ON_GPU, reason="needs a GPU and nvcc")
+@pytest.mark.parametrize("defines", BUILDS, ids=["block", "cluster"])
 @pytest.mark.parametrize("in_dim, out_dim, b_cap", STEP_CASES)
-def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap):
+def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap, defines):
     from benchmarks.studies.cuda_sarah_check import random_inputs
 
     sizes = (in_dim, 128, 128, out_dim)
     inputs = random_inputs(jax.random.key(0), 3, 8, min(50, b_cap), sizes, b_cap)
-    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(in_dim, out_dim, cuda_sarah.padded_rows(b_cap))))
+    rows = cuda_sarah.padded_rows(b_cap)
+    kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(in_dim, out_dim, rows, defines)))
     ref = jax.jit(jax.vmap(functools.partial(cuda_sarah.reference, sizes)))
     for count in (0, 1, 5, 8):
         counts = jnp.full((3,), count, jnp.int32)

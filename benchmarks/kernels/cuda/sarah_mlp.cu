@@ -20,13 +20,23 @@
 //
 // Compile-time sizes: IN_DIM (at most 15), OUT_DIM (at most 8) and ROWS, the minibatch cap padded to a
 // multiple of 16 (at most 96: a block's shared memory, 227 KB on sm_90, holds the rows' activations).
+//
+// -DSARAH_CLUSTER: the minibatch steps run a chain on a cluster of two blocks (CL = 2; the full gradient
+// stays one block a chain). Block b of the pair owns the second hidden layer's units [64 b, 64 b + 64):
+// W2's columns, b2 and W3's rows of them, and the same first-layer units' columns of [W1; b1] (b3: block
+// 0); it computes H2 and dZ2 of its units only, and its part of W2's three products. The first layer
+// runs in both (W1 in both blocks' shared memory). Two exchanges a point through distributed shared
+// memory: the last layer's partial sums over the units (the rows' outputs), and dZ2 W2^T's partial sums
+// over them (the other block's first-layer units); and one a step, the new [W1; b1] columns and b3.
 
+#include <cooperative_groups.h>
 #include <cstdint>
 #include <cuda_runtime.h>
 
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
+namespace cg = cooperative_groups;
 
 #ifndef IN_DIM
 #define IN_DIM 8
@@ -38,10 +48,16 @@ namespace ffi = xla::ffi;
 #define ROWS 80
 #endif
 
+#ifdef SARAH_CLUSTER
+constexpr int CL = 2;
+#else
+constexpr int CL = 1;
+#endif
+
 constexpr int IN = IN_DIM, OUT = OUT_DIM, H = 128, RP = ROWS;
 constexpr int NT = 256;   // threads: 8 warps
 constexpr int LD = 136;   // row stride (floats) of the [RP][H] activations in shared memory
-constexpr int LDW = 132;  // row stride of W2 [H][H] and of [W1; b1] [XK][H] in shared memory
+constexpr int LDW = 132;  // row stride of [W1; b1] [XK][H] in shared memory
 constexpr int LDX = 24;   // row stride of the rows' inputs [RP][XK]
 constexpr int XK = 16;    // the first layer's padded inputs: IN, a column of ones (its bias), zeros
 constexpr int YK = 8;     // the last layer's padded outputs
@@ -50,21 +66,22 @@ constexpr int D = OB3 + OUT;  // parameters
 static_assert(RP % 16 == 0 && RP <= 96, "ROWS: a multiple of 16, at most 96 (shared memory)");
 static_assert(IN < XK && OUT <= YK, "IN_DIM at most 15, OUT_DIM at most 8");
 static_assert(NT == 2 * H, "two threads a hidden unit");
+static_assert(CL == 1 || CL == 2, "a chain on one block or a cluster of two");
 // The warp tiles of layer 2 and of the dZ1 product (the hidden units as the products' m, the rows as n):
-// WM m-tiles (16 WM units) by RP / (8 WM) n-tiles, the warps WU along the units and NT / 32 / WU along the
-// rows. -DSARAH_TILE2: WM = 2, two m-tiles share each loaded n-tile (fewer shared-memory loads a product)
+// WM m-tiles (16 WM units) a warp, the warps along the units first, then along the rows (the sarah_mlp's
+// tiles). -DSARAH_TILE2: WM = 2, two m-tiles share each loaded n-tile (fewer shared-memory loads a product)
 #ifdef SARAH_TILE2
 constexpr int WM = 2;
 #else
 constexpr int WM = 1;
 #endif
-constexpr int WU = NT / 32 / WM, WN = RP / (8 * WM);
-static_assert(RP % (8 * WM) == 0, "ROWS: whole n-tiles a warp");
+static_assert(CL == 1 || WM == 1, "SARAH_TILE2 is not built for a cluster");
 
 struct Smem {
-  float w2[H * LDW];
+  float w2[H * LDW];  // W2 [H][H] (stride LDW), or a cluster block's columns [H][H / 2] (stride H / 2 + 4) and
+                      // its exchanges behind them (sarah_mlp)
   float a1[RP * LD];  // H1, then dZ1
-  float a2[RP * LD];  // H2, then dZ2
+  float a2[RP * LD];  // H2, then dZ2 (a cluster block: its units, stride H / 2 + 8)
   float w1[XK * LDW]; // W1 [IN][H], then b1, then zeros
   float b2[H];
   float w3[H * YK];   // W3 [H][OUT] padded with zero columns
@@ -243,9 +260,6 @@ __device__ __forceinline__ void zero(float (&acc)[MT][NTL][4]) {
 // The accumulator entry q of tile (i, j): row 16 i + g (+ 8 for q >= 2), column 8 j + 2 t (+ 1 for odd q).
 #define TILE_ROW(i, q) (16 * (i) + g + 8 * ((q) >> 1))
 #define TILE_COL(j, q) (8 * (j) + 2 * t + ((q) & 1))
-// The first unit and row of the warp's tile in layer 2 and the dZ1 product
-#define WU0 (WM == 1 ? 16 * warp : 16 * WM * (warp % WU))
-#define WR0 (WM == 1 ? 0 : (warp / WU) * (RP / WM))
 
 // -DSARAH_PROF: block 0's thread 0 adds each phase's clock cycles (from one block barrier to the next, a
 // barrier added where the kernel has none) to sarah_prof[phase]; sarah_prof_read copies them out.
@@ -255,7 +269,7 @@ __device__ unsigned long long sarah_prof[PROF_SLOTS];
 #define MARK(i)                                      \
   do {                                               \
     __syncthreads();                                 \
-    if (c == 0 && tid == 0) {                        \
+    if (blockIdx.x == 0 && tid == 0) {               \
       const long long now = clock64();               \
       sarah_prof[i] += (unsigned long long)(now - t_last); \
       t_last = now;                                  \
@@ -267,9 +281,10 @@ __device__ unsigned long long sarah_prof[PROF_SLOTS];
   } while (0)
 #endif
 
-// FULL = false: up to U minibatch steps of the chain (U steps' rows of BC rows each, their weights bw [BC]).
+// FULL = false: up to U minibatch steps of the chain (U steps' rows of BC rows each, their weights bw [BC]),
+// on CL blocks a chain (a cluster of two with -DSARAH_CLUSTER).
 // FULL = true: the gradient of sum_r bw_r log p(y_r | x_r, th0) over the chain's BC rows, in U = ceil(BC / RP)
-// chunks of RP rows, written to vel; sc: 1 / std^2 a chain; th1, seed and cnt are not read.
+// chunks of RP rows, written to vel; sc: 1 / std^2 a chain; th1, seed and cnt are not read. One block a chain.
 template <bool FULL>
 __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
                                           const float* __restrict__ xs, const float* __restrict__ ys,
@@ -278,8 +293,47 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
                                           int BC) {
   extern __shared__ __align__(16) unsigned char smem_raw[];
   Smem& s = *reinterpret_cast<Smem*>(smem_raw);
-  const int c = blockIdx.x, tid = threadIdx.x, warp = tid >> 5, lane = tid & 31;
+  // C blocks a chain; the block's U2 second-layer units (W2's columns, b2, W3's rows; the update's
+  // first-layer columns too) are [u0, u0 + U2), stored from 0 in w2 (stride L2W), a2 (L2A), b2 and w3
+  constexpr int C = FULL ? 1 : CL, U2 = H / C, L2W = U2 + 4, L2A = U2 + 8;
+  // a cluster's exchanges, in w2's space behind the block's columns: the other block's partial dZ1 of
+  // this block's units zp [RP][LZ] (the other block writes them), the block's partial outputs yp [RP][YK]
+  // (the other block reads them)
+  constexpr int LZ = U2 + 4;
+  static_assert(C == 1 || H * L2W + RP * (LZ + YK) <= H * LDW, "the exchanges fit behind W2's columns");
+  float* const zp = s.w2 + H * L2W;
+  float* const yp = zp + RP * LZ;
+  // layer 2's warp tiles: WU groups of 16 WM units (the block's), RG groups of rows (WN n-tiles); the dZ1
+  // product's the same over all H first-layer units (ZU, ZG, ZN)
+  constexpr int WU = U2 / (16 * WM), RG = NT / 32 / WU, WN = RP / (8 * RG);
+  constexpr int ZU = H / (16 * WM), ZG = NT / 32 / ZU, ZN = RP / (8 * ZG);
+  // n-tiles a warp: dZ2's and the first layer's gradient's (its units 8 NJ warp..), W2's gradient's
+  constexpr int NJ = U2 / 64, GJ = U2 / 16;
+  constexpr int W3W = U2 / 16;  // the warps of W3's gradient (16 of the block's units each)
+  static_assert(RP % (8 * RG) == 0 && RP % (8 * ZG) == 0, "ROWS: whole n-tiles a warp");
+  const int tid = threadIdx.x, warp = tid >> 5, lane = tid & 31;
   const int g = lane >> 2, t = lane & 3;
+  const int c = blockIdx.x / C;
+  int rank = 0;
+  if constexpr (C == 2) rank = (int)cg::this_cluster().block_rank();
+  const int u0 = rank * U2;
+  // layer 2's tile: units, rows; dZ1's (the warps along the units only where they cover them)
+  const int wu0 = RG == 1 ? 16 * WM * warp : 16 * WM * (warp % WU), wr0 = RG == 1 ? 0 : (warp / WU) * (RP / RG);
+  const int zu0 = ZG == 1 ? 16 * WM * warp : 16 * WM * (warp % ZU), zr0 = ZG == 1 ? 0 : (warp / ZU) * (RP / ZG);
+  // a barrier of the chain's blocks (their shared memory's writes before it are seen after it), and the
+  // other block's address of a shared-memory location
+  auto chain_sync = [&]() {
+    if constexpr (C == 2)
+      cg::this_cluster().sync();
+    else
+      __syncthreads();
+  };
+  auto other = [&](float* p) -> float* {
+    if constexpr (C == 2)
+      return cg::this_cluster().map_shared_rank(p, (unsigned)(rank ^ 1));
+    else
+      return p;
+  };
   th0 += (size_t)c * D;
   th1 += (size_t)c * D;
   vel += (size_t)c * D;
@@ -302,12 +356,12 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
   };
 #ifdef SARAH_PROF
   long long t_last = clock64();
-  if (c == 0 && tid == 0) sarah_prof[PROF_SLOTS - 1] += steps;
+  if (blockIdx.x == 0 && tid == 0) sarah_prof[PROF_SLOTS - 1] += steps;
 #endif
   if (!FULL)
     for (int r = tid; r < RP; r += NT) s.wr[r] = r < BC ? bw[(size_t)c * BC + r] : 0.f;
   for (int e = tid; e < XK * LDW; e += NT) s.w1[e] = 0.f;
-  for (int e = tid; e < H * YK; e += NT) s.w3[e] = 0.f;
+  for (int e = tid; e < U2 * YK; e += NT) s.w3[e] = 0.f;
   for (int e = tid; e < YK; e += NT) s.b3[e] = 0.f;
   for (int e = tid; e < 2 * RP * LDX; e += NT) (&s.x[0][0])[e] = (e % LDX) == IN ? 1.f : 0.f;
   for (int e = tid; e < 2 * RP * YK; e += NT) (&s.y[0][0])[e] = 0.f;
@@ -321,10 +375,11 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
   for (int step = 0; step < steps; ++step) {
     float* cur = (step & 1) ? th1 : th0;
     float* prv = (step & 1) ? th0 : th1;
-    // the gradient of the two points' difference: W2 (warp: rows 32 (warp >> 1).., columns 64 (warp & 1)..),
-    // W1 with b1 as its row IN (warp: columns 16 warp..), W3 (warp: rows 16 warp..), b2 (lanes < 4: columns
-    // 16 warp + 8 j + 2 lane + o), b3 (the last warp's lanes < 8)
-    float gw2[2][8][4], gw1[1][2][4], gw3[1][1][4], gb2[2][2] = {{0.f, 0.f}, {0.f, 0.f}}, gb3 = 0.f;
+    // the gradient of the two points' difference: W2 (warp: rows 32 (warp >> 1).., the block's columns
+    // U2 / 2 (warp & 1)..), W1 with b1 as its row IN (warp: the block's columns 8 NJ warp..), W3 (warps
+    // below U2 / 16: the block's rows 16 warp..), b2 (lanes < 4: the block's columns 8 NJ warp + 8 j +
+    // 2 lane + o), b3 (the last warp's lanes < 8)
+    float gw2[2][GJ][4], gw1[1][NJ][4], gw3[1][1][4], gb2[NJ][2] = {}, gb3 = 0.f;
     zero(gw2);
     zero(gw1);
     zero(gw3);
@@ -340,19 +395,28 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       __syncthreads();  // the last users of shared memory are done
       // LOAD the point's weights (float32, by cp.async), and at the first point prefetch the next step's
       // rows. After the first step the iterate's weights are already here (the update wrote them). The
-      // full gradient loads its point once and prefetches every next chunk.
+      // full gradient loads its point once and prefetches every next chunk. A cluster's block loads its
+      // own parameters, and [W1; b1] and b3 whole, those from L2 (the other block wrote some of them)
       if (FULL ? p == 0 : (p == 1 || step == 0)) {
-        if ((reinterpret_cast<uintptr_t>(P + OW2) & 15) == 0) {
+        // the block's columns of W2: row e / Q, columns 4 (e % Q).. of them (Q = U2 / 4)
+        constexpr int Q = U2 / 4;
+        const float* w2p = P + OW2 + u0;
+        if ((reinterpret_cast<uintptr_t>(w2p) & 15) == 0) {
 #pragma unroll
-          for (int e = tid; e < H * H / 4; e += NT)
-            copy16(&s.w2[(e / (H / 4)) * LDW + 4 * (e % (H / 4))], P + OW2 + 4 * e);
+          for (int e = tid; e < H * Q; e += NT)
+            copy16(&s.w2[(e / Q) * L2W + 4 * (e % Q)], w2p + (C == 1 ? 4 * e : (e / Q) * H + 4 * (e % Q)));
         } else {  // a chain's parameters start off 16 bytes (D not a multiple of 4)
-          for (int e = tid; e < H * H; e += NT) copy4(&s.w2[(e / H) * LDW + e % H], P + OW2 + e);
+          for (int e = tid; e < H * U2; e += NT) copy4(&s.w2[(e / U2) * L2W + e % U2], w2p + (C == 1 ? e : (e / U2) * H + e % U2));
         }
-        for (int e = tid; e < (IN + 1) * H; e += NT) copy4(&s.w1[(e / H) * LDW + e % H], P + OW1 + e);  // W1, b1
-        for (int e = tid; e < H; e += NT) copy4(&s.b2[e], P + OB2 + e);
-        for (int e = tid; e < H * OUT; e += NT) copy4(&s.w3[(e / OUT) * YK + e % OUT], P + OW3 + e);
-        if (tid < OUT) copy4(&s.b3[tid], P + OB3 + tid);
+        if constexpr (C == 1) {
+          for (int e = tid; e < (IN + 1) * H; e += NT) copy4(&s.w1[(e / H) * LDW + e % H], P + OW1 + e);  // W1, b1
+          if (tid < OUT) copy4(&s.b3[tid], P + OB3 + tid);
+        } else {
+          for (int e = tid; e < (IN + 1) * H; e += NT) s.w1[(e / H) * LDW + e % H] = __ldcg(P + OW1 + e);
+          if (tid < OUT) s.b3[tid] = __ldcg(P + OB3 + tid);
+        }
+        for (int e = tid; e < U2; e += NT) copy4(&s.b2[e], P + OB2 + u0 + e);
+        for (int e = tid; e < U2 * OUT; e += NT) copy4(&s.w3[(e / OUT) * YK + e % OUT], P + OW3 + u0 * OUT + e);
       }
       copy_commit();
       if (FULL || p == 0) {
@@ -374,7 +438,7 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
         __syncthreads();
       }
       MARK(10 * pm + 0);
-      // LAYER 1: H1 = tanh([X 1] [W1; b1]); warp: all rows, columns 16 warp..
+      // LAYER 1: H1 = tanh([X 1] [W1; b1]); warp: all rows, columns 16 warp.. (every block of a chain)
       {
         float acc[RP / 16][2][4];
         zero(acc);
@@ -390,38 +454,59 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       __syncthreads();
       MARK(10 * pm + 1);
       // LAYER 2: H2 = tanh(H1 W2 + b2), as H2^T = W2^T H1^T (the hidden units as the products' m, the rows
-      // as n); warp: units WU0.., rows WR0.. (WM = 1: units 16 warp.., all rows)
+      // as n), the block's units; warp: units wu0.., rows wr0.. (one block, WM = 1: units 16 warp.., all rows)
       {
         float acc[WM][WN][4];
         zero(acc);
-        warp_gemm<WM, WN, H, 1, LDW, 1, LD, true, false>(acc, s.w2, s.a1, WU0, WR0, lane);
+        warp_gemm<WM, WN, H, 1, L2W, 1, LD, true, false>(acc, s.w2, s.a1, wu0, wr0, lane);
 #pragma unroll
         for (int i = 0; i < WM; ++i)
 #pragma unroll
           for (int j = 0; j < WN; ++j)
 #pragma unroll
             for (int q = 0; q < 4; ++q) {
-              const int unit = WU0 + TILE_ROW(i, q);
-              s.a2[(WR0 + TILE_COL(j, q)) * LD + unit] = round_tf32(fast_tanh(acc[i][j][q] + s.b2[unit]));
+              const int unit = wu0 + TILE_ROW(i, q);
+              s.a2[(wr0 + TILE_COL(j, q)) * L2A + unit] = round_tf32(fast_tanh(acc[i][j][q] + s.b2[unit]));
             }
       }
       __syncthreads();
       MARK(10 * pm + 2);
-      // LAYER 3 and the output error dy = sign w_r (y - mean) / std^2; warp: rows 16 warp..
-      if (warp < RP / 16) {
+      // LAYER 3 and the output error dy = sign w_r (y - mean) / std^2; warp: rows 16 warp.. A cluster's
+      // blocks each sum over their units, exchange the partial sums and add them in the same order
+      if constexpr (C == 1) {
+        if (warp < RP / 16) {
+          float acc[1][1][4];
+          zero(acc);
+          warp_gemm<1, 1, H, L2A, 1, YK, 1, false, true>(acc, s.a2, s.w3, 16 * warp, 0, lane);
+#pragma unroll
+          for (int q = 0; q < 4; ++q) {
+            const int r = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
+            s.dy[r * YK + j] = sgn * wr[r] * inv_var * (sy[r * YK + j] - acc[0][0][q] - s.b3[j]);
+          }
+        }
+      } else {
         float acc[1][1][4];
         zero(acc);
-        warp_gemm<1, 1, H, LD, 1, YK, 1, false, true>(acc, s.a2, s.w3, 16 * warp, 0, lane);
+        if (warp < RP / 16) {
+          warp_gemm<1, 1, U2, L2A, 1, YK, 1, false, true>(acc, s.a2, s.w3, 16 * warp, 0, lane);
 #pragma unroll
-        for (int q = 0; q < 4; ++q) {
-          const int r = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
-          s.dy[r * YK + j] = sgn * wr[r] * inv_var * (sy[r * YK + j] - acc[0][0][q] - s.b3[j]);
+          for (int q = 0; q < 4; ++q) yp[(16 * warp + TILE_ROW(0, q)) * YK + TILE_COL(0, q)] = acc[0][0][q];
+        }
+        chain_sync();  // both blocks' partial outputs are written
+        if (warp < RP / 16) {
+          const float* yo = other(yp);
+#pragma unroll
+          for (int q = 0; q < 4; ++q) {
+            const int r = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
+            const float mean = rank == 0 ? acc[0][0][q] + yo[r * YK + j] : yo[r * YK + j] + acc[0][0][q];
+            s.dy[r * YK + j] = sgn * wr[r] * inv_var * (sy[r * YK + j] - mean - s.b3[j]);
+          }
         }
       }
       __syncthreads();
       MARK(10 * pm + 3);
-      // the last layer's gradients: W3 += H2^T dy (warp: rows 16 warp..), b3 (the last warp)
-      warp_gemm<1, 1, RP, 1, LD, YK, 1, false, true>(gw3, s.a2, s.dy, 16 * warp, 0, lane);
+      // the last layer's gradients: W3 += H2^T dy (warp: the block's rows 16 warp..), b3 (the last warp)
+      if (W3W == NT / 32 || warp < W3W) warp_gemm<1, 1, RP, 1, L2A, YK, 1, false, true>(gw3, s.a2, s.dy, 16 * warp, 0, lane);
       if (warp == NT / 32 - 1) {
         float acc = 0.f;
         for (int r = lane >> 3; r < RP; r += 4) acc += s.dy[r * YK + (lane & 7)];
@@ -429,28 +514,33 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
         acc += __shfl_xor_sync(0xffffffffu, acc, 16);
         gb3 += acc;
       }
-      __syncwarp();  // dZ2 overwrites only the warp's own units of H2, the ones its gW3 read
+      // dZ2 overwrites H2: one block, only the warp's own units, the ones its gW3 read; a cluster's block,
+      // other warps' units too
+      if constexpr (C == 1)
+        __syncwarp();
+      else
+        __syncthreads();
       MARK(10 * pm + 4);
-      // dZ2 = (dy W3^T) * (1 - H2^2), in place of H2; b2's gradient, its column sums (the float32 values,
-      // summed over the thread's rows, then over the lanes g of the warp)
+      // dZ2 = (dy W3^T) * (1 - H2^2), in place of H2 (warp: the block's units 8 NJ warp..); b2's gradient,
+      // its column sums (the float32 values, summed over the thread's rows, then over the lanes g of the warp)
       {
-        float acc[RP / 16][2][4];
+        float acc[RP / 16][NJ][4];
         zero(acc);
-        warp_gemm<RP / 16, 2, YK, YK, 1, 1, YK, true, true>(acc, s.dy, s.w3, 0, 16 * warp, lane);
-        float cs[2][2] = {{0.f, 0.f}, {0.f, 0.f}};
+        warp_gemm<RP / 16, NJ, YK, YK, 1, 1, YK, true, true>(acc, s.dy, s.w3, 0, 8 * NJ * warp, lane);
+        float cs[NJ][2] = {};
 #pragma unroll
         for (int i = 0; i < RP / 16; ++i)
 #pragma unroll
-          for (int j = 0; j < 2; ++j)
+          for (int j = 0; j < NJ; ++j)
 #pragma unroll
             for (int q = 0; q < 4; ++q) {
-              float& h2 = s.a2[TILE_ROW(i, q) * LD + 16 * warp + TILE_COL(j, q)];
+              float& h2 = s.a2[TILE_ROW(i, q) * L2A + 8 * NJ * warp + TILE_COL(j, q)];
               const float dz = acc[i][j][q] * (1.f - h2 * h2);
               cs[j][q & 1] += dz;
               h2 = round_tf32(dz);
             }
 #pragma unroll
-        for (int j = 0; j < 2; ++j)
+        for (int j = 0; j < NJ; ++j)
 #pragma unroll
           for (int o = 0; o < 2; ++o) {
             float v = cs[j][o];
@@ -462,74 +552,93 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       }
       __syncthreads();
       MARK(10 * pm + 5);
-      // W2's gradient: gW2[k][n] += sum_r H1[r][k] dZ2[r][n]
-      warp_gemm<2, 8, RP, 1, LD, LD, 1, false, false>(gw2, s.a1, s.a2, 32 * (warp >> 1), 64 * (warp & 1), lane);
+      // W2's gradient: gW2[k][n] += sum_r H1[r][k] dZ2[r][n] (the block's columns n)
+      warp_gemm<2, GJ, RP, 1, LD, L2A, 1, false, false>(gw2, s.a1, s.a2, 32 * (warp >> 1), (U2 / 2) * (warp & 1), lane);
       MARK(10 * pm + 6);
       // BACKWARD through W2: dZ1 = (dZ2 W2^T) * (1 - H1^2), in place of H1, as dZ1^T = W2 dZ2^T; warp:
-      // units WU0.., rows WR0.. (layer 2's tiles)
+      // units zu0.., rows zr0.. (one block: layer 2's tiles). A cluster's block sums over its units only: a
+      // warp whose units are the other block's writes its partial sums there, the owner adds them
       {
-        float acc[WM][WN][4];
+        float acc[WM][ZN][4];
         zero(acc);
-        warp_gemm<WM, WN, H, LDW, 1, 1, LD, true, false>(acc, s.w2, s.a2, WU0, WR0, lane);
-        __syncthreads();  // every warp's reads of H1 (the W2 gradient) are done
+        warp_gemm<WM, ZN, U2, L2W, 1, 1, L2A, true, false>(acc, s.w2, s.a2, zu0, zr0, lane);
+        const bool mine = C == 1 || (zu0 / U2) == rank;
+        if constexpr (C == 2) {
+          if (!mine) {
+            float* zo = other(zp);
+            const int ou0 = (rank ^ 1) * U2;
+#pragma unroll
+            for (int i = 0; i < WM; ++i)
+#pragma unroll
+              for (int j = 0; j < ZN; ++j)
+#pragma unroll
+                for (int q = 0; q < 4; ++q)
+                  zo[(zr0 + TILE_COL(j, q)) * LZ + zu0 - ou0 + TILE_ROW(i, q)] = acc[i][j][q];
+          }
+        }
+        chain_sync();  // every warp's reads of H1 (the W2 gradient) are done; a cluster's partial sums written
         MARK(10 * pm + 7);
+        if (mine) {
 #pragma unroll
-        for (int i = 0; i < WM; ++i)
+          for (int i = 0; i < WM; ++i)
 #pragma unroll
-          for (int j = 0; j < WN; ++j)
+            for (int j = 0; j < ZN; ++j)
 #pragma unroll
-            for (int q = 0; q < 4; ++q) {
-              float& h1 = s.a1[(WR0 + TILE_COL(j, q)) * LD + WU0 + TILE_ROW(i, q)];
-              h1 = round_tf32(acc[i][j][q] * (1.f - h1 * h1));
-            }
+              for (int q = 0; q < 4; ++q) {
+                const int r = zr0 + TILE_COL(j, q), u = zu0 + TILE_ROW(i, q);
+                float& h1 = s.a1[r * LD + u];
+                const float z = C == 1 ? acc[i][j][q] : acc[i][j][q] + zp[r * LZ + u - u0];
+                h1 = round_tf32(z * (1.f - h1 * h1));
+              }
+        }
       }
-      if constexpr (WM == 1)
+      if constexpr (C == 1 && WM == 1)
         __syncwarp();  // gW1 reads only the warp's own units of dZ1
       else
-        __syncthreads();  // gW1's units 16 warp.. come from other warps' tiles
+        __syncthreads();  // gW1's units come from other warps' tiles
       MARK(10 * pm + 8);
-      // the first layer's gradients, b1's as the row of ones: [W1; b1] += [X 1]^T dZ1
-      warp_gemm<1, 2, RP, 1, LDX, LD, 1, true, false>(gw1, sx, s.a1, 0, 16 * warp, lane);
+      // the first layer's gradients, b1's as the row of ones: [W1; b1] += [X 1]^T dZ1 (the block's columns)
+      warp_gemm<1, NJ, RP, 1, LDX, LD, 1, true, false>(gw1, sx, s.a1, 0, u0 + 8 * NJ * warp, lane);
       MARK(10 * pm + 9);
     }
 
-    // the thin layers' and the biases' entries of the thread (at most 17): their index (-1: none) and
-    // gradient
-    constexpr int NS = 17;
+    // the thin layers' and the biases' entries of the thread (at most NS): their index (-1: none) and
+    // gradient; W1 and b1 from 0, W3 from S3, b2 from SB2, b3 at SB3
+    constexpr int S3 = 4 * NJ, SB2 = S3 + 4, SB3 = SB2 + 2 * NJ, NS = SB3 + 1;
     auto thin_entries = [&](int (&at)[NS], float (&gr)[NS]) {
 #pragma unroll
-      for (int j = 0; j < 2; ++j)
+      for (int j = 0; j < NJ; ++j)
 #pragma unroll
         for (int q = 0; q < 4; ++q) {
-          const int i = TILE_ROW(0, q), h = 16 * warp + TILE_COL(j, q);
+          const int i = TILE_ROW(0, q), h = u0 + 8 * NJ * warp + TILE_COL(j, q);
           at[4 * j + q] = i <= IN ? OW1 + i * H + h : -1;  // row IN: b1 (OB1 = OW1 + IN H)
           gr[4 * j + q] = gw1[0][j][q];
         }
 #pragma unroll
       for (int q = 0; q < 4; ++q) {
-        const int h = 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
-        at[8 + q] = j < OUT ? OW3 + h * OUT + j : -1;
-        gr[8 + q] = gw3[0][0][q];
+        const int h = u0 + 16 * warp + TILE_ROW(0, q), j = TILE_COL(0, q);
+        at[S3 + q] = ((W3W == NT / 32 || warp < W3W) && j < OUT) ? OW3 + h * OUT + j : -1;
+        gr[S3 + q] = gw3[0][0][q];
       }
 #pragma unroll
-      for (int j = 0; j < 2; ++j)
+      for (int j = 0; j < NJ; ++j)
 #pragma unroll
         for (int o = 0; o < 2; ++o) {
-          at[12 + 2 * j + o] = g == 0 ? OB2 + 16 * warp + 8 * j + 2 * t + o : -1;
-          gr[12 + 2 * j + o] = gb2[j][o];
+          at[SB2 + 2 * j + o] = g == 0 ? OB2 + u0 + 8 * NJ * warp + 8 * j + 2 * t + o : -1;
+          gr[SB2 + 2 * j + o] = gb2[j][o];
         }
-      at[16] = (warp == NT / 32 - 1 && lane < OUT) ? OB3 + lane : -1;
-      gr[16] = gb3;
+      at[SB3] = (rank == 0 && warp == NT / 32 - 1 && lane < OUT) ? OB3 + lane : -1;
+      gr[SB3] = gb3;
     };
     if constexpr (FULL) {
       // the full gradient, in the update's layout of the entries over the threads
 #pragma unroll
       for (int i = 0; i < 2; ++i)
 #pragma unroll
-        for (int j = 0; j < 8; ++j)
+        for (int j = 0; j < GJ; ++j)
 #pragma unroll
           for (int h = 0; h < 2; ++h) {
-            const int k = 32 * (warp >> 1) + TILE_ROW(i, 2 * h), n = 64 * (warp & 1) + TILE_COL(j, 0);
+            const int k = 32 * (warp >> 1) + TILE_ROW(i, 2 * h), n = (U2 / 2) * (warp & 1) + TILE_COL(j, 0);
             store2(vel + OW2 + k * H + n, make_float2(gw2[i][j][2 * h], gw2[i][j][2 * h + 1]));
           }
       int at[NS];
@@ -545,48 +654,49 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       const bool swap = step == steps - 1 && (step & 1) == 0;
       float* const dst = swap ? cur : prv;
       const uint32_t gstep = seed[3 * c + 2] + (uint32_t)step, k0 = seed[3 * c], k1 = seed[3 * c + 1];
-      // W2 in four chunks (i, j0) of 4 tiles, software-pipelined: chunk ch + 1's global loads are issued
-      // before chunk ch's arithmetic and stores (other entries; cur and prv alternate between the slots, so
-      // the compiler would not move a load above an earlier store), one L2 round trip exposed, not four.
-      // The previous iterate's W2 is read from shared memory (the second point's), the new one written
-      // there too (the next step's first point).
-      // the W2 entries (k, n), (k, n + 1) of the thread's tile (i, j), half h
+      // W2 (the block's columns) in chunks (i, j0) of 4 tiles, software-pipelined: chunk ch + 1's global
+      // loads are issued before chunk ch's arithmetic and stores (other entries; cur and prv alternate
+      // between the slots, so the compiler would not move a load above an earlier store), one L2 round trip
+      // exposed, not one a chunk. The previous iterate's W2 is read from shared memory (the second point's),
+      // the new one written there too (the next step's first point).
+      // the W2 entries (k, n), (k, n + 1) of the thread's tile (i, j), half h (n: the block's column)
+      constexpr int JC = GJ / 4, NCH = 2 * JC;  // chunks a row of tiles, chunks
       auto w2_row = [&](int i, int h) { return 32 * (warp >> 1) + TILE_ROW(i, 2 * h); };
-      auto w2_col = [&](int j) { return 64 * (warp & 1) + TILE_COL(j, 0); };
+      auto w2_col = [&](int j) { return (U2 / 2) * (warp & 1) + TILE_COL(j, 0); };
       {
         float2 th[2][4][2], ve[2][4][2];
         auto load_chunk = [&](int ch, float2 (&tb)[4][2], float2 (&vb)[4][2]) {
-          const int i = ch >> 1, j0 = 4 * (ch & 1);
+          const int i = ch / JC, j0 = 4 * (ch % JC);
 #pragma unroll
           for (int j = 0; j < 4; ++j)
 #pragma unroll
             for (int h = 0; h < 2; ++h) {
-              const int at = OW2 + w2_row(i, h) * H + w2_col(j0 + j);
+              const int at = OW2 + w2_row(i, h) * H + u0 + w2_col(j0 + j);
               tb[j][h] = load2(cur + at);
               vb[j][h] = load2(vel + at);
             }
         };
         load_chunk(0, th[0], ve[0]);
 #pragma unroll
-        for (int ch = 0; ch < 4; ++ch) {
-          const int i = ch >> 1, j0 = 4 * (ch & 1), b = ch & 1;
-          if (ch + 1 < 4) load_chunk(ch + 1, th[b ^ 1], ve[b ^ 1]);
+        for (int ch = 0; ch < NCH; ++ch) {
+          const int i = ch / JC, j0 = 4 * (ch % JC), b = ch & 1;
+          if (ch + 1 < NCH) load_chunk(ch + 1, th[b ^ 1], ve[b ^ 1]);
           float2 pr[4][2], no[4][2];
 #pragma unroll
           for (int j = 0; j < 4; ++j) {
             float z[4];
-            group_noise(z, OW2 + w2_row(i, 0) * H + w2_col(j0 + j), gstep, k0, k1);
+            group_noise(z, OW2 + w2_row(i, 0) * H + u0 + w2_col(j0 + j), gstep, k0, k1);
             no[j][0] = make_float2(z[0], z[1]);
             no[j][1] = make_float2(z[2], z[3]);
 #pragma unroll
             for (int h = 0; h < 2; ++h)
-              pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[w2_row(i, h) * LDW + w2_col(j0 + j)]);
+              pr[j][h] = *reinterpret_cast<const float2*>(&s.w2[w2_row(i, h) * L2W + w2_col(j0 + j)]);
           }
 #pragma unroll
           for (int j = 0; j < 4; ++j)
 #pragma unroll
             for (int h = 0; h < 2; ++h) {
-              const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + n;
+              const int k = w2_row(i, h), n = w2_col(j0 + j), at = OW2 + k * H + u0 + n;
               const float2 t_ = th[b][j][h], v_ = ve[b][j][h];
               float2 v, nw;
               v.x = v_.x - gw2[i][j0 + j][2 * h] + (t_.x - pr[j][h].x) * prior_pull;
@@ -596,7 +706,7 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
               store2(vel + at, v);
               store2(dst + at, nw);
               if (swap) store2(prv + at, t_);
-              *reinterpret_cast<float2*>(&s.w2[k * LDW + n]) = nw;
+              *reinterpret_cast<float2*>(&s.w2[k * L2W + n]) = nw;
             }
         }
       }
@@ -613,24 +723,31 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
           pr[q] = prv[at[q]];
           ve[q] = vel[at[q]];
         }
-      {  // their noise: groups of four (W1 and b1: two, W3, b2), b3 one a lane
+      {  // their noise: groups of four (W1 and b1: NJ, W3, b2), b3 one a lane
         float z[4];
 #pragma unroll
-        for (int j = 0; j < 2; ++j) {
-          group_noise(z, OW1 + g * H + 16 * warp + 8 * j + 2 * t, gstep, k0, k1);
+        for (int j = 0; j < NJ; ++j) {
+          group_noise(z, OW1 + g * H + u0 + 8 * NJ * warp + 8 * j + 2 * t, gstep, k0, k1);
 #pragma unroll
           for (int q = 0; q < 4; ++q) no[4 * j + q] = z[q];
         }
-        group_noise(z, OW3 + (16 * warp + g) * OUT + 2 * t, gstep, k0, k1);
+        group_noise(z, OW3 + (u0 + 16 * warp + g) * OUT + 2 * t, gstep, k0, k1);
 #pragma unroll
-        for (int q = 0; q < 4; ++q) no[8 + q] = z[q];
-        group_noise(z, OB2 + 16 * warp + 2 * t, gstep, k0, k1);
+        for (int q = 0; q < 4; ++q) no[S3 + q] = z[q];
+        if constexpr (NJ == 2) {  // the group u, u + 1, u + 8, u + 9 whole
+          group_noise(z, OB2 + u0 + 16 * warp + 2 * t, gstep, k0, k1);
 #pragma unroll
-        for (int q = 0; q < 4; ++q) no[12 + q] = z[q];
-        no[16] = 0.f;
+          for (int q = 0; q < 4; ++q) no[SB2 + q] = z[q];
+        } else {  // its half: u, u + 1 (an even warp) or u + 8, u + 9 (an odd one)
+          const int up = warp & 1;
+          group_noise(z, OB2 + u0 + 8 * (warp - up) + 2 * t, gstep, k0, k1);
+          no[SB2] = z[2 * up];
+          no[SB2 + 1] = z[2 * up + 1];
+        }
+        no[SB3] = 0.f;
         if (warp == NT / 32 - 1) {
           group_noise(z, OB3 + lane, gstep, k0, k1);
-          no[16] = z[0];
+          no[SB3] = z[0];
         }
       }
 #pragma unroll
@@ -640,24 +757,37 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
           vel[at[q]] = v;
           dst[at[q]] = nw;
           if (swap) prv[at[q]] = th[q];
-          // and into shared memory, the next step's first point (no other warp reads these any more)
-          const int r = q & 3;
-          if (q < 8)
-            s.w1[TILE_ROW(0, r) * LDW + 16 * warp + TILE_COL(q >> 2, r)] = nw;
-          else if (q < 12)
+          // and into shared memory, the next step's first point (no other warp reads these any more); a
+          // cluster's block writes [W1; b1] and b3 into the other block's too
+          if (q < S3) {
+            const int r = q & 3;
+            float* w = &s.w1[TILE_ROW(0, r) * LDW + u0 + 8 * NJ * warp + TILE_COL(q >> 2, r)];
+            *w = nw;
+            if constexpr (C == 2) *other(w) = nw;
+          } else if (q < SB2) {
+            const int r = q - S3;
             s.w3[(16 * warp + TILE_ROW(0, r)) * YK + TILE_COL(0, r)] = nw;
-          else if (q < 16)
-            s.b2[16 * warp + 8 * (r >> 1) + 2 * t + (r & 1)] = nw;
-          else
+          } else if (q < SB3) {
+            const int e = q - SB2;
+            s.b2[8 * NJ * warp + 8 * (e >> 1) + 2 * t + (e & 1)] = nw;
+          } else {
             s.b3[lane] = nw;
+            if constexpr (C == 2) *other(&s.b3[lane]) = nw;
+          }
         }
-      __syncthreads();  // the new iterate is visible to the whole block before the next step reads it
+      chain_sync();  // the new iterate is visible to the chain's blocks before the next step reads it
       MARK(21);
     }
   }
 }
 
-__global__ void __launch_bounds__(NT, 1)
+// the minibatch steps: CL blocks a chain (-DSARAH_CLUSTER: a cluster of two)
+#ifdef SARAH_CLUSTER
+#define STEPS_CLUSTER __cluster_dims__(2, 1, 1)
+#else
+#define STEPS_CLUSTER
+#endif
+__global__ void STEPS_CLUSTER __launch_bounds__(NT, 1)
     sarah_mlp_steps(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
                     const float* __restrict__ xs, const float* __restrict__ ys, const float* __restrict__ bw,
                     const uint32_t* __restrict__ seed, const float* __restrict__ sc, const int32_t* __restrict__ cnt,
@@ -685,15 +815,16 @@ extern "C" int sarah_prof_read(unsigned long long* out, int reset) {
 }
 #endif
 
-// a launch of one block a chain with the whole Smem (the kernel's limit raised on its first launch), and its
-// error
+// a launch of `per_chain` blocks a chain with the whole Smem (the kernel's limit raised on its first launch),
+// and its error
 template <typename... P, typename... A>
-static ffi::Error launch(void (*kernel)(P...), bool& configured, int64_t chains, cudaStream_t stream, A... args) {
+static ffi::Error launch(void (*kernel)(P...), bool& configured, int64_t chains, int per_chain, cudaStream_t stream,
+                         A... args) {
   if (!configured) {
     cudaFuncSetAttribute(kernel, cudaFuncAttributeMaxDynamicSharedMemorySize, (int)sizeof(Smem));
     configured = true;
   }
-  kernel<<<(unsigned)chains, NT, sizeof(Smem), stream>>>(args...);
+  kernel<<<(unsigned)(chains * per_chain), NT, sizeof(Smem), stream>>>(args...);
   const cudaError_t err = cudaGetLastError();
   if (err != cudaSuccess) return ffi::Error(ffi::ErrorCode::kInternal, cudaGetErrorString(err));
   return ffi::Error::Success();
@@ -719,7 +850,7 @@ static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> t
       ov->typed_data() != vel.typed_data())
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "the state must be aliased to the outputs");
   static bool configured = false;
-  return launch(sarah_mlp_steps, configured, chains, stream, o0->typed_data(), o1->typed_data(), ov->typed_data(),
+  return launch(sarah_mlp_steps, configured, chains, CL, stream, o0->typed_data(), o1->typed_data(), ov->typed_data(),
                 xs.typed_data(), ys.typed_data(), bw.typed_data(), seed.typed_data(), sc.typed_data(),
                 cnt.typed_data(), (int)u, (int)bc);
 }
@@ -754,7 +885,7 @@ static ffi::Error SarahMlpGradImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> th
       ys.element_count() != chains * n * OUT)
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "point, rows, weights or 1/std^2: unexpected sizes");
   static bool configured = false;
-  return launch(sarah_mlp_grad, configured, chains, stream, th.typed_data(), grad->typed_data(), xs.typed_data(),
+  return launch(sarah_mlp_grad, configured, chains, 1, stream, th.typed_data(), grad->typed_data(), xs.typed_data(),
                 ys.typed_data(), bw.typed_data(), inv_var.typed_data(), (int)((n + RP - 1) / RP), (int)n);
 }
 
