@@ -68,8 +68,8 @@ static_assert(IN < XK && OUT <= YK, "IN_DIM at most 15, OUT_DIM at most 8");
 static_assert(NT == 2 * H, "two threads a hidden unit");
 static_assert(CL == 1 || CL == 2, "a chain on one block or a cluster of two");
 // The warp tiles of layer 2 and of the dZ1 product (the hidden units as the products' m, the rows as n):
-// WM m-tiles (16 WM units) a warp, the warps along the units first, then along the rows (the sarah_mlp's
-// tiles). -DSARAH_TILE2: WM = 2, two m-tiles share each loaded n-tile (fewer shared-memory loads a product)
+// WM m-tiles (16 WM units) a warp, the warps along the units first, then along the rows (sarah_mlp's wu0,
+// wr0). -DSARAH_TILE2: WM = 2, two m-tiles share each loaded n-tile (fewer shared-memory loads a product)
 #ifdef SARAH_TILE2
 constexpr int WM = 2;
 #else
