@@ -44,10 +44,12 @@ def kernel_options(
     full: bool = False,
     grad_fn: Callable | None = None,
     splits: int = 1,
+    defines: tuple[str, ...] = (),
 ) -> Callable:
     """``model_based.kernel_options`` with the CUDA kernel's options added where the sampler runs the
     hand-written gradient (``sampler.kernel`` not ``"xla"``); ``full``: the epochs' full gradients in the
     kernel too (``splits`` > 1: each one launch of the buffer's rows in that many parts a chain);
+    ``defines``: the steps kernel's build macros (``SARAH_CLUSTER``: a chain on two blocks);
     ``steps_fn``, ``grad_fn``: the kernel's stand-ins (``cuda_sarah.reference``'s and
     ``grad_reference``'s forms, for tests on the CPU)."""
     from benchmarks.kernels import cuda_sarah
@@ -63,7 +65,7 @@ def kernel_options(
             tuple(spec.sizes(cfg.model)), cfg.model.activation, cfg.likelihood_std, cfg.prior.std
         )
         cuda = cuda_sarah.sample_options(
-            target, block=block, steps_fn=steps_fn, full=full, grad_fn=grad_fn, splits=splits
+            target, block=block, steps_fn=steps_fn, full=full, grad_fn=grad_fn, splits=splits, defines=defines
         )
         return {**opts, **cuda}
 
@@ -74,7 +76,8 @@ def run(argv: list[str]) -> int:
     """``lapsrl-mjx run ARGV`` with the kernel in the model-based agents' sampler; options of its own in
     ``ARGV``: ``--full-gradient`` (the epochs' full gradients in the kernel too), ``--full-splits S`` (each
     of those one launch of the buffer's rows in S parts a chain), ``--block B`` (B minibatch steps a launch,
-    default 8). Refused off a GPU, where the sampler would run the XLA step into the kernel run's folders."""
+    default 8), ``--define NAME`` (a build macro of the steps kernel, e.g. ``SARAH_CLUSTER``; repeated for
+    more). Refused off a GPU, where the sampler would run the XLA step into the kernel run's folders."""
     if jax.default_backend() != "gpu":
         print(
             f"reacher_cuda run: error: the kernel runs on a GPU, this machine's backend is "
@@ -89,6 +92,7 @@ def run(argv: list[str]) -> int:
     own.add_argument("--full-gradient", action="store_true")
     own.add_argument("--full-splits", type=int, default=1)
     own.add_argument("--block", type=int, default=8)
+    own.add_argument("--define", action="append", default=[])
     mine, argv = own.parse_known_args(argv)
     if mine.full_splits < 1 or mine.block < 1 or (mine.full_splits > 1 and not mine.full_gradient):
         print(
@@ -98,7 +102,11 @@ def run(argv: list[str]) -> int:
         )
         return 2
     model_based.kernel_options = kernel_options(
-        model_based.kernel_options, mine.block, full=mine.full_gradient, splits=mine.full_splits
+        model_based.kernel_options,
+        mine.block,
+        full=mine.full_gradient,
+        splits=mine.full_splits,
+        defines=tuple(mine.define),
     )
     return cli.main(["run", *argv])
 

@@ -262,20 +262,22 @@ def test_run_is_lapsrl_mjx_run_with_the_kernel_in_the_agent(monkeypatch):
         assert "inner" in options and "noise" in options
         # the full gradients: the kernel's with --full-gradient, else the hand-written one's
         assert options["loglik_grad"].__qualname__.startswith("full_gradient.") == full
-    # --full-splits and --block: one launch of the buffer's rows in 5 parts, 72 steps a launch
-    blocks = []
+    # --full-splits, --block and --define: one launch of the buffer's rows in 5 parts, 72 steps a launch,
+    # the steps kernel's cluster build
+    blocks, defines = [], []
     inner = cuda_sarah.inner
 
     def recorded(*args, **kwargs):
         blocks.append(kwargs.get("block"))
+        defines.append(kwargs.get("defines"))
         return inner(*args, **kwargs)
 
     monkeypatch.setattr(cuda_sarah, "inner", recorded)
     monkeypatch.setattr(model_based, "kernel_options", original)
-    extra = ["--full-gradient", "--full-splits", "5", "--block", "72"]
+    extra = ["--full-gradient", "--full-splits", "5", "--block", "72", "--define", "SARAH_CLUSTER"]
     assert reacher_cuda.main(["run", *argv, *extra]) == 0 and seen["argv"] == ["run", *argv]
     options = model_based.kernel_options(cfg, reacher.spec(cfg))
-    assert options["grad_block"] is None and blocks == [72]
+    assert options["grad_block"] is None and blocks == [72] and defines == [("SARAH_CLUSTER",)]
     assert options["loglik_grad"].__qualname__.startswith("full_gradient.")
     for bad in (["--full-splits", "5"], ["--full-gradient", "--block", "0"]):  # no full gradient; no steps
         monkeypatch.setattr(model_based, "kernel_options", original)
