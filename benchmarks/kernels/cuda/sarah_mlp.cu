@@ -406,7 +406,8 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
           for (int e = tid; e < H * Q; e += NT)
             copy16(&s.w2[(e / Q) * L2W + 4 * (e % Q)], w2p + (C == 1 ? 4 * e : (e / Q) * H + 4 * (e % Q)));
         } else {  // a chain's parameters start off 16 bytes (D not a multiple of 4)
-          for (int e = tid; e < H * U2; e += NT) copy4(&s.w2[(e / U2) * L2W + e % U2], w2p + (C == 1 ? e : (e / U2) * H + e % U2));
+          for (int e = tid; e < H * U2; e += NT)
+            copy4(&s.w2[(e / U2) * L2W + e % U2], w2p + (C == 1 ? e : (e / U2) * H + e % U2));
         }
         if constexpr (C == 1) {
           for (int e = tid; e < (IN + 1) * H; e += NT) copy4(&s.w1[(e / H) * LDW + e % H], P + OW1 + e);  // W1, b1
@@ -506,7 +507,8 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       __syncthreads();
       MARK(10 * pm + 3);
       // the last layer's gradients: W3 += H2^T dy (warp: the block's rows 16 warp..), b3 (the last warp)
-      if (W3W == NT / 32 || warp < W3W) warp_gemm<1, 1, RP, 1, L2A, YK, 1, false, true>(gw3, s.a2, s.dy, 16 * warp, 0, lane);
+      if (W3W == NT / 32 || warp < W3W)
+        warp_gemm<1, 1, RP, 1, L2A, YK, 1, false, true>(gw3, s.a2, s.dy, 16 * warp, 0, lane);
       if (warp == NT / 32 - 1) {
         float acc = 0.f;
         for (int r = lane >> 3; r < RP; r += 4) acc += s.dy[r * YK + (lane & 7)];
@@ -553,7 +555,8 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
       __syncthreads();
       MARK(10 * pm + 5);
       // W2's gradient: gW2[k][n] += sum_r H1[r][k] dZ2[r][n] (the block's columns n)
-      warp_gemm<2, GJ, RP, 1, LD, L2A, 1, false, false>(gw2, s.a1, s.a2, 32 * (warp >> 1), (U2 / 2) * (warp & 1), lane);
+      warp_gemm<2, GJ, RP, 1, LD, L2A, 1, false, false>(gw2, s.a1, s.a2, 32 * (warp >> 1), (U2 / 2) * (warp & 1),
+                                                        lane);
       MARK(10 * pm + 6);
       // BACKWARD through W2: dZ1 = (dZ2 W2^T) * (1 - H1^2), in place of H1, as dZ1^T = W2 dZ2^T; warp:
       // units zu0.., rows zr0.. (one block: layer 2's tiles). A cluster's block sums over its units only: a
