@@ -295,7 +295,8 @@ phase_cuda_ab() {  # a build of the steps kernel with the macros DEFINES (defaul
   # the kernel alone (cuda_sarah_check.py --time 50 132 200 --profile 50: its errors against the contract,
   # us a step, the phases' cycles), the two builds alternated AB_ROUNDS times (default 2), a table of
   # them in results/gpu/cuda_ab.txt; then the chain with the sweep's settings and the kernel's full
-  # gradient, each build (mlp_chain_ab_{base,var}.json)
+  # gradient, each build (mlp_chain_ab_{base,var}.json), its launches AB_CHAIN (default the sampler's:
+  # "--grad-block 500 --block 8"; "--grad-block 5000 --full-splits 5 --block 72": the fastest measured)
   local d=${DEFINES:-SARAH_TILE2} r b
   for r in $(seq 1 "${AB_ROUNDS:-2}"); do
     for b in base var; do
@@ -317,7 +318,7 @@ for f in sorted(glob.glob("results/gpu/cuda_ab_*_*.json")):
           f"{err[1]['move']:.1e}, {err[8]['move']:.1e} | {us} | {cyc:.0f} |")
 PY
   for b in base var; do
-    cuda_chain 240 --grad-block 500 --block 8 $([ $b = var ] && echo --define $d) \
+    cuda_chain 240 ${AB_CHAIN:---grad-block 500 --block 8} $([ $b = var ] && echo --define $d) \
       --out results/gpu/mlp_chain_ab_$b.json || return
   done
   done_ $phase
