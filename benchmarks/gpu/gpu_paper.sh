@@ -291,17 +291,18 @@ cuda_chain() {  # cuda_chain SECONDS ARGS...: mlp_chain.py with the sweep's sett
     --unroll 8 --repeats 3 --fused 0 --draws block --per-chain --grad cuda --full-grad cuda --chains 50 200 "$@" \
     | grep '^|'
 }
-phase_cuda_ab() {  # a build of the steps kernel with the macros DEFINES (default SARAH_TILE2) against the default build:
-  # the kernel alone (cuda_sarah_check.py --time 50 132 200 --profile 50: its errors against the contract,
+phase_cuda_ab() {  # a build of the steps kernel with the macro DEFINES (default SARAH_TILE2) against the build with
+  # BASE (default SARAH_ONE_BLOCK: one block a chain at any count; BASE= the default build): the kernel alone (cuda_sarah_check.py --time 50 132 200 --profile 50: its errors against the contract,
   # us a step, the phases' cycles), the two builds alternated AB_ROUNDS times (default 2), a table of
   # them in results/gpu/cuda_ab.txt; then the chain with the sweep's settings and the kernel's full
   # gradient, each build (mlp_chain_ab_{base,var}.json), its launches AB_CHAIN (default the sampler's:
   # "--grad-block 500 --block 8"; "--grad-block 5000 --full-splits 5 --block 72": the fastest measured)
-  local d=${DEFINES:-SARAH_TILE2} r b
+  local d=${DEFINES:-SARAH_TILE2} base=${BASE-SARAH_ONE_BLOCK} r b
+  macros() { if [ $1 = var ]; then echo --define $d; elif [ -n "$base" ]; then echo --define $base; fi; }
   for r in $(seq 1 "${AB_ROUNDS:-2}"); do
     for b in base var; do
       timeout $(cap 150) python3 benchmarks/studies/cuda_sarah_check.py --time 50 132 200 --profile 50 \
-        $([ $b = var ] && echo --define $d) --out results/gpu/cuda_ab_${b}_$r.json \
+        $(macros $b) --out results/gpu/cuda_ab_${b}_$r.json \
         > results/gpu/cuda_ab_${b}_$r.txt 2>&1 || { tail -n 5 results/gpu/cuda_ab_${b}_$r.txt; return; }
     done
   done
@@ -318,7 +319,7 @@ for f in sorted(glob.glob("results/gpu/cuda_ab_*_*.json")):
           f"{err[1]['move']:.1e}, {err[8]['move']:.1e} | {us} | {cyc:.0f} |")
 PY
   for b in base var; do
-    cuda_chain 240 ${AB_CHAIN:---grad-block 500 --block 8} $([ $b = var ] && echo --define $d) \
+    cuda_chain 240 ${AB_CHAIN:---grad-block 500 --block 8} $(macros $b) \
       --out results/gpu/mlp_chain_ab_$b.json || return
   done
   done_ $phase

@@ -1,5 +1,7 @@
 """SARAH-LD's minibatch steps on a 2x128 tanh MLP as one CUDA kernel (``cuda/sarah_mlp.cu``), through
-XLA's FFI: up to ``block`` consecutive steps of every chain per launch, one thread block a chain.
+XLA's FFI: up to ``block`` consecutive steps of every chain per launch, one thread block a chain, or a
+cluster of two while every chain's pair fits the card at once (``SARAH_CLUSTER``, ``SARAH_ONE_BLOCK``: the
+build macros that force either).
 
 The kernel runs the step of ``sarah_ld.py`` (the model of ``models/mlp_grad.py``: Gaussian likelihood of
 std ``std``, isotropic Gaussian prior of std ``prior_std``) with the three 128-wide products on the

@@ -49,7 +49,8 @@ def kernel_options(
     """``model_based.kernel_options`` with the CUDA kernel's options added where the sampler runs the
     hand-written gradient (``sampler.kernel`` not ``"xla"``); ``full``: the epochs' full gradients in the
     kernel too (``splits`` > 1: each one launch of the buffer's rows in that many parts a chain);
-    ``defines``: the steps kernel's build macros (``SARAH_CLUSTER``: a chain on two blocks);
+    ``defines``: the steps kernel's build macros (``SARAH_CLUSTER``, ``SARAH_ONE_BLOCK``: a chain on two
+    blocks, on one, at any chain count);
     ``steps_fn``, ``grad_fn``: the kernel's stand-ins (``cuda_sarah.reference``'s and
     ``grad_reference``'s forms, for tests on the CPU)."""
     from benchmarks.kernels import cuda_sarah

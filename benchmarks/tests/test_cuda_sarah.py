@@ -21,7 +21,9 @@ SIZES = (8, 128, 128, 4)
 TARGET = MLPTarget(SIZES, "tanh", 0.5, 0.3)
 ON_GPU = jax.default_backend() == "gpu" and shutil.which("nvcc") is not None
 STEP_CASES = [(8, 4, 71), (3, 1, 16), (15, 8, 90)]  # in, out, minibatch cap
-BUILDS = [(), ("SARAH_CLUSTER",)]  # the steps kernel's builds: one block a chain, a cluster of two
+# the steps kernel's builds: one block a chain, a cluster of two, and the default (the cluster while every
+# chain's pair is resident at once, else one block)
+BUILDS = [("SARAH_ONE_BLOCK",), ("SARAH_CLUSTER",), ()]
 GRAD_CASES = [(8, 4, 500, 300), (3, 1, 37, 37), (15, 8, 200, 1)]  # in, out, rows, rows used
 
 
@@ -330,7 +332,7 @@ def test_targets_the_kernel_cannot_run_are_refused():
 
 
 @pytest.mark.skipif(not ON_GPU, reason="needs a GPU and nvcc")
-@pytest.mark.parametrize("defines", BUILDS, ids=["block", "cluster"])
+@pytest.mark.parametrize("defines", BUILDS, ids=["block", "cluster", "default"])
 @pytest.mark.parametrize("in_dim, out_dim, b_cap", STEP_CASES)
 def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap, defines):
     from benchmarks.studies.cuda_sarah_check import random_inputs
@@ -349,6 +351,26 @@ def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap, defines):
             g, w, start = (np.asarray(a, np.float64) for a in (g, w, start))
             bound = 2e-3 * np.linalg.norm(w - start) if tol == "move" else 3e-2 * np.linalg.norm(w)
             assert np.linalg.norm(g - w) <= bound + 1e-7
+
+
+@pytest.mark.skipif(not ON_GPU, reason="needs a GPU and nvcc")
+def test_the_default_build_takes_the_cluster_while_the_pairs_fit_the_card():
+    # the default build's launch is the cluster's (the same bits) at 3 chains, and one block's at 140 (more
+    # pairs than a card of at most 132 multiprocessors holds at once); the two forced builds differ
+    from benchmarks.studies.cuda_sarah_check import random_inputs
+
+    rows = cuda_sarah.padded_rows(71)
+    runs = {}
+    for chains in (3, 140):
+        inputs = random_inputs(jax.random.key(4), chains, 8, 50, SIZES, 71)
+        counts = jnp.full((chains,), 8, jnp.int32)
+        for d in BUILDS:
+            fn = jax.jit(jax.vmap(cuda_sarah.cuda_steps(8, 4, rows, d)))
+            runs[chains, d] = np.asarray(fn(*inputs, counts)[0])
+    block, cluster, default = BUILDS
+    assert not np.array_equal(runs[3, block], runs[3, cluster])
+    np.testing.assert_array_equal(runs[3, default], runs[3, cluster])
+    np.testing.assert_array_equal(runs[140, default], runs[140, block])
 
 
 @pytest.mark.skipif(not ON_GPU, reason="needs a GPU and nvcc")

@@ -21,12 +21,15 @@
 // Compile-time sizes: IN_DIM (at most 15), OUT_DIM (at most 8) and ROWS, the minibatch cap padded to a
 // multiple of 16 (at most 96: a block's shared memory, 227 KB on sm_90, holds the rows' activations).
 //
-// -DSARAH_CLUSTER: the minibatch steps run a chain on a cluster of two blocks (CL = 2; the full gradient
-// stays one block a chain). Block b of the pair owns the second hidden layer's units [64 b, 64 b + 64):
-// W2's columns, b2 and W3's rows of them, and the same first-layer units' columns of [W1; b1] (b3: block
-// 0); it computes H2 and dZ2 of its units only, and its part of W2's three products. The first layer
-// runs in both (W1 in both blocks' shared memory). Two exchanges a point through distributed shared
-// memory: the last layer's partial sums over the units (the rows' outputs), and dZ2 W2^T's partial sums
+// The minibatch steps run a chain on one block, or on a cluster of two blocks (the full gradient: one
+// block a chain). A launch takes the cluster when every chain's pair fits on the card at once (at most
+// cudaOccupancyMaxActiveClusters chains: about half the multiprocessors), else one block a chain;
+// -DSARAH_CLUSTER always takes the cluster, -DSARAH_ONE_BLOCK always one block. Block b of the pair owns
+// the second hidden layer's units [64 b, 64 b + 64): W2's columns, b2 and W3's rows of them, and the same
+// first-layer units' columns of [W1; b1] (b3: block 0); it computes H2 and dZ2 of its units only, and its
+// part of W2's three products. The first layer runs in both (W1 in both blocks' shared memory). Two
+// exchanges a point through distributed shared memory: the last layer's partial sums over the units (the
+// rows' outputs), and dZ2 W2^T's partial sums
 // over them (the other block's first-layer units); and one a step, the new [W1; b1] columns and b3.
 
 #include <cooperative_groups.h>
@@ -48,10 +51,8 @@ namespace cg = cooperative_groups;
 #define ROWS 80
 #endif
 
-#ifdef SARAH_CLUSTER
-constexpr int CL = 2;
-#else
-constexpr int CL = 1;
+#if defined(SARAH_CLUSTER) && defined(SARAH_ONE_BLOCK)
+#error "SARAH_CLUSTER and SARAH_ONE_BLOCK exclude each other"
 #endif
 
 constexpr int IN = IN_DIM, OUT = OUT_DIM, H = 128, RP = ROWS;
@@ -66,7 +67,6 @@ constexpr int D = OB3 + OUT;  // parameters
 static_assert(RP % 16 == 0 && RP <= 96, "ROWS: a multiple of 16, at most 96 (shared memory)");
 static_assert(IN < XK && OUT <= YK, "IN_DIM at most 15, OUT_DIM at most 8");
 static_assert(NT == 2 * H, "two threads a hidden unit");
-static_assert(CL == 1 || CL == 2, "a chain on one block or a cluster of two");
 // The warp tiles of layer 2 and of the dZ1 product (the hidden units as the products' m, the rows as n):
 // WM m-tiles (16 WM units) a warp, the warps along the units first, then along the rows (sarah_mlp's wu0,
 // wr0). -DSARAH_TILE2: WM = 2, two m-tiles share each loaded n-tile (fewer shared-memory loads a product)
@@ -75,7 +75,9 @@ constexpr int WM = 2;
 #else
 constexpr int WM = 1;
 #endif
-static_assert(CL == 1 || WM == 1, "SARAH_TILE2 is not built for a cluster");
+#if defined(SARAH_TILE2) && defined(SARAH_CLUSTER)
+#error "SARAH_TILE2 is not built for a cluster"
+#endif
 
 struct Smem {
   float w2[H * LDW];  // W2 [H][H] (stride LDW), or a cluster block's columns [H][H / 2] (stride H / 2 + 4) and
@@ -282,10 +284,10 @@ __device__ unsigned long long sarah_prof[PROF_SLOTS];
 #endif
 
 // FULL = false: up to U minibatch steps of the chain (U steps' rows of BC rows each, their weights bw [BC]),
-// on CL blocks a chain (a cluster of two with -DSARAH_CLUSTER).
+// on CL blocks a chain (2: a cluster of two).
 // FULL = true: the gradient of sum_r bw_r log p(y_r | x_r, th0) over the chain's BC rows, in U = ceil(BC / RP)
 // chunks of RP rows, written to vel; sc: 1 / std^2 a chain; th1, seed and cnt are not read. One block a chain.
-template <bool FULL>
+template <bool FULL, int CL>
 __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
                                           const float* __restrict__ xs, const float* __restrict__ ys,
                                           const float* __restrict__ bw, const uint32_t* __restrict__ seed,
@@ -295,6 +297,8 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
   Smem& s = *reinterpret_cast<Smem*>(smem_raw);
   // C blocks a chain; the block's U2 second-layer units (W2's columns, b2, W3's rows; the update's
   // first-layer columns too) are [u0, u0 + U2), stored from 0 in w2 (stride L2W), a2 (L2A), b2 and w3
+  static_assert(CL == 1 || CL == 2, "a chain on one block or a cluster of two");
+  static_assert(CL == 1 || WM == 1, "SARAH_TILE2 is not built for a cluster");
   constexpr int C = FULL ? 1 : CL, U2 = H / C, L2W = U2 + 4, L2A = U2 + 8;
   // a cluster's exchanges, in w2's space behind the block's columns: the other block's partial dZ1 of
   // this block's units zp [RP][LZ] (the other block writes them), the block's partial outputs yp [RP][YK]
@@ -784,26 +788,26 @@ __device__ __forceinline__ void sarah_mlp(float* __restrict__ th0, float* __rest
   }
 }
 
-// the minibatch steps: CL blocks a chain (-DSARAH_CLUSTER: a cluster of two)
-#ifdef SARAH_CLUSTER
-#define STEPS_CLUSTER __cluster_dims__(2, 1, 1)
-#else
-#define STEPS_CLUSTER
-#endif
-__global__ void STEPS_CLUSTER __launch_bounds__(NT, 1)
-    sarah_mlp_steps(float* __restrict__ th0, float* __restrict__ th1, float* __restrict__ vel,
-                    const float* __restrict__ xs, const float* __restrict__ ys, const float* __restrict__ bw,
-                    const uint32_t* __restrict__ seed, const float* __restrict__ sc, const int32_t* __restrict__ cnt,
-                    int U, int BC) {
-  sarah_mlp<false>(th0, th1, vel, xs, ys, bw, seed, sc, cnt, U, BC);
+// the minibatch steps: one block a chain, and a cluster of two blocks a chain (not with -DSARAH_TILE2)
+#define STEPS_ARGS                                                                                              \
+  float *__restrict__ th0, float *__restrict__ th1, float *__restrict__ vel, const float *__restrict__ xs,     \
+      const float *__restrict__ ys, const float *__restrict__ bw, const uint32_t *__restrict__ seed,            \
+      const float *__restrict__ sc, const int32_t *__restrict__ cnt, int U, int BC
+__global__ void __launch_bounds__(NT, 1) sarah_mlp_steps(STEPS_ARGS) {
+  sarah_mlp<false, 1>(th0, th1, vel, xs, ys, bw, seed, sc, cnt, U, BC);
 }
+#ifndef SARAH_TILE2
+__global__ void __cluster_dims__(2, 1, 1) __launch_bounds__(NT, 1) sarah_mlp_steps_cluster(STEPS_ARGS) {
+  sarah_mlp<false, 2>(th0, th1, vel, xs, ys, bw, seed, sc, cnt, U, BC);
+}
+#endif
 
 // the full gradient: th [chains][D] (read only), grad [chains][D], the rows [chains][N], 1 / std^2 a chain
 __global__ void __launch_bounds__(NT, 1)
     sarah_mlp_grad(const float* __restrict__ th, float* __restrict__ grad, const float* __restrict__ xs,
                    const float* __restrict__ ys, const float* __restrict__ bw, const float* __restrict__ inv_var,
                    int U, int N) {
-  sarah_mlp<true>(const_cast<float*>(th), nullptr, grad, xs, ys, bw, nullptr, inv_var, nullptr, U, N);
+  sarah_mlp<true, 1>(const_cast<float*>(th), nullptr, grad, xs, ys, bw, nullptr, inv_var, nullptr, U, N);
 }
 
 #ifdef SARAH_PROF
@@ -833,6 +837,36 @@ static ffi::Error launch(void (*kernel)(P...), bool& configured, int64_t chains,
   return ffi::Error::Success();
 }
 
+// whether a launch of `chains` chains takes the cluster kernel (not built with -DSARAH_TILE2; its shared-memory
+// limit raised on the first ask): -DSARAH_CLUSTER always, -DSARAH_ONE_BLOCK never, else when every chain's
+// cluster is resident at once (the card's active clusters of two, asked once; an error of the ask: never)
+#ifndef SARAH_TILE2
+static bool use_cluster(int64_t chains, bool& configured) {
+#if defined(SARAH_CLUSTER)
+  (void)chains, (void)configured;
+  return true;
+#elif defined(SARAH_ONE_BLOCK)
+  (void)chains, (void)configured;
+  return false;
+#else
+  static int resident = -1;
+  if (resident < 0) {
+    cudaFuncSetAttribute(sarah_mlp_steps_cluster, cudaFuncAttributeMaxDynamicSharedMemorySize, (int)sizeof(Smem));
+    configured = true;
+    cudaLaunchConfig_t cfg = {};
+    cfg.gridDim = dim3(2, 1, 1);
+    cfg.blockDim = dim3(NT, 1, 1);
+    cfg.dynamicSmemBytes = sizeof(Smem);
+    if (cudaOccupancyMaxActiveClusters(&resident, sarah_mlp_steps_cluster, &cfg) != cudaSuccess) {
+      cudaGetLastError();  // the ask failed: clear its error, one block a chain from now on
+      resident = 0;
+    }
+  }
+  return chains <= resident;
+#endif
+}
+#endif
+
 static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> th0, ffi::Buffer<ffi::F32> th1,
                                     ffi::Buffer<ffi::F32> vel, ffi::Buffer<ffi::F32> xs,
                                     ffi::Buffer<ffi::F32> ys, ffi::Buffer<ffi::F32> bw,
@@ -852,8 +886,14 @@ static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> t
   if (o0->typed_data() != th0.typed_data() || o1->typed_data() != th1.typed_data() ||
       ov->typed_data() != vel.typed_data())
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "the state must be aliased to the outputs");
-  static bool configured = false;
-  return launch(sarah_mlp_steps, configured, chains, CL, stream, o0->typed_data(), o1->typed_data(), ov->typed_data(),
+  static bool configured = false, configured2 = false;
+#ifndef SARAH_TILE2
+  if (use_cluster(chains, configured2))
+    return launch(sarah_mlp_steps_cluster, configured2, chains, 2, stream, o0->typed_data(), o1->typed_data(),
+                  ov->typed_data(), xs.typed_data(), ys.typed_data(), bw.typed_data(), seed.typed_data(),
+                  sc.typed_data(), cnt.typed_data(), (int)u, (int)bc);
+#endif
+  return launch(sarah_mlp_steps, configured, chains, 1, stream, o0->typed_data(), o1->typed_data(), ov->typed_data(),
                 xs.typed_data(), ys.typed_data(), bw.typed_data(), seed.typed_data(), sc.typed_data(),
                 cnt.typed_data(), (int)u, (int)bc);
 }
