@@ -183,18 +183,22 @@ def compare(record: Path, run_dir: Path, episodes=EPISODES, metrics=METRICS) -> 
     """One row per (variant, metric, episode) of the variants that the record's folder (merged results,
     ``<variant>/metrics.npz``) and the run's (whole or in seed ranges) both hold."""
     run = _run_metrics(run_dir)
-    names = sorted(n for n in run if (record / n / "metrics.npz").exists())
+    merged = {n for n in run if (record / n / "metrics.npz").exists()}
+    ranged = {} if merged else _run_metrics(record)  # a record of seed ranges only (e.g. another run)
+    names = sorted(merged or set(run) & set(ranged))
     if not names:
         raise ValueError(f"no variant has metrics.npz in both {record} and {run_dir}")
     rows = []
     for name in names:
-        a, b = np.load(record / name / "metrics.npz"), run[name]
-        held = len(a[a.files[0]])
+        a, b = (np.load(record / name / "metrics.npz") if merged else ranged[name]), run[name]
+        if not merged and not np.array_equal(a["seed"], np.arange(len(a["seed"]))):
+            raise ValueError(f"{name}: the record's seed ranges do not cover seeds 0..{len(a['seed']) - 1}")
+        held = len(a[METRICS[0]])
         if b["seed"].max() >= held:
             raise ValueError(f"{name}: the run has seed {b['seed'].max()}, the record seeds 0..{held - 1}")
         for metric in metrics:
-            if metric not in a.files or metric not in b:
-                raise ValueError(f"{name}: metric {metric!r} missing (has {sorted(set(a.files) & set(b))})")
+            if metric not in a or metric not in b:
+                raise ValueError(f"{name}: metric {metric!r} missing (has {sorted(set(a) & set(b))})")
             for episode in episodes:
                 (ma, sa, na), (mb, sb, nb) = (
                     episode_stats(a[metric], episode),

@@ -176,6 +176,20 @@ def test_compare_joins_a_run_s_seed_ranges(tmp_path):
         assert r["paired"] == [0.0, 0.0, 5] and r["z_paired"] == 0.0  # each seed against itself
 
 
+def test_compare_takes_a_record_of_seed_ranges_from_seed_0(tmp_path):
+    # another run as the record (no merged folder): its ranges joined, seed i its row i; a gap refused
+    values = {m: np.arange(4 * 12, dtype=float).reshape(4, 12) for m in reacher_cuda.METRICS}
+    for a, b in ((0, 2), (2, 4)):
+        _folder(tmp_path / "record", f"a.seeds_{a}_{b}", {m: v[a:b] for m, v in values.items()})
+    _folder(tmp_path / "run", "a.seeds_1_4", {m: v[1:] + 1.0 for m, v in values.items()})
+    rows = reacher_cuda.compare(tmp_path / "record", tmp_path / "run", episodes=(12,))
+    assert [r["record"][2] for r in rows] == [4] * 3
+    assert all(r["paired"] == [1.0, 0.0, 3] for r in rows)  # seeds 1-3 against their own rows
+    _folder(tmp_path / "gap", "a.seeds_1_4", {m: v[1:] for m, v in values.items()})
+    with pytest.raises(ValueError, match="cover seeds 0..2"):
+        reacher_cuda.compare(tmp_path / "gap", tmp_path / "run", episodes=(12,))
+
+
 def test_the_paired_difference_takes_each_seed_against_itself(tmp_path):
     # each seed has its own level in both runs (the same start states); a shift of 0.3 under a spread of
     # 10 between seeds: the difference of the means cannot see it, the seed-by-seed difference can, if the

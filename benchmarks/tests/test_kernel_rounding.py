@@ -1,0 +1,38 @@
+"""benchmarks/studies/kernel_rounding.py: TF32 rounding as the kernel's, and the emulation reaching the
+sampler's gradients only."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks.studies import kernel_rounding
+from lapsrl_mjx.agents import model_based
+from lapsrl_mjx.models import mlp, mlp_grad
+
+
+def test_tf32_keeps_ten_mantissa_bits_rounding_ties_away():
+    x = jnp.asarray([1.0 + 2.0**-11, 1.0 + 2.0**-12, -(1.0 + 3 * 2.0**-11), 3.0, 0.0], jnp.float32)
+    np.testing.assert_array_equal(
+        np.asarray(kernel_rounding.tf32(x)), [1.0 + 2.0**-10, 1.0, -(1.0 + 2 * 2.0**-10), 3.0, 0.0]
+    )
+
+
+def test_the_emulation_rounds_the_sampler_s_gradient_and_not_the_model(monkeypatch):
+    for name in ("_forward", "_backward", "_weight_grad", "mlp"):
+        monkeypatch.setattr(mlp_grad, name, getattr(mlp_grad, name))  # restored after the test
+    monkeypatch.setattr(model_based, "kernel_options", model_based.kernel_options)
+    sizes = (8, 128, 128, 4)
+    params = mlp.init(jax.random.key(0), sizes)
+    flat = jax.flatten_util.ravel_pytree(params)[0][None]
+    x, y = jax.random.normal(jax.random.key(1), (40, 8)), jax.random.normal(jax.random.key(2), (40, 4))
+
+    def grad():
+        return mlp_grad.gaussian_loglik_grad(flat, x, y, jnp.ones(40), sizes=sizes, std=0.08)[0]
+
+    exact, out = grad(), mlp.apply(params, x, "tanh")
+    kernel_rounding.emulate()
+    rounded = grad()
+    rel = float(jnp.linalg.norm(rounded - exact) / jnp.linalg.norm(exact))
+    assert 1e-5 < rel < 1e-2  # TF32's rounding, not float32's and not a different gradient
+    np.testing.assert_array_equal(np.asarray(mlp.apply(params, x, "tanh")), np.asarray(out))
+    assert mlp.ACTIVATIONS["tanh"] is jnp.tanh
