@@ -45,14 +45,16 @@ def kernel_options(
     grad_fn: Callable | None = None,
     splits: int = 1,
     defines: tuple[str, ...] = (),
+    noise_only: bool = False,
 ) -> Callable:
     """``model_based.kernel_options`` with the CUDA kernel's options added where the sampler runs the
     hand-written gradient (``sampler.kernel`` not ``"xla"``); ``full``: the epochs' full gradients in the
     kernel too (``splits`` > 1: each one launch of the buffer's rows in that many parts a chain);
     ``defines``: the steps kernel's build macros (``SARAH_CLUSTER``, ``SARAH_ONE_BLOCK``: a chain on two
-    blocks, on one, at any chain count);
-    ``steps_fn``, ``grad_fn``: the kernel's stand-ins (``cuda_sarah.reference``'s and
-    ``grad_reference``'s forms, for tests on the CPU)."""
+    blocks, on one, at any chain count); ``noise_only``: the XLA steps with the kernel's noise alone (its
+    twin, ``cuda_sarah.noise``: the kernel's random numbers without its arithmetic); ``steps_fn``,
+    ``grad_fn``: the kernel's stand-ins (``cuda_sarah.reference``'s and ``grad_reference``'s forms, for
+    tests on the CPU)."""
     from benchmarks.kernels import cuda_sarah
     from benchmarks.kernels.pallas_sarah import MLPTarget
 
@@ -65,6 +67,8 @@ def kernel_options(
         target = MLPTarget(
             tuple(spec.sizes(cfg.model)), cfg.model.activation, cfg.likelihood_std, cfg.prior.std
         )
+        if noise_only:
+            return {**opts, "noise": cuda_sarah.noise(target)}
         cuda = cuda_sarah.sample_options(
             target, block=block, steps_fn=steps_fn, full=full, grad_fn=grad_fn, splits=splits, defines=defines
         )
@@ -78,7 +82,8 @@ def run(argv: list[str]) -> int:
     ``ARGV``: ``--full-gradient`` (the epochs' full gradients in the kernel too), ``--full-splits S`` (each
     of those one launch of the buffer's rows in S parts a chain), ``--block B`` (B minibatch steps a launch,
     default 8), ``--define NAME`` (a build macro of the steps kernel, e.g. ``SARAH_CLUSTER``; repeated for
-    more). Refused off a GPU, where the sampler would run the XLA step into the kernel run's folders."""
+    more), ``--noise-only`` (the XLA steps with the kernel's noise, no kernel). Refused off a GPU, where
+    the sampler would run the XLA step into the kernel run's folders."""
     if jax.default_backend() != "gpu":
         print(
             f"reacher_cuda run: error: the kernel runs on a GPU, this machine's backend is "
@@ -94,11 +99,18 @@ def run(argv: list[str]) -> int:
     own.add_argument("--full-splits", type=int, default=1)
     own.add_argument("--block", type=int, default=8)
     own.add_argument("--define", action="append", default=[])
+    own.add_argument("--noise-only", action="store_true")
     mine, argv = own.parse_known_args(argv)
-    if mine.full_splits < 1 or mine.block < 1 or (mine.full_splits > 1 and not mine.full_gradient):
+    kernel_args = mine.full_gradient or mine.full_splits > 1 or mine.block != 8 or mine.define
+    if (
+        mine.full_splits < 1
+        or mine.block < 1
+        or (mine.full_splits > 1 and not mine.full_gradient)
+        or (mine.noise_only and kernel_args)
+    ):
         print(
             "reacher_cuda run: error: --full-splits and --block take integers >= 1, --full-splits "
-            "with --full-gradient",
+            "with --full-gradient, --noise-only with none of the kernel's options",
             file=sys.stderr,
         )
         return 2
@@ -108,6 +120,7 @@ def run(argv: list[str]) -> int:
         full=mine.full_gradient,
         splits=mine.full_splits,
         defines=tuple(mine.define),
+        noise_only=mine.noise_only,
     )
     return cli.main(["run", *argv])
 

@@ -293,7 +293,15 @@ def test_run_is_lapsrl_mjx_run_with_the_kernel_in_the_agent(monkeypatch):
     options = model_based.kernel_options(cfg, reacher.spec(cfg))
     assert options["grad_block"] is None and blocks == [72] and defines == [("SARAH_CLUSTER",)]
     assert options["loglik_grad"].__qualname__.startswith("full_gradient.")
-    for bad in (["--full-splits", "5"], ["--full-gradient", "--block", "0"]):  # no full gradient; no steps
+    # --noise-only: the XLA step's gradients with the kernel's noise, no kernel
+    monkeypatch.setattr(model_based, "kernel_options", original)
+    assert reacher_cuda.main(["run", *argv, "--noise-only"]) == 0
+    options = model_based.kernel_options(cfg, reacher.spec(cfg))
+    assert set(options) == set(original(cfg, reacher.spec(cfg))) | {"noise"}
+    assert options["noise"].__qualname__.startswith("noise.")
+    # no full gradient; no steps; a kernel's option without the kernel
+    bad_args = (["--full-splits", "5"], ["--full-gradient", "--block", "0"])
+    for bad in (*bad_args, ["--noise-only", "--block", "72"]):
         monkeypatch.setattr(model_based, "kernel_options", original)
         assert reacher_cuda.main(["run", *argv, *bad]) == 2
     with pytest.raises(ValueError, match="full=True"):
