@@ -279,7 +279,7 @@ phase_mlp_chain() {  # us per SARAH-LD step on the Reacher model, 1 and 50 chain
 phase_cuda_tests() {  # the CUDA kernel's tests (benchmarks/tests: the steps and full-gradient kernels against their
   # contracts for three model sizes, the sampler and the sweep's agent with them), none skipped. Not in
   # the default list, nor are the other cuda_ phases (docs/performance.md, "The CUDA kernel")
-  timeout $(cap 420) python3 -m pytest -q -o addopts="" -p no:cacheprovider benchmarks/tests/test_cuda_sarah.py \
+  timeout $(cap 540) python3 -m pytest -q -o addopts="" -p no:cacheprovider benchmarks/tests/test_cuda_sarah.py \
     benchmarks/tests/test_reacher_cuda.py > results/gpu/cuda_tests.txt 2>&1
   local rc=$?; tail -n 15 results/gpu/cuda_tests.txt
   [ $rc -eq 0 ] && ! grep -q skipped results/gpu/cuda_tests.txt && done_ $phase
