@@ -101,7 +101,9 @@ def run(argv: list[str]) -> int:
     own.add_argument("--define", action="append", default=[])
     own.add_argument("--noise-only", action="store_true")
     mine, argv = own.parse_known_args(argv)
-    kernel_args = mine.full_gradient or mine.full_splits > 1 or mine.block != 8 or mine.define
+    kernel_args = (
+        mine.full_gradient or mine.full_splits > 1 or mine.block != own.get_default("block") or mine.define
+    )
     if (
         mine.full_splits < 1
         or mine.block < 1

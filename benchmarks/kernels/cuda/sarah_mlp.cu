@@ -837,31 +837,29 @@ static ffi::Error launch(void (*kernel)(P...), bool& configured, int64_t chains,
   return ffi::Error::Success();
 }
 
-// whether a launch of `chains` chains takes the cluster kernel (not built with -DSARAH_TILE2; its shared-memory
-// limit raised on the first ask): -DSARAH_CLUSTER always, -DSARAH_ONE_BLOCK never, else when every chain's
-// cluster is resident at once (the card's active clusters of two, asked once; an error of the ask: never)
+// whether a launch of `chains` chains takes the cluster kernel (not built with -DSARAH_TILE2): -DSARAH_CLUSTER
+// always, -DSARAH_ONE_BLOCK never, else when every chain's cluster is resident at once (the card's active
+// clusters of two, asked once with the kernel's shared memory; an error of the ask: never)
 #ifndef SARAH_TILE2
-static bool use_cluster(int64_t chains, bool& configured) {
+static bool use_cluster(int64_t chains) {
 #if defined(SARAH_CLUSTER)
-  (void)chains, (void)configured;
   return true;
 #elif defined(SARAH_ONE_BLOCK)
-  (void)chains, (void)configured;
   return false;
 #else
-  static int resident = -1;
-  if (resident < 0) {
+  static const int resident = [] {
     cudaFuncSetAttribute(sarah_mlp_steps_cluster, cudaFuncAttributeMaxDynamicSharedMemorySize, (int)sizeof(Smem));
-    configured = true;
     cudaLaunchConfig_t cfg = {};
     cfg.gridDim = dim3(2, 1, 1);
     cfg.blockDim = dim3(NT, 1, 1);
     cfg.dynamicSmemBytes = sizeof(Smem);
-    if (cudaOccupancyMaxActiveClusters(&resident, sarah_mlp_steps_cluster, &cfg) != cudaSuccess) {
+    int n = 0;
+    if (cudaOccupancyMaxActiveClusters(&n, sarah_mlp_steps_cluster, &cfg) != cudaSuccess) {
       cudaGetLastError();  // the ask failed: clear its error, one block a chain from now on
-      resident = 0;
+      n = 0;
     }
-  }
+    return n;
+  }();
   return chains <= resident;
 #endif
 }
@@ -886,9 +884,10 @@ static ffi::Error SarahMlpStepsImpl(cudaStream_t stream, ffi::Buffer<ffi::F32> t
   if (o0->typed_data() != th0.typed_data() || o1->typed_data() != th1.typed_data() ||
       ov->typed_data() != vel.typed_data())
     return ffi::Error(ffi::ErrorCode::kInvalidArgument, "the state must be aliased to the outputs");
-  static bool configured = false, configured2 = false;
+  static bool configured = false;
 #ifndef SARAH_TILE2
-  if (use_cluster(chains, configured2))
+  static bool configured2 = false;
+  if (use_cluster(chains))
     return launch(sarah_mlp_steps_cluster, configured2, chains, 2, stream, o0->typed_data(), o1->typed_data(),
                   ov->typed_data(), xs.typed_data(), ys.typed_data(), bw.typed_data(), seed.typed_data(),
                   sc.typed_data(), cnt.typed_data(), (int)u, (int)bc);
