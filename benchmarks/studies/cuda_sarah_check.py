@@ -47,9 +47,10 @@ PHASES = [f"theta_k: {n}" for n in STAGES] + [f"theta_k-1: {n}" for n in STAGES]
 PHASES += ["update: W2", "update: W1, W3, biases"]
 
 
-def random_inputs(key, chains: int, block: int, batch: int, sizes=SIZES, b_cap: int = B_CAP):
+def random_inputs(key, chains: int, block: int, batch: int, sizes=SIZES, b_cap: int = B_CAP, scalars=None):
     """One block's inputs for ``chains`` chains (``cuda_sarah.reference``'s form, chain axis first), for
-    an MLP ``sizes = (in, 128, 128, out)`` and a minibatch cap ``b_cap``."""
+    an MLP ``sizes = (in, 128, 128, out)`` and a minibatch cap ``b_cap``; ``scalars``: each chain's
+    ``(eta, noise_scale, 1/std^2, prior pull)`` (``[chains, 4]``; default one set for all)."""
     d = dynamics.num_params(tuple(sizes))
     ks = jax.random.split(key, 7)
     th0 = 0.3 * jax.random.normal(ks[0], (chains, d))
@@ -59,7 +60,8 @@ def random_inputs(key, chains: int, block: int, batch: int, sizes=SIZES, b_cap: 
     y = jax.random.normal(ks[4], (chains, block, b_cap, sizes[-1]))
     w = jnp.broadcast_to(jnp.where(jnp.arange(b_cap) < batch, 1.0 / batch, 0.0), (chains, b_cap))
     seed = jax.random.bits(ks[5], (chains, 3), jnp.uint32)  # the noise's seed words and first step
-    scalars = jnp.broadcast_to(jnp.asarray([1e-4, 1e-3, 4.0, 0.02]), (chains, 4))
+    if scalars is None:
+        scalars = jnp.broadcast_to(jnp.asarray([1e-4, 1e-3, 4.0, 0.02]), (chains, 4))
     return th0, th1, v, x, y, w, seed, scalars
 
 

@@ -338,7 +338,9 @@ def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap, defines):
     from benchmarks.studies.cuda_sarah_check import random_inputs
 
     sizes = (in_dim, 128, 128, out_dim)
-    inputs = random_inputs(jax.random.key(0), 3, 8, min(50, b_cap), sizes, b_cap)
+    # each chain its own step size, noise, likelihood std (0.5, 0.08 as the fitted-std variant's, 1) and prior
+    scalars = jnp.asarray([[1e-4, 1e-3, 4.0, 0.02], [2e-5, 5e-4, 156.25, 0.005], [3e-4, 2e-3, 1.0, 0.05]])
+    inputs = random_inputs(jax.random.key(0), 3, 8, min(50, b_cap), sizes, b_cap, scalars)
     rows = cuda_sarah.padded_rows(b_cap)
     kernel = jax.jit(jax.vmap(cuda_sarah.cuda_steps(in_dim, out_dim, rows, defines)))
     ref = jax.jit(jax.vmap(functools.partial(cuda_sarah.reference, sizes)))
@@ -349,8 +351,10 @@ def test_the_kernel_matches_its_contract(in_dim, out_dim, b_cap, defines):
         # two close points' gradients, whose TF32 rounding is a large share of them) to 3% of itself
         for g, w, start, tol in zip(got, want, inputs[:3], ("move", "move", "v"), strict=True):
             g, w, start = (np.asarray(a, np.float64) for a in (g, w, start))
-            bound = 2e-3 * np.linalg.norm(w - start) if tol == "move" else 3e-2 * np.linalg.norm(w)
-            assert np.linalg.norm(g - w) <= bound + 1e-7
+            for c in range(3):  # chain by chain: each takes its own scalars
+                norm = np.linalg.norm(w[c] - start[c]) if tol == "move" else np.linalg.norm(w[c])
+                bound = (2e-3 if tol == "move" else 3e-2) * norm
+                assert np.linalg.norm(g[c] - w[c]) <= bound + 1e-7, (tol, count, c)
 
 
 @pytest.mark.skipif(not ON_GPU, reason="needs a GPU and nvcc")
