@@ -341,16 +341,17 @@ phase_cuda_block() {  # the chain with the steps kernel's launches of BLOCKS ste
   # epochs are 71 steps, so 72 is one launch an epoch), the kernel's full gradient, 50 and 200 chains
   cuda_chain 240 --grad-block 500 --block ${BLOCKS:-8 24 72} --out results/gpu/mlp_chain_block.json && done_ $phase
 }
-phase_cuda_noise() {  # RANGE=A:B: seeds A..B-1 of NOISE_VARIANTS (default beyond_paper_fitted_std) with the XLA
-  # steps and the kernel's noise (reacher_cuda run --noise-only), NOISE_EPISODES episodes (default 10), into
-  # results/noise/reacher/*.seeds_A_B, resumed from results/noise_ckpt: paired with the kernel's range (the
-  # same seeds draw the same noise) it tells the kernel's noise from its arithmetic
-  [ -n "${RANGE:-}" ] || { echo "phase $phase: RANGE is not set"; return; }
+phase_cuda_noise() {  # NOISE_RANGE=A:B: seeds A..B-1 of NOISE_VARIANTS (default beyond_paper_fitted_std) with the
+  # XLA steps and the kernel's noise (reacher_cuda run --noise-only), NOISE_EPISODES episodes (default 10),
+  # into results/noise/reacher/*.seeds_A_B, resumed from results/noise_ckpt: paired with the kernel's range
+  # (a seed draws the same noise in both) it tells the kernel's noise from its arithmetic
+  local r=${NOISE_RANGE:-}
+  [ -n "$r" ] || { echo "phase $phase: NOISE_RANGE is not set"; return; }
   XLA_FLAGS=${XLA_FLAGS:-$CB_FLAGS} python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml \
-    --seed-range "$RANGE" --variants ${NOISE_VARIANTS:-beyond_paper_fitted_std} --noise-only \
+    --seed-range "$r" --variants ${NOISE_VARIANTS:-beyond_paper_fitted_std} --noise-only \
     --set episodes=${NOISE_EPISODES:-10} --out results/noise --checkpoints results/noise_ckpt --resume \
-    --time-limit "$l" --no-report --quiet > "results/gpu/cuda_noise_${RANGE/:/_}.log" 2>&1
-  echo "phase $phase: exit $?"; tail -n 5 "results/gpu/cuda_noise_${RANGE/:/_}.log"
+    --time-limit "$(left)" --no-report --quiet > "results/gpu/cuda_noise_${r/:/_}.log" 2>&1
+  echo "phase $phase: exit $?"; tail -n 5 "results/gpu/cuda_noise_${r/:/_}.log"
 }
 phase_cuda_range() {  # RANGE=A:B: seeds A..B-1 of the Reacher sweep's four variants with the minibatch steps and the
   # full gradients in the kernel (benchmarks.studies.reacher_cuda run --full-gradient), command buffers
