@@ -341,17 +341,28 @@ phase_cuda_block() {  # the chain with the steps kernel's launches of BLOCKS ste
   # epochs are 71 steps, so 72 is one launch an epoch), the kernel's full gradient, 50 and 200 chains
   cuda_chain 240 --grad-block 500 --block ${BLOCKS:-8 24 72} --out results/gpu/mlp_chain_block.json && done_ $phase
 }
-phase_cuda_noise() {  # NOISE_RANGE=A:B: seeds A..B-1 of NOISE_VARIANTS (default beyond_paper_fitted_std) with the
-  # XLA steps and the kernel's noise (reacher_cuda run --noise-only), NOISE_EPISODES episodes (default 10),
-  # into results/noise/reacher/*.seeds_A_B, resumed from results/noise_ckpt: paired with the kernel's range
-  # (a seed draws the same noise in both) it tells the kernel's noise from its arithmetic
-  local r=${NOISE_RANGE:-}
-  [ -n "$r" ] || { echo "phase $phase: NOISE_RANGE is not set"; return; }
-  XLA_FLAGS=${XLA_FLAGS:-$CB_FLAGS} python3 -m benchmarks.studies.reacher_cuda run sweeps/reacher.toml \
-    --seed-range "$r" --variants ${NOISE_VARIANTS:-beyond_paper_fitted_std} --noise-only \
-    --set episodes=${NOISE_EPISODES:-10} --out results/noise --checkpoints results/noise_ckpt --resume \
-    --time-limit "$(left)" --no-report --quiet > "results/gpu/cuda_noise_${r/:/_}.log" 2>&1
-  echo "phase $phase: exit $?"; tail -n 5 "results/gpu/cuda_noise_${r/:/_}.log"
+phase_cuda_diag() {  # DIAG_RANGE=A:B: seeds A..B-1 of DIAG_VARIANTS (default beyond_paper_fitted_std), DIAG_EPISODES
+  # episodes (default 10), once for each of DIAGS (default "noise exact_tanh"): noise, the XLA steps with the
+  # kernel's noise (reacher_cuda run --noise-only); exact_tanh, the kernel built with CUDA's tanhf for
+  # tanh.approx.f32 (the sweep's launches otherwise); approx_tanh, the same build without it. Into
+  # results/diag_D/reacher/*.seeds_A_B, resumed from results/diag_D_ckpt. A seed draws the same noise in
+  # each and in the kernel's ranges: paired with them, they tell the noise's, tanh's and the rest of the
+  # kernel's arithmetic's shares of a difference
+  local r=${DIAG_RANGE:-} d a
+  [ -n "$r" ] || { echo "phase $phase: DIAG_RANGE is not set"; return; }
+  for d in ${DIAGS:-noise exact_tanh}; do
+    case $d in
+      noise) a="--noise-only" ;;
+      exact_tanh) a="--full-gradient --full-splits 5 --block 72 --define SARAH_EXACT_TANH" ;;
+      approx_tanh) a="--full-gradient --full-splits 5 --block 72" ;;
+      *) echo "phase $phase: no diagnosis $d"; return ;;
+    esac
+    XLA_FLAGS=${XLA_FLAGS:-$CB_FLAGS} timeout $(cap 600) python3 -m benchmarks.studies.reacher_cuda run \
+      sweeps/reacher.toml --seed-range "$r" --variants ${DIAG_VARIANTS:-beyond_paper_fitted_std} $a \
+      --set episodes=${DIAG_EPISODES:-10} --out results/diag_$d --checkpoints results/diag_${d}_ckpt --resume \
+      --time-limit "$(left)" --no-report --quiet > "results/gpu/cuda_diag_${d}_${r/:/_}.log" 2>&1
+    echo "phase $phase, $d: exit $? at $(( $(date +%s) - T0 )) s"; tail -n 3 "results/gpu/cuda_diag_${d}_${r/:/_}.log"
+  done
 }
 phase_cuda_range() {  # RANGE=A:B: seeds A..B-1 of the Reacher sweep's four variants with the minibatch steps and the
   # full gradients in the kernel (benchmarks.studies.reacher_cuda run --full-gradient), command buffers

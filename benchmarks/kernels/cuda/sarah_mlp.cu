@@ -157,11 +157,16 @@ __device__ __forceinline__ void group_noise(float (&z)[4], int anchor, uint32_t 
   z[3] = b.y;
 }
 
-// tanh on the special function unit (relative error about 2^-11, the order of TF32's rounding)
+// tanh on the special function unit (relative error about 2^-11, the order of TF32's rounding);
+// -DSARAH_EXACT_TANH: CUDA's tanhf (a few ulp), to tell that error's share of a run's statistics
 __device__ __forceinline__ float fast_tanh(float x) {
+#ifdef SARAH_EXACT_TANH
+  return tanhf(x);
+#else
   float y;
   asm("tanh.approx.f32 %0, %1;" : "=f"(y) : "f"(x));
   return y;
+#endif
 }
 
 // Two consecutive parameters of a chain in global memory: one 8-byte access where every chain's
