@@ -342,7 +342,7 @@ phase_cuda_block() {  # the chain with the steps kernel's launches of BLOCKS ste
   cuda_chain 240 --grad-block 500 --block ${BLOCKS:-8 24 72} --out results/gpu/mlp_chain_block.json && done_ $phase
 }
 phase_cuda_diag() {  # DIAG_RANGE=A:B: seeds A..B-1 of DIAG_VARIANTS (default beyond_paper_fitted_std), DIAG_EPISODES
-  # episodes (default 10), once for each of DIAGS (default "noise exact_tanh"): noise, the XLA steps with the
+  # episodes (default 10), once for each of DIAGS (default "exact_tanh noise"): noise, the XLA steps with the
   # kernel's noise (reacher_cuda run --noise-only); exact_tanh, the kernel built with CUDA's tanhf for
   # tanh.approx.f32 (the sweep's launches otherwise); approx_tanh, the same build without it. Into
   # results/diag_D/reacher/*.seeds_A_B, resumed from results/diag_D_ckpt. A seed draws the same noise in
@@ -350,7 +350,7 @@ phase_cuda_diag() {  # DIAG_RANGE=A:B: seeds A..B-1 of DIAG_VARIANTS (default be
   # kernel's arithmetic's shares of a difference
   local r=${DIAG_RANGE:-} d a
   [ -n "$r" ] || { echo "phase $phase: DIAG_RANGE is not set"; return; }
-  for d in ${DIAGS:-noise exact_tanh}; do
+  for d in ${DIAGS:-exact_tanh noise}; do
     case $d in
       noise) a="--noise-only" ;;
       exact_tanh) a="--full-gradient --full-splits 5 --block 72 --define SARAH_EXACT_TANH" ;;
