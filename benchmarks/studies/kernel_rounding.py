@@ -7,6 +7,8 @@ with every matrix product's operands rounded to TF32 (round to nearest, ties awa
 as a column of ones), and tanh's output rounded the same (the scale of ``tanh.approx.f32``'s error). The
 noise and the minibatches are the XLA step's, so a seed's run pairs with ``lapsrl-mjx run``'s of the same
 sweep: on the CPU both runs sample with the same random numbers. Compare them with ``reacher_cuda compare``.
+``--tanh-scale S`` multiplies tanh's output by ``S`` before its rounding: with ``1 - 2^-11`` every
+activation is shrunk by ``tanh.approx.f32``'s error bound, one sign for all (a bias, where rounding is not).
 
     python3 -m benchmarks.studies.kernel_rounding run sweeps/reacher.toml \\
         --variants beyond_paper_fitted_std --set episodes=2 --seed-range 0:32 --out results/rounding
@@ -14,6 +16,7 @@ sweep: on the CPU both runs sample with the same random numbers. Compare them wi
 
 from __future__ import annotations
 
+import argparse
 import sys
 import types
 from pathlib import Path
@@ -49,12 +52,13 @@ def _weight_grad(h, d, precision, thin, over_points):
     return jnp.einsum(spec, tf32(h), tf32(d), precision=HIGHEST)
 
 
-def emulate() -> None:
-    """Point ``mlp_grad``'s products and tanh at the rounded ones (its module only: the model's own forward,
-    which the NLL, the planner and the model error use, keeps float32), and the agents' sampler at
-    ``mlp_grad``'s gradients on every backend."""
+def emulate(tanh_scale: float = 1.0) -> None:
+    """Point ``mlp_grad``'s products and tanh (its output times ``tanh_scale``) at the rounded ones (its
+    module only: the model's own forward, which the NLL, the planner and the model error use, keeps
+    float32), and the agents' sampler at ``mlp_grad``'s gradients on every backend."""
     mlp_grad._forward, mlp_grad._backward, mlp_grad._weight_grad = _forward, _backward, _weight_grad
-    rounded = {**mlp.ACTIVATIONS, "tanh": lambda z: tf32(jnp.tanh(z))}
+    tanh = jnp.tanh if tanh_scale == 1.0 else lambda z: jnp.tanh(z) * tanh_scale
+    rounded = {**mlp.ACTIVATIONS, "tanh": lambda z: tf32(tanh(z))}
     mlp_grad.mlp = types.SimpleNamespace(ACTIVATIONS=rounded, dot_precision=mlp.dot_precision)
 
     def options(cfg, spec) -> dict:
@@ -71,10 +75,16 @@ def emulate() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] != "run":
-        print("usage: kernel_rounding.py run SWEEP [lapsrl-mjx run's options]", file=sys.stderr)
+    own = argparse.ArgumentParser(prog="kernel_rounding", add_help=False, allow_abbrev=False)
+    own.add_argument("--tanh-scale", type=float, default=1.0)
+    mine, argv = own.parse_known_args(argv)
+    if not argv or argv[0] != "run" or not 0.5 <= mine.tanh_scale <= 1.5:
+        print(
+            "usage: kernel_rounding.py run SWEEP [--tanh-scale S in [0.5, 1.5]] [lapsrl-mjx run's options]",
+            file=sys.stderr,
+        )
         return 2
-    emulate()
+    emulate(mine.tanh_scale)
     return cli.main(argv)
 
 

@@ -36,3 +36,20 @@ def test_the_emulation_rounds_the_sampler_s_gradient_and_not_the_model(monkeypat
     assert 1e-5 < rel < 1e-2  # TF32's rounding, not float32's and not a different gradient
     np.testing.assert_array_equal(np.asarray(mlp.apply(params, x, "tanh")), np.asarray(out))
     assert mlp.ACTIVATIONS["tanh"] is jnp.tanh
+
+
+def test_the_tanh_scale_shrinks_the_sampler_s_activations_only(monkeypatch):
+    for name in ("_forward", "_backward", "_weight_grad", "mlp"):
+        monkeypatch.setattr(mlp_grad, name, getattr(mlp_grad, name))
+    monkeypatch.setattr(model_based, "kernel_options", model_based.kernel_options)
+    z = jnp.asarray([0.3, -1.2, 2.5], jnp.float32)
+    kernel_rounding.emulate(1 - 2.0**-11)
+    got = np.asarray(mlp_grad.mlp.ACTIVATIONS["tanh"](z))
+    np.testing.assert_array_equal(got, np.asarray(kernel_rounding.tf32(jnp.tanh(z) * (1 - 2.0**-11))))
+    assert not np.array_equal(got, np.asarray(kernel_rounding.tf32(jnp.tanh(z))))
+    assert mlp.ACTIVATIONS["tanh"] is jnp.tanh
+
+
+def test_a_tanh_scale_out_of_range_is_refused():
+    assert kernel_rounding.main(["--tanh-scale", "3", "run", "sweeps/reacher.toml"]) == 2
+    assert kernel_rounding.main(["--tanh-scale", "0.9"]) == 2
