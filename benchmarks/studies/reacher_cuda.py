@@ -82,15 +82,8 @@ def run(argv: list[str]) -> int:
     ``ARGV``: ``--full-gradient`` (the epochs' full gradients in the kernel too), ``--full-splits S`` (each
     of those one launch of the buffer's rows in S parts a chain), ``--block B`` (B minibatch steps a launch,
     default 8), ``--define NAME`` (a build macro of the steps kernel, e.g. ``SARAH_CLUSTER``; repeated for
-    more), ``--noise-only`` (the XLA steps with the kernel's noise, no kernel). Refused off a GPU, where
-    the sampler would run the XLA step into the kernel run's folders."""
-    if jax.default_backend() != "gpu":
-        print(
-            f"reacher_cuda run: error: the kernel runs on a GPU, this machine's backend is "
-            f"{jax.default_backend()} (`lapsrl-mjx run` runs the XLA step here)",
-            file=sys.stderr,
-        )
-        return 2
+    more), ``--noise-only`` (the XLA steps with the kernel's noise, no kernel: on any backend). The
+    kernel's runs are refused off a GPU, where the sampler would run the XLA step into their folders."""
     from lapsrl_mjx import cli
     from lapsrl_mjx.agents import model_based
 
@@ -101,6 +94,13 @@ def run(argv: list[str]) -> int:
     own.add_argument("--define", action="append", default=[])
     own.add_argument("--noise-only", action="store_true")
     mine, argv = own.parse_known_args(argv)
+    if jax.default_backend() != "gpu" and not mine.noise_only:
+        print(
+            f"reacher_cuda run: error: the kernel runs on a GPU, this machine's backend is "
+            f"{jax.default_backend()} (`lapsrl-mjx run` runs the XLA step here, and so does --noise-only)",
+            file=sys.stderr,
+        )
+        return 2
     kernel_args = (
         mine.full_gradient or mine.full_splits > 1 or mine.block != own.get_default("block") or mine.define
     )

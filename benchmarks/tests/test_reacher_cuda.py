@@ -266,6 +266,7 @@ def test_run_is_lapsrl_mjx_run_with_the_kernel_in_the_agent(monkeypatch):
     argv = ["sweeps/reacher.toml", "--out", "results/cuda", "--seed-range", "0:25"]
     monkeypatch.setattr(jax, "default_backend", lambda: "cpu")
     assert reacher_cuda.main(["run", *argv]) == 2 and not seen  # off a GPU: refused, nothing run
+    assert reacher_cuda.main(["run", *argv, "--noise-only"]) == 0 and seen  # the XLA step: runs anywhere
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     cfg = build(reacher.Config, episodes=1, **{"sampler.kernel": "manual_difference"})
     for extra, full in (([], False), (["--full-gradient"], True)):
