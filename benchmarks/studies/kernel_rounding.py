@@ -12,6 +12,9 @@ activation is shrunk by ``tanh.approx.f32``'s error bound, one sign for all (a b
 
     python3 -m benchmarks.studies.kernel_rounding run sweeps/reacher.toml \\
         --variants beyond_paper_fitted_std --set episodes=2 --seed-range 0:32 --out results/rounding
+
+``kernel_rounding contract`` prints the emulation's errors against the kernel's contract on the inputs
+``cuda_sarah_check.py`` gives the kernel's on, to set beside them.
 """
 
 from __future__ import annotations
@@ -73,8 +76,46 @@ def emulate(tanh_scale: float = 1.0) -> None:
     model_based.kernel_options = options
 
 
+def contract_errors(steps=(1, 8), tanh_scale: float = 1.0) -> list[dict]:
+    """The emulation's errors against the kernel's contract (``cuda_sarah.reference`` at float32) on
+    ``cuda_sarah_check``'s random inputs, as that script gives the kernel's: ``v``'s and the move's
+    relative errors after each of ``steps``. Leaves the emulation on."""
+    import functools
+
+    import numpy as np
+
+    from benchmarks.kernels import cuda_sarah
+    from benchmarks.studies.cuda_sarah_check import SIZES, random_inputs
+
+    chains = 4
+    inputs = random_inputs(jax.random.key(0), chains, max(steps), 50)
+    th0 = np.asarray(inputs[0], np.float64)
+
+    def chain(count):
+        ref = jax.vmap(functools.partial(cuda_sarah.reference, SIZES))
+        with jax.default_matmul_precision("highest"):
+            out = jax.jit(ref)(*inputs, jnp.full((chains,), count, jnp.int32))
+        return [np.asarray(a, np.float64) for a in out]
+
+    want = {k: chain(k) for k in steps}
+    emulate(tanh_scale)
+    rows = []
+    for k in steps:
+        (g0, g1, gv), (w0, w1, wv) = chain(k), want[k]
+        move = np.linalg.norm(g0 + g1 - w0 - w1) / np.linalg.norm(w0 + w1 - 2 * th0)
+        rows.append(
+            {"steps": k, "v": float(np.linalg.norm(gv - wv) / np.linalg.norm(wv)), "move": float(move)}
+        )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["contract"]:  # the emulation's errors, beside cuda_sarah_check.py's of the kernel
+        print("| steps | v rel. err | move rel. err |\n| --- | --- | --- |")
+        for r in contract_errors():
+            print(f"| {r['steps']} | {r['v']:.2e} | {r['move']:.2e} |")
+        return 0
     own = argparse.ArgumentParser(prog="kernel_rounding", add_help=False, allow_abbrev=False)
     own.add_argument("--tanh-scale", type=float, default=1.0)
     mine, argv = own.parse_known_args(argv)

@@ -53,3 +53,13 @@ def test_the_tanh_scale_shrinks_the_sampler_s_activations_only(monkeypatch):
 def test_a_tanh_scale_out_of_range_is_refused():
     assert kernel_rounding.main(["--tanh-scale", "3", "run", "sweeps/reacher.toml"]) == 2
     assert kernel_rounding.main(["--tanh-scale", "0.9"]) == 2
+
+
+def test_the_emulation_s_contract_errors_are_tf32_s_and_grow_with_the_steps(monkeypatch, capsys):
+    for name in ("_forward", "_backward", "_weight_grad", "mlp"):
+        monkeypatch.setattr(mlp_grad, name, getattr(mlp_grad, name))
+    monkeypatch.setattr(model_based, "kernel_options", model_based.kernel_options)
+    one, eight = kernel_rounding.contract_errors((1, 8))
+    assert 1e-4 < one["v"] < eight["v"] < 1e-1  # TF32's rounding (not float32's), accumulating in v
+    assert 1e-6 < one["move"] < eight["move"] < 1e-2
+    assert kernel_rounding.main(["contract"]) == 0 and "| 8 |" in capsys.readouterr().out
