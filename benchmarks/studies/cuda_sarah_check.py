@@ -65,6 +65,23 @@ def random_inputs(key, chains: int, block: int, batch: int, sizes=SIZES, b_cap: 
     return th0, th1, v, x, y, w, seed, scalars
 
 
+def contract_errors(got, want, th0) -> dict:
+    """Relative errors of a block's ``(slot 0, slot 1, v)`` against the contract's ``want`` from the
+    iterate ``th0``: v's, the parameters' move's (both slots' sum less ``2 th0``) and each slot's."""
+    got, want = ([np.asarray(a, np.float64) for a in out] for out in (got, want))
+    th0 = np.asarray(th0, np.float64)
+
+    def rel(a, b):
+        return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-30))
+
+    return {
+        "v": rel(got[2], want[2]),
+        "move": rel(got[0] + got[1] - 2 * th0, want[0] + want[1] - 2 * th0),
+        "slot0": rel(got[0], want[0]),
+        "slot1": rel(got[1], want[1]),
+    }
+
+
 def _launches(kernel, launches, rest, th0, th1, v):
     """``launches`` kernel calls in one XLA loop, the state carried."""
     return jax.lax.fori_loop(0, launches, lambda _, st: kernel(*st, *rest), (th0, th1, v))
@@ -183,20 +200,7 @@ def main(argv=None) -> None:
     rows = []
     for count in sorted({0, 1, 2, args.block // 2 + 1, args.block, args.block + 3}):
         counts = jnp.full((args.chains,), count, jnp.int32)
-        got = [np.asarray(a, np.float64) for a in kernel(*inputs, counts)]
-        want = [np.asarray(a, np.float64) for a in ref(*inputs, counts)]
-        th0 = np.asarray(inputs[0], np.float64)
-
-        def rel(a, b):
-            return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-30))
-
-        row = {
-            "steps": count,
-            "v": rel(got[2], want[2]),
-            "move": rel(got[0] + got[1] - 2 * th0, want[0] + want[1] - 2 * th0),
-            "slot0": rel(got[0], want[0]),
-            "slot1": rel(got[1], want[1]),
-        }
+        row = {"steps": count, **contract_errors(kernel(*inputs, counts), ref(*inputs, counts), inputs[0])}
         rows.append(row)
         print(
             f"| {count} | {row['v']:.2e} | {row['move']:.2e} | {row['slot0']:.2e} | {row['slot1']:.2e} |",

@@ -82,31 +82,19 @@ def contract_errors(steps=(1, 8), tanh_scale: float = 1.0) -> list[dict]:
     relative errors after each of ``steps``. Leaves the emulation on."""
     import functools
 
-    import numpy as np
-
     from benchmarks.kernels import cuda_sarah
-    from benchmarks.studies.cuda_sarah_check import SIZES, random_inputs
+    from benchmarks.studies import cuda_sarah_check
 
     chains = 4
-    inputs = random_inputs(jax.random.key(0), chains, max(steps), 50)
-    th0 = np.asarray(inputs[0], np.float64)
+    inputs = cuda_sarah_check.random_inputs(jax.random.key(0), chains, max(steps), 50)
 
-    def chain(count):
-        ref = jax.vmap(functools.partial(cuda_sarah.reference, SIZES))
-        with jax.default_matmul_precision("highest"):
-            out = jax.jit(ref)(*inputs, jnp.full((chains,), count, jnp.int32))
-        return [np.asarray(a, np.float64) for a in out]
+    def run(count):  # a new function each time: traced afresh, through the products of the moment
+        chain = jax.vmap(functools.partial(cuda_sarah.reference, cuda_sarah_check.SIZES))
+        return jax.jit(chain)(*inputs, jnp.full((chains,), count, jnp.int32))
 
-    want = {k: chain(k) for k in steps}
+    want = {k: run(k) for k in steps}
     emulate(tanh_scale)
-    rows = []
-    for k in steps:
-        (g0, g1, gv), (w0, w1, wv) = chain(k), want[k]
-        move = np.linalg.norm(g0 + g1 - w0 - w1) / np.linalg.norm(w0 + w1 - 2 * th0)
-        rows.append(
-            {"steps": k, "v": float(np.linalg.norm(gv - wv) / np.linalg.norm(wv)), "move": float(move)}
-        )
-    return rows
+    return [{"steps": k, **cuda_sarah_check.contract_errors(run(k), want[k], inputs[0])} for k in steps]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,10 +4,19 @@ sampler's gradients only."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from benchmarks.studies import kernel_rounding
 from lapsrl_mjx.agents import model_based
 from lapsrl_mjx.models import mlp, mlp_grad
+
+
+@pytest.fixture
+def restored(monkeypatch):
+    """The modules that ``kernel_rounding.emulate`` points elsewhere, put back after the test."""
+    for name in ("_forward", "_backward", "_weight_grad", "mlp"):
+        monkeypatch.setattr(mlp_grad, name, getattr(mlp_grad, name))
+    monkeypatch.setattr(model_based, "kernel_options", model_based.kernel_options)
 
 
 def test_tf32_keeps_ten_mantissa_bits_rounding_ties_away():
@@ -17,10 +26,7 @@ def test_tf32_keeps_ten_mantissa_bits_rounding_ties_away():
     )
 
 
-def test_the_emulation_rounds_the_sampler_s_gradient_and_not_the_model(monkeypatch):
-    for name in ("_forward", "_backward", "_weight_grad", "mlp"):
-        monkeypatch.setattr(mlp_grad, name, getattr(mlp_grad, name))  # restored after the test
-    monkeypatch.setattr(model_based, "kernel_options", model_based.kernel_options)
+def test_the_emulation_rounds_the_sampler_s_gradient_and_not_the_model(restored):
     sizes = (8, 128, 128, 4)
     params = mlp.init(jax.random.key(0), sizes)
     flat = jax.flatten_util.ravel_pytree(params)[0][None]
@@ -38,10 +44,7 @@ def test_the_emulation_rounds_the_sampler_s_gradient_and_not_the_model(monkeypat
     assert mlp.ACTIVATIONS["tanh"] is jnp.tanh
 
 
-def test_the_tanh_scale_shrinks_the_sampler_s_activations_only(monkeypatch):
-    for name in ("_forward", "_backward", "_weight_grad", "mlp"):
-        monkeypatch.setattr(mlp_grad, name, getattr(mlp_grad, name))
-    monkeypatch.setattr(model_based, "kernel_options", model_based.kernel_options)
+def test_the_tanh_scale_shrinks_the_sampler_s_activations_only(restored):
     z = jnp.asarray([0.3, -1.2, 2.5], jnp.float32)
     kernel_rounding.emulate(1 - 2.0**-11)
     got = np.asarray(mlp_grad.mlp.ACTIVATIONS["tanh"](z))
@@ -55,10 +58,7 @@ def test_a_tanh_scale_out_of_range_is_refused():
     assert kernel_rounding.main(["--tanh-scale", "0.9"]) == 2
 
 
-def test_the_emulation_s_contract_errors_are_tf32_s_and_grow_with_the_steps(monkeypatch, capsys):
-    for name in ("_forward", "_backward", "_weight_grad", "mlp"):
-        monkeypatch.setattr(mlp_grad, name, getattr(mlp_grad, name))
-    monkeypatch.setattr(model_based, "kernel_options", model_based.kernel_options)
+def test_the_emulation_s_contract_errors_are_tf32_s_and_grow_with_the_steps(restored, capsys):
     one, eight = kernel_rounding.contract_errors((1, 8))
     assert 1e-4 < one["v"] < eight["v"] < 1e-1  # TF32's rounding (not float32's), accumulating in v
     assert 1e-6 < one["move"] < eight["move"] < 1e-2
